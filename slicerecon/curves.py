@@ -1,0 +1,249 @@
+"""Polyline primitives on ``(n, 2)`` arrays.
+
+A *curve* is an ``(n, 2)`` float array of ``(x, y)`` points.  A *loop* is closed: its last
+point is joined back to its first, and the first point is **not** repeated at the end.  A
+*stroke* is open.  Loops are oriented counter-clockwise (positive signed area) seen from +z
+unless a docstring says otherwise.
+
+Nothing here knows about slices, volumes or millimetres: the functions work in whatever
+units the points are in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import CurveError
+from .tolerances import ABS_ZERO
+
+__all__ = [
+    "as_curve",
+    "segment_lengths",
+    "cumulative_length",
+    "curve_length",
+    "resample",
+    "signed_area",
+    "tangents",
+    "normals",
+    "point_in_polygon",
+    "closest_points",
+]
+
+
+def as_curve(curve, *, name: str = "curve", closed: bool | None = None) -> np.ndarray:
+    """Validate and return ``curve`` as a C-contiguous ``(n, 2)`` float64 array.
+
+    Parameters
+    ----------
+    curve : (n, 2) array_like
+        Points ``(x, y)``.
+    name : str
+        Name of the parameter, used in error messages.
+    closed : bool, optional
+        If given, require at least 3 points for a loop and 2 for a stroke.
+
+    Raises
+    ------
+    CurveError
+        If the array is not 2-dimensional with 2 columns, holds non-finite values, or has
+        too few points.
+
+    Examples
+    --------
+    >>> as_curve([[0, 0], [1, 0], [0, 1]]).shape
+    (3, 2)
+    """
+    arr = np.asarray(curve, dtype=float)
+    if arr.ndim != 2:
+        raise CurveError(f"{name} must be (n, 2) float; got an array with {arr.ndim} dimension(s)")
+    if arr.shape[1] != 2:
+        raise CurveError(f"{name} must be (n, 2) float; got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise CurveError(f"{name} holds NaN or infinite values")
+    need = 2 if closed is None else (3 if closed else 2)
+    if arr.shape[0] < need:
+        kind = "loop" if closed else "curve"
+        raise CurveError(f"{name} must have at least {need} points for a {kind}; got {arr.shape[0]}")
+    return np.ascontiguousarray(arr)
+
+
+def _edges(curve: np.ndarray, closed: bool) -> np.ndarray:
+    nxt = np.roll(curve, -1, axis=0) if closed else curve[1:]
+    return nxt - (curve if closed else curve[:-1])
+
+
+def segment_lengths(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
+    """Lengths of the edges, ``(n,)`` for a loop (last edge closes it), ``(n-1,)`` for a stroke.
+
+    >>> segment_lengths(np.array([[0., 0.], [3., 0.], [3., 4.]]), closed=True)
+    array([3., 4., 5.])
+    """
+    return np.linalg.norm(_edges(curve, closed), axis=1)
+
+
+def cumulative_length(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
+    """Arc length at each vertex, starting at 0; a loop has one more entry: its total length.
+
+    Returns ``(n + 1,)`` for a loop (the last entry is the perimeter) and ``(n,)`` for a stroke.
+    """
+    return np.concatenate([[0.0], np.cumsum(segment_lengths(curve, closed=closed))])
+
+
+def curve_length(curve: np.ndarray, *, closed: bool = True) -> float:
+    """Total length (the perimeter of a loop)."""
+    return float(segment_lengths(curve, closed=closed).sum())
+
+
+def resample(curve: np.ndarray, *, spacing: float | None = None, n: int | None = None,
+             closed: bool = True, start: float = 0.0) -> np.ndarray:
+    """Points uniformly spaced in arc length along a polyline.
+
+    Parameters
+    ----------
+    curve : (m, 2) float
+    spacing : float, optional
+        Target distance along the curve between samples; the count is
+        ``max(3, round(length / spacing))`` for a loop (``+1`` for a stroke, both end points
+        kept) so the spacing is as close to the target as an integer count allows.
+    n : int, optional
+        Number of samples instead of ``spacing``.
+    closed : bool
+        Loop (default) or stroke.
+    start : float
+        Arc length of the first sample on a loop (wraps around).
+
+    Returns
+    -------
+    (k, 2) float
+        Samples on the polyline; a stroke keeps both end points exactly.
+
+    Examples
+    --------
+    >>> sq = np.array([[0., 0.], [1., 0.], [1., 1.], [0., 1.]])
+    >>> resample(sq, n=8)[:3]
+    array([[0. , 0. ],
+           [0.5, 0. ],
+           [1. , 0. ]])
+    """
+    if (spacing is None) == (n is None):
+        raise CurveError("resample takes exactly one of spacing or n")
+    s = cumulative_length(curve, closed=closed)
+    total = s[-1]
+    if total <= ABS_ZERO:
+        raise CurveError("cannot resample a curve of zero length")
+    if n is None:
+        if not spacing > 0:
+            raise CurveError(f"spacing must be > 0; got {spacing}")
+        k = int(round(total / spacing))
+        n = max(3, k) if closed else max(2, k + 1)
+    if closed:
+        if n < 3:
+            raise CurveError(f"a loop needs n >= 3 samples; got {n}")
+        t = (start + total * np.arange(n) / n) % total
+        pts = np.vstack([curve, curve[:1]])
+    else:
+        if n < 2:
+            raise CurveError(f"a stroke needs n >= 2 samples; got {n}")
+        t = np.linspace(0.0, total, n)
+        pts = curve
+    x = np.interp(t, s, pts[:, 0])
+    y = np.interp(t, s, pts[:, 1])
+    out = np.column_stack([x, y])
+    if not closed:
+        out[0], out[-1] = curve[0], curve[-1]
+    return out
+
+
+def signed_area(curve: np.ndarray) -> float:
+    """Signed area of a loop by the shoelace formula: positive when counter-clockwise.
+
+    >>> signed_area(np.array([[0., 0.], [2., 0.], [2., 1.], [0., 1.]]))
+    2.0
+    """
+    x, y = curve[:, 0], curve[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def tangents(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
+    """Unit tangents at the vertices, ``(n, 2)``: the normalised central difference.
+
+    A stroke uses one-sided differences at its two end points.  Where two neighbours
+    coincide the tangent of the nearest non-degenerate edge is not sought: the result is
+    the zero vector there, so callers see degenerate input rather than a made-up direction.
+    """
+    if closed:
+        d = np.roll(curve, -1, axis=0) - np.roll(curve, 1, axis=0)
+    else:
+        d = np.empty_like(curve)
+        d[1:-1] = curve[2:] - curve[:-2]
+        d[0] = curve[1] - curve[0]
+        d[-1] = curve[-1] - curve[-2]
+    nrm = np.linalg.norm(d, axis=1, keepdims=True)
+    return np.divide(d, nrm, out=np.zeros_like(d), where=nrm > ABS_ZERO)
+
+
+def normals(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
+    """Unit left normals at the vertices, ``(n, 2)``: the tangent turned +90 degrees.
+
+    For a counter-clockwise loop the left normal points into the interior.
+    """
+    t = tangents(curve, closed=closed)
+    return np.column_stack([-t[:, 1], t[:, 0]])
+
+
+def point_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Whether each point lies strictly inside a loop (even-odd rule), ``(k,)`` bool.
+
+    Points on the boundary may go either way.
+    """
+    from matplotlib.path import Path  # C implementation of the crossing test
+
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return Path(polygon, closed=False).contains_points(pts)
+
+
+def closest_points(points: np.ndarray, curve: np.ndarray, *, closed: bool = True,
+                   chunk: int = 2048):
+    """Exact closest point on a polyline for each query point.
+
+    Parameters
+    ----------
+    points : (k, 2) float
+    curve : (n, 2) float
+    closed : bool
+        Whether ``curve`` is a loop.
+
+    Returns
+    -------
+    foot : (k, 2) float
+        Closest point on the curve.
+    dist : (k,) float
+        Distance to it.
+    seg : (k,) int
+        Index ``i`` of the edge ``(curve[i], curve[i+1])`` that holds it.
+    u : (k,) float
+        Position of the foot on that edge, in ``[0, 1]``.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = curve if closed else curve[:-1]
+    e = _edges(curve, closed)
+    ee = np.einsum("ij,ij->i", e, e)
+    ee_safe = np.where(ee > ABS_ZERO, ee, 1.0)
+    k = len(pts)
+    foot = np.empty((k, 2))
+    dist = np.empty(k)
+    seg = np.empty(k, dtype=np.intp)
+    uu = np.empty(k)
+    for s in range(0, k, chunk):
+        p = pts[s:s + chunk]
+        d = p[:, None, :] - a[None, :, :]
+        u = np.clip(np.einsum("kij,ij->ki", d, e) / ee_safe, 0.0, 1.0)
+        f = a[None] + u[..., None] * e[None]
+        d2 = np.einsum("kij,kij->ki", p[:, None, :] - f, p[:, None, :] - f)
+        j = np.argmin(d2, axis=1)
+        r = np.arange(len(p))
+        foot[s:s + chunk] = f[r, j]
+        dist[s:s + chunk] = np.sqrt(d2[r, j])
+        seg[s:s + chunk] = j
+        uu[s:s + chunk] = u[r, j]
+    return foot, dist, seg, uu

@@ -1,0 +1,49 @@
+"""Errors that callers can catch.
+
+Every error slicerecon raises for a user's mistake subclasses :class:`SliceReconError`,
+which subclasses :class:`ValueError`.  The CLI turns any of them into one line on stderr
+and exit code 2.
+"""
+
+__all__ = [
+    "SliceReconError",
+    "InputFileError",
+    "VolumeError",
+    "SpacingError",
+    "MethodError",
+    "LabelError",
+    "CurveError",
+    "CompatibilityError",
+]
+
+
+class SliceReconError(ValueError):
+    """Base class of every slicerecon error caused by input or options."""
+
+
+class InputFileError(SliceReconError):
+    """A file is missing, unreadable, or not in a format slicerecon reads."""
+
+
+class VolumeError(SliceReconError):
+    """A volume's content is not usable: 2D, empty, not integer-valued, NaN-bearing."""
+
+
+class SpacingError(SliceReconError):
+    """A spacing is zero, negative, non-finite or of the wrong length."""
+
+
+class MethodError(SliceReconError):
+    """An unknown method name, or an option a method does not take."""
+
+
+class LabelError(SliceReconError):
+    """A label that the volume does not contain."""
+
+
+class CurveError(SliceReconError):
+    """A curve array of the wrong shape or content."""
+
+
+class CompatibilityError(SliceReconError):
+    """Two curves that a method cannot correspond (not both loops or both strokes, ...)."""

@@ -1,0 +1,25 @@
+"""Every numerical tolerance slicerecon uses, named in one place.
+
+Lengths are in the units of the arrays they apply to (millimetres for contours and meshes).
+"""
+
+#: Relative tolerance for treating two lengths as equal (scaled by the curve's size).
+REL_LENGTH = 1e-9
+
+#: Absolute tolerance below which a squared or plain length is treated as zero.
+ABS_ZERO = 1e-12
+
+#: Ball-map: a disk may contain points of the curves up to this fraction of its radius inside
+#: its boundary and still count as empty (round-off of the closed-form tangency).
+BALL_EMPTY_REL = 1e-7
+
+#: Angle (radians) below which two tangents count as parallel (circular path becomes a segment).
+PARALLEL_ANGLE = 1e-9
+
+#: Two points of two curves closer than this fraction of the sample spacing count as shared
+#: (split at overlaps, appendix A.1).
+OVERLAP_REL = 1e-3
+
+#: A point lies on a mesh when its distance to the mesh is below this fraction of the mean
+#: edge length.
+ON_MESH_REL = 1e-6
