@@ -1,0 +1,230 @@
+"""The ``slicerecon`` command line.
+
+``slicerecon INPUT -o OUTPUT`` reconstructs a surface; ``slicerecon COMMAND ...`` runs one of
+the other commands (``slicerecon methods`` lists the reconstruction methods).  Errors caused
+by the input or the options print one line, ``slicerecon: error: ...``, and exit with code 2;
+no output file is left behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+from . import __version__
+from .errors import SliceReconError, SpacingError
+
+__all__ = ["main", "label_output_path"]
+
+EXIT_OK, EXIT_USAGE = 0, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit code 2."""
+
+    def error(self, message):
+        raise SliceReconError(f"{message} (see '{self.prog} --help')")
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"slicerecon: warning: {message}", file=sys.stderr)
+
+
+def label_output_path(output, label: int, name: str | None = None) -> Path:
+    """File name for one label of ``--all-labels``: ``surface.ply`` -> ``surface_6_heart.ply``.
+
+    The label number comes first, then the label's name where the input carries one
+    (characters other than letters, digits, ``-`` and ``_`` become ``_``).
+
+    >>> label_output_path("out/surface.ply", 6, "heart").as_posix()
+    'out/surface_6_heart.ply'
+    >>> label_output_path("surface.vtp", 12).as_posix()
+    'surface_12.vtp'
+    """
+    p = Path(output)
+    tag = f"{label}"
+    if name:
+        safe = "".join(c if (c.isalnum() or c in "-_") else "_" for c in name).strip("_")
+        if safe:
+            tag += f"_{safe}"
+    return p.with_name(f"{p.stem}_{tag}{p.suffix}")
+
+
+# ---------------------------------------------------------------- reconstruct (the main job)
+
+def _reconstruct_parser() -> argparse.ArgumentParser:
+    from .reconstruct import DEFAULT_METHOD
+
+    p = _Parser(
+        prog="slicerecon",
+        description="Reconstruct a closed triangle surface (mm, in the image's physical frame) "
+                    "from a segmented slice stack.",
+        epilog="other commands: 'slicerecon methods' lists the reconstruction methods; "
+               "'slicerecon morph A B -o OUT' morphs two curves. "
+               "Inputs: multi-page TIFF, a folder of TIFF/PNG slices, NIfTI, NRRD, MetaImage, .npy. "
+               "Outputs: .ply .stl .obj .vtp .vtk.",
+    )
+    p.add_argument("input", metavar="INPUT", help="segmented stack (mask or label map)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTPUT",
+                   help="output mesh; with --all-labels, one file per label named "
+                        "OUTPUT_STEM_<label>[_<name>].EXT")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--label", type=int, default=None, metavar="N",
+                   help="label to reconstruct (default: 1 for a binary mask, else the only label)")
+    g.add_argument("--all-labels", action="store_true", help="one mesh per label present")
+    p.add_argument("--spacing", nargs="+", default=None, metavar="D",
+                   help="voxel spacing DZ DY DX in mm, overriding the file's")
+    p.add_argument("--method", default=DEFAULT_METHOD,
+                   help=f"reconstruction method (default: {DEFAULT_METHOD}; see 'slicerecon methods')")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
+    return p
+
+
+def _parse_spacing(values, source: str):
+    if values is None:
+        return None
+    from .volume import validate_spacing
+
+    try:
+        nums = [float(v) for v in values]
+    except ValueError:
+        raise SpacingError(f"{source}: --spacing takes three numbers DZ DY DX in mm; "
+                           f"got {' '.join(values)}") from None
+    try:
+        return validate_spacing(nums, name="--spacing")
+    except SpacingError as exc:
+        raise SpacingError(f"{source}: {exc}") from None
+
+
+def _reconstruct_main(argv) -> int:
+    from .meshio import check_mesh_path, write_mesh
+    from .reconstruct import check_method, reconstruct
+    from .volume import read_volume
+
+    args = _reconstruct_parser().parse_args(argv)
+    src = Path(args.input).name
+    check_method(args.method)
+    spacing = _parse_spacing(args.spacing, src)
+    check_mesh_path(args.output)
+    volume = read_volume(args.input, spacing=spacing)
+    present = [int(v) for v in volume.labels_present()]
+    if args.all_labels:
+        labels = present
+    elif args.label is not None:
+        labels = [args.label]
+    elif len(present) == 1:
+        labels = present
+    elif 1 in present:
+        labels = [1]
+    else:
+        raise SliceReconError(f"{src}: holds labels {', '.join(map(str, present[:20]))}; "
+                              "choose one with --label N or use --all-labels")
+
+    from tqdm import tqdm
+
+    show = not args.quiet and _stderr_is_tty()
+    meshes = []
+    for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
+        meshes.append(reconstruct(volume, label=lab, method=args.method))
+    # every mesh is built before any is written: a failure leaves no partial set of files
+    outputs = ([label_output_path(args.output, m.info["label"], m.info.get("label_name"))
+                for m in meshes] if args.all_labels else [Path(args.output)])
+    written = []
+    try:
+        for m, out in zip(meshes, outputs):
+            written.append(write_mesh(m.vertices, m.faces, out))
+    except BaseException:
+        for w in written:
+            w.unlink(missing_ok=True)
+        raise
+    if not args.quiet:
+        for m, out in zip(meshes, outputs):
+            print(f"{out}: label {m.info['label']}"
+                  + (f" ({m.info['label_name']})" if m.info.get("label_name") else "")
+                  + f", {m.n_vertices} vertices, {m.n_faces} faces, "
+                    f"volume {m.volume:.1f} mm^3, {args.method} in {m.info['seconds']:.2f} s")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- other commands
+
+def _methods_main(argv) -> int:
+    from .reconstruct import DEFAULT_METHOD, METHODS
+
+    p = _Parser(prog="slicerecon methods", description="List the reconstruction methods.")
+    p.parse_args(argv)
+    width = max(len(n) for n in METHODS)
+    for name, spec in METHODS.items():
+        mark = " (default)" if name == DEFAULT_METHOD else ""
+        print(f"{name:<{width}}  {spec.kind:<10}  {spec.summary}{mark}")
+    return EXIT_OK
+
+
+def _subcommand_from_module(module: str, prog: str):
+    """Run a command whose parser and runner live in ``slicerecon.<module>``."""
+    def run(argv) -> int:
+        import importlib
+
+        mod = importlib.import_module(f"slicerecon.{module}")
+        parser = _Parser(prog=prog)
+        sub = parser.add_subparsers(dest="command", required=True)
+        mod.add_parser(sub)
+        args = parser.parse_args([prog.split()[-1], *argv])
+        return int(mod.run(args) or 0)
+    return run
+
+
+SUBCOMMANDS = {
+    "methods": _methods_main,
+}
+
+_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli"}
+
+
+def _subcommands():
+    import importlib.util
+
+    cmds = dict(SUBCOMMANDS)
+    for name, module in _OPTIONAL_SUBCOMMANDS.items():
+        if importlib.util.find_spec(f"slicerecon.{module}") is not None:
+            cmds[name] = _subcommand_from_module(module, f"slicerecon {name}")
+    return cmds
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit code (0 success, 2 bad input or options)."""
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    old = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        cmds = _subcommands()
+        if argv and argv[0] in cmds:
+            return cmds[argv[0]](argv[1:])
+        return _reconstruct_main(argv)
+    except SliceReconError as exc:
+        print(f"slicerecon: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # e.g. permission denied on the output directory
+        name = getattr(exc, "filename", None)
+        print(f"slicerecon: error: {name + ': ' if name else ''}{exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("slicerecon: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = old
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

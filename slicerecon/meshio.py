@@ -1,0 +1,165 @@
+"""Mesh output (and input) by file extension, written atomically.
+
+Supported: ``.ply``, ``.stl``, ``.obj`` (through trimesh) and ``.vtp``, ``.vtk`` (VTK XML
+PolyData and legacy VTK, through pyvista) for ParaView and 3D Slicer.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFileError, SliceReconError
+from .mesh import as_mesh_arrays
+
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_mesh_path"]
+
+#: Extensions write_mesh understands, with the library that writes them.
+MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
+                ".vtp": "pyvista", ".vtk": "pyvista"}
+
+
+def _ext(path) -> str:
+    return Path(path).suffix.lower()
+
+
+def check_mesh_path(path) -> Path:
+    """Check that ``path`` has a mesh extension and a directory that exists; return it.
+
+    Raises
+    ------
+    InputFileError
+        Naming the path and the supported extensions, or the missing directory.
+    """
+    p = Path(path)
+    if _ext(p) not in MESH_FORMATS:
+        raise InputFileError(f"{p}: unknown mesh format {p.suffix or '(no extension)'!r}; "
+                             f"use one of {', '.join(MESH_FORMATS)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputFileError(f"{p}: directory {parent} does not exist")
+    return p
+
+
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path`` (same extension); rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is left as it was.
+    """
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=f".partial{p.suffix}",
+                               dir=p.parent if str(p.parent) else ".")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
+               binary: bool = True) -> Path:
+    """Write a triangle mesh; the format follows the extension of ``path``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Positions in mm.
+    faces : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    path : str or Path
+        Output file: ``.ply``, ``.stl``, ``.obj``, ``.vtp`` or ``.vtk``.
+    cell_data, point_data : dict of str -> array, optional
+        Arrays attached to faces / vertices (written to ``.vtp``/``.vtk`` and, for
+        integer or float arrays of faces, to ``.ply`` as face properties by trimesh).
+    binary : bool
+        Binary encoding where the format has one.
+
+    Returns
+    -------
+    Path
+        The written path.
+
+    Notes
+    -----
+    The mesh is written to a temporary file in the same directory and renamed onto ``path``
+    at the end, so a failed write never leaves a half-written file.  Coordinates are written
+    as given (slicerecon passes physical millimetres).
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    >>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    >>> d = tempfile.mkdtemp()
+    >>> write_mesh(V, F, os.path.join(d, "t.stl")).name
+    't.stl'
+    """
+    V, F = as_mesh_arrays(vertices, faces)
+    p = check_mesh_path(path)
+    lib = MESH_FORMATS[_ext(p)]
+    with atomic_path(p) as tmp:
+        if lib == "trimesh":
+            import trimesh
+
+            mesh = trimesh.Trimesh(V, F, process=False, validate=False)
+            if _ext(p) == ".ply" and cell_data:
+                for k, v in cell_data.items():
+                    mesh.face_attributes[k] = np.asarray(v)
+            if _ext(p) == ".stl":
+                data = mesh.export(file_type="stl" if binary else "stl_ascii")
+            elif _ext(p) == ".ply":
+                data = mesh.export(file_type="ply", encoding="binary" if binary else "ascii")
+            else:
+                data = mesh.export(file_type="obj", include_normals=False, include_texture=False)
+            mode = "wb" if isinstance(data, bytes) else "w"
+            with open(tmp, mode) as fh:
+                fh.write(data)
+        else:
+            import pyvista as pv
+
+            cells = np.hstack([np.full((len(F), 1), 3, dtype=np.int64), F.astype(np.int64)])
+            poly = pv.PolyData(V, cells.ravel())
+            for k, v in (cell_data or {}).items():
+                poly.cell_data[k] = np.asarray(v)
+            for k, v in (point_data or {}).items():
+                poly.point_data[k] = np.asarray(v)
+            poly.save(str(tmp), binary=binary)
+    return p
+
+
+def read_mesh(path):
+    """Read a triangle mesh; returns ``(V, F)`` as float ``(n, 3)`` and int ``(m, 3)``.
+
+    Any format trimesh reads (``.ply``, ``.stl``, ``.obj``, ``.off``) or pyvista reads
+    (``.vtp``, ``.vtk``).  STL files are welded (their vertices are stored per face).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(f"{p}: no such file or directory")
+    try:
+        if _ext(p) in (".vtp", ".vtk"):
+            import pyvista as pv
+
+            poly = pv.read(str(p)).extract_surface(algorithm=None).triangulate()
+            V = np.asarray(poly.points, dtype=float)
+            F = np.asarray(poly.faces).reshape(-1, 4)[:, 1:]
+        else:
+            import trimesh
+
+            m = trimesh.load(str(p), force="mesh", process=_ext(p) == ".stl")
+            V, F = np.asarray(m.vertices, dtype=float), np.asarray(m.faces)
+    except SliceReconError:
+        raise
+    except Exception as exc:  # the libraries raise many types for a corrupt file
+        raise InputFileError(f"{p}: not a readable mesh ({type(exc).__name__})") from None
+    if len(F) == 0:
+        raise InputFileError(f"{p}: holds no triangles")
+    return as_mesh_arrays(V, F, name=str(p))

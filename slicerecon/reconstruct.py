@@ -1,0 +1,127 @@
+"""One registry of 3D reconstruction methods with one signature, and `reconstruct`.
+
+Every method takes a :class:`~slicerecon.volume.Volume` and a label and returns a closed,
+outward mesh in the frame (see ``docs/conventions.md``); :func:`reconstruct` moves it into
+the input's physical frame, so every method leaves as the same :class:`~slicerecon.mesh.Mesh`
+and is measured by the same code.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import LabelError, MethodError
+from .mesh import Mesh, flip_faces
+
+__all__ = ["MethodSpec", "METHODS", "DEFAULT_METHOD", "register", "reconstruct",
+           "check_method"]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A reconstruction method: its name, kind (``"volumetric"`` or ``"loft"``), summary and function."""
+
+    name: str
+    kind: str
+    summary: str
+    func: Callable
+
+
+#: name -> MethodSpec, in the order they were registered.
+METHODS: dict[str, MethodSpec] = {}
+
+#: The method ``slicerecon INPUT -o OUTPUT`` uses when none is named.
+DEFAULT_METHOD = "mc"
+
+
+def register(name: str, *, kind: str, summary: str):
+    """Decorator: add ``func(volume, label, **options) -> (V, F)`` to :data:`METHODS`."""
+    def deco(func):
+        METHODS[name] = MethodSpec(name, kind, summary, func)
+        return func
+    return deco
+
+
+def check_method(method: str) -> MethodSpec:
+    """Return the :class:`MethodSpec` for ``method``, or raise :class:`MethodError` listing the valid names."""
+    try:
+        return METHODS[method]
+    except (KeyError, TypeError):
+        raise MethodError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
+
+
+def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **options) -> Mesh:
+    """Reconstruct the surface of one label of a volume.
+
+    Parameters
+    ----------
+    volume : Volume
+        The segmented stack.
+    label : int
+        Which label to reconstruct (a binary mask is label 1).
+    method : str
+        A name from :data:`METHODS` (``slicerecon methods`` lists them).
+    **options
+        Passed to the method.
+
+    Returns
+    -------
+    Mesh
+        Vertices in mm in the input's physical frame, faces outward; ``info`` records the
+        method, label, options and the time taken.
+    """
+    spec = check_method(method)
+    present = volume.labels_present()
+    if int(label) not in set(present.tolist()):
+        where = f"{volume.path}: " if volume.path else ""
+        raise LabelError(f"{where}label {label} is not in the volume; labels present: "
+                         f"{', '.join(str(int(v)) for v in present[:20])}"
+                         + (" ..." if len(present) > 20 else ""))
+    t0 = time.perf_counter()
+    V, F = spec.func(volume, int(label), **options)
+    seconds = time.perf_counter() - t0
+    V = volume.to_physical(V)
+    if np.linalg.det(np.asarray(volume.direction, dtype=float)) < 0:
+        F = flip_faces(F)
+    info = {"method": method, "label": int(label), "options": dict(options),
+            "seconds": seconds}
+    name = volume.label_names.get(int(label)) if volume.label_names else None
+    if name:
+        info["label_name"] = name
+    return Mesh(np.ascontiguousarray(V), np.ascontiguousarray(F), info)
+
+
+def _frame(V, volume):
+    return V + np.asarray(volume.frame_origin, dtype=float)
+
+
+@register("mc", kind="volumetric",
+          summary="marching cubes on the raw stack (zero-padded, level 0.5)")
+def _mc(volume, label):
+    from .volumetric import marching_cubes_mesh
+
+    V, F = marching_cubes_mesh(volume.mask(label), volume.spacing)
+    return _frame(V, volume), F
+
+
+@register("mc-smooth", kind="volumetric",
+          summary="marching cubes then windowed-sinc smoothing (20 iterations, pass band 0.01)")
+def _mc_smooth(volume, label, *, iterations: int = 20, pass_band: float = 0.01):
+    from .volumetric import marching_cubes_mesh, smooth_windowed_sinc
+
+    V, F = marching_cubes_mesh(volume.mask(label), volume.spacing)
+    V, F = smooth_windowed_sinc(V, F, iterations=iterations, pass_band=pass_band)
+    return _frame(V, volume), F
+
+
+@register("sbi", kind="volumetric",
+          summary="shape-based interpolation: per-slice signed distance, linear in z, marching cubes")
+def _sbi(volume, label):
+    from .volumetric import shape_based_interpolation
+
+    V, F = shape_based_interpolation(volume.mask(label), volume.spacing)
+    return _frame(V, volume), F

@@ -1,0 +1,185 @@
+"""Volumetric reconstructions: surfaces straight from the voxel stack.
+
+These are the anchors the b-morph loft is measured against: what a user gets from a viewer
+without slicerecon.  Each returns a mesh in the *frame* (see ``docs/conventions.md``):
+``(x, y, z)`` mm with voxel ``(0, 0, 0)`` at the origin; :func:`slicerecon.reconstruct.reconstruct`
+moves it to the physical frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import VolumeError
+from .mesh import signed_volume, flip_faces
+
+__all__ = ["marching_cubes_mesh", "label_bbox", "smooth_windowed_sinc", "shape_based_interpolation"]
+
+
+def label_bbox(mask: np.ndarray):
+    """Bounding box of the True voxels of a ``(Z, Y, X)`` mask as a tuple of slices.
+
+    Returns ``None`` when the mask is empty.
+    """
+    idx = [np.flatnonzero(mask.any(axis=tuple(a for a in range(3) if a != ax))) for ax in range(3)]
+    if any(len(i) == 0 for i in idx):
+        return None
+    return tuple(slice(int(i[0]), int(i[-1]) + 1) for i in idx)
+
+
+def marching_cubes_mesh(mask: np.ndarray, spacing, *, level: float = 0.5, pad: bool = True,
+                        crop: bool = True):
+    """Marching cubes (Lewiner) on a binary mask, as a closed outward mesh.
+
+    Parameters
+    ----------
+    mask : (Z, Y, X) bool or float
+        Inside where the value is above ``level``.
+    spacing : (dz, dy, dx) float
+        Voxel spacing in mm.
+    level : float
+        Iso-level; 0.5 for a binary mask.
+    pad : bool
+        Zero-pad by one voxel on every side first, so the surface closes where the mask
+        touches the edge of the grid.
+    crop : bool
+        Work on the mask's bounding box only (same result, less work).
+
+    Returns
+    -------
+    V : (n, 3) float
+        Vertices ``(x, y, z)`` in mm, voxel ``(0, 0, 0)`` at ``(0, 0, 0)``.
+    F : (m, 3) int
+        Faces, counter-clockwise seen from outside.
+
+    Notes
+    -----
+    ``skimage.measure.marching_cubes`` returns ``(z, y, x)`` vertices; the axis reversal is an
+    odd permutation, so the face winding is reversed with it.  The orientation is then checked
+    with the signed volume (positive for outward faces).
+
+    Examples
+    --------
+    >>> m = np.zeros((3, 3, 3), bool); m[1, 1, 1] = True
+    >>> V, F = marching_cubes_mesh(m, (1.0, 1.0, 1.0))
+    >>> V.shape[1], F.shape[1]
+    (3, 3)
+    """
+    from skimage.measure import marching_cubes
+
+    arr = np.asarray(mask)
+    if arr.ndim != 3:
+        raise VolumeError(f"mask must be (Z, Y, X); got {arr.ndim} dimension(s)")
+    offset = np.zeros(3)
+    if crop:
+        box = label_bbox(arr > level)
+        if box is None:
+            raise VolumeError("mask is empty: nothing to reconstruct")
+        arr = arr[box]
+        offset = np.array([s.start for s in box], dtype=float)
+    arr = arr.astype(np.float32)
+    if pad:
+        arr = np.pad(arr, 1)
+        offset = offset - 1.0
+    dz, dy, dx = (float(s) for s in spacing)
+    verts, faces, _, _ = marching_cubes(arr, level=level, spacing=(dz, dy, dx),
+                                        allow_degenerate=False)
+    verts = verts + offset * np.array([dz, dy, dx])
+    V = np.ascontiguousarray(verts[:, ::-1])
+    F = flip_faces(faces.astype(np.intp))
+    if signed_volume(V, F) < 0:
+        F = flip_faces(F)
+    return V, F
+
+
+def smooth_windowed_sinc(V: np.ndarray, F: np.ndarray, *, iterations: int = 20,
+                         pass_band: float = 0.01):
+    """Windowed-sinc smoothing (VTK), as 3D Slicer smooths a segmentation's closed surface.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    iterations : int
+        Number of filter iterations (3D Slicer: 20).
+    pass_band : float
+        Pass band of the filter; 3D Slicer's smoothing factor ``s`` maps to
+        ``10 ** (-4 s)``, so its default ``s = 0.5`` is ``0.01``.
+
+    Returns
+    -------
+    (n, 3) float, (m, 3) int
+        Smoothed vertices (same connectivity) and the faces.
+    """
+    import pyvista as pv
+
+    cells = np.hstack([np.full((len(F), 1), 3, dtype=np.int64), F.astype(np.int64)]).ravel()
+    poly = pv.PolyData(V, cells)
+    out = poly.smooth_taubin(n_iter=iterations, pass_band=pass_band, normalize_coordinates=True,
+                             non_manifold_smoothing=True, boundary_smoothing=False,
+                             feature_smoothing=False)
+    return np.asarray(out.points, dtype=float), F
+
+
+def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None = None):
+    """Shape-based interpolation: per-slice signed distance, linear in z, marching cubes.
+
+    Parameters
+    ----------
+    mask : (Z, Y, X) bool
+    spacing : (dz, dy, dx) float, mm
+    dz_out : float, optional
+        Spacing of the interpolated slices; default the smaller in-plane spacing.
+
+    Returns
+    -------
+    V : (n, 3) float, F : (m, 3) int
+        Frame mesh (voxel ``(0, 0, 0)`` at the origin), outward faces.
+
+    Notes
+    -----
+    Each slice's signed distance (mm, positive inside, from ``scipy.ndimage``'s exact
+    Euclidean distance transform with the in-plane spacing, measured to the pixel-edge
+    boundary by subtracting half a pixel) is interpolated linearly in z between slice
+    centres; an empty slice is added beyond each end, so an object ends halfway between
+    its last slice and the next.  The zero level set is extracted by marching cubes.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    m = np.asarray(mask, dtype=bool)
+    box = label_bbox(m)
+    if box is None:
+        raise VolumeError("mask is empty: nothing to reconstruct")
+    # one empty slice beyond each end in z, two pixels of margin in-plane
+    m = np.pad(m[box], ((1, 1), (2, 2), (2, 2)))
+    start = np.array([box[0].start - 1, box[1].start - 2, box[2].start - 2], dtype=float)
+    dz, dy, dx = (float(s) for s in spacing)
+    half = 0.5 * min(dx, dy)
+    sdf = np.empty(m.shape, dtype=np.float32)
+    for k in range(m.shape[0]):
+        sl = m[k]
+        if sl.any():
+            inside = distance_transform_edt(sl, sampling=(dy, dx))
+            outside = distance_transform_edt(~sl, sampling=(dy, dx))
+            sdf[k] = np.where(sl, inside - half, half - outside)
+        else:
+            sdf[k] = -1e3
+    dz_out = float(dz_out) if dz_out else min(dx, dy)
+    n_out = int(np.ceil((m.shape[0] - 1) * dz / dz_out)) + 1
+    zq = np.linspace(0.0, m.shape[0] - 1, n_out)
+    k0 = np.clip(np.floor(zq).astype(int), 0, m.shape[0] - 2)
+    w = (zq - k0).astype(np.float32)[:, None, None]
+    fine = (1 - w) * sdf[k0] + w * sdf[k0 + 1]
+    fine = np.pad(fine, ((1, 1), (0, 0), (0, 0)), constant_values=-1e3)
+    from skimage.measure import marching_cubes
+
+    dz_fine = (m.shape[0] - 1) * dz / (n_out - 1)
+    verts, faces, _, _ = marching_cubes(fine, level=0.0, spacing=(dz_fine, dy, dx),
+                                        allow_degenerate=False)
+    verts[:, 0] -= dz_fine  # the z pad
+    verts += start * np.array([dz, dy, dx])
+    V = np.ascontiguousarray(verts[:, ::-1])
+    F = flip_faces(faces.astype(np.intp))
+    if signed_volume(V, F) < 0:
+        F = flip_faces(F)
+    return V, F

@@ -1,0 +1,102 @@
+"""Mesh output by extension, atomic writes, and the mesh type."""
+
+import os
+
+import numpy as np
+import pytest
+
+from slicerecon.errors import InputFileError, SliceReconError
+from slicerecon.mesh import Mesh, as_mesh_arrays, signed_volume, flip_faces, merge_meshes
+from slicerecon.meshio import MESH_FORMATS, read_mesh, write_mesh
+from slicerecon.volumetric import marching_cubes_mesh
+
+
+@pytest.fixture(scope="module")
+def blob():
+    z, y, x = np.mgrid[:16, :20, :24]
+    m = ((x - 12) / 8.0) ** 2 + ((y - 10) / 6.0) ** 2 + ((z - 8) / 5.0) ** 2 <= 1
+    V, F = marching_cubes_mesh(m, (1.5, 0.5, 0.25))
+    return V + np.array([-100.25, 30.5, 7.0]), F
+
+
+@pytest.mark.parametrize("ext", sorted(MESH_FORMATS))
+def test_round_trip_every_format(tmp_path, blob, ext):
+    V, F = blob
+    p = write_mesh(V, F, tmp_path / f"m{ext}")
+    V2, F2 = read_mesh(p)
+    assert F2.shape == F.shape
+    # same geometry: STL stores float32, the others float64 (or ASCII with full precision)
+    tol = 1e-4 if ext == ".stl" else 1e-9
+    assert abs(signed_volume(V2, F2) - signed_volume(V, F)) <= tol * abs(signed_volume(V, F))
+    np.testing.assert_allclose(np.sort(V2, axis=0), np.sort(V, axis=0), atol=tol * 100)
+    assert os.listdir(tmp_path) == [f"m{ext}"], "no temporary file is left behind"
+
+
+def test_vtp_carries_cell_data(tmp_path, blob):
+    import pyvista as pv
+
+    V, F = blob
+    lab = np.arange(len(F)) % 3
+    write_mesh(V, F, tmp_path / "m.vtp", cell_data={"label": lab})
+    poly = pv.read(tmp_path / "m.vtp")
+    np.testing.assert_array_equal(np.asarray(poly.cell_data["label"]), lab)
+
+
+def test_failed_write_leaves_nothing(tmp_path, blob, monkeypatch):
+    import trimesh
+
+    V, F = blob
+    target = tmp_path / "m.ply"
+    target.write_bytes(b"old content")
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(trimesh.Trimesh, "export", boom)
+    with pytest.raises(RuntimeError):
+        write_mesh(V, F, target)
+    assert target.read_bytes() == b"old content", "the old file is untouched"
+    assert sorted(os.listdir(tmp_path)) == ["m.ply"], "the temporary file is removed"
+
+
+@pytest.mark.parametrize("name", ["m.xyz", "m"])
+def test_unknown_extension(tmp_path, blob, name):
+    with pytest.raises(InputFileError, match="unknown mesh format"):
+        write_mesh(*blob, tmp_path / name)
+
+
+def test_missing_directory(tmp_path, blob):
+    with pytest.raises(InputFileError, match="does not exist"):
+        write_mesh(*blob, tmp_path / "nope" / "m.ply")
+
+
+def test_read_mesh_errors(tmp_path):
+    with pytest.raises(InputFileError, match="no such file"):
+        read_mesh(tmp_path / "absent.ply")
+    bad = tmp_path / "bad.ply"
+    bad.write_text("this is not a mesh\n")
+    with pytest.raises(InputFileError, match="bad.ply"):
+        read_mesh(bad)
+
+
+@pytest.mark.parametrize("V,F,match", [
+    (np.zeros((4, 2)), np.zeros((1, 3), int), r"vertices must be \(n, 3\)"),
+    (np.zeros((4, 3)), np.zeros((1, 4), int), r"faces must be \(m, 3\)"),
+    (np.zeros((4, 3)), np.array([[0, 1, 4]]), "outside"),
+    (np.zeros((4, 3)), np.array([[0.0, 1.0, 2.0]]), "integers"),
+    (np.full((4, 3), np.nan), np.array([[0, 1, 2]]), "NaN"),
+])
+def test_mesh_validation(V, F, match):
+    with pytest.raises(SliceReconError, match=match):
+        as_mesh_arrays(V, F)
+
+
+def test_signed_volume_and_flip():
+    # unit cube from a voxel: volume exactly 1 after marching cubes? no: use a tetrahedron
+    V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 3, 0], [0, 0, 4]])
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    assert signed_volume(V, F) == pytest.approx(4.0, rel=1e-12)  # 2*3*4/6
+    assert signed_volume(V, flip_faces(F)) == pytest.approx(-4.0, rel=1e-12)
+    V2, F2 = merge_meshes([(V, F), (V + 10, F)])
+    assert signed_volume(V2, F2) == pytest.approx(8.0, rel=1e-12)
+    assert Mesh(V, F).volume == pytest.approx(4.0)

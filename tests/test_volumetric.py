@@ -1,0 +1,104 @@
+"""Volumetric anchors: marching cubes, smoothed marching cubes, shape-based interpolation."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from slicerecon.errors import VolumeError
+from slicerecon.mesh import signed_volume
+from slicerecon.volumetric import (label_bbox, marching_cubes_mesh, shape_based_interpolation,
+                                   smooth_windowed_sinc)
+
+
+def _sphere_mask(radius, spacing, shape, centre):
+    dz, dy, dx = spacing
+    z, y, x = np.indices(shape, dtype=float)
+    return ((x * dx - centre[0]) ** 2 + (y * dy - centre[1]) ** 2
+            + (z * dz - centre[2]) ** 2) <= radius ** 2
+
+
+def _closed_outward(V, F):
+    t = trimesh.Trimesh(V, F, process=False)
+    return t.is_watertight and t.is_winding_consistent and signed_volume(V, F) > 0
+
+
+def test_single_voxel_octahedron():
+    """Marching cubes at 0.5 on one voxel is the octahedron with vertices half a voxel out."""
+    m = np.zeros((3, 3, 3), bool)
+    m[1, 1, 1] = True
+    V, F = marching_cubes_mesh(m, (2.0, 1.0, 1.0))
+    assert len(V) == 6 and len(F) == 8
+    # half-extents dx/2, dy/2, dz/2 about the voxel centre (1, 1, 2) in (x, y, z)
+    np.testing.assert_allclose(V.min(0), [0.5, 0.5, 1.0])
+    np.testing.assert_allclose(V.max(0), [1.5, 1.5, 3.0])
+    # octahedron volume (4/3) a b c with half-axes 0.5, 0.5, 1
+    assert signed_volume(V, F) == pytest.approx(4 / 3 * 0.5 * 0.5 * 1.0, rel=1e-12)
+
+
+def test_mask_touching_border_closes():
+    m = np.ones((4, 5, 6), bool)
+    V, F = marching_cubes_mesh(m, (1.0, 1.0, 1.0))
+    assert _closed_outward(V, F)
+    # the box of voxel centres 0..5 x 0..4 x 0..3 grown by half a voxel, minus chamfered edges
+    np.testing.assert_allclose(V.min(0), [-0.5, -0.5, -0.5])
+    np.testing.assert_allclose(V.max(0), [5.5, 4.5, 3.5])
+
+
+def test_crop_does_not_change_the_result():
+    m = _sphere_mask(6, (1.0, 1.0, 1.0), (30, 30, 30), (12, 14, 16))
+    V1, F1 = marching_cubes_mesh(m, (1.0, 1.0, 1.0), crop=True)
+    V2, F2 = marching_cubes_mesh(m, (1.0, 1.0, 1.0), crop=False)
+    assert signed_volume(V1, F1) == pytest.approx(signed_volume(V2, F2), rel=1e-12)
+    np.testing.assert_allclose(V1.mean(0), V2.mean(0), atol=1e-12)
+
+
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (3.0, 0.5, 0.75)])
+def test_sphere_volume_anisotropic(spacing):
+    r = 12.0
+    shape = tuple(int(np.ceil(30 / s)) for s in spacing)
+    m = _sphere_mask(r, spacing, shape, (15, 15, 15))
+    V, F = marching_cubes_mesh(m, spacing)
+    assert _closed_outward(V, F)
+    exact = 4 / 3 * np.pi * r ** 3
+    # marching cubes on a point-sampled mask: a few voxel-volumes per unit area of error
+    assert signed_volume(V, F) == pytest.approx(exact, rel=0.06)
+    np.testing.assert_allclose(V.mean(0), [15, 15, 15], atol=max(spacing))
+
+
+def test_smoothing_keeps_volume_and_closes():
+    m = _sphere_mask(10, (1.0, 1.0, 1.0), (26, 26, 26), (12.5, 12.5, 12.5))
+    V, F = marching_cubes_mesh(m, (1.0, 1.0, 1.0))
+    Vs, Fs = smooth_windowed_sinc(V, F)
+    assert Fs is F and Vs.shape == V.shape
+    assert _closed_outward(Vs, Fs)
+    assert signed_volume(Vs, Fs) == pytest.approx(signed_volume(V, F), rel=0.03)
+    # smoothing brings the vertices closer to the sphere than the raw staircase
+    dev = lambda W: np.abs(np.linalg.norm(W - 12.5, axis=1) - 10).mean()
+    assert dev(Vs) < dev(V)
+
+
+def test_sbi_sphere_thick_slices():
+    spacing = (4.0, 1.0, 1.0)
+    m = _sphere_mask(16, spacing, (12, 44, 44), (22, 22, 22))
+    V, F = shape_based_interpolation(m, spacing)
+    assert _closed_outward(V, F)
+    assert signed_volume(V, F) == pytest.approx(4 / 3 * np.pi * 16 ** 3, rel=0.1)
+    # interpolated in z, it reaches beyond the voxel centres of the end slices
+    zc = np.flatnonzero(m.any(axis=(1, 2))) * 4.0
+    assert V[:, 2].min() < zc[0] and V[:, 2].max() > zc[-1]
+
+
+def test_empty_mask_errors():
+    with pytest.raises(VolumeError, match="empty"):
+        marching_cubes_mesh(np.zeros((3, 3, 3), bool), (1, 1, 1))
+    with pytest.raises(VolumeError, match="empty"):
+        shape_based_interpolation(np.zeros((3, 3, 3), bool), (1, 1, 1))
+    with pytest.raises(VolumeError, match="dimension"):
+        marching_cubes_mesh(np.zeros((3, 3), bool), (1, 1, 1))
+
+
+def test_label_bbox():
+    m = np.zeros((5, 6, 7), bool)
+    m[1:3, 2, 4:7] = True
+    assert label_bbox(m) == (slice(1, 3), slice(2, 3), slice(4, 7))
+    assert label_bbox(np.zeros((2, 2, 2), bool)) is None
