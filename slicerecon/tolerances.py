@@ -23,3 +23,7 @@ OVERLAP_REL = 1e-3
 #: A point lies on a mesh when its distance to the mesh is below this fraction of the mean
 #: edge length.
 ON_MESH_REL = 1e-6
+
+#: Synthetic truth meshes of implicit shapes: vertices are Newton-projected onto the zero set
+#: until the implicit value (about a distance in mm) is below this.
+SYNTH_PROJECT_ABS = 1e-10
