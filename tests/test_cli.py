@@ -1,0 +1,169 @@
+"""The command line: the main job, --all-labels, methods, and every bad input."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from slicerecon.cli import label_output_path, main
+from slicerecon.mesh import signed_volume
+from slicerecon.meshio import read_mesh
+
+
+def ball(shape=(9, 24, 24), r=8.0, spacing=(3.0, 1.0, 1.0), centre=(12, 12, 12)):
+    dz, dy, dx = spacing
+    z, y, x = np.indices(shape, dtype=float)
+    return (((x * dx - centre[0]) ** 2 + (y * dy - centre[1]) ** 2
+             + (z * dz - centre[2]) ** 2) <= r * r).astype(np.uint8)
+
+
+@pytest.fixture
+def npy(tmp_path):
+    p = tmp_path / "ball.npy"
+    np.save(p, ball())
+    return p
+
+
+def run(capsys, *args):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_main_job_writes_closed_mesh_in_mm(tmp_path, npy, capsys):
+    out = tmp_path / "s.ply"
+    code, stdout, err = run(capsys, npy, "-o", out, "--spacing", 3, 1, 1)
+    assert code == 0, err
+    V, F = read_mesh(out)
+    t = trimesh.Trimesh(V, F, process=False)
+    assert t.is_watertight and t.is_winding_consistent and signed_volume(V, F) > 0
+    # the ball of radius 8 mm about (12, 12, 12) mm, to within a voxel
+    np.testing.assert_allclose((V.min(0) + V.max(0)) / 2, [12, 12, 12], atol=1.5)
+    assert "s.ply" in stdout and "label 1" in stdout
+
+
+def test_physical_frame_with_origin_and_direction(tmp_path, capsys):
+    import SimpleITK as sitk
+
+    img = sitk.GetImageFromArray(ball())
+    img.SetSpacing((1.0, 1.0, 3.0))
+    img.SetOrigin((-50.0, 20.0, 100.0))
+    img.SetDirection((-1, 0, 0, 0, -1, 0, 0, 0, 1))  # LPS-style flip of x and y
+    src = tmp_path / "ball.nrrd"
+    sitk.WriteImage(img, str(src))
+    out = tmp_path / "s.vtp"
+    code, _, err = run(capsys, src, "-o", out)
+    assert code == 0, err
+    V, F = read_mesh(out)
+    centre = np.array(img.TransformContinuousIndexToPhysicalPoint((12.0, 12.0, 4.0)))
+    np.testing.assert_allclose((V.min(0) + V.max(0)) / 2, centre, atol=1.5)
+    assert signed_volume(V, F) > 0, "outward after a direction with det > 0"
+    img.SetDirection((-1, 0, 0, 0, 1, 0, 0, 0, 1))  # det < 0: the winding must flip
+    sitk.WriteImage(img, str(src))
+    assert run(capsys, src, "-o", out)[0] == 0
+    V, F = read_mesh(out)
+    assert signed_volume(V, F) > 0, "outward after a direction with det < 0"
+
+
+def test_all_labels_one_file_each(tmp_path, capsys):
+    lab = ball()
+    lab[:, :, 12:] *= 2  # label 1 left half, label 2 right half
+    src = tmp_path / "two.npy"
+    np.save(src, lab)
+    code, stdout, err = run(capsys, src, "-o", tmp_path / "org.stl", "--all-labels", "-q")
+    assert code == 0, err
+    assert sorted(os.listdir(tmp_path)) == ["org_1.stl", "org_2.stl", "two.npy"]
+    assert stdout == ""
+    v1 = signed_volume(*read_mesh(tmp_path / "org_1.stl"))
+    v2 = signed_volume(*read_mesh(tmp_path / "org_2.stl"))
+    assert v1 > 0 and v2 > 0
+
+
+def test_label_choice(tmp_path, capsys):
+    lab = ball() * 3
+    lab[0, 0, 0] = 5
+    src = tmp_path / "l.npy"
+    np.save(src, lab)
+    code, _, err = run(capsys, src, "-o", tmp_path / "x.ply")
+    assert code == 2 and "--label" in err and "3, 5" in err
+    code, _, err = run(capsys, src, "-o", tmp_path / "x.ply", "--label", 3)
+    assert code == 0, err
+
+
+def test_label_output_names():
+    assert label_output_path("a/b.ply", 3).as_posix() == "a/b_3.ply"
+    assert label_output_path("b.vtk", 11, "l_intestine").as_posix() == "b_11_l_intestine.vtk"
+    assert label_output_path("b.vtk", 2, "eye white/retina").as_posix() == "b_2_eye_white_retina.vtk"
+
+
+def test_methods_lists_registry(capsys):
+    from slicerecon.reconstruct import METHODS
+
+    code, out, _ = run(capsys, "methods")
+    assert code == 0
+    names = [line.split()[0] for line in out.strip().splitlines()]
+    assert names == list(METHODS)
+    assert "(default)" in out
+
+
+def _bad_inputs(tmp_path):
+    p = tmp_path
+    np.save(p / "flat.npy", np.ones((8, 8), np.uint8))
+    np.save(p / "empty.npy", np.zeros((4, 8, 8), np.uint8))
+    np.save(p / "frac.npy", ball().astype(float) * 0.5)
+    nan = ball().astype(float)
+    nan[0, 0, 0] = np.nan
+    np.save(p / "nan.npy", nan)
+    (p / "corrupt.nii.gz").write_bytes(b"not a nifti file at all")
+    np.save(p / "ok.npy", ball())
+    return [
+        (["missing.tif", "-o", "o.ply"], "missing.tif", "no such file"),
+        (["corrupt.nii.gz", "-o", "o.ply"], "corrupt.nii.gz", ""),
+        (["flat.npy", "-o", "o.ply"], "flat.npy", "2D"),
+        (["empty.npy", "-o", "o.ply"], "empty.npy", "foreground"),
+        (["frac.npy", "-o", "o.ply"], "frac.npy", "fractional"),
+        (["nan.npy", "-o", "o.ply"], "nan.npy", "NaN"),
+        (["ok.npy", "-o", "o.ply", "--spacing", "0", "1", "1"], "ok.npy", "spacing"),
+        (["ok.npy", "-o", "o.ply", "--spacing", "-1", "1", "1"], "ok.npy", "spacing"),
+        (["ok.npy", "-o", "o.ply", "--spacing", "1", "1"], "ok.npy", "spacing"),
+        (["ok.npy", "-o", "o.ply", "--spacing", "a", "b", "c"], "ok.npy", "spacing"),
+        (["ok.npy", "-o", "o.ply", "--method", "nope"], "nope", "mc"),
+        (["ok.npy", "-o", "o.ply", "--label", "7"], "ok.npy", "label 7"),
+        (["ok.npy", "-o", "o.xyz"], "o.xyz", "mesh format"),
+        (["ok.npy", "-o", "nodir/o.ply"], "nodir", "does not exist"),
+        (["ok.npy"], "", "-o"),
+    ]
+
+
+def test_every_bad_input_one_line_exit_2_no_output(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for args, name, what in _bad_inputs(tmp_path):
+        before = set(os.listdir(tmp_path))
+        code, out, err = run(capsys, *args)
+        lines = [ln for ln in err.strip().splitlines()
+                 if not ln.startswith("slicerecon: warning: ")]
+        assert code == 2, (args, err)
+        assert len(lines) == 1 and lines[0].startswith("slicerecon: error: "), (args, err)
+        assert name in lines[0] and what.lower() in lines[0].lower(), (args, err)
+        assert "Traceback" not in err
+        assert set(os.listdir(tmp_path)) == before, (args, "no output file")
+
+
+def test_missing_spacing_warns_in_one_line(tmp_path, npy, capsys):
+    code, _, err = run(capsys, npy, "-o", tmp_path / "w.ply", "-q")
+    assert code == 0
+    assert err.count("\n") == 1 and err.startswith("slicerecon: warning: ") and "--spacing" in err
+
+
+def test_subprocess_and_python_m(tmp_path, npy):
+    out = tmp_path / "sub.obj"
+    r = subprocess.run([sys.executable, "-m", "slicerecon", str(npy), "-o", str(out),
+                        "--spacing", "3", "1", "1", "-q"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert read_mesh(out)[1].shape[1] == 3
+    r = subprocess.run([sys.executable, "-m", "slicerecon", str(tmp_path / "none.tif"), "-o",
+                        str(out)], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("slicerecon: error: ")
