@@ -27,3 +27,11 @@ ON_MESH_REL = 1e-6
 #: Synthetic truth meshes of implicit shapes: vertices are Newton-projected onto the zero set
 #: until the implicit value (about a distance in mm) is below this.
 SYNTH_PROJECT_ABS = 1e-10
+
+#: Slice contours: the sub-pixel smoothing moves no sample farther than this, in pixels,
+#: from the marching-squares polyline it came from.
+CONTOUR_MAX_SHIFT_PX = 0.5
+
+#: Slice contours: the default speck threshold, in pixel areas (``min_area = 2 dx dy``):
+#: drops one- and two-pixel blobs and pinholes, keeps blobs of three pixels or more.
+SPECK_PIXELS = 2.0

@@ -1,0 +1,583 @@
+"""Closed, oriented, nested slice contours in frame millimetres.
+
+One slice of one label is a 2D bool mask; its boundary is a list of :class:`Contour` loops
+found by marching squares on the zero-padded mask (so every loop closes, also where the
+mask touches the image border), smoothed below the pixel scale, oriented (outer boundaries
+counter-clockwise, holes clockwise, seen from +z), nested (depth and parent), cleaned of
+specks and resampled uniformly in arc length.  :func:`stack_contours` does this for every
+slice of a :class:`~slicerecon.volume.Volume`.
+
+The b-morph construction (paper, section 3) works on smooth curves: the ball-map fans out at
+the convex vertices of a polygon and collapses at its reflex ones, so the staircase of a
+pixel boundary has to go before any correspondence is sought.  The smoothing here removes
+that staircase and nothing that the pixel data resolve.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .curves import point_in_polygon
+from .curves import resample as _resample
+from .errors import LabelError, SliceReconError, SpacingError, VolumeError
+from .tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
+
+__all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
+
+#: Smoothing: the raw polyline is first sampled uniformly at this step, in pixels.
+SMOOTH_STEP_PX = 0.5
+#: Smoothing: Fourier modes of wavelength at least this (pixels of arc length) pass untouched.
+SMOOTH_PASS_PX = 12.0
+#: Smoothing: Fourier modes of wavelength at most this are removed; in between, raised cosine.
+SMOOTH_STOP_PX = 6.0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Contour:
+    """One closed boundary loop of one label on one slice.
+
+    Attributes
+    ----------
+    points : (n, 2) float ndarray, read-only
+        ``(x, y)`` in frame mm; a loop, first point not repeated.  Counter-clockwise seen
+        from +z for an outer boundary (even depth), clockwise for a hole (odd depth).
+    depth : int
+        Nesting depth: 0 for an outer boundary, 1 for a hole in it, 2 for an island inside
+        that hole, ...; the number of loops of the same slice that enclose this one.
+    parent : int
+        Index, in the same slice's list, of the loop that directly encloses this one
+        (depth one less); -1 for depth 0.
+    area : float
+        Signed area of ``points`` in mm^2 (shoelace): positive for outer boundaries,
+        negative for holes.
+    """
+
+    points: np.ndarray
+    depth: int
+    parent: int
+    area: float
+
+    @property
+    def is_hole(self) -> bool:
+        """Whether the loop bounds a hole (odd depth: clockwise, negative area)."""
+        return self.depth % 2 == 1
+
+    def __repr__(self) -> str:
+        return (f"Contour(n={len(self.points)}, depth={self.depth}, parent={self.parent}, "
+                f"area={self.area:.6g})")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StackContours:
+    """The contours of one label on every slice of a volume.
+
+    Attributes
+    ----------
+    label : int
+        The label whose boundary this is.
+    z : (Z,) float ndarray
+        Frame z in mm of each slice: ``frame_origin[2] + k * dz``.
+    slices : list of Z lists of Contour
+        ``slices[k]`` is the output of :func:`slice_contours` for slice ``k``; an empty
+        list where the label is absent.
+    spacing : tuple of 3 float
+        ``(dz, dy, dx)`` in mm, as the volume's.
+    """
+
+    label: int
+    z: np.ndarray
+    slices: list
+    spacing: tuple
+
+    def __len__(self) -> int:
+        return len(self.slices)
+
+    def __getitem__(self, k) -> list:
+        return self.slices[k]
+
+    def nonempty(self) -> np.ndarray:
+        """``(m,)`` int: indices of the slices that hold at least one contour, ascending."""
+        return np.array([k for k, s in enumerate(self.slices) if s], dtype=np.intp)
+
+    @property
+    def n_contours(self) -> int:
+        """Total number of contours over all slices."""
+        return sum(len(s) for s in self.slices)
+
+    def __repr__(self) -> str:
+        return (f"StackContours(label={self.label}, slices={len(self.slices)}, "
+                f"nonempty={len(self.nonempty())}, contours={self.n_contours})")
+
+
+# --------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------
+
+
+def _as_mask(mask) -> np.ndarray:
+    arr = np.asarray(mask)
+    if arr.ndim != 2:
+        raise VolumeError(f"mask must be a 2D (rows, cols) bool array; got {arr.ndim} dimension(s)")
+    if arr.dtype == bool:
+        return arr
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise VolumeError(f"mask must be a 2D bool array; got dtype {arr.dtype}")
+    if not np.all((arr == 0) | (arr == 1)):
+        raise VolumeError("mask must be a 2D bool array (or hold only 0 and 1); got other values")
+    return arr.astype(bool)
+
+
+def _two_floats(value, name: str, error, *, positive: bool) -> tuple[float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be two numbers; got {value!r}") from None
+    if arr.shape != (2,):
+        raise error(f"{name} must be two numbers; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{name} must be finite; got {tuple(arr.tolist())}")
+    if positive and not np.all(arr > 0):
+        raise error(f"{name} must be > 0; got {tuple(arr.tolist())}")
+    return float(arr[0]), float(arr[1])
+
+
+def _positive_or_none(value, name: str, error, *, allow_zero: bool):
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a number; got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise error(f"{name} must be a finite number {bound}; got {value!r}")
+    return v
+
+
+# --------------------------------------------------------------------------------------
+# the steps: marching squares, nesting, smoothing, crossings
+# --------------------------------------------------------------------------------------
+
+
+def _raw_loops(mask: np.ndarray) -> list[np.ndarray]:
+    """Marching-squares loops of a bool mask in pixel ``(x, y) = (col, row)``, unpadded."""
+    from skimage.measure import find_contours
+
+    padded = np.pad(mask, 1).astype(np.float64)
+    loops = []
+    for c in find_contours(padded, 0.5):
+        # (row, col) -> (x, y) = (col, row), undo the one-pixel pad, drop the closing point
+        loops.append(np.ascontiguousarray(c[:-1, ::-1] - 1.0))
+    return loops
+
+
+def _reverse(loop: np.ndarray) -> np.ndarray:
+    """The same loop traversed the other way, starting at the same point."""
+    return np.concatenate([loop[:1], loop[:0:-1]])
+
+
+def _nesting(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and direct parent of each loop, from point-in-polygon of one vertex.
+
+    Loops from marching squares never touch, so any vertex of a loop is strictly inside or
+    strictly outside any other loop, and a loop can only enclose loops of smaller area.
+    """
+    n = len(loops)
+    inside = np.zeros((n, n), dtype=bool)  # inside[i, j]: loop i lies inside loop j
+    if n > 1:
+        lo = np.array([l.min(axis=0) for l in loops])
+        hi = np.array([l.max(axis=0) for l in loops])
+        first = np.array([l[0] for l in loops])
+        for j in range(n):
+            cand = ((abs_area < abs_area[j]) & np.all(lo > lo[j], axis=1)
+                    & np.all(hi < hi[j], axis=1))
+            idx = np.flatnonzero(cand)
+            if idx.size:
+                inside[idx, j] = point_in_polygon(first[idx], loops[j])
+    depth = inside.sum(axis=1)
+    direct = inside & (depth[None, :] == depth[:, None] - 1)
+    parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
+    return depth, parent
+
+
+class _Packed:
+    """Loops of one slice packed into one array, for vectorised work across loops."""
+
+    def __init__(self, loops: list[np.ndarray]):
+        self.sizes = np.array([len(l) for l in loops], dtype=np.intp)
+        self.start = np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.intp)
+        self.pts = np.concatenate(loops) if loops else np.empty((0, 2))
+        self.owner = np.repeat(np.arange(len(loops)), self.sizes)
+        idx = np.arange(len(self.pts))
+        last = idx - self.start[self.owner] + 1 == self.sizes[self.owner]
+        self.nxt = np.where(last, self.start[self.owner], idx + 1)
+
+    def signed_areas(self) -> np.ndarray:
+        """``(L,)`` shoelace area of each loop."""
+        p, q = self.pts, self.pts[self.nxt]
+        return 0.5 * np.add.reduceat(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1], self.start)
+
+    def split(self, arr: np.ndarray) -> list[np.ndarray]:
+        return np.split(arr, self.start[1:])
+
+
+def _signed_areas(loops: list[np.ndarray]) -> np.ndarray:
+    return _Packed(loops).signed_areas() if loops else np.empty(0)
+
+
+def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
+    """Smooth pixel loops: uniform samples, Fourier low-pass in arc length, shift clamp.
+
+    All loops of a slice at once: the uniform sampling and the gains are vectorised across
+    loops by laying the loops end to end on one arc-length axis; only the FFTs go loop by
+    loop.
+    """
+    pk = _Packed(loops_px)
+    n_loops = len(loops_px)
+    seg = np.linalg.norm(pk.pts[pk.nxt] - pk.pts, axis=1)
+    perimeter = np.add.reduceat(seg, pk.start)
+    s_vertex = np.cumsum(seg) - seg
+    s_local = s_vertex - s_vertex[pk.start][pk.owner]
+    base = np.concatenate([[0.0], np.cumsum(perimeter + 1.0)[:-1]])  # a gap of 1 between loops
+    # each loop closed by repeating its first point at arc length = perimeter
+    n_closed = len(pk.pts) + n_loops
+    at_vertex = np.arange(len(pk.pts)) + pk.owner
+    at_close = pk.start + pk.sizes + np.arange(n_loops)
+    xp = np.empty(n_closed)
+    fp = np.empty((n_closed, 2))
+    xp[at_vertex] = s_local + base[pk.owner]
+    xp[at_close] = perimeter + base
+    fp[at_vertex] = pk.pts
+    fp[at_close] = pk.pts[pk.start]
+
+    n = np.maximum(3, np.rint(perimeter / SMOOTH_STEP_PX).astype(np.intp))
+    owner = np.repeat(np.arange(n_loops), n)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    q = np.arange(owner.size) - first[owner]
+    t = base[owner] + perimeter[owner] * q / n[owner]
+    u = np.column_stack([np.interp(t, xp, fp[:, 0]), np.interp(t, xp, fp[:, 1])])
+
+    k = np.minimum(q, n[owner] - q)  # |mode number| of each FFT bin
+    wavelength = np.divide(perimeter[owner], k, out=np.full(k.shape, np.inf), where=k > 0)
+    ramp = np.clip((wavelength - SMOOTH_STOP_PX) / (SMOOTH_PASS_PX - SMOOTH_STOP_PX), 0.0, 1.0)
+    gain = 0.5 - 0.5 * np.cos(np.pi * ramp)
+    gain[k <= 1] = 1.0  # centroid and best-fit ellipse always kept: a loop never vanishes
+
+    z = u[:, 0] + 1j * u[:, 1]
+    parts = np.split(z, first[1:])
+    gains = np.split(gain, first[1:])
+    z = np.concatenate([np.fft.ifft(np.fft.fft(zi) * gi) for zi, gi in zip(parts, gains)])
+    shift = np.column_stack([z.real, z.imag]) - u
+    length = np.linalg.norm(shift, axis=1)
+    scale = np.minimum(1.0, CONTOUR_MAX_SHIFT_PX / np.maximum(length, 1e-300))
+    return np.split(u + shift * scale[:, None], first[1:])
+
+
+def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
+    """``(n,)`` bool: loops that touch or cross themselves or another loop of the list.
+
+    Segment pairs near enough to meet are found with a KD-tree on segment midpoints, then
+    tested with orientation predicates (touching counts as crossing), all vectorised.
+    """
+    from scipy.spatial import cKDTree
+
+    n_loops = len(loops)
+    bad = np.zeros(n_loops, dtype=bool)
+    if n_loops == 0:
+        return bad
+    pk = _Packed(loops)
+    pts, nxt, owner = pk.pts, pk.nxt, pk.owner
+    a, b = pts, pts[nxt]
+    e = b - a
+    seg_len = np.linalg.norm(e, axis=1)
+
+    # consecutive segments that fold back on each other (a spike) touch along a piece
+    e_next = e[nxt]
+    cross_adj = e[:, 0] * e_next[:, 1] - e[:, 1] * e_next[:, 0]
+    dot_adj = np.einsum("ij,ij->i", e, e_next)
+    spike = (np.abs(cross_adj) <= 1e-12 * seg_len * seg_len[nxt]) & (dot_adj < 0)
+    bad[owner[spike]] = True
+
+    mid = 0.5 * (a + b)
+    pairs = cKDTree(mid).query_pairs(r=float(seg_len.max()) * (1 + 1e-9), output_type="ndarray")
+    if len(pairs) == 0:
+        return bad
+    i, j = pairs[:, 0], pairs[:, 1]
+    adjacent = (nxt[i] == j) | (nxt[j] == i)
+    i, j = i[~adjacent], j[~adjacent]
+
+    def orient(p, q, r):
+        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
+
+    o1 = orient(a[i], b[i], a[j])
+    o2 = orient(a[i], b[i], b[j])
+    o3 = orient(a[j], b[j], a[i])
+    o4 = orient(a[j], b[j], b[i])
+    hit = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    collinear = (o1 == 0) & (o2 == 0)
+    if np.any(hit & collinear):
+        # collinear pairs meet only if their projections on the line overlap
+        d = e[i] / np.maximum(seg_len[i], 1e-300)[:, None]
+        s0 = np.einsum("ij,ij->i", a[j] - a[i], d)
+        s1 = np.einsum("ij,ij->i", b[j] - a[i], d)
+        overlap = (np.maximum(s0, s1) >= 0) & (np.minimum(s0, s1) <= seg_len[i])
+        hit &= ~collinear | overlap
+    bad[owner[i[hit]]] = True
+    bad[owner[j[hit]]] = True
+    return bad
+
+
+def _to_mm(loop_px: np.ndarray, dx: float, dy: float, x0: float, y0: float) -> np.ndarray:
+    return loop_px * np.array([dx, dy]) + np.array([x0, y0])
+
+
+# --------------------------------------------------------------------------------------
+# public functions
+# --------------------------------------------------------------------------------------
+
+
+def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool = True,
+                   min_area: float | None = None, resample: bool = True,
+                   sample_spacing: float | None = None) -> list[Contour]:
+    """Closed, oriented, nested boundary loops of a 2D mask, in mm.
+
+    Parameters
+    ----------
+    mask : (rows, cols) bool array_like
+        The slice; rows run along y, columns along x.  Integer or float arrays holding only
+        0 and 1 are accepted.
+    spacing : (2,) float
+        ``(dy, dx)`` in mm: distance between row centres and between column centres.
+    offset : (2,) float
+        ``(x0, y0)`` in mm: position of the centre of pixel ``(0, 0)``.
+    smooth : bool
+        Remove the marching-squares staircase (default); see Notes.
+    min_area : float, optional
+        Loops whose marching-squares polygon encloses less than this, in mm^2, are dropped
+        as specks, together with every loop inside them.  Default ``2 * dx * dy`` (see
+        Notes); 0 keeps every loop.
+    resample : bool
+        Resample each loop uniformly in arc length (default).  Without it a loop keeps the
+        marching-squares vertices (``smooth=False``) or the smoothing samples.
+    sample_spacing : float, optional
+        Target arc-length spacing of the resampled loops in mm; default ``min(dx, dy)``.
+        The count is ``max(3, round(perimeter / sample_spacing))``
+        (:func:`slicerecon.curves.resample`).
+
+    Returns
+    -------
+    list of Contour
+        In depth-first order: outer loops by decreasing area, each followed by its holes
+        (by decreasing area), each hole followed by its islands, and so on.  Equal areas
+        keep the order of :func:`skimage.measure.find_contours` (lexicographic smallest
+        ``(row, col)``), so the order is deterministic and unchanged by cropping.  A parent
+        always comes before its children.
+
+    Raises
+    ------
+    VolumeError
+        If ``mask`` is not 2D or holds values other than 0 and 1, or ``offset`` is not two
+        finite numbers.
+    SpacingError
+        If ``spacing`` is not two finite numbers > 0, or ``sample_spacing`` is not > 0.
+    SliceReconError
+        If ``min_area`` is negative or not finite.
+
+    Notes
+    -----
+    Coordinates are frame mm, ``x = x0 + col * dx``, ``y = y0 + row * dy``; loops are
+    counter-clockwise seen from +z around the label (positive area) and clockwise around
+    holes.  The steps:
+
+    1. **Marching squares** (:func:`skimage.measure.find_contours` at level 0.5) on the
+       mask padded with one background pixel, so every loop is closed; a loop along the
+       image border runs half a pixel outside it (x = x0 - dx/2, ...).  The vertices are
+       pixel-edge midpoints.  At a saddle (two pixels touching only at a corner) the
+       background is taken as 8-connected and the label as 4-connected: diagonal
+       neighbours are separate loops, which pass each other at 1/sqrt(2) pixel.  Loops
+       never touch or cross.
+    2. **Specks.**  The marching-squares polygon of a 4-connected blob of ``m`` pixels
+       without holes encloses ``m - 1/2`` pixel areas (each convex corner cuts 1/8, each
+       reflex corner adds 1/8, and there are four more convex than reflex corners), so
+       the default ``min_area = 2 dx dy`` drops single pixels and two-pixel dominoes
+       (0.5 and 1.5 pixel areas) and their like among holes (pinholes), and keeps every
+       blob of three pixels or more (2.5 and up).  A loop inside a dropped loop has a
+       smaller area and goes too, so depths and parents of the loops kept are unchanged.
+    3. **Nesting**: a loop's depth is the number of loops that contain one of its vertices
+       (point in polygon); its parent is the container one level up.
+    4. **Smoothing** (``smooth=True``), in pixel units: each loop is sampled every
+       ``SMOOTH_STEP_PX`` = 0.5 px of arc length and low-passed in arc length by its
+       Fourier series: modes of wavelength >= ``SMOOTH_PASS_PX`` = 12 px pass with gain
+       exactly 1 (so no shrinking, unlike Gaussian or Laplacian smoothing, and area and
+       large features are kept), modes <= ``SMOOTH_STOP_PX`` = 6 px are removed, with a
+       raised-cosine roll-off in between to avoid ringing at corners.  The mean and the
+       first harmonics (the best-fit ellipse) always pass, so a small loop never
+       vanishes.  No sample is moved more than ``CONTOUR_MAX_SHIFT_PX`` = 0.5 px from the
+       raw sample it came from, so the result stays within half a pixel of the
+       marching-squares polyline: true to the pixel data.  On rasterised disks of radius
+       5 to 50 px the mean and area-equivalent radii stay within 0.1 px of the raw ones
+       and the staircase's total absolute turning drops to that of a convex curve.
+    5. **Resampling** (``resample=True``) in mm at ``sample_spacing``.
+    6. **Safety**: if smoothing or resampling makes a loop touch or cross itself or
+       another loop of the slice (rare; thin necks and saddles in noise), that loop falls
+       back to the resampled unsmoothed polyline, and if that still crosses, to the
+       marching-squares vertices themselves, which never cross.
+
+    The area of a contour is that of its final points.  Smoothing is done in pixel units
+    and everything else in mm, so anisotropic pixels (dy != dx) are handled.  The paper's
+    b-morphs (section 3) need smooth curves; this is where they get them.
+
+    Examples
+    --------
+    >>> m = np.zeros((8, 8), bool); m[2:6, 2:6] = True; m[3:5, 3:5] = False
+    >>> cs = slice_contours(m, smooth=False, resample=False)
+    >>> [(c.depth, c.parent, c.area) for c in cs]
+    [(0, -1, 15.5), (1, 0, -3.5)]
+    """
+    mask = _as_mask(mask)
+    dy, dx = _two_floats(spacing, "spacing", SpacingError, positive=True)
+    x0, y0 = _two_floats(offset, "offset", VolumeError, positive=False)
+    min_area = _positive_or_none(min_area, "min_area", SliceReconError, allow_zero=True)
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if min_area is None:
+        min_area = SPECK_PIXELS * dx * dy
+    if sample_spacing is None:
+        sample_spacing = min(dx, dy)
+    if mask.size == 0 or not mask.any():
+        return []
+
+    raw = _raw_loops(mask)
+    raw_area = _signed_areas(raw) * (dx * dy)
+    keep = np.abs(raw_area) >= min_area
+    raw = [l for l, k in zip(raw, keep) if k]
+    raw_area = raw_area[keep]
+    if not raw:
+        return []
+    abs_area = np.abs(raw_area)
+    depth, parent = _nesting(raw, abs_area)
+
+    # orientation by depth parity: even depth CCW (positive area), odd depth CW
+    want_positive = depth % 2 == 0
+    for i in np.flatnonzero((raw_area > 0) != want_positive):
+        raw[i] = _reverse(raw[i])
+
+    # depth-first order: siblings by decreasing area, ties by find_contours order
+    children: dict[int, list[int]] = {}
+    for i in np.lexsort((np.arange(len(raw)), -abs_area)):
+        children.setdefault(int(parent[i]), []).append(int(i))
+    order: list[int] = []
+    stack = list(reversed(children.get(-1, [])))
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children.get(i, [])))
+    new_index = np.empty(len(raw), dtype=np.intp)
+    new_index[order] = np.arange(len(order))
+
+    raw = [raw[i] for i in order]
+    depth = depth[order]
+    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
+
+    raw_mm = [_to_mm(l, dx, dy, x0, y0) for l in raw]
+    if smooth:
+        first = [_to_mm(l, dx, dy, x0, y0) for l in _lowpass(raw)]
+    else:
+        first = list(raw_mm)
+    if resample:
+        first = [_resample(c, spacing=sample_spacing) for c in first]
+    # fallback levels: 0 as asked, 1 unsmoothed but resampled, 2 marching-squares vertices
+    lowest = 0 if (smooth or not resample) else 1
+    level = np.full(len(raw), lowest)
+    final = list(first)
+    while True:
+        bad = _crossing_loops(final) & (level < 2)
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            level[i] = 1 if (level[i] == 0 and smooth and resample) else 2
+            final[i] = _resample(raw_mm[i], spacing=sample_spacing) if level[i] == 1 else raw_mm[i]
+
+    areas = _signed_areas(final)
+    out = []
+    for pts, d, p, a in zip(final, depth, parent, areas):
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        pts.setflags(write=False)
+        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    return out
+
+
+def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,
+                   sample_spacing: float | None = None, progress: bool = False) -> StackContours:
+    """The contours of one label on every slice of a volume.
+
+    Parameters
+    ----------
+    volume : slicerecon.volume.Volume
+        Labels ``(Z, Y, X)``, spacing ``(dz, dy, dx)`` mm, ``frame_origin`` ``(x, y, z)``.
+    label : int
+        The label to contour; must be present in the volume.
+    smooth, min_area, sample_spacing
+        As for :func:`slice_contours`, applied to every slice (loops are always resampled).
+    progress : bool
+        Show a progress bar (tqdm) over the slices.
+
+    Returns
+    -------
+    StackContours
+        ``slices[k]`` holds the contours of slice ``k`` at ``z[k] = frame_origin[2] + k dz``,
+        in frame mm ``x = frame_origin[0] + col dx``, ``y = frame_origin[1] + row dy``.
+
+    Raises
+    ------
+    LabelError
+        If the volume does not hold ``label``.
+
+    Notes
+    -----
+    Each slice is cropped to the label's bounding box in that slice plus one pixel before
+    marching squares, and the offset moved to match; the result is the same as contouring
+    the whole slice (the order of loops, their start points and the smoothing do not depend
+    on the crop).
+
+    Examples
+    --------
+    >>> from slicerecon.volume import Volume
+    >>> lab = np.zeros((3, 6, 6), np.uint8); lab[1, 1:5, 1:5] = 2
+    >>> sc = stack_contours(Volume.from_array(lab, spacing=(2.0, 1.0, 1.0)), 2)
+    >>> len(sc), sc.nonempty().tolist(), sc.z.tolist()
+    (3, [1], [0.0, 2.0, 4.0])
+    """
+    mask = volume.mask(label)  # raises LabelError naming the file if the label is absent
+    if not mask.any():
+        raise LabelError(f"{volume.path or 'labels'}: label {label!r} is not in the volume")
+    dz, dy, dx = (float(s) for s in volume.spacing)
+    fx, fy, fz = (float(v) for v in volume.frame_origin)
+    n_slices = mask.shape[0]
+    rows_any = mask.any(axis=2)  # (Z, Y)
+    cols_any = mask.any(axis=1)  # (Z, X)
+    n_rows, n_cols = mask.shape[1:]
+
+    ks = range(n_slices)
+    if progress:
+        from tqdm import tqdm
+
+        ks = tqdm(ks, desc=f"contours of label {label}", unit="slice")
+    slices = []
+    for k in ks:
+        r = np.flatnonzero(rows_any[k])
+        if r.size == 0:
+            slices.append([])
+            continue
+        c = np.flatnonzero(cols_any[k])
+        r0, r1 = max(r[0] - 1, 0), min(r[-1] + 2, n_rows)
+        c0, c1 = max(c[0] - 1, 0), min(c[-1] + 2, n_cols)
+        slices.append(slice_contours(mask[k, r0:r1, c0:c1], spacing=(dy, dx),
+                                     offset=(fx + c0 * dx, fy + r0 * dy), smooth=smooth,
+                                     min_area=min_area, sample_spacing=sample_spacing))
+    z = fz + dz * np.arange(n_slices, dtype=np.float64)
+    z.setflags(write=False)
+    return StackContours(label=int(label), z=z, slices=slices, spacing=(dz, dy, dx))
