@@ -35,3 +35,7 @@ CONTOUR_MAX_SHIFT_PX = 0.5
 #: Slice contours: the default speck threshold, in pixel areas (``min_area = 2 dx dy``):
 #: drops one- and two-pixel blobs and pinholes, keeps blobs of three pixels or more.
 SPECK_PIXELS = 2.0
+
+#: A volume's direction matrix counts as orthonormal when every entry of ``D^T D - I`` is
+#: below this (NIfTI headers store the rotation in single precision).
+DIRECTION_ORTHO = 1e-4
