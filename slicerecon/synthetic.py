@@ -580,7 +580,10 @@ class Disjoint(Shape):
         return np.vstack(Vs), np.vstack(Fs)
 
     def translated(self, offset):
-        return dataclasses.replace(self, parts=tuple(s.translated(offset) for s in self.parts))
+        p = dict(self.params)
+        if "center" in p:
+            p["center"] = (np.asarray(p["center"], float) + _vec3(offset, "offset")).tolist()
+        return dataclasses.replace(self, parts=tuple(s.translated(offset) for s in self.parts), params=p)
 
 
 # --------------------------------------------------------------------------------------
