@@ -852,11 +852,14 @@ def _read_itk(p: Path, name: str) -> dict:
 
 
 def _read_npy(p: Path, name: str) -> dict:
-    with open(p, "rb") as fh:
-        if fh.read(6) != b"\x93NUMPY":
-            raise InputFileError(f"{name}: not a .npy file (no NumPy header)")
     try:
+        with open(p, "rb") as fh:
+            magic = fh.read(6)
+        if magic != b"\x93NUMPY":
+            raise InputFileError(f"{name}: not a .npy file (no NumPy header)")
         labels = np.load(p, allow_pickle=False)
+    except InputFileError:
+        raise
     except (ValueError, OSError, EOFError) as exc:
         raise InputFileError(f"{name}: cannot read this .npy file ({_brief(exc)})") from None
     if not isinstance(labels, np.ndarray):
