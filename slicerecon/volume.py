@@ -26,7 +26,6 @@ import contextlib
 import dataclasses
 import functools
 import logging
-import math
 import os
 import re
 import warnings
