@@ -39,3 +39,7 @@ SPECK_PIXELS = 2.0
 #: A volume's direction matrix counts as orthonormal when every entry of ``D^T D - I`` is
 #: below this (NIfTI headers store the rotation in single precision).
 DIRECTION_ORTHO = 1e-4
+
+#: A triangle is degenerate when its area is at most this fraction of the squared mean edge
+#: length of its mesh (numerically zero: a sliver of aspect 1e-10 or a repeated vertex).
+DEGENERATE_AREA_REL = 1e-10

@@ -1,0 +1,1096 @@
+"""Measures of triangle meshes ``(V, F)``: invariant checks, area, volume, curvature, accuracy.
+
+Every reconstruction method in slicerecon returns a mesh ``(V, F)``: ``V`` is an ``(n, 3)``
+float array of vertex positions in millimetres (frame coordinates, see ``docs/conventions.md``)
+and ``F`` an ``(m, 3)`` integer array of vertex indices, each face counter-clockwise seen
+from outside (outward normals, positive signed volume).  Every method is measured by the
+functions here, so that the numbers of two methods can be compared.
+
+The module has four parts.
+
+* **Invariant checks** (:func:`check_mesh`, :func:`points_on_mesh`,
+  :func:`self_intersecting_faces`): watertight, edge- and vertex-manifold, consistently and
+  outward oriented, free of self-intersections and of degenerate, duplicate or unreferenced
+  elements; Euler characteristic, components, genus.
+* **Area, volume, curvature**, each with libigl and with pymeshlab, which must agree
+  (:func:`area`, :func:`area_meshlab`, :func:`volume`, :func:`volume_meshlab`,
+  :func:`mean_curvature_igl`, :func:`mean_curvature_meshlab`, :func:`gaussian_curvature_igl`,
+  :func:`gaussian_curvature_meshlab`), and the mesh measures of the b-morph paper's
+  section 5.3 (:func:`surface_area`, :func:`mean_sq_mean_curvature`,
+  :func:`max_sq_mean_curvature`).
+* **Accuracy against a ground-truth surface** (:func:`surface_distance`).
+* **Helpers** (:func:`dihedral_angles`, :func:`vertex_areas`, :func:`mesh_report`).
+
+pymeshlab is imported only inside the functions that call it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .errors import MethodError, SliceReconError
+from .tolerances import DEGENERATE_AREA_REL
+
+__all__ = [
+    "MeshError",
+    "as_mesh",
+    "MeshCheck",
+    "check_mesh",
+    "self_intersecting_faces",
+    "points_on_mesh",
+    "face_areas",
+    "area",
+    "area_meshlab",
+    "volume",
+    "volume_meshlab",
+    "vertex_areas",
+    "mean_curvature_igl",
+    "mean_curvature_meshlab",
+    "gaussian_curvature_igl",
+    "gaussian_curvature_meshlab",
+    "surface_area",
+    "mean_sq_mean_curvature",
+    "max_sq_mean_curvature",
+    "surface_distance",
+    "dihedral_angles",
+    "mesh_report",
+]
+
+#: Names accepted by the ``backend`` option of the curvature measures.
+BACKENDS = ("igl", "meshlab")
+
+
+class MeshError(SliceReconError):
+    """A mesh ``(V, F)`` of the wrong shape or content (non-finite, indices out of range)."""
+
+
+# --------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------
+
+
+def as_mesh(V, F, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Validate and return a mesh as C-contiguous ``float64`` / ``int64`` arrays.
+
+    Parameters
+    ----------
+    V : (n, 3) array_like of float
+        Vertex positions (mm).
+    F : (m, 3) array_like of int
+        Triangles as indices into ``V``; at least one.
+    name : str
+        Name of the mesh in error messages (the arrays are called ``{name} V`` and
+        ``{name} F``).
+
+    Returns
+    -------
+    V : (n, 3) float64 ndarray
+    F : (m, 3) int64 ndarray
+
+    Raises
+    ------
+    MeshError
+        If ``V`` is not ``(n, 3)`` and finite, if ``F`` is not ``(m, 3)`` integer-valued with
+        ``m >= 1``, or if an index of ``F`` is outside ``[0, n)``.
+
+    Examples
+    --------
+    >>> V, F = as_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> V.dtype, F.dtype, F.shape
+    (dtype('float64'), dtype('int64'), (1, 3))
+    """
+    Va = np.asarray(V)
+    if Va.ndim != 2:
+        raise MeshError(f"{name} V must be (n, 3) float; got an array with {Va.ndim} dimension(s)")
+    if Va.shape[1] != 3:
+        raise MeshError(f"{name} V must be (n, 3) float; got {Va.shape}")
+    try:
+        Va = np.ascontiguousarray(Va, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise MeshError(f"{name} V must be (n, 3) float; got dtype {Va.dtype}") from exc
+    if not np.all(np.isfinite(Va)):
+        raise MeshError(f"{name} V holds NaN or infinite values")
+    Fa = np.asarray(F)
+    if Fa.ndim != 2:
+        raise MeshError(f"{name} F must be (m, 3) int; got an array with {Fa.ndim} dimension(s)")
+    if Fa.shape[1] != 3:
+        raise MeshError(f"{name} F must be (m, 3) int; got {Fa.shape}")
+    if Fa.shape[0] == 0:
+        raise MeshError(f"{name} F must hold at least one face; got (0, 3)")
+    if not np.issubdtype(Fa.dtype, np.integer):
+        if not (np.issubdtype(Fa.dtype, np.floating) and np.all(Fa == np.round(Fa))):
+            raise MeshError(f"{name} F must be (m, 3) int; got dtype {Fa.dtype}")
+    Fa = np.ascontiguousarray(Fa, dtype=np.int64)
+    lo, hi = int(Fa.min()), int(Fa.max())
+    if lo < 0 or hi >= Va.shape[0]:
+        raise MeshError(
+            f"{name} F indices must lie in [0, {Va.shape[0]}) for {Va.shape[0]} vertices; "
+            f"got range [{lo}, {hi}]"
+        )
+    return Va, Fa
+
+
+def _check_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise MethodError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    return backend
+
+
+# --------------------------------------------------------------------------------------
+# elementary geometry
+# --------------------------------------------------------------------------------------
+
+
+def _face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    a = V[F[:, 0]]
+    return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+
+
+def face_areas(V, F) -> np.ndarray:
+    """Area of each triangle, ``(m,)`` float, mm^2.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Examples
+    --------
+    >>> face_areas([[0, 0, 0], [2, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    array([1.])
+    """
+    V, F = as_mesh(V, F)
+    return 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
+
+
+def area(V, F) -> float:
+    """Total surface area, mm^2: the sum of the triangle areas (computed in numpy).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    float
+        ``sum_f |(b - a) x (c - a)| / 2``.
+
+    See Also
+    --------
+    area_meshlab : the same figure from pymeshlab, as an independent check.
+
+    Examples
+    --------
+    >>> area([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    2.3660254037844384
+    """
+    return float(face_areas(V, F).sum())
+
+
+def volume(V, F) -> float:
+    """Signed enclosed volume, mm^3, by the divergence theorem.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    float
+        ``sum_f a . (b x c) / 6`` with the vertices taken about their centroid: positive
+        for a closed mesh with outward normals, negative when every face is turned inward.
+        For a closed mesh the origin does not matter; for an open one the figure is the
+        cone volume from the vertex centroid (0 for a flat patch).
+
+    Examples
+    --------
+    >>> volume([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    0.16666666666666666
+    """
+    V, F = as_mesh(V, F)
+    # Shift to the centroid first: the same value for a closed mesh, less cancellation.
+    V = V - V.mean(axis=0)
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def _meshset(V: np.ndarray, F: np.ndarray):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F))
+    return ms
+
+
+def area_meshlab(V, F) -> float:
+    """Total surface area, mm^2, computed by pymeshlab (double precision).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Notes
+    -----
+    Selects every face and reads ``get_area_and_perimeter_of_selection()`` which
+    accumulates in double precision.  ``get_geometric_measures()['surface_area']`` is
+    accumulated in single precision in pymeshlab 2025.7 (relative error about 1e-7), too
+    coarse to check :func:`area` against.
+    """
+    V, F = as_mesh(V, F)
+    ms = _meshset(V, F)
+    ms.set_selection_all()
+    return float(ms.get_area_and_perimeter_of_selection()["selected_surface_area"])
+
+
+def volume_meshlab(V, F) -> float:
+    """Signed enclosed volume, mm^3, computed by pymeshlab (``get_geometric_measures``).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles of a closed (watertight) mesh.
+
+    Raises
+    ------
+    MeshError
+        If pymeshlab does not report a volume (it does so only for watertight meshes).
+    """
+    V, F = as_mesh(V, F)
+    measures = _meshset(V, F).get_geometric_measures()
+    if "mesh_volume" not in measures:
+        raise MeshError("pymeshlab reports no volume for this mesh: it is not watertight")
+    return float(measures["mesh_volume"])
+
+
+# --------------------------------------------------------------------------------------
+# invariant checks
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeshCheck:
+    """Invariants of one triangle mesh, as counted by :func:`check_mesh`.
+
+    Attributes
+    ----------
+    n_vertices, n_faces, n_edges : int
+        Vertices (all rows of ``V``), faces, and distinct undirected edges.
+    n_boundary_edges : int
+        Edges used by exactly one face.
+    n_nonmanifold_edges : int
+        Edges used by three faces or more.
+    n_nonmanifold_vertices : int
+        Referenced vertices around which the faces do not form one single fan (a cone of
+        triangles joined edge to edge, closed or open): bow-tie vertices where two fans
+        touch at a point.
+    n_misoriented_edges : int
+        Edges of exactly two faces that run the same way in both (the two faces disagree
+        on orientation).
+    signed_volume : float
+        Volume by the divergence theorem, mm^3 (positive for outward faces).
+    n_self_intersecting_faces : int or None
+        Faces that cross a face they do not share a vertex or an edge with (pymeshlab);
+        ``None`` when the check was skipped.
+    n_degenerate_faces : int
+        Faces of area below ``DEGENERATE_AREA_REL`` times the squared mean edge length
+        (this includes faces that repeat a vertex index).
+    n_duplicate_faces : int
+        Faces that repeat the vertex set of an earlier face (either orientation).
+    n_unreferenced_vertices : int
+        Rows of ``V`` no face uses.
+    euler_characteristic : int
+        ``V - E + F`` over the referenced vertices.
+    n_components : int
+        Connected components (faces joined through shared vertices).
+    genus : int or None
+        Total genus ``sum_c g_c = (2 C - chi) / 2`` when the mesh is closed, manifold and
+        oriented; ``None`` otherwise.
+    """
+
+    n_vertices: int
+    n_faces: int
+    n_edges: int
+    n_boundary_edges: int
+    n_nonmanifold_edges: int
+    n_nonmanifold_vertices: int
+    n_misoriented_edges: int
+    signed_volume: float
+    n_self_intersecting_faces: int | None
+    n_degenerate_faces: int
+    n_duplicate_faces: int
+    n_unreferenced_vertices: int
+    euler_characteristic: int
+    n_components: int
+    genus: int | None
+
+    @property
+    def watertight(self) -> bool:
+        """Every edge is shared by exactly two faces."""
+        return self.n_boundary_edges == 0 and self.n_nonmanifold_edges == 0
+
+    @property
+    def edge_manifold(self) -> bool:
+        """No edge has more than two faces."""
+        return self.n_nonmanifold_edges == 0
+
+    @property
+    def vertex_manifold(self) -> bool:
+        """The faces around every referenced vertex form one fan."""
+        return self.n_nonmanifold_vertices == 0
+
+    @property
+    def manifold(self) -> bool:
+        """Edge-manifold and vertex-manifold."""
+        return self.edge_manifold and self.vertex_manifold
+
+    @property
+    def oriented(self) -> bool:
+        """Every edge of two faces is used once in each direction."""
+        return self.n_misoriented_edges == 0
+
+    @property
+    def outward(self) -> bool:
+        """The signed volume is positive."""
+        return self.signed_volume > 0.0
+
+    def problems(self) -> list[str]:
+        """What fails, one short sentence per failure; empty when :attr:`ok`."""
+        out = []
+        if self.n_boundary_edges:
+            out.append(f"not watertight: {self.n_boundary_edges} boundary edge(s)")
+        if self.n_nonmanifold_edges:
+            out.append(f"not edge-manifold: {self.n_nonmanifold_edges} edge(s) with more than two faces")
+        if self.n_nonmanifold_vertices:
+            out.append(f"not vertex-manifold: {self.n_nonmanifold_vertices} vertex(es) with more than one fan")
+        if self.n_misoriented_edges:
+            out.append(f"not consistently oriented: {self.n_misoriented_edges} edge(s) used twice in one direction")
+        if not self.outward:
+            out.append(f"not outward: signed volume {self.signed_volume:.6g} mm^3 is not positive")
+        if self.n_self_intersecting_faces:
+            out.append(f"self-intersecting: {self.n_self_intersecting_faces} face(s)")
+        if self.n_degenerate_faces:
+            out.append(f"{self.n_degenerate_faces} degenerate face(s) of (near) zero area")
+        if self.n_duplicate_faces:
+            out.append(f"{self.n_duplicate_faces} duplicate face(s)")
+        if self.n_unreferenced_vertices:
+            out.append(f"{self.n_unreferenced_vertices} unreferenced vertex(es)")
+        return out
+
+    @property
+    def ok(self) -> bool:
+        """No problem at all (the self-intersection count counts only when it was run)."""
+        return not self.problems()
+
+    def as_dict(self) -> dict:
+        """Fields and verdicts as plain ints, floats, bools and ``None`` (JSON-ready)."""
+        d = {k: (None if v is None else (float(v) if isinstance(v, float) else int(v)))
+             for k, v in asdict(self).items()}
+        d.update(watertight=self.watertight, edge_manifold=self.edge_manifold,
+                 vertex_manifold=self.vertex_manifold, oriented=self.oriented,
+                 outward=self.outward, ok=self.ok)
+        return d
+
+
+def _edge_table(F: np.ndarray, n: int):
+    """Half-edges of ``F`` and their undirected edges.
+
+    Returns ``he`` (3m, 2) directed half-edges (half-edge ``3 f + k`` runs from corner ``k``
+    to corner ``k + 1`` of face ``f``), ``eid`` (3m,) index of each half-edge's undirected
+    edge, ``edges`` (E, 2) sorted endpoint pairs and ``count`` (E,) faces per edge.
+    """
+    he = np.stack([F, np.roll(F, -1, axis=1)], axis=-1).reshape(-1, 2)
+    lo = he.min(axis=1)
+    hi = he.max(axis=1)
+    key = lo * n + hi
+    ukey, eid, count = np.unique(key, return_inverse=True, return_counts=True)
+    edges = np.stack([ukey // n, ukey % n], axis=1)
+    return he, eid.ravel(), edges, count
+
+
+def _n_components(F: np.ndarray, n: int, edges: np.ndarray) -> tuple[int, np.ndarray]:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    used = np.zeros(n, dtype=bool)
+    used[F.ravel()] = True
+    return int(np.unique(labels[used]).size), labels
+
+
+def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Referenced vertices whose incident faces form more than one fan.
+
+    The graph has one node per (edge, endpoint) pair, ``2 e`` for the lower endpoint of
+    edge ``e`` and ``2 e + 1`` for the higher; each face corner at vertex ``v`` joins the
+    nodes of its two edges at ``v``.  The faces around ``v`` form one fan exactly when the
+    nodes of ``v`` form one connected component.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    m = F.shape[0]
+    e_out = eid.reshape(m, 3)  # edge of half-edge k -> k+1, at corners k and k+1
+    e_in = np.roll(e_out, 1, axis=1)  # edge of half-edge k-1 -> k, at corner k
+    v = F
+    node_out = 2 * e_out + (edges[e_out, 1] == v)
+    node_in = 2 * e_in + (edges[e_in, 1] == v)
+    n_nodes = 2 * len(edges)
+    g = coo_matrix((np.ones(3 * m), (node_out.ravel(), node_in.ravel())), shape=(n_nodes, n_nodes))
+    n_comp, comp = connected_components(g, directed=False)
+    # Every component lies at one vertex (a corner joins two nodes of the same vertex).
+    comp_vertex = np.empty(n_comp, dtype=np.int64)
+    comp_vertex[comp] = edges.ravel()  # node 2e -> edges[e, 0], node 2e+1 -> edges[e, 1]
+    fans = np.bincount(comp_vertex, minlength=int(F.max()) + 1)
+    return np.flatnonzero(fans > 1)
+
+
+def _n_duplicate_rows(rows: np.ndarray) -> int:
+    """Rows of an ``(m, 3)`` int array equal to an earlier row."""
+    order = np.lexsort(rows.T[::-1])
+    r = rows[order]
+    return int(np.count_nonzero(np.all(r[1:] == r[:-1], axis=1)))
+
+
+def self_intersecting_faces(V, F) -> np.ndarray:
+    """Indices of the faces that cross another face of the same mesh, by pymeshlab.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (k,) int64 ndarray
+        Sorted indices into ``F`` of the faces pymeshlab's
+        ``compute_selection_by_self_intersections_per_face`` selects: faces that intersect
+        a face with which they share no edge (faces sharing one vertex count when they
+        cross elsewhere; two faces sharing an edge are never reported, even when folded
+        onto each other).
+    """
+    V, F = as_mesh(V, F)
+    ms = _meshset(V, F)
+    ms.compute_selection_by_self_intersections_per_face()
+    return np.flatnonzero(ms.current_mesh().face_selection_array()).astype(np.int64)
+
+
+def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
+    """Count the invariants every slicerecon surface must keep (DESIGN.md, "Contracts").
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    self_intersections : bool
+        Run the self-intersection test (pymeshlab; by far the most expensive part).  When
+        ``False``, :attr:`MeshCheck.n_self_intersecting_faces` is ``None``.
+
+    Returns
+    -------
+    MeshCheck
+        Counts and verdicts; ``check.ok`` is true and ``check.problems()`` empty for a
+        closed, manifold, outward-oriented mesh with no self-intersection and no
+        degenerate, duplicate or unreferenced element.
+
+    Notes
+    -----
+    Everything except the self-intersections is computed with numpy and
+    ``scipy.sparse.csgraph`` on the ``3 m`` half-edges, with no Python loop over faces.
+    Edges are identified by their sorted vertex pair, so two faces repeating the same
+    vertex index pair share an edge combinatorially even where their positions coincide
+    with other vertices (duplicate vertex positions are not merged).
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> c = check_mesh(V, F)
+    >>> c.ok, c.euler_characteristic, c.genus
+    (True, 2, 0)
+    >>> check_mesh(V, F[:3]).problems()
+    ['not watertight: 3 boundary edge(s)']
+    """
+    V, F = as_mesh(V, F)
+    n, m = V.shape[0], F.shape[0]
+    he, eid, edges, count = _edge_table(F, n)
+
+    n_boundary = int(np.count_nonzero(count == 1))
+    n_nonmanifold_e = int(np.count_nonzero(count > 2))
+    # Orientation: on an edge of two faces, exactly one half-edge runs low -> high.
+    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
+    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
+    n_misoriented = int(np.count_nonzero((count == 2) & (n_forward != 1)))
+
+    bad_v = _nonmanifold_vertices(F, eid, edges)
+
+    used = np.zeros(n, dtype=bool)
+    used[F.ravel()] = True
+    n_used = int(np.count_nonzero(used))
+    n_comp, _ = _n_components(F, n, edges)
+    chi = n_used - len(edges) + m
+
+    cross = _face_cross(V, F)
+    fa = 0.5 * np.linalg.norm(cross, axis=1)
+    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
+    n_degenerate = int(np.count_nonzero(fa <= DEGENERATE_AREA_REL * mean_edge**2))
+    n_duplicate = _n_duplicate_rows(np.sort(F, axis=1))
+
+    sv = volume(V, F)
+    closed_manifold = n_boundary == 0 and n_nonmanifold_e == 0 and bad_v.size == 0 and n_misoriented == 0
+    genus = (2 * n_comp - chi) // 2 if closed_manifold else None
+
+    n_si = int(self_intersecting_faces(V, F).size) if self_intersections else None
+    return MeshCheck(
+        n_vertices=n, n_faces=m, n_edges=int(len(edges)), n_boundary_edges=n_boundary,
+        n_nonmanifold_edges=n_nonmanifold_e, n_nonmanifold_vertices=int(bad_v.size),
+        n_misoriented_edges=n_misoriented, signed_volume=sv, n_self_intersecting_faces=n_si,
+        n_degenerate_faces=n_degenerate, n_duplicate_faces=n_duplicate,
+        n_unreferenced_vertices=n - n_used, euler_characteristic=int(chi),
+        n_components=n_comp, genus=None if genus is None else int(genus),
+    )
+
+
+def points_on_mesh(points, V, F) -> np.ndarray:
+    """Exact distance from each point to the nearest point of the triangles, mm.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Query points (mm), e.g. every vertex of every input contour lifted to its slice.
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (k,) float ndarray
+        Unsigned Euclidean distances (libigl ``point_mesh_squared_distance``, an AABB tree
+        over the triangles; exact point-to-triangle distances, unreferenced vertices
+        ignored).  The contract "every contour vertex lies on the mesh" is
+        ``points_on_mesh(p, V, F) <= ON_MESH_REL * mean edge length``.
+
+    Raises
+    ------
+    MeshError
+        If ``points`` is not ``(k, 3)`` finite.
+
+    Examples
+    --------
+    >>> points_on_mesh([[0.2, 0.2, 1.0]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    array([1.])
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    P = _as_points(points, "points")
+    if P.shape[0] == 0:
+        return np.zeros(0)
+    d2, _, _ = igl.point_mesh_squared_distance(P, V, F)
+    return np.sqrt(np.maximum(d2, 0.0))
+
+
+def _as_points(points, name: str) -> np.ndarray:
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2:
+        raise MeshError(f"{name} must be (k, 3) float; got an array with {P.ndim} dimension(s)")
+    if P.shape[1] != 3:
+        raise MeshError(f"{name} must be (k, 3) float; got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise MeshError(f"{name} holds NaN or infinite values")
+    return np.ascontiguousarray(P)
+
+
+# --------------------------------------------------------------------------------------
+# curvature
+# --------------------------------------------------------------------------------------
+
+
+def vertex_areas(V, F) -> np.ndarray:
+    """Mixed Voronoi area of each vertex, ``(n,)`` float, mm^2 (Meyer et al. 2003).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (n,) float ndarray
+        The diagonal of libigl's ``massmatrix(V, F, MASSMATRIX_TYPE_VORONOI)``: the Voronoi
+        cell of the vertex within each non-obtuse incident triangle, and half or a quarter
+        of an obtuse one.  The entries sum to :func:`area`; unreferenced vertices get 0.
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    m = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), dtype=np.float64)
+    # libigl sizes the matrix by the largest index used; trailing unreferenced vertices get 0
+    return np.concatenate([m, np.zeros(V.shape[0] - m.shape[0])])
+
+
+def _pointwise(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    out = np.full(values.shape, np.nan)
+    ok = weights > 0
+    out[ok] = values[ok] / weights[ok]
+    return out
+
+
+def mean_curvature_igl(V, F) -> np.ndarray:
+    """Signed mean curvature ``H = (k1 + k2) / 2`` at each vertex, 1/mm, with libigl.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles of a closed mesh, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    (n,) float ndarray
+        ``H_i = sign(-(L V)_i . N_i) * |(M^-1 L V)_i| / 2`` with ``L`` the cotangent
+        Laplacian (``igl.cotmatrix``, negative semi-definite), ``M`` the mixed Voronoi mass
+        matrix (:func:`vertex_areas`) and ``N_i`` the area-weighted vertex normal.  The
+        discrete mean curvature normal of Meyer et al. (2003), ``-M^-1 L V / 2 = H n``.
+        Positive on a sphere with outward normals (``H = 1/R``), negative where the
+        surface is saddle-dominated towards the inside (inner equator of a thin-holed torus).
+        ``NaN`` at unreferenced vertices.  At boundary vertices the value is not a
+        curvature.
+
+    See Also
+    --------
+    mean_curvature_meshlab : the same operator in pymeshlab, as an independent check.
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    L = igl.cotmatrix(V, F)
+    m = vertex_areas(V, F)
+    LV = L @ V
+    N = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
+    sign = np.where(np.einsum("ij,ij->i", LV, N) > 0.0, -1.0, 1.0)
+    return sign * _pointwise(0.5 * np.linalg.norm(LV, axis=1), m)
+
+
+def gaussian_curvature_igl(V, F, *, integrated: bool = False) -> np.ndarray:
+    """Gaussian curvature at each vertex by the angle defect, with libigl.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+    integrated : bool
+        Return the angle defect ``2 pi - sum of the corner angles`` itself (radians,
+        ``igl.gaussian_curvature``) instead of the pointwise curvature.
+
+    Returns
+    -------
+    (n,) float ndarray
+        ``K_i = (2 pi - sum_j theta_j) / A_i`` in 1/mm^2 with ``A_i`` the mixed Voronoi
+        area (:func:`vertex_areas`), or the defect alone when ``integrated``.  On a closed
+        mesh the defects sum to ``2 pi chi`` exactly (discrete Gauss-Bonnet).  ``NaN`` at
+        unreferenced vertices for the pointwise value; at boundary vertices the defect
+        is not a curvature.
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    defect = np.asarray(igl.gaussian_curvature(V, F), dtype=np.float64)
+    if integrated:
+        used = np.zeros(V.shape[0], dtype=bool)
+        used[F.ravel()] = True
+        return np.where(used, defect, 0.0)
+    return _pointwise(defect, vertex_areas(V, F))
+
+
+def _meshlab_curvature(V, F, kind: str) -> np.ndarray:
+    V, F = as_mesh(V, F)
+    # The filter drops unreferenced vertices (renumbering the rest), so hand it only the
+    # referenced ones and scatter the values back.
+    used, Fc = np.unique(F, return_inverse=True)
+    ms = _meshset(V[used], Fc.reshape(F.shape))
+    ms.compute_scalar_by_discrete_curvature_per_vertex(curvaturetype=kind)
+    cm = ms.current_mesh()
+    if cm.vertex_number() != used.size:
+        raise RuntimeError("pymeshlab changed the vertex list while computing curvature")
+    out = np.full(V.shape[0], np.nan)
+    out[used] = cm.vertex_scalar_array()
+    return out
+
+
+def mean_curvature_meshlab(V, F) -> np.ndarray:
+    """Signed mean curvature at each vertex, 1/mm, with pymeshlab.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles of a closed mesh, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    (n,) float ndarray
+        pymeshlab ``compute_scalar_by_discrete_curvature_per_vertex(curvaturetype='Mean
+        Curvature')``: the cotangent mean curvature normal over the mixed area (Meyer et
+        al. 2003), its length halved and signed by the vertex normal, the same convention
+        as :func:`mean_curvature_igl` (positive on a sphere with outward normals).  ``NaN``
+        at unreferenced vertices.
+    """
+    return _meshlab_curvature(V, F, "Mean Curvature")
+
+
+def gaussian_curvature_meshlab(V, F) -> np.ndarray:
+    """Gaussian curvature at each vertex, 1/mm^2, with pymeshlab.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (n,) float ndarray
+        pymeshlab ``compute_scalar_by_discrete_curvature_per_vertex(curvaturetype=
+        'Gaussian Curvature')``: the angle defect over the mixed area (Meyer et al. 2003).
+        Its mixed area differs from libigl's at obtuse triangles, so the two agree to the
+        discretisation error, not to round-off.  ``NaN`` at unreferenced vertices.
+    """
+    return _meshlab_curvature(V, F, "Gaussian Curvature")
+
+
+# --------------------------------------------------------------------------------------
+# mesh measures of section 5.3
+# --------------------------------------------------------------------------------------
+
+
+def surface_area(V, F, *, backend: str = "igl") -> float:
+    """Surface area of the mesh, mm^2: the first mesh measure of the paper's section 5.3.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+    backend : {"igl", "meshlab"}
+        ``"igl"``: :func:`area` (numpy); ``"meshlab"``: :func:`area_meshlab`.
+    """
+    return area(V, F) if _check_backend(backend) == "igl" else area_meshlab(V, F)
+
+
+def _mean_curvature(V, F, backend: str) -> np.ndarray:
+    if _check_backend(backend) == "igl":
+        return mean_curvature_igl(V, F)
+    return mean_curvature_meshlab(V, F)
+
+
+def mean_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
+    """Area-weighted average of ``H^2`` over the surface, 1/mm^2 (paper section 5.3).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles of a closed mesh, counter-clockwise seen from outside.
+    backend : {"igl", "meshlab"}
+        Which library computes ``H`` (:func:`mean_curvature_igl` or
+        :func:`mean_curvature_meshlab`).
+
+    Returns
+    -------
+    float
+        ``sum_i A_i H_i^2 / sum_i A_i`` with ``A_i`` the mixed Voronoi vertex areas of
+        :func:`vertex_areas` (libigl's mass matrix, for both backends, so that the two
+        differ only by ``H``).  ``1/R^2`` for a sphere of radius ``R``; scale-dependent
+        (multiply by the area for the dimensionless Willmore-type energy).
+    """
+    H = _mean_curvature(V, F, backend)
+    A = vertex_areas(V, F)
+    ok = A > 0
+    return float(np.sum(A[ok] * H[ok] ** 2) / np.sum(A[ok]))
+
+
+def max_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
+    """Largest ``H^2`` over the referenced vertices, 1/mm^2 (paper section 5.3).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles of a closed mesh.
+    backend : {"igl", "meshlab"}
+        Which library computes ``H``, as in :func:`mean_sq_mean_curvature`.
+    """
+    H = _mean_curvature(V, F, backend)
+    return float(np.nanmax(H**2))
+
+
+# --------------------------------------------------------------------------------------
+# accuracy against a ground truth
+# --------------------------------------------------------------------------------------
+
+
+def _sample_surface(V: np.ndarray, F: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """``n`` points uniform by area on the triangles, from a generator seeded with ``seed``."""
+    rng = np.random.default_rng(seed)
+    fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
+    cdf = np.cumsum(fa)
+    f = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
+    f = np.minimum(f, len(F) - 1)
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    a, b, c = V[F[f, 0]], V[F[f, 1]], V[F[f, 2]]
+    return a + u[:, None] * (b - a) + v[:, None] * (c - a)
+
+
+def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples: int = 1_000_000,
+                     seed: int = 0) -> dict:
+    """Distances between a surface ``(V, F)`` and a ground-truth surface, and the volume error.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices of the surface to measure (mm).
+    F : (m, 3) int
+        Its triangles.
+    V_true : (n', 3) float
+        Vertices of the ground-truth surface (mm), in the same frame.
+    F_true : (m', 3) int
+        Its triangles.
+    density : float
+        Samples per mm^2 on each surface (> 0).
+    max_samples : int
+        Cap on the samples per surface (>= 1); when the cap binds, that surface's density
+        is lower, and ``density_used`` says by how much.
+    seed : int
+        Seed of the sampling.  Each surface is sampled by its own generator seeded with
+        ``seed``, so the result is deterministic and exactly symmetric in the two
+        surfaces.
+
+    Returns
+    -------
+    dict
+        Plain floats and ints:
+
+        ``mean``
+            mean symmetric surface distance (ASSD): the mean of the distances over the
+            union of both sample sets, ``(sum_a d(a, T) + sum_t d(t, S)) / (n_S + n_T)``;
+        ``rms``
+            root mean square over the same union;
+        ``hd95``
+            95th-percentile Hausdorff distance, the convention of medical segmentation
+            evaluation: ``max(P95(d(a, T)), P95(d(t, S)))``, the larger of the two directed
+            95th percentiles (linear interpolation between order statistics);
+        ``hausdorff``
+            ``max(max_a d(a, T), max_t d(t, S))`` over the samples **and all vertices** of
+            both surfaces (a lower bound of the exact Hausdorff distance that converges
+            with the density; exact when the farthest points are vertices);
+        ``mean_to_true``, ``mean_from_true``, ``hd95_to_true``, ``hd95_from_true``
+            the directed means and 95th percentiles (surface to truth, truth to surface);
+        ``volume``, ``volume_true``, ``volume_error``, ``abs_volume_error``,
+        ``rel_volume_error``
+            signed volumes (mm^3), ``volume - volume_true`` (mm^3), its absolute value,
+            and ``(volume - volume_true) / volume_true`` (``None`` when the true volume is
+            0, as for an open patch);
+        ``n_samples``, ``n_samples_true``, ``density_used``, ``density_used_true``
+            sample counts and the densities they give (per mm^2).
+
+    Notes
+    -----
+    Samples are uniform by area: a face drawn with probability proportional to its area,
+    then a point uniform in the triangle, ``ceil(density * area)`` samples per surface
+    (at most ``max_samples``).  Distances are exact point-to-triangle distances to the
+    other surface (:func:`points_on_mesh`, libigl AABB tree).  The mean, RMS and
+    percentiles use the area samples only (vertices would bias them towards finely
+    meshed regions); the Hausdorff maximum adds the vertices.
+
+    Raises
+    ------
+    MeshError
+        If a mesh is malformed or has zero area.
+    SliceReconError
+        If ``density`` or ``max_samples`` is not positive.
+    """
+    V, F = as_mesh(V, F, name="mesh")
+    V_true, F_true = as_mesh(V_true, F_true, name="true mesh")
+    if not (np.isfinite(density) and density > 0):
+        raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
+    if int(max_samples) < 1:
+        raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
+    A, A_true = area(V, F), area(V_true, F_true)
+    for a_, nm in ((A, "mesh"), (A_true, "true mesh")):
+        if not a_ > 0:
+            raise MeshError(f"{nm} has zero area; cannot sample it")
+    n_s = int(min(max_samples, max(1, np.ceil(density * A))))
+    n_t = int(min(max_samples, max(1, np.ceil(density * A_true))))
+    S = _sample_surface(V, F, n_s, seed)
+    T = _sample_surface(V_true, F_true, n_t, seed)
+
+    d_st = points_on_mesh(np.concatenate([S, V]), V_true, F_true)
+    d_ts = points_on_mesh(np.concatenate([T, V_true]), V, F)
+    a_st, a_ts = d_st[:n_s], d_ts[:n_t]
+    both = np.concatenate([a_st, a_ts])
+    vol, vol_true = volume(V, F), volume(V_true, F_true)
+    err = vol - vol_true
+    return {
+        "mean": float(both.mean()),
+        "rms": float(np.sqrt(np.mean(both**2))),
+        "hd95": float(max(np.percentile(a_st, 95), np.percentile(a_ts, 95))),
+        "hausdorff": float(max(d_st.max(), d_ts.max())),
+        "mean_to_true": float(a_st.mean()),
+        "mean_from_true": float(a_ts.mean()),
+        "hd95_to_true": float(np.percentile(a_st, 95)),
+        "hd95_from_true": float(np.percentile(a_ts, 95)),
+        "volume": float(vol),
+        "volume_true": float(vol_true),
+        "volume_error": float(err),
+        "abs_volume_error": float(abs(err)),
+        "rel_volume_error": float(err / vol_true) if vol_true != 0 else None,
+        "n_samples": n_s,
+        "n_samples_true": n_t,
+        "density_used": float(n_s / A),
+        "density_used_true": float(n_t / A_true),
+    }
+
+
+# --------------------------------------------------------------------------------------
+# dihedral angles and the report
+# --------------------------------------------------------------------------------------
+
+
+def dihedral_angles(V, F, *, signed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Angle between the normals of the two faces of each interior edge, radians.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles, consistently oriented.
+    signed : bool
+        Give concave edges (the surface folds towards its outside, as inside a dent) a
+        negative angle; convex edges stay positive.
+
+    Returns
+    -------
+    edges : (E, 2) int64 ndarray
+        The edges used by exactly two faces, as sorted vertex pairs ``(i, j)``, ``i < j``,
+        in increasing order.
+    angles : (E,) float ndarray
+        ``atan2(|n1 x n2|, n1 . n2)`` in ``[0, pi]`` (``[-pi, pi]`` when ``signed``): 0 for
+        two coplanar faces, ``pi/2`` across a cube edge.  This is the exterior (bending)
+        angle, ``pi`` minus the interior dihedral angle.  Edges with a degenerate face get
+        an angle computed from a zero normal (0).
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> e, a = dihedral_angles(V, F)
+    >>> e[0].tolist(), round(float(a[0]), 6)
+    ([0, 1], 1.570796)
+    """
+    V, F = as_mesh(V, F)
+    n = V.shape[0]
+    he, eid, edges, count = _edge_table(F, n)
+    interior = count == 2
+    order = np.argsort(eid, kind="stable")
+    # The two half-edges of each interior edge are consecutive in ``order``.
+    sel = interior[eid[order]]
+    pairs = order[sel].reshape(-1, 2)
+    cross = _face_cross(V, F)
+    norm = np.linalg.norm(cross, axis=1, keepdims=True)
+    N = np.divide(cross, norm, out=np.zeros_like(cross), where=norm > 0)
+    n1, n2 = N[pairs[:, 0] // 3], N[pairs[:, 1] // 3]
+    c = np.cross(n1, n2)
+    ang = np.arctan2(np.linalg.norm(c, axis=1), np.einsum("ij,ij->i", n1, n2))
+    if signed:
+        h = he[pairs[:, 0]]
+        e_dir = V[h[:, 1]] - V[h[:, 0]]
+        # For the half-edge a -> b in face 1, n1 x n2 points along a -> b when convex.
+        ang = np.where(np.einsum("ij,ij->i", c, e_dir) < 0.0, -ang, ang)
+    return edges[interior], ang
+
+
+def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: float = 4.0,
+                seed: int = 0) -> dict:
+    """Every measure of one mesh in one JSON-serialisable dict.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    truth : tuple of ((n', 3) float, (m', 3) int), optional
+        A ground-truth mesh ``(V_true, F_true)``; adds ``"accuracy"`` from
+        :func:`surface_distance`.
+    self_intersections : bool
+        Passed to :func:`check_mesh`.
+    density, seed
+        Passed to :func:`surface_distance`.
+
+    Returns
+    -------
+    dict
+        ``"check"``: :meth:`MeshCheck.as_dict` and ``"problems"``; ``"area"``,
+        ``"area_meshlab"`` (mm^2), ``"volume"``, ``"volume_meshlab"`` (mm^3, ``None`` when
+        the mesh is not watertight); ``"mean_sq_mean_curvature"`` and
+        ``"max_sq_mean_curvature"`` (1/mm^2) with libigl and with pymeshlab
+        (``"..._meshlab"``); ``"dihedral_max"`` (radians, largest bending angle);
+        ``"accuracy"`` when ``truth`` is given.  Values are plain Python ``float``, ``int``,
+        ``bool``, ``str``, ``list`` or ``None``.
+    """
+    V, F = as_mesh(V, F)
+    chk = check_mesh(V, F, self_intersections=self_intersections)
+    out: dict = {"check": chk.as_dict(), "problems": chk.problems()}
+    out["area"] = area(V, F)
+    out["area_meshlab"] = area_meshlab(V, F)
+    out["volume"] = volume(V, F)
+    try:
+        out["volume_meshlab"] = volume_meshlab(V, F)
+    except MeshError:
+        out["volume_meshlab"] = None
+    for b, suffix in (("igl", ""), ("meshlab", "_meshlab")):
+        out["mean_sq_mean_curvature" + suffix] = mean_sq_mean_curvature(V, F, backend=b)
+        out["max_sq_mean_curvature" + suffix] = max_sq_mean_curvature(V, F, backend=b)
+    _, ang = dihedral_angles(V, F)
+    out["dihedral_max"] = float(ang.max()) if ang.size else None
+    if truth is not None:
+        try:
+            V_true, F_true = truth
+        except (TypeError, ValueError) as exc:
+            raise MeshError("truth must be a pair (V_true, F_true)") from exc
+        out["accuracy"] = surface_distance(V, F, V_true, F_true, density=density, seed=seed)
+    return out

@@ -1,0 +1,842 @@
+"""Mesh metrics: invariant checks, area, volume and curvature (libigl vs pymeshlab), accuracy.
+
+Every figure is checked against a closed form with a stated tolerance, or against a second,
+independent computation.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings, HealthCheck
+from hypothesis import strategies as st
+
+from slicerecon import metrics as M
+from slicerecon.errors import MethodError, SliceReconError
+from slicerecon.metrics import MeshError
+
+# --------------------------------------------------------------------------------------
+# shapes with closed forms
+# --------------------------------------------------------------------------------------
+
+TET_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+
+
+def cube(side=1.0):
+    """Axis-aligned cube ``[0, side]^3``, 8 vertices, 12 outward triangles."""
+    t = trimesh.creation.box(extents=(side, side, side))
+    V = np.asarray(t.vertices) + side / 2
+    return V, np.asarray(t.faces, dtype=np.int64)
+
+
+def octahedron(a=1.0):
+    V = a * np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    return V, F
+
+
+def icosphere(radius=1.0, subdivisions=4, centre=(0.0, 0.0, 0.0)):
+    t = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(t.vertices) + np.asarray(centre), np.asarray(t.faces, dtype=np.int64)
+
+
+def uv_sphere(radius, n_lat, n_lon):
+    """Sphere with ``n_lat`` latitude bands and ``n_lon`` meridians, vertices on the sphere."""
+    theta = np.arange(1, n_lat) * np.pi / n_lat  # polar angle of the inner rings
+    phi = np.arange(n_lon) * 2 * np.pi / n_lon
+    T, P = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], -1).reshape(-1, 3)
+    V = radius * np.vstack([[0, 0, 1], ring, [0, 0, -1]])
+    n_r = n_lat - 1
+    j = np.arange(n_lon)
+    jn = (j + 1) % n_lon
+    top = np.stack([np.zeros(n_lon, int), 1 + j, 1 + jn], 1)
+    i = np.arange(n_r - 1)[:, None]
+    a, b = 1 + i * n_lon + j, 1 + i * n_lon + jn
+    c, d = a + n_lon, b + n_lon
+    quads = np.concatenate([np.stack([a, c, d], -1).reshape(-1, 3), np.stack([a, d, b], -1).reshape(-1, 3)])
+    south = len(V) - 1
+    last = 1 + (n_r - 1) * n_lon
+    bottom = np.stack([np.full(n_lon, south), last + jn, last + j], 1)
+    return V, np.concatenate([top, quads, bottom]).astype(np.int64)
+
+
+def torus(R, r, nu, nv):
+    """Torus of radii R > r, ``nu`` steps round the axis, ``nv`` round the tube.
+
+    Returns V, F and the tube angle theta of each vertex (theta = 0 on the outer equator).
+    """
+    u = np.arange(nu) * 2 * np.pi / nu
+    v = np.arange(nv) * 2 * np.pi / nv
+    U, T = np.meshgrid(u, v, indexing="ij")
+    V = np.stack([(R + r * np.cos(T)) * np.cos(U), (R + r * np.cos(T)) * np.sin(U), r * np.sin(T)],
+                 -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = i * nv + j
+    b = ((i + 1) % nu) * nv + j
+    c = ((i + 1) % nu) * nv + (j + 1) % nv
+    d = i * nv + (j + 1) % nv
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return V, F.astype(np.int64), T.ravel()
+
+
+def torus_H(R, r, theta):
+    return (R + 2 * r * np.cos(theta)) / (2 * r * (R + r * np.cos(theta)))
+
+
+def torus_K(R, r, theta):
+    return np.cos(theta) / (r * (R + r * np.cos(theta)))
+
+
+def grid_patch(L, n):
+    """Flat square ``[0, L]^2`` at z = 0, ``n`` x ``n`` cells, normals +z."""
+    x = np.linspace(0, L, n + 1)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    V = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], 1)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = i * (n + 1) + j
+    b, c, d = a + (n + 1), a + (n + 2), a + 1
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return V, F.astype(np.int64)
+
+
+def sdf_sphere_mc(radius=9.7, offset=0.31):
+    """Marching cubes of the exact signed distance of a sphere on a 1 mm grid.
+
+    The grid is offset from the centre so that no vertex lands on a grid point (which would
+    make skimage produce zero-area triangles).
+    """
+    from skimage.measure import marching_cubes
+
+    g = np.arange(-13, 14, 1.0) + offset
+    Z, Y, X = np.meshgrid(g, g, g, indexing="ij")
+    v, f, _, _ = marching_cubes(np.sqrt(X**2 + Y**2 + Z**2) - radius, 0.0)
+    V = np.ascontiguousarray(v[:, ::-1] + g[0])
+    F = np.ascontiguousarray(f[:, ::-1]).astype(np.int64)  # axis reversal is odd: flip faces
+    assert M.volume(V, F) > 0
+    return V, F
+
+
+def merge(*meshes):
+    Vs, Fs, off = [], [], 0
+    for V, F in meshes:
+        Vs.append(V)
+        Fs.append(F + off)
+        off += len(V)
+    return np.vstack(Vs), np.vstack(Fs)
+
+
+def inradius_defect(V, F):
+    """``R - min plane distance``: a convex inscribed mesh lies in the shell ``[R - s, R]``."""
+    R = np.linalg.norm(V, axis=1).max()
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return R, R - np.abs(np.einsum("ij,ij->i", n, V[F[:, 0]])).min()
+
+
+# --------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "V, F, match",
+    [
+        (np.zeros(9), TET_F, r"V must be \(n, 3\) float; got an array with 1 dimension"),
+        (np.zeros((4, 2)), TET_F, r"V must be \(n, 3\) float; got \(4, 2\)"),
+        (np.where(TET_V == 1, np.nan, TET_V), TET_F, "V holds NaN"),
+        (np.array([["a", "b", "c"]] * 4), TET_F, "V must be .* float; got dtype"),
+        (TET_V, TET_F.ravel(), r"F must be \(m, 3\) int; got an array with 1 dimension"),
+        (TET_V, np.zeros((2, 4), int), r"F must be \(m, 3\) int; got \(2, 4\)"),
+        (TET_V, np.zeros((0, 3), int), "at least one face"),
+        (TET_V, TET_F + 0.5, "F must be .* int; got dtype float64"),
+        (TET_V, TET_F + 1, r"indices must lie in \[0, 4\) .* got range \[1, 4\]"),
+        (TET_V, TET_F - 1, r"got range \[-1, 2\]"),
+    ],
+)
+def test_as_mesh_rejects_bad_input(V, F, match):
+    with pytest.raises(MeshError, match=match):
+        M.as_mesh(V, F)
+    with pytest.raises(SliceReconError):  # every public function validates the same way
+        M.check_mesh(V, F)
+
+
+def test_as_mesh_accepts_integral_floats_and_lists():
+    V, F = M.as_mesh(TET_V.tolist(), TET_F.astype(float))
+    assert F.dtype == np.int64 and np.array_equal(F, TET_F)
+    assert issubclass(MeshError, ValueError)
+
+
+@pytest.mark.parametrize("points, match", [
+    (np.zeros(3), "1 dimension"), (np.zeros((2, 2)), r"got \(2, 2\)"),
+    (np.full((1, 3), np.inf), "NaN or infinite"),
+])
+def test_points_on_mesh_rejects_bad_points(points, match):
+    with pytest.raises(MeshError, match=match):
+        M.points_on_mesh(points, TET_V, TET_F)
+
+
+def test_unknown_backend_lists_the_valid_names():
+    for f in (M.surface_area, M.mean_sq_mean_curvature, M.max_sq_mean_curvature):
+        with pytest.raises(MethodError, match="backend must be one of igl, meshlab; got 'vtk'"):
+            f(TET_V, TET_F, backend="vtk")
+
+
+def test_surface_distance_rejects_bad_options():
+    V, F = octahedron()
+    with pytest.raises(SliceReconError, match="density must be a positive"):
+        M.surface_distance(V, F, V, F, density=0.0)
+    with pytest.raises(SliceReconError, match="density must be a positive"):
+        M.surface_distance(V, F, V, F, density=float("nan"))
+    with pytest.raises(SliceReconError, match="max_samples must be >= 1"):
+        M.surface_distance(V, F, V, F, max_samples=0)
+    flat = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    with pytest.raises(MeshError, match="true mesh has zero area"):
+        M.surface_distance(V, F, flat, [[0, 1, 2]])
+    with pytest.raises(MeshError, match=r"true mesh V must be \(n, 3\)"):
+        M.surface_distance(V, F, flat[:, :2], [[0, 1, 2]])
+
+
+def test_volume_meshlab_refuses_an_open_mesh():
+    with pytest.raises(MeshError, match="not watertight"):
+        M.volume_meshlab(TET_V, TET_F[:3])
+
+
+def test_mesh_report_rejects_a_bad_truth():
+    with pytest.raises(MeshError, match=r"truth must be a pair \(V_true, F_true\)"):
+        M.mesh_report(TET_V, TET_F, truth=TET_V, self_intersections=False)
+
+
+# --------------------------------------------------------------------------------------
+# invariant checks
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name, mesh, chi, genus, comps", [
+    ("tetrahedron", (TET_V, TET_F), 2, 0, 1),
+    ("cube", cube(2.0), 2, 0, 1),
+    ("octahedron", octahedron(), 2, 0, 1),
+    ("icosphere", icosphere(1.0, 3), 2, 0, 1),
+    ("uv sphere", uv_sphere(1.0, 12, 24), 2, 0, 1),
+    ("torus", torus(3.0, 1.0, 40, 20)[:2], 0, 1, 1),
+    ("sphere + torus", merge(icosphere(1.0, 2, (10, 0, 0)), torus(3.0, 1.0, 30, 15)[:2]), 2, 1, 2),
+    ("two tori", merge(torus(3.0, 1.0, 30, 15)[:2], (torus(3.0, 1.0, 30, 15)[0] + 20,
+                                                      torus(3.0, 1.0, 30, 15)[1])), 0, 2, 2),
+])
+def test_closed_meshes_pass_with_their_euler_number(name, mesh, chi, genus, comps):
+    V, F = mesh
+    c = M.check_mesh(V, F)
+    assert c.ok, (name, c.problems())
+    assert c.problems() == []
+    assert (c.euler_characteristic, c.genus, c.n_components) == (chi, genus, comps)
+    assert c.n_edges == 3 * len(F) // 2  # closed triangle mesh: 2E = 3F
+    assert c.n_self_intersecting_faces == 0
+    assert c.watertight and c.manifold and c.oriented and c.outward
+
+
+def test_open_mesh_has_boundary_and_no_genus():
+    c = M.check_mesh(TET_V, TET_F[:3])
+    assert c.n_boundary_edges == 3 and not c.watertight
+    assert c.genus is None and c.euler_characteristic == 1  # a disk
+    assert c.problems() == ["not watertight: 3 boundary edge(s)"]
+
+
+def test_one_flipped_face_breaks_orientation_on_its_three_edges():
+    V, F = icosphere(1.0, 2)
+    F = F.copy()
+    F[7] = F[7, ::-1]
+    c = M.check_mesh(V, F, self_intersections=False)
+    assert c.n_misoriented_edges == 3 and not c.oriented and c.watertight and c.manifold
+    assert c.genus is None
+    assert any("not consistently oriented: 3 edge(s)" in p for p in c.problems())
+
+
+def test_inward_mesh_is_oriented_but_not_outward():
+    V, F = icosphere(2.0, 2)
+    c = M.check_mesh(V, F[:, ::-1], self_intersections=False)
+    assert c.oriented and not c.outward
+    assert c.signed_volume == pytest.approx(-M.volume(V, F), rel=1e-12)
+    assert c.problems() == [f"not outward: signed volume {c.signed_volume:.6g} mm^3 is not positive"]
+
+
+def test_three_faces_on_one_edge_is_not_edge_manifold():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]])
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    c = M.check_mesh(V, F, self_intersections=False)
+    assert c.n_nonmanifold_edges == 1 and not c.edge_manifold and not c.watertight
+    assert c.n_boundary_edges == 6
+
+
+def test_bowtie_vertex_is_not_vertex_manifold():
+    """Two tetrahedra touching at one vertex: watertight and edge-manifold, one bad vertex."""
+    V = np.vstack([TET_V, -TET_V[1:]])  # the mirror image shares vertex 0 (the origin)
+    F2 = np.where(TET_F == 0, 0, TET_F + 3)[:, ::-1]  # a reflection: flip to stay outward
+    F = np.vstack([TET_F, F2])
+    c = M.check_mesh(V, F, self_intersections=False)
+    assert c.watertight and c.edge_manifold and c.oriented
+    assert c.n_nonmanifold_vertices == 1 and not c.vertex_manifold and not c.ok
+    assert c.genus is None and c.n_components == 1
+    assert c.signed_volume == pytest.approx(2 / 6, rel=1e-12)
+    # libigl's own vertex-manifold test agrees
+    import igl
+    assert np.flatnonzero(~igl.is_vertex_manifold(F)).tolist() == [0]
+
+
+def _variants():
+    V, F = icosphere(1.0, 2)
+    rng = np.random.default_rng(3)
+    out = {"closed": (V, F), "open": (V, np.delete(F, rng.choice(len(F), 9, replace=False), 0))}
+    Vb = np.vstack([V, V + [3, 0, 0]])
+    Fb = np.vstack([F, F + len(V)])
+    Fb = np.where(Fb == len(V), 0, Fb)  # weld vertex 0 of the second sphere onto the first: bow-tie
+    Vb[len(V)] = V[0]
+    out["bowtie"] = (Vb, Fb)
+    Fn = np.vstack([F, [[F[0, 0], F[0, 1], len(V)]]])
+    out["fin"] = (np.vstack([V, [[0, 0, 5.0]]]), Fn)
+    return out
+
+
+@pytest.mark.parametrize("name", ["closed", "open", "bowtie", "fin"])
+def test_check_agrees_with_libigl_and_trimesh(name):
+    """Independent counts: libigl's manifold tests and trimesh's watertight / winding flags."""
+    import igl
+
+    V, F = _variants()[name]
+    c = M.check_mesh(V, F, self_intersections=False)
+    used = np.zeros(len(V), bool)
+    used[F.ravel()] = True
+    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~igl.is_vertex_manifold(F) & used))
+    assert c.edge_manifold == bool(igl.is_edge_manifold(F)[0])
+    t = trimesh.Trimesh(V, F, process=False)
+    assert c.watertight == t.is_watertight
+    assert c.n_unreferenced_vertices == int(np.count_nonzero(~used))
+
+
+def test_degenerate_duplicate_and_unreferenced_are_counted():
+    # split face (1, 2, 3) of the tetrahedron at the midpoint p of its edge (1, 2):
+    # still closed and manifold, but (1, 2, p) has zero area
+    V = np.vstack([TET_V, [[0.5, 0.5, 0.0]]])
+    F = np.vstack([TET_F[:3], [[1, 4, 3], [4, 2, 3], [1, 2, 4]]])
+    c = M.check_mesh(V, F, self_intersections=False)
+    assert c.watertight and c.manifold and c.oriented
+    assert c.n_degenerate_faces == 1
+    assert "1 degenerate face(s) of (near) zero area" in c.problems()
+
+    Vc, Fc = cube()
+    c = M.check_mesh(np.vstack([Vc, [[9.0, 9, 9]]]), np.vstack([Fc, Fc[4:5, ::-1]]),
+                     self_intersections=False)
+    assert c.n_duplicate_faces == 1 and c.n_unreferenced_vertices == 1
+    assert c.euler_characteristic == 8 - 18 + 13  # the extra face adds no vertex or edge
+    assert {"1 duplicate face(s)", "1 unreferenced vertex(es)"} <= set(c.problems())
+
+
+def _tri_edges_cross(P0, P1, A, B, C):
+    """Does segment P0-P1 cross triangle ABC (rows, Moller-Trumbore, closed triangle)?"""
+    e1, e2, d = B - A, C - A, P1 - P0
+    h = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    ok = np.abs(det) > 1e-14
+    inv = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    s = P0 - A
+    u = inv * np.einsum("ij,ij->i", s, h)
+    q = np.cross(s, e1)
+    v = inv * np.einsum("ij,ij->i", d, q)
+    t = inv * np.einsum("ij,ij->i", e2, q)
+    return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+
+
+def _self_intersecting_reference(V, F):
+    """Faces crossing a face they share no vertex with: one face's edge pierces the other."""
+    from scipy.spatial import cKDTree
+
+    T = V[F]
+    cen = T.mean(1)
+    rad = np.linalg.norm(T - cen[:, None], axis=2).max()
+    pairs = cKDTree(cen).query_pairs(2 * rad + 1e-9, output_type="ndarray")
+    share = (F[pairs[:, 0], :, None] == F[pairs[:, 1], None, :]).any(axis=(1, 2))
+    pairs = pairs[~share]
+    hit = np.zeros(len(pairs), bool)
+    for a, b in ((0, 1), (1, 0)):
+        X, Y = T[pairs[:, a]], T[pairs[:, b]]
+        for k in range(3):
+            hit |= _tri_edges_cross(X[:, k], X[:, (k + 1) % 3], Y[:, 0], Y[:, 1], Y[:, 2])
+    return np.unique(pairs[hit].ravel())
+
+
+def test_self_intersections_of_two_overlapping_spheres():
+    """Two unit spheres 1.2 apart cross on a circle of radius 0.8 in the plane x = 0.6."""
+    V, F = merge(icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0)))
+    faces = M.self_intersecting_faces(V, F)
+    ref = _self_intersecting_reference(V, F)
+    assert faces.size > 0 and np.array_equal(faces, ref)
+    # every reported face straddles the circle: within one edge length of it
+    edge = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).max()
+    P = V[F[faces]].reshape(-1, 3)
+    d_circle = np.hypot(P[:, 0] - 0.6, np.hypot(P[:, 1], P[:, 2]) - 0.8)
+    assert d_circle.max() <= edge
+    c = M.check_mesh(V, F)
+    assert c.n_self_intersecting_faces == faces.size
+    assert c.watertight and c.manifold and not c.ok
+    assert f"self-intersecting: {faces.size} face(s)" in c.problems()
+    # apart, no face crosses
+    Va, Fa = merge(icosphere(1.0, 3), icosphere(1.0, 3, (2.2, 0, 0)))
+    assert M.self_intersecting_faces(Va, Fa).size == 0 and _self_intersecting_reference(Va, Fa).size == 0
+
+
+def test_self_intersection_of_a_pierced_tetrahedron():
+    """A long thin triangle through the tetrahedron pierces exactly two of its faces."""
+    V = np.vstack([TET_V, [[0.2, 0.2, -1.0], [0.2, 0.25, 2.0], [0.25, 0.2, 2.0]]])
+    F = np.vstack([TET_F, [[4, 5, 6]]])
+    faces = M.self_intersecting_faces(V, F)
+    # the spike enters through the base z = 0 (face 0) and leaves through x + y + z = 1 (face 3)
+    assert faces.tolist() == [0, 3, 4]
+    assert np.array_equal(faces, _self_intersecting_reference(V, F))
+    assert M.check_mesh(V, F, self_intersections=False).n_self_intersecting_faces is None
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_check_is_invariant_under_relabelling_and_rigid_motion(seed):
+    rng = np.random.default_rng(seed)
+    V, F = torus(3.0, 1.0, 16, 8)[:2]
+    pv = rng.permutation(len(V))
+    inv = np.argsort(pv)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    Q *= np.sign(np.linalg.det(Q))  # a rotation, not a reflection
+    V2 = (V[pv] @ Q.T) + rng.normal(size=3) * 10
+    F2 = np.roll(inv[F][rng.permutation(len(F))], rng.integers(3), axis=1)
+    a = M.check_mesh(V, F, self_intersections=False).as_dict()
+    b = M.check_mesh(V2, F2, self_intersections=False).as_dict()
+    assert b.pop("signed_volume") == pytest.approx(a.pop("signed_volume"), rel=1e-9)
+    assert a == b
+
+
+def test_points_on_mesh_exact_distances():
+    V, F = cube(2.0)
+    P = np.array([[1.0, 1.0, 2.0], [1.0, 1.0, 5.0], [3.0, 3.0, 1.0], [4.0, 5.0, 2.0 + 12.0],
+                  [1.0, 1.0, 1.0]])
+    expect = [0.0, 3.0, np.sqrt(2.0), np.sqrt(4 + 9 + 144), 1.0]
+    np.testing.assert_allclose(M.points_on_mesh(P, V, F), expect, atol=1e-12)
+    assert M.points_on_mesh(np.zeros((0, 3)), V, F).shape == (0,)
+    # vertices lie on their own mesh
+    Vs, Fs = icosphere(5.0, 3)
+    assert M.points_on_mesh(Vs, Vs, Fs).max() < 1e-12
+
+
+# --------------------------------------------------------------------------------------
+# area and volume
+# --------------------------------------------------------------------------------------
+
+
+def test_area_and_volume_of_polyhedra():
+    assert M.area(TET_V, TET_F) == pytest.approx(1.5 + np.sqrt(3) / 2, rel=1e-15)
+    assert M.volume(TET_V, TET_F) == pytest.approx(1 / 6, rel=1e-14)
+    V, F = cube(2.0)
+    assert M.area(V, F) == pytest.approx(24.0, rel=1e-15)
+    assert M.volume(V, F) == pytest.approx(8.0, rel=1e-14)
+    assert M.volume(V + 1e3, F) == pytest.approx(8.0, rel=1e-12)  # closed: origin-free
+    assert M.volume(V, F[:, ::-1]) == pytest.approx(-8.0, rel=1e-14)
+    Vo, Fo = octahedron(3.0)
+    assert M.volume(Vo, Fo) == pytest.approx(4 / 3 * 27, rel=1e-14)
+    assert M.area(Vo, Fo) == pytest.approx(4 * np.sqrt(3) * 9, rel=1e-14)  # 8 faces of side 3 sqrt 2
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 40), m=st.integers(1, 60))
+def test_area_igl_and_meshlab_agree_on_any_triangle_soup(seed, n, m):
+    rng = np.random.default_rng(seed)
+    V = rng.normal(size=(n, 3)) * rng.uniform(0.1, 100)
+    F = rng.integers(0, n, size=(m, 3))
+    a, b = M.area(V, F), M.area_meshlab(V, F)
+    assert a == pytest.approx(b, rel=1e-9, abs=1e-12 * max(1.0, a))
+    assert M.surface_area(V, F, backend="meshlab") == b and M.surface_area(V, F) == a
+
+
+@pytest.mark.parametrize("mesh", [cube(2.0), icosphere(3.0, 3), torus(3.0, 1.0, 60, 30)[:2],
+                                  sdf_sphere_mc()], ids=["cube", "icosphere", "torus", "mc"])
+def test_volume_and_area_igl_and_meshlab_agree(mesh):
+    V, F = mesh
+    assert M.volume(V, F) == pytest.approx(M.volume_meshlab(V, F), rel=1e-9)
+    assert M.area(V, F) == pytest.approx(M.area_meshlab(V, F), rel=1e-9)
+    assert M.vertex_areas(V, F).sum() == pytest.approx(M.area(V, F), rel=1e-12)
+
+
+@pytest.mark.parametrize("sphere", [icosphere(10.0, 5), uv_sphere(10.0, 90, 180)], ids=["ico", "uv"])
+def test_sphere_area_and_volume_within_the_inscribed_shell(sphere):
+    """A convex mesh with its vertices on the sphere lies in the shell [R - s, R], where s is
+    R minus the smallest plane distance of a face, so its area and volume lie between those
+    of the two balls (monotone under inclusion for convex bodies)."""
+    V, F = sphere
+    R, s = inradius_defect(V, F)
+    assert R == pytest.approx(10.0, rel=1e-12) and 0 < s < 0.01
+    assert 4 * np.pi * (R - s) ** 2 <= M.area(V, F) <= 4 * np.pi * R**2
+    assert 4 / 3 * np.pi * (R - s) ** 3 <= M.volume(V, F) <= 4 / 3 * np.pi * R**3
+
+
+@pytest.mark.parametrize("nu, nv", [(120, 60), (240, 120)])
+def test_torus_area_and_volume_to_second_order(nu, nv):
+    """Leading-order chord errors: area -(pi^2/6)(1/nu^2 + 1/nv^2), volume -(pi^2/6)/nu^2
+    -(2 pi^2/3)/nv^2 relative (polygon perimeter and polygon area of inscribed n-gons); we
+    allow twice that, which still fails any first-order or O(1) mistake."""
+    R, r = 3.0, 1.0
+    V, F, _ = torus(R, r, nu, nv)
+    ea = np.pi**2 / 6 * (1 / nu**2 + 1 / nv**2)
+    ev = np.pi**2 / 6 / nu**2 + 2 * np.pi**2 / 3 / nv**2
+    assert -2 * ea < M.area(V, F) / (4 * np.pi**2 * R * r) - 1 < 0
+    assert -2 * ev < M.volume(V, F) / (2 * np.pi**2 * R * r**2) - 1 < 0
+
+
+# --------------------------------------------------------------------------------------
+# curvature
+# --------------------------------------------------------------------------------------
+
+
+def test_sphere_curvature_per_vertex_both_libraries():
+    """Icosphere R = 2 (5120 faces): the cotangent H is 1/R to 1e-5 relative at every
+    vertex (observed 9e-6); the angle-defect K is 1/R^2 to 2e-3 relative (observed 1.4e-3:
+    the mixed area is not the exact Voronoi area of the sphere); libigl and pymeshlab agree
+    per vertex to 1e-6 relative on H (pymeshlab keeps per-vertex scalars in single
+    precision) and to 1e-3 on K."""
+    R = 2.0
+    V, F = icosphere(R, 4)
+    Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
+    Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+    np.testing.assert_allclose(Hi, 1 / R, rtol=1e-5)
+    np.testing.assert_allclose(Hm, 1 / R, rtol=1e-5)
+    np.testing.assert_allclose(Hi, Hm, rtol=1e-6)
+    np.testing.assert_allclose(Ki, 1 / R**2, rtol=2e-3)
+    np.testing.assert_allclose(Km, 1 / R**2, rtol=2e-3)
+    np.testing.assert_allclose(Ki, Km, rtol=1e-3)
+    # the measures of section 5.3
+    assert M.mean_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
+    assert M.mean_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
+    assert M.max_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
+    assert M.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
+    # sign convention: positive with outward faces, negative when turned inward
+    np.testing.assert_allclose(M.mean_curvature_igl(V, F[:, ::-1]), -Hi, rtol=1e-12)
+    np.testing.assert_allclose(M.mean_curvature_meshlab(V, F[:, ::-1]), -Hm, rtol=1e-6)
+
+
+@pytest.mark.parametrize("R, r", [(3.0, 1.0), (1.5, 1.0)])
+def test_torus_curvature_per_vertex_both_libraries(R, r):
+    """Torus, closed forms H = (R + 2 r cos t) / (2 r (R + r cos t)) and
+    K = cos t / (r (R + r cos t)).  The cotangent operators converge at second order on
+    this regular grid: we allow 2 h^2 / r^3 for H and 3 h^2 / r^4 for K (h the longest edge;
+    observed at most 0.14 h^2 and 0.2 h^2), and check that doubling the resolution
+    divides the error by at least 3.  libigl and pymeshlab agree per vertex on H to 1e-6
+    (single-precision scalars in pymeshlab)."""
+    errs = []
+    for nu, nv in ((100, 50), (200, 100)):
+        V, F, th = torus(R, r, nu, nv)
+        h = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).max()
+        Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
+        Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+        H, K = torus_H(R, r, th), torus_K(R, r, th)
+        for got in (Hi, Hm):
+            assert np.abs(got - H).max() <= 2 * h**2 / r**3
+        for got in (Ki, Km):
+            assert np.abs(got - K).max() <= 3 * h**2 / r**4
+        np.testing.assert_allclose(Hi, Hm, atol=1e-6 * np.abs(H).max())
+        errs.append((np.abs(Hi - H).max(), np.abs(Ki - K).max()))
+    assert errs[0][0] / errs[1][0] >= 3 and errs[0][1] / errs[1][1] >= 3
+    if R < 2 * r:  # the inner equator is saddle-dominated: H < 0 there
+        inner = np.isclose(th, np.pi)
+        assert np.all(Hi[inner] < 0) and np.all(Hm[inner] < 0)
+
+
+def test_gauss_bonnet_is_exact():
+    """The angle defects sum to 2 pi chi to round-off, whatever the vertex positions."""
+    rng = np.random.default_rng(0)
+    V, F = icosphere(1.0, 3)
+    cases = [((V, F), 2), ((V + rng.normal(scale=0.02, size=V.shape), F), 2),
+             (torus(3.0, 1.0, 50, 25)[:2], 0),
+             (merge(torus(3.0, 1.0, 20, 10)[:2], (V + [9, 0, 0], F)), 2)]
+    for (Vc, Fc), chi in cases:
+        assert M.check_mesh(Vc, Fc, self_intersections=False).euler_characteristic == chi
+        total = M.gaussian_curvature_igl(Vc, Fc, integrated=True).sum()
+        assert abs(total - 2 * np.pi * chi) < 1e-9
+        # pointwise curvature times the mixed area gives back the defects
+        A = M.vertex_areas(Vc, Fc)
+        assert np.sum(M.gaussian_curvature_igl(Vc, Fc) * A) == pytest.approx(2 * np.pi * chi, abs=1e-9)
+
+
+def test_marching_cubes_sphere_curvature_in_area_weighted_mean():
+    """Marching cubes of a sphere's distance field, R = 9.7 mm, 1 mm voxels: per-vertex H is
+    noisy (slivers), but the area-weighted mean of H is 1/R within 0.5 % (observed 0.07 %),
+    the area-weighted mean of H^2 is 1/R^2 within 5 % (observed 3 %), and the two libraries
+    agree on both means to 1e-6 relative."""
+    R = 9.7
+    V, F = sdf_sphere_mc(R)
+    assert M.check_mesh(V, F).ok
+    A = M.vertex_areas(V, F)
+    Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
+    mi, mm = np.sum(A * Hi) / A.sum(), np.sum(A * Hm) / A.sum()
+    assert mi == pytest.approx(1 / R, rel=5e-3) and mm == pytest.approx(mi, rel=1e-6)
+    qi = M.mean_sq_mean_curvature(V, F)
+    qm = M.mean_sq_mean_curvature(V, F, backend="meshlab")
+    assert qi == pytest.approx(1 / R**2, rel=5e-2) and qm == pytest.approx(qi, rel=1e-6)
+    Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+    assert np.sum(A * Ki) / A.sum() == pytest.approx(1 / R**2, rel=1e-2)
+    assert np.sum(A * Km) / A.sum() == pytest.approx(np.sum(A * Ki) / A.sum(), rel=1e-3)
+    # the maximum of H^2 is a per-vertex extreme: the libraries agree on it too
+    assert M.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(
+        M.max_sq_mean_curvature(V, F), rel=1e-5)
+
+
+def test_curvature_measures_scale_as_inverse_square_length():
+    V, F = torus(3.0, 1.0, 40, 20)[:2]
+    for f in (M.mean_sq_mean_curvature, M.max_sq_mean_curvature):
+        assert f(V * 2.5, F) == pytest.approx(f(V, F) / 2.5**2, rel=1e-12)
+    assert M.surface_area(V * 2.5, F) == pytest.approx(M.surface_area(V, F) * 2.5**2, rel=1e-12)
+
+
+def test_unreferenced_vertices_get_nan_curvature_and_leave_measures_alone():
+    V, F = icosphere(2.0, 3)
+    V2 = np.vstack([V, [[50.0, 0, 0]]])
+    for f in (M.mean_curvature_igl, M.mean_curvature_meshlab, M.gaussian_curvature_igl,
+              M.gaussian_curvature_meshlab):
+        out = f(V2, F)
+        assert np.isnan(out[-1]) and np.all(np.isfinite(out[:-1]))
+    assert M.gaussian_curvature_igl(V2, F, integrated=True)[-1] == 0.0
+    for b in ("igl", "meshlab"):
+        assert M.mean_sq_mean_curvature(V2, F, backend=b) == M.mean_sq_mean_curvature(V, F, backend=b)
+        assert M.max_sq_mean_curvature(V2, F, backend=b) == M.max_sq_mean_curvature(V, F, backend=b)
+
+
+# --------------------------------------------------------------------------------------
+# accuracy against a ground truth
+# --------------------------------------------------------------------------------------
+
+
+def test_concentric_spheres_are_half_a_millimetre_apart():
+    """Icospheres of radii 10 and 10.5: every directed distance lies in
+    [0.5 - s_out, 0.5 + s_in] where s is each mesh's inscribed-shell defect (both convex,
+    star-shaped about the centre)."""
+    Va, Fa = icosphere(10.0, 5)
+    Vb, Fb = icosphere(10.5, 5)
+    _, sa = inradius_defect(Va, Fa)
+    _, sb = inradius_defect(Vb, Fb)
+    d = M.surface_distance(Va, Fa, Vb, Fb, density=2.0)
+    lo, hi = 0.5 - sb, 0.5 + sa
+    for k in ("mean", "rms", "hd95", "hausdorff", "mean_to_true", "mean_from_true",
+              "hd95_to_true", "hd95_from_true"):
+        assert lo <= d[k] <= hi, (k, d[k], lo, hi)
+    assert hi - lo < 0.01
+    assert d["volume_error"] == pytest.approx(M.volume(Va, Fa) - M.volume(Vb, Fb), rel=1e-12)
+    assert d["rel_volume_error"] == pytest.approx(10**3 / 10.5**3 - 1, abs=3 * max(sa, sb) / 10)
+    assert d["n_samples"] == int(np.ceil(2.0 * M.area(Va, Fa)))
+
+
+def test_a_mesh_is_at_distance_zero_from_itself():
+    V, F = torus(3.0, 1.0, 60, 30)[:2]
+    d = M.surface_distance(V, F, V, F, density=20.0)
+    for k in ("mean", "rms", "hd95", "hausdorff"):
+        assert d[k] < 1e-9
+    assert d["volume_error"] == 0.0 and d["rel_volume_error"] == 0.0
+
+
+def test_translated_patch_closed_form():
+    """Square [0, L]^2 against itself moved by (t, 0, h): a point with x < t is
+    sqrt((t - x)^2 + h^2) from the other patch, every other point h.  So the directed mean
+    is ((L - t) h + int_0^t sqrt(u^2 + h^2) du) / L, the same both ways; the 95th percentile
+    is sqrt((t - 0.05 L)^2 + h^2); the Hausdorff distance sqrt(t^2 + h^2) is reached at
+    corner vertices.  Tolerances: 5 standard errors of the sample mean (distances span
+    [h, sqrt(t^2 + h^2)]) and of the sample quantile."""
+    L, t, h, dens = 10.0, 2.0, 1.0, 400.0
+    V, F = grid_patch(L, 10)
+    d = M.surface_distance(V, F, V + [t, 0, h], F, density=dens)
+    n = L * L * dens
+    u = np.linspace(0, t, 200001)
+    integral = np.trapezoid(np.sqrt(u**2 + h**2), u)
+    mean = ((L - t) * h + integral) / L
+    spread = np.sqrt(t**2 + h**2) - h
+    assert d["n_samples"] == d["n_samples_true"] == n
+    assert d["mean_to_true"] == pytest.approx(mean, abs=5 * spread / 2 / np.sqrt(n))
+    assert d["mean_from_true"] == pytest.approx(mean, abs=5 * spread / 2 / np.sqrt(n))
+    assert d["mean"] == pytest.approx(mean, abs=5 * spread / 2 / np.sqrt(2 * n))
+    q = np.sqrt((t - 0.05 * L) ** 2 + h**2)
+    q_se = np.sqrt(0.05 * 0.95 / n) * L  # standard error of the quantile in x, and dq/dx < 1
+    assert d["hd95"] == pytest.approx(q, abs=5 * q_se)
+    assert d["hausdorff"] == pytest.approx(np.sqrt(t**2 + h**2), rel=1e-12)
+    assert d["volume_true"] == 0.0 and d["rel_volume_error"] is None
+    assert min(d["mean"], d["rms"], d["hd95"]) >= h - 1e-12
+
+
+def test_surface_distance_is_symmetric_and_deterministic():
+    Va, Fa = icosphere(5.0, 3)
+    Vb, Fb = torus(4.0, 1.5, 40, 20)[:2]
+    ab = M.surface_distance(Va, Fa, Vb, Fb, seed=7)
+    ba = M.surface_distance(Vb, Fb, Va, Fa, seed=7)
+    for k in ("mean", "rms", "hd95", "hausdorff"):
+        assert ab[k] == pytest.approx(ba[k], rel=1e-12)
+    assert ab["mean_to_true"] == ba["mean_from_true"] and ab["hd95_to_true"] == ba["hd95_from_true"]
+    assert ab["volume_error"] == -ba["volume_error"]
+    assert M.surface_distance(Va, Fa, Vb, Fb, seed=7) == ab
+    other = M.surface_distance(Va, Fa, Vb, Fb, seed=8)
+    assert other["mean"] != ab["mean"] and other["mean"] == pytest.approx(ab["mean"], rel=0.05)
+
+
+def test_sample_cap_lowers_the_density_and_says_so():
+    V, F = icosphere(10.0, 3)
+    d = M.surface_distance(V, F, V * 1.1, F, density=10.0, max_samples=1000)
+    assert d["n_samples"] == d["n_samples_true"] == 1000
+    assert d["density_used"] == pytest.approx(1000 / M.area(V, F), rel=1e-12)
+    assert d["density_used_true"] == pytest.approx(1000 / M.area(V * 1.1, F), rel=1e-12)
+
+
+@settings(max_examples=10, deadline=None)
+@given(dx=st.floats(-3, 3), dy=st.floats(-3, 3), dz=st.floats(-3, 3), seed=st.integers(0, 1000))
+def test_translation_bounds_every_distance(dx, dy, dz, seed):
+    """Each point's translate lies on the other surface, so no distance exceeds |d|;
+    and 0 <= mean <= rms <= hausdorff, hd95 <= hausdorff."""
+    V, F = icosphere(4.0, 2)
+    dvec = np.array([dx, dy, dz])
+    d = M.surface_distance(V, F, V + dvec, F, density=1.0, seed=seed)
+    assert d["hausdorff"] <= np.linalg.norm(dvec) + 1e-9
+    assert 0 <= d["mean"] <= d["rms"] + 1e-12 <= d["hausdorff"] + 2e-12
+    assert d["hd95"] <= d["hausdorff"] + 1e-12
+    assert abs(d["volume_error"]) < 1e-9 * d["volume_true"]
+
+
+# --------------------------------------------------------------------------------------
+# dihedral angles
+# --------------------------------------------------------------------------------------
+
+
+def test_dihedral_angles_of_platonic_solids():
+    V, F = cube()
+    e, a = M.dihedral_angles(V, F)
+    assert e.shape == (18, 2) and np.all(e[:, 0] < e[:, 1])
+    assert np.sum(np.isclose(a, 0.0, atol=1e-12)) == 6  # face diagonals
+    assert np.sum(np.isclose(a, np.pi / 2, atol=1e-12)) == 12  # cube edges
+    Vt = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])  # regular tetrahedron
+    Ft = TET_F if M.volume(Vt, TET_F) > 0 else TET_F[:, ::-1]
+    assert M.check_mesh(Vt, Ft).ok
+    _, a = M.dihedral_angles(Vt, Ft)
+    np.testing.assert_allclose(a, np.arccos(-1 / 3), atol=1e-12)  # pi - interior arccos(1/3)
+    Vo, Fo = octahedron()
+    e, a = M.dihedral_angles(Vo, Fo)
+    assert len(e) == 12
+    np.testing.assert_allclose(a, np.arccos(1 / 3), atol=1e-12)
+    _, s = M.dihedral_angles(Vo, Fo, signed=True)
+    np.testing.assert_allclose(s, a, atol=1e-15)  # convex: all positive
+
+
+def test_dihedral_angles_of_a_dent_are_negative_when_signed():
+    """Cube [0, 1]^3 with its top face made a fan of four triangles about its centre, pushed
+    down to z = 0.75.  The four spokes are concave: negative when signed, with the unsigned
+    angle between the fan normals, e.g. (0, 1/4, 1/2) and (-1/4, 0, 1/2) (cosine 0.8); every
+    other edge stays convex."""
+    V, F = cube()
+    top = np.flatnonzero(np.all(np.isclose(V[F][:, :, 2], 1.0), axis=1))
+    corners = [i for i in range(8) if np.isclose(V[i, 2], 1.0)]
+    c = len(V)
+    V = np.vstack([V, [[0.5, 0.5, 0.75]]])
+    ring = sorted(corners, key=lambda i: np.arctan2(V[i, 1] - 0.5, V[i, 0] - 0.5))  # CCW from +z
+    fan = [[ring[k], ring[(k + 1) % 4], c] for k in range(4)]
+    F = np.vstack([np.delete(F, top, 0), fan])
+    assert M.check_mesh(V, F).ok
+    e, a = M.dihedral_angles(V, F)
+    _, s = M.dihedral_angles(V, F, signed=True)
+    np.testing.assert_allclose(np.abs(s), a, atol=1e-15)
+    spokes = np.any(e == c, axis=1)
+    assert spokes.sum() == 4 and np.all(s[spokes] < 0) and np.all(s[~spokes] >= 0)
+    np.testing.assert_allclose(a[spokes], np.arccos(0.8), atol=1e-12)
+
+
+def test_dihedral_angles_agree_with_trimesh_and_skip_boundary_edges():
+    rng = np.random.default_rng(1)
+    V, F = icosphere(1.0, 2)
+    V = V + rng.normal(scale=0.05, size=V.shape)
+    F = F[5:]  # open: the boundary edges have one face and no angle
+    e, a = M.dihedral_angles(V, F)
+    t = trimesh.Trimesh(V, F, process=False)
+    te = np.sort(t.face_adjacency_edges, axis=1)
+    order = np.lexsort(te.T[::-1])
+    assert np.array_equal(e, te[order])
+    np.testing.assert_allclose(a, t.face_adjacency_angles[order], atol=1e-7)
+    Vp, Fp = grid_patch(3.0, 4)
+    assert np.abs(M.dihedral_angles(Vp, Fp)[1]).max() < 1e-12
+
+
+# --------------------------------------------------------------------------------------
+# report
+# --------------------------------------------------------------------------------------
+
+
+def test_mesh_report_is_json_ready_and_consistent():
+    V, F = torus(3.0, 1.0, 40, 20)[:2]
+    rep = M.mesh_report(V, F, truth=icosphere(3.5, 3))
+    json.dumps(rep, allow_nan=False)
+    assert rep["check"]["ok"] and rep["problems"] == [] and rep["check"]["genus"] == 1
+    assert rep["area"] == M.area(V, F) and rep["volume"] == M.volume(V, F)
+    assert rep["area_meshlab"] == pytest.approx(rep["area"], rel=1e-9)
+    assert rep["volume_meshlab"] == pytest.approx(rep["volume"], rel=1e-9)
+    assert rep["mean_sq_mean_curvature"] == M.mean_sq_mean_curvature(V, F)
+    assert rep["max_sq_mean_curvature_meshlab"] == pytest.approx(rep["max_sq_mean_curvature"], rel=1e-5)
+    assert rep["dihedral_max"] == pytest.approx(M.dihedral_angles(V, F)[1].max())
+    assert rep["accuracy"] == M.surface_distance(V, F, *icosphere(3.5, 3))
+
+    def plain(x):
+        if isinstance(x, dict):
+            return all(isinstance(k, str) and plain(v) for k, v in x.items())
+        if isinstance(x, list):
+            return all(plain(v) for v in x)
+        return x is None or type(x) in (int, float, bool, str)
+
+    assert plain(rep)
+    open_rep = M.mesh_report(V, F[10:], self_intersections=False)
+    assert open_rep["volume_meshlab"] is None and open_rep["check"]["n_self_intersecting_faces"] is None
+    json.dumps(open_rep, allow_nan=False)
+
+
+# --------------------------------------------------------------------------------------
+# real data: marching cubes figures published outside slicerecon
+# --------------------------------------------------------------------------------------
+
+
+def _read_labels(path):
+    import SimpleITK as sitk
+
+    img = sitk.ReadImage(str(path))
+    return sitk.GetArrayFromImage(img), tuple(img.GetSpacing())[::-1]
+
+
+@pytest.mark.realdata
+def test_ibsi_digital_phantom_mesh_volume_and_area(real_data):
+    """IBSI-1 consensus: Volume (mesh) 556 +- 4 mm^3, Surface area (mesh) 388 +- 3 mm^2;
+    plain marching cubes at 0.5 on the zero-padded mask gives 556.3 and 388.1."""
+    from slicerecon.volumetric import marching_cubes_mesh
+
+    labels, spacing = _read_labels(real_data / "ibsi_digital_phantom" / "mask.nii.gz")
+    V, F = marching_cubes_mesh(labels > 0, spacing, level=0.5, pad=True)
+    assert M.check_mesh(V, F).ok
+    vol, ar = M.volume(V, F), M.area(V, F)
+    assert abs(vol - 556) <= 4 and abs(ar - 388) <= 3
+    assert vol == pytest.approx(556.3, abs=0.05) and ar == pytest.approx(388.1, abs=0.05)
+    assert M.volume_meshlab(V, F) == pytest.approx(vol, rel=1e-9)
+    assert M.area_meshlab(V, F) == pytest.approx(ar, rel=1e-9)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("case", ["breast1", "lung1"])
+def test_pyradiomics_baseline_mesh_volume_and_area(real_data, case):
+    """pyradiomics ``original_shape_MeshVolume`` / ``SurfaceArea`` of breast1 and lung1 are
+    reproduced by marching cubes on the zero-padded mask with the NRRD spacing, to 1e-7
+    relative (the baseline is printed to 12 digits; breast1 differs by 2e-8, lung1 by
+    4e-12)."""
+    import csv
+
+    from slicerecon.volumetric import marching_cubes_mesh
+
+    base = real_data / "pyradiomics_labels"
+    with open(base / "baseline_shape.csv", newline="") as fh:
+        rows = {r["featureName"]: r for r in csv.DictReader(fh)}
+    labels, spacing = _read_labels(base / f"{case}_label.nrrd")
+    V, F = marching_cubes_mesh(labels == 1, spacing, level=0.5, pad=True)
+    assert M.check_mesh(V, F).ok
+    assert M.volume(V, F) == pytest.approx(float(rows["original_shape_MeshVolume"][case]), rel=1e-7)
+    assert M.area(V, F) == pytest.approx(float(rows["original_shape_SurfaceArea"][case]), rel=1e-7)
