@@ -1,0 +1,599 @@
+"""Tests of slicerecon.contours: slice contours and stacks of them."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings, strategies as st
+from shapely.geometry import LinearRing, Polygon
+
+import slicerecon.contours as contours_mod
+from slicerecon.contours import Contour, StackContours, slice_contours, stack_contours
+from slicerecon.curves import closest_points, cumulative_length, curve_length, signed_area
+from slicerecon.errors import LabelError, SliceReconError, SpacingError, VolumeError
+from slicerecon.volume import Volume
+
+
+# --------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------
+
+
+def disk_mask(r, centre, shape):
+    yy, xx = np.mgrid[0:shape[0], 0:shape[1]]
+    return (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= r * r
+
+
+def total_turning(loop):
+    """Sum of absolute turning angles of a loop, in turns (1.0 for a convex loop)."""
+    e = np.roll(loop, -1, axis=0) - loop
+    a = np.arctan2(e[:, 1], e[:, 0])
+    return np.abs(np.angle(np.exp(1j * (np.roll(a, -1) - a)))).sum() / (2 * np.pi)
+
+
+def assert_simple_and_disjoint(cs):
+    """Every loop simple and a valid polygon, no two loops of the list meeting at all."""
+    rings = [LinearRing(c.points) for c in cs]
+    for ring in rings:
+        assert ring.is_simple
+        assert Polygon(ring).is_valid
+    if len(rings) > 1:
+        tree = shapely.STRtree(rings)
+        i, j = tree.query(rings, predicate="intersects")
+        assert np.all(i == j), "two loops of one slice touch or cross"
+
+
+def to_px(points, spacing, offset):
+    dy, dx = spacing
+    return (np.asarray(points) - np.asarray(offset)) / np.array([dx, dy])
+
+
+# --------------------------------------------------------------------------------------
+# orientation, closure, nesting, order
+# --------------------------------------------------------------------------------------
+
+
+def test_annulus_orientation_and_areas():
+    m = disk_mask(20, (30.3, 29.6), (61, 61)) & ~disk_mask(9, (30.3, 29.6), (61, 61))
+    cs = slice_contours(m)
+    assert [(c.depth, c.parent, c.is_hole) for c in cs] == [(0, -1, False), (1, 0, True)]
+    outer, hole = cs
+    assert outer.area > 0 and hole.area < 0
+    for c in cs:
+        assert c.area == pytest.approx(signed_area(c.points), rel=1e-12)
+    # smooth annulus radii: area-equivalent radii within 0.15 px of the analytic ones
+    assert np.sqrt(outer.area / np.pi) == pytest.approx(20, abs=0.15)
+    assert np.sqrt(-hole.area / np.pi) == pytest.approx(9, abs=0.15)
+    # left normals point into the label everywhere: towards the centre on the CCW outer
+    # loop, away from it on the CW hole
+    from slicerecon.curves import normals
+
+    centre = np.array([30.3, 29.6])
+    assert np.all(np.einsum("ij,ij->i", normals(outer.points), centre - outer.points) > 0)
+    assert np.all(np.einsum("ij,ij->i", normals(hole.points), hole.points - centre) > 0)
+
+
+def test_border_closure_on_the_padded_boundary():
+    """Rows filled to the image edges give one closed loop half a pixel outside the image."""
+    m = np.zeros((10, 12), bool)
+    m[:3] = True  # whole rows along the top edge, touching left, right and the first row
+    (c,) = slice_contours(m, smooth=False, resample=False)
+    p = c.points
+    assert not np.allclose(p[0], p[-1])  # first point not repeated
+    assert p[:, 0].min() == -0.5 and p[:, 0].max() == 11.5 and p[:, 1].min() == -0.5
+    on_edge = (np.isclose(p[:, 0], -0.5) | np.isclose(p[:, 0], 11.5) | np.isclose(p[:, 1], -0.5)
+               | np.isclose(p[:, 1], 2.5))
+    assert on_edge.all()
+    # the rectangle [-0.5, 11.5] x [-0.5, 2.5] less two chamfers of 1/8 at the bottom corners
+    # and two at the top: 36 pixels - 4/8
+    assert c.area == pytest.approx(36 - 0.5, abs=1e-12)
+    # the same with smoothing and resampling: still closed, within half a pixel of that
+    (s,) = slice_contours(m)
+    edges = np.linalg.norm(np.roll(s.points, -1, axis=0) - s.points, axis=1)
+    assert edges[-1] <= 1.0 + 1e-9 and edges.min() > 0.5  # the closing edge is an edge like any
+    assert_simple_and_disjoint([s])
+    assert closest_points(s.points, p)[1].max() <= 0.5 + 1e-9
+
+
+def test_whole_image_mask():
+    m = np.ones((7, 9), bool)
+    (c,) = slice_contours(m, smooth=False, resample=False, spacing=(2.0, 3.0), offset=(1.0, 4.0))
+    assert c.points[:, 0].min() == pytest.approx(1.0 - 1.5)
+    assert c.points[:, 0].max() == pytest.approx(1.0 + 8 * 3.0 + 1.5)
+    assert c.points[:, 1].min() == pytest.approx(4.0 - 1.0)
+    assert c.points[:, 1].max() == pytest.approx(4.0 + 6 * 2.0 + 1.0)
+    assert c.area == pytest.approx((63 - 0.5) * 6.0, rel=1e-12)
+
+
+def test_hole_with_island_nesting_and_exact_areas():
+    m = np.zeros((50, 70), bool)
+    m[5:35, 5:35] = True  # 30 x 30 outer
+    m[11:29, 11:29] = False  # 18 x 18 hole
+    m[17:23, 17:23] = True  # 6 x 6 island in the hole
+    m[40:45, 50:60] = True  # a separate 5 x 10 blob
+    raw = slice_contours(m, smooth=False, resample=False)
+    assert [(c.depth, c.parent) for c in raw] == [(0, -1), (1, 0), (2, 1), (0, -1)]
+    assert [c.is_hole for c in raw] == [False, True, False, False]
+    # marching squares: a blob of m pixels (or a hole of m pixels) encloses m - 1/2
+    assert [c.area for c in raw] == pytest.approx([899.5, -323.5, 35.5, 49.5], abs=1e-12)
+    assert sum(c.area for c in raw) == pytest.approx(m.sum() - 1.0, abs=1e-12)
+    cs = slice_contours(m)
+    assert [(c.depth, c.parent) for c in cs] == [(0, -1), (1, 0), (2, 1), (0, -1)]
+    assert [np.sign(c.area) for c in cs] == [1, -1, 1, 1]
+    for c, r in zip(cs, raw):
+        assert c.area == pytest.approx(r.area, abs=2.5)  # four rounded corners per square
+    # each child lies inside its parent, checked with shapely
+    for c in cs:
+        if c.parent >= 0:
+            assert Polygon(cs[c.parent].points).contains(Polygon(c.points))
+
+
+def test_order_siblings_by_decreasing_area_parent_first():
+    m = np.zeros((40, 80), bool)
+    m[2:8, 2:8] = True  # small
+    m[2:30, 20:48] = True  # big, with two holes of different sizes
+    m[5:9, 24:28] = False
+    m[12:24, 30:42] = False
+    m[15:21, 33:39] = True  # island in the larger hole
+    m[2:15, 55:68] = True  # middle
+    cs = slice_contours(m, smooth=False, resample=False)
+    outer = [c for c in cs if c.depth == 0]
+    assert [c.area for c in outer] == sorted([c.area for c in outer], reverse=True)
+    assert [(c.depth, c.parent) for c in cs] == [(0, -1), (1, 0), (2, 1), (1, 0), (0, -1), (0, -1)]
+    assert abs(cs[1].area) > abs(cs[3].area)
+    for i, c in enumerate(cs):
+        assert c.parent < i
+        if c.parent >= 0:
+            assert cs[c.parent].depth == c.depth - 1
+
+
+def test_translation_and_crop_invariance():
+    rng = np.random.default_rng(5)
+    m = rng.random((30, 40)) < 0.45
+    m[8:22, 10:30] = True
+    m[12:18, 14:20] = False
+    a = slice_contours(m, spacing=(0.6, 0.9), offset=(3.0, -7.0), min_area=0)
+    b = slice_contours(np.pad(m, ((4, 2), (7, 3))), spacing=(0.6, 0.9),
+                       offset=(3.0 - 7 * 0.9, -7.0 - 4 * 0.6), min_area=0)
+    assert len(a) == len(b)
+    for ca, cb in zip(a, b):
+        assert (ca.depth, ca.parent) == (cb.depth, cb.parent)
+        np.testing.assert_allclose(ca.points, cb.points, atol=1e-9)
+
+
+def test_contour_is_frozen_and_read_only():
+    m = np.zeros((9, 9), bool)
+    m[2:7, 2:7] = True
+    (c,) = slice_contours(m)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.depth = 3
+    with pytest.raises(ValueError):
+        c.points[0, 0] = 1.0
+    assert "depth=0" in repr(c)
+
+
+def test_empty_masks():
+    assert slice_contours(np.zeros((5, 6), bool)) == []
+    assert slice_contours(np.zeros((0, 6), bool)) == []
+    assert slice_contours(np.array([[0, 1], [0, 0]]), min_area=1.0) == []
+
+
+# --------------------------------------------------------------------------------------
+# sub-pixel accuracy and smoothing
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("r", [5, 20, 50])
+def test_disk_radius_area_and_fidelity(r):
+    rng = np.random.default_rng(r)
+    for _ in range(3):
+        centre = np.array([r + 6.0, r + 6.0]) + rng.random(2)
+        m = disk_mask(r, centre, (int(2 * r + 13),) * 2)
+        (c,) = slice_contours(m)
+        (raw,) = slice_contours(m, smooth=False, resample=False)
+        radius = np.linalg.norm(c.points - centre, axis=1)
+        # mean radius and area-equivalent radius: within 0.1 px (measured: 0.08 px worst, r=5)
+        assert radius.mean() == pytest.approx(r, abs=0.1)
+        assert np.sqrt(c.area / np.pi) == pytest.approx(r, abs=0.1)
+        # area against the pixel count: raw polygon is N - 1/2 exactly, smoothing and
+        # resampling change it by less than one more pixel (measured 0.7 to 1.2 px^2)
+        assert raw.area == pytest.approx(m.sum() - 0.5, abs=1e-9)
+        assert c.area == pytest.approx(m.sum(), abs=1.5)
+        # true to the pixels: no output point more than half a pixel off the raw polyline
+        assert closest_points(c.points, raw.points)[1].max() <= 0.5
+
+
+def test_disk_radius_20_within_0_3_px_and_staircase_removed():
+    centre = (31.37, 30.81)
+    m = disk_mask(20, centre, (63, 63))
+    (c,) = slice_contours(m)
+    (raw,) = slice_contours(m, smooth=False, resample=True)
+    radius = np.linalg.norm(c.points - centre, axis=1)
+    assert abs(radius.mean() - 20) <= 0.3
+    assert abs(np.sqrt(c.area / np.pi) - 20) <= 0.3
+    # the staircase turns back and forth; the smoothed disk is (nearly) convex
+    assert total_turning(raw.points) > 4.0
+    assert total_turning(c.points) < 1.15
+    # normals agree with the radial direction to within 10 degrees everywhere
+    from slicerecon.curves import normals
+
+    n = normals(c.points)
+    radial = (c.points - centre) / radius[:, None]
+    assert np.degrees(np.arccos(np.clip(-(n * radial).sum(axis=1), -1, 1))).max() < 10
+
+
+def test_smoothing_samples_stay_within_half_a_pixel():
+    """Without resampling, every smoothed sample is within 0.5 px of the raw polyline
+    (the clamp), also on a shape with sharp corners and thin parts."""
+    m = np.zeros((40, 40), bool)
+    m[5:35, 5:8] = True  # 3 px wide bar
+    m[5:8, 5:35] = True
+    m[20, 10:38] = True  # 1 px wide line
+    m[25:33, 25:33] = True
+    for s, r in zip(slice_contours(m, resample=False, min_area=0),
+                    slice_contours(m, smooth=False, resample=False, min_area=0)):
+        assert closest_points(s.points, r.points)[1].max() <= 0.5 + 1e-9
+        assert len(s.points) >= len(r.points)  # sampled every half pixel
+
+
+@pytest.mark.parametrize("side", [10, 20, 40])
+def test_square_keeps_its_area(side):
+    m = np.zeros((side + 6, side + 6), bool)
+    m[3:3 + side, 3:3 + side] = True
+    (c,) = slice_contours(m)
+    # four rounded corners, each losing at most half a pixel area (measured 1.5-2.0 total)
+    assert c.area == pytest.approx(side * side, abs=2.5)
+    assert c.area < side * side
+    (raw,) = slice_contours(m, smooth=False, resample=False)
+    assert closest_points(c.points, raw.points)[1].max() <= 0.5
+    # sides stay straight: points more than 7 px from a corner lie on the raw edges to
+    # 0.1 px (the low-pass rings a little next to a sharp corner: measured 0.06 px)
+    p = c.points
+    far = (np.minimum(np.abs(p - 2.5), np.abs(p - (2.5 + side))).max(axis=1) > 7)
+    edge = np.minimum(np.abs(p - 2.5), np.abs(p - (2.5 + side))).min(axis=1)
+    if side >= 20:
+        assert far.sum() > 10 and edge[far].max() < 0.1
+
+
+# --------------------------------------------------------------------------------------
+# physical coordinates and resampling
+# --------------------------------------------------------------------------------------
+
+
+def test_anisotropic_ellipse_in_mm():
+    dy, dx = 0.8, 0.5
+    x0, y0 = -12.3, 40.1
+    a, b = 20.0, 13.0  # semi-axes in mm along x and y
+    cx, cy = x0 + 30.2 * dx + 5.0, y0 + 20.4 * dy
+    rows, cols = 45, 100
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    x, y = x0 + xx * dx, y0 + yy * dy
+    m = ((x - cx) / a) ** 2 + ((y - cy) / b) ** 2 <= 1
+    (c,) = slice_contours(m, spacing=(dy, dx), offset=(x0, y0))
+    p = c.points
+    # extents within half a pixel of the semi-axes, in each axis's own pixel size
+    assert (p[:, 0].max() - p[:, 0].min()) / 2 == pytest.approx(a, abs=0.5 * dx)
+    assert (p[:, 1].max() - p[:, 1].min()) / 2 == pytest.approx(b, abs=0.5 * dy)
+    assert c.area == pytest.approx(np.pi * a * b, rel=5e-3)
+    # every point within half a pixel (in y, the coarser axis) of the ellipse
+    f = np.sqrt(((p[:, 0] - cx) / a) ** 2 + ((p[:, 1] - cy) / b) ** 2)
+    assert np.abs(f - 1).max() * b < 0.5 * dy
+    # resampled at the default spacing min(dx, dy) = 0.5 mm
+    n = len(p)
+    assert n == round(curve_length(slice_contours(m, spacing=(dy, dx), offset=(x0, y0),
+                                                  resample=False)[0].points) / dx)
+
+
+@pytest.mark.parametrize("smooth, sample_spacing", [(True, None), (True, 0.37), (False, 1.3)])
+def test_resampled_spacing_is_uniform_in_arc_length(smooth, sample_spacing):
+    dy, dx = 0.8, 0.5
+    yy, xx = np.mgrid[0:40, 0:60]
+    m = ((xx - 28.3) / 22) ** 2 + ((yy - 19.1) / 15) ** 2 <= 1
+    m[15:24, 20:30] = False  # with a hole
+    kw = dict(spacing=(dy, dx), offset=(2.0, 3.0), smooth=smooth)
+    dense = slice_contours(m, resample=False, **kw)
+    sampled = slice_contours(m, sample_spacing=sample_spacing, **kw)
+    h = min(dx, dy) if sample_spacing is None else sample_spacing
+    assert len(dense) == len(sampled) == 2
+    for d, s in zip(dense, sampled):
+        # the samples lie on the dense polyline, at arc lengths k * L / n from its first point
+        foot, dist, seg, u = closest_points(s.points, d.points)
+        assert dist.max() < 1e-9
+        cum = cumulative_length(d.points)
+        L = cum[-1]
+        arc = cum[seg] + u * (cum[seg + 1] - cum[seg])
+        n = len(s.points)
+        assert n == max(3, round(L / h))
+        steps = np.diff(np.concatenate([arc, [L]]))
+        np.testing.assert_allclose(steps, L / n, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------------------
+# specks and connectivity
+# --------------------------------------------------------------------------------------
+
+
+def speck_mask():
+    m = np.zeros((40, 40), bool)
+    m[2:20, 2:20] = True  # big blob (depth 0)
+    m[5, 5] = False  # pinhole: 1 pixel (0.5 px^2)
+    m[10, 5:7] = False  # 2-pixel hole (1.5)
+    m[14:16, 10] = False  # ...
+    m[14, 11] = False  # L-shaped 3-pixel hole (2.5)
+    m[30, 30] = True  # 1-pixel speck (0.5)
+    m[25, 30:32] = True  # domino (1.5)
+    m[33:35, 20] = True
+    m[34, 21] = True  # L-tromino (2.5)
+    return m
+
+
+def test_specks_dropped_by_the_two_pixel_rule():
+    m = speck_mask()
+    everything = slice_contours(m, smooth=False, resample=False, min_area=0)
+    assert sorted(abs(c.area) for c in everything) == [0.5, 0.5, 1.5, 1.5, 2.5, 2.5, 323.5]
+    kept = slice_contours(m, smooth=False, resample=False)
+    assert sorted(c.area for c in kept) == [-2.5, 2.5, 323.5]
+    assert [(c.depth, c.parent) for c in kept] == [(0, -1), (1, 0), (0, -1)]
+    # the rule scales with the pixel: same choice with dy = 0.5, dx = 3 (pixel area 1.5)
+    scaled = slice_contours(m, spacing=(0.5, 3.0), smooth=False, resample=False)
+    assert [c.area / 1.5 for c in scaled] == pytest.approx([c.area for c in kept])
+    # an explicit threshold in mm^2
+    assert len(slice_contours(m, smooth=False, resample=False, min_area=2.6)) == 1
+    assert len(slice_contours(m, min_area=0)) == 7
+
+
+def test_dropped_loop_takes_its_islands_along():
+    m = np.zeros((12, 12), bool)
+    m[1:11, 1:11] = True
+    m[4:7, 4:7] = False  # 3 x 3 hole, 8.5 px^2
+    m[5, 5] = True  # one-pixel island in it, 0.5 px^2
+    all3 = slice_contours(m, smooth=False, resample=False, min_area=0)
+    assert [(c.depth, c.parent, c.area) for c in all3] == [(0, -1, 99.5), (1, 0, -8.5), (2, 1, 0.5)]
+    no_island = slice_contours(m, smooth=False, resample=False, min_area=1.0)
+    assert [(c.depth, c.parent) for c in no_island] == [(0, -1), (1, 0)]
+    no_hole = slice_contours(m, smooth=False, resample=False, min_area=9.0)
+    assert [(c.depth, c.parent) for c in no_hole] == [(0, -1)]
+
+
+def test_diagonal_pixels_are_separate_loops_that_do_not_touch():
+    m = np.array([[1, 0], [0, 1]], bool)  # 2 x 2 checkerboard
+    for smooth in (False, True):
+        cs = slice_contours(m, min_area=0, smooth=smooth)
+        assert len(cs) == 2 and all(c.depth == 0 for c in cs)
+        assert_simple_and_disjoint(cs)
+    raw = slice_contours(m, min_area=0, smooth=False, resample=False)
+    assert [c.area for c in raw] == [0.5, 0.5]
+    # the two diamonds pass each other at 1/sqrt(2) pixel at the saddle
+    gap = LinearRing(raw[0].points).distance(LinearRing(raw[1].points))
+    assert gap == pytest.approx(np.sqrt(0.5), abs=1e-12)
+    # a diagonal chain of 6 pixels: 6 loops; its complement in a frame: one hole, since
+    # the background is 8-connected and the label 4-connected
+    chain = np.eye(6, dtype=bool)
+    assert len(slice_contours(chain, min_area=0)) == 6
+    framed = np.pad(~chain, 1, constant_values=True)
+    cs = slice_contours(framed, min_area=0, smooth=False, resample=False)
+    assert [(c.depth, c.parent) for c in cs][:2] == [(0, -1), (1, 0)]
+    assert sum(c.depth == 1 for c in cs) == 1
+
+
+@pytest.mark.parametrize("block", [1, 2, 3])
+def test_checkerboard_noise_gives_valid_non_touching_loops(block):
+    ij = np.indices((24, 24)) // block
+    m = (ij.sum(axis=0) % 2 == 0)
+    for smooth in (False, True):
+        cs = slice_contours(m, min_area=0, smooth=smooth)
+        assert len(cs) == (24 // block) ** 2 // 2
+        assert_simple_and_disjoint(cs)
+
+
+def test_random_noise_gives_valid_non_touching_loops():
+    rng = np.random.default_rng(11)
+    for p in (0.3, 0.5, 0.7):
+        m = rng.random((50, 50)) < p
+        for min_area in (0, None):
+            cs = slice_contours(m, min_area=min_area)
+            assert_simple_and_disjoint(cs)
+            for c in cs:
+                assert (c.area > 0) == (c.depth % 2 == 0)
+
+
+# --------------------------------------------------------------------------------------
+# the crossing check and its fallback
+# --------------------------------------------------------------------------------------
+
+
+def test_crossing_check_finds_crossings_touches_and_spikes():
+    sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    far = sq + 10
+    assert not contours_mod._crossing_loops([sq, far]).any()
+    assert contours_mod._crossing_loops([sq, sq + [2, 2], far]).tolist() == [True, True, False]
+    touching = np.array([[4, 1], [6, 1], [6, 3], [4, 3]], float)  # shares an edge piece
+    assert contours_mod._crossing_loops([sq, touching]).tolist() == [True, True]
+    corner = sq + [4, 4]  # meets sq at one corner point
+    assert contours_mod._crossing_loops([sq, corner]).tolist() == [True, True]
+    bowtie = np.array([[0, 0], [4, 4], [4, 0], [0, 4]], float)
+    assert contours_mod._crossing_loops([bowtie]).tolist() == [True]
+    spike = np.array([[0, 0], [4, 0], [4, 4], [4, 6], [4, 5], [0, 4]], float)
+    assert contours_mod._crossing_loops([spike]).tolist() == [True]
+
+
+def test_fallback_when_smoothing_would_cross(monkeypatch):
+    """If the smoothed loops cross, the output falls back to unsmoothed loops, still valid."""
+    m = np.array([[1, 0], [0, 1]], bool)
+
+    def swollen(loops):  # an absurd "smoothing" that blows every loop up 3 times
+        return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in loops]
+
+    monkeypatch.setattr(contours_mod, "_lowpass", swollen)
+    cs = slice_contours(m, min_area=0)
+    assert_simple_and_disjoint(cs)
+    raw = slice_contours(m, min_area=0, smooth=False)
+    for c, r in zip(cs, raw):
+        np.testing.assert_allclose(c.points, r.points)
+    cs = slice_contours(m, min_area=0, resample=False)
+    assert_simple_and_disjoint(cs)
+
+
+# --------------------------------------------------------------------------------------
+# hypothesis: random blobs
+# --------------------------------------------------------------------------------------
+
+
+@st.composite
+def blobs(draw):
+    rows = draw(st.integers(6, 40))
+    cols = draw(st.integers(6, 40))
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    m = np.zeros((rows, cols), bool)
+    n_add = draw(st.integers(1, 6))
+    n_cut = draw(st.integers(0, 3))
+    for k in range(n_add + n_cut):
+        cx = draw(st.floats(0, cols))
+        cy = draw(st.floats(0, rows))
+        r = draw(st.floats(0.3, 10))
+        d = (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+        m = (m | d) if k < n_add else (m & ~d)
+    dy = draw(st.floats(0.3, 2.0))
+    dx = draw(st.floats(0.3, 2.0))
+    return m, (dy, dx)
+
+
+@settings(max_examples=60, deadline=None)
+@given(blobs(), st.booleans())
+def test_random_blobs_property(blob, smooth):
+    m, spacing = blob
+    offset = (1.5, -2.0)
+    cs = slice_contours(m, spacing=spacing, offset=offset, smooth=smooth, min_area=0)
+    raw = slice_contours(m, spacing=spacing, offset=offset, smooth=False, resample=False,
+                         min_area=0)
+    assert len(cs) == len(raw)
+    assert_simple_and_disjoint(cs)
+    for i, (c, r) in enumerate(zip(cs, raw)):
+        assert (c.depth, c.parent) == (r.depth, r.parent)
+        assert (c.area > 0) == (c.depth % 2 == 0) == (not c.is_hole)
+        assert c.parent < i and (c.parent == -1) == (c.depth == 0)
+        if c.parent >= 0:
+            assert cs[c.parent].depth == c.depth - 1
+        # within 0.6 px of the raw polyline (0.5 at the smoothing samples, plus the chords
+        # of the final resampling)
+        p, q = to_px(c.points, spacing, offset), to_px(r.points, spacing, offset)
+        assert closest_points(p, q)[1].max() <= 0.6
+    # total signed area against the pixel count: the raw polygons lose 1/8 px^2 per
+    # corner, smoothing and resampling (down to a triangle for a single pixel) a bit more;
+    # bounded by 0.3 px times the total raw perimeter (worst case: single pixels, 0.25)
+    dy, dx = spacing
+    total = sum(c.area for c in cs) / (dx * dy)
+    perimeter = sum(curve_length(to_px(r.points, spacing, offset)) for r in raw)
+    assert abs(total - m.sum()) <= 0.3 * perimeter + 1e-9
+
+
+# --------------------------------------------------------------------------------------
+# stacks
+# --------------------------------------------------------------------------------------
+
+
+def make_volume():
+    lab = np.zeros((6, 30, 40), np.uint8)
+    zz, yy, xx = np.mgrid[0:6, 0:30, 0:40]
+    ball = (xx - 20.3) ** 2 + (yy - 14.8) ** 2 + ((zz - 2.5) * 4) ** 2 <= 10.5 ** 2
+    lab[ball] = 2
+    lab[1:3, 12:17, 18:22] = 0  # a hole on slices 1 and 2
+    lab[:, 0:4, 30:40] = 3  # label 3 touches the border on every slice
+    return lab
+
+
+def test_stack_matches_slice_contours_on_whole_slices():
+    lab = make_volume()
+    spacing = (2.5, 0.7, 0.9)
+    direction = np.diag([-1.0, -1.0, 1.0])
+    vol = Volume.from_array(lab, spacing=spacing, origin=(10.0, -5.0, 3.0), direction=direction)
+    fx, fy, fz = vol.frame_origin
+    assert (fx, fy) == (-10.0, 5.0)
+    for label in (2, 3):
+        sc = stack_contours(vol, label)
+        assert isinstance(sc, StackContours) and sc.label == label
+        assert len(sc) == 6 and sc.spacing == spacing
+        np.testing.assert_allclose(sc.z, fz + 2.5 * np.arange(6), atol=0)
+        for k in range(6):
+            whole = slice_contours(lab[k] == label, spacing=(0.7, 0.9), offset=(fx, fy))
+            assert len(sc[k]) == len(whole)
+            for a, b in zip(sc[k], whole):
+                assert (a.depth, a.parent) == (b.depth, b.parent)
+                np.testing.assert_allclose(a.points, b.points, atol=1e-9)
+                assert isinstance(a, Contour)
+        assert sc.n_contours == sum(len(s) for s in sc.slices)
+    sc2 = stack_contours(vol, 2)
+    assert sc2.nonempty().tolist() == [k for k in range(6) if (lab[k] == 2).sum() > 2]
+    assert [len(sc2[k]) for k in (1, 2)] == [2, 2] and sc2[1][1].is_hole
+    sc3 = stack_contours(vol, 3)
+    assert sc3.nonempty().tolist() == list(range(6))
+    # label 3 runs half a pixel over the top and right borders (rows 0, cols 39): in the
+    # frame y = fy + row dy, x = fx + col dx
+    raw_top = stack_contours(vol, 3, smooth=False)[0][0].points
+    assert raw_top[:, 1].min() == pytest.approx(fy - 0.35, abs=1e-9)
+    assert raw_top[:, 0].max() == pytest.approx(fx + 39.5 * 0.9, abs=1e-9)
+
+
+def test_stack_options_and_progress(capsys):
+    lab = make_volume()
+    vol = Volume.from_array(lab, spacing=(2.0, 1.0, 1.0))
+    sc = stack_contours(vol, 2, smooth=False, min_area=0, sample_spacing=2.0, progress=True)
+    assert "contours of label 2" in capsys.readouterr().err
+    raw = slice_contours(lab[2] == 2, smooth=False, resample=False, min_area=0)
+    assert [len(c.points) for c in sc[2]] == [round(curve_length(r.points) / 2.0) for r in raw]
+    assert "StackContours(label=2" in repr(sc)
+
+
+def test_stack_errors():
+    vol = Volume.from_array(make_volume(), spacing=(2.0, 1.0, 1.0), path="stack.tif")
+    with pytest.raises(LabelError, match="stack.tif"):
+        stack_contours(vol, 7)
+    with pytest.raises(SpacingError, match="sample_spacing"):
+        stack_contours(vol, 2, sample_spacing=-1)
+
+
+# --------------------------------------------------------------------------------------
+# bad input
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mask, match", [
+    (np.zeros((3, 4, 5), bool), "2D"),
+    (np.zeros(5, bool), "2D"),
+    (np.array([[0, 2], [1, 0]]), "0 and 1"),
+    (np.array([[0.0, np.nan], [1.0, 0.0]]), "0 and 1"),
+    (np.array([["a", "b"]]), "dtype"),
+])
+def test_bad_mask(mask, match):
+    with pytest.raises(VolumeError, match=match):
+        slice_contours(mask)
+
+
+def test_mask_of_zeros_and_ones_accepted():
+    m = np.zeros((8, 8))
+    m[2:6, 2:6] = 1.0
+    a = slice_contours(m)
+    b = slice_contours(m.astype(bool))
+    np.testing.assert_array_equal(a[0].points, b[0].points)
+
+
+@pytest.mark.parametrize("kw, error, match", [
+    (dict(spacing=(0.0, 1.0)), SpacingError, "spacing must be > 0"),
+    (dict(spacing=(1.0, -2.0)), SpacingError, "spacing must be > 0"),
+    (dict(spacing=(1.0, 1.0, 1.0)), SpacingError, "spacing must be two numbers"),
+    (dict(spacing=(np.nan, 1.0)), SpacingError, "spacing must be finite"),
+    (dict(spacing="ab"), SpacingError, "spacing must be two numbers"),
+    (dict(offset=(0.0,)), VolumeError, "offset must be two numbers"),
+    (dict(offset=(np.inf, 0.0)), VolumeError, "offset must be finite"),
+    (dict(min_area=-1.0), SliceReconError, "min_area"),
+    (dict(min_area=np.nan), SliceReconError, "min_area"),
+    (dict(min_area="big"), SliceReconError, "min_area"),
+    (dict(sample_spacing=0.0), SpacingError, "sample_spacing"),
+    (dict(sample_spacing=np.inf), SpacingError, "sample_spacing"),
+])
+def test_bad_options(kw, error, match):
+    m = np.zeros((8, 8), bool)
+    m[2:6, 2:6] = True
+    with pytest.raises(error, match=match):
+        slice_contours(m, **kw)
