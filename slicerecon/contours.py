@@ -22,7 +22,7 @@ import numpy as np
 
 from .curves import point_in_polygon
 from .curves import resample as _resample
-from .errors import LabelError, SliceReconError, SpacingError, VolumeError
+from .errors import SliceReconError, SpacingError, VolumeError
 from .tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
 
 __all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
@@ -417,14 +417,18 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
        first harmonics (the best-fit ellipse) always pass, so a small loop never
        vanishes.  No sample is moved more than ``CONTOUR_MAX_SHIFT_PX`` = 0.5 px from the
        raw sample it came from, so the result stays within half a pixel of the
-       marching-squares polyline: true to the pixel data.  The price of the flat pass
-       band is a slight ringing next to sharp corners: along the sides of a square it
-       stays below 0.1 px.  On rasterised disks of radius
-       5 to 50 px the mean and area-equivalent radii stay within 0.1 px of the raw ones
-       and the staircase's total absolute turning drops to that of a convex curve.
+       marching-squares polyline: true to the pixel data.  Measured on rasterised
+       disks of radius 5 to 50 px: mean and area-equivalent radii within 0.1 px of the
+       true radius; total absolute turning (1 for a convex loop) down from 5.8 to 1.0 at
+       r = 20 px and from 14 to about 1.4 at r = 50 px, where flat runs longer than the
+       pass band stay as a faint undulation.  The price of the flat pass band is a slight
+       ringing next to sharp corners, below 0.1 px along the sides of a square.  On
+       boundaries that wind at the pixel scale (dense noise) the clamp rules and the loop
+       is only as smooth as half a pixel allows.
     5. **Resampling** (``resample=True``) in mm at ``sample_spacing``.
     6. **Safety**: if smoothing or resampling makes a loop touch or cross itself or
-       another loop of the slice (rare; thin necks and saddles in noise), that loop falls
+       another loop of the slice (not seen on noise or real label maps, but guarded
+       against: loops of one slice can pass within 0.7 px at saddles), that loop falls
        back to the resampled unsmoothed polyline, and if that still crosses, to the
        marching-squares vertices themselves, which never cross.
 
@@ -554,8 +558,6 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
     (3, [1], [0.0, 2.0, 4.0])
     """
     mask = volume.mask(label)  # raises LabelError naming the file if the label is absent
-    if not mask.any():
-        raise LabelError(f"{volume.path or 'labels'}: label {label!r} is not in the volume")
     dz, dy, dx = (float(s) for s in volume.spacing)
     fx, fy, fz = (float(v) for v in volume.frame_origin)
     n_slices = mask.shape[0]
