@@ -42,6 +42,7 @@ TIFF_STACKS = [
     ("hollow_shell", "hollow_shell", {}),
     ("two_objects", "two_objects", {}),
     ("two_objects_labels", "two_objects", {"label_map": True}),
+    ("twisted_ellipsoid", "twisted_ellipsoid", {}),
 ]
 
 #: The NRRD stack: a sphere away from the origin, so the file's origin is not zero.
@@ -139,7 +140,10 @@ def _readme(truth: dict) -> str:
         "Volumes and areas are closed forms (sphere, ellipsoid by Carlson's R_G, torus",
         "2 pi^2 R r^2 and 4 pi^2 R r, shell = difference / sum, two objects = sums) except the",
         "Y-tube's, which are Richardson-extrapolated from two projected marching-cubes meshes",
-        "(0.4 and 0.2 mm) with the stated error bound.  `two_objects` paints both objects with",
+        "(0.4 and 0.2 mm) with the stated error bound, and the twisted ellipsoid's area",
+        "(its volume is exact: a twist keeps every slice's area), extrapolated likewise from",
+        "two twisted icosphere meshes.  The twisted ellipsoid's slices turn by 10 degrees per",
+        "4 mm slice; a plain ellipsoid's parallel slices never turn (they are homothetic).  `two_objects` paints both objects with",
         "label 1; `two_objects_labels` paints the ellipsoid with label 2.",
         "",
     ]

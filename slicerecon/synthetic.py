@@ -36,6 +36,7 @@ __all__ = [
     "CapsuleTree",
     "Shell",
     "Disjoint",
+    "Twisted",
     "StackGeometry",
     "SHAPES",
     "make_shape",
@@ -46,6 +47,7 @@ __all__ = [
     "y_tube",
     "hollow_shell",
     "two_objects",
+    "twisted_ellipsoid",
     "ellipsoid_area",
     "make_stack",
     "write_stack",
@@ -97,16 +99,6 @@ def _rotation(angles_deg) -> np.ndarray:
 
     a = _vec3(angles_deg, "angles_deg")
     return Rotation.from_euler("xyz", a, degrees=True).as_matrix()
-
-
-def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (tuple, list)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 # --------------------------------------------------------------------------------------
@@ -506,6 +498,100 @@ class Shell(Shape):
 
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
+class Twisted(Shape):
+    """A shape twisted about the vertical line through its centre: slice contours that turn.
+
+    The point ``p`` is inside iff ``T^-1(p)`` is inside ``base``, where ``T`` turns each
+    plane of constant ``z`` rigidly about ``(cx, cy)`` by ``rate * (z - cz)`` degrees.
+
+    Notes
+    -----
+    ``T`` maps each slice rigidly, so it preserves volume: the volume is the base's, exact.
+    The area has no closed form: it is measured on the base's truth mesh mapped by ``T``
+    (vertices exactly on the surface) at two edge lengths and Richardson-extrapolated, with
+    :attr:`area_error` the size of that step (a bound for a second-order error).
+    """
+
+    base: Shape
+    rate: float            # degrees per mm of z
+    name: str = "twisted"
+    params: dict = dataclasses.field(default_factory=dict)
+
+    #: edge (mm) of the finer of the two meshes that measure the area
+    measure_edge: float = 0.5
+
+    @property
+    def center(self):
+        lo, hi = self.base.bounds
+        return 0.5 * (lo + hi)
+
+    def _turn(self, points, sign):
+        c = self.center
+        d = np.asarray(points, dtype=float) - c
+        a = sign * np.radians(self.rate) * d[:, 2]
+        ca, sa = np.cos(a), np.sin(a)
+        return np.column_stack([ca * d[:, 0] - sa * d[:, 1], sa * d[:, 0] + ca * d[:, 1], d[:, 2]]) + c
+
+    def implicit(self, points):
+        return self.base.implicit(self._turn(points, -1.0))
+
+    @property
+    def volume(self):
+        return self.base.volume
+
+    @property
+    def volume_error(self):
+        return self.base.volume_error
+
+    def _measures(self):
+        out = []
+        for e in (2 * self.measure_edge, self.measure_edge):
+            V, F = self.truth_mesh(edge=e)
+            out.append(_mesh_area(V, F))
+        step = (out[1] - out[0]) / 3.0
+        return out[1] + step, abs(step) + self.base.area_error
+
+    @functools.cached_property
+    def _area_pair(self):
+        return self._measures()
+
+    @property
+    def area(self):
+        return self._area_pair[0]
+
+    @property
+    def area_error(self):
+        return self._area_pair[1]
+
+    @property
+    def bounds(self):
+        """``(2, 3)`` box mm that contains the shape (the base's box turned through all angles)."""
+        lo, hi = self.base.bounds
+        c = self.center
+        rad = float(np.hypot(*(np.maximum(np.abs(lo - c), np.abs(hi - c))[:2])))
+        return np.array([[c[0] - rad, c[1] - rad, lo[2]], [c[0] + rad, c[1] + rad, hi[2]]])
+
+    def truth_mesh(self, *, edge: float = 1.0):
+        """The base's truth mesh mapped by the twist ``(V, F)``; vertices on the surface.
+
+        The twist stretches edges by up to ``sqrt(1 + (rate rho)^2)`` at distance ``rho``
+        from the axis, so the base mesh is made finer by that factor.
+        """
+        edge = _positive(edge, "edge")
+        lo, hi = self.base.bounds
+        rho = float(np.hypot(*(np.maximum(np.abs(lo - self.center), np.abs(hi - self.center))[:2])))
+        stretch = math.sqrt(1.0 + (np.radians(self.rate) * rho) ** 2)
+        V, F = self.base.truth_mesh(edge=edge / stretch)
+        return self._turn(V, 1.0), F
+
+    def translated(self, offset):
+        p = dict(self.params)
+        if "center" in p:
+            p["center"] = (np.asarray(p["center"], float) + _vec3(offset, "offset")).tolist()
+        return dataclasses.replace(self, base=self.base.translated(offset), params=p)
+
+
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
 class Disjoint(Shape):
     """Several disjoint shapes in one stack, each painted with its own label.
 
@@ -772,6 +858,25 @@ def two_objects(*, label_map: bool = False, separation: float = 36.0,
                     params={"label_map": bool(label_map), "separation": s, "center": c.tolist()})
 
 
+def twisted_ellipsoid(*, semi_axes=(18.0, 9.0, 24.0), rate_deg_per_mm: float = 2.5,
+                      center=(0.0, 0.0, 0.0)) -> Twisted:
+    """An upright ellipsoid twisted about its vertical axis: slices are ellipses that turn.
+
+    The axis-aligned ellipsoid with ``semi_axes`` (the long one along z by default) is
+    twisted by ``rate_deg_per_mm`` degrees per mm of height about the vertical line through
+    ``center``; its slices are congruent to the untwisted ones but turn by ``rate * dz``
+    from slice to slice (120 degrees from bottom to top by default).  Volume exact (a twist
+    keeps each slice's area); area converged numerically, see :class:`Twisted`.
+    """
+    rate = float(rate_deg_per_mm)
+    if not math.isfinite(rate):
+        raise SliceReconError(f"rate_deg_per_mm must be finite; got {rate_deg_per_mm!r}")
+    base = ellipsoid(semi_axes=semi_axes, angles_deg=(0.0, 0.0, 0.0), center=center)
+    return Twisted(base, rate, name="twisted_ellipsoid",
+                   params={"semi_axes": base.params["semi_axes"], "rate_deg_per_mm": rate,
+                           "center": base.params["center"]})
+
+
 #: Named shapes: ``make_shape(name, **params)`` calls ``SHAPES[name](**params)``.
 SHAPES = {
     "sphere": sphere,
@@ -781,6 +886,7 @@ SHAPES = {
     "y_tube": y_tube,
     "hollow_shell": hollow_shell,
     "two_objects": two_objects,
+    "twisted_ellipsoid": twisted_ellipsoid,
 }
 
 

@@ -38,6 +38,7 @@ RHO = {
     "y_tube": 5.0,
     "hollow_shell": 8.0 ** 2 / 12.0,
     "two_objects": 8.0 ** 2 / 14.0,
+    "twisted_ellipsoid": 9.0 ** 2 / 24.0,
 }
 CHORD_C = 0.5
 
@@ -119,7 +120,7 @@ def test_closed_form_values_of_the_default_shapes(shapes):
     assert two.volume_of(1) == pytest.approx(4 / 3 * math.pi * 12 ** 3, rel=1e-15)
     assert two.area_of(2) == pytest.approx(syn.ellipsoid_area(14, 9, 8), rel=1e-15)
     for name, s in shapes.items():
-        if name != "y_tube":
+        if name not in ("y_tube", "twisted_ellipsoid"):
             assert s.volume_error == 0 and s.area_error == 0
 
 
@@ -144,17 +145,20 @@ def test_truth_mesh_is_closed_oriented_and_converges_to_exact_measures(shapes, n
         # every vertex lies on the exact surface
         if name == "y_tube":
             assert np.abs(s.implicit(V)).max() < 1e-9
+        elif name == "twisted_ellipsoid":
+            assert np.abs(s.implicit(V)).max() < 1e-11
         else:
             assert np.abs(s.implicit(V)).max() < 1e-12
     # second order: halving the edge divides the error by about 4
     (v1, a1), (v2, a2) = errs
-    if name != "y_tube":  # its 'exact' values are extrapolated from meshes of this kind
-        assert 0.15 < v2 / v1 < 0.35 and 0.15 < a2 / a1 < 0.35
+    assert 0.15 < v2 / v1 < 0.35
+    if name not in ("y_tube", "twisted_ellipsoid"):  # their areas are extrapolated from such meshes
+        assert 0.15 < a2 / a1 < 0.35
 
 
 def test_truth_mesh_topology(shapes):
     euler = {"sphere": 2, "ellipsoid": 2, "torus_lying": 0, "torus_standing": 0, "y_tube": 2,
-             "hollow_shell": 4, "two_objects": 4}
+             "hollow_shell": 4, "two_objects": 4, "twisted_ellipsoid": 2}
     for name, chi in euler.items():
         m = _trimesh(*shapes[name].truth_mesh(edge=2.0))
         assert m.euler_number == chi, name
@@ -221,6 +225,7 @@ def test_y_tube_volume_by_randomly_shifted_point_sampling(shapes):
 #: lattice aligned with the shape the error is a lattice-point-counting fluctuation (the
 #: Gauss circle problem), measured 0.02-0.2 % for the ellipsoids and 0.7-1.7 % for the tubes.
 VOXEL_TOL = {"sphere": 5e-3, "ellipsoid": 5e-3, "hollow_shell": 5e-3, "two_objects": 5e-3,
+             "twisted_ellipsoid": 5e-3,
              "torus_lying": 3e-2, "torus_standing": 3e-2, "y_tube": 3e-2}
 
 
@@ -369,6 +374,28 @@ def test_ellipsoid_slices_are_rotated_and_shifting(shapes):
     assert np.all(np.minimum(a % 90, 90 - a % 90) > 5.0)  # major axis not along x or y
 
 
+def test_twisted_ellipsoid_slices_turn_and_stay_congruent(shapes):
+    s = shapes["twisted_ellipsoid"]
+    rate = s.params["rate_deg_per_mm"]
+    a, b, c = s.params["semi_axes"]
+    lab, geo = syn.make_stack(s, spacing=(4.0, 0.25, 0.25))
+    x, y, z = geo.axis_positions()
+    for k, m in enumerate(lab):
+        if abs(z[k]) > 0.75 * c:
+            continue
+        jj, ii = np.nonzero(m)
+        px, py = x[ii], y[jj]
+        w, v = np.linalg.eigh(np.cov(np.vstack([px, py])))
+        angle = math.degrees(math.atan2(v[1, 1], v[0, 1]))
+        turn = (angle - rate * z[k] + 90) % 180 - 90
+        assert abs(turn) < 1.0, z[k]  # major axis at rate * z degrees from x
+        # area of the section: pi a b (1 - z^2 / c^2), as untwisted
+        assert m.sum() * 0.25 ** 2 == pytest.approx(math.pi * a * b * (1 - z[k] ** 2 / c ** 2), rel=1e-2)
+    assert s.volume == pytest.approx(4 / 3 * math.pi * a * b * c, rel=1e-15) and s.volume_error == 0
+    assert 0 < s.area_error < 1e-4 * s.area
+    assert s.area > syn.ellipsoid_area(a, b, c)  # twisting stretches the surface
+
+
 # ------------------------------------------------------------------ files
 
 def test_tiff_round_trip_of_spacing_and_labels(tmp_path):
@@ -477,7 +504,7 @@ def test_pipeline_main_writes_what_is_shipped(tmp_path):
         a.pop("command"), b.pop("command")
         assert a == b
         assert np.array_equal(_read(tmp_path / a["file"])[0], _read(SYNTHETIC / b["file"])[0])
-    assert (tmp_path / "README.md").read_text().count(".tif`") == 8
+    assert (tmp_path / "README.md").read_text().count(".tif`") == 9
 
 
 # ------------------------------------------------------------------ 2D pairs
@@ -597,6 +624,8 @@ def test_shape_and_stack_errors(shapes):
         syn.hollow_shell(radius=10.0)
     with pytest.raises(SliceReconError, match="overlap"):
         syn.two_objects(separation=20.0)
+    with pytest.raises(SliceReconError, match="rate_deg_per_mm"):
+        syn.twisted_ellipsoid(rate_deg_per_mm=float("nan"))
     with pytest.raises(SliceReconError, match="edge"):
         shapes["torus_lying"].truth_mesh(edge=0.0)
     with pytest.raises(SpacingError, match="spacing"):
