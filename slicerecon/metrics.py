@@ -642,6 +642,13 @@ def vertex_areas(V, F) -> np.ndarray:
         The diagonal of libigl's ``massmatrix(V, F, MASSMATRIX_TYPE_VORONOI)``: the Voronoi
         cell of the vertex within each non-obtuse incident triangle, and half or a quarter
         of an obtuse one.  The entries sum to :func:`area`; unreferenced vertices get 0.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> bool(np.isclose(vertex_areas(V, F).sum(), area(V, F)))
+    True
     """
     import igl
 
@@ -683,6 +690,14 @@ def mean_curvature_igl(V, F) -> np.ndarray:
     See Also
     --------
     mean_curvature_meshlab : the same operator in pymeshlab, as an independent check.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(subdivisions=3, radius=2.0)
+    >>> H = mean_curvature_igl(s.vertices, s.faces)
+    >>> bool(np.allclose(H, 0.5, rtol=1e-4))
+    True
     """
     import igl
 
@@ -716,6 +731,13 @@ def gaussian_curvature_igl(V, F, *, integrated: bool = False) -> np.ndarray:
         mesh the defects sum to ``2 pi chi`` exactly (discrete Gauss-Bonnet).  ``NaN`` at
         unreferenced vertices for the pointwise value; at boundary vertices the defect
         is not a curvature.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> bool(np.isclose(gaussian_curvature_igl(V, F, integrated=True).sum(), 4 * np.pi))
+    True
     """
     import igl
 
@@ -832,6 +854,13 @@ def mean_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
         :func:`vertex_areas` (libigl's mass matrix, for both backends, so that the two
         differ only by ``H``).  ``1/R^2`` for a sphere of radius ``R``; scale-dependent
         (multiply by the area for the dimensionless Willmore-type energy).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(subdivisions=3, radius=2.0)
+    >>> round(mean_sq_mean_curvature(s.vertices, s.faces), 4)
+    0.25
     """
     H = _mean_curvature(V, F, backend)
     A = vertex_areas(V, F)
@@ -850,6 +879,14 @@ def max_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
         Triangles of a closed mesh.
     backend : {"igl", "meshlab"}
         Which library computes ``H``, as in :func:`mean_sq_mean_curvature`.
+
+    Notes
+    -----
+    A per-vertex extreme: on a good mesh it converges to the largest ``H^2`` of the
+    surface (``1/R^2`` on a sphere), but at a vertex whose mixed area is tiny (marching
+    cubes slivers) the cotangent ``H`` is not a curvature, and the maximum can be orders of
+    magnitude above the smooth surface's (a marching-cubes sphere of radius 9.7 mm on a
+    1 mm grid gives about 1e5 / R^2).  Compare it only between meshes of like quality.
     """
     H = _mean_curvature(V, F, backend)
     return float(np.nanmax(H**2))
@@ -941,6 +978,14 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
         If a mesh is malformed or has zero area.
     SliceReconError
         If ``density`` or ``max_samples`` is not positive.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> a = trimesh.creation.icosphere(subdivisions=4, radius=10.0)
+    >>> d = surface_distance(a.vertices, a.faces, a.vertices * 1.05, a.faces)
+    >>> round(d["mean"], 2), round(d["hd95"], 2), round(d["rel_volume_error"], 3)
+    (0.5, 0.5, -0.136)
     """
     V, F = as_mesh(V, F, name="mesh")
     V_true, F_true = as_mesh(V_true, F_true, name="true mesh")
@@ -1071,6 +1116,14 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
         (``"..._meshlab"``); ``"dihedral_max"`` (radians, largest bending angle);
         ``"accuracy"`` when ``truth`` is given.  Values are plain Python ``float``, ``int``,
         ``bool``, ``str``, ``list`` or ``None``.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> r = mesh_report(V, F)
+    >>> r["check"]["ok"], round(r["volume"], 6), round(r["volume_meshlab"], 6)
+    (True, 0.166667, 0.166667)
     """
     V, F = as_mesh(V, F)
     chk = check_mesh(V, F, self_intersections=self_intersections)

@@ -547,6 +547,21 @@ def test_torus_curvature_per_vertex_both_libraries(R, r):
         assert np.all(Hi[inner] < 0) and np.all(Hm[inner] < 0)
 
 
+def test_torus_mean_and_max_squared_mean_curvature():
+    """Willmore energy of a torus of revolution: int H^2 dA = pi^2 (R/r) / sqrt(1 - r^2/R^2),
+    so the area-weighted mean of H^2 is 1 / (4 r^2 sqrt(1 - r^2/R^2)); the largest H^2 is
+    on the outer equator, ((R + 2r) / (2r (R + r)))^2.  On the 100 x 50 grid both backends
+    match to 1e-4 and 1e-3 relative (observed 1.9e-5 and 1.9e-4; an unweighted mean of H^2
+    would be 10 % off)."""
+    R, r = 3.0, 1.0
+    V, F, _ = torus(R, r, 100, 50)
+    mean_sq = 1 / (4 * r**2 * np.sqrt(1 - r**2 / R**2))
+    max_sq = ((R + 2 * r) / (2 * r * (R + r))) ** 2
+    for b in ("igl", "meshlab"):
+        assert M.mean_sq_mean_curvature(V, F, backend=b) == pytest.approx(mean_sq, rel=1e-4)
+        assert M.max_sq_mean_curvature(V, F, backend=b) == pytest.approx(max_sq, rel=1e-3)
+
+
 def test_gauss_bonnet_is_exact():
     """The angle defects sum to 2 pi chi to round-off, whatever the vertex positions."""
     rng = np.random.default_rng(0)
@@ -628,6 +643,30 @@ def test_concentric_spheres_are_half_a_millimetre_apart():
     assert d["volume_error"] == pytest.approx(M.volume(Va, Fa) - M.volume(Vb, Fb), rel=1e-12)
     assert d["rel_volume_error"] == pytest.approx(10**3 / 10.5**3 - 1, abs=3 * max(sa, sb) / 10)
     assert d["n_samples"] == int(np.ceil(2.0 * M.area(Va, Fa)))
+
+
+def test_hd95_is_the_larger_directed_percentile_not_the_pooled_one():
+    """Truth = the sphere of radius 10 plus a sphere of radius 3 centred 30 mm away (8 % of
+    its area).  Surface -> truth distances are all 0; truth -> surface ones are 0 on the big
+    sphere and in [17, 23 + s] on the small one, so the truth's directed 95th percentile lies
+    in that range, whereas the pooled 95th percentile (4 % of the union is far) would be 0."""
+    Va, Fa = icosphere(10.0, 4)
+    Vt, Ft = merge((Va, Fa), icosphere(3.0, 3, (30.0, 0, 0)))
+    _, s = inradius_defect(Va, Fa)
+    d = M.surface_distance(Va, Fa, Vt, Ft, density=2.0)
+    assert d["mean_to_true"] < 1e-9 and d["hd95_to_true"] < 1e-9
+    assert 17.0 <= d["hd95_from_true"] <= 23.0 + s
+    assert d["hd95"] == d["hd95_from_true"]
+    assert 23.0 - 1e-9 <= d["hausdorff"] <= 23.0 + s
+    # the symmetric mean is the mean over the union of both sample sets
+    ns, nt = d["n_samples"], d["n_samples_true"]
+    assert d["mean"] == pytest.approx((ns * d["mean_to_true"] + nt * d["mean_from_true"]) / (ns + nt),
+                                      rel=1e-12)
+    # the truth's far samples are 8 % of its area: its directed mean is 8 % of [17, 23 + s],
+    # give or take 5 binomial standard deviations of the share of samples on the small sphere
+    p = 9.0 / 109.0
+    share = 5 * np.sqrt(p * (1 - p) / nt)
+    assert 17.0 * (p - share) <= d["mean_from_true"] <= (23.0 + s) * (p + share)
 
 
 def test_a_mesh_is_at_distance_zero_from_itself():
