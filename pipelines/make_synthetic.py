@@ -49,6 +49,20 @@ TIFF_STACKS = [
 NRRD_STACK = ("sphere", "sphere", {"center": [10.0, -6.0, 35.0]})
 
 
+def _count(mask2d) -> int:
+    """4-connected components of a 2D mask."""
+    from scipy import ndimage
+
+    return int(ndimage.label(mask2d)[1])
+
+
+def _holes_mask(mask2d):
+    """Background pixels not 4-connected to the border (the holes of the mask)."""
+    from scipy import ndimage
+
+    return ndimage.binary_fill_holes(mask2d) & ~mask2d
+
+
 def _fmt(v: float) -> str:
     return f"{v:g}"
 
@@ -94,6 +108,8 @@ def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> 
             "labels": per_label,
             "voxels": int(np.count_nonzero(labels)),
             "voxel_volume_mm3": geo.voxel_volume,
+            "slice_components": [_count(m) for m in labels > 0],
+            "slice_holes": [_count(_holes_mask(m)) for m in labels > 0],
             "recreate": ("make_stack(make_shape(shape, **params), spacing=spacing_zyx_mm, "
                          "origin=origin_xyz_mm, size=size_zyx)"),
             "command": command,
@@ -101,7 +117,9 @@ def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> 
     truth = {
         "about": ("Ground truth of the synthetic stacks. Coordinates in mm; spacing (dz, dy, dx); "
                   "origin (x, y, z) is the centre of voxel (0, 0, 0). A voxel carries a label iff "
-                  "its centre is strictly inside the shape. Volumes and areas are exact "
+                  "its centre is strictly inside the shape. slice_components and slice_holes "
+                  "count, per slice from k = 0, the 4-connected components of the mask and of "
+                  "its holes. Volumes and areas are exact "
                   "(closed forms) where the error is 0, else numerically converged within the "
                   "stated absolute error. The truth surface of each stack is "
                   "slicerecon.synthetic.make_shape(shape, **params).truth_mesh()."),
@@ -125,8 +143,8 @@ def _readme(truth: dict) -> str:
         "`shape` and `params` from `truth.json`, in the same mm frame as the stack.",
         "",
         "| file | shape | size (Z, Y, X) | spacing (dz, dy, dx) mm | origin (x, y, z) mm "
-        "| labels | volume mm^3 | area mm^2 | voxels x voxel volume mm^3 |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| labels | volume mm^3 | area mm^2 | voxels x voxel volume mm^3 | components per slice |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in truth["stacks"]:
         vol = f"{e['volume_mm3']:.2f}" + (f" ± {e['volume_error_mm3']:.2f}" if e["volume_error_mm3"] else "")
@@ -134,7 +152,8 @@ def _readme(truth: dict) -> str:
         lines.append(
             f"| `{e['file']}` | {e['shape']} | {tuple(e['size_zyx'])} | {tuple(e['spacing_zyx_mm'])} "
             f"| {tuple(e['origin_xyz_mm'])} | {', '.join(e['labels'])} | {vol} | {area} "
-            f"| {e['voxels'] * e['voxel_volume_mm3']:.0f} |")
+            f"| {e['voxels'] * e['voxel_volume_mm3']:.0f} "
+            f"| {_runs(e['slice_components'], e['slice_holes'])} |")
     lines += [
         "",
         "Volumes and areas are closed forms (sphere, ellipsoid by Carlson's R_G, torus",
@@ -148,6 +167,13 @@ def _readme(truth: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _runs(comps, holes) -> str:
+    """Run-length summary of a per-slice count: '1 -> 2 -> 1', holes in brackets."""
+    keys = [(c, h) for c, h in zip(comps, holes) if c]
+    runs = [k for i, k in enumerate(keys) if i == 0 or k != keys[i - 1]]
+    return " -> ".join(f"{c}" + (f" ({h} hole{'s' if h > 1 else ''})" if h else "") for c, h in runs)
 
 
 def render(truth: dict, data: Path, out: Path) -> list[Path]:

@@ -487,6 +487,8 @@ def test_truth_json_matches_the_shipped_files():
         for axis in range(3):
             prof = arr.any(axis=tuple(a for a in range(3) if a != axis))
             assert not prof[0] and not prof[-1]
+        assert e["slice_components"] == [_components(m) for m in arr > 0]
+        assert e["slice_holes"] == [_holes(m) for m in arr > 0]
         assert e["command"] == truth["command"]
     assert truth["command"] == "python pipelines/make_synthetic.py --out data_synthetic --dz 4 --dxy 1"
 
