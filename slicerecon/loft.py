@@ -1,0 +1,543 @@
+"""The b-morph loft: one closed surface through every contour of one label.
+
+The stack's contours are paired between consecutive slices (:mod:`slicerecon.pairing`) and
+each group gets one treatment:
+
+``b-morph``
+    A ``1-1`` pair that passes the b-compatibility check: the slab is swept by the ball-map
+    trajectories of the chosen path (circular by default), sampled at ``frames - 1``
+    horizontal rows; its bottom and top rows are the contours' own vertices.
+``shape-based``
+    Every other group (``1-n``, ``n-1``, ``n-m`` branching, and ``1-1`` pairs that are not
+    b-compatible): the zero level set of the linear blend of the two slices' signed
+    distances, extracted by marching cubes strictly inside the slab and joined to the
+    contours' own vertices by a strip one frame high.  It handles any change of topology
+    and stays closed and manifold; it is not C1 at the slices.
+``cap``
+    Where an object or a hole starts or ends (``1-0``, ``0-1``, and every contour of the
+    first and last slice): the region closes within ``cap_height`` (default half the slice
+    spacing) by a dome whose trajectories run from each contour vertex to its point on the
+    region's medial axis, leaving the contour at the slab's speed and arriving horizontally,
+    then a small flat lid.  ``cap="flat"`` closes with the flat region at the contour's
+    height; ``cap="none"`` leaves the ends open.
+
+C1 timing: every contour vertex on an interior slice has a trajectory down and one up.  Each
+trajectory keeps its 2D path and gets a monotone cubic Hermite timing of arc length against
+height; the in-plane speed per unit height at the vertex is the harmonic mean of the two
+slabs' secant speeds where both move the same way, and zero where they move opposite ways
+(the contour is at its widest or narrowest: the surface stands vertical there).  Circular
+and parabolic paths meet the contours at right angles, so matching that one number makes
+the surface tangent-continuous across the slice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .curves import cumulative_length, signed_area
+from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength, loop_params,
+                      outward_normals, project_params, quad_strip, triangulate_lid, zipper_strip)
+from .pairing import pair_stack
+
+__all__ = ["LoftSummary", "loft_stack", "CAP_MODES"]
+
+CAP_MODES = ("smooth", "flat", "none")
+
+
+@dataclass
+class LoftSummary:
+    """What the loft did: how many groups took which treatment, and the pairs that were not b-compatible."""
+
+    treatments: dict = field(default_factory=dict)
+    events: dict = field(default_factory=dict)
+    incompatible: list = field(default_factory=list)  # (k, lower index, upper index, reason)
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.treatments[key] = self.treatments.get(key, 0) + n
+
+    def line(self) -> str:
+        """One line for the CLI."""
+        parts = [f"{v} {k}" for k, v in sorted(self.treatments.items())]
+        return ", ".join(parts) if parts else "nothing lofted"
+
+    def as_dict(self) -> dict:
+        return {"treatments": dict(self.treatments), "events": dict(self.events),
+                "not_b_compatible": len(self.incompatible)}
+
+
+# ------------------------------------------------------------------------------ regions
+
+def _regions_that_end(contours, ending: set):
+    """Group ending contours of one slice into regions: a loop with its ending children.
+
+    Returns a list of lists of contour indices, the first being the region's outer loop.
+    """
+    regions = []
+    for i, c in enumerate(contours):
+        if i not in ending:
+            continue
+        if c.parent >= 0 and c.parent in ending:
+            continue  # it belongs to its parent's region
+        kids = [j for j, d in enumerate(contours) if d.parent == i and j in ending]
+        regions.append([i, *kids])
+    return regions
+
+
+def _region_medial(loops):
+    """Medial balls of a region bounded by several loops: ``(m, r, inward)`` per loop.
+
+    The first loop is the region's outer boundary; the others lie inside it.  Each vertex's
+    inward normal points into the region, and its disk is shrunk against every loop.
+    """
+    from scipy.spatial import cKDTree
+
+    from scipy.ndimage import gaussian_filter1d
+
+    from .curves import normals, segment_lengths
+
+    # the medial axis of a sampled contour grows a branch into every small corner: find the
+    # disks on a copy of the loops smoothed in arc length at 0.3 of their equivalent radius
+    smoothed = []
+    for lp in loops:
+        h = float(np.median(segment_lengths(lp, closed=True)))
+        size = np.sqrt(abs(signed_area(lp)) / np.pi)
+        sig = min(0.3 * size / max(h, 1e-12), len(lp) / 6.0)
+        smoothed.append(gaussian_filter1d(lp, sigma=sig, axis=0, mode="wrap") if sig >= 0.5 else lp)
+    loops = smoothed
+    allp = np.vstack(loops)
+    owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
+    base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
+    # into the region: into the first loop, out of the others
+    inward = np.vstack([normals(lp, closed=True) * np.sign(signed_area(lp)) * (1 if i == 0 else -1)
+                        for i, lp in enumerate(loops)])
+    tree = cKDTree(allp)
+    diam = float(np.linalg.norm(allp.max(0) - allp.min(0)))
+    r = np.full(len(allp), diam)
+    active = np.ones(len(allp), dtype=bool)
+    idx = np.arange(len(allp))
+    for _ in range(80):
+        a = np.flatnonzero(active)
+        if not len(a):
+            break
+        m = allp[a] + r[a, None] * inward[a]
+        d, j = tree.query(m)
+        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
+        ai, x = a[inside], allp[j[inside]] - allp[a[inside]]
+        denom = 2.0 * np.einsum("ij,ij->i", inward[ai], x)
+        new_r = np.einsum("ij,ij->i", x, x) / np.maximum(denom, 1e-300)
+        shrink = new_r < r[ai]
+        r[ai[shrink]] = new_r[shrink]
+        active[:] = False
+        active[ai[shrink]] = True
+    del owner
+    out = []
+    for i in range(len(loops)):
+        s = slice(base[i], base[i + 1])
+        out.append((allp[s] + r[s, None] * inward[s], _smooth_reach(r[s], allp[s]), inward[s]))
+    return out
+
+
+def _smooth_reach(r, loop):
+    """Low-pass the medial radius along the loop.
+
+    The medial axis of a sampled contour grows a branch into every small corner, and a cap
+    that followed each branch would carry a ridge to it.  A Gaussian in arc length, of width
+    a quarter of the median radius, keeps the cap's shape and drops those branches.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    from .curves import segment_lengths
+
+    h = float(np.median(segment_lengths(loop, closed=True)))
+    sigma = 0.25 * float(np.median(r)) / max(h, 1e-12)
+    if sigma < 0.5 or len(r) < 4:
+        return r
+    return gaussian_filter1d(r, sigma=min(sigma, len(r) / 4.0), mode="wrap")
+
+
+# ------------------------------------------------------------------------------ b-morph slabs
+
+@dataclass
+class _Slab:
+    k: int
+    lo: int
+    up: int
+    bm: object          # BallMap
+    traj: object        # Trajectories
+
+
+def _paths(bm, method: str):
+    """Trajectories of a ball-map for the loft: lengths, end directions and evaluation."""
+    from .paths import slab_trajectories
+
+    return slab_trajectories(bm, method)
+
+
+def _bmorph_speeds(slab, dz, outP, outQ):
+    """Signed secant speeds of a b-morph slab at the vertices of its lower and upper contour."""
+    bm, tr = slab.bm, slab.traj
+    nP, nQ = len(bm.P), len(bm.Q)
+    below_up = np.full(nP, np.nan)  # the slab as seen from the lower contour (its "above")
+    above_lo = np.full(nQ, np.nan)  # as seen from the upper contour (its "below")
+    sp = bm.vertex_p >= 0
+    sign0 = np.sign(np.einsum("ij,ij->i", tr.d0, outP[np.clip(bm.vertex_p, 0, nP - 1)]))
+    below_up[bm.vertex_p[sp]] = (tr.length / dz * sign0)[sp]
+    sq = bm.vertex_q >= 0
+    sign1 = np.sign(np.einsum("ij,ij->i", tr.d1, outQ[np.clip(bm.vertex_q, 0, nQ - 1)]))
+    above_lo[bm.vertex_q[sq]] = (tr.length / dz * sign1)[sq]
+    return below_up, above_lo
+
+
+def _interp_cyclic(s, s_vertices, values, period):
+    return np.interp(s, s_vertices, values, period=period)
+
+
+def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames):
+    bm, tr = slab.bm, slab.traj
+    dz = z1 - z0
+    sP = cumulative_length(bm.P, closed=True)
+    sQ = cumulative_length(bm.Q, closed=True)
+    vP = _interp_cyclic(bm.s_p, sP[:-1], np.abs(v_lo), sP[-1])
+    vQ = _interp_cyclic(bm.s_q, sQ[:-1], np.abs(v_up), sQ[-1])
+    u = np.arange(1, frames) / frames
+    s = hermite_arclength(u, tr.length, vP * dz, vQ * dz)
+    frac = np.divide(s, tr.length[:, None], out=np.zeros_like(s), where=tr.length[:, None] > 0)
+    xy = tr.at(frac)  # (M, frames-1, 2)
+    rows, pts = [], []
+    for r in range(frames - 1):
+        pts.append(np.column_stack([xy[:, r, :], np.full(len(xy), z0 + u[r] * dz)]))
+        rows.append(builder.add(pts[-1]))
+    tP = bm.s_p / sP[-1]
+    tQ = bm.s_q / sQ[-1]
+    builder.faces(zipper_strip(ids_lo, sP[:-1] / sP[-1], rows[0], tP))
+    for r in range(frames - 2):
+        builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
+    builder.faces(zipper_strip(rows[-1], tQ, ids_up, sQ[:-1] / sQ[-1]))
+
+
+# ------------------------------------------------------------------------------ caps
+
+def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing):
+    """Close a region (outer loop + ending children) above (``top``) or below a slice."""
+    sgn = 1.0 if top else -1.0
+    outer_is_hole = signed_area(loops[0]) < 0
+    facing_up = top != outer_is_hole
+    if mode == "flat":
+        _lid(builder, loops, loop_ids, facing_up=facing_up)
+        return
+    med = _region_medial(loops)
+    reach_all = np.concatenate([mr[1] for mr in med])
+    rows_n = int(np.clip(np.ceil(max(height, np.percentile(reach_all, 90)) / spacing), 2, 32))
+    tau_max = 0.92
+    tau = tau_max * np.arange(1, rows_n + 1) / rows_n
+    last_ids, last_xy = [], []
+    for lp, ids, (m, reach, inward), v in zip(loops, loop_ids, med, v_loops):
+        lead = np.abs(v) * height
+        travel, rise = cap_profile(tau, reach, height, lead)
+        prev, prev_pts = ids, np.column_stack([lp, np.full(len(lp), z)])
+        for r in range(rows_n):
+            xy = lp + inward * travel[:, r:r + 1]
+            pts = np.column_stack([xy, np.full(len(lp), z + sgn * rise[0, r])])
+            row = builder.add(pts)
+            if top:
+                builder.faces(quad_strip(prev, row, prev_pts, pts))
+            else:
+                builder.faces(quad_strip(row, prev, pts, prev_pts))
+            prev, prev_pts = row, pts
+        last_ids.append(prev)
+        last_xy.append(lp + inward * travel[:, -1:])
+    _lid(builder, last_xy, last_ids, facing_up=facing_up)
+
+
+def _lid(builder, loops_xy, loop_ids, *, facing_up):
+    """Flat triangulation of a region bounded by an outer loop and loops inside it."""
+    import manifold3d
+
+    polys, ids = [], []
+    for i, (xy, lid) in enumerate(zip(loops_xy, loop_ids)):
+        xy = np.asarray(xy, dtype=float)
+        ccw = signed_area(xy) > 0
+        want_ccw = i == 0  # manifold3d: outer CCW, holes CW
+        if ccw != want_ccw:
+            xy, lid = xy[::-1], np.asarray(lid)[::-1]
+        polys.append(xy)
+        ids.append(np.asarray(lid))
+    tri = np.asarray(manifold3d.triangulate(polys), dtype=np.intp)
+    allids = np.concatenate(ids)[tri]  # counter-clockwise from +z: normal up
+    builder.faces(allids if facing_up else allids[:, ::-1])
+
+
+# ------------------------------------------------------------------------------ fallback slab
+
+def _sdf(loops, X, Y, h):
+    """Signed distance (positive inside any loop, even-odd) on the grid points."""
+    from matplotlib.path import Path
+    from scipy.spatial import cKDTree
+
+    from .curves import resample
+
+    dense = np.vstack([resample(lp, spacing=h / 4, closed=True) for lp in loops])
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    d, _ = cKDTree(dense).query(pts)
+    inside = np.zeros(len(pts), dtype=bool)
+    for lp in loops:
+        inside ^= Path(lp).contains_points(pts)
+    return np.where(inside, d, -d).reshape(X.shape)
+
+
+def _boundary_loops(F):
+    """Directed boundary loops of an oriented mesh with manifold boundary: list of vertex-id arrays."""
+    e = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    b = e[cnt[inv.ravel()] == 1]
+    nxt = dict(zip(b[:, 0].tolist(), b[:, 1].tolist()))
+    if len(nxt) != len(b):
+        raise _FallbackError("boundary of the shape-based slab is not manifold")
+    loops, seen = [], set()
+    for start in b[:, 0].tolist():
+        if start in seen:
+            continue
+        lp = [start]
+        seen.add(start)
+        cur = nxt[start]
+        while cur != start:
+            lp.append(cur)
+            seen.add(cur)
+            cur = nxt[cur]
+        loops.append(np.array(lp))
+    return loops
+
+
+class _FallbackError(RuntimeError):
+    pass
+
+
+def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is_hole, h,
+                      frames):
+    """Shape-based slab between two sets of loops, joined to their vertices; see module notes."""
+    from skimage.measure import marching_cubes
+
+    allp = np.vstack(lo_loops + up_loops)
+    lo_xy = allp.min(0) - 3 * h
+    hi_xy = allp.max(0) + 3 * h
+    xs = np.arange(lo_xy[0], hi_xy[0] + h, h)
+    ys = np.arange(lo_xy[1], hi_xy[1] + h, h)
+    X, Y = np.meshgrid(xs, ys)
+    f0, f1 = _sdf(lo_loops, X, Y, h), _sdf(up_loops, X, Y, h)
+    dz = z1 - z0
+    for nf in (max(3, frames), max(6, 2 * frames), max(12, 4 * frames)):
+        u = np.arange(1, nf) / nf
+        field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
+        field[field == 0] = 1e-9 * h
+        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(dz / nf, h, h),
+                                            allow_degenerate=False)
+        V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0], verts[:, 0] + z0 + dz / nf])
+        # with the vertices' axes reversed to (x, y, z), scikit-image's winding faces towards
+        # lower field: out of the loops' interiors (tests check the winding of every piece)
+        F = faces.astype(np.intp)
+        try:
+            loops = _boundary_loops(F)
+        except _FallbackError:
+            continue
+        zb, zt = z0 + dz / nf, z1 - dz / nf
+        bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < 1e-6 * max(dz, 1)]
+        top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-6 * max(dz, 1)]
+        if len(bot) + len(top) != len(loops):
+            continue
+        mb = _match_rings(V, bot, lo_loops)
+        mt = _match_rings(V, top, up_loops)
+        if mb is None or mt is None:
+            continue
+        if is_hole:
+            F = F[:, ::-1]
+        base = builder.add(V)[0]
+        builder.faces(F + base)
+        for ring, c in zip(bot, mb):
+            _join_ring(builder, V[ring], ring + base, lo_loops[c], lo_ids[c], ring_above=True)
+        for ring, c in zip(top, mt):
+            _join_ring(builder, V[ring], ring + base, up_loops[c], up_ids[c], ring_above=False)
+        return nf
+    raise _FallbackError("shape-based slab: the level set does not match the contours")
+
+
+def _match_rings(V, rings, loops):
+    """Assign each ring to the loop it runs along (a bijection), or None."""
+    from scipy.spatial import cKDTree
+
+    if len(rings) != len(loops):
+        return None
+    trees = [cKDTree(lp) for lp in loops]
+    cost = np.array([[trees[c].query(V[ring, :2])[0].mean() for c in range(len(loops))]
+                     for ring in rings])
+    from scipy.optimize import linear_sum_assignment
+
+    r, c = linear_sum_assignment(cost)
+    out = np.empty(len(rings), dtype=int)
+    out[r] = c
+    return out
+
+
+def _join_ring(builder, V, ring_ids, loop, loop_ids, *, ring_above):
+    """``V`` is ``(k, 3)``: the ring's own positions, in ring order."""
+    """Zipper strip between a marching-cubes ring and a contour's own vertices."""
+    pts = V[:, :2]
+    if (signed_area(pts) > 0) != (signed_area(loop) > 0):
+        ring_ids, pts = ring_ids[::-1], pts[::-1]
+    t_loop = loop_params(loop)
+    t_ring = project_params(pts, loop, loop_t=t_loop)
+    if ring_above:
+        builder.faces(zipper_strip(loop_ids, t_loop, ring_ids, t_ring))
+    else:
+        builder.faces(zipper_strip(ring_ids, t_ring, loop_ids, t_loop))
+
+
+# ------------------------------------------------------------------------------ the loft
+
+def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
+               cap: str = "smooth", cap_height: float | None = None, progress: bool = False):
+    """Loft one closed surface through every contour of a stack.
+
+    Parameters
+    ----------
+    stack : StackContours
+        Contours of one label (frame mm, outer loops CCW, holes CW).
+    method : str
+        Trajectory path of the b-morph slabs: ``"circular"`` (default), ``"linear"`` or
+        ``"parabolic"``.
+    frames : int, optional
+        Number of in-between steps per slab (rows of vertices per slab is ``frames - 1``);
+        default ``max(2, round(dz / h))`` with ``h`` the contours' sample spacing, so
+        triangles are about as tall as they are wide.
+    cap : {"smooth", "flat", "none"}
+        How regions close where an object or a hole starts or ends.
+    cap_height : float, optional
+        Height of a smooth cap in mm; default half the slice spacing.
+    progress : bool
+        Show a progress bar over the slice gaps.
+
+    Returns
+    -------
+    V : (n, 3) float
+        Frame mm.
+    F : (m, 3) int
+        Outward faces.
+    summary : LoftSummary
+    """
+    from tqdm import tqdm
+
+    from .ballmap import ball_map, check_compatibility
+    from .errors import MethodError
+
+    if cap not in CAP_MODES:
+        raise MethodError(f"unknown cap {cap!r}; choose one of {', '.join(CAP_MODES)}")
+    dz = float(stack.spacing[0])
+    h = _sample_spacing(stack)
+    if frames is None:
+        frames = max(2, int(round(dz / h)))
+    frames = int(frames)
+    if frames < 2:
+        raise MethodError(f"frames must be >= 2; got {frames}")
+    H = dz / 2.0 if cap_height is None else float(cap_height)
+    summary = LoftSummary()
+    builder = MeshBuilder()
+    Z = len(stack)
+    z = np.asarray(stack.z, dtype=float)
+    loops = [[c.points for c in stack[k]] for k in range(Z)]
+    ids = [[builder.add(np.column_stack([lp, np.full(len(lp), z[k])])) for lp in loops[k]]
+           for k in range(Z)]
+    outn = [[outward_normals(lp) for lp in loops[k]] for k in range(Z)]
+    below = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
+    above = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
+    groups = pair_stack(stack)
+    for gs in groups:
+        for g in gs:
+            summary.events[g.event] = summary.events.get(g.event, 0) + 1
+
+    slabs, fallbacks = [], []
+    ends_top = [set() for _ in range(Z)]
+    ends_bot = [set() for _ in range(Z)]
+    for k in range(Z):
+        if k == 0:
+            ends_bot[0].update(range(len(loops[0])))
+        if k == Z - 1:
+            ends_top[k].update(range(len(loops[k])))
+    for k, gs in enumerate(tqdm(groups, desc="pairing", unit="gap", disable=not progress)):
+        for g in gs:
+            if g.event == "1-0":
+                ends_top[k].add(g.lower[0])
+            elif g.event == "0-1":
+                ends_bot[k + 1].add(g.upper[0])
+            elif g.event == "1-1":
+                i, j = g.lower[0], g.upper[0]
+                bm = ball_map(loops[k][i], loops[k + 1][j])
+                verdict = check_compatibility(loops[k][i], loops[k + 1][j], ball=bm)
+                if verdict.ok and not bm.q_reversed:
+                    slab = _Slab(k, i, j, bm, _paths(bm, method))
+                    slabs.append(slab)
+                    dzk = z[k + 1] - z[k]
+                    a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])
+                    above[k][i], below[k + 1][j] = a, b
+                else:
+                    summary.incompatible.append((k, i, j, verdict.summary()))
+                    fallbacks.append((k, g))
+            else:
+                fallbacks.append((k, g))
+
+    # caps: speeds first (they enter the C1 matching), meshes after
+    caps = []
+    cap_limit = [[np.full(len(lp), np.inf) for lp in loops[k]] for k in range(Z)]
+    if cap != "none":
+        for k in range(Z):
+            for top, ends in ((True, ends_top[k]), (False, ends_bot[k])):
+                for region in _regions_that_end(stack[k], ends):
+                    rl = [loops[k][i] for i in region]
+                    if cap == "smooth":
+                        # every vertex of a solid region moves into the solid (against its
+                        # outward normal) as the cap rises; a cavity's the other way
+                        solid = signed_area(rl[0]) > 0
+                        d = (-1.0 if solid else 1.0) * (1.0 if top else -1.0)
+                        for i, (_, reach, _) in zip(region, _region_medial(rl)):
+                            (above if top else below)[k][i] = d * reach / H
+                            cap_limit[k][i] = np.minimum(cap_limit[k][i], reach / H)
+                    caps.append((k, region, top))
+    speeds = [[combine_speeds(below[k][i], above[k][i]) for i in range(len(loops[k]))]
+              for k in range(Z)]
+    for k in range(Z):
+        for i in range(len(loops[k])):
+            s = speeds[k][i]
+            s[~np.isfinite(s)] = 0.0
+            # a cap's lead cannot pass its reach (the control point stays inside the profile)
+            s[:] = np.sign(s) * np.minimum(np.abs(s), cap_limit[k][i])
+
+    for slab in tqdm(slabs, desc="b-morph slabs", unit="slab", disable=not progress):
+        k = slab.k
+        _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
+                          speeds[k][slab.lo], speeds[k + 1][slab.up], frames)
+    summary.count("b-morph", len(slabs))
+    for k, g in fallbacks:
+        lo = [loops[k][i] for i in g.lower]
+        up = [loops[k + 1][j] for j in g.upper]
+        _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
+                          [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
+                          is_hole=g.is_hole, h=h, frames=frames)
+        summary.count("shape-based", 1)
+    for k, region, top in caps:
+        _cap_mesh(builder, [loops[k][i] for i in region], [ids[k][i] for i in region], z[k],
+                  top=top, height=H, v_loops=[speeds[k][i] for i in region], mode=cap,
+                  spacing=h)
+        summary.count(f"{cap} cap", 1)
+    V, F = builder.result()
+    return V, F, summary
+
+
+def _sample_spacing(stack) -> float:
+    """Median vertex spacing of the stack's contours (mm)."""
+    from .curves import segment_lengths
+
+    lens = [np.median(segment_lengths(c.points, closed=True)) for s in stack.slices for c in s]
+    if not lens:
+        return float(min(stack.spacing[1:]))
+    return float(np.median(lens))

@@ -1,0 +1,323 @@
+"""Mesh pieces of a loft: strips between rows, timing of trajectories, caps, fallback slabs.
+
+These are the building blocks :mod:`slicerecon.loft` assembles into one closed surface.
+Rows are cyclic sequences of vertex ids; every strip is oriented by one rule: with the
+*lower* row (smaller z) and the *upper* row both traversed in their loop's own orientation
+(outer boundaries counter-clockwise seen from +z, holes clockwise), the triangles
+``(lo_i, lo_i+1, up_j)`` and ``(lo_i, up_j+1, up_j)`` face out of the solid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .curves import cumulative_length, normals, signed_area
+
+__all__ = [
+    "MeshBuilder",
+    "hermite_arclength",
+    "quad_strip",
+    "zipper_strip",
+    "loop_params",
+    "project_params",
+    "combine_speeds",
+    "medial_balls",
+    "outward_normals",
+    "cap_profile",
+    "triangulate_lid",
+]
+
+
+class MeshBuilder:
+    """Accumulates vertices and faces; ``add`` returns the ids of the new vertices."""
+
+    def __init__(self):
+        self._V: list[np.ndarray] = []
+        self._F: list[np.ndarray] = []
+        self.n = 0
+
+    def add(self, points: np.ndarray) -> np.ndarray:
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        ids = np.arange(self.n, self.n + len(pts))
+        self._V.append(pts)
+        self.n += len(pts)
+        return ids
+
+    def faces(self, faces: np.ndarray) -> None:
+        f = np.asarray(faces, dtype=np.intp).reshape(-1, 3)
+        if len(f):
+            self._F.append(f)
+
+    def result(self):
+        V = np.vstack(self._V) if self._V else np.zeros((0, 3))
+        F = np.vstack(self._F) if self._F else np.zeros((0, 3), dtype=np.intp)
+        return V, F
+
+
+# ------------------------------------------------------------------------------ timing
+
+def hermite_arclength(u: np.ndarray, length: np.ndarray, m0: np.ndarray, m1: np.ndarray):
+    """Arc length travelled at heights ``u`` by cubic Hermite timing, ``(k, r)``.
+
+    Parameters
+    ----------
+    u : (r,) float
+        Heights as fractions of the slab, in ``[0, 1]``.
+    length : (k,) float
+        Length of each trajectory.
+    m0, m1 : (k,) float
+        Derivative of arc length with respect to ``u`` at ``u = 0`` and ``u = 1``
+        (in-plane speed per unit height times the slab height).  Clipped to
+        ``[0, 3 * length]``, the Fritsch-Carlson bound that keeps the timing monotone.
+
+    Returns
+    -------
+    (k, r) float
+        ``s(u)`` with ``s(0) = 0``, ``s(1) = length``, ``s'(0) = m0``, ``s'(1) = m1``.
+
+    Examples
+    --------
+    >>> hermite_arclength(np.array([0.0, 0.5, 1.0]), np.array([2.0]), np.array([2.0]), np.array([2.0]))
+    array([[0., 1., 2.]])
+    """
+    u = np.asarray(u, dtype=float)[None, :]
+    L = np.asarray(length, dtype=float)[:, None]
+    a = np.clip(np.asarray(m0, dtype=float)[:, None], 0.0, 3.0 * L)
+    b = np.clip(np.asarray(m1, dtype=float)[:, None], 0.0, 3.0 * L)
+    u2, u3 = u * u, u * u * u
+    s = L * (3 * u2 - 2 * u3) + a * (u3 - 2 * u2 + u) + b * (u3 - u2)
+    return np.clip(s, 0.0, L)
+
+
+def combine_speeds(below: np.ndarray, above: np.ndarray) -> np.ndarray:
+    """One signed in-plane speed per unit height at each vertex, from its two sides.
+
+    Parameters
+    ----------
+    below, above : (n,) float
+        Secant speeds (in-plane travel per unit height; positive when the surface moves
+        out of the solid as z grows) of the trajectory arriving from below and of the one
+        leaving upwards; NaN where that side imposes nothing.
+
+    Returns
+    -------
+    (n,) float
+        The weighted harmonic mean where both sides move the same way (the Fritsch-Butland
+        choice, which keeps both Hermite timings monotone), 0 where they move opposite
+        ways or either is static (the surface stands vertical there), the one given side
+        where the other is NaN.
+    """
+    b = np.asarray(below, dtype=float)
+    a = np.asarray(above, dtype=float)
+    out = np.zeros(np.broadcast(b, a).shape)
+    both = np.isfinite(b) & np.isfinite(a)
+    same = both & (b * a > 0)
+    out[same] = 2.0 * b[same] * a[same] / (b[same] + a[same])
+    only_b = np.isfinite(b) & ~np.isfinite(a)
+    only_a = np.isfinite(a) & ~np.isfinite(b)
+    out[only_b] = b[only_b]
+    out[only_a] = a[only_a]
+    out[~np.isfinite(b) & ~np.isfinite(a)] = np.nan
+    return out
+
+
+# ------------------------------------------------------------------------------ strips
+
+def loop_params(loop: np.ndarray) -> np.ndarray:
+    """Arc-length position of each vertex of a loop as a fraction of its length, ``(n,)`` in ``[0, 1)``."""
+    s = cumulative_length(loop, closed=True)
+    return s[:-1] / s[-1]
+
+
+def project_params(points: np.ndarray, loop: np.ndarray, *, loop_t: np.ndarray | None = None):
+    """Arc-length fraction on ``loop`` of the closest point to each of ``points``, ``(k,)``."""
+    from .curves import closest_points
+
+    if loop_t is None:
+        loop_t = loop_params(loop)
+    _, _, seg, u = closest_points(points, loop, closed=True)
+    nxt = np.append(loop_t[1:], 1.0)
+    return (loop_t[seg] + u * (nxt[seg] - loop_t[seg])) % 1.0
+
+
+def _unwrap(t: np.ndarray, start: float) -> np.ndarray:
+    """Cyclic fractions made non-decreasing from ``start``; backward steps count as zero."""
+    d = np.diff(np.concatenate([[start], t]))
+    d = (d + 0.5) % 1.0 - 0.5
+    d = np.maximum(d, 0.0)
+    return start + np.cumsum(d)
+
+
+def zipper_strip(lo_ids, lo_t, up_ids, up_t) -> np.ndarray:
+    """Triangles between two cyclic rows whose vertices carry positions on a common cycle.
+
+    Parameters
+    ----------
+    lo_ids, up_ids : (n,), (m,) int
+        Vertex ids of the lower and the upper row, in loop order.
+    lo_t, up_t : (n,), (m,) float
+        Their positions on a common cycle of period 1 (e.g. arc-length fractions of the
+        same loop), increasing along the rows up to wrap-around.
+
+    Returns
+    -------
+    (n + m, 3) int
+        Triangles, oriented as the module notes say.  Each step advances the row whose next
+        vertex comes first on the cycle, so every vertex of both rows is used and the strip
+        closes on itself.
+    """
+    lo_ids = np.asarray(lo_ids)
+    up_ids = np.asarray(up_ids)
+    n, m = len(lo_ids), len(up_ids)
+    lo_t = np.asarray(lo_t, dtype=float) % 1.0
+    up_t = np.asarray(up_t, dtype=float) % 1.0
+    # rotate the upper row to start at the vertex nearest (cyclically) to the lower start
+    j0 = int(np.argmin(np.abs((up_t - lo_t[0] + 0.5) % 1.0 - 0.5)))
+    up_ids = np.roll(up_ids, -j0)
+    up_t = np.roll(up_t, -j0)
+    lo_u = _unwrap(lo_t, lo_t[0])
+    up_u = _unwrap(up_t, lo_t[0] + ((up_t[0] - lo_t[0] + 0.5) % 1.0 - 0.5))
+    lo_next = np.append(lo_u[1:], lo_u[0] + 1.0)
+    up_next = np.append(up_u[1:], up_u[0] + 1.0)
+    # merge the two lists of "next" positions; ties: advance the lower row first
+    keys = np.concatenate([lo_next, up_next])
+    tag = np.concatenate([np.zeros(n, int), np.ones(m, int)])
+    order = np.lexsort((tag, keys))
+    tag = tag[order]
+    i = np.concatenate([[0], np.cumsum(tag == 0)[:-1]])  # lower index before each step
+    j = np.concatenate([[0], np.cumsum(tag == 1)[:-1]])
+    lo_ext = np.append(lo_ids, lo_ids[0])
+    up_ext = np.append(up_ids, up_ids[0])
+    tri = np.empty((n + m, 3), dtype=np.intp)
+    adv_lo = tag == 0
+    tri[adv_lo] = np.column_stack([lo_ext[i[adv_lo]], lo_ext[i[adv_lo] + 1], up_ext[j[adv_lo]]])
+    adv_up = ~adv_lo
+    tri[adv_up] = np.column_stack([lo_ext[i[adv_up]], up_ext[j[adv_up] + 1], up_ext[j[adv_up]]])
+    return tri
+
+
+def quad_strip(lo_ids, up_ids, lo_pts: np.ndarray, up_pts: np.ndarray) -> np.ndarray:
+    """Triangles between two cyclic rows of equal length, vertex ``j`` above vertex ``j``.
+
+    Each quad ``(lo_j, lo_j+1, up_j+1, up_j)`` is split along its shorter diagonal;
+    ``lo_pts`` and ``up_pts`` (``(n, 3)``) are the rows' positions, to measure them.
+    """
+    lo = np.asarray(lo_ids)
+    up = np.asarray(up_ids)
+    lo1, up1 = np.roll(lo, -1), np.roll(up, -1)
+    d1 = np.linalg.norm(np.roll(lo_pts, -1, axis=0) - up_pts, axis=1)  # lo_j+1 -- up_j
+    d2 = np.linalg.norm(lo_pts - np.roll(up_pts, -1, axis=0), axis=1)  # lo_j -- up_j+1
+    a = d1 <= d2
+    t1 = np.where(a[:, None], np.column_stack([lo, lo1, up]), np.column_stack([lo, lo1, up1]))
+    t2 = np.where(a[:, None], np.column_stack([lo1, up1, up]), np.column_stack([lo, up1, up]))
+    return np.vstack([t1, t2])
+
+
+# ------------------------------------------------------------------------------ caps
+
+def outward_normals(loop: np.ndarray) -> np.ndarray:
+    """Unit normals pointing out of the solid, ``(n, 2)``.
+
+    With slicerecon's orientation (outer boundaries CCW, holes CW) this is the right
+    normal of the loop for both: out of an object, and into a hole.
+    """
+    return -normals(loop, closed=True)
+
+
+def medial_balls(loop: np.ndarray, *, max_iter: int = 60):
+    """Largest disk inside the loop's own interior tangent at each vertex (shrinking ball).
+
+    Parameters
+    ----------
+    loop : (n, 2) float
+        A simple loop, either orientation, densely sampled (the disks are found against the
+        loop's vertices).
+
+    Returns
+    -------
+    centre : (n, 2) float
+        Centre of each maximal disk: a point of the loop's medial axis.
+    radius : (n,) float
+        Its radius.
+    inward : (n, 2) float
+        Unit normal at each vertex into the region the loop encloses.
+
+    Notes
+    -----
+    The shrinking-ball iteration (Ma, Bae, Choi 2012): start from a disk larger than the
+    loop, find the loop vertex nearest its centre with a KD-tree, and shrink the disk so
+    that vertex lies on its boundary, ``r = |x - p|^2 / (2 N.(x - p))``, until no vertex
+    lies inside.  All vertices are iterated together.
+    """
+    P = np.asarray(loop, dtype=float)
+    inward = normals(P, closed=True) * np.sign(signed_area(P))
+    tree = cKDTree(P)
+    diam = float(np.linalg.norm(P.max(0) - P.min(0)))
+    r = np.full(len(P), diam)
+    idx = np.arange(len(P))
+    active = np.ones(len(P), dtype=bool)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        a = np.flatnonzero(active)
+        m = P[a] + r[a, None] * inward[a]
+        d, j = tree.query(m)
+        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
+        x = P[j[inside]] - P[a[inside]]
+        denom = 2.0 * np.einsum("ij,ij->i", inward[a[inside]], x)
+        new_r = np.einsum("ij,ij->i", x, x) / np.maximum(denom, 1e-300)
+        ai = a[inside]
+        shrink = new_r < r[ai]
+        r[ai[shrink]] = new_r[shrink]
+        active[:] = False
+        active[ai[shrink]] = True
+    return P + r[:, None] * inward, r, inward
+
+
+def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndarray):
+    """In-plane travel and rise of a cap trajectory at Bezier parameters ``tau``, ``(k, r)`` each.
+
+    The profile is the quadratic Bezier in the (travel, rise) plane from ``(0, 0)`` through
+    the control point ``(lead, height)`` to ``(reach, height)``: it leaves the contour with
+    in-plane speed ``lead / height`` per unit rise (matching the slab on the other side of the
+    contour) and arrives at the medial axis horizontally, so the cap closes smoothly.
+
+    Parameters
+    ----------
+    tau : (r,) float in [0, 1]
+    reach : (k,) float
+        Distance from each contour vertex to its medial point.
+    height : float
+        Height of the cap (mm).
+    lead : (k,) float
+        Control-point travel, clipped to ``[0, reach]``.
+    """
+    t = np.asarray(tau, dtype=float)[None, :]
+    R = np.asarray(reach, dtype=float)[:, None]
+    c = np.clip(np.asarray(lead, dtype=float)[:, None], 0.0, R)
+    travel = 2 * t * (1 - t) * c + t * t * R
+    rise = np.broadcast_to(height * (2 * t - t * t), travel.shape)
+    return travel, rise
+
+
+def triangulate_lid(ids: np.ndarray, points2d: np.ndarray, *, facing_up: bool) -> np.ndarray:
+    """Triangles filling a planar loop of vertices, facing +z or -z.
+
+    Parameters
+    ----------
+    ids : (n,) int
+        Vertex ids of the loop, in order.
+    points2d : (n, 2) float
+        Their ``(x, y)``.
+    facing_up : bool
+        Whether the lid's normal should point to +z.
+    """
+    import manifold3d
+
+    pts = np.asarray(points2d, dtype=float)
+    ccw = signed_area(pts) > 0
+    order = np.arange(len(pts)) if ccw else np.arange(len(pts))[::-1]
+    tri = np.asarray(manifold3d.triangulate([pts[order]]), dtype=np.intp)
+    tri = np.asarray(ids)[order][tri]  # counter-clockwise seen from +z: normal up
+    return tri if facing_up else tri[:, ::-1]
