@@ -493,6 +493,31 @@ def test_truth_json_matches_the_shipped_files():
     assert truth["command"] == "python pipelines/make_synthetic.py --out data_synthetic --dz 4 --dxy 1"
 
 
+def test_shipped_files_read_back_through_slicerecon_volume():
+    """The project's reader sees the spacing and origin that truth.json states."""
+    from slicerecon.volume import read_volume
+
+    truth = json.loads((SYNTHETIC / "truth.json").read_text())
+    for e in truth["stacks"]:
+        v = read_volume(SYNTHETIC / e["file"])
+        assert v.spacing == pytest.approx(e["spacing_zyx_mm"], rel=1e-9)
+        assert tuple(v.origin) == pytest.approx(e["origin_xyz_mm"], abs=1e-9)
+        assert np.allclose(v.direction, np.eye(3))
+        assert list(v.labels.shape) == e["size_zyx"]
+        assert int(np.count_nonzero(v.labels)) == e["voxels"]
+
+
+def test_odd_spacing_reads_back_through_slicerecon_volume(tmp_path):
+    from slicerecon.volume import read_volume
+
+    lab, geo = syn.make_stack("y_tube", spacing=(2.5, 0.7, 0.48828125))
+    v = read_volume(syn.write_stack(tmp_path / "y.tif", lab, geo.spacing))
+    assert v.spacing == pytest.approx((2.5, 0.7, 0.48828125), rel=1e-9)
+    assert np.array_equal(v.labels, lab)
+    v = read_volume(syn.write_stack(tmp_path / "y.nrrd", lab, geo.spacing, geo.origin))
+    assert tuple(v.origin) == pytest.approx(geo.origin, abs=1e-9)
+
+
 def test_pipeline_main_writes_what_is_shipped(tmp_path):
     import importlib.util
 
