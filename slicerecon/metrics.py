@@ -376,9 +376,11 @@ class MeshCheck:
         if self.n_nonmanifold_edges:
             out.append(f"not edge-manifold: {self.n_nonmanifold_edges} edge(s) with more than two faces")
         if self.n_nonmanifold_vertices:
-            out.append(f"not vertex-manifold: {self.n_nonmanifold_vertices} vertex(es) with more than one fan")
+            out.append(f"not vertex-manifold: {self.n_nonmanifold_vertices} vertex(es) "
+                       "with more than one fan")
         if self.n_misoriented_edges:
-            out.append(f"not consistently oriented: {self.n_misoriented_edges} edge(s) used twice in one direction")
+            out.append(f"not consistently oriented: {self.n_misoriented_edges} edge(s) "
+                       "used twice in one direction")
         if not self.outward:
             out.append(f"not outward: signed volume {self.signed_volume:.6g} mm^3 is not positive")
         if self.n_self_intersecting_faces:
@@ -912,7 +914,7 @@ def _sample_surface(V: np.ndarray, F: np.ndarray, n: int, seed: int) -> np.ndarr
 
 
 def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples: int = 1_000_000,
-                     seed: int = 0) -> dict:
+                     seed: int = 0, include_vertices: bool = True) -> dict:
     """Distances between a surface ``(V, F)`` and a ground-truth surface, and the volume error.
 
     Parameters
@@ -934,6 +936,10 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
         Seed of the sampling.  Each surface is sampled by its own generator seeded with
         ``seed``, so the result is deterministic and exactly symmetric in the two
         surfaces.
+    include_vertices : bool
+        Also measure from every vertex of each surface for the Hausdorff maximum.  Each
+        query point costs about 20 microseconds, so on meshes of some 1e5 vertices the
+        vertices dominate the run time; ``False`` takes the maximum over the samples only.
 
     Returns
     -------
@@ -951,8 +957,9 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
             95th percentiles (linear interpolation between order statistics);
         ``hausdorff``
             ``max(max_a d(a, T), max_t d(t, S))`` over the samples **and all vertices** of
-            both surfaces (a lower bound of the exact Hausdorff distance that converges
-            with the density; exact when the farthest points are vertices);
+            both surfaces (samples only when ``include_vertices`` is false): a lower bound
+            of the exact Hausdorff distance that converges with the density, exact when
+            the farthest points are vertices;
         ``mean_to_true``, ``mean_from_true``, ``hd95_to_true``, ``hd95_from_true``
             the directed means and 95th percentiles (surface to truth, truth to surface);
         ``volume``, ``volume_true``, ``volume_error``, ``abs_volume_error``,
@@ -1002,8 +1009,8 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
     S = _sample_surface(V, F, n_s, seed)
     T = _sample_surface(V_true, F_true, n_t, seed)
 
-    d_st = points_on_mesh(np.concatenate([S, V]), V_true, F_true)
-    d_ts = points_on_mesh(np.concatenate([T, V_true]), V, F)
+    d_st = points_on_mesh(np.concatenate([S, V]) if include_vertices else S, V_true, F_true)
+    d_ts = points_on_mesh(np.concatenate([T, V_true]) if include_vertices else T, V, F)
     a_st, a_ts = d_st[:n_s], d_ts[:n_t]
     both = np.concatenate([a_st, a_ts])
     vol, vol_true = volume(V, F), volume(V_true, F_true)

@@ -700,6 +700,11 @@ def test_translated_patch_closed_form():
     q_se = np.sqrt(0.05 * 0.95 / n) * L  # standard error of the quantile in x, and dq/dx < 1
     assert d["hd95"] == pytest.approx(q, abs=5 * q_se)
     assert d["hausdorff"] == pytest.approx(np.sqrt(t**2 + h**2), rel=1e-12)
+    # without the vertices the maximum is over the samples: below the corner value, not far
+    d2 = M.surface_distance(V, F, V + [t, 0, h], F, density=dens, include_vertices=False)
+    assert np.sqrt(t**2 + h**2) - 0.05 < d2["hausdorff"] < np.sqrt(t**2 + h**2)
+    assert {k: v for k, v in d2.items() if k != "hausdorff"} == {
+        k: v for k, v in d.items() if k != "hausdorff"}
     assert d["volume_true"] == 0.0 and d["rel_volume_error"] is None
     assert min(d["mean"], d["rms"], d["hd95"]) >= h - 1e-12
 
