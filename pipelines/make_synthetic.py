@@ -161,9 +161,11 @@ def _readme(truth: dict) -> str:
         "Y-tube's, which are Richardson-extrapolated from two projected marching-cubes meshes",
         "(0.4 and 0.2 mm) with the stated error bound, and the twisted ellipsoid's area",
         "(its volume is exact: a twist keeps every slice's area), extrapolated likewise from",
-        "two twisted icosphere meshes.  The twisted ellipsoid's slices turn by 10 degrees per",
-        "4 mm slice; a plain ellipsoid's parallel slices never turn (they are homothetic).  `two_objects` paints both objects with",
-        "label 1; `two_objects_labels` paints the ellipsoid with label 2.",
+        "two twisted icosphere meshes.  The twisted ellipsoid's slices turn by 2.5 degrees per",
+        "mm of z; a plain ellipsoid's parallel slices never turn (they are homothetic).",
+        "`two_objects` paints both objects with label 1; `two_objects_labels` paints the",
+        "ellipsoid with label 2.  `slice_components` and `slice_holes` in truth.json count the",
+        "4-connected components of each slice's mask and of its holes.",
         "",
     ]
     return "\n".join(lines)

@@ -4,6 +4,10 @@ Every 3D shape here is defined in physical millimetres by an implicit function o
 points ``(x, y, z)`` (negative strictly inside), and knows its exact volume and surface area
 (closed forms where they exist, else a numerically converged value with its stated error),
 its bounding box, and a fine triangle mesh of its surface for scoring reconstructions.
+The named shapes (:data:`SHAPES`) are a sphere, a tilted ellipsoid, a torus lying on its
+side (slices 1 -> 2 -> 1 blobs), a standing torus (annular slices), a Y-tube (1 -> 2), a
+hollow shell (a nested cavity), two disjoint objects (binary or label map) and a twisted
+ellipsoid (slices that turn).
 
 :func:`make_stack` samples a shape on a voxel grid into a label stack ``(Z, Y, X)``;
 :func:`write_stack` writes such a stack to TIFF (ImageJ), NRRD, NIfTI or MetaImage.
@@ -26,7 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CurveError, InputFileError, MethodError, SliceReconError, SpacingError, VolumeError
+from .errors import (
+    CurveError,
+    InputFileError,
+    LabelError,
+    MethodError,
+    SliceReconError,
+    SpacingError,
+    VolumeError,
+)
 from .tolerances import SYNTH_PROJECT_ABS
 
 __all__ = [
@@ -178,8 +190,6 @@ class Shape:
 
     def _check_label(self, label) -> None:
         if label not in self.labels:
-            from .errors import LabelError
-
             raise LabelError(f"label {label!r} is not in shape {self.name!r}; it has {list(self.labels)}")
 
     def translated(self, offset) -> "Shape":
