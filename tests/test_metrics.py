@@ -315,6 +315,33 @@ def test_check_agrees_with_libigl_and_trimesh(name):
     assert c.n_unreferenced_vertices == int(np.count_nonzero(~used))
 
 
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_check_agrees_with_libigl_and_trimesh_on_damaged_spheres(seed):
+    """Delete, flip and duplicate random faces of an icosphere: the boundary, manifold and
+    orientation verdicts match libigl (``is_vertex_manifold``, ``is_edge_manifold``) and
+    trimesh (``is_watertight``, ``is_winding_consistent``)."""
+    import igl
+
+    rng = np.random.default_rng(seed)
+    V, F = icosphere(1.0, 1)
+    G = F[rng.random(len(F)) > rng.uniform(0, 0.5)]
+    G = np.where((rng.random(len(G)) < rng.uniform(0, 0.1))[:, None], G[:, ::-1], G)
+    extra = F[rng.integers(0, len(F), rng.integers(0, 4))]
+    G = np.vstack([G, extra[:, ::-1] if rng.random() < 0.5 else extra])
+    if len(G) == 0:
+        return
+    c = M.check_mesh(V, G, self_intersections=False)
+    used = np.zeros(len(V), bool)
+    used[G.ravel()] = True
+    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~igl.is_vertex_manifold(G) & used))
+    assert c.edge_manifold == bool(igl.is_edge_manifold(G)[0])
+    t = trimesh.Trimesh(V, G, process=False)
+    assert c.watertight == t.is_watertight
+    if c.edge_manifold:
+        assert c.oriented == t.is_winding_consistent
+
+
 def test_degenerate_duplicate_and_unreferenced_are_counted():
     # split face (1, 2, 3) of the tetrahedron at the midpoint p of its edge (1, 2):
     # still closed and manifold, but (1, 2, p) has zero area
