@@ -304,8 +304,8 @@ class MeshCheck:
     signed_volume : float
         Volume by the divergence theorem, mm^3 (positive for outward faces).
     n_self_intersecting_faces : int or None
-        Faces that cross a face they do not share a vertex or an edge with (pymeshlab);
-        ``None`` when the check was skipped.
+        Faces that cross another face, as :func:`self_intersecting_faces` counts them
+        (pymeshlab); ``None`` when the check was skipped.
     n_degenerate_faces : int
         Faces of area below ``DEGENERATE_AREA_REL`` times the squared mean edge length
         (this includes faces that repeat a vertex index).
@@ -483,10 +483,16 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     -------
     (k,) int64 ndarray
         Sorted indices into ``F`` of the faces pymeshlab's
-        ``compute_selection_by_self_intersections_per_face`` selects: faces that intersect
-        a face with which they share no edge (faces sharing one vertex count when they
-        cross elsewhere; two faces sharing an edge are never reported, even when folded
-        onto each other).
+        ``compute_selection_by_self_intersections_per_face`` selects: pairs of faces that
+        share no vertex and intersect, and pairs that share one vertex and also cross
+        elsewhere.  Not reported: two faces sharing an edge, even when folded flat onto
+        each other, and exact duplicates (:func:`check_mesh` counts those separately).
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 0.5, -1], [0.5, 1, 1]]
+    >>> self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).tolist()
+    [0, 1]
     """
     V, F = as_mesh(V, F)
     ms = _meshset(V, F)

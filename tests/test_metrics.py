@@ -424,6 +424,20 @@ def test_self_intersection_of_a_pierced_tetrahedron():
     assert M.check_mesh(V, F, self_intersections=False).n_self_intersecting_faces is None
 
 
+def test_self_intersection_rules_for_faces_that_share_vertices():
+    """Sharing one vertex and crossing elsewhere counts; only touching at the shared vertex
+    does not; a fold across a shared edge and an exact duplicate are not reported (a
+    documented limit of the pymeshlab test; duplicates are counted by check_mesh)."""
+    V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 0.5, -1], [0.5, 1, 1]])
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).tolist() == [0, 1]
+    V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 1, 1], [-1, -1, 1]])
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).size == 0
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.5, 0]])
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 3]]).size == 0
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 1, 2]]).size == 0
+    assert M.check_mesh(V, [[0, 1, 2], [0, 1, 2]]).n_duplicate_faces == 1
+
+
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1))
 def test_check_is_invariant_under_relabelling_and_rigid_motion(seed):
