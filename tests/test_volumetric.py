@@ -102,3 +102,22 @@ def test_label_bbox():
     m[1:3, 2, 4:7] = True
     assert label_bbox(m) == (slice(1, 3), slice(2, 3), slice(4, 7))
     assert label_bbox(np.zeros((2, 2, 2), bool)) is None
+
+
+def test_cancelling_fins_are_removed():
+    """A 3x3x3 configuration (from the frog's spleen) where marching cubes emits a fin of
+    two opposite faces on the same vertices; the mesh must come out manifold."""
+    from skimage.measure import marching_cubes
+
+    from slicerecon.metrics import check_mesh
+
+    m = np.zeros((3, 3, 3), bool)
+    for k, j, i in [(0, 1, 2), (1, 0, 1), (1, 0, 2), (1, 1, 1), (1, 2, 2), (2, 0, 1), (2, 0, 2),
+                    (2, 1, 2)]:
+        m[k, j, i] = True
+    _, raw, _, _ = marching_cubes(np.pad(m, 1).astype(np.float32), 0.5, allow_degenerate=False)
+    _, counts = np.unique(np.sort(raw, axis=1), axis=0, return_counts=True)
+    assert (counts > 1).sum() == 2, "the library still emits the fin this test guards against"
+    V, F = marching_cubes_mesh(m, (1.5, 1.0, 1.0))
+    check = check_mesh(V, F)
+    assert check.ok, check.problems()
