@@ -1,0 +1,949 @@
+"""Ball-map correspondence between two planar curves (paper, sections 3, 4.1 and appendix A).
+
+For a sample ``p`` of a curve ``P`` with unit normal ``N`` pointing into the *gap* (the
+symmetric difference of the interiors of two loops; for two strokes with shared end points,
+the region between them), the ball-map disk is tangent to ``P`` at ``p``, has centre
+``m = p + r N`` and the smallest radius ``r > 0`` at which it touches the other curve ``Q``;
+``q`` is the touching point.  For a point ``x`` the disk through ``x`` has radius
+
+    r(x) = |x - p|^2 / (2 N . (x - p)),   over the x with N . (x - p) > 0,
+
+and, since the disks tangent at ``p`` along ``N`` are nested, ``r`` is the minimum of ``r(x)``
+over ``Q``.  It is found in three vectorised steps:
+
+1. the shrinking-ball iteration (Ma, Bae and Choi 2012) on the vertices of ``Q`` with a
+   KD-tree: ``r <- r(x)`` for the vertex ``x`` nearest to ``m`` while it lies inside the disk;
+   this ends at the exact minimum of ``r(x)`` over the vertices;
+2. an exact refinement on the segments of ``Q``: every segment that reaches into that disk has
+   an end point within ``sqrt(r^2 + (l_max / 2)^2)`` of ``m``, and for a segment the minimum
+   of ``r(x)`` has a closed form (the disk tangent to the segment's line, or one end point);
+3. both directions (``P -> Q`` and ``Q -> P``) merged into one list of pairs ordered along
+   both curves: the paper's *lacing* (appendix A.2).
+
+All coordinates are in the units of the input arrays (millimetres for slice contours);
+curves are ``(n, 2)`` arrays of ``(x, y)``; a loop does not repeat its first point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .curves import as_curve, cumulative_length, normals, point_in_polygon, segment_lengths, signed_area
+from .errors import CompatibilityError, CurveError
+from .tolerances import ABS_ZERO, BALL_EMPTY_REL, OVERLAP_REL, REL_LENGTH
+
+__all__ = [
+    "BallMap",
+    "Failure",
+    "Compatibility",
+    "StaticStretch",
+    "StrokePiece",
+    "Overlaps",
+    "prepare_pair",
+    "gap_normals",
+    "disk_radius_to_segments",
+    "one_way",
+    "ball_map",
+    "check_compatibility",
+    "split_at_overlaps",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+
+
+def _validate(curve, name: str, closed: bool) -> np.ndarray:
+    arr = as_curve(curve, name=name, closed=closed)
+    seg = segment_lengths(arr, closed=closed)
+    scale = max(float(np.ptp(arr, axis=0).max()), ABS_ZERO)
+    bad = np.flatnonzero(seg <= REL_LENGTH * scale)
+    if bad.size:
+        raise CurveError(f"{name} repeats a point: vertices {bad[0]} and "
+                         f"{(bad[0] + 1) % len(arr)} coincide")
+    import shapely
+
+    geom = shapely.LinearRing(arr) if closed else shapely.LineString(arr)
+    if not geom.is_simple:
+        raise CurveError(f"{name} intersects itself")
+    return arr
+
+
+def prepare_pair(P, Q, *, closed=True, names=("P", "Q")):
+    """Validate two curves and bring them into a common orientation.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like of float
+        The two curves, ``(x, y)``.
+    closed : bool or (bool, bool)
+        Whether the curves are loops (``True``) or strokes; a pair ``(closed_P, closed_Q)``
+        lets a caller state each curve's nature, and a loop paired with a stroke is refused.
+    names : (str, str)
+        Names of the curves in error messages (file names in the CLI).
+
+    Returns
+    -------
+    P, Q : (n, 2), (m, 2) float
+        Validated copies.  ``Q`` is reversed when needed so that both loops turn the same way
+        or both strokes start at the same end point; a stroke ``Q``'s end points are set
+        exactly to ``P``'s.
+    closed : bool
+    q_reversed : bool
+        Whether ``Q`` was reversed.
+
+    Raises
+    ------
+    CurveError
+        Too few points, NaNs, a repeated point, or a curve that intersects itself.
+    CompatibilityError
+        A loop paired with a stroke, or strokes whose end points differ.
+    """
+    if isinstance(closed, (tuple, list)):
+        cp, cq = (bool(c) for c in closed)
+        if cp != cq:
+            loop, stroke = (names[0], names[1]) if cp else (names[1], names[0])
+            raise CompatibilityError(f"{loop} is a loop but {stroke} is a stroke; a b-morph pairs "
+                                     "two loops or two strokes")
+        closed = cp
+    closed = bool(closed)
+    P = _validate(P, names[0], closed)
+    Q = _validate(Q, names[1], closed)
+    reversed_ = False
+    if closed:
+        if np.sign(signed_area(P)) != np.sign(signed_area(Q)):
+            Q = Q[::-1].copy()
+            reversed_ = True
+    else:
+        h = min(segment_lengths(P, closed=False).mean(), segment_lengths(Q, closed=False).mean())
+        tol = OVERLAP_REL * h
+        same = max(np.linalg.norm(P[0] - Q[0]), np.linalg.norm(P[-1] - Q[-1]))
+        swap = max(np.linalg.norm(P[0] - Q[-1]), np.linalg.norm(P[-1] - Q[0]))
+        if swap < same:
+            Q = Q[::-1].copy()
+            reversed_ = True
+            same = swap
+        if same > tol:
+            raise CompatibilityError(
+                f"strokes {names[0]} and {names[1]} must share both end points; they are "
+                f"{same:.6g} apart (tolerance {tol:.3g})")
+        Q[0], Q[-1] = P[0], P[-1]
+    return P, Q, closed, reversed_
+
+
+# --------------------------------------------------------------------------------------------
+# normals into the gap
+
+
+def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndarray:
+    """Unit normals of ``P`` at its vertices, pointing into the gap between ``P`` and ``Q``.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+        Validated curves (see :func:`prepare_pair`).
+    closed : bool
+        Loops or strokes.
+
+    Returns
+    -------
+    (n, 2) float
+        For loops: into ``P``'s interior where the vertex lies outside ``Q``, out of it where
+        the vertex lies inside ``Q`` (the gap is the symmetric difference of the interiors).
+        For strokes: towards the region bounded by ``P`` and ``Q`` (the loop ``P`` followed by
+        ``Q`` reversed), which flips side where the strokes cross.  The normal is the
+        central-difference normal of :func:`slicerecon.curves.normals`.
+    """
+    n = normals(P, closed=closed)
+    # The side of the gap is constant between consecutive crossings of P and Q, so one
+    # representative vertex per stretch between crossings is tested (point-in-polygon costs
+    # O(len(Q)) per point; the crossings come from GEOS, which indexes the segments).
+    import shapely
+
+    ring = np.vstack([P, P[:1]]) if closed else P
+    line_p = shapely.LineString(ring)
+    line_q = shapely.LineString(np.vstack([Q, Q[:1]]) if closed else Q)
+    pts = shapely.get_coordinates(shapely.intersection(line_p, line_q))
+    s_cross = np.sort(shapely.line_locate_point(line_p, shapely.points(pts))) if len(pts) else np.zeros(0)
+    s = cumulative_length(P, closed=closed)[:len(P)]
+    tol = REL_LENGTH * max(float(s[-1]), ABS_ZERO)
+    if closed and len(s_cross):
+        # the stretch that wraps past vertex 0 is one stretch
+        s_cross = s_cross[s_cross > tol]
+    piece = np.searchsorted(s_cross, s, side="left")
+    if closed and len(s_cross):
+        piece[piece == len(s_cross)] = 0
+    ids, first, counts = np.unique(piece, return_index=True, return_counts=True)
+    # representative: the middle vertex of each stretch (in cyclic order for the wrapping one)
+    rep = np.empty(len(ids), dtype=np.intp)
+    for k, pid in enumerate(ids):  # one per stretch between crossings, not per vertex
+        members = np.flatnonzero(piece == pid)
+        if closed and pid == 0 and len(s_cross):
+            members = np.concatenate([members[members >= first[k] + counts[k]], members])
+            members = np.concatenate([np.flatnonzero((piece == 0) & (np.arange(len(P)) > len(P) // 2)),
+                                      np.flatnonzero((piece == 0) & (np.arange(len(P)) <= len(P) // 2))])
+        rep[k] = members[len(members) // 2]
+    if closed:
+        inward = 1.0 if signed_area(P) > 0 else -1.0
+        inside_q = point_in_polygon(P[rep], Q)
+        sign_rep = np.where(inside_q, -inward, inward)
+    else:
+        loop = np.vstack([P, Q[-2:0:-1]])
+        seg = segment_lengths(P, closed=False)
+        h = np.minimum(np.concatenate([[seg[0]], seg]), np.concatenate([seg, [seg[-1]]]))
+        probe = P[rep] + 1e-4 * h[rep, None] * n[rep]
+        sign_rep = np.where(point_in_polygon(probe, loop), 1.0, -1.0)
+    sign = sign_rep[np.searchsorted(ids, piece)]
+    return n * sign[:, None]
+
+
+# --------------------------------------------------------------------------------------------
+# the exact kernel
+
+
+def disk_radius_to_segments(p, N, a, b):
+    """Smallest disk tangent at ``p`` along ``N`` that touches each segment ``[a, b]``.
+
+    Parameters
+    ----------
+    p, N : (..., 2) float
+        Points and unit normals; broadcast against ``a`` and ``b``.
+    a, b : (..., 2) float
+        Segment end points.
+
+    Returns
+    -------
+    r : (...) float
+        Radius of the first disk ``|x - (p + r N)| <= r`` to touch the segment (``inf`` when
+        none does, ``0`` when ``p`` lies on the segment).  Either the disk tangent to the
+        segment's line, ``r = d / (1 - N . n)`` with ``d`` the distance from ``p`` to the line
+        and ``n`` its unit normal on ``p``'s side, when that tangency falls on the segment, or
+        the smaller of ``r(a)``, ``r(b)`` (paper, appendix A.2 and figure 17, centre).
+    x : (..., 2) float
+        The touching point.
+    u : (...) float
+        Its parameter on the segment, ``x = a + u (b - a)``, in ``[0, 1]``.
+    """
+    p = np.asarray(p, float)
+    N = np.asarray(N, float)
+    e = b - a
+    ee = np.einsum("...i,...i->...", e, e)
+
+    def r_point(x):
+        d = x - p
+        dd = np.einsum("...i,...i->...", d, d)
+        dn = np.einsum("...i,...i->...", d, N)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
+
+    ra, rb = r_point(a), r_point(b)
+    r = np.where(ra <= rb, ra, rb)
+    u = np.where(ra <= rb, 0.0, 1.0)
+    # tangency with the supporting line
+    len_e = np.sqrt(ee)
+    ok_e = len_e > ABS_ZERO
+    safe = np.where(ok_e, len_e, 1.0)
+    nl = np.stack([-e[..., 1], e[..., 0]], axis=-1) / safe[..., None]
+    d0 = np.einsum("...i,...i->...", p - a, nl)
+    sgn = np.where(d0 < 0, -1.0, 1.0)
+    nl = nl * sgn[..., None]
+    d0 = d0 * sgn
+    k = np.einsum("...i,...i->...", nl, N)
+    den = 1.0 - k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rl = np.where(den > ABS_ZERO, d0 / den, np.inf)
+    xl = p + rl[..., None] * (N - nl)
+    ul = np.einsum("...i,...i->...", np.where(np.isfinite(xl), xl, 0.0) - a, e) / np.where(ok_e, ee, 1.0)
+    take = ok_e & np.isfinite(rl) & (ul >= 0.0) & (ul <= 1.0) & (rl < r)
+    r = np.where(take, rl, r)
+    u = np.where(take, ul, u)
+    x = a + u[..., None] * e
+    return r, x, u
+
+
+@dataclass(frozen=True, eq=False)
+class OneWay:
+    """Ball-map from the vertices of one curve to another (see :func:`one_way`)."""
+
+    p: np.ndarray       #: (n, 2) samples
+    normal: np.ndarray  #: (n, 2) unit normals into the gap
+    r: np.ndarray       #: (n,) disk radii (inf where no disk touches)
+    m: np.ndarray       #: (n, 2) disk centres
+    q: np.ndarray       #: (n, 2) touching points on the other curve
+    seg: np.ndarray     #: (n,) index of the other curve's segment holding q (-1 if none)
+    u: np.ndarray       #: (n,) parameter of q on that segment
+    iterations: int     #: shrinking-ball iterations used
+
+
+def _segments(Q: np.ndarray, closed: bool):
+    a = Q if closed else Q[:-1]
+    b = np.roll(Q, -1, axis=0) if closed else Q[1:]
+    return a, b
+
+
+def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter: int = 500) -> OneWay:
+    """Ball-map of samples ``p`` (with their gap normals) onto the polyline ``Q``.
+
+    Parameters
+    ----------
+    p : (k, 2) float
+        Samples (usually the vertices of ``P``).
+    normal : (k, 2) float
+        Unit normals at ``p`` pointing into the gap (:func:`gap_normals`).
+    Q : (n, 2) float
+        The other curve.
+    closed : bool
+        Whether ``Q`` is a loop.
+    tree : cKDTree, optional
+        A KD-tree of ``Q``'s vertices, if one is at hand.
+
+    Returns
+    -------
+    OneWay
+        ``r``, ``m = p + r N``, the touching point ``q``, and its segment ``seg`` and
+        parameter ``u`` on ``Q``; exact against ``Q``'s segments up to round-off.
+
+    Notes
+    -----
+    Cost: the shrinking-ball loop runs a few KD-tree queries over the samples still moving
+    (the loop is over iterations, never over samples); the refinement evaluates the closed
+    form on the segments incident to the vertices within ``sqrt(r^2 + (l_max / 2)^2)`` of
+    ``m``, a handful on densely sampled curves.
+    """
+    p = np.asarray(p, float)
+    N = np.asarray(normal, float)
+    Q = np.asarray(Q, float)
+    nq = len(Q)
+    if tree is None:
+        tree = cKDTree(Q, balanced_tree=False, compact_nodes=False)
+    k = len(p)
+    a_all, b_all = _segments(Q, closed)
+    nseg = len(a_all)
+    lmax = float(np.max(np.linalg.norm(b_all - a_all, axis=1)))
+    lo = np.minimum(p.min(axis=0), Q.min(axis=0))
+    hi = np.maximum(p.max(axis=0), Q.max(axis=0))
+    diam = float(np.linalg.norm(hi - lo))
+
+    def r_of(x, idx):
+        d = x - p[idx]
+        dd = np.einsum("ij,ij->i", d, d)
+        dn = np.einsum("ij,ij->i", d, N[idx])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
+
+    # step 0: a first disk through one of the vertices nearest p (the smallest such disk);
+    # a KD-tree query far from the data is slow, so the far probe along N is kept for the
+    # samples that have no near vertex in front of them
+    kk = min(2, nq)
+    d_near, j_near = tree.query(p, k=kk)
+    d_near = d_near.reshape(k, kk)
+    j_near = j_near.reshape(k, kk)
+    everyone = np.arange(k)
+    r = np.full(k, np.inf)
+    for c in range(kk):
+        r = np.minimum(r, r_of(Q[j_near[:, c]], everyone))
+    far = np.flatnonzero(~np.isfinite(r))
+    if far.size:
+        _, j0 = tree.query(p[far] + (1e3 * diam) * N[far])
+        r[far] = r_of(Q[j0], far)
+    # p on a vertex of Q: r = 0 at once
+    r = np.where(d_near[:, 0] <= ABS_ZERO, 0.0, r)
+    miss = np.flatnonzero(~np.isfinite(r))
+    if miss.size:  # no vertex in front of the far probe: look at all of them (rare)
+        for s in range(0, miss.size, 256):
+            idx = miss[s:s + 256]
+            d = Q[None, :, :] - p[idx, None, :]
+            dd = np.einsum("kij,kij->ki", d, d)
+            dn = np.einsum("kij,kj->ki", d, N[idx])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rr = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+            r[idx] = rr.min(axis=1)
+    # step 1: shrinking ball on the vertices
+    active = np.flatnonzero(np.isfinite(r) & (r > 0))
+    it = 0
+    while active.size and it < max_iter:
+        it += 1
+        m = p[active] + r[active, None] * N[active]
+        d, j = tree.query(m)
+        inside = d < r[active] * (1.0 - 1e-13)
+        if not inside.any():
+            break
+        idx = active[inside]
+        rn = r_of(Q[j[inside]], idx)
+        shrink = rn < r[idx]
+        r[idx[shrink]] = rn[shrink]
+        active = idx[shrink]
+    # step 2: exact refinement on the segments within reach of the vertex disk
+    best_r = np.full(k, np.inf)
+    best_x = np.zeros((k, 2))
+    best_s = np.full(k, -1, dtype=np.intp)
+    best_u = np.zeros(k)
+    todo = np.flatnonzero(np.isfinite(r))
+    m_v = p + np.where(np.isfinite(r), r, 0.0)[:, None] * N
+    bound = np.sqrt(np.where(np.isfinite(r), r, 0.0) ** 2 + (0.5 * lmax) ** 2) * (1 + 1e-9) + 1e-12 * diam
+    K = 4
+    while todo.size:
+        K = min(K, nq)
+        bt = bound[todo]
+        dist, jj = tree.query(m_v[todo], k=K, distance_upper_bound=float(bt.max()))
+        dist = dist.reshape(len(todo), K)
+        jj = jj.reshape(len(todo), K)
+        jj = np.where(dist <= bt[:, None], jj, nq)
+        full = (dist[:, -1] <= bt) & (K < nq)
+        done = ~full
+        idx = todo[done]
+        jv = jj[done]
+        valid_v = jv < nq
+        jv = np.where(valid_v, jv, 0)
+        # incident segments of each candidate vertex
+        if closed:
+            s1 = (jv - 1) % nq
+            s2 = jv
+            v1 = valid_v
+            v2 = valid_v
+        else:
+            s1 = jv - 1
+            s2 = jv
+            v1 = valid_v & (s1 >= 0)
+            v2 = valid_v & (s2 <= nseg - 1)
+            s1 = np.clip(s1, 0, nseg - 1)
+            s2 = np.clip(s2, 0, nseg - 1)
+        segs = np.concatenate([s1, s2], axis=1)
+        vals = np.concatenate([v1, v2], axis=1)
+        rr, xx, uu = disk_radius_to_segments(p[idx, None, :], N[idx, None, :], a_all[segs], b_all[segs])
+        rr = np.where(vals, rr, np.inf)
+        c = np.argmin(rr, axis=1)
+        row = np.arange(len(idx))
+        best_r[idx] = rr[row, c]
+        best_x[idx] = xx[row, c]
+        best_s[idx] = segs[row, c]
+        best_u[idx] = uu[row, c]
+        todo = todo[full]
+        K *= 4
+    # the vertex found in step 1 is an end point of the segments examined, so best_r <= r
+    zero = best_r <= 0.0
+    best_r[zero] = 0.0
+    m = p + np.where(np.isfinite(best_r), best_r, 0.0)[:, None] * N
+    q = np.where(np.isfinite(best_r)[:, None], best_x, np.nan)
+    return OneWay(p=p, normal=N, r=best_r, m=m, q=q, seg=best_s, u=best_u, iterations=it)
+
+
+# --------------------------------------------------------------------------------------------
+# the two-way map and its lacing
+
+
+@dataclass(frozen=True, eq=False)
+class BallMap:
+    """The ball-map between two curves, both ways, and its merged, ordered list of pairs.
+
+    Attributes
+    ----------
+    P, Q : (n, 2), (m, 2) float
+        The curves as used (``Q`` possibly reversed, see ``q_reversed``).
+    closed : bool
+        Loops or strokes.
+    q_reversed : bool
+        Whether ``Q`` was reversed to match ``P``'s orientation or start point.
+    forward, backward : OneWay
+        The map from ``P``'s vertices onto ``Q`` and from ``Q``'s vertices onto ``P``.
+    p, q : (k, 2) float
+        Corresponded pairs, ordered along both curves (the lacing).
+    m : (k, 2) float
+        Centres of the disks; ``|m - p| = |m - q| = r``.
+    r : (k,) float
+        Radii (0 where the curves cross or touch).
+    normal_p, normal_q : (k, 2) float
+        Unit normals of ``P`` at ``p`` and of ``Q`` at ``q``, each pointing into the gap
+        (towards ``m``).
+    s_p, s_q : (k,) float
+        Arc-length parameters of ``p`` on ``P`` and of ``q`` on ``Q``, in ``[0, L)`` for
+        loops (nondecreasing cyclically when the curves are b-compatible) and ``[0, L]`` for
+        strokes.
+    vertex_p, vertex_q : (k,) int
+        Index of the vertex of ``P`` (of ``Q``) that ``p`` (``q``) is, or -1 if it lies inside
+        an edge.  Every vertex of both curves appears in exactly one pair (unless its disk
+        touches nothing; see :class:`Compatibility`).
+    source : (k,) int
+        0 if the pair came from a sample of ``P``, 1 from a sample of ``Q``.
+    length_p, length_q : float
+        Lengths of the curves.
+    """
+
+    P: np.ndarray
+    Q: np.ndarray
+    closed: bool
+    q_reversed: bool
+    forward: OneWay
+    backward: OneWay
+    p: np.ndarray
+    q: np.ndarray
+    m: np.ndarray
+    r: np.ndarray
+    normal_p: np.ndarray
+    normal_q: np.ndarray
+    s_p: np.ndarray
+    s_q: np.ndarray
+    vertex_p: np.ndarray
+    vertex_q: np.ndarray
+    source: np.ndarray
+    length_p: float
+    length_q: float
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """(k, 2, 2) float: ``pairs[i] = (p_i, q_i)``."""
+        return np.stack([self.p, self.q], axis=1)
+
+    def swapped(self) -> "BallMap":
+        """The same map seen from ``Q`` (``P`` and ``Q`` exchanged)."""
+        return BallMap(P=self.Q, Q=self.P, closed=self.closed, q_reversed=self.q_reversed,
+                       forward=self.backward, backward=self.forward, p=self.q, q=self.p, m=self.m,
+                       r=self.r, normal_p=self.normal_q, normal_q=self.normal_p, s_p=self.s_q,
+                       s_q=self.s_p, vertex_p=self.vertex_q, vertex_q=self.vertex_p,
+                       source=1 - self.source, length_p=self.length_q, length_q=self.length_p)
+
+
+def _arc_param(curve, closed, seg, u):
+    """Arc length of the point ``u`` along segment ``seg``, and the vertex it sits on (or -1)."""
+    cum = cumulative_length(curve, closed=closed)
+    n = len(curve)
+    lens = np.diff(cum)
+    segc = np.clip(seg, 0, len(lens) - 1)
+    s = cum[segc] + u * lens[segc]
+    snap = REL_LENGTH * 10
+    at0 = u <= snap
+    at1 = u >= 1.0 - snap
+    vert = np.full(len(seg), -1, dtype=np.intp)
+    vert[at0] = segc[at0]
+    vert[at1] = (segc[at1] + 1) % n if closed else segc[at1] + 1
+    s = np.where(at0, cum[segc], s)
+    s = np.where(at1, cum[(segc + 1)], s)
+    if closed:
+        s = np.where(vert == 0, 0.0, s)
+        s = np.mod(s, cum[-1])
+    return s, vert
+
+
+def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
+    """Ball-map correspondence between two curves, both ways, laced into one ordered list.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like of float
+        Two loops, or two strokes with the same two end points, in the same units.  The
+        vertices are the samples: pass densely, uniformly resampled smooth curves (on a
+        polygon the map fans out at convex vertices and collapses at reflex ones, paper
+        section 4).
+    closed : bool or (bool, bool)
+        Loops (default) or strokes; see :func:`prepare_pair`.
+    names : (str, str)
+        Names used in error messages.
+
+    Returns
+    -------
+    BallMap
+        Every vertex of ``P`` and of ``Q`` with its partner on the other curve, merged and
+        ordered by arc length on ``P`` (ties ordered along ``Q``); a vertex of one curve that
+        lands on a vertex of the other gives a single pair.
+
+    Raises
+    ------
+    CurveError, CompatibilityError
+        See :func:`prepare_pair`.
+
+    Notes
+    -----
+    Paper section 4.1 (ball-map), appendix A.2 (exact tangency against edges, lacing).
+    Orientation: loops are used as given if they turn the same way, else ``Q`` is reversed.
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    >>> circle = np.column_stack([np.cos(t), np.sin(t)])
+    >>> bm = ball_map(2 * circle, circle)
+    >>> bool(np.allclose(bm.r, 0.5, atol=1e-3))
+    True
+    """
+    P, Q, closed, rev = prepare_pair(P, Q, closed=closed, names=names)
+    nP = gap_normals(P, Q, closed=closed)
+    nQ = gap_normals(Q, P, closed=closed)
+    fw = one_way(P, nP, Q, closed=closed)
+    bw = one_way(Q, nQ, P, closed=closed)
+    cumP = cumulative_length(P, closed=closed)
+    cumQ = cumulative_length(Q, closed=closed)
+    LP, LQ = float(cumP[-1]), float(cumQ[-1])
+    iP = np.arange(len(P))
+    iQ = np.arange(len(Q))
+    okf = np.isfinite(fw.r)
+    okb = np.isfinite(bw.r)
+    sQ_f, vQ_f = _arc_param(Q, closed, fw.seg, fw.u)
+    sP_b, vP_b = _arc_param(P, closed, bw.seg, bw.u)
+    sP_f = cumP[:len(P)]
+    sQ_b = cumQ[:len(Q)]
+    # a P vertex that lands on a Q vertex whose own image is that P vertex: one pair
+    dup = np.zeros(len(Q), dtype=bool)
+    hit = okf & (vQ_f >= 0)
+    back_of_hit = vP_b[vQ_f[hit]]
+    dup[vQ_f[hit][back_of_hit == iP[hit]]] = True
+    keep_b = okb & ~dup
+    s_p = np.concatenate([sP_f[okf], sP_b[keep_b]])
+    s_q = np.concatenate([sQ_f[okf], sQ_b[keep_b]])
+    vert_p = np.concatenate([iP[okf], vP_b[keep_b]])
+    vert_q = np.concatenate([vQ_f[okf], iQ[keep_b]])
+    source = np.concatenate([np.zeros(okf.sum(), np.intp), np.ones(keep_b.sum(), np.intp)])
+    p = np.concatenate([P[okf], bw.q[keep_b]])
+    q = np.concatenate([fw.q[okf], Q[keep_b]])
+    m = np.concatenate([fw.m[okf], bw.m[keep_b]])
+    r = np.concatenate([fw.r[okf], bw.r[keep_b]])
+    # normals of P at p and of Q at q, both towards m
+    n_p_own = nP[okf]
+    n_q_own = nQ[keep_b]
+
+    def towards(m_, x_, fallback):
+        d = m_ - x_
+        nd = np.linalg.norm(d, axis=1, keepdims=True)
+        return np.divide(d, nd, out=fallback.copy(), where=nd > ABS_ZERO * 1e3)
+
+    normal_p = np.concatenate([n_p_own, towards(bw.m[keep_b], bw.q[keep_b], -n_q_own)])
+    normal_q = np.concatenate([towards(fw.m[okf], fw.q[okf], -n_p_own), n_q_own])
+    # lacing order: by s_p, ties along Q
+    if closed:
+        ref_s = sP_f[okf]
+        ref_q = np.unwrap(sQ_f[okf], period=LQ) if okf.sum() > 1 else sQ_f[okf]
+        if ref_s.size:
+            g = np.interp(s_p, np.concatenate([ref_s, [ref_s[0] + LP]]),
+                          np.concatenate([ref_q, [ref_q[0] + LQ]]), period=None)
+            tie = np.mod(s_q - g + 0.5 * LQ, LQ)
+        else:
+            tie = s_q
+    else:
+        tie = s_q
+    order = np.lexsort((tie, s_p))
+    sel = lambda a: a[order]  # noqa: E731
+    return BallMap(P=P, Q=Q, closed=closed, q_reversed=rev, forward=fw, backward=bw,
+                   p=sel(p), q=sel(q), m=sel(m), r=sel(r), normal_p=sel(normal_p),
+                   normal_q=sel(normal_q), s_p=sel(s_p), s_q=sel(s_q), vertex_p=sel(vert_p),
+                   vertex_q=sel(vert_q), source=sel(source), length_p=LP, length_q=LQ)
+
+
+# --------------------------------------------------------------------------------------------
+# b-compatibility verdict
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One place where b-compatibility fails.
+
+    Attributes
+    ----------
+    curve : str
+        ``"P"`` or ``"Q"``.
+    start, end : float
+        Arc-length interval on that curve (for a loop ``end < start`` means it wraps).
+    reason : str
+        ``"not monotone"``, ``"not onto"`` or ``"disk not empty"``.
+    """
+
+    curve: str
+    start: float
+    end: float
+    reason: str
+
+    def __str__(self):
+        return f"{self.curve} [{self.start:.6g}, {self.end:.6g}]: {self.reason}"
+
+
+@dataclass(frozen=True, eq=False)
+class Compatibility:
+    """Verdict of :func:`check_compatibility`.
+
+    Attributes
+    ----------
+    ok : bool
+        True when no failure was found.
+    failures : list of Failure
+        Where and why b-compatibility fails, as arc-length intervals on ``P`` and ``Q``.
+    ball_map : BallMap
+        The map the verdict was made on.
+    """
+
+    ok: bool
+    failures: list = field(default_factory=list)
+    ball_map: BallMap | None = None
+
+    def __bool__(self):
+        return self.ok
+
+    def summary(self) -> str:
+        """One line: ``b-compatible`` or the failures."""
+        if self.ok:
+            return "b-compatible"
+        return "not b-compatible: " + "; ".join(str(f) for f in self.failures[:6]) + (
+            f"; and {len(self.failures) - 6} more" if len(self.failures) > 6 else "")
+
+
+def _runs(mask: np.ndarray, cyclic: bool):
+    """Start and end indices (inclusive) of runs of True."""
+    if not mask.any():
+        return []
+    if mask.all():
+        return [(0, len(mask) - 1)]
+    d = np.diff(mask.astype(np.int8))
+    starts = list(np.flatnonzero(d == 1) + 1)
+    ends = list(np.flatnonzero(d == -1))
+    if mask[0]:
+        starts.insert(0, 0)
+    if mask[-1]:
+        ends.append(len(mask) - 1)
+    runs = list(zip(starts, ends))
+    if cyclic and len(runs) > 1 and mask[0] and mask[-1]:
+        runs = [(runs[-1][0], runs[0][1])] + runs[1:-1]
+    return runs
+
+
+def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) -> Compatibility:
+    """Is the sampled ball-map between ``P`` and ``Q`` a b-compatible correspondence?
+
+    Definition 1 of the paper, made operational on the samples:
+
+    * **monotone**: along the lacing (pairs ordered by arc length on ``P``), the arc length on
+      ``Q`` never goes back by more than ``REL_LENGTH`` times its length, and for loops it goes
+      round ``Q`` exactly once;
+    * **onto**: every sample's disk touches the other curve (no infinite radius);
+    * **one touch, empty disk**: no vertex of the sample's own curve lies inside its disk by more
+      than ``BALL_EMPTY_REL`` of the radius (a disk that the own curve enters is not maximal:
+      the medial axis branches, or the curve bends more tightly than the disk).
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like of float
+        The curves (ignored when ``ball`` is given).
+    closed, names
+        As for :func:`ball_map`.
+    ball : BallMap, optional
+        A map already computed.
+
+    Returns
+    -------
+    Compatibility
+        ``ok`` and the failing arc-length intervals with their reason.
+    """
+    bm = ball if ball is not None else ball_map(P, Q, closed=closed, names=names)
+    fails: list[Failure] = []
+    LP, LQ = bm.length_p, bm.length_q
+    # onto: samples whose disk touches nothing
+    for ow, cname, cum_curve in ((bm.forward, "P", bm.P), (bm.backward, "Q", bm.Q)):
+        cum = cumulative_length(cum_curve, closed=bm.closed)
+        for a, b in _runs(~np.isfinite(ow.r), bm.closed):
+            fails.append(Failure(cname, float(cum[a]), float(cum[b]), "not onto"))
+    # monotone along both curves
+    k = len(bm.s_p)
+    if k >= 2:
+        for s, L, cname in ((bm.s_q, LQ, "Q"), (bm.s_p, LP, "P")):
+            if bm.closed:
+                d = np.diff(np.concatenate([s, s[:1]]))
+                d = np.mod(d + 0.5 * L, L) - 0.5 * L
+                bad = d < -REL_LENGTH * L * 10
+                wind = d.sum() / L
+                if not bad.any() and abs(wind - 1.0) > 1e-6:
+                    fails.append(Failure(cname, 0.0, L, f"not onto (winds {wind:.3g} times)"))
+            else:
+                d = np.diff(s)
+                bad = d < -REL_LENGTH * L * 10
+            for a, b in _runs(bad, bm.closed):
+                nxt = (b + 1) % k
+                lo = float(min(s[a], s[nxt]))
+                hi = float(max(s[a], s[nxt]))
+                fails.append(Failure(cname, lo, hi, "not monotone"))
+    # empty disks with respect to the own curve
+    for ow, own, cname in ((bm.forward, bm.P, "P"), (bm.backward, bm.Q, "Q")):
+        fin = np.isfinite(ow.r) & (ow.r > 0)
+        if not fin.any():
+            continue
+        d, _ = cKDTree(own).query(ow.m[fin])
+        bad = np.zeros(len(own), dtype=bool)
+        bad[np.flatnonzero(fin)] = d < ow.r[fin] * (1.0 - BALL_EMPTY_REL) - ABS_ZERO
+        cum = cumulative_length(own, closed=bm.closed)
+        for a, b in _runs(bad, bm.closed):
+            fails.append(Failure(cname, float(cum[a]), float(cum[b]), "disk not empty"))
+    return Compatibility(ok=not fails, failures=fails, ball_map=bm)
+
+
+# --------------------------------------------------------------------------------------------
+# split at overlaps (appendix A.1)
+
+
+@dataclass(frozen=True)
+class StaticStretch:
+    """A stretch shared by both curves: it does not move during the morph.
+
+    ``p_index`` and ``q_index`` are the vertex indices, in order along each curve (a loop's
+    stretch may wrap past index 0); ``points`` are ``P``'s vertices there.
+    """
+
+    p_index: np.ndarray
+    q_index: np.ndarray
+    points: np.ndarray
+
+
+@dataclass(frozen=True)
+class StrokePiece:
+    """A stroke of ``P`` and a stroke of ``Q`` between two shared stretches, same end points.
+
+    ``P`` and ``Q`` are the ``(a, 2)`` and ``(b, 2)`` strokes; ``p_index``/``q_index`` are the
+    vertex indices they are made of.  The two end points are vertices of ``P`` (the last of
+    the shared stretch before, the first of the one after); ``Q``'s stroke uses them exactly.
+    """
+
+    P: np.ndarray
+    Q: np.ndarray
+    p_index: np.ndarray
+    q_index: np.ndarray
+
+
+@dataclass(frozen=True)
+class Overlaps:
+    """Result of :func:`split_at_overlaps`.
+
+    Attributes
+    ----------
+    static : list of StaticStretch
+        Shared stretches, in order along ``P``.
+    strokes : list of StrokePiece
+        Stroke pairs between them, in order along ``P``.
+    whole : bool
+        True when the curves share no stretch (nothing to split: morph them whole).
+    q_reversed : bool
+        Whether ``Q`` was reversed (indices refer to the reversed ``Q``).
+    """
+
+    static: list
+    strokes: list
+    whole: bool
+    q_reversed: bool
+
+
+def _shared_mask(A, B, closed, tol):
+    """Which vertices of ``A`` lie within ``tol`` of the polyline ``B``, and the nearest
+    vertex of ``B`` to each."""
+    tree = cKDTree(B)
+    kk = min(4, len(B))
+    _, j = tree.query(A, k=kk)
+    j = j.reshape(len(A), kk)
+    n = len(B)
+    a_all, b_all = _segments(B, closed)
+    nseg = len(a_all)
+    s = np.concatenate([np.clip(j - 1, 0, nseg - 1) if not closed else (j - 1) % n,
+                        np.clip(j, 0, nseg - 1)], axis=1)
+    a, b = a_all[s], b_all[s]
+    e = b - a
+    ee = np.einsum("kij,kij->ki", e, e)
+    u = np.clip(np.einsum("kij,kij->ki", A[:, None, :] - a, e) / np.where(ee > 0, ee, 1), 0, 1)
+    f = a + u[..., None] * e
+    d = np.linalg.norm(A[:, None, :] - f, axis=2).min(axis=1)
+    return d <= tol, j[:, 0]
+
+
+def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overlaps:
+    """Cut two curves where they share a stretch (paper, appendix A.1).
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like of float
+        Two loops, or two strokes with shared end points.
+    closed : bool or (bool, bool)
+        As for :func:`prepare_pair`.
+    tol : float, optional
+        Distance below which a vertex of one curve counts as lying on the other; default
+        ``OVERLAP_REL`` times the smaller mean edge length.
+    names : (str, str)
+        Names used in error messages.
+
+    Returns
+    -------
+    Overlaps
+        The shared stretches (static during the morph; at least two consecutive vertices of
+        each curve lie on the other there) and the stroke pairs between them, each to be
+        b-morphed as strokes.  A single shared vertex (the curves touch or cross) is not a
+        stretch.
+
+    Raises
+    ------
+    CompatibilityError
+        When the shared stretches do not come in the same order along both curves.
+    """
+    P, Q, closed, rev = prepare_pair(P, Q, closed=closed, names=names)
+    if tol is None:
+        tol = OVERLAP_REL * min(segment_lengths(P, closed=closed).mean(),
+                                segment_lengths(Q, closed=closed).mean())
+    shP, nearQ = _shared_mask(P, Q, closed, tol)
+    shQ, _ = _shared_mask(Q, P, closed, tol)
+    if not closed:
+        shP[[0, -1]] = True
+        shQ[[0, -1]] = True
+    nP, nQ = len(P), len(Q)
+    if closed and shP.all():
+        return Overlaps(static=[StaticStretch(np.arange(nP), np.arange(nQ), P.copy())], strokes=[],
+                        whole=False, q_reversed=rev)
+    runsP = [(a, b) for a, b in _runs(shP, closed) if (b - a) % nP >= 1]
+    runsQ = [(a, b) for a, b in _runs(shQ, closed) if (b - a) % nQ >= 1]
+    if not closed:
+        # the two end points are shared by construction; keep them as (possibly single) runs
+        runsP = [(a, b) for a, b in _runs(shP, False) if b > a or a in (0, nP - 1)]
+        runsQ = [(a, b) for a, b in _runs(shQ, False) if b > a or a in (0, nQ - 1)]
+        if len(runsP) == 2 and runsP[0] == (0, 0) and runsP[-1] == (nP - 1, nP - 1):
+            return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
+    if closed and not runsP:
+        return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
+    # match each P run to the Q run holding the Q vertex nearest its first vertex
+    qrun_of = np.full(nQ, -1)
+    for i, (a, b) in enumerate(runsQ):
+        idx = np.arange(a, a + ((b - a) % nQ) + 1) % nQ
+        qrun_of[idx] = i
+    match = [int(qrun_of[nearQ[a]]) for a, _ in runsP]
+    if min(match, default=0) < 0 or len(set(match)) != len(match) or len(match) != len(runsQ):
+        raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} do not match "
+                                 "one to one")
+    if closed:
+        k0 = int(np.argmin(match))
+        order = match[k0:] + match[:k0]
+        if order != sorted(order):
+            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in a "
+                                     "different order along the two curves")
+        runsP = runsP[k0:] + runsP[:k0]
+        match = order
+    elif match != sorted(match):
+        raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in a "
+                                 "different order along the two curves")
+    static, strokes = [], []
+    count = len(runsP)
+    for i in range(count):
+        a, b = runsP[i]
+        qa, qb = runsQ[match[i]]
+        pidx = np.arange(a, a + ((b - a) % nP) + 1) % nP
+        qidx = np.arange(qa, qa + ((qb - qa) % nQ) + 1) % nQ
+        if len(pidx) > 1 or len(qidx) > 1:
+            static.append(StaticStretch(pidx, qidx, P[pidx]))
+        if not closed and i == count - 1:
+            break
+        a2, _ = runsP[(i + 1) % count]
+        qa2, _ = runsQ[match[(i + 1) % count]]
+        pi = np.arange(b, b + ((a2 - b) % nP) + 1) % nP
+        qi = np.arange(qb, qb + ((qa2 - qb) % nQ) + 1) % nQ
+        if closed and count == 1:
+            pi = np.arange(b, b + ((a - b) % nP) + 1) % nP
+            qi = np.arange(qb, qb + ((qa - qb) % nQ) + 1) % nQ
+        if len(pi) < 2:
+            continue
+        Pp = P[pi]
+        Qp = Q[qi].copy()
+        Qp[0], Qp[-1] = Pp[0], Pp[-1]
+        if len(pi) == 2 and len(qi) == 2:
+            continue  # the stretch between is a single shared edge on both: nothing moves
+        strokes.append(StrokePiece(P=Pp, Q=Qp, p_index=pi, q_index=qi))
+    return Overlaps(static=static, strokes=strokes, whole=False, q_reversed=rev)
