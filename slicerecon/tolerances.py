@@ -43,3 +43,7 @@ DIRECTION_ORTHO = 1e-4
 #: A triangle is degenerate when its area is at most this fraction of the squared mean edge
 #: length of its mesh (numerically zero: a sliver of aspect 1e-10 or a repeated vertex).
 DEGENERATE_AREA_REL = 1e-10
+
+#: Voxelizing a closed mesh: a point is inside when the absolute value of the mesh's
+#: (fast, generalised) winding number there exceeds this (1 inside, 0 outside, 0.5 on it).
+WINDING_INSIDE = 0.5
