@@ -585,3 +585,238 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
     z = fz + dz * np.arange(n_slices, dtype=np.float64)
     z.setflags(write=False)
     return StackContours(label=int(label), z=z, slices=slices, spacing=(dz, dy, dx))
+
+
+# --------------------------------------------------------------------------------------
+# contours from given loops (planar contours of RTSTRUCT and the like)
+# --------------------------------------------------------------------------------------
+
+from .errors import CurveError  # noqa: E402
+from .tolerances import REL_LENGTH  # noqa: E402
+
+__all__ += ["contours_from_loops"]
+
+
+def _clean_loop(loop) -> np.ndarray | None:
+    """``(n, 2)`` float loop without the repeated closing point and without consecutive
+    duplicates; None when fewer than 3 distinct points or a zero area remain."""
+    pts = np.asarray(loop, dtype=np.float64)
+    if len(pts) == 0:
+        return None
+    step = np.abs(np.diff(pts, axis=0, append=pts[:1])).max(axis=1)
+    scale = max(float(np.abs(pts).max()), 1.0)
+    pts = pts[step > REL_LENGTH * scale]  # drops p[i] when p[i+1] repeats it (cyclically)
+    if len(pts) < 3 or len(np.unique(pts, axis=0)) < 3:
+        return None
+    ext = pts.max(axis=0) - pts.min(axis=0)
+    if abs(float(_signed_areas([pts])[0])) <= REL_LENGTH * float(ext @ ext):
+        return None
+    return np.ascontiguousarray(pts)
+
+
+def _ring_arrays(geom) -> list[np.ndarray]:
+    """Every ring (exteriors and interiors) of the polygons in a shapely geometry, as
+    ``(n, 2)`` loops without the closing point; lines and points are left out."""
+    out = []
+    for g in getattr(geom, "geoms", [geom]):
+        if g.geom_type in ("MultiPolygon", "GeometryCollection"):
+            out.extend(_ring_arrays(g))
+        elif g.geom_type == "Polygon" and not g.is_empty:
+            for ring in (g.exterior, *g.interiors):
+                out.append(np.asarray(ring.coords, dtype=np.float64)[:-1, :2])
+    return out
+
+
+def _even_odd_rings(loops: list[np.ndarray]) -> list[np.ndarray]:
+    """The rings of the region enclosed by an odd number of ``loops`` (even-odd rule).
+
+    Each loop is first made a valid polygon (:func:`shapely.make_valid`, ``structure``
+    method, collapsed parts dropped): a keyhole (a loop that runs in along a channel of
+    zero width, round a hole and back) becomes an outer ring and a hole, a figure-eight
+    becomes its two lobes.  The loops are then combined by symmetric difference.
+    """
+    import shapely
+    from shapely.geometry import Polygon
+
+    region = None
+    for loop in loops:
+        poly = shapely.make_valid(Polygon(loop), method="structure", keep_collapsed=False)
+        region = poly if region is None else shapely.symmetric_difference(region, poly)
+    rings = [_clean_loop(r) for r in _ring_arrays(region)] if region is not None else []
+    return [r for r in rings if r is not None]
+
+
+def _loops_need_repair(loops: list[np.ndarray]) -> bool:
+    """Whether any loop touches or crosses itself or another loop of the list."""
+    import shapely
+
+    rings = np.array([shapely.LinearRing(l) for l in loops], dtype=object)
+    if not np.all(shapely.is_simple(rings)):
+        return True
+    if len(rings) > 1:
+        meet = shapely.intersects(rings[:, None], rings[None, :])
+        np.fill_diagonal(meet, False)
+        return bool(meet.any())
+    return False
+
+
+def _nesting_by_cover(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and direct parent of each loop: loop ``i`` lies inside loop ``j`` when ``j``'s
+    filled polygon covers ``i``'s and is larger; loops may touch at points."""
+    import shapely
+
+    n = len(loops)
+    if n < 2:
+        return np.zeros(n, dtype=np.intp), np.full(n, -1, dtype=np.intp)
+    polys = np.array([shapely.Polygon(l) for l in loops], dtype=object)
+    inside = shapely.covers(polys[None, :], polys[:, None]) & (abs_area[None, :] > abs_area[:, None])
+    depth = inside.sum(axis=1)
+    direct = inside & (depth[None, :] == depth[:, None] - 1)
+    parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
+    return depth, parent
+
+
+def _depth_first(abs_area: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Order of :func:`slice_contours`: outer loops by decreasing area, each followed by its
+    children (by decreasing area), recursively; ties keep the input order."""
+    children: dict[int, list[int]] = {}
+    for i in np.lexsort((np.arange(len(abs_area)), -abs_area)):
+        children.setdefault(int(parent[i]), []).append(int(i))
+    order: list[int] = []
+    stack = list(reversed(children.get(-1, [])))
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children.get(i, [])))
+    return np.array(order, dtype=np.intp)
+
+
+def contours_from_loops(loops, *, sample_spacing: float, smooth: bool = False,
+                        resolution: float | None = None) -> list[Contour]:
+    """Closed, oriented, nested, resampled contours from given loops of one plane.
+
+    Parameters
+    ----------
+    loops : sequence of (n, 2) float array_like
+        Closed planar loops ``(x, y)`` in mm, all on one plane, in any orientation; the
+        first point may be repeated at the end.  Loops enclosed by an odd number of others
+        are holes (even-odd rule).
+    sample_spacing : float
+        Target arc-length spacing in mm of the resampled loops; the count is
+        ``max(3, round(perimeter / sample_spacing))`` (:func:`slicerecon.curves.resample`).
+    smooth : bool
+        Low-pass each loop as :func:`slice_contours` does (Notes, step 4 there), with
+        ``resolution`` mm in place of the pixel: modes of wavelength ``<= 6 resolution``
+        are removed, ``>= 12 resolution`` kept, and no point moves more than
+        ``resolution / 2``.  Off by default: the loops are kept as drawn.
+    resolution : float, optional
+        The length scale of ``smooth`` in mm (the pixel size of the image the loops were
+        drawn on); default ``sample_spacing``.
+
+    Returns
+    -------
+    list of Contour
+        In the order of :func:`slice_contours`: outer loops by decreasing area, each
+        followed by its holes, each hole by its islands; equal areas keep the input order.
+        Even depths counter-clockwise seen from +z, odd depths clockwise.
+
+    Raises
+    ------
+    SpacingError
+        If ``sample_spacing`` or ``resolution`` is not a finite number > 0.
+    CurveError
+        If a loop is not an ``(n, 2)`` array of finite numbers.
+
+    Notes
+    -----
+    1. **Cleaning.**  The closing point and consecutive repeated points are dropped; a loop
+       left with fewer than 3 distinct points, or with zero area, is dropped.
+    2. **Repair.**  If no loop touches or crosses itself or another loop, the loops are
+       kept as they are.  Otherwise the plane's region is rebuilt by the even-odd rule
+       with shapely: each loop is made valid (a *keyhole*, a loop that runs in to a hole
+       along a zero-width channel and back, becomes an outer loop and a hole; a
+       figure-eight becomes two loops), and the loops are combined by symmetric
+       difference, so overlapping loops leave their overlap out.  The rings of that region
+       are the loops from then on.
+    3. **Nesting**: loop ``i`` is inside loop ``j`` when ``j``'s filled polygon covers
+       ``i``'s and is larger (shapely ``covers``, so loops that touch at a point nest
+       correctly); depth is the number of loops around a loop, the parent the one a level
+       up.
+    4. **Orientation** by depth parity, **smoothing** (if asked), **resampling**, and the
+       same safety as :func:`slice_contours`: a loop that then touches or crosses itself
+       or another loop falls back to its resampled unsmoothed form, then to its cleaned
+       points.
+
+    Coordinates are kept as given (frame mm); nothing is rasterised.
+
+    Examples
+    --------
+    >>> sq = lambda h: np.array([[-h, -h], [-h, h], [h, h], [h, -h]], float)  # clockwise
+    >>> cs = contours_from_loops([sq(1.0), sq(3.0)], sample_spacing=0.5)
+    >>> [(c.depth, c.parent, round(c.area, 6), len(c.points)) for c in cs]
+    [(0, -1, 36.0, 48), (1, 0, -4.0, 16)]
+    """
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if sample_spacing is None:
+        raise SpacingError("sample_spacing must be a finite number > 0; got None")
+    resolution = _positive_or_none(resolution, "resolution", SpacingError, allow_zero=False)
+    if resolution is None:
+        resolution = sample_spacing
+    raw = []
+    for i, loop in enumerate(loops):
+        try:
+            arr = np.asarray(loop, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CurveError(f"loops[{i}] must be (n, 2) float; got {type(loop).__name__}") from None
+        if arr.size == 0:
+            continue
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise CurveError(f"loops[{i}] must be (n, 2) float; got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise CurveError(f"loops[{i}] holds NaN or infinite values")
+        cleaned = _clean_loop(arr)
+        if cleaned is not None:
+            raw.append(cleaned)
+    if not raw:
+        return []
+    if _loops_need_repair(raw):
+        raw = _even_odd_rings(raw)
+        if not raw:
+            return []
+    raw_area = _signed_areas(raw)
+    abs_area = np.abs(raw_area)
+    depth, parent = _nesting_by_cover(raw, abs_area)
+    want_positive = depth % 2 == 0
+    for i in np.flatnonzero((raw_area > 0) != want_positive):
+        raw[i] = _reverse(raw[i])
+
+    order = _depth_first(abs_area, parent)
+    new_index = np.empty(len(raw), dtype=np.intp)
+    new_index[order] = np.arange(len(order))
+    raw = [raw[i] for i in order]
+    depth = depth[order]
+    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
+
+    if smooth:
+        scaled = _lowpass([l / resolution for l in raw])
+        first = [_resample(l * resolution, spacing=sample_spacing) for l in scaled]
+    else:
+        first = [_resample(l, spacing=sample_spacing) for l in raw]
+    level = np.zeros(len(raw), dtype=np.intp) if smooth else np.ones(len(raw), dtype=np.intp)
+    final = list(first)
+    while True:
+        bad = _crossing_loops(final) & (level < 2)
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            level[i] += 1
+            final[i] = _resample(raw[i], spacing=sample_spacing) if level[i] == 1 else raw[i]
+
+    areas = _signed_areas(final)
+    out = []
+    for pts, d, p, a in zip(final, depth, parent, areas):
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        pts.setflags(write=False)
+        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    return out

@@ -47,3 +47,11 @@ DEGENERATE_AREA_REL = 1e-10
 #: Voxelizing a closed mesh: a point is inside when the absolute value of the mesh's
 #: (fast, generalised) winding number there exceeds this (1 inside, 0 outside, 0.5 on it).
 WINDING_INSIDE = 0.5
+
+#: DICOM: points of one RTSTRUCT contour, contours of one ROI, and SEG frames whose z (or
+#: position along the slice normal) differ by at most this, in mm, lie on one plane.
+DICOM_PLANE_ABS = 1e-3
+
+#: DICOM: slice positions may stray from a regular grid (SEG), and RTSTRUCT plane gaps from
+#: their median before they count as uneven, by this fraction of the slice spacing.
+DICOM_GAP_REL = 1e-2
