@@ -466,8 +466,9 @@ class BallMap:
         strokes.
     vertex_p, vertex_q : (k,) int
         Index of the vertex of ``P`` (of ``Q``) that ``p`` (``q``) is, or -1 if it lies inside
-        an edge.  Every vertex of both curves appears in exactly one pair (unless its disk
-        touches nothing; see :class:`Compatibility`).
+        an edge.  Every vertex of both curves appears in the lacing (unless its disk
+        touches nothing; see :class:`Compatibility`), several times where the map fans out
+        at a vertex; it is the source of one pair.
     source : (k,) int
         0 if the pair came from a sample of ``P``, 1 from a sample of ``Q``.
     length_p, length_q : float
@@ -515,7 +516,7 @@ def _arc_param(curve, closed, seg, u):
     lens = np.diff(cum)
     segc = np.clip(seg, 0, len(lens) - 1)
     s = cum[segc] + u * lens[segc]
-    snap = REL_LENGTH * 10
+    snap = 1e-12
     at0 = u <= snap
     at1 = u >= 1.0 - snap
     vert = np.full(len(seg), -1, dtype=np.intp)
@@ -596,8 +597,11 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     vert_p = np.concatenate([iP[okf], vP_b[keep_b]])
     vert_q = np.concatenate([vQ_f[okf], iQ[keep_b]])
     source = np.concatenate([np.zeros(okf.sum(), np.intp), np.ones(keep_b.sum(), np.intp)])
-    p = np.concatenate([P[okf], bw.q[keep_b]])
-    q = np.concatenate([fw.q[okf], Q[keep_b]])
+    # a touching point at a segment's end is that vertex, exactly
+    fq = np.where((vQ_f >= 0)[:, None], Q[np.maximum(vQ_f, 0)], fw.q)
+    bq = np.where((vP_b >= 0)[:, None], P[np.maximum(vP_b, 0)], bw.q)
+    p = np.concatenate([P[okf], bq[keep_b]])
+    q = np.concatenate([fq[okf], Q[keep_b]])
     m = np.concatenate([fw.m[okf], bw.m[keep_b]])
     r = np.concatenate([fw.r[okf], bw.r[keep_b]])
     # normals of P at p and of Q at q, both towards m
@@ -612,23 +616,80 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     normal_p = np.concatenate([n_p_own, towards(bw.m[keep_b], bw.q[keep_b], -n_q_own)])
     normal_q = np.concatenate([towards(fw.m[okf], fw.q[okf], -n_p_own), n_q_own])
     # lacing order: by s_p, ties along Q
-    if closed:
+    if closed and okf.sum() > 1:
         ref_s = sP_f[okf]
-        ref_q = np.unwrap(sQ_f[okf], period=LQ) if okf.sum() > 1 else sQ_f[okf]
-        if ref_s.size:
-            g = np.interp(s_p, np.concatenate([ref_s, [ref_s[0] + LP]]),
-                          np.concatenate([ref_q, [ref_q[0] + LQ]]), period=None)
-            tie = np.mod(s_q - g + 0.5 * LQ, LQ)
-        else:
-            tie = s_q
+        ref_q = np.unwrap(sQ_f[okf], period=LQ)
+
+        def tie_key(sp, sq):
+            g = np.interp(sp, np.concatenate([ref_s, [ref_s[0] + LP]]),
+                          np.concatenate([ref_q, [ref_q[0] + LQ]]))
+            return np.mod(sq - g + 0.5 * LQ, LQ)
     else:
-        tie = s_q
-    order = np.lexsort((tie, s_p))
-    sel = lambda a: a[order]  # noqa: E731
+        def tie_key(sp, sq):
+            return sq
+    arrays = dict(p=p, q=q, m=m, r=r, normal_p=normal_p, normal_q=normal_q, s_p=s_p, s_q=s_q,
+                  vertex_p=vert_p, vertex_q=vert_q, source=source)
+    order = np.lexsort((tie_key(s_p, s_q), s_p))
+    arrays = {k: v[order] for k, v in arrays.items()}
+    arrays = _join_crossed_vertices(arrays, P, Q, nP, nQ, cumQ, closed, LQ, tie_key)
     return BallMap(P=P, Q=Q, closed=closed, q_reversed=rev, forward=fw, backward=bw,
-                   p=sel(p), q=sel(q), m=sel(m), r=sel(r), normal_p=sel(normal_p),
-                   normal_q=sel(normal_q), s_p=sel(s_p), s_q=sel(s_q), vertex_p=sel(vert_p),
-                   vertex_q=sel(vert_q), source=sel(source), length_p=LP, length_q=LQ)
+                   length_p=LP, length_q=LQ, **arrays)
+
+
+def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4):
+    """Where the one-way maps of a vertex of P and a vertex of Q cross, pair the two vertices.
+
+    At a vertex that is a convex corner of the gap the polygon's medial axis branches: a disk
+    from the other curve touches both edges there, and the two one-way maps can cross by
+    less than an edge.  Such a crossing (consecutive pairs, one from each curve, whose order
+    along ``Q`` disagrees with their order along ``P``) is replaced by the pair of the two
+    vertices, with the disk tangent to ``P`` at its vertex through ``Q``'s vertex.
+    """
+    hq = float(segment_lengths(Q, closed=closed).max())
+    for _ in range(passes):
+        sq = A["s_q"]
+        k = len(sq)
+        if k < 2:
+            return A
+        d = np.diff(np.concatenate([sq, sq[:1]])) if closed else np.diff(sq)
+        if closed:
+            d = np.mod(d + 0.5 * LQ, LQ) - 0.5 * LQ
+        i0 = np.arange(len(d))
+        i1 = (i0 + 1) % k
+        src = A["source"]
+        cand = (d < -REL_LENGTH * LQ * 10) & (d > -hq) & (src[i0] != src[i1])
+        if not cand.any():
+            return A
+        # keep non-overlapping inversions
+        ks = np.flatnonzero(cand)
+        ks = ks[np.concatenate([[True], np.diff(ks) > 1])] if ks.size > 1 else ks
+        a = np.where(src[ks] == 0, ks, i1[ks])       # the pair from a vertex of P
+        b = np.where(src[ks] == 0, i1[ks], ks)       # the pair from a vertex of Q
+        vi = A["vertex_p"][a]
+        vj = A["vertex_q"][b]
+        p = P[vi]
+        q = Q[vj]
+        npv = A["normal_p"][a]
+        dvec = q - p
+        dn = np.einsum("ij,ij->i", dvec, npv)
+        dd = np.einsum("ij,ij->i", dvec, dvec)
+        ok = dn > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rr = np.where(ok, dd / (2 * np.where(ok, dn, 1.0)), 0.0)
+        mm = np.where(ok[:, None], p + rr[:, None] * npv, 0.5 * (p + q))
+        rr = np.where(ok, rr, 0.5 * np.sqrt(dd))
+        A["q"][a] = q
+        A["m"][a] = mm
+        A["r"][a] = rr
+        A["normal_q"][a] = A["normal_q"][b]
+        A["s_q"][a] = cumQ[vj]
+        A["vertex_q"][a] = vj
+        keep = np.ones(k, dtype=bool)
+        keep[b] = False
+        A = {key: v[keep] for key, v in A.items()}
+        order = np.lexsort((tie_key(A["s_p"], A["s_q"]), A["s_p"]))
+        A = {key: v[order] for key, v in A.items()}
+    return A
 
 
 # --------------------------------------------------------------------------------------------
@@ -683,8 +744,15 @@ class Compatibility:
         """One line: ``b-compatible`` or the failures."""
         if self.ok:
             return "b-compatible"
-        return "not b-compatible: " + "; ".join(str(f) for f in self.failures[:6]) + (
-            f"; and {len(self.failures) - 6} more" if len(self.failures) > 6 else "")
+        groups: dict = {}
+        for f in self.failures:
+            groups.setdefault((f.reason, f.curve), []).append(f)
+        parts = []
+        for (reason, curve), fs in groups.items():
+            f = fs[0]
+            more = f" (and {len(fs) - 1} more)" if len(fs) > 1 else ""
+            parts.append(f"{reason} on {curve} at [{f.start:.6g}, {f.end:.6g}]{more}")
+        return "not b-compatible: " + "; ".join(parts)
 
 
 def _runs(mask: np.ndarray, cyclic: bool):
@@ -756,10 +824,8 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
                 d = np.diff(s)
                 bad = d < -REL_LENGTH * L * 10
             for a, b in _runs(bad, bm.closed):
-                nxt = (b + 1) % k
-                lo = float(min(s[a], s[nxt]))
-                hi = float(max(s[a], s[nxt]))
-                fails.append(Failure(cname, lo, hi, "not monotone"))
+                # the run of backward steps goes from s[a] down to s[b + 1]
+                fails.append(Failure(cname, float(s[(b + 1) % k]), float(s[a]), "not monotone"))
     # empty disks with respect to the own curve
     for ow, own, cname in ((bm.forward, bm.P, "P"), (bm.backward, bm.Q, "Q")):
         fin = np.isfinite(ow.r) & (ow.r > 0)

@@ -1,0 +1,459 @@
+"""Ball-map correspondence, b-compatibility verdict and split at overlaps."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from slicerecon.ballmap import (
+    ball_map, check_compatibility, disk_radius_to_segments, gap_normals, one_way, prepare_pair,
+    split_at_overlaps,
+)
+from slicerecon.errors import CompatibilityError, CurveError
+from slicerecon.tolerances import BALL_EMPTY_REL
+
+
+def circle(n, radius=1.0, centre=(0.0, 0.0), phase=0.0):
+    t = phase + np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([np.cos(t), np.sin(t)]) * radius + centre
+
+
+def star(n, base=1.0, amps=((3, 0.1, 0.0),), centre=(0.0, 0.0)):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rad = base + sum(a * np.sin(k * t + ph) for k, a, ph in amps)
+    return np.column_stack([rad * np.cos(t), rad * np.sin(t)]) + centre
+
+
+def seg_dist(points, curve, closed=True):
+    """Brute force distance from each point to a polyline's segments."""
+    a = curve if closed else curve[:-1]
+    b = np.roll(curve, -1, axis=0) if closed else curve[1:]
+    e = b - a
+    d = points[:, None, :] - a[None]
+    u = np.clip(np.einsum("kij,ij->ki", d, e) / np.einsum("ij,ij->i", e, e), 0, 1)
+    f = a[None] + u[..., None] * e[None]
+    return np.linalg.norm(points[:, None, :] - f, axis=2)
+
+
+def assert_disks_exact(ow, own, other, closed=True, own_check=True):
+    """Every disk touches ``other`` at q and holds no point of either curve inside."""
+    r = ow.r
+    assert np.all(np.isfinite(r))
+    np.testing.assert_allclose(np.linalg.norm(ow.m - ow.q, axis=1), r, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ow.m - ow.p, axis=1), r, rtol=1e-10, atol=1e-12)
+    # q lies on the other curve
+    assert seg_dist(ow.q, other, closed).min(axis=1).max() < 1e-12
+    # no point of the other curve's segments inside the disk
+    dq = seg_dist(ow.m, other, closed).min(axis=1)
+    assert np.all(dq >= r * (1 - BALL_EMPTY_REL) - 1e-13)
+    if own_check:
+        # the own curve: its vertices, and its segments except the two at p (a polygon's
+        # edges at a vertex enter any disk tangent there by O(h^2 kappa^2) r)
+        n = len(own)
+        dv = np.linalg.norm(ow.m[:, None, :] - own[None], axis=2)
+        dv[np.arange(n), np.arange(n)] = np.inf
+        assert np.all(dv.min(axis=1) >= r * (1 - BALL_EMPTY_REL))
+        ds = seg_dist(ow.m, own, closed)
+        i = np.arange(n)
+        ds[i, i] = np.inf
+        ds[i, (i - 1) % ds.shape[1]] = np.inf
+        assert np.all(ds.min(axis=1) >= r * (1 - BALL_EMPTY_REL))
+
+
+# ----------------------------------------------------------------------------- closed forms
+
+
+def test_concentric_circles_map_radially_with_half_the_gap():
+    n = 400
+    P, Q = circle(n, 2.0), circle(n, 1.0)
+    bm = ball_map(P, Q)
+    # from P's vertices: Q's vertex on the same ray, r = half the gap
+    np.testing.assert_allclose(bm.forward.r, 0.5, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(bm.forward.q, P / 2, rtol=0, atol=1e-12)
+    # from Q's vertices the disk meets the two chords of P at the vertex first (a convex
+    # corner of the gap): r = c / (1 + c), c = cos(h / 2), touching a chord at its tangency
+    c = np.cos(np.pi / n)
+    np.testing.assert_allclose(bm.backward.r, c / (1 + c), rtol=0, atol=1e-12)
+    x = bm.backward.q
+    tq = np.arctan2(Q[:, 1], Q[:, 0])
+    side = np.sign(Q[:, 0] * x[:, 1] - Q[:, 1] * x[:, 0])
+    tn = tq + side * np.pi / n
+    on_chord = x[:, 0] * np.cos(tn) + x[:, 1] * np.sin(tn)
+    np.testing.assert_allclose(on_chord, 2 * c, rtol=0, atol=1e-12)
+    assert len(bm.p) == 2 * n
+    assert check_compatibility(None, ball=bm).ok
+
+
+def test_concentric_polygon_touches_the_chord_exactly():
+    # Q's vertices half a step off P's: each disk from P touches the chord of Q whose line
+    # is at distance cos(pi/n) from the centre, at its midpoint
+    n = 90
+    P = circle(n, 2.0)
+    Q = circle(n, 1.0, phase=np.pi / n)
+    ow = one_way(P, gap_normals(P, Q), Q)
+    c = np.cos(np.pi / n)
+    np.testing.assert_allclose(ow.r, (2.0 - c) / 2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ow.q, P / 2 * c, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ow.u, 0.5, atol=1e-9)
+
+
+def test_offset_circles_monotone_continuous_and_through_crossings():
+    n = 600
+    P = circle(n)
+    Q = circle(n, centre=(0.6, 0.0))
+    bm = ball_map(P, Q)
+    v = check_compatibility(None, ball=bm)
+    assert v.ok, v.summary()
+    hP = 2 * np.pi / n
+    # continuity: consecutive pairs move by at most one edge on each curve
+    dp = np.linalg.norm(np.diff(np.vstack([bm.p, bm.p[:1]]), axis=0), axis=1)
+    dq = np.linalg.norm(np.diff(np.vstack([bm.q, bm.q[:1]]), axis=0), axis=1)
+    assert dp.max() <= hP * (1 + 1e-9) and dq.max() <= hP * (1 + 1e-9)
+    # the map passes through the two crossing points (0.3, +-sqrt(0.91)), r -> 0 there
+    for y in (np.sqrt(0.91), -np.sqrt(0.91)):
+        x = np.array([0.3, y])
+        near = np.linalg.norm(bm.p - x, axis=1) < hP
+        assert near.any()
+        assert bm.r[near].min() < hP
+        assert np.linalg.norm(bm.q[near] - x, axis=1).min() < hP
+    # normals flip side across the crossings: inward where p is outside Q
+    inside_q = np.linalg.norm(P - (0.6, 0), axis=1) < 1
+    radial_in = -P
+    side = np.einsum("ij,ij->i", bm.forward.normal, radial_in)
+    assert np.all(side[~inside_q] > 0) and np.all(side[inside_q] < 0)
+
+
+def test_exact_zero_radius_where_curves_cross_at_a_shared_vertex():
+    tc = np.arccos(0.3)
+    P = circle(40, phase=tc)                         # a vertex at the crossing (0.3, sqrt(.91))
+    Q = circle(40, centre=(0.6, 0.0), phase=np.pi - tc)  # a vertex there too
+    x = np.array([0.3, np.sqrt(0.91)])
+    bm = ball_map(P, Q)
+    k = np.argmin(np.linalg.norm(bm.p - x, axis=1))
+    assert np.linalg.norm(bm.p[k] - x) < 1e-12
+    assert bm.r[k] == 0.0 and np.linalg.norm(bm.q[k] - bm.p[k]) < 1e-12
+
+
+@pytest.mark.parametrize("nP,nQ", [(60, 45), (37, 80)])
+def test_disks_exact_on_coarse_polygons(nP, nQ):
+    P = star(nP, 1.0, ((3, 0.08, 0.3), (2, 0.05, 1.0)))
+    Q = star(nQ, 0.7, ((5, 0.03, 0.0),), centre=(0.05, -0.02))
+    bm = ball_map(P, Q)
+    assert_disks_exact(bm.forward, P, Q)
+    assert_disks_exact(bm.backward, Q, P)
+
+
+def test_shrinking_ball_agrees_with_brute_force_over_all_segments():
+    P = star(150, 1.0, ((3, 0.1, 0.2),))
+    Q = star(170, 1.0, ((4, 0.08, 1.1),), centre=(0.3, 0.1))  # crossing pair
+    N = gap_normals(P, Q)
+    ow = one_way(P, N, Q)
+    a, b = Q, np.roll(Q, -1, axis=0)
+    r, x, _ = disk_radius_to_segments(P[:, None], N[:, None], a[None], b[None])
+    j = np.argmin(r, axis=1)
+    np.testing.assert_allclose(ow.r, r[np.arange(len(P)), j], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ow.q, x[np.arange(len(P)), j], atol=1e-10)
+
+
+def test_segment_kernel_against_dense_points():
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(200, 2))
+    ang = rng.uniform(0, 2 * np.pi, 200)
+    N = np.column_stack([np.cos(ang), np.sin(ang)])
+    a = rng.normal(size=(200, 2)) * 2
+    b = rng.normal(size=(200, 2)) * 2
+    r, x, u = disk_radius_to_segments(p, N, a, b)
+    # r(x) = |x-p|^2 / (2 N.(x-p)) on 20001 points of each segment
+    uu = np.linspace(0, 1, 20001)
+    pts = a[:, None] + uu[None, :, None] * (b - a)[:, None]
+    d = pts - p[:, None]
+    dn = np.einsum("kij,kj->ki", d, N)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rr = np.where(dn > 0, np.einsum("kij,kij->ki", d, d) / (2 * dn), np.inf)
+    dense = rr.min(axis=1)
+    fin = np.isfinite(r)
+    assert np.array_equal(fin, np.isfinite(dense))
+    assert np.all(r[fin] <= dense[fin] * (1 + 1e-12))
+    assert np.all(dense[fin] - r[fin] <= 1e-4 * (1 + dense[fin]))
+    np.testing.assert_allclose(x, a + u[:, None] * (b - a))
+    np.testing.assert_allclose(np.linalg.norm(p + r[:, None] * N - x, axis=1)[fin], r[fin], rtol=1e-9)
+
+
+def test_symmetry_swapping_P_and_Q_gives_the_same_pairs():
+    P = star(200, 1.0, ((3, 0.07, 0.0),))
+    Q = star(230, 1.0, ((2, 0.05, 0.5),), centre=(0.4, 0.0))
+    a = ball_map(P, Q)
+    b = ball_map(Q, P)
+    ka = np.lexsort((a.p[:, 1], a.p[:, 0]))
+    kb = np.lexsort((b.q[:, 1], b.q[:, 0]))
+    np.testing.assert_allclose(a.p[ka], b.q[kb], atol=1e-12)
+    np.testing.assert_allclose(a.q[ka], b.p[kb], atol=1e-12)
+    np.testing.assert_allclose(a.r[ka], b.r[kb], atol=1e-12)
+
+
+def test_every_vertex_is_in_the_lacing():
+    P = circle(120)
+    Q = circle(150, 0.8, centre=(0.1, 0.0))
+    bm = ball_map(P, Q)
+    vp = bm.vertex_p[bm.vertex_p >= 0]
+    vq = bm.vertex_q[bm.vertex_q >= 0]
+    # every vertex is in the lacing; several pairs may share one (the fan at a convex vertex)
+    assert np.array_equal(np.unique(vp), np.arange(120))
+    assert np.array_equal(np.unique(vq), np.arange(150))
+    np.testing.assert_array_equal(bm.p[bm.vertex_p >= 0], bm.P[vp])
+    np.testing.assert_array_equal(bm.q[bm.vertex_q >= 0], bm.Q[vq])
+    # each vertex is the source of exactly one pair (or of one pair shared with its partner)
+    src_p = np.sort(bm.vertex_p[bm.source == 0])
+    assert np.array_equal(src_p, np.arange(120))
+
+
+def test_orientation_of_Q_is_matched_to_P():
+    P = circle(100)
+    Q = circle(100, 0.5)[::-1]
+    bm = ball_map(P, Q)
+    assert bm.q_reversed
+    assert check_compatibility(None, ball=bm).ok
+
+
+# ----------------------------------------------------------------------------- strokes
+
+
+def test_strokes_half_ellipse_and_half_circle():
+    t = np.linspace(0, np.pi, 201)
+    P = np.column_stack([np.cos(t), 0.5 * np.sin(t)])
+    Q = np.column_stack([np.cos(t), np.sin(t)])
+    bm = ball_map(P, Q, closed=False)
+    v = check_compatibility(None, ball=bm)
+    assert v.ok, v.summary()
+    # the end points map to themselves with r = 0
+    assert bm.r[0] == 0 and bm.r[-1] == 0
+    np.testing.assert_allclose(bm.p[[0, -1]], P[[0, -1]])
+    # on the axis of symmetry the disk from (0, 0.5) meets the two chords of Q at (0, 1)
+    # (h = pi / 200 apart): r = c / (2 (1 + c)), c = cos(h / 2); 0.25 for the smooth curves
+    c = np.cos(np.pi / 400)
+    assert abs(bm.forward.r[100] - c / (2 * (1 + c))) < 1e-12
+    assert np.all(np.diff(bm.s_p) >= 0) and np.all(np.diff(bm.s_q) >= -1e-12)
+
+
+def test_crossing_strokes_flip_side():
+    x = np.linspace(0, 1, 301)
+    P = np.column_stack([x, 0.15 * np.sin(2 * np.pi * x)])
+    Q = np.column_stack([x, -0.1 * np.sin(2 * np.pi * x)])
+    bm = ball_map(P, Q, closed=False)
+    v = check_compatibility(None, ball=bm)
+    assert v.ok, v.summary()
+    N = bm.forward.normal
+    left = x < 0.5 - 1e-9
+    right = x > 0.5 + 1e-9
+    assert np.all(N[left & (x > 0), 1] < 0) and np.all(N[right & (x < 1), 1] > 0)
+    k = np.argmin(np.abs(bm.p[:, 0] - 0.5))
+    assert bm.r[k] < 1e-9
+
+
+def test_reversed_stroke_Q_is_turned_round():
+    t = np.linspace(0, np.pi, 50)
+    P = np.column_stack([np.cos(t), 0.5 * np.sin(t)])
+    Q = np.column_stack([np.cos(t), np.sin(t)])[::-1]
+    bm = ball_map(P, Q, closed=False)
+    assert bm.q_reversed and check_compatibility(None, ball=bm).ok
+
+
+# ----------------------------------------------------------------------------- verdict
+
+
+def test_verdict_flags_disks_that_the_own_curve_enters():
+    # a wavy Q inside a circle: the disks from Q's valleys are entered by the valley walls
+    P = circle(300, 1.0)
+    Q = star(400, 0.6, ((8, 0.25, 0.0),))
+    v = check_compatibility(P, Q)
+    assert not v.ok
+    bad = [f for f in v.failures if f.reason == "disk not empty" and f.curve == "Q"]
+    assert len(bad) == 8
+    # each failing interval of Q holds a valley (sin(8 t) = -1)
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    s = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]), axis=0), axis=1))])
+    tv = (1.5 * np.pi + 2 * np.pi * np.arange(8)) / 8
+    valleys = s[np.round(tv / (2 * np.pi) * 400).astype(int) % 400]
+    for f in bad:
+        if f.start <= f.end:
+            inside = (valleys >= f.start - 1e-9) & (valleys <= f.end + 1e-9)
+        else:  # wraps past the start of the loop
+            inside = (valleys >= f.start - 1e-9) | (valleys <= f.end + 1e-9)
+        assert inside.sum() == 1
+    assert "disk not empty" in v.summary()
+
+
+def test_verdict_flags_samples_whose_disk_touches_nothing():
+    P = circle(100)
+    Q = circle(100, centre=(5.0, 0.0))
+    v = check_compatibility(P, Q)
+    assert not v.ok
+    onto = [f for f in v.failures if f.reason == "not onto" and f.curve == "P"]
+    assert onto
+    # the samples with no contact face away from Q: x < 0 on P
+    for f in onto:
+        mid = 0.5 * (f.start + f.end)
+        assert np.cos(mid) < 0.1
+
+
+def test_verdict_flags_a_backward_step():
+    bm = ball_map(circle(80), circle(80, 0.5))
+    s_q = bm.s_q.copy()
+    s_q[[20, 21]] = s_q[[21, 20]]
+    v = check_compatibility(None, ball=dataclasses.replace(bm, s_q=s_q))
+    assert not v.ok
+    f = [f for f in v.failures if f.reason == "not monotone"]
+    assert len(f) == 1 and f[0].curve == "Q"
+    assert f[0].start == pytest.approx(min(s_q[20], s_q[21]))
+
+
+def test_compatible_verdict_is_truthy():
+    v = check_compatibility(circle(64), circle(64, 0.5))
+    assert v and v.summary() == "b-compatible" and not v.failures
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("P,Q,closed,match,err", [
+    (np.zeros((2, 2)) + [[0, 0], [1, 0]], circle(10), True, "at least 3 points", CurveError),
+    (np.array([[0, 0], [1, np.nan], [0, 1.0]]), circle(10), True, "NaN", CurveError),
+    (np.array([[0, 0], [1, 1], [1, 0], [0, 1.0]]), circle(10), True, "intersects itself", CurveError),
+    (circle(10), np.array([[0, 0], [1, 0], [1, 0], [0, 1.0]]), True, "repeats a point", CurveError),
+    (np.zeros((4, 3)), circle(10), True, r"\(n, 2\)", CurveError),
+    (circle(10), circle(10, 0.5), (True, False), "loop but Q is a stroke", CompatibilityError),
+    (np.array([[0, 0], [1, 0.]]), np.array([[0, 0], [1, 0.5]]), False, "share both end points",
+     CompatibilityError),
+])
+def test_bad_input(P, Q, closed, match, err):
+    with pytest.raises(err, match=match):
+        ball_map(P, Q, closed=closed)
+
+
+def test_error_messages_name_the_curve():
+    with pytest.raises(CurveError, match="^a.csv intersects itself"):
+        prepare_pair(np.array([[0, 0], [1, 1], [1, 0], [0, 1.0]]), circle(8), names=("a.csv", "b.csv"))
+
+
+# ----------------------------------------------------------------------------- properties
+
+
+@st.composite
+def compatible_pairs(draw):
+    """Smooth, b-compatible loops: Q a shrunken, shifted or crossing perturbed copy of P."""
+    ks = draw(st.lists(st.integers(2, 4), min_size=1, max_size=2))
+    amps = [(k, draw(st.floats(0.0, 0.04)), draw(st.floats(0, 2 * np.pi))) for k in ks]
+    mode = draw(st.sampled_from(["nested", "crossing"]))
+    nP = draw(st.integers(150, 260))
+    nQ = draw(st.integers(150, 260))
+    P = star(nP, 1.0, amps)
+    amps_q = [(k, draw(st.floats(0.0, 0.03)), draw(st.floats(0, 2 * np.pi))) for k in (2, 3)]
+    if mode == "nested":
+        scale = draw(st.floats(0.75, 0.9))
+        shift = (draw(st.floats(-0.05, 0.05)), draw(st.floats(-0.05, 0.05)))
+    else:
+        scale = draw(st.floats(0.9, 1.1))
+        ang = draw(st.floats(0, 2 * np.pi))
+        d = draw(st.floats(0.1, 0.4))
+        shift = (d * np.cos(ang), d * np.sin(ang))
+    Q = star(nQ, scale, amps_q, centre=shift)
+    return P, Q
+
+
+@settings(max_examples=25, deadline=None)
+@given(compatible_pairs())
+def test_property_monotone_onto_symmetric(pair):
+    P, Q = pair
+    a = ball_map(P, Q)
+    v = check_compatibility(None, ball=a)
+    assert v.ok, v.summary()
+    # every vertex of both curves is in the lacing (onto), consecutive pairs are neighbours
+    assert np.array_equal(np.unique(a.vertex_p[a.vertex_p >= 0]), np.arange(len(P)))
+    assert np.array_equal(np.unique(a.vertex_q[a.vertex_q >= 0]), np.arange(len(Q)))
+    # symmetric: the map from Q to P has the same pairs
+    b = ball_map(Q, P)
+    assert len(a.p) == len(b.p)
+    ka = np.lexsort((a.p[:, 1], a.p[:, 0], a.q[:, 1], a.q[:, 0]))
+    kb = np.lexsort((b.q[:, 1], b.q[:, 0], b.p[:, 1], b.p[:, 0]))
+    np.testing.assert_allclose(a.p[ka], b.q[kb], atol=1e-12)
+    np.testing.assert_allclose(a.q[ka], b.p[kb], atol=1e-12)
+    # disks exact and empty against the other curve
+    for ow, other in ((a.forward, Q), (a.backward, P)):
+        dq = seg_dist(ow.m, other).min(axis=1)
+        assert np.all(dq >= ow.r * (1 - BALL_EMPTY_REL) - 1e-13)
+        np.testing.assert_allclose(np.linalg.norm(ow.m - ow.q, axis=1), ow.r, rtol=1e-10, atol=1e-13)
+
+
+# ----------------------------------------------------------------------------- split at overlaps
+
+
+def bumped(P, lo, hi, depth):
+    """P with the vertices at angles in (lo, hi) pushed inwards by a smooth bump."""
+    t = np.mod(np.arctan2(P[:, 1], P[:, 0]), 2 * np.pi)
+    w = np.clip((t - lo) / (hi - lo), 0, 1)
+    bump = np.where((t > lo) & (t < hi), np.sin(np.pi * w) ** 2, 0.0)
+    return P * (1 - depth * bump)[:, None]
+
+
+def test_split_one_shared_stretch():
+    P = circle(120)
+    Q = bumped(P, 1.0, 2.0, 0.15)
+    ov = split_at_overlaps(P, Q)
+    assert not ov.whole
+    assert len(ov.static) == 1 and len(ov.strokes) == 1
+    piece = ov.strokes[0]
+    np.testing.assert_array_equal(piece.P[[0, -1]], piece.Q[[0, -1]])
+    np.testing.assert_array_equal(piece.P, P[piece.p_index])
+    np.testing.assert_array_equal(piece.Q[1:-1], Q[piece.q_index[1:-1]])
+    moving = np.flatnonzero(np.linalg.norm(P - Q, axis=1) > 0)
+    # the stroke spans the moving vertices plus one shared vertex at each end
+    assert set(moving) == set(piece.p_index[1:-1])
+    static = ov.static[0]
+    assert len(static.p_index) + len(moving) == 120 and not set(static.p_index) & set(moving)
+    # and the stroke pair is b-morphable
+    assert check_compatibility(piece.P, piece.Q, closed=False).ok
+
+
+def test_split_two_stretches_in_order():
+    P = circle(150)
+    Q = bumped(bumped(P, 0.5, 1.2, 0.08), 3.5, 4.5, 0.12)
+    ov = split_at_overlaps(P, Q)
+    assert len(ov.static) == 2 and len(ov.strokes) == 2
+    firsts = [int(s.p_index[0]) for s in ov.strokes]
+    t = 2 * np.pi * np.array(firsts) / 150
+    assert np.any((t > 0.3) & (t < 0.6)) and np.any((t > 3.3) & (t < 3.6))
+
+
+def test_split_nothing_shared_and_all_shared():
+    P = circle(60)
+    assert split_at_overlaps(P, circle(60, 0.5)).whole
+    ov = split_at_overlaps(P, P.copy())
+    assert len(ov.static) == 1 and not ov.strokes and len(ov.static[0].p_index) == 60
+
+
+def test_split_strokes_with_shared_middle():
+    x = np.linspace(0, 3, 91)
+    P = np.column_stack([x, np.zeros_like(x)])
+    y = np.where(x < 1, np.sin(np.pi * x) * 0.3, np.where(x > 2, np.sin(np.pi * (x - 2)) * 0.3, 0.0))
+    Q = np.column_stack([x, y])
+    ov = split_at_overlaps(P, Q, closed=False)
+    assert len(ov.strokes) == 2
+    assert any(len(s.p_index) > 2 for s in ov.static)
+    for s in ov.strokes:
+        assert check_compatibility(s.P, s.Q, closed=False).ok
+
+
+def test_a_bump_tighter_than_its_disks_is_not_b_compatible():
+    # the bump's bottom bends with radius ~0.17 < the disks' radius ~0.15..0.3: Q enters them
+    P = circle(120)
+    Q = bumped(P, 1.0, 2.0, 0.3)
+    v = check_compatibility(P, Q)
+    assert not v.ok
+    f = [f for f in v.failures if f.reason == "disk not empty"]
+    assert f and all(f_.curve == "Q" for f_ in f)
+    # the failing stretch is at the bottom of the bump (angle 1.5)
+    s_mid = 0.5 * (f[0].start + f[0].end)
+    cum = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]), axis=0), axis=1))])
+    k = np.searchsorted(cum, s_mid)
+    assert abs(np.arctan2(Q[k, 1], Q[k, 0]) - 1.5) < 0.1
