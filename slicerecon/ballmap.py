@@ -256,8 +256,9 @@ def disk_radius_to_segments(p, N, a, b):
     den = 1.0 - k
     with np.errstate(divide="ignore", invalid="ignore"):
         rl = np.where(den > ABS_ZERO, d0 / den, np.inf)
-    xl = p + rl[..., None] * (N - nl)
-    ul = np.einsum("...i,...i->...", np.where(np.isfinite(xl), xl, 0.0) - a, e) / np.where(ok_e, ee, 1.0)
+    rl_f = np.where(np.isfinite(rl), rl, 0.0)
+    xl = p + rl_f[..., None] * (N - nl)
+    ul = np.einsum("...i,...i->...", xl - a, e) / np.where(ok_e, ee, 1.0)
     take = ok_e & np.isfinite(rl) & (ul >= 0.0) & (ul <= 1.0) & (rl < r)
     r = np.where(take, rl, r)
     u = np.where(take, ul, u)
