@@ -599,7 +599,7 @@ __all__ += ["contours_from_loops"]
 
 def _clean_loop(loop) -> np.ndarray | None:
     """``(n, 2)`` float loop without the repeated closing point and without consecutive
-    duplicates; None when fewer than 3 distinct points or a zero area remain."""
+    duplicates; None when fewer than 3 distinct points remain or all lie on one line."""
     pts = np.asarray(loop, dtype=np.float64)
     if len(pts) == 0:
         return None
@@ -608,8 +608,9 @@ def _clean_loop(loop) -> np.ndarray | None:
     pts = pts[step > REL_LENGTH * scale]  # drops p[i] when p[i+1] repeats it (cyclically)
     if len(pts) < 3 or len(np.unique(pts, axis=0)) < 3:
         return None
-    ext = pts.max(axis=0) - pts.min(axis=0)
-    if abs(float(_signed_areas([pts])[0])) <= REL_LENGTH * float(ext @ ext):
+    # zero area: all points on one line (a figure-eight's zero signed area does not count)
+    sv = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    if sv[1] <= REL_LENGTH * sv[0]:
         return None
     return np.ascontiguousarray(pts)
 

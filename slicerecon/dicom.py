@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, LabelError, SpacingError, VolumeError
+from .errors import InputFileError, LabelError, SliceReconError, SpacingError, VolumeError
 from .tolerances import DICOM_GAP_REL, DICOM_PLANE_ABS
 
 __all__ = [
@@ -480,17 +480,29 @@ def read_rtstruct(path) -> RTStruct:
         hint = ("; it is a DICOM SEG, read it as a volume (read_dicom_volume)" if mod == "SEG"
                 else "")
         raise InputFileError(f"{name}: not an RTSTRUCT (Modality {mod or 'missing'}){hint}")
-    names: dict[int, str] = {}
+    return _guarded(name, "RTSTRUCT", _rtstruct_from, ds, p, name)
+
+
+def _guarded(name: str, what: str, fn, *args):
+    """``fn(*args)``, with any error that is not slicerecon's own (a missing attribute, a
+    value pydicom cannot convert: a malformed or truncated file) as one InputFileError."""
     try:
-        for item in ds.get("StructureSetROISequence", []) or []:
-            num = int(item.ROINumber)
-            names.setdefault(num, str(item.get("ROIName", "") or f"ROI {num}").strip())
-        contours_of = {}
-        for item in ds.get("ROIContourSequence", []) or []:
-            num = int(item.ReferencedROINumber)
-            contours_of.setdefault(num, []).append(item)
-    except (AttributeError, TypeError, ValueError) as exc:
-        raise InputFileError(f"{name}: malformed structure set ({_brief(exc)})") from None
+        return fn(*args)
+    except SliceReconError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - pydicom's lazy parsing raises many kinds
+        raise InputFileError(f"{name}: malformed or truncated {what} ({_brief(exc)})") from None
+
+
+def _rtstruct_from(ds, p: Path, name: str) -> RTStruct:
+    names: dict[int, str] = {}
+    for item in ds.get("StructureSetROISequence", []) or []:
+        num = int(item.ROINumber)
+        names.setdefault(num, str(item.get("ROIName", "") or f"ROI {num}").strip())
+    contours_of = {}
+    for item in ds.get("ROIContourSequence", []) or []:
+        num = int(item.ReferencedROINumber)
+        contours_of.setdefault(num, []).append(item)
 
     rois = []
     for num in sorted(set(names) | set(contours_of)):
@@ -540,7 +552,7 @@ def read_rtstruct(path) -> RTStruct:
         if r.skipped and r.n_planes:
             what = ", ".join(f"{n} {k}" for k, n in r.skipped.items())
             warnings.warn(f"{name}: ROI {r.name!r}: skipped {what} contour(s)", DicomWarning,
-                          stacklevel=2)
+                          stacklevel=4)
     return RTStruct(path=os.fspath(p), rois=rois)
 
 
@@ -636,7 +648,7 @@ def read_dicom_seg(path, *, spacing=None):
     >>> vol.shape, vol.voxel_counts(), vol.label_names     # doctest: +SKIP
     ((3, 512, 512), {1: 107098}, {1: 'Liver'})
     """
-    from .volume import SpacingWarning, Volume, validate_spacing
+    from .volume import validate_spacing
 
     override = None if spacing is None else validate_spacing(spacing)
     p = Path(os.fspath(path))
@@ -646,6 +658,12 @@ def read_dicom_seg(path, *, spacing=None):
     if mod != "SEG":
         hint = "; read its contours with read_rtstruct" if mod == "RTSTRUCT" else ""
         raise InputFileError(f"{name}: not a DICOM SEG (Modality {mod or 'missing'}){hint}")
+    return _guarded(name, "SEG", _seg_from, ds, p, name, override)
+
+
+def _seg_from(ds, p: Path, name: str, override):
+    from .volume import SpacingWarning, Volume
+
     seg_type = str(ds.get("SegmentationType", "BINARY") or "BINARY").strip().upper()
     if seg_type not in ("BINARY", "FRACTIONAL", "LABELMAP"):
         raise InputFileError(f"{name}: Segmentation Type {seg_type!r} is not BINARY, "
@@ -746,11 +764,11 @@ def read_dicom_seg(path, *, spacing=None):
             if declared is None:
                 dz = 1.0
                 warnings.warn(f"{name}: all frames lie on one plane and the file gives no slice "
-                              "spacing; assumed dz = 1 mm", SpacingWarning, stacklevel=2)
+                              "spacing; assumed dz = 1 mm", SpacingWarning, stacklevel=4)
             else:
                 dz = declared[1]
                 warnings.warn(f"{name}: all frames lie on one plane; dz = {dz:g} mm from "
-                              f"{declared[0]}", SpacingWarning, stacklevel=2)
+                              f"{declared[0]}", SpacingWarning, stacklevel=4)
         else:
             dz = override[0]
         k_of_plane = np.zeros(1, dtype=np.intp)
@@ -769,7 +787,7 @@ def read_dicom_seg(path, *, spacing=None):
         if (declared is not None and declared[0] == "SpacingBetweenSlices"
                 and abs(declared[1] - dz) > DICOM_GAP_REL * dz):
             warnings.warn(f"{name}: Spacing Between Slices is {declared[1]:g} mm but the frames "
-                          f"are {dz:.4g} mm apart; used {dz:.4g} mm", DicomWarning, stacklevel=2)
+                          f"are {dz:.4g} mm apart; used {dz:.4g} mm", DicomWarning, stacklevel=4)
     n_slices = int(k_of_plane[-1]) + 1
     k_of_frame = k_of_plane[plane]
 
@@ -781,7 +799,7 @@ def read_dicom_seg(path, *, spacing=None):
             top = float(pix.max()) or 1.0
         masks = pix >= 0.5 * top
         warnings.warn(f"{name}: a FRACTIONAL SEG; voxels of value >= {0.5 * top:g} (half the "
-                      f"maximum {top:g}) taken as inside", DicomWarning, stacklevel=2)
+                      f"maximum {top:g}) taken as inside", DicomWarning, stacklevel=4)
     else:
         masks = pix
 
@@ -814,7 +832,7 @@ def read_dicom_seg(path, *, spacing=None):
             target[m] = seg_arr[f]
         if overlap:
             warnings.warn(f"{name}: segments overlap in {overlap} voxel(s); the higher segment "
-                          "number was kept there", DicomWarning, stacklevel=2)
+                          "number was kept there", DicomWarning, stacklevel=4)
 
     origin = positions[int(np.flatnonzero(plane == 0)[0])]
     origin = origin - (along[int(np.flatnonzero(plane == 0)[0])] - s[0]) * normal
