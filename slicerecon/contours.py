@@ -661,7 +661,8 @@ def _loops_need_repair(loops: list[np.ndarray]) -> bool:
     return False
 
 
-def _nesting_by_cover(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nesting_by_cover(loops: list[np.ndarray],
+                      abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Depth and direct parent of each loop: loop ``i`` lies inside loop ``j`` when ``j``'s
     filled polygon covers ``i``'s and is larger; loops may touch at points."""
     import shapely
@@ -670,7 +671,8 @@ def _nesting_by_cover(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np
     if n < 2:
         return np.zeros(n, dtype=np.intp), np.full(n, -1, dtype=np.intp)
     polys = np.array([shapely.Polygon(l) for l in loops], dtype=object)
-    inside = shapely.covers(polys[None, :], polys[:, None]) & (abs_area[None, :] > abs_area[:, None])
+    larger = abs_area[None, :] > abs_area[:, None]
+    inside = shapely.covers(polys[None, :], polys[:, None]) & larger
     depth = inside.sum(axis=1)
     direct = inside & (depth[None, :] == depth[:, None] - 1)
     parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
@@ -769,7 +771,8 @@ def contours_from_loops(loops, *, sample_spacing: float, smooth: bool = False,
         try:
             arr = np.asarray(loop, dtype=np.float64)
         except (TypeError, ValueError):
-            raise CurveError(f"loops[{i}] must be (n, 2) float; got {type(loop).__name__}") from None
+            raise CurveError(f"loops[{i}] must be (n, 2) float; "
+                             f"got {type(loop).__name__}") from None
         if arr.size == 0:
             continue
         if arr.ndim != 2 or arr.shape[1] != 2:

@@ -105,7 +105,8 @@ def _dcmread(path, *, stop_before_pixels: bool = False):
             warnings.simplefilter("ignore")
             ds = pydicom.dcmread(p, stop_before_pixels=stop_before_pixels)
     except InvalidDicomError:
-        raise InputFileError(f"{name}: not a DICOM file (no DICM prefix and no DICOM header)") from None
+        raise InputFileError(f"{name}: not a DICOM file (no DICM prefix and no DICOM "
+                             "header)") from None
     except PermissionError:
         raise InputFileError(f"{name}: permission denied") from None
     except Exception as exc:  # pydicom raises many kinds on truncated or corrupt files
@@ -379,7 +380,8 @@ def _contour_points(c, where: str) -> np.ndarray:
     if raw is None:
         raise InputFileError(f"{where}: has no Contour Data")
     try:
-        data = np.array(raw if not isinstance(raw, (str, bytes, float, int)) else [raw], dtype=float)
+        scalar = isinstance(raw, (str, bytes, float, int))
+        data = np.array([raw] if scalar else raw, dtype=float)
     except (TypeError, ValueError):
         raise InputFileError(f"{where}: Contour Data is not a list of numbers") from None
     if data.size % 3:
@@ -673,7 +675,8 @@ def _seg_from(ds, p: Path, name: str, override):
     try:
         pix = np.asarray(ds.pixel_array)
     except Exception as exc:
-        raise InputFileError(f"{name}: cannot decode the SEG's pixel data ({_brief(exc)})") from None
+        raise InputFileError(f"{name}: cannot decode the SEG's pixel data "
+                             f"({_brief(exc)})") from None
     if pix.ndim == 2:
         pix = pix[None]
     if pix.ndim != 3:

@@ -39,7 +39,8 @@ _FORMATS = {
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``info`` subparser to an ``argparse`` subparsers object and return it."""
     p = subparsers.add_parser(
-        "info", help="what an input file holds (size, spacing, labels, ROIs)",
+        "info", prog="slicerecon info",
+        help="what an input file holds (size, spacing, labels, ROIs)",
         description="Print what an input file holds: for an image its size, spacing, origin, "
                     "direction and labels (voxels, volume, names, slices); for a DICOM "
                     "RTSTRUCT its ROIs (number, name, colour, planes, contours, z range).")
@@ -185,7 +186,9 @@ def _g(v: float) -> str:
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     width = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
              for i, h in enumerate(header)]
-    fmt = lambda cells: "  " + "  ".join(c.ljust(w) for c, w in zip(cells, width)).rstrip()  # noqa: E731
+    def fmt(cells):
+        return "  " + "  ".join(c.ljust(w) for c, w in zip(cells, width)).rstrip()
+
     return [fmt(header)] + [fmt(r) for r in rows]
 
 

@@ -101,7 +101,7 @@ def make_rtstruct(path, rois, *, modality="RTSTRUCT"):
 
 def make_seg(path, frames, *, orientation=(1, 0, 0, 0, 1, 0), pixel_spacing=(0.5, 0.25),
              spacing_between=None, thickness=None, segments=None, seg_type="BINARY",
-             max_fractional=None, shared_position=False):
+             max_fractional=None):
     """Write a SEG.  ``frames``: list of ``(segment number, image position, (rows, cols)
     mask)``; for LABELMAP the segment number is ignored and the mask holds labels."""
     from pydicom.dataset import Dataset
@@ -146,10 +146,7 @@ def make_seg(path, frames, *, orientation=(1, 0, 0, 0, 1, 0), pixel_spacing=(0.5
         f = Dataset()
         pp = Dataset()
         pp.ImagePositionPatient = [f"{v:.6f}" for v in pos]
-        if shared_position:
-            shared.PlanePositionSequence = [pp]
-        else:
-            f.PlanePositionSequence = [pp]
+        f.PlanePositionSequence = [pp]
         if seg_type != "LABELMAP":
             si = Dataset()
             si.ReferencedSegmentNumber = num
