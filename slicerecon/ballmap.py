@@ -176,16 +176,20 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
     piece = np.searchsorted(s_cross, s, side="left")
     if closed and len(s_cross):
         piece[piece == len(s_cross)] = 0
-    ids, first, counts = np.unique(piece, return_index=True, return_counts=True)
-    # representative: the middle vertex of each stretch (in cyclic order for the wrapping one)
-    rep = np.empty(len(ids), dtype=np.intp)
-    for k, pid in enumerate(ids):  # one per stretch between crossings, not per vertex
-        members = np.flatnonzero(piece == pid)
-        if closed and pid == 0 and len(s_cross):
-            members = np.concatenate([members[members >= first[k] + counts[k]], members])
-            members = np.concatenate([np.flatnonzero((piece == 0) & (np.arange(len(P)) > len(P) // 2)),
-                                      np.flatnonzero((piece == 0) & (np.arange(len(P)) <= len(P) // 2))])
-        rep[k] = members[len(members) // 2]
+    # representative of each stretch: its middle vertex in the order along P (the stretch
+    # that wraps past vertex 0 is ordered from its part after the last crossing)
+    nP = len(P)
+    order = np.arange(nP)
+    if closed and len(s_cross):
+        tail = piece == 0
+        order = np.concatenate([order[tail & (s > s_cross[-1])], order[~(tail & (s > s_cross[-1]))]])
+    po = piece[order]
+    ids, first, counts = np.unique(po, return_index=True, return_counts=True)
+    # stretches are contiguous in `order` except for rounding at a crossing: take the middle
+    # of each stretch's members
+    starts = np.searchsorted(np.sort(po, kind="stable"), ids)
+    members = order[np.argsort(po, kind="stable")]
+    rep = members[starts + counts // 2]
     if closed:
         inward = 1.0 if signed_area(P) > 0 else -1.0
         inside_q = point_in_polygon(P[rep], Q)
@@ -286,6 +290,110 @@ def _segments(Q: np.ndarray, closed: bool):
     return a, b
 
 
+#: Densely sampled curves are first mapped at every COARSE-th sample, to guess the rest.
+_COARSE = 8
+
+
+def _first_radius(p, N, Q, tree, diam, r_of_all, idx):
+    """Upper bounds r(x) for samples without a guess: the nearest vertices, a far probe along
+    N, and as a last resort every vertex."""
+    nq = len(Q)
+    kk = min(2, nq)
+    _, j_near = tree.query(p, k=kk)
+    j_near = j_near.reshape(len(p), kk)
+    r = np.full(len(p), np.inf)
+    for c in range(kk):
+        r = np.minimum(r, r_of_all(Q[j_near[:, c]], idx))
+    far = np.flatnonzero(~np.isfinite(r))
+    if far.size:
+        # a KD-tree query far from the data is slow, hence only for these samples
+        _, j0 = tree.query(p[far] + (1e3 * diam) * N[far])
+        r[far] = r_of_all(Q[j0], idx[far])
+    miss = np.flatnonzero(~np.isfinite(r))
+    for s in range(0, miss.size, 256):  # no vertex in front of the far probe (rare)
+        sel = miss[s:s + 256]
+        d = Q[None, :, :] - p[sel, None, :]
+        dd = np.einsum("kij,kij->ki", d, d)
+        dn = np.einsum("kij,kj->ki", d, N[sel])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rr = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        r[sel] = rr.min(axis=1)
+    return r
+
+
+def _shrink(p, N, Q, tree, r, active, r_of, max_iter):
+    """Shrinking-ball iteration on the vertices of Q (Ma, Bae and Choi 2012), in place on
+    ``r[active]``: ends at the exact minimum of r(x) over the vertices."""
+    active = active[np.isfinite(r[active]) & (r[active] > 0)]
+    it = 0
+    while active.size and it < max_iter:
+        it += 1
+        m = p[active] + r[active, None] * N[active]
+        d, j = tree.query(m)
+        inside = d < r[active] * (1.0 - 1e-13)
+        if not inside.any():
+            break
+        idx = active[inside]
+        rn = r_of(Q[j[inside]], idx)
+        shrink = rn < r[idx]
+        r[idx[shrink]] = rn[shrink]
+        active = idx[shrink]
+    return it
+
+
+def _refine(p, N, Q, tree, r, todo, best, closed, lmax, diam, kmax):
+    """Exact minimum of the disk radius over the segments of Q that reach into the disk of
+    radius ``r`` (every such segment has an end point within ``sqrt(r^2 + (lmax/2)^2)`` of
+    its centre).  Fills ``best`` for ``todo``; returns the samples that had more than
+    ``kmax`` vertices within reach (left for the caller to shrink first)."""
+    best_r, best_x, best_s, best_u = best
+    nq = len(Q)
+    a_all, b_all = _segments(Q, closed)
+    nseg = len(a_all)
+    rf = np.where(np.isfinite(r), r, 0.0)
+    m_v = p + rf[:, None] * N
+    bound = np.sqrt(rf ** 2 + (0.5 * lmax) ** 2) * (1 + 1e-9) + 1e-12 * diam
+    K = 4
+    overflow = []
+    while todo.size:
+        K = min(K, nq)
+        bt = bound[todo]
+        dist, jj = tree.query(m_v[todo], k=K, distance_upper_bound=float(bt.max()))
+        dist = dist.reshape(len(todo), K)
+        jj = jj.reshape(len(todo), K)
+        jj = np.where(dist <= bt[:, None], jj, nq)
+        full = (dist[:, -1] <= bt) & (K < nq)
+        idx = todo[~full]
+        jv = jj[~full]
+        valid_v = jv < nq
+        jv = np.where(valid_v, jv, 0)
+        if closed:
+            s1, s2 = (jv - 1) % nq, jv
+            v1 = v2 = valid_v
+        else:
+            s1, s2 = jv - 1, jv
+            v1 = valid_v & (s1 >= 0)
+            v2 = valid_v & (s2 <= nseg - 1)
+            s1 = np.clip(s1, 0, nseg - 1)
+            s2 = np.clip(s2, 0, nseg - 1)
+        segs = np.concatenate([s1, s2], axis=1)
+        vals = np.concatenate([v1, v2], axis=1)
+        rr, xx, uu = disk_radius_to_segments(p[idx, None, :], N[idx, None, :], a_all[segs], b_all[segs])
+        rr = np.where(vals, rr, np.inf)
+        c = np.argmin(rr, axis=1)
+        row = np.arange(len(idx))
+        best_r[idx] = rr[row, c]
+        best_x[idx] = xx[row, c]
+        best_s[idx] = segs[row, c]
+        best_u[idx] = uu[row, c]
+        todo = todo[full]
+        K *= 4
+        if todo.size and K > kmax:
+            overflow.append(todo)
+            break
+    return np.concatenate(overflow) if overflow else np.zeros(0, dtype=np.intp)
+
+
 def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter: int = 500) -> OneWay:
     """Ball-map of samples ``p`` (with their gap normals) onto the polyline ``Q``.
 
@@ -337,95 +445,41 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
             r = np.where(dn > 0, dd / (2.0 * dn), np.inf)
         return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
 
-    # step 0: a first disk through one of the vertices nearest p (the smallest such disk);
-    # a KD-tree query far from the data is slow, so the far probe along N is kept for the
-    # samples that have no near vertex in front of them
-    kk = min(2, nq)
-    d_near, j_near = tree.query(p, k=kk)
-    d_near = d_near.reshape(k, kk)
-    j_near = j_near.reshape(k, kk)
+    # step 0: a first disk through some vertex in front of p: any vertex x with
+    # N.(x - p) > 0 gives a valid upper bound r(x).  Densely sampled curves get their guess
+    # from the map of every COARSE-th sample (its touching vertex, interpolated along the
+    # samples), which is usually within a vertex or two of the answer.
     everyone = np.arange(k)
     r = np.full(k, np.inf)
-    for c in range(kk):
-        r = np.minimum(r, r_of(Q[j_near[:, c]], everyone))
-    far = np.flatnonzero(~np.isfinite(r))
-    if far.size:
-        _, j0 = tree.query(p[far] + (1e3 * diam) * N[far])
-        r[far] = r_of(Q[j0], far)
+    if k >= 4 * _COARSE and nq >= 8:
+        sub = np.arange(0, k, _COARSE)
+        cw = one_way(p[sub], N[sub], Q, closed=closed, tree=tree, max_iter=max_iter)
+        okc = np.isfinite(cw.r)
+        if okc.sum() >= 2:
+            jc = (cw.seg + np.round(cw.u).astype(np.intp))[okc].astype(float)
+            if closed:
+                jc = np.unwrap(jc, period=nq)
+            guess = np.round(np.interp(everyone, sub[okc], jc)).astype(np.intp)
+            for off in (-2, -1, 0, 1, 2):
+                j = guess + off
+                j = np.mod(j, nq) if closed else np.clip(j, 0, nq - 1)
+                r = np.minimum(r, r_of(Q[j], everyone))
+    nofit = np.flatnonzero(~np.isfinite(r))
+    if nofit.size:
+        r[nofit] = _first_radius(p[nofit], N[nofit], Q, tree, diam, r_of, nofit)
     # p on a vertex of Q: r = 0 at once
-    r = np.where(d_near[:, 0] <= ABS_ZERO, 0.0, r)
-    miss = np.flatnonzero(~np.isfinite(r))
-    if miss.size:  # no vertex in front of the far probe: look at all of them (rare)
-        for s in range(0, miss.size, 256):
-            idx = miss[s:s + 256]
-            d = Q[None, :, :] - p[idx, None, :]
-            dd = np.einsum("kij,kij->ki", d, d)
-            dn = np.einsum("kij,kj->ki", d, N[idx])
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rr = np.where(dn > 0, dd / (2.0 * dn), np.inf)
-            r[idx] = rr.min(axis=1)
-    # step 1: shrinking ball on the vertices
-    active = np.flatnonzero(np.isfinite(r) & (r > 0))
-    it = 0
-    while active.size and it < max_iter:
-        it += 1
-        m = p[active] + r[active, None] * N[active]
-        d, j = tree.query(m)
-        inside = d < r[active] * (1.0 - 1e-13)
-        if not inside.any():
-            break
-        idx = active[inside]
-        rn = r_of(Q[j[inside]], idx)
-        shrink = rn < r[idx]
-        r[idx[shrink]] = rn[shrink]
-        active = idx[shrink]
-    # step 2: exact refinement on the segments within reach of the vertex disk
-    best_r = np.full(k, np.inf)
-    best_x = np.zeros((k, 2))
-    best_s = np.full(k, -1, dtype=np.intp)
-    best_u = np.zeros(k)
+    d_self, _ = tree.query(p, distance_upper_bound=max(ABS_ZERO, 1e-15 * diam))
+    r = np.where(np.isfinite(d_self), 0.0, r)
+    # steps 1 and 2: exact minimum over the segments that reach into the disk; where the
+    # guess was poor (many vertices in reach), shrink the disk on the vertices first
+    best = (np.full(k, np.inf), np.zeros((k, 2)), np.full(k, -1, dtype=np.intp), np.zeros(k))
     todo = np.flatnonzero(np.isfinite(r))
-    m_v = p + np.where(np.isfinite(r), r, 0.0)[:, None] * N
-    bound = np.sqrt(np.where(np.isfinite(r), r, 0.0) ** 2 + (0.5 * lmax) ** 2) * (1 + 1e-9) + 1e-12 * diam
-    K = 4
-    while todo.size:
-        K = min(K, nq)
-        bt = bound[todo]
-        dist, jj = tree.query(m_v[todo], k=K, distance_upper_bound=float(bt.max()))
-        dist = dist.reshape(len(todo), K)
-        jj = jj.reshape(len(todo), K)
-        jj = np.where(dist <= bt[:, None], jj, nq)
-        full = (dist[:, -1] <= bt) & (K < nq)
-        done = ~full
-        idx = todo[done]
-        jv = jj[done]
-        valid_v = jv < nq
-        jv = np.where(valid_v, jv, 0)
-        # incident segments of each candidate vertex
-        if closed:
-            s1 = (jv - 1) % nq
-            s2 = jv
-            v1 = valid_v
-            v2 = valid_v
-        else:
-            s1 = jv - 1
-            s2 = jv
-            v1 = valid_v & (s1 >= 0)
-            v2 = valid_v & (s2 <= nseg - 1)
-            s1 = np.clip(s1, 0, nseg - 1)
-            s2 = np.clip(s2, 0, nseg - 1)
-        segs = np.concatenate([s1, s2], axis=1)
-        vals = np.concatenate([v1, v2], axis=1)
-        rr, xx, uu = disk_radius_to_segments(p[idx, None, :], N[idx, None, :], a_all[segs], b_all[segs])
-        rr = np.where(vals, rr, np.inf)
-        c = np.argmin(rr, axis=1)
-        row = np.arange(len(idx))
-        best_r[idx] = rr[row, c]
-        best_x[idx] = xx[row, c]
-        best_s[idx] = segs[row, c]
-        best_u[idx] = uu[row, c]
-        todo = todo[full]
-        K *= 4
+    over = _refine(p, N, Q, tree, r, todo, best, closed, lmax, diam, kmax=32)
+    it = 0
+    if over.size:
+        it = _shrink(p, N, Q, tree, r, over, r_of, max_iter)
+        _refine(p, N, Q, tree, r, over, best, closed, lmax, diam, kmax=nq)
+    best_r, best_x, best_s, best_u = best
     # the vertex found in step 1 is an end point of the segments examined, so best_r <= r
     zero = best_r <= 0.0
     best_r[zero] = 0.0
