@@ -789,3 +789,145 @@ def test_real_dicom_dispatch():
         read_dicom_volume(STS / "rtstruct.dcm")
     with pytest.raises(InputFileError, match=r"^liver_seg.dcm: not an RTSTRUCT \(Modality SEG\)"):
         read_rtstruct(LIVER / "liver_seg.dcm")
+
+
+# --------------------------------------------------------------------------------------
+# every other error path, by a bad edit of a good file
+# --------------------------------------------------------------------------------------
+
+
+def _set_frame(ds, f, group, attr, value):
+    from pydicom.dataset import Dataset
+
+    item = Dataset()
+    setattr(item, attr, value)
+    setattr(ds.PerFrameFunctionalGroupsSequence[f], group, [item])
+
+
+def _shared(ds, group):
+    return getattr(ds.SharedFunctionalGroupsSequence[0], group)[0]
+
+
+SEG_EDITS = {
+    "type": (lambda ds: setattr(ds, "SegmentationType", "SURFACE"),
+             "Segmentation Type 'SURFACE' is not BINARY, FRACTIONAL or LABELMAP"),
+    "no_pixels": (lambda ds: delattr(ds, "PixelData"), "the SEG holds no pixel data"),
+    "short_pixels": (lambda ds: setattr(ds, "PixelData", b"\x00\x01"),
+                     "cannot decode the SEG's pixel data"),
+    "groups": (lambda ds: ds.PerFrameFunctionalGroupsSequence.pop(),
+               "1 per-frame functional groups for 2 frames"),
+    "no_position": (lambda ds: delattr(ds.PerFrameFunctionalGroupsSequence[1], "PlanePositionSequence"),
+                    r"frame 2 has no Image Position \(Patient\)"),
+    "no_spacing": (lambda ds: delattr(_shared(ds, "PixelMeasuresSequence"), "PixelSpacing"),
+                   "frame 1 has no Pixel Spacing"),
+    "orient_count": (lambda ds: setattr(_shared(ds, "PlaneOrientationSequence"),
+                                        "ImageOrientationPatient", [1, 0, 0, 0, 1]),
+                     r"frame 1: Image Orientation \(Patient\) must be 6 finite numbers"),
+    "orient_zero": (lambda ds: setattr(_shared(ds, "PlaneOrientationSequence"),
+                                       "ImageOrientationPatient", [0, 0, 0, 0, 1, 0]),
+                    r"Image Orientation \(Patient\) \[0.0, 0.0, 0.0, 0.0, 1.0, 0.0\] is not two unit"),
+    "orient_differs": (lambda ds: _set_frame(ds, 1, "PlaneOrientationSequence",
+                                             "ImageOrientationPatient", [0, 1, 0, 1, 0, 0]),
+                       r"frames have different Image Orientation \(Patient\)"),
+    "spacing_differs": (lambda ds: _set_frame(ds, 1, "PixelMeasuresSequence", "PixelSpacing",
+                                              [0.7, 0.25]), "frames have different Pixel Spacing"),
+    "spacing_zero": (lambda ds: setattr(_shared(ds, "PixelMeasuresSequence"), "PixelSpacing",
+                                        [0.0, 0.25]), r"Pixel Spacing must be > 0; got \[0.0, 0.25\]"),
+    "segment_zero": (lambda ds: setattr(ds.PerFrameFunctionalGroupsSequence[0]
+                                        .SegmentIdentificationSequence[0],
+                                        "ReferencedSegmentNumber", 0),
+                     "Referenced Segment Number must be >= 1; got 0"),
+    "segment_two_values": (lambda ds: setattr(ds.PerFrameFunctionalGroupsSequence[0]
+                                              .SegmentIdentificationSequence[0],
+                                              "ReferencedSegmentNumber", [1, 2]),
+                           r"frame 1: Referenced Segment Number \[1, 2\] is not an integer"),
+}
+
+
+@pytest.mark.parametrize("edit", sorted(SEG_EDITS))
+def test_seg_error_paths(tmp_path, edit):
+    import pydicom
+
+    a, _ = _seg_masks()
+    p = make_seg(tmp_path / "e.dcm", [(1, (0, 0, 0.0), a), (1, (0, 0, 1.0), a)])
+    ds = pydicom.dcmread(p)
+    change, message = SEG_EDITS[edit]
+    change(ds)
+    ds.save_as(p, enforce_file_format=True)
+    with pytest.raises((InputFileError, SpacingError), match="^e.dcm: " + message) as e:
+        read_dicom_seg(p)
+    assert "\n" not in str(e.value)
+
+
+def test_seg_colour_pixels_refused(tmp_path):
+    import pydicom
+
+    a, _ = _seg_masks()
+    p = make_seg(tmp_path / "rgb.dcm", [(1, (0, 0, 0.0), a)], seg_type="FRACTIONAL")
+    ds = pydicom.dcmread(p)
+    ds.SamplesPerPixel, ds.PhotometricInterpretation, ds.PlanarConfiguration = 3, "RGB", 0
+    ds.NumberOfFrames = 2
+    ds.PixelData = np.zeros((2, 8, 16, 3), np.uint8).tobytes()
+    ds.save_as(p, enforce_file_format=True)
+    with pytest.raises(InputFileError, match=r"^rgb.dcm: pixel data of shape \(2, 8, 16, 3\)"):
+        read_dicom_seg(p)
+
+
+RT_EDITS = {
+    "no_data": (lambda c: delattr(c, "ContourData"), "has no Contour Data"),
+    "nan": (lambda c: setattr(c, "ContourData", ["0", "0", "0", "1", "nan", "0", "0", "1", "0"]),
+            "Contour Data holds NaN or infinite values"),
+    "words": (lambda c: c.__setitem__(0x30060050, _raw_ds(b"a\\b\\c")),
+              "Contour Data is not a list of numbers|malformed or truncated RTSTRUCT"),
+}
+
+
+def _raw_ds(value: bytes):
+    from pydicom.dataelem import RawDataElement
+    from pydicom.tag import Tag
+
+    return RawDataElement(Tag(0x30060050), "DS", len(value), value, 0, False, True)
+
+
+@pytest.mark.parametrize("edit", sorted(RT_EDITS))
+def test_rtstruct_contour_error_paths(tmp_path, edit):
+    import pydicom
+
+    p = make_rtstruct(tmp_path / "e.dcm", [
+        {"number": 1, "name": "A", "contours": [("CLOSED_PLANAR", circle(2.0, z=0.0))]}])
+    ds = pydicom.dcmread(p)
+    change, message = RT_EDITS[edit]
+    change(ds.ROIContourSequence[0].ContourSequence[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds.save_as(p, enforce_file_format=True)
+    with pytest.raises(InputFileError, match=f"^e.dcm: (ROI 'A': contour 1: )?({message})") as e:
+        read_rtstruct(p)
+    assert "\n" not in str(e.value)
+
+
+def test_dicom_without_modality_or_class(tmp_path):
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.uid import ExplicitVRLittleEndian, generate_uid
+
+    ds = Dataset()
+    ds.file_meta = FileMetaDataset()
+    ds.file_meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds.file_meta.MediaStorageSOPInstanceUID = generate_uid()
+    ds.file_meta.MediaStorageSOPClassUID = RTSTRUCT_UID
+    ds.PatientName = "Nobody"
+    p = tmp_path / "bare.dcm"
+    ds.save_as(p, enforce_file_format=True)
+    with pytest.raises(InputFileError, match=r"^bare.dcm: not a DICOM file \(no Modality and no SOP Class UID\)"):
+        read_rtstruct(p)
+
+
+def test_unreadable_dicom(tmp_path, monkeypatch, body_rtstruct):
+    import pydicom
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(pydicom, "dcmread", denied)
+    with pytest.raises(InputFileError, match="^body.dcm: permission denied$"):
+        read_rtstruct(body_rtstruct)

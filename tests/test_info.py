@@ -182,3 +182,18 @@ def test_info_as_a_subprocess(two_label_nifti):
     res = subprocess.run([sys.executable, "-m", "slicerecon", "info", str(path) + ".nope"],
                          capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert res.returncode == 2 and res.stderr.count("\n") == 1
+
+
+def test_describe_folder_of_slices(tmp_path):
+    from PIL import Image
+
+    folder = tmp_path / "slices"
+    folder.mkdir()
+    for k in range(3):
+        m = np.zeros((6, 9), np.uint8)
+        m[1:4, 2:2 + k + 1] = 255  # the {0, 255} convention: label 1
+        Image.fromarray(m).save(folder / f"s{k}.png")
+    with pytest.warns(UserWarning, match="assumed 1 mm voxels"):
+        info = describe(folder)
+    assert info["format"] == "folder of slices" and info["size"] == [9, 6, 3]
+    assert [(d["label"], d["voxels"], d["slices"]) for d in info["labels"]] == [(1, 3 + 6 + 9, [0, 2])]
