@@ -325,6 +325,23 @@ def test_smooth_matches_slice_contours_in_mm():
     assert curve_length(unsmoothed[0].points) > curve_length(got[0].points) + 1.0
 
 
+def test_coarse_resampling_that_would_cross_falls_back():
+    """A hole 0.1 mm inside its outer loop: at a 5 mm step the two resampled polygons cross,
+    so both keep their given points; a lone loop is resampled as asked."""
+    from slicerecon.contours import _crossing_loops
+
+    outer, hole = circle(10.0, 400), circle(9.9, 400)
+    cs = contours_from_loops([outer, hole], sample_spacing=5.0)
+    assert [len(c.points) for c in cs] == [400, 400]
+    assert not _crossing_loops([c.points for c in cs]).any()
+    np.testing.assert_array_equal(cs[0].points, outer)
+    np.testing.assert_array_equal(cs[1].points, hole[::-1][np.r_[-1, :399]])  # reversed, same start
+    # smoothing falls back the same way
+    cs = contours_from_loops([outer, hole], sample_spacing=5.0, smooth=True, resolution=0.5)
+    assert [len(c.points) for c in cs] == [400, 400]
+    assert len(contours_from_loops([outer], sample_spacing=5.0)[0].points) == 13
+
+
 def test_contours_from_loops_bad_input():
     with pytest.raises(CurveError, match=r"loops\[0\] must be \(n, 2\) float; got shape \(4, 3\)"):
         contours_from_loops([np.zeros((4, 3))], sample_spacing=1.0)
