@@ -9,14 +9,18 @@ the region between them), the ball-map disk is tangent to ``P`` at ``p``, has ce
     r(x) = |x - p|^2 / (2 N . (x - p)),   over the x with N . (x - p) > 0,
 
 and, since the disks tangent at ``p`` along ``N`` are nested, ``r`` is the minimum of ``r(x)``
-over ``Q``.  It is found in three vectorised steps:
+over ``Q``.  Any vertex ``x`` in front of ``p`` gives an upper bound ``r(x)``; the exact value
+follows from one bounded KD-tree query, because every segment of ``Q`` that reaches into the
+disk of an upper bound ``r`` has an end point within ``sqrt(r^2 + (l_max / 2)^2)`` of its
+centre, and on a segment the minimum of ``r(x)`` has a closed form (the disk tangent to the
+segment's line, or one end point).  All steps are vectorised over the samples:
 
-1. the shrinking-ball iteration (Ma, Bae and Choi 2012) on the vertices of ``Q`` with a
-   KD-tree: ``r <- r(x)`` for the vertex ``x`` nearest to ``m`` while it lies inside the disk;
-   this ends at the exact minimum of ``r(x)`` over the vertices;
-2. an exact refinement on the segments of ``Q``: every segment that reaches into that disk has
-   an end point within ``sqrt(r^2 + (l_max / 2)^2)`` of ``m``, and for a segment the minimum
-   of ``r(x)`` has a closed form (the disk tangent to the segment's line, or one end point);
+1. a guess: the map of every ``_COARSE``-th sample (recursively) gives, by interpolation along
+   the samples, a vertex of ``Q`` near each touching point, hence a tight upper bound;
+   samples without one start from their nearest vertices;
+2. the exact minimum over the segments within reach of that disk; where many vertices are
+   in reach (a poor guess), the shrinking-ball iteration of Ma, Bae and Choi (2012) on the
+   KD-tree first brings the disk down to the smallest one through a vertex;
 3. both directions (``P -> Q`` and ``Q -> P``) merged into one list of pairs ordered along
    both curves: the paper's *lacing* (appendix A.2).
 
@@ -170,17 +174,21 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
     s_cross = np.sort(shapely.line_locate_point(line_p, shapely.points(pts))) if len(pts) else np.zeros(0)
     s = cumulative_length(P, closed=closed)[:len(P)]
     tol = REL_LENGTH * max(float(s[-1]), ABS_ZERO)
+    wrap = False
     if closed and len(s_cross):
-        # the stretch that wraps past vertex 0 is one stretch
-        s_cross = s_cross[s_cross > tol]
+        total = float(cumulative_length(P, closed=True)[-1])
+        at_start = np.any((s_cross <= tol) | (s_cross >= total - tol))
+        s_cross = s_cross[(s_cross > tol) & (s_cross < total - tol)]
+        # the stretch that wraps past vertex 0 is one stretch, unless a crossing is there
+        wrap = bool(len(s_cross)) and not at_start
     piece = np.searchsorted(s_cross, s, side="left")
-    if closed and len(s_cross):
+    if wrap:
         piece[piece == len(s_cross)] = 0
     # representative of each stretch: its middle vertex in the order along P (the stretch
     # that wraps past vertex 0 is ordered from its part after the last crossing)
     nP = len(P)
     order = np.arange(nP)
-    if closed and len(s_cross):
+    if wrap:
         tail = piece == 0
         order = np.concatenate([order[tail & (s > s_cross[-1])], order[~(tail & (s > s_cross[-1]))]])
     po = piece[order]
@@ -418,10 +426,11 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
 
     Notes
     -----
-    Cost: the shrinking-ball loop runs a few KD-tree queries over the samples still moving
-    (the loop is over iterations, never over samples); the refinement evaluates the closed
-    form on the segments incident to the vertices within ``sqrt(r^2 + (l_max / 2)^2)`` of
-    ``m``, a handful on densely sampled curves.
+    Cost: one bounded KD-tree query per sample (plus those of the coarse levels, an eighth
+    as many each), the closed form on the segments incident to the vertices within reach (a
+    handful on densely sampled curves), and shrinking-ball iterations only for the samples
+    whose guess left many vertices in reach.  Loops run over levels and iterations, never
+    over samples.
     """
     p = np.asarray(p, float)
     N = np.asarray(normal, float)
@@ -701,6 +710,8 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
     vertices, with the disk tangent to ``P`` at its vertex through ``Q``'s vertex.
     """
     hq = float(segment_lengths(Q, closed=closed).max())
+    hp = float(segment_lengths(P, closed=closed).max())
+    LP = float(cumulative_length(P, closed=closed)[-1])
     for _ in range(passes):
         sq = A["s_q"]
         k = len(sq)
@@ -712,7 +723,9 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
         i0 = np.arange(len(d))
         i1 = (i0 + 1) % k
         src = A["source"]
-        cand = (d < -REL_LENGTH * LQ * 10) & (d > -hq) & (src[i0] != src[i1])
+        sp = A["s_p"]
+        dp = np.diff(np.concatenate([sp, sp[:1] + (LP if closed else 0.0)]))[:len(d)]
+        cand = (d < -REL_LENGTH * LQ * 10) & (d > -hq) & (dp <= hp) & (src[i0] != src[i1])
         if not cand.any():
             return A
         # keep non-overlapping inversions
