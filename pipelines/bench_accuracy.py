@@ -98,8 +98,13 @@ def all_case_names() -> list[str]:
     return list(synthetic_cases()) + list(BONES)
 
 
-def load_case(name: str, dz: float, _cache: dict = {}):  # noqa: B006 - a deliberate memo
+#: Truth meshes already loaded or built, by case.
+_TRUTH: dict = {}
+
+
+def load_case(name: str, dz: float):
     """``(volume, V_true, F_true, kind)`` of one case at slice spacing ``dz`` mm."""
+    _cache = _TRUTH
     if name in BONES:
         if ("bone", name) not in _cache:
             import trimesh
