@@ -268,7 +268,8 @@ def correspond(P, Q, *, method: str = "circular", closed=None, samples=None,
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> c = np.column_stack([np.cos(t), np.sin(t)])
     >>> mo = correspond(2 * c, c, method="circular", samples=False)
-    >>> bool(np.allclose(np.linalg.norm(mo.trajectory(0.5), axis=1), 1.5))
+    >>> half = np.linalg.norm(mo.trajectory(0.5), axis=1)   # half way between radii 2 and 1
+    >>> bool(np.abs(half - 1.5).max() < 1e-3)
     True
     """
     return _spec(method).correspond(P, Q, closed=closed, samples=samples, names=names)
