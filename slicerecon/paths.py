@@ -126,11 +126,36 @@ class Path:
         """
         return self._eval(t, want="dir")
 
+    def point_along(self, t):
+        """Points at one parameter per path, or one row of parameters per path.
+
+        Parameters
+        ----------
+        t : (k,) or (k, R) array_like of float in [0, 1]
+            Uniform arc-length parameter of each path (a surface loft times each
+            trajectory on its own).
+
+        Returns
+        -------
+        (k, 2) float, or (k, R, 2) float.
+        """
+        ta = _t_array(t)
+        if ta.ndim not in (1, 2) or ta.shape[0] != len(self.length):
+            raise CurveError(f"t must be ({len(self.length)},) or ({len(self.length)}, R); "
+                             f"got {ta.shape}")
+        single = ta.ndim == 1
+        tt = (ta[:, None] if single else ta).T  # (R, k)
+        out = np.moveaxis(np.asarray(self._eval_s(tt * self.length[None, :], "point")), 0, 1)
+        return out[:, 0] if single else out
+
     def _eval(self, t, want):
         ta = _t_array(t)
         scalar = ta.ndim == 0
         tt = np.atleast_1d(ta)[:, None]  # (T, 1)
-        s = tt * self.length[None, :]     # (T, k) arc length from p
+        out = self._eval_s(tt * self.length[None, :], want)  # s: (T, k) arc length from p
+        return out[0] if scalar else out
+
+    def _eval_s(self, s, want):
         k = self.kind
         p, m, q = self.p, self.m, self.q
         if k == "linear":
@@ -172,8 +197,7 @@ class Path:
                 out = _unit(v, np.broadcast_to(self.start_dir, v.shape))
         else:  # pragma: no cover - kinds are checked at construction
             raise MethodError(k)
-        out = np.asarray(out)
-        return out[0] if scalar else out
+        return np.asarray(out)
 
     # -- Bezier arc length ---------------------------------------------------------------
     def _speed(self, u):

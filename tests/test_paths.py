@@ -173,3 +173,19 @@ def test_bad_input():
         make_path("circular", p, m, q).point(1.5)
     with pytest.raises(MethodError, match="valid: M, L, T, N, B"):
         average_curve("X", p, m, q)
+
+
+@pytest.mark.parametrize("kind", PATH_KINDS)
+def test_point_along_times_each_path_on_its_own(kind):
+    p, m, q = triangles(12, seed=7)
+    path = make_path(kind, p, m, q)
+    t = np.linspace(0, 1, 12)
+    got = path.point_along(t)
+    want = np.stack([path.point(ti)[i] for i, ti in enumerate(t)])
+    np.testing.assert_allclose(got, want, atol=1e-13)
+    rows = np.stack([t, 1 - t, np.full(12, 0.3)], axis=1)
+    got2 = path.point_along(rows)
+    assert got2.shape == (12, 3, 2)
+    np.testing.assert_allclose(got2[:, 1], path.point_along(1 - t), atol=1e-13)
+    with pytest.raises(CurveError, match=r"t must be \(12,\) or \(12, R\)"):
+        path.point_along(t[:5])
