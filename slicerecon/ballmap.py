@@ -37,7 +37,8 @@ from scipy.spatial import cKDTree
 
 from .curves import as_curve, cumulative_length, normals, point_in_polygon, segment_lengths, signed_area
 from .errors import CompatibilityError, CurveError
-from .tolerances import ABS_ZERO, BALL_EMPTY_REL, OVERLAP_REL, REL_LENGTH
+from .tolerances import (ABS_ZERO, BALL_EMPTY_REL, BALL_REACH_REL, BALL_SHRINK_REL, BALL_SNAP_U,
+                         GAP_PROBE_REL, MONOTONE_REL, OVERLAP_REL, REL_LENGTH)
 
 __all__ = [
     "BallMap",
@@ -206,7 +207,7 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
         loop = np.vstack([P, Q[-2:0:-1]])
         seg = segment_lengths(P, closed=False)
         h = np.minimum(np.concatenate([[seg[0]], seg]), np.concatenate([seg, [seg[-1]]]))
-        probe = P[rep] + 1e-4 * h[rep, None] * n[rep]
+        probe = P[rep] + GAP_PROBE_REL * h[rep, None] * n[rep]
         sign_rep = np.where(point_in_polygon(probe, loop), 1.0, -1.0)
     sign = sign_rep[np.searchsorted(ids, piece)]
     return n * sign[:, None]
@@ -338,7 +339,7 @@ def _shrink(p, N, Q, tree, r, active, r_of, max_iter):
         it += 1
         m = p[active] + r[active, None] * N[active]
         d, j = tree.query(m)
-        inside = d < r[active] * (1.0 - 1e-13)
+        inside = d < r[active] * (1.0 - BALL_SHRINK_REL)
         if not inside.any():
             break
         idx = active[inside]
@@ -360,7 +361,7 @@ def _refine(p, N, Q, tree, r, todo, best, closed, lmax, diam, kmax):
     nseg = len(a_all)
     rf = np.where(np.isfinite(r), r, 0.0)
     m_v = p + rf[:, None] * N
-    bound = np.sqrt(rf ** 2 + (0.5 * lmax) ** 2) * (1 + 1e-9) + 1e-12 * diam
+    bound = np.sqrt(rf ** 2 + (0.5 * lmax) ** 2) * (1 + BALL_REACH_REL) + ABS_ZERO * max(1.0, diam)
     K = 4
     overflow = []
     while todo.size:
@@ -477,7 +478,7 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
     if nofit.size:
         r[nofit] = _first_radius(p[nofit], N[nofit], Q, tree, diam, r_of, nofit)
     # p on a vertex of Q: r = 0 at once
-    d_self, _ = tree.query(p, distance_upper_bound=max(ABS_ZERO, 1e-15 * diam))
+    d_self, _ = tree.query(p, distance_upper_bound=ABS_ZERO * max(1.0, diam))
     r = np.where(np.isfinite(d_self), 0.0, r)
     # steps 1 and 2: exact minimum over the segments that reach into the disk; where the
     # guess was poor (many vertices in reach), shrink the disk on the vertices first
@@ -580,7 +581,7 @@ def _arc_param(curve, closed, seg, u):
     lens = np.diff(cum)
     segc = np.clip(seg, 0, len(lens) - 1)
     s = cum[segc] + u * lens[segc]
-    snap = 1e-12
+    snap = BALL_SNAP_U
     at0 = u <= snap
     at1 = u >= 1.0 - snap
     vert = np.full(len(seg), -1, dtype=np.intp)
@@ -725,7 +726,7 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
         src = A["source"]
         sp = A["s_p"]
         dp = np.diff(np.concatenate([sp, sp[:1] + (LP if closed else 0.0)]))[:len(d)]
-        cand = (d < -REL_LENGTH * LQ * 10) & (d > -hq) & (dp <= hp) & (src[i0] != src[i1])
+        cand = (d < -MONOTONE_REL * LQ) & (d > -hq) & (dp <= hp) & (src[i0] != src[i1])
         if not cand.any():
             return A
         # keep non-overlapping inversions
@@ -884,13 +885,13 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
             if bm.closed:
                 d = np.diff(np.concatenate([s, s[:1]]))
                 d = np.mod(d + 0.5 * L, L) - 0.5 * L
-                bad = d < -REL_LENGTH * L * 10
+                bad = d < -MONOTONE_REL * L
                 wind = d.sum() / L
                 if not bad.any() and abs(wind - 1.0) > 1e-6:
                     fails.append(Failure(cname, 0.0, L, f"not onto (winds {wind:.3g} times)"))
             else:
                 d = np.diff(s)
-                bad = d < -REL_LENGTH * L * 10
+                bad = d < -MONOTONE_REL * L
             for a, b in _runs(bad, bm.closed):
                 # the run of backward steps goes from s[a] down to s[b + 1]
                 fails.append(Failure(cname, float(s[(b + 1) % k]), float(s[a]), "not monotone"))

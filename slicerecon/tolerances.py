@@ -55,3 +55,21 @@ DICOM_PLANE_ABS = 1e-3
 #: DICOM: slice positions may stray from a regular grid (SEG), and RTSTRUCT plane gaps from
 #: their median before they count as uneven, by this fraction of the slice spacing.
 DICOM_GAP_REL = 1e-2
+
+#: Ball-map: a vertex counts as inside a disk (and shrinks it) when it is closer to the
+#: centre than ``(1 - BALL_SHRINK_REL)`` times the radius.
+BALL_SHRINK_REL = 1e-13
+
+#: Ball-map: relative slack on the reach radius ``sqrt(r^2 + (l_max / 2)^2)`` within which
+#: the end points of every segment entering a disk are sought.
+BALL_REACH_REL = 1e-9
+
+#: Ball-map: a touching point within this parameter of a segment's end is that vertex.
+BALL_SNAP_U = 1e-12
+
+#: Ball-map: the side of a stroke is probed this fraction of the local edge length off it.
+GAP_PROBE_REL = 1e-4
+
+#: b-compatibility: a step back along a curve shorter than this fraction of its length is
+#: round-off, not a fold.
+MONOTONE_REL = 1e-8
