@@ -378,6 +378,14 @@ def test_property_monotone_onto_symmetric(pair):
     kb = np.lexsort((b.q[:, 1], b.q[:, 0], b.p[:, 1], b.p[:, 0]))
     np.testing.assert_allclose(a.p[ka], b.q[kb], atol=1e-12)
     np.testing.assert_allclose(a.q[ka], b.p[kb], atol=1e-12)
+    # the lacing is the skeleton of an isotopy: circular b-morph frames are simple loops
+    import shapely
+
+    from slicerecon.paths import make_path
+
+    path = make_path("circular", a.p, a.m, a.q, normal=a.normal_p)
+    for t in (0.25, 0.5, 0.75):
+        assert shapely.LinearRing(path.point(t)).is_simple
     # disks exact and empty against the other curve
     for ow, other in ((a.forward, Q), (a.backward, P)):
         dq = seg_dist(ow.m, other).min(axis=1)

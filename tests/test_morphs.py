@@ -179,3 +179,22 @@ def test_bad_input():
         correspond(circle(20), circle(20, 0.5)).frames(1)
     with pytest.raises(CurveError, match="P holds NaN"):
         correspond(np.full((5, 2), np.nan), circle(20))
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.floats(-0.08, 0.08), min_size=6, max_size=6), st.integers(60, 300),
+       st.integers(60, 300))
+def test_property_a_b_compatible_verdict_means_simple_frames(c, n1, n2):
+    """Random smooth strokes over [0, 1] with shared end points (some crossing, some not
+    b-compatible): whenever the verdict is ok, every in-between curve is simple."""
+    x1, x2 = np.linspace(0, 1, n1), np.linspace(0, 1, n2)
+    f = lambda x, a: sum(a[k] * np.sin((k + 1) * np.pi * x) for k in range(3))  # noqa: E731
+    P = np.column_stack([x1, f(x1, c[:3])])
+    Q = np.column_stack([x2, f(x2, c[3:])])
+    mo = correspond(P, Q, method="circular", closed=False, samples=False)
+    if mo.compatibility.ok:
+        for fr in mo.trajectory(np.linspace(0.05, 0.95, 7)):
+            assert shapely.LineString(fr).is_simple
