@@ -932,7 +932,9 @@ class StrokePiece:
 
     ``P`` and ``Q`` are the ``(a, 2)`` and ``(b, 2)`` strokes; ``p_index``/``q_index`` are the
     vertex indices they are made of.  The two end points are vertices of ``P`` (the last of
-    the shared stretch before, the first of the one after); ``Q``'s stroke uses them exactly.
+    the shared stretch before, the first of the one after); ``Q``'s stroke uses them exactly,
+    and its ``q_index`` is -1 there (its other points are the vertices of ``Q`` between the
+    projections of those two end points).
     """
 
     P: np.ndarray
@@ -963,9 +965,9 @@ class Overlaps:
     q_reversed: bool
 
 
-def _shared_mask(A, B, closed, tol):
-    """Which vertices of ``A`` lie within ``tol`` of the polyline ``B``, and the nearest
-    vertex of ``B`` to each."""
+def _project(A, B, closed):
+    """Distance from each vertex of ``A`` to the polyline ``B`` and the arc length of the
+    closest point on ``B`` (among the segments at the four nearest vertices of ``B``)."""
     tree = cKDTree(B)
     kk = min(4, len(B))
     _, j = tree.query(A, k=kk)
@@ -973,15 +975,31 @@ def _shared_mask(A, B, closed, tol):
     n = len(B)
     a_all, b_all = _segments(B, closed)
     nseg = len(a_all)
-    s = np.concatenate([np.clip(j - 1, 0, nseg - 1) if not closed else (j - 1) % n,
-                        np.clip(j, 0, nseg - 1)], axis=1)
-    a, b = a_all[s], b_all[s]
+    prev = (j - 1) % n if closed else np.clip(j - 1, 0, nseg - 1)
+    segs = np.concatenate([prev, np.clip(j, 0, nseg - 1)], axis=1)
+    a, b = a_all[segs], b_all[segs]
     e = b - a
     ee = np.einsum("kij,kij->ki", e, e)
     u = np.clip(np.einsum("kij,kij->ki", A[:, None, :] - a, e) / np.where(ee > 0, ee, 1), 0, 1)
     f = a + u[..., None] * e
-    d = np.linalg.norm(A[:, None, :] - f, axis=2).min(axis=1)
-    return d <= tol, j[:, 0]
+    d = np.linalg.norm(A[:, None, :] - f, axis=2)
+    c = np.argmin(d, axis=1)
+    row = np.arange(len(A))
+    cum = cumulative_length(B, closed=closed)
+    sg = segs[row, c]
+    return d[row, c], cum[sg] + u[row, c] * (cum[sg + 1] - cum[sg])
+
+
+def _between(s, lo, hi, L, closed, open_=True):
+    """Indices of the arc lengths ``s`` (sorted vertex positions) within (lo, hi), cyclic."""
+    if closed:
+        rel = np.mod(s - lo, L)
+        span = np.mod(hi - lo, L)
+        sel = (rel > 0) & (rel < span) if open_ else (rel <= span)
+        idx = np.flatnonzero(sel)
+        return idx[np.argsort(rel[idx], kind="stable")]
+    sel = (s > lo) & (s < hi) if open_ else (s >= lo) & (s <= hi)
+    return np.flatnonzero(sel)
 
 
 def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overlaps:
@@ -994,7 +1012,7 @@ def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overl
     closed : bool or (bool, bool)
         As for :func:`prepare_pair`.
     tol : float, optional
-        Distance below which a vertex of one curve counts as lying on the other; default
+        Distance below which a vertex of ``P`` counts as lying on ``Q``; default
         ``OVERLAP_REL`` times the smaller mean edge length.
     names : (str, str)
         Names used in error messages.
@@ -1002,83 +1020,79 @@ def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overl
     Returns
     -------
     Overlaps
-        The shared stretches (static during the morph; at least two consecutive vertices of
-        each curve lie on the other there) and the stroke pairs between them, each to be
-        b-morphed as strokes.  A single shared vertex (the curves touch or cross) is not a
-        stretch.
+        The shared stretches (at least two consecutive vertices of ``P`` on ``Q``; they are
+        static during the morph) and the stroke pairs between them, each to be b-morphed as
+        strokes.  A single vertex of ``P`` on ``Q`` (the curves touch or cross there) is not
+        a stretch.  The stretches are found on ``P``'s vertices and located on ``Q`` by
+        projection, so ``Q`` may be sampled differently along them.
 
     Raises
     ------
     CompatibilityError
         When the shared stretches do not come in the same order along both curves.
+
+    Notes
+    -----
+    The ball-map itself copes with shared stretches (the disks there have radius 0 and the
+    pairs stay put); splitting lets a loft treat them as static and b-morph only the
+    strokes between them.
     """
     P, Q, closed, rev = prepare_pair(P, Q, closed=closed, names=names)
     if tol is None:
         tol = OVERLAP_REL * min(segment_lengths(P, closed=closed).mean(),
                                 segment_lengths(Q, closed=closed).mean())
-    shP, nearQ = _shared_mask(P, Q, closed, tol)
-    shQ, _ = _shared_mask(Q, P, closed, tol)
-    if not closed:
-        shP[[0, -1]] = True
-        shQ[[0, -1]] = True
     nP, nQ = len(P), len(Q)
-    if closed and shP.all():
-        return Overlaps(static=[StaticStretch(np.arange(nP), np.arange(nQ), P.copy())], strokes=[],
-                        whole=False, q_reversed=rev)
-    runsP = [(a, b) for a, b in _runs(shP, closed) if (b - a) % nP >= 1]
-    runsQ = [(a, b) for a, b in _runs(shQ, closed) if (b - a) % nQ >= 1]
+    dist, sproj = _project(P, Q, closed)
+    shared = dist <= tol
+    cumQ = cumulative_length(Q, closed=closed)
+    LQ = float(cumQ[-1])
+    sQ = cumQ[:nQ]
     if not closed:
-        # the two end points are shared by construction; keep them as (possibly single) runs
-        runsP = [(a, b) for a, b in _runs(shP, False) if b > a or a in (0, nP - 1)]
-        runsQ = [(a, b) for a, b in _runs(shQ, False) if b > a or a in (0, nQ - 1)]
-        if len(runsP) == 2 and runsP[0] == (0, 0) and runsP[-1] == (nP - 1, nP - 1):
-            return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
-    if closed and not runsP:
+        shared[[0, -1]] = True
+        sproj[0], sproj[-1] = 0.0, LQ
+        runs = [(a, b) for a, b in _runs(shared, False) if b > a or a in (0, nP - 1)]
+    else:
+        if shared.all():
+            return Overlaps(static=[StaticStretch(np.arange(nP), np.arange(nQ), P.copy())],
+                            strokes=[], whole=False, q_reversed=rev)
+        runs = [(a, b) for a, b in _runs(shared, True) if (b - a) % nP >= 1]
+    if (closed and not runs) or (not closed and len(runs) == 2 and runs[0] == (0, 0)
+                                 and runs[-1] == (nP - 1, nP - 1)):
         return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
-    # match each P run to the Q run holding the Q vertex nearest its first vertex
-    qrun_of = np.full(nQ, -1)
-    for i, (a, b) in enumerate(runsQ):
-        idx = np.arange(a, a + ((b - a) % nQ) + 1) % nQ
-        qrun_of[idx] = i
-    match = [int(qrun_of[nearQ[a]]) for a, _ in runsP]
-    if min(match, default=0) < 0 or len(set(match)) != len(match) or len(match) != len(runsQ):
-        raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} do not match "
-                                 "one to one")
     if closed:
-        k0 = int(np.argmin(match))
-        order = match[k0:] + match[:k0]
-        if order != sorted(order):
-            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in a "
-                                     "different order along the two curves")
-        runsP = runsP[k0:] + runsP[:k0]
-        match = order
-    elif match != sorted(match):
-        raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in a "
-                                 "different order along the two curves")
+        # start from the run that comes first along Q, and check the order along Q
+        first = int(np.argmin([sproj[a] for a, _ in runs]))
+        runs = runs[first:] + runs[:first]
+        starts = np.array([sproj[a] for a, _ in runs])
+        if np.any(np.diff(np.mod(starts - starts[0], LQ)) < 0):
+            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in "
+                                     "a different order along the two curves")
+    else:
+        starts = np.array([sproj[a] for a, _ in runs])
+        if np.any(np.diff(starts) < 0):
+            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in "
+                                     "a different order along the two curves")
     static, strokes = [], []
-    count = len(runsP)
+    count = len(runs)
     for i in range(count):
-        a, b = runsP[i]
-        qa, qb = runsQ[match[i]]
+        a, b = runs[i]
         pidx = np.arange(a, a + ((b - a) % nP) + 1) % nP
-        qidx = np.arange(qa, qa + ((qb - qa) % nQ) + 1) % nQ
-        if len(pidx) > 1 or len(qidx) > 1:
+        if len(pidx) > 1:
+            qidx = _between(sQ, sproj[a], sproj[b], LQ, closed, open_=False)
             static.append(StaticStretch(pidx, qidx, P[pidx]))
         if not closed and i == count - 1:
             break
-        a2, _ = runsP[(i + 1) % count]
-        qa2, _ = runsQ[match[(i + 1) % count]]
-        pi = np.arange(b, b + ((a2 - b) % nP) + 1) % nP
-        qi = np.arange(qb, qb + ((qa2 - qb) % nQ) + 1) % nQ
+        a2, _ = runs[(i + 1) % count]
+        span = (a2 - b) % nP if closed else a2 - b
         if closed and count == 1:
-            pi = np.arange(b, b + ((a - b) % nP) + 1) % nP
-            qi = np.arange(qb, qb + ((qa - qb) % nQ) + 1) % nQ
-        if len(pi) < 2:
-            continue
+            span = (a - b) % nP
+            a2 = a
+        pi = np.arange(b, b + span + 1) % nP
+        qi = _between(sQ, sproj[b], sproj[a2], LQ, closed)
+        if len(pi) == 2 and len(qi) == 0:
+            continue  # a single shared edge on both curves: nothing moves
         Pp = P[pi]
-        Qp = Q[qi].copy()
-        Qp[0], Qp[-1] = Pp[0], Pp[-1]
-        if len(pi) == 2 and len(qi) == 2:
-            continue  # the stretch between is a single shared edge on both: nothing moves
-        strokes.append(StrokePiece(P=Pp, Q=Qp, p_index=pi, q_index=qi))
+        Qp = np.vstack([P[b], Q[qi], P[a2]])
+        strokes.append(StrokePiece(P=Pp, Q=Qp, p_index=pi,
+                                   q_index=np.concatenate([[-1], qi, [-1]]).astype(np.intp)))
     return Overlaps(static=static, strokes=strokes, whole=False, q_reversed=rev)

@@ -465,3 +465,40 @@ def test_a_bump_tighter_than_its_disks_is_not_b_compatible():
     cum = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]), axis=0), axis=1))])
     k = np.searchsorted(cum, s_mid)
     assert abs(np.arctan2(Q[k, 1], Q[k, 0]) - 1.5) < 0.1
+
+
+def test_split_stretch_wrapping_past_vertex_zero():
+    P = circle(120)
+    Q = bumped(P, 2.0, 3.0, 0.1)
+    for shift in (50, 90):  # the shared stretch, then the moving one, wraps past index 0
+        ov = split_at_overlaps(np.roll(P, shift, axis=0), np.roll(Q, shift, axis=0))
+        assert len(ov.static) == 1 and len(ov.strokes) == 1
+        moving = np.flatnonzero(np.linalg.norm(np.roll(P - Q, shift, axis=0), axis=1) > 0)
+        assert set(ov.strokes[0].p_index[1:-1]) == set(moving)
+        assert len(ov.static[0].p_index) == 120 - len(moving)
+
+
+def test_split_when_Q_is_sampled_differently_along_the_shared_stretch():
+    P = circle(120)
+    Q = bumped(P, 1.0, 2.0, 0.1)
+    nxt = np.roll(P, -1, axis=0)
+    Q = np.vstack([Q[:60], 0.5 * (P[60:] + nxt[60:])])  # Q's vertices on P's edge midpoints
+    # P's vertices there are h^2 / 8 = 3.4e-4 off Q's chords: a stroke at the default
+    # tolerance (1e-3 of an edge), shared with a tolerance above that
+    assert len(split_at_overlaps(P, Q).strokes) == 2
+    ov = split_at_overlaps(P, Q, tol=1e-3)
+    assert len(ov.strokes) == 1
+    piece = ov.strokes[0]
+    assert check_compatibility(piece.P, piece.Q, closed=False).ok
+    # the static stretch on Q holds the midpoints and the unchanged vertices
+    assert len(ov.static[0].q_index) + len(piece.q_index) - 2 == len(Q)
+
+
+def test_split_strokes_sharing_their_first_stretch():
+    x = np.linspace(0, 2, 61)
+    P = np.column_stack([x, 0 * x])
+    Q = np.column_stack([x, np.where(x > 1, 0.2 * np.sin(np.pi * (x - 1)), 0.0)])
+    ov = split_at_overlaps(P, Q, closed=False)
+    assert len(ov.strokes) == 1
+    np.testing.assert_array_equal(ov.static[0].p_index, np.arange(31))
+    np.testing.assert_array_equal(ov.strokes[0].p_index, np.arange(30, 61))
