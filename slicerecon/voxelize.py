@@ -61,7 +61,8 @@ def winding_inside(V, F, points) -> np.ndarray:
     -------
     (q,) bool
         ``|w(p)| > WINDING_INSIDE`` (0.5), where ``w`` is libigl's fast winding number
-        (Barickman et al. 2018): 1 inside a closed outward mesh, 0 outside, 0.5 on it.
+        (Barill et al., "Fast winding numbers for soups and clouds", 2018): 1 inside a
+        closed outward mesh, 0 outside, 0.5 on it.
 
     Raises
     ------
