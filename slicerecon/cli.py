@@ -85,6 +85,14 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                    help="voxel spacing DZ DY DX in mm, overriding the file's")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"reconstruction method (default: {DEFAULT_METHOD}; see 'slicerecon methods')")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="loft methods: in-between steps per slab (default: triangles about as "
+                        "tall as wide)")
+    p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
+                   help="loft methods: how objects and holes close where they start or end "
+                        "(default: smooth, within half a slice spacing)")
+    p.add_argument("--no-smooth", dest="smooth", action="store_false",
+                   help="loft methods: use the raw marching-squares contours")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
     return p
@@ -113,7 +121,9 @@ def _reconstruct_main(argv) -> int:
 
     args = _reconstruct_parser().parse_args(argv)
     src = Path(args.input).name
-    check_method(args.method)
+    spec = check_method(args.method)
+    if args.frames is not None and args.frames < 2:
+        raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
     spacing = _parse_spacing(args.spacing, src)
     check_mesh_path(args.output)
     volume = read_volume(args.input, spacing=spacing)
@@ -133,9 +143,13 @@ def _reconstruct_main(argv) -> int:
     from tqdm import tqdm
 
     show = not args.quiet and _stderr_is_tty()
+    options = {}
+    if spec.kind == "loft":
+        options = {"frames": args.frames, "cap": args.cap, "smooth": args.smooth,
+                   "progress": show and len(labels) == 1}
     meshes = []
     for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
-        meshes.append(reconstruct(volume, label=lab, method=args.method))
+        meshes.append(reconstruct(volume, label=lab, method=args.method, **options))
     # every mesh is built before any is written: a failure leaves no partial set of files
     outputs = ([label_output_path(args.output, m.info["label"], m.info.get("label_name"))
                 for m in meshes] if args.all_labels else [Path(args.output)])
@@ -153,6 +167,10 @@ def _reconstruct_main(argv) -> int:
                   + (f" ({m.info['label_name']})" if m.info.get("label_name") else "")
                   + f", {m.n_vertices} vertices, {m.n_faces} faces, "
                     f"volume {m.volume:.1f} mm^3, {args.method} in {m.info['seconds']:.2f} s")
+            if "loft_line" in m.info:
+                bad = len(m.info["not_b_compatible"])
+                print(f"  groups: {m.info['loft_line']}; {bad} 1-1 pair(s) not b-compatible"
+                      + (" (lofted shape-based)" if bad else ""))
     return EXIT_OK
 
 

@@ -86,10 +86,12 @@ def _regions_that_end(contours, ending: set):
 
 
 def _region_medial(loops):
-    """Medial balls of a region bounded by several loops: ``(m, r, inward)`` per loop.
+    """Where each vertex of a region's loops closes to: ``(target, inward)`` per loop.
 
-    The first loop is the region's outer boundary; the others lie inside it.  Each vertex's
-    inward normal points into the region, and its disk is shrunk against every loop.
+    The first loop is the region's outer boundary; the others lie inside it.  The target
+    of a vertex is the centre of the maximal disk (shrinking ball against every loop) at
+    the matching vertex of a smoothed copy of the loops; ``inward`` is the loop's own unit
+    normal into the region, along which the cap leaves the vertex.
     """
     from scipy.spatial import cKDTree
 
@@ -105,11 +107,14 @@ def _region_medial(loops):
         size = np.sqrt(abs(signed_area(lp)) / np.pi)
         sig = min(0.3 * size / max(h, 1e-12), len(lp) / 6.0)
         smoothed.append(gaussian_filter1d(lp, sigma=sig, axis=0, mode="wrap") if sig >= 0.5 else lp)
+    # into the region: into the first loop, out of the others (the caps move the contour's
+    # own vertices along its own normals, so that they leave it as the slab arrives)
+    own_inward = np.vstack([normals(lp, closed=True) * np.sign(signed_area(lp)) * (1 if i == 0 else -1)
+                            for i, lp in enumerate(loops)])
     loops = smoothed
     allp = np.vstack(loops)
     owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
     base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
-    # into the region: into the first loop, out of the others
     inward = np.vstack([normals(lp, closed=True) * np.sign(signed_area(lp)) * (1 if i == 0 else -1)
                         for i, lp in enumerate(loops)])
     tree = cKDTree(allp)
@@ -135,7 +140,8 @@ def _region_medial(loops):
     out = []
     for i in range(len(loops)):
         s = slice(base[i], base[i + 1])
-        out.append((allp[s] + r[s, None] * inward[s], _smooth_reach(r[s], allp[s]), inward[s]))
+        target = allp[s] + _smooth_reach(r[s], allp[s])[:, None] * inward[s]
+        out.append((target, own_inward[s]))
     return out
 
 
@@ -168,11 +174,34 @@ class _Slab:
     traj: object        # Trajectories
 
 
-def _paths(bm, method: str):
-    """Trajectories of a ball-map for the loft: lengths, end directions and evaluation."""
-    from .paths import slab_trajectories
+@dataclass
+class _Trajectories:
+    """One 2D path per ball-map pair: lengths, unit directions at both ends, evaluation."""
 
-    return slab_trajectories(bm, method)
+    path: object
+
+    @property
+    def length(self):
+        return self.path.length
+
+    @property
+    def d0(self):
+        return self.path.direction(0.0)
+
+    @property
+    def d1(self):
+        return self.path.end_dir()
+
+    def at(self, frac):
+        """(k, R) uniform arc-length fractions -> (k, R, 2) points."""
+        return self.path.point_along(np.clip(frac, 0.0, 1.0))
+
+
+def _paths(bm, method: str):
+    """Trajectories of a ball-map's pairs along the paths of ``method`` (section 4.2)."""
+    from .paths import make_path
+
+    return _Trajectories(make_path(method, bm.p, bm.m, bm.q, normal=bm.normal_p))
 
 
 def _bmorph_speeds(slab, dz, outP, outQ):
@@ -188,6 +217,37 @@ def _bmorph_speeds(slab, dz, outP, outQ):
     sign1 = np.sign(np.einsum("ij,ij->i", tr.d1, outQ[np.clip(bm.vertex_q, 0, nQ - 1)]))
     above_lo[bm.vertex_q[sq]] = (tr.length / dz * sign1)[sq]
     return below_up, above_lo
+
+
+def _end_speed(sigma1, slab, *, above, beyond):
+    """Speed at the vertices of an end contour from the parabola through three slices.
+
+    ``sigma1`` is the secant speed of the slab next to the end contour at its vertices;
+    ``sigma2``, the secant of the following slab where each trajectory lands, is read from
+    ``beyond`` (the speeds of the far contour on its far side).  For evenly spaced slices
+    the one-sided parabola gives ``(3 sigma1 - sigma2) / 2``; it is kept to the sign of
+    ``sigma1`` and within three times it, and ``sigma1`` alone is used where there is no
+    following slab.
+    """
+    if slab is None:
+        return sigma1
+    bm = slab.bm
+    if above:  # end contour is the slab's lower one: trajectories land on its upper one
+        far = beyond[slab.k + 1][slab.up]
+        mine, land, curve = bm.vertex_p, bm.s_q, bm.Q
+    else:
+        far = beyond[slab.k][slab.lo]
+        mine, land, curve = bm.vertex_q, bm.s_p, bm.P
+    if not np.isfinite(far).any():
+        return sigma1
+    cum = cumulative_length(curve, closed=True)
+    sel = mine >= 0
+    sigma2 = np.full(len(sigma1), np.nan)
+    sigma2[mine[sel]] = np.interp(land[sel], cum[:-1], np.nan_to_num(far), period=cum[-1])
+    est = 0.5 * (3.0 * sigma1 - sigma2)
+    ok = np.isfinite(est) & (np.sign(est) == np.sign(sigma1))
+    est = np.sign(sigma1) * np.minimum(np.abs(est), 3.0 * np.abs(sigma1))
+    return np.where(ok, est, sigma1)
 
 
 def _interp_cyclic(s, s_vertices, values, period):
@@ -228,17 +288,23 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         _lid(builder, loops, loop_ids, facing_up=facing_up)
         return
     med = _region_medial(loops)
-    reach_all = np.concatenate([mr[1] for mr in med])
+    reach_all = np.concatenate([np.linalg.norm(t - lp, axis=1) for (t, _), lp in zip(med, loops)])
     rows_n = int(np.clip(np.ceil(max(height, np.percentile(reach_all, 90)) / spacing), 2, 32))
     tau_max = 0.92
     tau = tau_max * np.arange(1, rows_n + 1) / rows_n
     last_ids, last_xy = [], []
-    for lp, ids, (m, reach, inward), v in zip(loops, loop_ids, med, v_loops):
+    for lp, ids, (target, inward), v in zip(loops, loop_ids, med, v_loops):
+        reach = np.linalg.norm(target - lp, axis=1)
         lead = np.abs(v) * height
         travel, rise = cap_profile(tau, reach, height, lead)
+        # in the plane: the quadratic Bezier that leaves the vertex along its own normal
+        # and ends at its target, at parameter travel / reach
+        ctrl = lp + inward * (0.5 * reach)[:, None]
+        w = np.divide(travel, reach[:, None], out=np.zeros_like(travel), where=reach[:, None] > 0)
         prev, prev_pts = ids, np.column_stack([lp, np.full(len(lp), z)])
         for r in range(rows_n):
-            xy = lp + inward * travel[:, r:r + 1]
+            wr = w[:, r:r + 1]
+            xy = (1 - wr) ** 2 * lp + 2 * wr * (1 - wr) * ctrl + wr ** 2 * target
             pts = np.column_stack([xy, np.full(len(lp), z + sgn * rise[0, r])])
             row = builder.add(pts)
             if top:
@@ -247,7 +313,7 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
                 builder.faces(quad_strip(row, prev, pts, prev_pts))
             prev, prev_pts = row, pts
         last_ids.append(prev)
-        last_xy.append(lp + inward * travel[:, -1:])
+        last_xy.append(prev_pts[:, :2])
     _lid(builder, last_xy, last_ids, facing_up=facing_up)
 
 
@@ -436,7 +502,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     dz = float(stack.spacing[0])
     h = _sample_spacing(stack)
     if frames is None:
-        frames = max(2, int(round(dz / h)))
+        # the merged ball-map pairs of a slab are about two per contour sample, so rows
+        # half a sample apart make triangles about as tall as they are wide
+        frames = max(2, int(round(2.0 * dz / h)))
     frames = int(frames)
     if frames < 2:
         raise MethodError(f"frames must be >= 2; got {frames}")
@@ -489,6 +557,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     # caps: speeds first (they enter the C1 matching), meshes after
     caps = []
     cap_limit = [[np.full(len(lp), np.inf) for lp in loops[k]] for k in range(Z)]
+    cap_above = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
+    cap_below = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
     if cap != "none":
         for k in range(Z):
             for top, ends in ((True, ends_top[k]), (False, ends_bot[k])):
@@ -499,12 +569,33 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                         # outward normal) as the cap rises; a cavity's the other way
                         solid = signed_area(rl[0]) > 0
                         d = (-1.0 if solid else 1.0) * (1.0 if top else -1.0)
-                        for i, (_, reach, _) in zip(region, _region_medial(rl)):
-                            (above if top else below)[k][i] = d * reach / H
+                        for i, (target, _) in zip(region, _region_medial(rl)):
+                            reach = np.linalg.norm(target - loops[k][i], axis=1)
+                            (cap_above if top else cap_below)[k][i] = d * reach / H
                             cap_limit[k][i] = np.minimum(cap_limit[k][i], reach / H)
                     caps.append((k, region, top))
-    speeds = [[combine_speeds(below[k][i], above[k][i]) for i in range(len(loops[k]))]
-              for k in range(Z)]
+    # a cap follows the slab on its other side (its own secant speed only sets the sign):
+    # it leaves the contour at the slab's speed if both move the same way, else vertically
+    slab_above = {(sl.k, sl.lo): sl for sl in slabs}      # the slab above contour (k, i)
+    slab_below = {(sl.k + 1, sl.up): sl for sl in slabs}  # the slab below contour (k, i)
+    speeds = []
+    for k in range(Z):
+        row = []
+        for i in range(len(loops[k])):
+            ca, cb = cap_above[k][i], cap_below[k][i]
+            b, a = below[k][i], above[k][i]
+            if np.isfinite(ca).any() and np.isfinite(cb).any():
+                v = np.zeros(len(ca))
+            elif np.isfinite(ca).any():
+                b = _end_speed(b, slab_below.get((k, i)), above=False, beyond=below)
+                v = np.where(np.isfinite(b) & (np.sign(b) == np.sign(ca)), b, 0.0)
+            elif np.isfinite(cb).any():
+                a = _end_speed(a, slab_above.get((k, i)), above=True, beyond=above)
+                v = np.where(np.isfinite(a) & (np.sign(a) == np.sign(cb)), a, 0.0)
+            else:
+                v = combine_speeds(b, a)
+            row.append(v)
+        speeds.append(row)
     for k in range(Z):
         for i in range(len(loops[k])):
             s = speeds[k][i]

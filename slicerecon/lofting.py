@@ -90,7 +90,7 @@ def hermite_arclength(u: np.ndarray, length: np.ndarray, m0: np.ndarray, m1: np.
     return np.clip(s, 0.0, L)
 
 
-def combine_speeds(below: np.ndarray, above: np.ndarray) -> np.ndarray:
+def combine_speeds(below: np.ndarray, above: np.ndarray, *, rule: str = "mean") -> np.ndarray:
     """One signed in-plane speed per unit height at each vertex, from its two sides.
 
     Parameters
@@ -100,11 +100,16 @@ def combine_speeds(below: np.ndarray, above: np.ndarray) -> np.ndarray:
         out of the solid as z grows) of the trajectory arriving from below and of the one
         leaving upwards; NaN where that side imposes nothing.
 
+    rule : {"mean", "harmonic"}
+        Where both sides move the same way: their mean (the Catmull-Rom tangent, the slope
+        of the parabola through the three slices when the slices are evenly spaced),
+        clipped to three times the smaller secant so both Hermite timings stay monotone;
+        or their harmonic mean (Fritsch-Butland), which is biased to the slower side.
+
     Returns
     -------
     (n,) float
-        The weighted harmonic mean where both sides move the same way (the Fritsch-Butland
-        choice, which keeps both Hermite timings monotone), 0 where they move opposite
+        The combined speed where both sides move the same way, 0 where they move opposite
         ways or either is static (the surface stands vertical there), the one given side
         where the other is NaN.
     """
@@ -113,7 +118,12 @@ def combine_speeds(below: np.ndarray, above: np.ndarray) -> np.ndarray:
     out = np.zeros(np.broadcast(b, a).shape)
     both = np.isfinite(b) & np.isfinite(a)
     same = both & (b * a > 0)
-    out[same] = 2.0 * b[same] * a[same] / (b[same] + a[same])
+    if rule == "harmonic":
+        out[same] = 2.0 * b[same] * a[same] / (b[same] + a[same])
+    else:  # the Catmull-Rom tangent, clipped to the Fritsch-Carlson bound of both sides
+        mean = 0.5 * (b[same] + a[same])
+        bound = 3.0 * np.minimum(np.abs(b[same]), np.abs(a[same]))
+        out[same] = np.sign(mean) * np.minimum(np.abs(mean), bound)
     only_b = np.isfinite(b) & ~np.isfinite(a)
     only_a = np.isfinite(a) & ~np.isfinite(b)
     out[only_b] = b[only_b]
@@ -276,28 +286,49 @@ def medial_balls(loop: np.ndarray, *, max_iter: int = 60):
 
 
 def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndarray):
-    """In-plane travel and rise of a cap trajectory at Bezier parameters ``tau``, ``(k, r)`` each.
+    """In-plane travel and rise of cap trajectories at profile parameters ``tau``, ``(k, r)`` each.
 
-    The profile is the quadratic Bezier in the (travel, rise) plane from ``(0, 0)`` through
-    the control point ``(lead, height)`` to ``(reach, height)``: it leaves the contour with
-    in-plane speed ``lead / height`` per unit rise (matching the slab on the other side of the
-    contour) and arrives at the medial axis horizontally, so the cap closes smoothly.
+    The profile in the (travel, rise) plane leaves the contour with in-plane speed
+    ``v = lead / height`` per unit rise (matching the slab on the other side of the
+    contour), turns at constant curvature until it is horizontal at ``rise = height``, and
+    runs flat to ``travel = reach``: a fillet and a plateau, so the cap meets the slab with
+    no crease and spreads its bending evenly.  Where the fillet would need more travel
+    than ``reach`` (a nearly flat start on a small region) the profile is the quadratic
+    Bezier from ``(0, 0)`` through ``(lead, height)`` to ``(reach, height)``.  ``tau`` is the
+    fraction of the profile's arc length.
 
     Parameters
     ----------
     tau : (r,) float in [0, 1]
     reach : (k,) float
-        Distance from each contour vertex to its medial point.
+        Distance from each contour vertex to the point it closes to.
     height : float
         Height of the cap (mm).
     lead : (k,) float
-        Control-point travel, clipped to ``[0, reach]``.
+        ``v * height``, clipped to ``[0, reach]``.
     """
     t = np.asarray(tau, dtype=float)[None, :]
     R = np.asarray(reach, dtype=float)[:, None]
     c = np.clip(np.asarray(lead, dtype=float)[:, None], 0.0, R)
-    travel = 2 * t * (1 - t) * c + t * t * R
-    rise = np.broadcast_to(height * (2 * t - t * t), travel.shape)
+    H = float(height)
+    # fillet: start angle alpha above horizontal, tan(alpha) = H / c (rise per travel)
+    alpha = np.arctan2(H, c)
+    one_minus = np.maximum(1.0 - np.cos(alpha), 1e-12)
+    rho = H / one_minus
+    ext = rho * np.sin(alpha)
+    arc = rho * alpha
+    fillet = ext <= R
+    total = arc + np.maximum(R - ext, 0.0)
+    sarc = t * total
+    theta = np.minimum(sarc, arc) / rho
+    phi = alpha - theta
+    travel_f = rho * np.sin(alpha) - rho * np.sin(phi) + np.maximum(sarc - arc, 0.0)
+    rise_f = -rho * np.cos(alpha) + rho * np.cos(phi)
+    # quadratic Bezier where the fillet does not fit
+    travel_q = 2 * t * (1 - t) * c + t * t * R
+    rise_q = H * (2 * t - t * t) + 0.0 * R
+    travel = np.where(fillet, travel_f, travel_q)
+    rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
     return travel, rise
 
 

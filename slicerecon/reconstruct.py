@@ -35,11 +35,15 @@ class MethodSpec:
 METHODS: dict[str, MethodSpec] = {}
 
 #: The method ``slicerecon INPUT -o OUTPUT`` uses when none is named.
-DEFAULT_METHOD = "mc"
+DEFAULT_METHOD = "circular"
 
 
 def register(name: str, *, kind: str, summary: str):
-    """Decorator: add ``func(volume, label, **options) -> (V, F)`` to :data:`METHODS`."""
+    """Decorator: add ``func(volume, label, **options)`` to :data:`METHODS`.
+
+    The function returns ``(V, F)`` in the frame, or ``(V, F, info)`` with a dict of
+    JSON-serialisable facts about the run that :func:`reconstruct` adds to ``Mesh.info``.
+    """
     def deco(func):
         METHODS[name] = MethodSpec(name, kind, summary, func)
         return func
@@ -82,13 +86,15 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
                          f"{', '.join(str(int(v)) for v in present[:20])}"
                          + (" ..." if len(present) > 20 else ""))
     t0 = time.perf_counter()
-    V, F = spec.func(volume, int(label), **options)
+    out = spec.func(volume, int(label), **options)
     seconds = time.perf_counter() - t0
+    V, F = out[0], out[1]
+    extra = out[2] if len(out) > 2 else {}
     V = volume.to_physical(V)
     if np.linalg.det(np.asarray(volume.direction, dtype=float)) < 0:
         F = flip_faces(F)
     info = {"method": method, "label": int(label), "options": dict(options),
-            "seconds": seconds}
+            "seconds": seconds, **extra}
     name = volume.label_names.get(int(label)) if volume.label_names else None
     if name:
         info["label_name"] = name
@@ -97,6 +103,30 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
 
 def _frame(V, volume):
     return V + np.asarray(volume.frame_origin, dtype=float)
+
+
+def _loft(path_kind):
+    def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
+            sample_spacing=None, progress=False):
+        from .contours import stack_contours
+        from .loft import loft_stack
+
+        stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
+                               progress=False)
+        V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
+                                   cap_height=cap_height, progress=progress)
+        return V, F, {"loft": summary.as_dict(), "loft_line": summary.line(),
+                      "not_b_compatible": [list(x) for x in summary.incompatible]}
+    run.__name__ = f"_loft_{path_kind}"
+    return run
+
+
+for _kind, _what in (("circular", "circular b-morph loft: arcs orthogonal to both slices' "
+                                  "contours, C1 across slices"),
+                     ("linear", "linear b-morph loft: straight ball-map trajectories"),
+                     ("parabolic", "parabolic b-morph loft: quadratic Bezier trajectories "
+                                   "orthogonal to both contours")):
+    register(_kind, kind="loft", summary=_what)(_loft(_kind))
 
 
 @register("mc", kind="volumetric",

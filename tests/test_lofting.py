@@ -49,9 +49,12 @@ def test_hermite_end_conditions_and_monotone():
 def test_combine_speeds_rules():
     b = np.array([1.0, 1.0, -2.0, 1.0, 0.0, np.nan, 2.0, np.nan])
     a = np.array([1.0, 3.0, -2.0, -1.0, 5.0, 4.0, np.nan, np.nan])
-    v = combine_speeds(b, a)
+    v = combine_speeds(b, a, rule="harmonic")
     np.testing.assert_allclose(v[:7], [1.0, 1.5, -2.0, 0.0, 0.0, 4.0, 2.0])
     assert np.isnan(v[7])
+    # the mean (Catmull-Rom), clipped to three times the slower side
+    v = combine_speeds(np.array([1.0, 1.0, 1.0, -1.0]), np.array([3.0, 9.0, -1.0, -2.0]))
+    np.testing.assert_allclose(v, [2.0, 3.0, 0.0, -1.5])
 
 
 # ------------------------------------------------------------------ strips
@@ -133,9 +136,9 @@ def test_medial_balls_of_a_circle_and_an_ellipse():
 
 
 def test_cap_profile_ends_and_tangents():
-    tau = np.linspace(0, 1, 101)
-    reach = np.array([2.0, 2.0])
-    lead = np.array([0.0, 0.5])
+    tau = np.linspace(0, 1, 2001)
+    reach = np.array([2.0, 4.0, 0.3])  # the last one is too small for a fillet
+    lead = np.array([0.0, 0.5, 0.2])
     travel, rise = cap_profile(tau, reach, 1.5, lead)
     np.testing.assert_allclose(travel[:, 0], 0)
     np.testing.assert_allclose(travel[:, -1], reach)
@@ -146,6 +149,14 @@ def test_cap_profile_ends_and_tangents():
     np.testing.assert_allclose(dt / dr, lead / 1.5, atol=0.01)
     # slope d(rise)/d(travel) at the end is O(step) in a one-sided difference: 0 in the limit
     assert np.all(rise[:, -1] - rise[:, -2] < 0.01 * (travel[:, -1] - travel[:, -2]))
+    assert np.all(np.diff(rise, axis=1) >= -1e-12) and np.all(np.diff(travel, axis=1) >= -1e-12)
+    # the fillet: constant curvature 1 / rho = (1 - cos a) / H while it turns
+    a = np.arctan2(1.5, 0.5)
+    rho = 1.5 / (1 - np.cos(a))
+    x, y = travel[1], rise[1]
+    turning = x < rho * np.sin(a) - 1e-6
+    cx, cy = rho * np.sin(a), 1.5 - rho  # centre of the fillet
+    np.testing.assert_allclose(np.hypot(x[turning] - cx, y[turning] - cy), rho, rtol=1e-9)
 
 
 @pytest.mark.parametrize("facing_up", [True, False])

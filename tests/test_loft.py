@@ -1,0 +1,126 @@
+"""The b-morph loft on every shipped shape and each lofting method: the contracts."""
+
+import json
+
+import numpy as np
+import pytest
+
+from slicerecon.contours import stack_contours
+from slicerecon.loft import loft_stack
+from slicerecon.metrics import check_mesh, dihedral_angles, points_on_mesh
+from slicerecon.reconstruct import METHODS, reconstruct
+from slicerecon.volume import Volume, read_volume
+
+from pathlib import Path
+
+SYNTHETIC = Path(__file__).resolve().parents[1] / "data_synthetic"
+
+TRUTH = json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
+STACKS = [s for s in TRUTH if s["file"].endswith(".tif")]
+LOFTS = [name for name, spec in METHODS.items() if spec.kind == "loft"]
+
+
+@pytest.fixture(scope="module")
+def volumes():
+    return {s["file"]: read_volume(SYNTHETIC / s["file"]) for s in TRUTH}
+
+
+def contour_points(stack):
+    return np.vstack([np.column_stack([c.points, np.full(len(c.points), stack.z[k])])
+                      for k in range(len(stack)) for c in stack[k]])
+
+
+@pytest.mark.parametrize("method", LOFTS)
+@pytest.mark.parametrize("entry", STACKS, ids=[s["file"] for s in STACKS])
+def test_invariants_every_shape_every_loft(volumes, entry, method):
+    vol = volumes[entry["file"]]
+    for label in (int(x) for x in entry["labels"]):
+        mesh = reconstruct(vol, label=label, method=method)
+        check = check_mesh(mesh.vertices, mesh.faces)
+        assert check.ok, (entry["file"], label, method, check.problems())
+        # passes through every contour vertex (the frame is the physical frame for a TIFF)
+        stack = stack_contours(vol, label)
+        d = points_on_mesh(contour_points(stack), mesh.vertices, mesh.faces)
+        assert d.max() <= 1e-9, d.max()
+        # true to the data: volume within 10 % of the exact volume at 4 mm slices (the
+        # smallest shape, a 12 mm ball, loses its poles beyond half a slice spacing)
+        exact = entry["labels"][str(label)]["volume_mm3"]
+        assert abs(mesh.volume - exact) <= 0.10 * exact, (mesh.volume, exact)
+        # the topology of the truth: a torus has genus 1, everything else genus 0 per component
+        want_euler = 0 if entry["shape"].startswith("torus") else 2 * check.n_components
+        assert check.euler_characteristic == want_euler
+
+
+def _crease_ratio(V, F, z_slices, tol=1e-9):
+    """Mean dihedral angle across edges lying on a slice plane over the mean across the others."""
+    edges, ang = dihedral_angles(V, F)
+    z = V[edges, 2]
+    on = (np.abs(z[:, 0] - z[:, 1]) < tol) & (np.min(np.abs(z[:, :1] - z_slices[None, :]), axis=1) < tol)
+    return ang[on].mean() / ang[~on].mean()
+
+
+def _circle_stack(radii, zs, *, h=0.5, centre=(0.0, 0.0)):
+    from slicerecon.contours import Contour, StackContours
+    from slicerecon.curves import signed_area
+
+    slices = []
+    for r in radii:
+        n = max(12, int(round(2 * np.pi * r / h)))
+        t = 2 * np.pi * np.arange(n) / n
+        P = np.column_stack([centre[0] + r * np.cos(t), centre[1] + r * np.sin(t)])
+        slices.append([Contour(P, 0, -1, signed_area(P))])
+    return StackContours(1, np.asarray(zs, float), slices, (float(zs[1] - zs[0]), h, h))
+
+
+def test_cone_is_reproduced_exactly_between_its_slices():
+    """Concentric circles whose radius grows linearly: the ball-map is radial, the circular
+    path is the radial segment, the matched speeds equal the secant, so every in-between row
+    lies on the cone itself (up to the chord error of the polygons)."""
+    zs = np.arange(0.0, 24.0, 4.0)
+    radii = 6.0 + 0.5 * zs
+    V, F, summary = loft_stack(_circle_stack(radii, zs), method="circular", cap="flat")
+    assert summary.treatments == {"b-morph": len(zs) - 1, "flat cap": 2}
+    side = (V[:, 2] > zs[0] + 1e-9) & (V[:, 2] < zs[-1] - 1e-9)
+    r = np.hypot(V[side, 0], V[side, 1])
+    # a point of a pair may sit on a polygon edge: off the circle by at most the sagitta
+    n = np.maximum(12, np.round(2 * np.pi * radii / 0.5))
+    sagitta = float(np.max(radii * (1 - np.cos(np.pi / n))))
+    np.testing.assert_allclose(r, 6.0 + 0.5 * V[side, 2], rtol=0, atol=1.1 * sagitta)
+    assert np.abs(r - (6.0 + 0.5 * V[side, 2])).max() > 0.2 * sagitta  # the bound is tight
+    check = check_mesh(V, F)
+    assert check.ok, check.problems()
+
+
+@pytest.mark.xfail(strict=True, reason="target of issue 4 not met yet: measured ratios 1.54 "
+                   "(sphere) and 2.07 (tilted ellipsoid); the bending concentrates where the "
+                   "caps must close within half a slice spacing")
+@pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
+def test_no_crease_at_the_slices(volumes, name):
+    vol = volumes[name]
+    stack = stack_contours(vol, 1)
+    V, F, summary = loft_stack(stack, method="circular")
+    ratio = _crease_ratio(V, F, stack.z[stack.nonempty()])
+    print(f"{name}: crease ratio (slice-plane edges / other edges) = {ratio:.3f}")
+    assert ratio <= 1.5
+    assert summary.treatments.get("shape-based", 0) == 0, "every 1-1 pair is b-compatible here"
+
+
+@pytest.mark.parametrize("entry", STACKS, ids=[s["file"] for s in STACKS])
+def test_circular_is_closer_to_the_truth_than_marching_cubes(volumes, entry):
+    from slicerecon.mesh import merge_meshes
+    from slicerecon.metrics import surface_distance
+    from slicerecon.synthetic import make_shape
+
+    vol = volumes[entry["file"]]
+    Vt, Ft = make_shape(entry["shape"], **entry["params"]).truth_mesh()
+    labels = [int(x) for x in entry["labels"]]
+    score = {}
+    for method in ("circular", "mc"):
+        meshes = [reconstruct(vol, label=lab, method=method) for lab in labels]
+        V, F = merge_meshes([(m.vertices, m.faces) for m in meshes])
+        score[method] = surface_distance(V, F, Vt, Ft, density=1.0)["mean"]
+    print(f"{entry['file']}: mean surface distance circular {score['circular']:.3f} mm, "
+          f"mc {score['mc']:.3f} mm")
+    # 1 mm pixels, 4 mm slices: a third of a pixel, and better than marching cubes
+    assert score["circular"] < 0.35
+    assert score["circular"] < 0.85 * score["mc"]
