@@ -9,18 +9,17 @@ the region between them), the ball-map disk is tangent to ``P`` at ``p``, has ce
     r(x) = |x - p|^2 / (2 N . (x - p)),   over the x with N . (x - p) > 0,
 
 and, since the disks tangent at ``p`` along ``N`` are nested, ``r`` is the minimum of ``r(x)``
-over ``Q``.  Any vertex ``x`` in front of ``p`` gives an upper bound ``r(x)``; the exact value
-follows from one bounded KD-tree query, because every segment of ``Q`` that reaches into the
-disk of an upper bound ``r`` has an end point within ``sqrt(r^2 + (l_max / 2)^2)`` of its
-centre, and on a segment the minimum of ``r(x)`` has a closed form (the disk tangent to the
-segment's line, or one end point).  All steps are vectorised over the samples:
+over ``Q``.  Any vertex ``x`` in front of ``p`` gives an upper bound ``r(x)``, and the exact
+value is the smallest tangency radius over the segments of ``Q`` that reach into the disk of
+such a bound; on a segment it has a closed form (the disk tangent to the segment's line, or
+one end point).  All steps are vectorised over the samples:
 
 1. a guess: the map of every ``_COARSE``-th sample (recursively) gives, by interpolation along
    the samples, a vertex of ``Q`` near each touching point, hence a tight upper bound;
-   samples without one start from their nearest vertices;
-2. the exact minimum over the segments within reach of that disk; where many vertices are
-   in reach (a poor guess), the shrinking-ball iteration of Ma, Bae and Choi (2012) on the
-   KD-tree first brings the disk down to the smallest one through a vertex;
+   samples without one start from their nearest vertices in a KD-tree and shrink their disk
+   with the shrinking-ball iteration of Ma, Bae and Choi (2012);
+2. the segments that reach into each disk, from a hierarchy of capsules along ``Q``
+   (:class:`CapsuleTree`, one level per halving), and the exact minimum over them;
 3. both directions (``P -> Q`` and ``Q -> P``) merged into one list of pairs ordered along
    both curves: the paper's *lacing* (appendix A.2).
 
@@ -350,60 +349,119 @@ def _shrink(p, N, Q, tree, r, active, r_of, max_iter):
     return it
 
 
-def _refine(p, N, Q, tree, r, todo, best, closed, lmax, diam, kmax):
+def _point_segment_distance(x, a, b):
+    e = b - a
+    ee = np.einsum("...i,...i->...", e, e)
+    u = np.clip(np.einsum("...i,...i->...", x - a, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+    d = x - a - u[..., None] * e
+    return np.sqrt(np.einsum("...i,...i->...", d, d))
+
+
+class CapsuleTree:
+    """A hierarchy of capsules along a polyline, for exact disk-against-segments queries.
+
+    Level 0 holds the segments themselves; the node ``i`` of level ``l + 1`` covers nodes
+    ``2i`` and ``2i + 1`` of level ``l``: a capsule around the chord from the first vertex of
+    its segments to the last, wide enough to hold its children's capsules.  The capsules
+    follow the curve, so near a touching point only the few nodes holding it reach into a
+    disk (a KD-tree's axis-aligned boxes there reach into it along a stretch of the curve
+    that grows with the disk's radius over the sample spacing).
+
+    Parameters
+    ----------
+    Q : (n, 2) float
+        The polyline.
+    closed : bool
+        Whether its last vertex joins its first.
+    """
+
+    def __init__(self, Q: np.ndarray, *, closed: bool):
+        a, b = _segments(Q, closed)
+        self.a, self.b = a, b
+        levels = [(a, b, np.zeros(len(a)))]
+        while len(levels[-1][0]) > 1:
+            ca, cb, cr = levels[-1]
+            m = len(ca)
+            first = np.arange(0, m, 2)
+            last = np.minimum(first + 1, m - 1)
+            A, B = ca[first], cb[last]
+            rad = np.zeros(len(first))
+            for child in (first, last):
+                d = np.maximum(_point_segment_distance(ca[child], A, B),
+                               _point_segment_distance(cb[child], A, B))
+                rad = np.maximum(rad, d + cr[child])
+            levels.append((A, B, rad * (1 + 1e-12)))
+        # per level, as columns: chord start (x, y), chord vector (x, y), 1 / |chord|^2, radius
+        self.levels = []
+        for A, B, rad in levels[::-1]:  # root first
+            e = B - A
+            ee = np.einsum("ij,ij->i", e, e)
+            inv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0)
+            self.levels.append((A[:, 0].copy(), A[:, 1].copy(), e[:, 0].copy(), e[:, 1].copy(), inv, rad))
+
+    def segments_reaching(self, m: np.ndarray, r: np.ndarray, idx: np.ndarray):
+        """Pairs (sample, segment) whose segment comes within ``r`` of the centre ``m``.
+
+        Parameters
+        ----------
+        m : (k, 2) float
+            Disk centres.
+        r : (k,) float
+            Radii.
+        idx : (j,) int
+            The samples to query.
+
+        Returns
+        -------
+        sample, segment : (h,) int
+            Every segment that reaches into a disk, and possibly a few that come within a
+            relative ``BALL_REACH_REL`` of it.
+        """
+        samp = np.asarray(idx, dtype=np.intp)
+        node = np.zeros(len(samp), dtype=np.intp)
+        mx, my = m[:, 0], m[:, 1]
+        reach = r + r * BALL_REACH_REL + ABS_ZERO
+        for li, (ax, ay, ex, ey, inv, rad) in enumerate(self.levels):
+            if li:
+                # children of the nodes kept at the level above
+                c1 = 2 * node + 1
+                has1 = c1 < len(ax)
+                samp = np.concatenate([samp, samp[has1]])
+                node = np.concatenate([2 * node, c1[has1]])
+            dx = mx[samp] - ax[node]
+            dy = my[samp] - ay[node]
+            u = np.clip((dx * ex[node] + dy * ey[node]) * inv[node], 0.0, 1.0)
+            dx -= u * ex[node]
+            dy -= u * ey[node]
+            lim = reach[samp] + rad[node]
+            keep = dx * dx + dy * dy <= lim * lim
+            samp, node = samp[keep], node[keep]
+        return samp, node
+
+
+def _refine(p, N, r, todo, best, ctree: CapsuleTree):
     """Exact minimum of the disk radius over the segments of Q that reach into the disk of
-    radius ``r`` (every such segment has an end point within ``sqrt(r^2 + (lmax/2)^2)`` of
-    its centre).  Fills ``best`` for ``todo``; returns the samples that had more than
-    ``kmax`` vertices within reach (left for the caller to shrink first)."""
+    radius ``r`` at ``p + r N`` (the disks are nested, so the smallest disk touching Q
+    touches one of them).  Fills ``best`` for ``todo``."""
     best_r, best_x, best_s, best_u = best
-    nq = len(Q)
-    a_all, b_all = _segments(Q, closed)
-    nseg = len(a_all)
+    if not todo.size:
+        return
     rf = np.where(np.isfinite(r), r, 0.0)
-    m_v = p + rf[:, None] * N
-    bound = np.sqrt(rf ** 2 + (0.5 * lmax) ** 2) * (1 + BALL_REACH_REL) + ABS_ZERO * max(1.0, diam)
-    K = 4
-    overflow = []
-    while todo.size:
-        K = min(K, nq)
-        bt = bound[todo]
-        dist, jj = tree.query(m_v[todo], k=K, distance_upper_bound=float(bt.max()))
-        dist = dist.reshape(len(todo), K)
-        jj = jj.reshape(len(todo), K)
-        jj = np.where(dist <= bt[:, None], jj, nq)
-        full = (dist[:, -1] <= bt) & (K < nq)
-        idx = todo[~full]
-        jv = jj[~full]
-        valid_v = jv < nq
-        jv = np.where(valid_v, jv, 0)
-        if closed:
-            s1, s2 = (jv - 1) % nq, jv
-            v1 = v2 = valid_v
-        else:
-            s1, s2 = jv - 1, jv
-            v1 = valid_v & (s1 >= 0)
-            v2 = valid_v & (s2 <= nseg - 1)
-            s1 = np.clip(s1, 0, nseg - 1)
-            s2 = np.clip(s2, 0, nseg - 1)
-        segs = np.concatenate([s1, s2], axis=1)
-        vals = np.concatenate([v1, v2], axis=1)
-        rr, xx, uu = disk_radius_to_segments(p[idx, None, :], N[idx, None, :], a_all[segs], b_all[segs])
-        rr = np.where(vals, rr, np.inf)
-        c = np.argmin(rr, axis=1)
-        row = np.arange(len(idx))
-        best_r[idx] = rr[row, c]
-        best_x[idx] = xx[row, c]
-        best_s[idx] = segs[row, c]
-        best_u[idx] = uu[row, c]
-        todo = todo[full]
-        K *= 4
-        if todo.size and K > kmax:
-            overflow.append(todo)
-            break
-    return np.concatenate(overflow) if overflow else np.zeros(0, dtype=np.intp)
+    m = p + rf[:, None] * N
+    samp, seg = ctree.segments_reaching(m, rf, todo)
+    rr, xx, uu = disk_radius_to_segments(p[samp], N[samp], ctree.a[seg], ctree.b[seg])
+    order = np.lexsort((rr, samp))
+    samp, seg, rr, xx, uu = samp[order], seg[order], rr[order], xx[order], uu[order]
+    first = np.concatenate([[True], samp[1:] != samp[:-1]]) if samp.size else np.zeros(0, bool)
+    s0 = samp[first]
+    best_r[s0] = rr[first]
+    best_x[s0] = xx[first]
+    best_s[s0] = seg[first]
+    best_u[s0] = uu[first]
 
 
-def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter: int = 500) -> OneWay:
+def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
+            ctree: CapsuleTree | None = None, max_iter: int = 500) -> OneWay:
     """Ball-map of samples ``p`` (with their gap normals) onto the polyline ``Q``.
 
     Parameters
@@ -418,6 +476,8 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
         Whether ``Q`` is a loop.
     tree : cKDTree, optional
         A KD-tree of ``Q``'s vertices, if one is at hand.
+    ctree : CapsuleTree, optional
+        The capsule hierarchy of ``Q``'s segments, if one is at hand.
 
     Returns
     -------
@@ -427,11 +487,11 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
 
     Notes
     -----
-    Cost: one bounded KD-tree query per sample (plus those of the coarse levels, an eighth
-    as many each), the closed form on the segments incident to the vertices within reach (a
-    handful on densely sampled curves), and shrinking-ball iterations only for the samples
-    whose guess left many vertices in reach.  Loops run over levels and iterations, never
-    over samples.
+    Cost: ``O(log n)`` capsule tests per sample (a node or two per level near the touching
+    point), the closed form on the few segments within reach, and the same again for the
+    coarse levels (an eighth as many samples each); KD-tree queries and shrinking-ball
+    iterations only for samples without a guess.  Loops run over levels and iterations,
+    never over samples.
     """
     p = np.asarray(p, float)
     N = np.asarray(normal, float)
@@ -440,9 +500,6 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
     if tree is None:
         tree = cKDTree(Q, balanced_tree=False, compact_nodes=False)
     k = len(p)
-    a_all, b_all = _segments(Q, closed)
-    nseg = len(a_all)
-    lmax = float(np.max(np.linalg.norm(b_all - a_all, axis=1)))
     lo = np.minimum(p.min(axis=0), Q.min(axis=0))
     hi = np.maximum(p.max(axis=0), Q.max(axis=0))
     diam = float(np.linalg.norm(hi - lo))
@@ -463,7 +520,9 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
     r = np.full(k, np.inf)
     if k >= 4 * _COARSE and nq >= 8:
         sub = np.arange(0, k, _COARSE)
-        cw = one_way(p[sub], N[sub], Q, closed=closed, tree=tree, max_iter=max_iter)
+        if ctree is None:
+            ctree = CapsuleTree(Q, closed=closed)
+        cw = one_way(p[sub], N[sub], Q, closed=closed, tree=tree, ctree=ctree, max_iter=max_iter)
         okc = np.isfinite(cw.r)
         if okc.sum() >= 2:
             jc = (cw.seg + np.round(cw.u).astype(np.intp))[okc].astype(float)
@@ -480,15 +539,13 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None, max_iter:
     # p on a vertex of Q: r = 0 at once
     d_self, _ = tree.query(p, distance_upper_bound=ABS_ZERO * max(1.0, diam))
     r = np.where(np.isfinite(d_self), 0.0, r)
-    # steps 1 and 2: exact minimum over the segments that reach into the disk; where the
-    # guess was poor (many vertices in reach), shrink the disk on the vertices first
+    # steps 1 and 2: exact minimum over the segments that reach into the disk (found with the
+    # capsule hierarchy); samples that had no guess first shrink their disk on the vertices
+    it = _shrink(p, N, Q, tree, r, nofit, r_of, max_iter) if nofit.size else 0
+    if ctree is None:
+        ctree = CapsuleTree(Q, closed=closed)
     best = (np.full(k, np.inf), np.zeros((k, 2)), np.full(k, -1, dtype=np.intp), np.zeros(k))
-    todo = np.flatnonzero(np.isfinite(r))
-    over = _refine(p, N, Q, tree, r, todo, best, closed, lmax, diam, kmax=32)
-    it = 0
-    if over.size:
-        it = _shrink(p, N, Q, tree, r, over, r_of, max_iter)
-        _refine(p, N, Q, tree, r, over, best, closed, lmax, diam, kmax=nq)
+    _refine(p, N, r, np.flatnonzero(np.isfinite(r)), best, ctree)
     best_r, best_x, best_s, best_u = best
     # the vertex found in step 1 is an end point of the segments examined, so best_r <= r
     zero = best_r <= 0.0

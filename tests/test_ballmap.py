@@ -502,3 +502,20 @@ def test_split_strokes_sharing_their_first_stretch():
     assert len(ov.strokes) == 1
     np.testing.assert_array_equal(ov.static[0].p_index, np.arange(31))
     np.testing.assert_array_equal(ov.strokes[0].p_index, np.arange(30, 61))
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_capsule_tree_finds_exactly_the_segments_within_reach(closed):
+    from slicerecon.ballmap import CapsuleTree
+
+    rng = np.random.default_rng(5)
+    Q = star(333, 1.0, ((3, 0.1, 0.0), (7, 0.03, 1.0)))
+    m = rng.uniform(-1.3, 1.3, size=(400, 2))
+    r = rng.uniform(0.0, 0.6, 400)
+    samp, seg = CapsuleTree(Q, closed=closed).segments_reaching(m, r, np.arange(400))
+    d = seg_dist(m, Q, closed)                       # (400, nseg) brute force
+    want = set(zip(*np.nonzero(d <= r[:, None])))
+    got = set(zip(samp.tolist(), seg.tolist()))
+    assert want <= got
+    extra = np.array([d[i, j] - r[i] for i, j in got - want])
+    assert extra.size == 0 or extra.max() <= 1e-9 * r.max() + 1e-12
