@@ -69,6 +69,7 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
         description="Reconstruct a closed triangle surface (mm, in the image's physical frame) "
                     "from a segmented slice stack.",
         epilog="other commands: 'slicerecon methods' lists the reconstruction methods; "
+               "'slicerecon info INPUT' tells what a file holds; "
                "'slicerecon morph A B -o OUT' morphs two curves. "
                "Inputs: multi-page TIFF, a folder of TIFF/PNG slices, NIfTI, NRRD, MetaImage, .npy. "
                "Outputs: .ply .stl .obj .vtp .vtk.",
@@ -206,7 +207,7 @@ SUBCOMMANDS = {
     "methods": _methods_main,
 }
 
-_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli"}
+_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli", "info": "info_cli"}
 
 
 def _subcommands():

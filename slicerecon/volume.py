@@ -505,7 +505,14 @@ def _extension(path: Path) -> str:
 
 
 def _supported_list() -> str:
-    return ", ".join(SUPPORTED_EXTENSIONS) + ", or a folder of .tif/.tiff/.png slices"
+    return (", ".join(SUPPORTED_EXTENSIONS) + ", .dcm (DICOM SEG), "
+            "or a folder of .tif/.tiff/.png slices")
+
+
+def _looks_like_dicom(path: Path) -> bool:
+    from .dicom import is_dicom_file
+
+    return is_dicom_file(path)
 
 
 def read_volume(path, *, spacing=None) -> Volume:
@@ -571,6 +578,10 @@ def read_volume(path, *, spacing=None) -> Volume:
         fields = _read_folder(p, name)
     else:
         ext = _extension(p)
+        if ext == ".dcm" or (ext not in SUPPORTED_EXTENSIONS and _looks_like_dicom(p)):
+            from .dicom import read_dicom_volume  # DICOM SEG; an RTSTRUCT gets a clear error
+
+            return read_dicom_volume(p, spacing=spacing)
         kind = SUPPORTED_EXTENSIONS.get(ext)
         if kind is None:
             shown = f"extension {ext!r}" if ext else "no extension"
