@@ -26,11 +26,68 @@ from .errors import CurveError, MethodError
 from .paths import Path, make_path
 from .tolerances import OVERLAP_REL
 
-__all__ = ["Morph", "MorphSpec", "MORPHS", "register", "correspond", "morph", "infer_closed",
-           "DEFAULT_MIN_SAMPLES"]
+__all__ = ["Morph", "MorphSpec", "MORPHS", "SampledPaths", "register", "correspond", "morph",
+           "infer_closed", "DEFAULT_MIN_SAMPLES"]
 
 #: Each curve is resampled with at least this many samples before the ball-map (default).
 DEFAULT_MIN_SAMPLES = 128
+
+
+class SampledPaths:
+    """Trajectories given as polylines, travelled at uniform arc-length speed.
+
+    For morphs whose trajectories are not one of the paths of section 4.2 (a baseline that
+    tracks points through a field, say); it evaluates like :class:`slicerecon.paths.Path`.
+
+    Parameters
+    ----------
+    samples : (T, k, 2) array_like of float
+        ``T >= 2`` points along each of ``k`` trajectories, from ``p`` (first) to ``q``
+        (last).
+    kind : str
+        A name for the kind of path.
+    """
+
+    def __init__(self, samples, *, kind: str = "sampled"):
+        x = np.asarray(samples, dtype=float)
+        if x.ndim != 3 or x.shape[2] != 2 or x.shape[0] < 2:
+            raise CurveError(f"samples must be (T, k, 2) float with T >= 2; got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise CurveError("samples hold NaN or infinite values")
+        self.kind = kind
+        self.samples = x
+        seg = np.linalg.norm(np.diff(x, axis=0), axis=-1)           # (T-1, k)
+        self.cum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(seg, axis=0)])
+        self.length = self.cum[-1].copy()
+        self.p, self.q = x[0], x[-1]
+
+    def _locate(self, t):
+        ta = np.asarray(t, dtype=float)
+        if np.any((ta < 0) | (ta > 1)) or not np.all(np.isfinite(ta)):
+            raise CurveError("t must lie in [0, 1]")
+        tt = np.atleast_1d(ta)
+        s = tt[:, None] * self.length[None, :]                      # (R, k)
+        T = self.cum.shape[0]
+        j = np.clip((self.cum[None, 1:, :] < s[:, None, :]).sum(axis=1), 0, T - 2)  # (R, k)
+        kk = np.arange(self.cum.shape[1])[None, :]
+        s0, s1 = self.cum[j, kk], self.cum[j + 1, kk]
+        w = np.divide(s - s0, s1 - s0, out=np.zeros_like(s), where=s1 > s0)
+        return ta.ndim == 0, j, kk, w
+
+    def point(self, t):
+        """Points at uniform arc-length parameter ``t``: (k, 2) or (T, k, 2)."""
+        scalar, j, kk, w = self._locate(t)
+        a, b = self.samples[j, kk], self.samples[j + 1, kk]
+        out = a + w[..., None] * (b - a)
+        return out[0] if scalar else out
+
+    def direction(self, t):
+        """Unit direction of the polyline edge at ``t`` (zero where a trajectory is a point)."""
+        scalar, j, kk, _ = self._locate(t)
+        d = self.samples[j + 1, kk] - self.samples[j, kk]
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        out = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
+        return out[0] if scalar else out
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,8 +104,9 @@ class Morph:
         Loops or strokes.
     p, q : (k, 2) float
         The pairs, ordered along both curves.
-    path : Path
-        One trajectory per pair.
+    path : Path or SampledPaths
+        One trajectory per pair (any object with ``point(t)``, ``direction(t)`` and
+        ``length`` shaped like :class:`slicerecon.paths.Path`'s).
     path_kind : str
         The kind of path (``"circular"``, ...).
     compatibility : Compatibility or None
@@ -64,7 +122,7 @@ class Morph:
     closed: bool
     p: np.ndarray
     q: np.ndarray
-    path: Path
+    path: Path | SampledPaths
     path_kind: str
     compatibility: Compatibility | None = None
     ball: BallMap | None = None

@@ -198,3 +198,21 @@ def test_property_a_b_compatible_verdict_means_simple_frames(c, n1, n2):
     if mo.compatibility.ok:
         for fr in mo.trajectory(np.linspace(0.05, 0.95, 7)):
             assert shapely.LineString(fr).is_simple
+
+
+def test_sampled_paths_match_a_path_and_validate():
+    from slicerecon.morphs import SampledPaths
+
+    p = np.array([[1.0, 0.0], [2.0, 0.0]])
+    m = np.array([[1.0, 1.0], [2.0, 2.0]])
+    q = np.array([[0.0, 1.0], [0.0, 2.0]])
+    arc = make_path("circular", p, m, q)
+    sp = SampledPaths(arc.point(np.linspace(0, 1, 4001)))
+    np.testing.assert_allclose(sp.length, arc.length, rtol=1e-6)
+    t = np.array([0.0, 0.3, 0.77, 1.0])
+    np.testing.assert_allclose(sp.point(t), arc.point(t), atol=1e-6)
+    np.testing.assert_allclose(sp.direction(0.5), arc.direction(0.5), atol=1e-3)
+    with pytest.raises(CurveError, match=r"samples must be \(T, k, 2\)"):
+        SampledPaths(np.zeros((1, 3, 2)))
+    with pytest.raises(CurveError, match=r"t must lie in \[0, 1\]"):
+        sp.point(-0.1)
