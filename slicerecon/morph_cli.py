@@ -86,5 +86,7 @@ def run(args) -> int:
         print(f"slicerecon: error: {exc}", file=sys.stderr)
         return 2
     verdict = mo.compatibility.summary() if mo.compatibility is not None else "no verdict"
-    print(f"{out}: {args.frames} frames of {len(mo)} points ({args.method}); {verdict}")
+    how = (f"curves resampled to {len(mo.P)} and {len(mo.Q)} points" if mo.resampled
+           else f"curves of {len(mo.P)} and {len(mo.Q)} points")
+    print(f"{out}: {args.frames} frames of {len(mo)} points ({args.method}; {how}); {verdict}")
     return 0

@@ -114,6 +114,9 @@ class Morph:
     ball : BallMap or None
         The ball-map, for the b-morphs (disk centres, radii, arc-length parameters, which
         vertex each pair comes from).
+    resampled : bool
+        Whether the input curves were resampled before the correspondence (``P`` and ``Q``
+        here are then the resampled curves).
     """
 
     method: str
@@ -126,6 +129,7 @@ class Morph:
     path_kind: str
     compatibility: Compatibility | None = None
     ball: BallMap | None = None
+    resampled: bool = False
 
     def __len__(self):
         return len(self.p)
@@ -265,11 +269,12 @@ def _prepare(P, Q, closed, samples, names):
 def _bmorph_factory(kind: str):
     def corr(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Morph:
         P, Q, closed = _prepare(P, Q, closed, samples, names)
+        resampled = not (samples is False or samples == 0)
         verdict = check_compatibility(P, Q, closed=closed, names=names)
         bm = verdict.ball_map
         path = make_path(kind, bm.p, bm.m, bm.q, normal=bm.normal_p)
         return Morph(method=kind, P=bm.P, Q=bm.Q, closed=bm.closed, p=bm.p, q=bm.q, path=path,
-                     path_kind=kind, compatibility=verdict, ball=bm)
+                     path_kind=kind, compatibility=verdict, ball=bm, resampled=resampled)
 
     corr.__name__ = f"correspond_{kind}"
     corr.__doc__ = f"Ball-map correspondence with {kind} paths (paper, section 4)."

@@ -164,8 +164,10 @@ def test_default_resampling_is_dense_and_uniform():
     mo = correspond(P, Q)
     seg = np.linalg.norm(np.diff(np.vstack([mo.P, mo.P[:1]]), axis=0), axis=1)
     assert len(mo.P) >= 128 and seg.max() / seg.min() < 1.01 + 1e-9
+    assert mo.resampled
     mo2 = correspond(P, Q, samples=50)
     assert len(mo2.P) == 50 and len(mo2.Q) == 50
+    assert not correspond(circle(40), Q, samples=False).resampled
 
 
 def test_bad_input():
