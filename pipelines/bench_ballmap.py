@@ -5,7 +5,8 @@ sampled with n points each; the two-way ball-map with its lacing (``ball_map``) 
 against a reference computed in the same run on the same points: a KD-tree build and one
 nearest-neighbour query each way (``cKDTree(Q).query(P)`` and ``cKDTree(P).query(Q)``).
 The growth column is the time ratio to the previous row divided by the ratio of
-``n log n``: about 1 means the cost grows like ``n log n``.
+``n log n``: about 1 means the cost grows like ``n log n``.  The verdict column times
+``check_compatibility`` on the map already computed.
 
 Usage::
 
@@ -48,7 +49,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     print(f"{'n':>8} {'ball_map s':>11} {'ref s':>9} {'ratio':>7} {'growth/nlogn':>13} "
-          f"{'pairs':>8}  verdict")
+          f"{'verdict s':>10} {'pairs':>8}  verdict")
     prev = None
     for n in args.sizes:
         rng = np.random.default_rng(args.seed)
@@ -59,12 +60,14 @@ def main(argv=None):
         t_bm = best_of(lambda: ball_map(P, Q), rep)
         t_ref = best_of(lambda: (cKDTree(Q).query(P), cKDTree(P).query(Q)), rep)
         bm = ball_map(P, Q)
+        t_v = best_of(lambda: check_compatibility(None, ball=bm), rep)
         verdict = check_compatibility(None, ball=bm).summary()
         growth = ""
         if prev is not None:
             n0, t0 = prev
             growth = f"{(t_bm / t0) / ((n * np.log(n)) / (n0 * np.log(n0))):.2f}"
-        print(f"{n:>8} {t_bm:>11.4f} {t_ref:>9.4f} {t_bm / t_ref:>7.1f} {growth:>13} {len(bm.p):>8}  {verdict}")
+        print(f"{n:>8} {t_bm:>11.4f} {t_ref:>9.4f} {t_bm / t_ref:>7.1f} {growth:>13} {t_v:>10.4f} "
+              f"{len(bm.p):>8}  {verdict}")
         prev = (n, t_bm)
 
 

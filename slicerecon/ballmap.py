@@ -957,9 +957,17 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
         fin = np.isfinite(ow.r) & (ow.r > 0)
         if not fin.any():
             continue
-        d, _ = cKDTree(own).query(ow.m[fin])
-        bad = np.zeros(len(own), dtype=bool)
-        bad[np.flatnonzero(fin)] = d < ow.r[fin] * (1.0 - BALL_EMPTY_REL) - ABS_ZERO
+        # vertices of the own curve inside the disk: end points of the segments that reach
+        # into the slightly shrunk disk (found with the capsule hierarchy)
+        shrunk = np.where(fin, ow.r * (1.0 - BALL_EMPTY_REL) - ABS_ZERO, 0.0)
+        samp, seg = CapsuleTree(own, closed=bm.closed).segments_reaching(
+            ow.m, shrunk, np.flatnonzero(fin))
+        nown = len(own)
+        bad = np.zeros(nown, dtype=bool)
+        for v in (seg, (seg + 1) % nown if bm.closed else seg + 1):
+            d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
+            inside = d < shrunk[samp]
+            bad[samp[inside]] = True
         cum = cumulative_length(own, closed=bm.closed)
         for a, b in _runs(bad, bm.closed):
             fails.append(Failure(cname, float(cum[a]), float(cum[b]), "disk not empty"))
