@@ -41,6 +41,8 @@ from .tolerances import (ABS_ZERO, BALL_EMPTY_REL, BALL_REACH_REL, BALL_SHRINK_R
 
 __all__ = [
     "BallMap",
+    "OneWay",
+    "CapsuleTree",
     "Failure",
     "Compatibility",
     "StaticStretch",
@@ -683,6 +685,13 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     -----
     Paper section 4.1 (ball-map), appendix A.2 (exact tangency against edges, lacing).
     Orientation: loops are used as given if they turn the same way, else ``Q`` is reversed.
+    The one-way maps (``forward``, ``backward``) are exact on the polygons: each disk touches
+    the other curve at ``q`` and holds none of its points.  In the lacing, where the maps of
+    a vertex of ``P`` and a vertex of ``Q`` cross by less than an edge (the polygon's medial
+    axis branches at a convex corner of the gap, where a disk touches both edges there), the
+    two pairs are replaced by the pair of the two vertices, whose disk is tangent to ``P`` at
+    its vertex and passes through ``Q``'s.  The map is symmetric: ``ball_map(Q, P)`` holds
+    the same pairs, swapped.
 
     Examples
     --------
