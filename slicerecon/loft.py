@@ -279,33 +279,29 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
 
 # ------------------------------------------------------------------------------ caps
 
-def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing):
-    """Close a region (outer loop + ending children) above (``top``) or below a slice."""
-    sgn = 1.0 if top else -1.0
+def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames):
+    """Close a region (outer loop + ending children) above (``top``) or below a slice.
+
+    Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
+    where the dome's rows would cross (an irregular contour) and the region closes instead
+    by the level sets of its eroding signed distance.
+    """
     outer_is_hole = signed_area(loops[0]) < 0
     facing_up = top != outer_is_hole
     if mode == "flat":
         _lid(builder, loops, loop_ids, facing_up=facing_up)
-        return
-    med = _region_medial(loops)
-    reach_all = np.concatenate([np.linalg.norm(t - lp, axis=1) for (t, _), lp in zip(med, loops)])
-    rows_n = int(np.clip(np.ceil(max(height, np.percentile(reach_all, 90)) / spacing), 2, 32))
-    tau_max = 0.92
-    tau = tau_max * np.arange(1, rows_n + 1) / rows_n
+        return "flat"
+    rows = _dome_rows(loops, height=height, v_loops=v_loops, spacing=spacing)
+    if not _rows_nested(loops, rows):
+        _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
+                    frames=frames)
+        return "eroded"
+    sgn = 1.0 if top else -1.0
     last_ids, last_xy = [], []
-    for lp, ids, (target, inward), v in zip(loops, loop_ids, med, v_loops):
-        reach = np.linalg.norm(target - lp, axis=1)
-        lead = np.abs(v) * height
-        travel, rise = cap_profile(tau, reach, height, lead)
-        # in the plane: the quadratic Bezier that leaves the vertex along its own normal
-        # and ends at its target, at parameter travel / reach
-        ctrl = lp + inward * (0.5 * reach)[:, None]
-        w = np.divide(travel, reach[:, None], out=np.zeros_like(travel), where=reach[:, None] > 0)
+    for lp, ids, (xys, rises) in zip(loops, loop_ids, rows):
         prev, prev_pts = ids, np.column_stack([lp, np.full(len(lp), z)])
-        for r in range(rows_n):
-            wr = w[:, r:r + 1]
-            xy = (1 - wr) ** 2 * lp + 2 * wr * (1 - wr) * ctrl + wr ** 2 * target
-            pts = np.column_stack([xy, np.full(len(lp), z + sgn * rise[0, r])])
+        for xy, rise in zip(xys, rises):
+            pts = np.column_stack([xy, np.full(len(lp), z + sgn * rise)])
             row = builder.add(pts)
             if top:
                 builder.faces(quad_strip(prev, row, prev_pts, pts))
@@ -315,6 +311,113 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         last_ids.append(prev)
         last_xy.append(prev_pts[:, :2])
     _lid(builder, last_xy, last_ids, facing_up=facing_up)
+    return "smooth"
+
+
+def _dome_rows(loops, *, height, v_loops, spacing):
+    """Rows of a medial dome: per loop, a list of ``(n, 2)`` row positions and their rises."""
+    med = _region_medial(loops)
+    reach_all = np.concatenate([np.linalg.norm(t - lp, axis=1) for (t, _), lp in zip(med, loops)])
+    rows_n = int(np.clip(np.ceil(max(height, np.percentile(reach_all, 90)) / spacing), 2, 32))
+    tau_max = 0.92
+    tau = tau_max * np.arange(1, rows_n + 1) / rows_n
+    out = []
+    for lp, (target, inward), v in zip(loops, med, v_loops):
+        reach = np.linalg.norm(target - lp, axis=1)
+        travel, rise = cap_profile(tau, reach, height, np.abs(v) * height)
+        # in the plane: the quadratic Bezier that leaves the vertex along its own normal
+        # and ends at its target, at parameter travel / reach
+        ctrl = lp + inward * (0.5 * reach)[:, None]
+        w = np.divide(travel, reach[:, None], out=np.zeros_like(travel), where=reach[:, None] > 0)
+        xys = [(1 - w[:, r:r + 1]) ** 2 * lp + 2 * w[:, r:r + 1] * (1 - w[:, r:r + 1]) * ctrl
+               + w[:, r:r + 1] ** 2 * target for r in range(rows_n)]
+        out.append((xys, rise[0]))
+    return out
+
+
+def _rows_nested(loops, rows) -> bool:
+    """Whether every row of a dome bounds a valid region inside the one before it."""
+    from shapely.geometry import Polygon
+
+    def region(level):
+        outer = Polygon(level[0])
+        if not outer.is_valid:
+            return None
+        holes = [Polygon(x) for x in level[1:]]
+        if any(not h.is_valid or not outer.contains(h) for h in holes):
+            return None
+        for i in range(len(holes)):
+            for j in range(i + 1, len(holes)):
+                if holes[i].intersects(holes[j]):
+                    return None
+        out = outer
+        for h in holes:
+            out = out.difference(h)
+        return out
+
+    prev = region(list(loops))
+    if prev is None:
+        return False
+    n_rows = len(rows[0][0])
+    for r in range(n_rows):
+        cur = region([xys[r] for xys, _ in rows])
+        if cur is None or cur.is_empty:
+            return False
+        if not prev.buffer(1e-9 * max(1.0, np.sqrt(prev.area))).contains(cur):
+            return False
+        prev = cur
+    return True
+
+
+def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
+    """Cap by erosion: the level sets of the region's signed distance less a growing offset.
+
+    At height ``u * height`` the cap's cross-section is the region eroded by
+    ``d(u) = D (1 - sqrt(1 - u^2))`` (``D`` the region's largest inscribed radius): the
+    profile of a quarter ellipse, vertical at the contour and flat at the top.  Marching
+    cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
+    above the contour is joined to the contour's own vertices.
+    """
+    from skimage.measure import marching_cubes
+
+    allp = np.vstack(loops)
+    lo_xy = allp.min(0) - 3 * h
+    xs = np.arange(lo_xy[0], allp.max(0)[0] + 3 * h + h, h)
+    ys = np.arange(lo_xy[1], allp.max(0)[1] + 3 * h + h, h)
+    X, Y = np.meshgrid(xs, ys)
+    f0 = _sdf(loops, X, Y, h)
+    D = float(f0.max())
+    for nf in (max(4, frames), max(8, 2 * frames), max(16, 4 * frames)):
+        u = np.arange(1, nf + 1) / nf
+        d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
+        field = f0[None] - d[:, None, None]
+        field[-1] = np.minimum(field[-1], -h)  # closed at the top
+        field[field == 0] = 1e-9 * h
+        if not (field[0] > 0).any():
+            continue
+        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
+                                            allow_degenerate=False)
+        dzs = verts[:, 0] + height / nf
+        V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0],
+                             z + dzs if top else z - dzs])
+        F = faces.astype(np.intp)
+        if not top:
+            F = F[:, ::-1]  # mirrored in z
+        if signed_area(loops[0]) < 0:
+            F = F[:, ::-1]  # a cavity: the solid is outside the loops
+        try:
+            rings = _boundary_loops(F)
+        except _FallbackError:
+            continue
+        match = _match_rings(V, rings, loops)
+        if match is None:
+            continue
+        base = builder.add(V)[0]
+        builder.faces(F + base)
+        for ring, c in zip(rings, match):
+            _join_ring(builder, V[ring], ring + base, loops[c], loop_ids[c], ring_above=top)
+        return
+    raise _FallbackError("eroded cap: the level sets do not match the contours")
 
 
 def _lid(builder, loops_xy, loop_ids, *, facing_up):
@@ -616,10 +719,10 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                           is_hole=g.is_hole, h=h, frames=frames)
         summary.count("shape-based", 1)
     for k, region, top in caps:
-        _cap_mesh(builder, [loops[k][i] for i in region], [ids[k][i] for i in region], z[k],
-                  top=top, height=H, v_loops=[speeds[k][i] for i in region], mode=cap,
-                  spacing=h)
-        summary.count(f"{cap} cap", 1)
+        made = _cap_mesh(builder, [loops[k][i] for i in region], [ids[k][i] for i in region],
+                         z[k], top=top, height=H, v_loops=[speeds[k][i] for i in region],
+                         mode=cap, spacing=h, frames=max(2, frames // 2))
+        summary.count(f"{made} cap", 1)
     V, F = builder.result()
     return V, F, summary
 
