@@ -33,6 +33,7 @@ import json
 import os
 import platform
 import shlex
+import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -196,6 +197,10 @@ def compare(records: list[dict], methods: list[str]) -> list[dict]:
             ok = all((row[f"ratio_{q}"] < limit) if strict else (row[f"ratio_{q}"] <= limit)
                      for q in ("mean", "hd95"))
             row["meets"] = bool(ok and ref.get("status") == "ok")
+            if ok and ref.get("status") != "ok":
+                row["reason"] = f"{REFERENCE} mesh: {ref.get('status')}"
+        if ref is not None and "mean" not in ref:
+            row["reason"] = f"{REFERENCE} {ref.get('status')}"
         out.append(row)
     return out
 
@@ -213,6 +218,16 @@ def summarise(comparison: list[dict]) -> dict:
 # --------------------------------------------------------------------------------------
 # output
 # --------------------------------------------------------------------------------------
+
+
+def git_revision() -> str:
+    """``git describe --always --dirty`` of the checkout (``-dirty``: uncommitted changes ran)."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
 
 
 def _f(v, fmt=".3f"):
@@ -241,6 +256,8 @@ def ratio_table(comparison: list[dict]) -> list[str]:
              "|---|---|---|---|---|---|---|"]
     for c in comparison:
         meets = {None: "not run", True: "yes", False: "no"}[c["meets"]]
+        if c["meets"] is False and c.get("reason"):
+            meets += f" ({c['reason']})"
         lines.append(f"| {c['case']} | {c['dz']:g} | {_f(c.get('ratio_mean'))} | "
                      f"{c.get('best_other_mean', '-')} | {_f(c.get('ratio_hd95'))} | "
                      f"{c.get('best_other_hd95', '-')} | {meets} |")
@@ -387,6 +404,7 @@ def main(argv=None) -> int:
         "",
         f"    {command}",
         "",
+        f"Code: git {git_revision()}. "
         f"Date: {date}. Machine: {cores} cores ({platform.machine()}, Python {platform.python_version()}). "
         f"Total run time {total:.0f} s.",
         "",
@@ -436,7 +454,7 @@ def main(argv=None) -> int:
     out.write_text(text)
     js = out.with_suffix(".json")
     js.write_text(json.dumps({
-        "command": command, "date": date, "cores": cores, "total_seconds": total,
+        "command": command, "git": git_revision(), "date": date, "cores": cores, "total_seconds": total,
         "methods": methods, "skipped_methods": skipped, "cases": cases, "spacings": spacings,
         "density": density, "seed": args.seed, "target": {
             "reference": REFERENCE, "strict_from_mm": TARGET_STRICT_FROM, "slack": TARGET_SLACK},

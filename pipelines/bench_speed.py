@@ -207,6 +207,16 @@ def merge_repeats(runs: list[dict]) -> dict:
     return out
 
 
+def git_revision() -> str:
+    """``git describe --always --dirty`` of the checkout (``-dirty``: uncommitted changes ran)."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def _f(v, fmt=".2f"):
     return "-" if v is None else format(v, fmt)
 
@@ -382,6 +392,7 @@ def main(argv=None) -> int:
     head = ["# Speed of the default method against mc-smooth, end to end", "",
             "Written by `pipelines/bench_speed.py`; do not edit by hand.", "",
             f"    {command}", "",
+            f"Code: git {git_revision()}. "
             f"Date: {date}. Machine: {os.cpu_count()} cores ({platform.machine()}, Python "
             f"{platform.python_version()}); the cores were shared with other work, so times "
             "are indicative and the ratios (measured in the same run) are the figures to read.", "",
@@ -397,7 +408,7 @@ def main(argv=None) -> int:
     args.out.write_text(text)
     if args.json:
         args.json.write_text(json.dumps(
-            {"command": command, "date": date, "cores": os.cpu_count(), "summary": summary,
+            {"command": command, "git": git_revision(), "date": date, "cores": os.cpu_count(), "summary": summary,
              "results": [results[k] for k in results]}, indent=1, default=float))
     print()
     print("\n".join(body[-40:]))
