@@ -689,8 +689,8 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     the other curve at ``q`` and holds none of its points.  In the lacing, where the maps of
     a vertex of ``P`` and a vertex of ``Q`` cross by less than an edge (the polygon's medial
     axis branches at a convex corner of the gap, where a disk touches both edges there), the
-    two pairs are replaced by the pair of the two vertices, whose disk is tangent to ``P`` at
-    its vertex and passes through ``Q``'s.  The map is symmetric: ``ball_map(Q, P)`` holds
+    two pairs are replaced by the pair of the two vertices, with a disk centre on their
+    bisector chosen symmetrically (see ``_join_crossed_vertices``).  The map is symmetric: ``ball_map(Q, P)`` holds
     the same pairs, swapped.
 
     Examples
@@ -774,7 +774,9 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
     from the other curve touches both edges there, and the two one-way maps can cross by
     less than an edge.  Such a crossing (consecutive pairs, one from each curve, whose order
     along ``Q`` disagrees with their order along ``P``) is replaced by the pair of the two
-    vertices, with the disk tangent to ``P`` at its vertex through ``Q``'s vertex.
+    vertices; its disk centre is the midpoint of the centres of the disk tangent to ``P`` at
+    its vertex through ``Q``'s and of the disk tangent to ``Q`` at its vertex through
+    ``P``'s (both on the bisector of the two vertices).
     """
     hq = float(segment_lengths(Q, closed=closed).max())
     hp = float(segment_lengths(P, closed=closed).max())
@@ -805,14 +807,20 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
         p = P[vi]
         q = Q[vj]
         npv = A["normal_p"][a]
+        nqv = A["normal_q"][b]
         dvec = q - p
-        dn = np.einsum("ij,ij->i", dvec, npv)
         dd = np.einsum("ij,ij->i", dvec, dvec)
-        ok = dn > 0
+        # centres on the bisector of pq: of the disk tangent to P at p through q, and of the
+        # disk tangent to Q at q through p; their midpoint keeps |m - p| = |m - q| and does
+        # not depend on which curve is called P
+        dp = np.einsum("ij,ij->i", dvec, npv)
+        dq = -np.einsum("ij,ij->i", dvec, nqv)
+        ok = (dp > 0) & (dq > 0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            rr = np.where(ok, dd / (2 * np.where(ok, dn, 1.0)), 0.0)
-        mm = np.where(ok[:, None], p + rr[:, None] * npv, 0.5 * (p + q))
-        rr = np.where(ok, rr, 0.5 * np.sqrt(dd))
+            rp = dd / (2 * np.where(ok, dp, 1.0))
+            rq = dd / (2 * np.where(ok, dq, 1.0))
+        mm = np.where(ok[:, None], 0.5 * (p + rp[:, None] * npv + q + rq[:, None] * nqv), 0.5 * (p + q))
+        rr = np.linalg.norm(mm - p, axis=1)
         A["q"][a] = q
         A["m"][a] = mm
         A["r"][a] = rr
