@@ -519,3 +519,20 @@ def test_capsule_tree_finds_exactly_the_segments_within_reach(closed):
     assert want <= got
     extra = np.array([d[i, j] - r[i] for i, j in got - want])
     assert extra.size == 0 or extra.max() <= 1e-9 * r.max() + 1e-12
+
+
+@pytest.mark.parametrize("factor,ok", [(0.9, True), (0.97, True), (1.03, False), (1.1, False)])
+def test_mirror_s_strokes_are_b_compatible_up_to_a_closed_form_amplitude(factor, ok):
+    # P = (a sin(2 pi t), L (t - 1/2)) and its mirror Q = (-x, y) bound two lobes.  The disk
+    # centred on the axis at a lobe's middle touches the widest points at radius a; it is
+    # maximal (the medial axis stays the axis) while the curvature there, a (2 pi / L)^2, is
+    # at most 1 / a: a <= L / (2 pi).  Beyond, the disk meets the curve elsewhere first.
+    L = 20.0
+    a = factor * L / (2 * np.pi)
+    t = np.linspace(0, 1, 301)
+    P = np.column_stack([a * np.sin(2 * np.pi * t), L * (t - 0.5)])
+    P[0], P[-1] = (0, -L / 2), (0, L / 2)
+    v = check_compatibility(P, P * [-1, 1], closed=False)
+    assert v.ok == ok, v.summary()
+    if not ok:
+        assert any(f.reason == "disk not empty" for f in v.failures)
