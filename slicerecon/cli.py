@@ -86,6 +86,9 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                    help="voxel spacing DZ DY DX in mm, overriding the file's")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"reconstruction method (default: {DEFAULT_METHOD}; see 'slicerecon methods')")
+    p.add_argument("--roi", default=None, metavar="NAME",
+                   help="DICOM RTSTRUCT input: the ROI to loft (name or number; "
+                        "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="loft methods: in-between steps per slab (default: triangles about as "
                         "tall as wide)")
@@ -127,6 +130,14 @@ def _reconstruct_main(argv) -> int:
         raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
     spacing = _parse_spacing(args.spacing, src)
     check_mesh_path(args.output)
+    from .dicom import dicom_modality, is_dicom_file
+
+    if Path(args.input).is_file() and is_dicom_file(args.input) \
+            and dicom_modality(args.input) == "RTSTRUCT":
+        return _rtstruct_main(args, spec, src)
+    if args.roi is not None:
+        raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
+                              "(use --label N)")
     volume = read_volume(args.input, spacing=spacing)
     present = [int(v) for v in volume.labels_present()]
     if args.all_labels:
@@ -172,6 +183,55 @@ def _reconstruct_main(argv) -> int:
                 bad = len(m.info["not_b_compatible"])
                 print(f"  groups: {m.info['loft_line']}; {bad} 1-1 pair(s) not b-compatible"
                       + (" (lofted shape-based)" if bad else ""))
+    return EXIT_OK
+
+
+def _rtstruct_main(args, spec, src) -> int:
+    """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
+    from .dicom import read_rtstruct, select_roi
+    from .loft import loft_stack
+    from .meshio import write_mesh
+
+    if spec.kind != "loft":
+        raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
+                              "needs a voxel stack; use a loft method (circular, linear, "
+                              "parabolic)")
+    rt = read_rtstruct(args.input)
+    usable = [r for r in rt.rois if r.n_planes > 0]
+    if args.all_labels:
+        rois = usable
+    elif args.roi is not None:
+        rois = [select_roi(rt, args.roi)]
+    elif len(usable) == 1:
+        rois = usable
+    else:
+        raise SliceReconError(f"{src}: holds ROIs {', '.join(repr(r.name) for r in usable)}; "
+                              "choose one with --roi NAME or use --all-labels")
+    results = []
+    for roi in rois:
+        # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
+        stack = roi.stack_contours(sample_spacing=1.0, smooth=args.smooth, resolution=1.0)
+        V, F, summary = loft_stack(stack, method=spec.name, frames=args.frames, cap=args.cap)
+        results.append((roi, V, F, summary))
+    outputs = ([label_output_path(args.output, r.number, r.name) for r, *_ in results]
+               if args.all_labels else [Path(args.output)])
+    written = []
+    try:
+        for (roi, V, F, _), out in zip(results, outputs):
+            written.append(write_mesh(V, F, out))
+    except BaseException:
+        for w in written:
+            w.unlink(missing_ok=True)
+        raise
+    if not args.quiet:
+        from .mesh import signed_volume
+
+        for (roi, V, F, summary), out in zip(results, outputs):
+            print(f"{out}: ROI {roi.number} ({roi.name}), {len(V)} vertices, {len(F)} faces, "
+                  f"volume {signed_volume(V, F):.1f} mm^3, {spec.name} loft of "
+                  f"{roi.n_planes} planes (patient LPS mm)")
+            print(f"  groups: {summary.line()}; {len(summary.incompatible)} 1-1 pair(s) not "
+                  "b-compatible")
     return EXIT_OK
 
 

@@ -38,3 +38,30 @@ def test_pyradiomics_thick_slices(real_data, tmp_path, case):
     V, F = read_mesh(out)
     c = check_mesh(V, F)
     assert c.ok, c.problems()
+
+
+def test_rtstruct_loft_agrees_with_the_mask_loft(real_data, tmp_path, capsys):
+    """STS_001: the surface lofted straight from the RTSTRUCT's planar contours and the one
+    reconstructed from the same case's mask agree to well under a pixel (0.977 mm)."""
+    from slicerecon.metrics import surface_distance
+
+    case = real_data / "ibsi_sts001"
+    rt, mk = tmp_path / "rt.ply", tmp_path / "mask.ply"
+    assert main([str(case / "rtstruct.dcm"), "-o", str(rt), "--roi", "GTV_Mass_CT"]) == 0
+    assert "GTV_Mass_CT" in capsys.readouterr().out
+    assert main([str(case / "CT_mask.nii.gz"), "-o", str(mk), "-q"]) == 0
+    A, B = read_mesh(rt), read_mesh(mk)
+    assert check_mesh(*A).ok, check_mesh(*A).problems()
+    d = surface_distance(*A, *B, density=0.5)
+    assert d["mean"] < 0.2 and d["hd95"] < 0.977, d
+
+
+def test_rtstruct_bad_roi_and_method(real_data, tmp_path, capsys):
+    rt = real_data / "ibsi_sts001" / "rtstruct.dcm"
+    out = tmp_path / "x.ply"
+    assert main([str(rt), "-o", str(out), "--roi", "Heart"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Heart" in err and "GTV_Mass_CT" in err
+    assert main([str(rt), "-o", str(out), "--method", "mc"]) == 2
+    assert "loft method" in capsys.readouterr().err
+    assert not out.exists()
