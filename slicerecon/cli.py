@@ -255,8 +255,8 @@ def _subcommand_from_module(module: str, prog: str):
         import importlib
 
         mod = importlib.import_module(f"slicerecon.{module}")
-        parser = _Parser(prog=prog)
-        sub = parser.add_subparsers(dest="command", required=True)
+        parser = _Parser(prog=prog.split()[0])
+        sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
         mod.add_parser(sub)
         args = parser.parse_args([prog.split()[-1], *argv])
         return int(mod.run(args) or 0)
