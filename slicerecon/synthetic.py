@@ -1178,12 +1178,15 @@ def offset_circles(*, n: int = 128, radius: float = 10.0, offset: float = 6.0):
     return P, P + [d, 0.0]
 
 
-def s_strokes(*, n: int = 101, length: float = 20.0, amplitude: float = 5.0):
+def s_strokes(*, n: int = 101, length: float = 20.0, amplitude: float = 2.5):
     """Two S-shaped strokes with shared end points, mirror images of each other (figure 12).
 
     ``P(t) = (amplitude sin(2 pi t), length (t - 1/2))`` for ``t`` in [0, 1] runs from
     ``(0, -length/2)`` to ``(0, length/2)``; ``Q`` is ``P`` mirrored in the line through the
     end points (the y axis), ``(x, y) -> (-x, y)``.  They cross at the origin, in the middle.
+    The pair is b-compatible only while ``amplitude <= length / (2 pi)`` (beyond it the disk
+    at the middle of each lobe touches the other stroke twice); the default 2.5 for a length
+    of 20 is inside that bound, as the paper's figure 12 pair is.
 
     Returns
     -------
