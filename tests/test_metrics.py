@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings, HealthCheck
+from hypothesis import example, given, settings, HealthCheck
 from hypothesis import strategies as st
 
 from slicerecon import metrics as M
@@ -299,6 +299,15 @@ def _variants():
     return out
 
 
+def _igl_vertex_manifold(F, n):
+    """libigl's per-vertex verdict, padded to ``n`` vertices: libigl sizes its answer by the
+    largest index the faces use, so unreferenced vertices at the end are missing from it."""
+    import igl
+
+    ok = np.asarray(igl.is_vertex_manifold(F), dtype=bool).ravel()
+    return np.concatenate([ok, np.ones(n - len(ok), dtype=bool)])
+
+
 @pytest.mark.parametrize("name", ["closed", "open", "bowtie", "fin"])
 def test_check_agrees_with_libigl_and_trimesh(name):
     """Independent counts: libigl's manifold tests and trimesh's watertight / winding flags."""
@@ -308,7 +317,7 @@ def test_check_agrees_with_libigl_and_trimesh(name):
     c = M.check_mesh(V, F, self_intersections=False)
     used = np.zeros(len(V), bool)
     used[F.ravel()] = True
-    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~igl.is_vertex_manifold(F) & used))
+    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~_igl_vertex_manifold(F, len(V)) & used))
     assert c.edge_manifold == bool(igl.is_edge_manifold(F)[0])
     t = trimesh.Trimesh(V, F, process=False)
     assert c.watertight == t.is_watertight
@@ -317,6 +326,7 @@ def test_check_agrees_with_libigl_and_trimesh(name):
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
+@example(seed=344)  # deletes the last vertex's faces: libigl's answer is one entry short
 def test_check_agrees_with_libigl_and_trimesh_on_damaged_spheres(seed):
     """Delete, flip and duplicate random faces of an icosphere: the boundary, manifold and
     orientation verdicts match libigl (``is_vertex_manifold``, ``is_edge_manifold``) and
@@ -334,7 +344,7 @@ def test_check_agrees_with_libigl_and_trimesh_on_damaged_spheres(seed):
     c = M.check_mesh(V, G, self_intersections=False)
     used = np.zeros(len(V), bool)
     used[G.ravel()] = True
-    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~igl.is_vertex_manifold(G) & used))
+    assert c.n_nonmanifold_vertices == int(np.count_nonzero(~_igl_vertex_manifold(G, len(used)) & used))
     assert c.edge_manifold == bool(igl.is_edge_manifold(G)[0])
     t = trimesh.Trimesh(V, G, process=False)
     assert c.watertight == t.is_watertight
