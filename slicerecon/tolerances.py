@@ -73,3 +73,13 @@ GAP_PROBE_REL = 1e-4
 #: b-compatibility: a step back along a curve shorter than this fraction of its length is
 #: round-off, not a fold.
 MONOTONE_REL = 1e-8
+
+#: Morph measures (section 5): a triangle of the space-time mesh whose doubled area is at most
+#: this fraction of the product of its two edge lengths from the sample counts as degenerate
+#: (its barycentric coordinates are not used for the acceleration).
+MEASURE_DEGENERATE_REL = 1e-9
+
+#: Morph measures: the distortion ratio ``1 / cos(theta)`` of one space-time quad is capped at
+#: this value (theta about 89.4 degrees), so that motion along the curve counts as very large
+#: but finite distortion.
+DISTORTION_CAP = 100.0
