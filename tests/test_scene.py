@@ -1,0 +1,334 @@
+"""Labelled scenes: .vtm and .vtp writing, reading back, RAS, colours, names, atomic writes."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from slicerecon.errors import InputFileError, SliceReconError
+from slicerecon.mesh import Mesh, signed_volume
+from slicerecon.reconstruct import reconstruct
+from slicerecon.scene import (PALETTE, colors_from_file, label_color, read_names_file,
+                              read_scene, scene_parts, write_scene)
+from slicerecon.synthetic import make_stack, two_objects
+from slicerecon.volume import Volume, read_volume
+
+FROG_TISSUES = {1: "blood", 2: "brain", 3: "duodenum", 4: "eye_retina", 5: "eye_white",
+                6: "heart", 7: "ileum", 8: "kidney", 9: "l_intestine", 10: "liver",
+                11: "lung", 12: "nerve", 13: "skeleton", 14: "spleen", 15: "stomach"}
+
+TET_V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+
+
+def closed_and_oriented(F) -> bool:
+    """Every directed edge once, and its reverse once: closed, 2-manifold edges, consistent."""
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    n = int(F.max()) + 1
+    key = e[:, 0].astype(np.int64) * n + e[:, 1]
+    rev = e[:, 1].astype(np.int64) * n + e[:, 0]
+    if len(np.unique(key)) != len(key):
+        return False
+    return bool(np.isin(rev, key).all())
+
+
+@pytest.fixture(scope="module")
+def two_meshes():
+    labels, geo = make_stack(two_objects(label_map=True), spacing=(3.0, 1.0, 1.0))
+    vol = Volume.from_array(labels, spacing=geo.spacing, origin=geo.origin)
+    return [reconstruct(vol, label=lab, method="mc") for lab in (1, 2)]
+
+
+def listing(d):
+    return sorted(str(p.relative_to(d)) for p in d.rglob("*"))
+
+
+# ---------------------------------------------------------------- colours and names
+
+
+def test_palette_is_tab20_saturated_then_light():
+    import matplotlib
+
+    tab20 = np.round(np.array(matplotlib.colormaps["tab20"].colors) * 255).astype(int)
+    expect = np.vstack([tab20[0::2], tab20[1::2]])
+    np.testing.assert_array_equal(PALETTE, expect)
+    assert len({tuple(c) for c in PALETTE[:10]}) == 10
+    assert label_color(1) == tuple(PALETTE[0]) and label_color(20) == tuple(PALETTE[19])
+    assert label_color(21) == label_color(1) and label_color(0) == label_color(20)
+
+
+def test_scene_parts_priority_and_defaults(two_meshes):
+    a, b = two_meshes
+    b2 = Mesh(b.vertices, b.faces, {**b.info, "label_name": "own", "color": (1, 2, 3)})
+    parts = scene_parts([a, b2], names={1: "left"}, colors={1: (0.0, 0.5, 1.0)})
+    assert [p["label"] for p in parts] == [1, 2]
+    assert [p["name"] for p in parts] == ["left", "own"]
+    assert parts[0]["color"] == (0, 128, 255) and parts[1]["color"] == (1, 2, 3)
+    plain = scene_parts([(TET_V, TET_F), (TET_V, TET_F)])
+    assert [(p["label"], p["name"], p["color"]) for p in plain] == \
+        [(1, "label_1", label_color(1)), (2, "label_2", label_color(2))]
+
+
+@pytest.mark.parametrize("meshes, kw, match", [
+    ([], {}, "at least one"),
+    ([(TET_V, TET_F), Mesh(TET_V, TET_F, {"label": 1})], {}, "more than once"),
+    ([(TET_V, TET_F)], {"names": ["a", "b"]}, "one value per mesh"),
+    ([(TET_V, TET_F)], {"colors": [(300, 0, 0)]}, "0-255"),
+    ([(TET_V, TET_F)], {"colors": [(1.5, 0.0, 0.0)]}, "0-1"),
+    ([(TET_V, TET_F)], {"colors": [(1, 2)]}, r"3 values"),
+    ([(TET_V[:, :2], TET_F)], {}, r"\(n, 3\)"),
+    ([object()], {}, "Mesh or a \\(V, F\\) pair"),
+])
+def test_scene_parts_bad_input(meshes, kw, match):
+    with pytest.raises(SliceReconError, match=match):
+        scene_parts(meshes, **kw)
+
+
+def test_read_names_file_json_and_csv(tmp_path):
+    j = tmp_path / "n.json"
+    j.write_text(json.dumps({"1": "blood", "15": "stomach"}))
+    assert read_names_file(j) == {1: "blood", 15: "stomach"}
+    c = tmp_path / "n.csv"
+    c.write_text("label,name\n1,blood\n2, brain\n\n")
+    assert read_names_file(c) == {1: "blood", 2: "brain"}
+    t = tmp_path / "n.txt"
+    t.write_text("3\tduodenum\n4\teye_retina\n")
+    assert read_names_file(t) == {3: "duodenum", 4: "eye_retina"}
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("a.json", "[1, 2]", "JSON object"),
+    ("b.json", "{\"x\": \"blood\"}", "not an integer label"),
+    ("c.json", "{1: blood", "not valid JSON"),
+    ("d.csv", "1,blood\nx,brain\n", "row 2"),
+    ("e.csv", "label,name\n", "no label names"),
+    ("f.csv", "1\n2\n", "label,name"),
+])
+def test_read_names_file_bad(tmp_path, name, text, match):
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(InputFileError, match=match):
+        read_names_file(p)
+    with pytest.raises(InputFileError, match="no such file"):
+        read_names_file(tmp_path / "missing.csv")
+
+
+def test_colors_from_slicer_segmentation_header(tmp_path):
+    import SimpleITK as sitk
+
+    img = sitk.GetImageFromArray(np.zeros((3, 4, 5), np.uint8))
+    img.SetMetaData("Segment0_Color", "0.5 0.25 1")
+    img.SetMetaData("Segment0_LabelValue", "3")
+    img.SetMetaData("Segment1_Color", "not a colour")
+    img.SetMetaData("Segment1_LabelValue", "4")
+    p = tmp_path / "seg.nrrd"
+    sitk.WriteImage(img, str(p))
+    assert colors_from_file(p) == {3: (128, 64, 255)}
+    q = tmp_path / "plain.nrrd"
+    sitk.WriteImage(sitk.GetImageFromArray(np.zeros((3, 4, 5), np.uint8)), str(q))
+    assert colors_from_file(q) == {}
+    with pytest.raises(InputFileError, match="no such file"):
+        colors_from_file(tmp_path / "nope.nrrd")
+
+
+@pytest.mark.realdata
+def test_colors_from_rtstruct(real_data):
+    from slicerecon.dicom import read_rtstruct
+
+    p = real_data / "ibsi_sts001" / "rtstruct.dcm"
+    rois = {r.number: r.color for r in read_rtstruct(p).rois if r.color is not None}
+    assert rois, "the STS_001 RTSTRUCT carries ROI display colours"
+    assert colors_from_file(p) == {k: tuple(v) for k, v in rois.items()}
+
+
+# ---------------------------------------------------------------- .vtp
+
+
+def test_vtp_round_trip_keeps_labels_colours_names(tmp_path, two_meshes):
+    import pyvista as pv
+
+    out = write_scene(two_meshes, tmp_path / "scene.vtp", names={1: "left", 2: "right"},
+                      colors={2: (10, 200, 30)})
+    poly = pv.read(str(out))
+    a, b = two_meshes
+    assert poly.n_cells == a.n_faces + b.n_faces
+    lab = np.asarray(poly.cell_data["label"])
+    assert lab.dtype == np.int32
+    np.testing.assert_array_equal(lab, np.r_[np.ones(a.n_faces), np.full(b.n_faces, 2)])
+    rgb = np.asarray(poly.cell_data["RGB"])
+    assert rgb.dtype == np.uint8 and rgb.shape == (poly.n_cells, 3)
+    np.testing.assert_array_equal(rgb[lab == 1], np.tile(label_color(1), (a.n_faces, 1)))
+    np.testing.assert_array_equal(rgb[lab == 2], np.tile((10, 200, 30), (b.n_faces, 1)))
+    assert list(poly.field_data["label_names"]) == ["left", "right"]
+    np.testing.assert_array_equal(poly.field_data["label_values"], [1, 2])
+    assert list(poly.field_data["coordinates"]) == ["LPS"]
+
+    back = read_scene(out)
+    assert [m.info["label"] for m in back] == [1, 2]
+    assert [m.info["label_name"] for m in back] == ["left", "right"]
+    assert [m.info["color"] for m in back] == [label_color(1), (10, 200, 30)]
+    for m, orig in zip(back, two_meshes):
+        np.testing.assert_array_equal(m.vertices, orig.vertices)
+        np.testing.assert_array_equal(m.faces, orig.faces)
+
+
+def test_ras_negates_x_and_y_exactly_and_stays_outward(tmp_path, two_meshes):
+    lps = read_scene(write_scene(two_meshes, tmp_path / "lps.vtp"))
+    ras = read_scene(write_scene(two_meshes, tmp_path / "ras.vtp", ras=True))
+    vtm = read_scene(write_scene(two_meshes, tmp_path / "ras.vtm", ras=True))
+    for a, b, c, orig in zip(lps, ras, vtm, two_meshes):
+        assert a.info["coordinates"] == "LPS" and b.info["coordinates"] == "RAS"
+        assert c.info["coordinates"] == "RAS"
+        np.testing.assert_array_equal(b.vertices[:, :2], -orig.vertices[:, :2])
+        np.testing.assert_array_equal(b.vertices[:, 2], orig.vertices[:, 2])
+        np.testing.assert_array_equal(c.vertices, b.vertices)
+        np.testing.assert_array_equal(b.faces, orig.faces)
+        assert closed_and_oriented(b.faces)
+        # a rotation: the enclosed volume keeps its sign (outward) and its size
+        assert signed_volume(b.vertices, b.faces) == pytest.approx(orig.volume, rel=1e-12)
+        assert signed_volume(b.vertices, b.faces) > 0
+        # outward: the normal of each face points away from the part's centroid on average
+        Vb, Fb = b.vertices, b.faces
+        n = np.cross(Vb[Fb[:, 1]] - Vb[Fb[:, 0]], Vb[Fb[:, 2]] - Vb[Fb[:, 0]])
+        assert np.einsum("ij,ij->i", n, Vb[Fb].mean(1) - Vb.mean(0)).sum() > 0
+
+
+# ---------------------------------------------------------------- .vtm
+
+
+def test_vtm_named_blocks_labels_colours(tmp_path, two_meshes):
+    import pyvista as pv
+
+    out = write_scene(two_meshes, tmp_path / "scene.vtm", names=["left", "right"])
+    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_0.vtp", "scene/scene_1.vtp"]
+    mb = pv.read(str(out))
+    assert isinstance(mb, pv.MultiBlock) and mb.keys() == ["left", "right"]
+    for lab, key, orig in zip((1, 2), mb.keys(), two_meshes):
+        blk = mb[key]
+        np.testing.assert_array_equal(blk.cell_data["label"], np.full(blk.n_cells, lab))
+        np.testing.assert_array_equal(blk.field_data["color"], [label_color(lab)])
+        assert list(blk.field_data["name"]) == [key]
+        np.testing.assert_array_equal(blk.points, orig.vertices)
+    # rewriting with fewer labels replaces the pieces folder: no stale piece is left
+    write_scene(two_meshes[:1], out)
+    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_0.vtp"]
+    assert [m.info["label"] for m in read_scene(out)] == [1]
+
+
+def test_vtm_duplicate_names_get_label_suffix(tmp_path):
+    out = write_scene([(TET_V, TET_F), (TET_V + 3, TET_F)], tmp_path / "d.vtm",
+                      names=["bone", "bone"])
+    import pyvista as pv
+
+    assert pv.read(str(out)).keys() == ["bone", "bone_2"]
+    assert [m.info["label_name"] for m in read_scene(out)] == ["bone", "bone"]
+
+
+def test_write_scene_bad_paths(tmp_path):
+    with pytest.raises(InputFileError, match=r"\.vtm or \.vtp"):
+        write_scene([(TET_V, TET_F)], tmp_path / "s.ply")
+    with pytest.raises(InputFileError, match="does not exist"):
+        write_scene([(TET_V, TET_F)], tmp_path / "no" / "s.vtm")
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "notes.txt").write_text("mine")
+    with pytest.raises(InputFileError, match="holds other files"):
+        write_scene([(TET_V, TET_F)], tmp_path / "s.vtm")
+    assert (tmp_path / "s" / "notes.txt").read_text() == "mine"
+
+
+def test_read_scene_bad_files(tmp_path):
+    with pytest.raises(InputFileError, match="no such file"):
+        read_scene(tmp_path / "x.vtm")
+    bad = tmp_path / "bad.vtp"
+    bad.write_bytes(b"<VTKFile garbage")
+    with pytest.raises(InputFileError, match="bad.vtp"):
+        read_scene(bad)
+
+
+# ---------------------------------------------------------------- failed writes
+
+
+class Boom(RuntimeError):
+    pass
+
+
+def test_failed_vtm_save_leaves_nothing(tmp_path, two_meshes, monkeypatch):
+    import pyvista as pv
+
+    real = pv.MultiBlock.save
+
+    def save_then_fail(self, filename, *a, **k):
+        real(self, filename, *a, **k)  # the pieces are on disk, in the temporary folder
+        raise Boom("disk full")
+
+    monkeypatch.setattr(pv.MultiBlock, "save", save_then_fail)
+    with pytest.raises(Boom):
+        write_scene(two_meshes, tmp_path / "scene.vtm")
+    assert listing(tmp_path) == []
+
+
+def test_failed_final_rename_restores_previous_scene(tmp_path, two_meshes, monkeypatch):
+    import slicerecon.scene as scene
+
+    out = write_scene(two_meshes, tmp_path / "scene.vtm", names=["a", "b"])
+    before = {f: (tmp_path / f).read_bytes() for f in listing(tmp_path)
+              if (tmp_path / f).is_file()}
+    real = os.replace
+
+    def fail_on_vtm(src, dst):
+        if str(dst).endswith(".vtm"):
+            raise Boom("rename failed")
+        return real(src, dst)
+
+    monkeypatch.setattr(scene.os, "replace", fail_on_vtm)
+    with pytest.raises(Boom):
+        write_scene(two_meshes[1:], out, names=["c"])
+    after = {f: (tmp_path / f).read_bytes() for f in listing(tmp_path)
+             if (tmp_path / f).is_file()}
+    assert after == before
+
+
+def test_failed_vtp_save_leaves_nothing(tmp_path, two_meshes, monkeypatch):
+    import pyvista as pv
+
+    real = pv.PolyData.save
+
+    def save_then_fail(self, filename, *a, **k):
+        real(self, filename, *a, **k)
+        raise Boom("disk full")
+
+    monkeypatch.setattr(pv.PolyData, "save", save_then_fail)
+    with pytest.raises(Boom):
+        write_scene(two_meshes, tmp_path / "scene.vtp")
+    assert listing(tmp_path) == []
+
+
+# ---------------------------------------------------------------- the frog
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
+    import pyvista as pv
+
+    vol = read_volume(real_data / "frogtissue" / "frogtissue.mhd")
+    meshes = [reconstruct(vol, label=lab, method="mc") for lab in range(1, 16)]
+    out = write_scene(meshes, tmp_path / "frog.vtm", names=FROG_TISSUES)
+    mb = pv.read(str(out))
+    assert mb.n_blocks == 15
+    assert mb.keys() == [FROG_TISSUES[k] for k in range(1, 16)]
+    for lab, key in zip(range(1, 16), mb.keys()):
+        blk = mb[key]
+        labels = np.asarray(blk.cell_data["label"])
+        assert np.all(labels == lab)
+        F = np.asarray(blk.faces).reshape(-1, 4)[:, 1:]
+        V = np.asarray(blk.points)
+        assert closed_and_oriented(F), key
+        assert signed_volume(V, F) > 0, key
+        # marching cubes at level 0.5 cuts the voxels' corners: the enclosed volume is just
+        # below the voxel count, by less than a tenth of a (1 mm) voxel per unit area
+        voxels = vol.voxel_counts()[lab] * float(np.prod(vol.spacing))
+        area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]),
+                                    axis=1).sum()
+        assert 0 < voxels - signed_volume(V, F) < 0.1 * area, key
