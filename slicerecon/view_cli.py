@@ -1,0 +1,387 @@
+"""The ``slicerecon view`` subcommand: look at a mesh, a scene or a reconstructed stack.
+
+``slicerecon view FILE`` opens a pyvista window on ``FILE``: a mesh (``.ply``, ``.stl``,
+``.obj``, ``.off``, ``.vtp``, ``.vtk``), a labelled scene (``.vtm``, or a ``.vtp`` with a
+``label`` cell array, as :func:`slicerecon.scene.write_scene` writes them), or an input stack
+(anything :func:`slicerecon.volume.read_volume` reads, or a DICOM RTSTRUCT), which it
+reconstructs first: one label with ``--label N``, else every label as a scene.  Each label
+has its colour (:mod:`slicerecon.scene`) and an entry with its name in the legend.
+``--screenshot out.png`` renders off-screen instead (no display needed) and writes the PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFileError, SliceReconError
+
+__all__ = ["add_parser", "run", "load_parts", "render", "camera_for"]
+
+#: Files ``view`` reads as meshes rather than as input stacks.
+MESH_SUFFIXES = (".ply", ".stl", ".obj", ".off", ".vtp", ".vtk", ".vtm")
+
+#: Background of the view, RGB 0-1 (white, for pictures in documents).
+BACKGROUND = (1.0, 1.0, 1.0)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``view`` subparser to an ``argparse`` subparsers object and return it."""
+    from .reconstruct import DEFAULT_METHOD
+
+    p = subparsers.add_parser(
+        "view", prog="slicerecon view",
+        help="show a mesh, a scene or a reconstructed stack (or render it to a PNG)",
+        description="Show FILE with pyvista: a mesh (.ply .stl .obj .off .vtp .vtk), a "
+                    "labelled scene (.vtm, or .vtp with a 'label' cell array), or an input "
+                    "stack, reconstructed first (one label with --label, else every label). "
+                    "With --screenshot, render off-screen to a PNG instead of opening a "
+                    "window.")
+    p.add_argument("file", metavar="FILE", help="mesh, scene, or segmented stack")
+    p.add_argument("--label", type=int, default=None, metavar="N",
+                   help="show only label N (of a stack, a scene, or an RTSTRUCT's ROI number)")
+    p.add_argument("--method", default=DEFAULT_METHOD,
+                   help=f"stack input: reconstruction method (default: {DEFAULT_METHOD})")
+    p.add_argument("--names", default=None, metavar="FILE",
+                   help="label names: JSON {label: name} or CSV rows 'label,name'")
+    p.add_argument("--screenshot", default=None, metavar="PNG",
+                   help="render off-screen to this PNG file instead of opening a window")
+    p.add_argument("--window", nargs=2, type=int, default=(1024, 768), metavar=("W", "H"),
+                   help="window (and screenshot) size in pixels (default: 1024 768)")
+    p.add_argument("--no-legend", dest="legend", action="store_false",
+                   help="no legend of label names")
+    p.set_defaults(func=run)
+    return p
+
+
+# ---------------------------------------------------------------- loading
+
+
+def _part(label, name, color, V, F) -> dict:
+    return {"label": int(label), "name": name, "color": color, "vertices": V, "faces": F}
+
+
+def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
+    """Reconstruct a stack (or loft an RTSTRUCT): one Mesh per label, with colours where known."""
+    from .dicom import dicom_modality, is_dicom_file
+    from .mesh import Mesh
+    from .reconstruct import check_method, reconstruct
+    from .scene import colors_from_file
+
+    spec = check_method(method)
+    src = path.name
+    file_colors = colors_from_file(path)
+    if path.is_file() and is_dicom_file(path) and dicom_modality(path) == "RTSTRUCT":
+        from .dicom import read_rtstruct
+        from .loft import loft_stack
+
+        if spec.kind != "loft":
+            raise SliceReconError(f"{src}: an RTSTRUCT holds contours; method {spec.name!r} "
+                                  "needs a voxel stack (use a loft method)")
+        rois = [r for r in read_rtstruct(path).rois if r.n_planes >= 2]
+        if label is not None:
+            rois = [r for r in rois if r.number == label]
+            if not rois:
+                raise SliceReconError(f"{src}: no ROI number {label} with contours on two "
+                                      "planes or more ('slicerecon info' lists them)")
+        jobs = [(r.number, r.name, lambda r=r: loft_stack(
+            r.stack_contours(sample_spacing=1.0, smooth=True, resolution=1.0),
+            method=spec.name)[:2]) for r in rois]
+    else:
+        from .volume import read_volume
+
+        volume = read_volume(path)
+        labels = [int(label)] if label is not None else [int(v) for v in volume.labels_present()]
+        jobs = [(lab, volume.label_names.get(lab),
+                 lambda lab=lab: reconstruct(volume, label=lab, method=method)) for lab in labels]
+    from tqdm import tqdm
+
+    meshes = []
+    for lab, name, job in tqdm(jobs, desc="reconstructing", unit="label",
+                               disable=not show_progress or len(jobs) < 2):
+        try:
+            out = job()
+        except (SliceReconError, RuntimeError) as exc:
+            # a method may give up on one label (RuntimeError from inside it): show the rest
+            if len(jobs) == 1:
+                if isinstance(exc, SliceReconError):
+                    raise
+                raise SliceReconError(f"{src}: label {lab}: {method} failed "
+                                      f"({type(exc).__name__}: {exc})") from None
+            warnings.warn(f"{src}: label {lab}{f' ({name})' if name else ''}: {method} failed "
+                          f"({exc}); not shown", stacklevel=2)
+            continue
+        mesh = out if isinstance(out, Mesh) else Mesh(out[0], out[1], {"label": lab})
+        info = {**mesh.info, "label": lab}
+        if name:
+            info["label_name"] = name
+        if lab in file_colors:
+            info["color"] = file_colors[lab]
+        meshes.append(Mesh(mesh.vertices, mesh.faces, info))
+    if not meshes:
+        raise SliceReconError(f"{src}: {method} failed on every label")
+    return meshes
+
+
+def load_parts(path, *, label: int | None = None, method: str | None = None, names=None,
+               show_progress: bool = False) -> list[dict]:
+    """What ``slicerecon view`` shows: one part per label, with its name and colour.
+
+    Parameters
+    ----------
+    path : str or Path
+        A mesh, a scene (``.vtm``, ``.vtp``) or an input stack (see the module docstring).
+    label : int, optional
+        Keep only this label (for a stack, reconstruct only it).
+    method : str, optional
+        Reconstruction method for a stack (default
+        :data:`slicerecon.reconstruct.DEFAULT_METHOD`).
+    names : dict of int -> str, optional
+        Label names overriding those of the file.
+    show_progress : bool
+        A progress bar over labels while a stack is reconstructed.
+
+    Returns
+    -------
+    list of dict
+        As :func:`slicerecon.scene.scene_parts`: ``label``, ``name``, ``color`` (0-255),
+        ``vertices`` ``(n, 3)`` mm, ``faces`` ``(m, 3)``.
+
+    Raises
+    ------
+    InputFileError
+        A missing or unreadable file.
+    LabelError, SliceReconError
+        A ``label`` the file does not hold; a stack on which the method fails for every label.
+    """
+    from .reconstruct import DEFAULT_METHOD
+    from .scene import scene_parts
+
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(f"{p}: no such file or directory")
+    method = DEFAULT_METHOD if method is None else method
+    suffix = p.suffix.lower()
+    if p.is_file() and suffix in MESH_SUFFIXES:
+        from .mesh import Mesh
+
+        if suffix in (".vtm", ".vtp", ".vtk"):
+            from .scene import read_scene
+
+            meshes = read_scene(p)
+            if len(meshes) == 1 and "label_name" not in meshes[0].info:
+                meshes[0].info["label_name"] = p.stem
+        else:
+            from .meshio import read_mesh
+
+            V, F = read_mesh(p)
+            meshes = [Mesh(V, F, {"label": 1, "label_name": p.stem})]
+        if label is not None:
+            keep = [m for m in meshes if m.info.get("label") == label]
+            if not keep:
+                from .errors import LabelError
+
+                have = ", ".join(str(m.info.get("label")) for m in meshes)
+                raise LabelError(f"{p.name}: no label {label}; labels in the file: {have}")
+            meshes = keep
+    else:
+        meshes = _stack_meshes(p, label=label, method=method, show_progress=show_progress)
+    return scene_parts(meshes, names=names)
+
+
+# ---------------------------------------------------------------- rendering
+
+
+def camera_for(bounds) -> list[tuple]:
+    """A camera ``[position, focal point, view up]`` that shows a scene's bounding box well.
+
+    It looks along the box's thinnest axis (from its negative side, so an LPS patient is
+    seen from the front when the thinnest axis is anterior-posterior), tipped 20 degrees
+    towards the longest axis and turned 25 degrees about it for depth, with the longest
+    remaining axis up.  The distance is set later by the renderer's camera reset.
+
+    Parameters
+    ----------
+    bounds : (6,) float
+        ``(xmin, xmax, ymin, ymax, zmin, zmax)`` mm.
+
+    >>> [tuple(round(float(c), 3) for c in v) for v in camera_for((0, 10, 0, 4, 0, 2))][1:]
+    [(5.0, 2.0, 1.0), (1.0, 0.0, 0.0)]
+    """
+    b = np.asarray(bounds, dtype=float).reshape(3, 2)
+    centre = b.mean(axis=1)
+    extent = b[:, 1] - b[:, 0]
+    order = np.argsort(extent, kind="stable")
+    look, side, up = order[0], order[1], order[2]
+    e = np.eye(3)
+    tip, turn = np.radians(20.0), np.radians(25.0)
+    # d: from the focal point towards the camera, on the negative side of the thinnest axis
+    d = -e[look] * np.cos(tip) + e[up] * np.sin(tip)
+    d = d * np.cos(turn) + e[side] * np.sin(turn)
+    d /= np.linalg.norm(d)
+    radius = max(float(np.linalg.norm(extent)), 1e-9)
+    position = centre + 2.5 * radius * d
+    up_vec = e[up]  # the renderer makes it orthogonal to the view direction
+    return [tuple(position), tuple(centre), tuple(up_vec)]
+
+
+def _fit_camera(cam, lo, hi, *, aspect: float, reserve_right: float = 0.0,
+                margin: float = 0.06) -> None:
+    """Move a perspective camera along its view line so the box ``lo..hi`` just fits.
+
+    The box's corners are projected on the camera's right and up axes; the distance is the
+    one at which they fill the view but for ``margin`` on each side and ``reserve_right``
+    (a fraction of the width, kept free for the legend).
+    """
+    pos, foc = np.array(cam.position, dtype=float), np.array(cam.focal_point, dtype=float)
+    ahead = foc - pos
+    ahead /= np.linalg.norm(ahead)
+    right = np.cross(ahead, np.array(cam.up, dtype=float))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, ahead)
+    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T - foc
+    u, v, depth = corners @ right, corners @ up, corners @ ahead
+    t = np.tan(np.radians(cam.view_angle) / 2)
+    usable = max(1.0 - reserve_right - 2 * margin, 0.2)
+    # the box's centre on screen sits at the middle of the part of the width left usable
+    centre_u = 0.5 * (u.max() + u.min())
+    half_w = 0.5 * (u.max() - u.min()) / usable
+    half_h = 0.5 * (v.max() - v.min()) / (1 - 2 * margin)
+    centre_v = 0.5 * (v.max() + v.min())
+    half = max(half_h, half_w / aspect, 1e-9)
+    dist = half / t - depth.min()  # the nearest corner at the screen's scale
+    dist = max(dist, 1e-6)
+    # shift the aim so the box sits left of the reserved strip
+    screen_shift = reserve_right * (dist + depth.min()) * t * aspect
+    target = foc + centre_u * right + centre_v * up + screen_shift * right
+    cam.focal_point = tuple(target)
+    cam.position = tuple(target - ahead * dist)
+
+
+def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
+           title: str | None = None):
+    """Show parts in a pyvista window, or render them off-screen to a PNG.
+
+    Parameters
+    ----------
+    parts : list of dict
+        As :func:`load_parts` returns.
+    screenshot : str or Path, optional
+        Render off-screen and write this PNG (atomically); otherwise open a window.
+    window : (W, H) int
+        Size in pixels.
+    legend : bool
+        A legend with each label's name in its colour (when there are two labels or more,
+        or one with a name).
+    title : str, optional
+        Text in the lower-left corner.
+
+    Returns
+    -------
+    (H, W, 3) uint8 ndarray or None
+        The rendered image with ``screenshot``; None after an interactive window closes.
+
+    Raises
+    ------
+    SliceReconError
+        ``window`` not two integers 16..8192, or a screenshot path that is not ``.png``.
+    """
+    w = np.asarray(window)
+    if w.shape != (2,) or not np.issubdtype(w.dtype, np.integer) or w.min() < 16 or w.max() > 8192:
+        raise SliceReconError(f"--window must be two integers W H from 16 to 8192; "
+                              f"got {' '.join(map(str, np.ravel(w)))}")
+    if screenshot is not None:
+        shot = Path(screenshot)
+        if shot.suffix.lower() != ".png":
+            raise SliceReconError(f"{shot}: --screenshot writes a .png file")
+        parent = shot.parent if str(shot.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputFileError(f"{shot}: directory {parent} does not exist")
+    if not parts:
+        raise SliceReconError("nothing to show: no surfaces")
+    import pyvista as pv
+
+    from .scene import _polydata
+
+    off = screenshot is not None
+    pl = pv.Plotter(off_screen=off, window_size=[int(w[0]), int(w[1])])
+    pl.set_background(BACKGROUND)
+    entries = []
+    for part in parts:
+        rgb = tuple(c / 255.0 for c in part["color"])
+        poly = _polydata(part["vertices"], part["faces"])
+        pl.add_mesh(poly, color=rgb, smooth_shading=True, specular=0.25, specular_power=20,
+                    name=f"label_{part['label']}")
+        entries.append([part["name"], rgb])
+    show_legend = legend and (len(parts) > 1 or not parts[0]["name"].startswith("label_"))
+    reserve = 0.0
+    if show_legend:
+        rows = len(entries)
+        width = min(max(0.17, 130.0 / w[0]), 0.45)
+        height = min(rows * max(0.032, 20.0 / w[1]) + 0.01, 0.95)
+        pl.add_legend(entries, bcolor=(0.97, 0.97, 0.97), border=False, face="rectangle",
+                      loc="center right", size=(width, height))
+        reserve = width + 0.02
+    if title:
+        pl.add_text(title, position="lower_left", font_size=9, color="black")
+    bounds = np.array([[p["vertices"].min(0), p["vertices"].max(0)] for p in parts])
+    lo, hi = bounds[:, 0].min(0), bounds[:, 1].max(0)
+    pl.camera_position = camera_for((lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
+    _fit_camera(pl.camera, lo, hi, aspect=w[0] / w[1], reserve_right=reserve)
+    pl.reset_camera_clipping_range()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # off-screen VTK builds use SSAA and say so
+        pl.enable_anti_aliasing("ssaa" if off else "fxaa")
+    if not off:
+        pl.show(title=title or "slicerecon")
+        return None
+    from .meshio import atomic_path
+
+    try:
+        with atomic_path(shot) as tmp:
+            image = pl.screenshot(str(tmp), return_img=True)
+    finally:
+        pl.close()
+    return np.asarray(image)
+
+
+# ---------------------------------------------------------------- the command
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def run(args) -> int:
+    """Run ``slicerecon view`` on parsed arguments; returns the exit code (0)."""
+    names = None
+    if args.names is not None:
+        from .scene import read_names_file
+
+        names = read_names_file(args.names)
+    from .reconstruct import check_method
+
+    check_method(args.method)
+    if args.screenshot is None:
+        import os
+
+        if sys.platform.startswith("linux") and not os.environ.get("DISPLAY") \
+                and not os.environ.get("WAYLAND_DISPLAY"):
+            raise SliceReconError("no display to open a window on; use --screenshot out.png "
+                                  "to render off-screen")
+    parts = load_parts(args.file, label=args.label, method=args.method, names=names,
+                       show_progress=_stderr_is_tty())
+    render(parts, screenshot=args.screenshot, window=tuple(args.window), legend=args.legend,
+           title=Path(args.file).name)
+    if args.screenshot is not None:
+        print(f"{args.screenshot}: {len(parts)} surface(s), "
+              f"{sum(len(p['faces']) for p in parts)} faces, "
+              f"{args.window[0]}x{args.window[1]} px")
+    return 0
