@@ -353,3 +353,4 @@ def morph(P, Q, t, *, method: str = "circular", closed=None, samples=None) -> np
     pairs (a loop if the inputs are loops).
     """
     return correspond(P, Q, method=method, closed=closed, samples=samples).trajectory(t)
+from . import baselines as _baselines  # noqa: E402,F401  (registers li, cp, ci, lb, hp)

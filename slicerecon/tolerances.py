@@ -83,3 +83,11 @@ MEASURE_DEGENERATE_REL = 1e-9
 #: this value (theta about 89.4 degrees), so that motion along the curve counts as very large
 #: but finite distortion.
 DISTORTION_CAP = 100.0
+
+#: Closest Projection: a step between consecutive feet on Q longer than this many times the step
+#: between the samples on P tears Q (the stretch between is reached by no sample: not onto).
+CP_JUMP_RATIO = 10.0
+
+#: Heat Propagation: a grid link cut by the boundary keeps at least this fraction of the grid
+#: spacing (a node closer to the boundary is treated as this close; keeps the system well scaled).
+HP_MIN_LINK = 1e-3
