@@ -36,6 +36,9 @@ Timing.  Every Morph's ``path`` is travelled at uniform arc-length speed, as for
 (:class:`FramePaths`) also keep the method's own frames, at its own time ``t`` (for ``hp`` the
 level sets ``u = t``), through :meth:`FramePaths.at_time`.
 
+Verdicts.  ``cp`` returns where its map folds or tears; ``li``, ``ci``, ``lb`` and ``hp`` have no
+b-compatibility verdict (``Morph.compatibility`` is ``None``) and no ball-map (``Morph.ball``).
+
 Coordinates are in the units of the input curves (mm for slice contours), ``(x, y)``; both
 loops of a pair turn the same way (``Q`` is reversed if needed).
 """
@@ -929,8 +932,8 @@ def heat_field(boundaries, values, inside, *, spacing: float):
 def _region(P, Q, closed):
     """Boundary polylines and the inside test of the gap between ``P`` (0) and ``Q`` (1)."""
     if closed:
-        inP = bool(point_in_polygon(Q[:1], P)[0])
-        inQ = bool(point_in_polygon(P[:1], Q)[0])
+        inP = bool(point_in_polygon(Q, P).mean() > 0.5)    # Q inside P (a touch may put a
+        inQ = bool(point_in_polygon(P, Q).mean() > 0.5)    # point on the other curve)
         if not (inP or inQ):
             raise CompatibilityError("hp: the loops neither cross nor nest; there is no gap "
                                      "between them to carry heat")

@@ -43,6 +43,12 @@ PAIRS = {
     "offset_circles": (syn.offset_circles(), True),
     "s_strokes": (syn.s_strokes(), False),
     "apple_pear": (syn.apple_pear(), True),
+    # two ellipses crossing at four points: four stroke pairs
+    "crossed_ellipses": ((np.column_stack([10 * np.cos(np.linspace(0, 2 * np.pi, 160, endpoint=False)),
+                                           5 * np.sin(np.linspace(0, 2 * np.pi, 160, endpoint=False))]),
+                          np.column_stack([0.5 - 5 * np.sin(np.linspace(0, 2 * np.pi, 140, endpoint=False)),
+                                           0.3 + 10 * np.cos(np.linspace(0, 2 * np.pi, 140, endpoint=False))])),
+                         True),
 }
 
 
@@ -297,6 +303,8 @@ def test_split_at_crossings_of_offset_circles_and_s_strokes():
     for a, b in pieces:
         np.testing.assert_array_equal(a[[0, -1]], b[[0, -1]])
     np.testing.assert_array_equal(pieces[0][0][-1], pieces[1][0][0])
+    E, F = PAIRS["crossed_ellipses"][0]
+    assert len(split_at_crossings(E, F, closed=True)) == 4
     S, T = syn.s_strokes()
     sp = split_at_crossings(S, T, closed=False)
     assert len(sp) == 2
