@@ -229,13 +229,13 @@ def camera_for(bounds) -> list[tuple]:
     return [tuple(position), tuple(centre), tuple(up_vec)]
 
 
-def _fit_camera(cam, lo, hi, *, aspect: float, reserve_right: float = 0.0,
+def _fit_camera(cam, points, *, aspect: float, reserve_right: float = 0.0,
                 margin: float = 0.06) -> None:
-    """Move a perspective camera along its view line so the box ``lo..hi`` just fits.
+    """Move a perspective camera along its view line so ``points`` ``(n, 3)`` just fit.
 
-    The box's corners are projected on the camera's right and up axes; the distance is the
-    one at which they fill the view but for ``margin`` on each side and ``reserve_right``
-    (a fraction of the width, kept free for the legend).
+    The points are projected on the camera's right and up axes; the distance is the one at
+    which they fill the view but for ``margin`` on each side and ``reserve_right`` (a
+    fraction of the width, kept free for the legend).
     """
     pos, foc = np.array(cam.position, dtype=float), np.array(cam.focal_point, dtype=float)
     ahead = foc - pos
@@ -243,7 +243,7 @@ def _fit_camera(cam, lo, hi, *, aspect: float, reserve_right: float = 0.0,
     right = np.cross(ahead, np.array(cam.up, dtype=float))
     right /= np.linalg.norm(right)
     up = np.cross(right, ahead)
-    corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T - foc
+    corners = np.asarray(points, dtype=float) - foc
     u, v, depth = corners @ right, corners @ up, corners @ ahead
     t = np.tan(np.radians(cam.view_angle) / 2)
     usable = max(1.0 - reserve_right - 2 * margin, 0.2)
@@ -323,15 +323,22 @@ def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
         rows = len(entries)
         width = min(max(0.17, 130.0 / w[0]), 0.45)
         height = min(rows * max(0.032, 20.0 / w[1]) + 0.01, 0.95)
-        pl.add_legend(entries, bcolor=(0.97, 0.97, 0.97), border=False, face="rectangle",
-                      loc="center right", size=(width, height))
+        box = pl.add_legend(entries, bcolor=(0.97, 0.97, 0.97), border=False,
+                            face="rectangle", loc=None, size=(width, height))
+        # right edge, centred vertically (normalised viewport coordinates)
+        box.SetPosition(1.0 - width - 0.01, 0.5 - height / 2)
+        box.SetPosition2(width, height)
         reserve = width + 0.02
     if title:
         pl.add_text(title, position="lower_left", font_size=9, color="black")
     bounds = np.array([[p["vertices"].min(0), p["vertices"].max(0)] for p in parts])
     lo, hi = bounds[:, 0].min(0), bounds[:, 1].max(0)
     pl.camera_position = camera_for((lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
-    _fit_camera(pl.camera, lo, hi, aspect=w[0] / w[1], reserve_right=reserve)
+    # fit the surfaces' vertices (every k-th of them: a few hundred thousand are plenty)
+    allv = np.vstack([p["vertices"] for p in parts])
+    allv = allv[:: max(1, len(allv) // 200_000)]
+    _fit_camera(pl.camera, allv, aspect=w[0] / w[1],
+                reserve_right=reserve)
     pl.reset_camera_clipping_range()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # off-screen VTK builds use SSAA and say so
