@@ -326,6 +326,17 @@ def test_split_at_crossings_refuses_crossings_in_different_orders():
         split_at_crossings(P, Q, closed=False)
     with pytest.raises(CompatibilityError, match="different order"):
         correspond(P, Q, method="hp", samples=False, closed=False)
+    # closed up, P counter-clockwise and Q clockwise: in these orientations the crossings come
+    # in different orders; correspond reverses Q first, and then they agree
+    a0 = np.arctan2(2.0, 5.0)
+    lower = np.column_stack([5 + np.hypot(5, 2) * np.cos(np.linspace(a0, -np.pi - a0, 80)),
+                             -2 + np.hypot(5, 2) * np.sin(np.linspace(a0, -np.pi - a0, 80))])
+    Ql = np.vstack([Q, lower[1:-1]])
+    Pl = np.vstack([P, arc(5.0, 5.0, 0.0, np.pi, 60)[1:-1]])
+    with pytest.raises(CompatibilityError, match="crossings of the two loops"):
+        split_at_crossings(Pl, Ql, closed=True)
+    mo = correspond(Pl, Ql, method="li", samples=False)
+    assert mo.closed and len(mo) > len(Pl)
 
 
 # ------------------------------------------------------------------ every pair, every method
