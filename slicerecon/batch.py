@@ -1,0 +1,436 @@
+"""Batch reconstruction on Dask distributed: one task per (file, label), resumable.
+
+:func:`run_batch` reconstructs every label of every input file on a Dask cluster (a
+``LocalCluster`` of worker processes by default, or an existing scheduler), writes one mesh per
+(file, label) as ``DIR/<file stem>_<label>[_<name>].<format>`` and a ``DIR/summary.csv`` with
+one row per task.  Each mesh is made exactly as ``slicerecon FILE -o OUT --label N`` makes it
+(same reading, same method and options, same writer), so the files are byte-identical.
+
+Resuming: every mesh is written to a temporary name and renamed, so an output that exists is
+complete; a rerun skips it.  A task that fails is recorded in the summary with its error and
+does not stop the others.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import io
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import InputFileError, SliceReconError
+
+__all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
+           "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
+           "loft_options"]
+
+#: Columns of ``summary.csv``, in order.
+SUMMARY_FIELDS = ("file", "label", "name", "status", "seconds", "vertices", "faces",
+                  "volume", "output", "error")
+
+#: Seconds to wait for a scheduler given by address before giving up.
+SCHEDULER_TIMEOUT = 10.0
+
+_COMPOUND = (".nii.gz", ".seg.nrrd")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One (file, label) job: the input, the label (and its name) and the output path."""
+
+    file: str
+    label: int
+    name: str | None
+    output: str
+
+
+# ---------------------------------------------------------------- planning
+
+
+def expand_inputs(patterns) -> list[Path]:
+    """Files (or slice folders) matching one glob pattern or several, in natural order.
+
+    ``**`` matches any depth.  A pattern with no wildcard is taken as a path.
+
+    Raises
+    ------
+    InputFileError
+        A pattern that matches nothing (named in the message).
+    """
+    from natsort import natsorted
+
+    if isinstance(patterns, (str, os.PathLike)):
+        patterns = [patterns]
+    found: list[Path] = []
+    seen = set()
+    for pat in patterns:
+        pat = os.fspath(pat)
+        hits = glob.glob(pat, recursive=True) if glob.has_magic(pat) else \
+            ([pat] if os.path.exists(pat) else [])
+        if not hits:
+            raise InputFileError(f"no file matches {pat!r}")
+        for h in natsorted(hits):
+            key = os.path.abspath(h)
+            if key not in seen:
+                seen.add(key)
+                found.append(Path(h))
+    return found
+
+
+def parse_labels(text) -> list[int] | None:
+    """``"all"`` -> None; ``"1,2,5-7"`` -> ``[1, 2, 5, 6, 7]`` (sorted, unique, >= 1).
+
+    >>> parse_labels("3,1-2,3"), parse_labels("all")
+    ([1, 2, 3], None)
+
+    Raises
+    ------
+    SliceReconError
+        Anything else, naming ``--labels``.
+    """
+    if text is None or str(text).strip().lower() == "all":
+        return None
+    out = set()
+    for item in str(text).split(","):
+        item = item.strip()
+        try:
+            if "-" in item:
+                a, b = item.split("-", 1)
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                out.update(range(lo, hi + 1))
+            else:
+                out.add(int(item))
+        except ValueError:
+            raise SliceReconError(f"--labels takes 'all' or label numbers like 1,2,5-7; "
+                                  f"got {text!r}") from None
+    if min(out) < 1:
+        raise SliceReconError(f"--labels: labels are 1 or more (0 is background); got {text!r}")
+    return sorted(out)
+
+
+def _stem(path: Path) -> str:
+    name = path.name
+    for ext in _COMPOUND:
+        if name.lower().endswith(ext):
+            return name[: -len(ext)]
+    return path.stem if path.is_file() or path.suffix else name
+
+
+def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
+    """``DIR/<file stem>_<label>[_<name>].<fmt>`` (the name as :func:`slicerecon.cli.label_output_path` cleans it).
+
+    >>> output_path("out", "scans/case1.nii.gz", 6, "left kidney", "ply").as_posix()
+    'out/case1_6_left_kidney.ply'
+    """
+    from .cli import label_output_path
+
+    return label_output_path(Path(out_dir) / f"{_stem(Path(file))}.{fmt.lstrip('.')}",
+                             int(label), name)
+
+
+def loft_options(method: str, *, frames=None, cap: str = "smooth", smooth: bool = True) -> dict:
+    """The options ``slicerecon FILE -o OUT --label N`` passes to :func:`~slicerecon.reconstruct.reconstruct`.
+
+    Loft methods take ``frames``, ``cap`` and ``smooth`` (and ``progress``, off here);
+    volumetric methods take none.
+    """
+    from .reconstruct import check_method
+
+    if check_method(method).kind != "loft":
+        return {}
+    return {"frames": frames, "cap": cap, "smooth": smooth, "progress": False}
+
+
+def _one_line(exc: BaseException) -> str:
+    msg = str(exc) if isinstance(exc, SliceReconError) else f"{type(exc).__name__}: {exc}"
+    return " ".join(msg.split())
+
+
+# ---------------------------------------------------------------- what runs on a worker
+
+
+def probe_file(file: str, spacing=None) -> dict:
+    """What a worker reports about an input.
+
+    Returns ``{"labels": [...], "names": {label: name}}``, or ``{"error": one line}`` when the
+    file cannot be read (returned rather than raised, so a worker logs no traceback).
+    """
+    try:
+        from .volume import read_volume
+
+        vol = read_volume(file, spacing=spacing)
+    except Exception as exc:  # recorded in the summary as a failed row
+        return {"error": _one_line(exc)}
+    return {"labels": [int(v) for v in vol.labels_present()],
+            "names": {int(k): str(v) for k, v in (vol.label_names or {}).items()}}
+
+
+def run_task(file: str, label: int, output: str, method: str, options: dict,
+             spacing=None) -> dict:
+    """Reconstruct one label of one file and write it; returns its summary row.
+
+    Exactly what ``slicerecon FILE -o OUTPUT --label LABEL`` does: :func:`read_volume`,
+    :func:`reconstruct` with ``options``, :func:`write_mesh` (atomic).  Any exception is
+    caught and returned as a row with status ``failed`` and a one-line error.
+    """
+    t0 = time.perf_counter()
+    row = {"file": str(file), "label": int(label), "output": str(output)}
+    try:
+        from .meshio import write_mesh
+        from .reconstruct import reconstruct
+        from .volume import read_volume
+
+        vol = read_volume(file, spacing=spacing)
+        mesh = reconstruct(vol, label=int(label), method=method, **options)
+        write_mesh(mesh.vertices, mesh.faces, output)
+        row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,
+                   volume=mesh.volume, name=mesh.info.get("label_name", ""), error="")
+    except Exception as exc:  # recorded in the summary; the other tasks go on
+        row.update(status="failed", error=_one_line(exc))
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+# ---------------------------------------------------------------- the client side
+
+
+def write_summary(rows, path) -> Path:
+    """Write summary rows as CSV (columns :data:`SUMMARY_FIELDS`), atomically.
+
+    Rows are sorted by file and label; seconds and volume are written with 3 decimals.
+    """
+    def key(r):
+        lab = r.get("label")
+        return (str(r.get("file", "")), -1 if lab in (None, "") else int(lab))
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS, extrasaction="ignore",
+                       lineterminator="\n")
+    w.writeheader()
+    for r in sorted(rows, key=key):
+        out = {k: r.get(k, "") for k in SUMMARY_FIELDS}
+        for k in ("seconds", "volume"):
+            if out[k] not in ("", None):
+                out[k] = f"{float(out[k]):.3f}"
+        w.writerow({k: ("" if v is None else v) for k, v in out.items()})
+    from .meshio import atomic_path
+
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        tmp.write_text(buf.getvalue(), encoding="utf-8")
+    return p
+
+
+def _skipped_row(task: Task) -> dict:
+    from .mesh import signed_volume
+    from .meshio import read_mesh
+
+    V, F = read_mesh(task.output)
+    return {"file": task.file, "label": task.label, "name": task.name or "",
+            "status": "skipped", "seconds": 0.0, "vertices": len(V), "faces": len(F),
+            "volume": signed_volume(V, F), "output": task.output, "error": ""}
+
+
+def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
+    """Tasks and up-front failures from the probe of each file.
+
+    Parameters
+    ----------
+    files : list of Path
+    probes : list of dict or BaseException
+        :func:`probe_file` result for each file (possibly ``{"error": ...}``), or the
+        error its task raised.
+    out_dir : Path
+    labels : list of int or None
+        Labels wanted (None: every label present).
+    fmt : str
+        Mesh format (extension without dot).
+
+    Returns
+    -------
+    tasks : list of Task
+    failed : list of dict
+        Summary rows for files that could not be read and labels they do not hold.
+    """
+    tasks, failed = [], []
+    for f, probe in zip(files, probes):
+        if isinstance(probe, BaseException) or "error" in probe:
+            err = _one_line(probe) if isinstance(probe, BaseException) else probe["error"]
+            failed.append({"file": str(f), "label": "", "status": "failed", "error": err,
+                           "seconds": 0.0})
+            continue
+        present = probe["labels"]
+        want = present if labels is None else labels
+        if not want:
+            failed.append({"file": str(f), "label": "", "status": "failed", "seconds": 0.0,
+                           "error": f"{f.name}: holds no labels (every voxel is 0)"})
+        for lab in want:
+            if lab not in present:
+                failed.append({"file": str(f), "label": lab, "status": "failed", "seconds": 0.0,
+                               "error": f"{f.name}: label {lab} is not in the volume; labels "
+                                        f"present: {', '.join(map(str, present[:20]))}"})
+                continue
+            name = probe["names"].get(lab)
+            tasks.append(Task(str(f), int(lab), name,
+                              str(output_path(out_dir, f, lab, name, fmt))))
+    return tasks, failed
+
+
+class _Cluster:
+    """A Dask client: the caller's, one on a scheduler address, or a new LocalCluster."""
+
+    def __init__(self, *, client=None, scheduler=None, workers=None):
+        self.client, self._own = client, []
+        if client is not None:
+            return
+        from distributed import Client
+
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise SliceReconError(f"cannot reach the Dask scheduler at {scheduler!r} "
+                                      f"({_one_line(exc)})") from None
+            self._own = [self.client]
+            return
+        from distributed import LocalCluster
+
+        n = int(workers) if workers is not None else max(1, min(os.cpu_count() or 1, 8))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
+        self.client = Client(cluster)
+        self._own = [self.client, cluster]
+
+    def close(self):
+        for obj in self._own:
+            obj.close()
+
+
+def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: str = "ply",
+              options: dict | None = None, spacing=None, client=None, scheduler=None,
+              workers: int | None = None, progress: bool = False) -> list[dict]:
+    """Reconstruct every (file, label) on Dask distributed; write meshes and ``summary.csv``.
+
+    Parameters
+    ----------
+    inputs : str, Path or list of them
+        Glob pattern(s) or paths of segmented stacks (anything
+        :func:`~slicerecon.volume.read_volume` reads).
+    out_dir : str or Path
+        Output folder (made if missing): ``<file stem>_<label>[_<name>].<fmt>`` per task and
+        ``summary.csv`` (columns :data:`SUMMARY_FIELDS`, status ``ok``/``skipped``/``failed``).
+    labels : list of int or None
+        Labels to reconstruct in each file; None for every label present.  A label a file
+        lacks is a failed row for that file.
+    method : str, optional
+        Reconstruction method (default :data:`~slicerecon.reconstruct.DEFAULT_METHOD`).
+    fmt : str
+        Mesh format: ``ply``, ``stl``, ``obj``, ``vtp`` or ``vtk``.
+    options : dict, optional
+        Options to the method; default :func:`loft_options` (the CLI's defaults).
+    spacing : (dz, dy, dx) float, optional
+        Override every file's spacing, mm.
+    client : distributed.Client, optional
+        Use this client (it is left open).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); the workers must see
+        the inputs and ``out_dir`` at the same paths.
+    workers : int, optional
+        Worker processes of the default ``LocalCluster`` (one thread each; default the
+        number of CPUs, at most 8).
+    progress : bool
+        A tqdm progress bar over finished tasks (on stderr).
+
+    Returns
+    -------
+    list of dict
+        The summary rows, sorted by file and label.
+
+    Raises
+    ------
+    InputFileError
+        A pattern that matches nothing; two inputs with one stem (their outputs would
+        collide).
+    SliceReconError
+        An unknown method or format, an unreachable scheduler.
+
+    Notes
+    -----
+    Outputs are written to a temporary name and renamed, so an existing output is complete
+    and a rerun skips it (status ``skipped``; vertices, faces and volume read back from the
+    file).  The meshes are byte-identical to ``slicerecon FILE -o OUT --label N`` with the
+    same method and options: each task runs the same code on one label, and the writers
+    put nothing that varies (no time stamp) in the files.
+    """
+    from .meshio import MESH_FORMATS
+    from .reconstruct import DEFAULT_METHOD, check_method
+
+    method = DEFAULT_METHOD if method is None else method
+    check_method(method)
+    ext = "." + str(fmt).lower().lstrip(".")
+    if ext not in MESH_FORMATS:
+        raise SliceReconError(f"--format must be one of "
+                              f"{', '.join(e.lstrip('.') for e in MESH_FORMATS)}; got {fmt!r}")
+    opts = loft_options(method) if options is None else dict(options)
+    files = expand_inputs(inputs)
+    stems: dict[str, Path] = {}
+    for f in files:
+        other = stems.setdefault(_stem(f), f)
+        if other is not f:
+            raise InputFileError(f"{other} and {f} have the same stem {_stem(f)!r}; their "
+                                 "outputs would collide (batch them separately)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    cluster = _Cluster(client=client, scheduler=scheduler, workers=workers)
+    try:
+        c = cluster.client
+        pf = c.map(probe_file, [str(f) for f in files], spacing=spacing, pure=False)
+        probes = []
+        for fut in pf:
+            try:
+                probes.append(fut.result())
+            except Exception as exc:
+                probes.append(exc)
+        tasks, rows = plan_tasks(files, probes, out, labels=labels, fmt=ext.lstrip("."))
+        todo = []
+        for t in tasks:
+            if os.path.exists(t.output):
+                try:
+                    rows.append(_skipped_row(t))
+                    continue
+                except SliceReconError:
+                    pass  # not a readable mesh after all: make it again
+            todo.append(t)
+        futures = {c.submit(run_task, t.file, t.label, t.output, method, opts, spacing,
+                            pure=False): t for t in todo}
+        bar = tqdm(total=len(futures), desc="tasks", unit="task", disable=not progress)
+        try:
+            for fut in as_completed(futures):
+                t = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the worker died, or the task could not run
+                    row = {"file": t.file, "label": t.label, "status": "failed",
+                           "output": t.output, "error": _one_line(exc)}
+                row.setdefault("name", t.name or "")
+                if not row.get("name"):
+                    row["name"] = t.name or ""
+                rows.append(row)
+                bar.update(1)
+        finally:
+            bar.close()
+    finally:
+        cluster.close()
+    write_summary(rows, out / "summary.csv")
+    return sorted(rows, key=lambda r: (str(r["file"]),
+                                       -1 if r.get("label") in (None, "") else int(r["label"])))

@@ -1,0 +1,109 @@
+"""The ``slicerecon batch`` subcommand: many stacks, every label, on Dask distributed.
+
+``slicerecon batch 'inputs/*.nii.gz' --out DIR`` reconstructs each label of each matching file
+as its own task on a Dask cluster (a local one of ``--workers`` processes, or the scheduler at
+``--scheduler ADDRESS``), with a progress bar over finished tasks.  Meshes are written as
+``DIR/<file stem>_<label>[_<name>].<format>``, byte-identical to ``slicerecon FILE -o OUT
+--label N``; ``DIR/summary.csv`` has one row per task.  Rerunning skips the outputs that
+exist.  Exit code 0 when every task succeeded or was skipped, 1 when some failed (see the
+summary), 2 for bad options or a pattern that matches nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import SliceReconError, SpacingError
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``batch`` subparser to an ``argparse`` subparsers object and return it."""
+    from .reconstruct import DEFAULT_METHOD
+
+    p = subparsers.add_parser(
+        "batch", prog="slicerecon batch",
+        help="reconstruct many stacks, one Dask task per (file, label), resumable",
+        description="Reconstruct every label of every input on Dask distributed: one task per "
+                    "(file, label), outputs DIR/<stem>_<label>[_<name>].<format> identical to "
+                    "single runs, DIR/summary.csv with a row per task (ok, skipped, failed). "
+                    "A rerun skips outputs that exist. Exit code 1 if a task failed.")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="glob pattern(s) or files, e.g. 'inputs/*.nii.gz' (quote the pattern)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
+    p.add_argument("--labels", default="all", metavar="LIST",
+                   help="labels to reconstruct in each file: 'all' (default) or e.g. 1,2,5-7")
+    p.add_argument("--method", default=DEFAULT_METHOD,
+                   help=f"reconstruction method (default: {DEFAULT_METHOD})")
+    p.add_argument("--format", default="ply", metavar="EXT",
+                   help="mesh format: ply (default), stl, obj, vtp, vtk")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local cluster (default: number of CPUs, at "
+                        "most 8); one thread each")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="use the running Dask scheduler at ADDRESS (e.g. tcp://host:8786) "
+                        "instead of a local cluster; workers must see the same paths")
+    p.add_argument("--spacing", nargs=3, default=None, metavar=("DZ", "DY", "DX"),
+                   help="voxel spacing in mm for every file, overriding the files'")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="loft methods: in-between steps per slab (as the main command)")
+    p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
+                   help="loft methods: how objects close where they end (default: smooth)")
+    p.add_argument("--no-smooth", dest="smooth", action="store_false",
+                   help="loft methods: use the raw marching-squares contours")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary line")
+    p.set_defaults(func=run)
+    return p
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def run(args) -> int:
+    """Run ``slicerecon batch`` on parsed arguments; returns the exit code (0, or 1 if a task failed)."""
+    from .batch import loft_options, parse_labels, run_batch
+    from .reconstruct import check_method
+
+    labels = parse_labels(args.labels)
+    check_method(args.method)
+    if args.workers is not None and args.workers < 1:
+        raise SliceReconError(f"--workers must be 1 or more; got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise SliceReconError("--workers sizes the local cluster; with --scheduler the "
+                              "cluster's own workers run the tasks (give one or the other)")
+    if args.frames is not None and args.frames < 2:
+        raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
+    spacing = None
+    if args.spacing is not None:
+        from .volume import validate_spacing
+
+        try:
+            spacing = validate_spacing([float(v) for v in args.spacing], name="--spacing")
+        except ValueError as exc:
+            if isinstance(exc, SpacingError):
+                raise
+            raise SpacingError(f"--spacing takes three numbers DZ DY DX in mm; got "
+                               f"{' '.join(args.spacing)}") from None
+    options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    rows = run_batch(args.inputs, args.out, labels=labels, method=args.method,
+                     fmt=args.format, options=options, spacing=spacing,
+                     scheduler=args.scheduler, workers=args.workers,
+                     progress=not args.quiet and _stderr_is_tty())
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "skipped", "failed")}
+    if not args.quiet:
+        print(f"{args.out}/summary.csv: {counts['ok']} ok, {counts['skipped']} skipped, "
+              f"{counts['failed']} failed")
+        for r in rows:
+            if r["status"] == "failed":
+                lab = f" label {r['label']}" if r.get("label") not in (None, "") else ""
+                err, own = r["error"], f"{Path(r['file']).name}: "
+                err = err[len(own):] if err.startswith(own) else err
+                print(f"  failed: {r['file']}{lab}: {err}", file=sys.stderr)
+    return 1 if counts["failed"] else 0

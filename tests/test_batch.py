@@ -1,0 +1,244 @@
+"""``slicerecon batch``: one Dask task per (file, label), summary, failures, resume, bytes."""
+
+import csv
+import logging
+import os
+
+import numpy as np
+import pytest
+
+from slicerecon import cli
+from slicerecon.batch import (SUMMARY_FIELDS, expand_inputs, output_path, parse_labels,
+                              run_batch, run_task)
+from slicerecon.errors import InputFileError, SliceReconError
+from slicerecon.mesh import signed_volume
+from slicerecon.meshio import read_mesh
+from slicerecon.synthetic import make_stack, sphere, two_objects, write_stack
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A LocalCluster of two worker processes, one thread each, closed after the module."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.ERROR) as lc, \
+            Client(lc) as client:
+        yield lc, client
+
+
+@pytest.fixture
+def stacks(tmp_path):
+    """Three good stacks (four labels in all, one of them named) and one corrupt file."""
+    import SimpleITK as sitk
+
+    d = tmp_path / "in"
+    d.mkdir()
+    labels, geo = make_stack(two_objects(label_map=True), spacing=(3.0, 1.0, 1.0))
+    write_stack(d / "pair.nii.gz", labels, geo.spacing, geo.origin)
+    labels, geo = make_stack(sphere(radius=9.0), spacing=(2.5, 1.0, 1.0))
+    write_stack(d / "ball.nrrd", labels, geo.spacing, geo.origin)
+    labels, geo = make_stack(sphere(radius=7.0, center=(1.0, -2.0, 0.5)), spacing=(2.0, 0.8, 0.8))
+    img = sitk.GetImageFromArray(labels)
+    img.SetSpacing(geo.spacing[::-1])
+    img.SetOrigin(geo.origin)
+    img.SetMetaData("Segment0_Name", "left kidney")
+    img.SetMetaData("Segment0_LabelValue", "1")
+    sitk.WriteImage(img, str(d / "named.nrrd"))
+    (d / "broken.nii.gz").write_bytes(b"this is not an image")
+    return d
+
+
+def read_summary(out):
+    with open(out / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return rows
+
+
+def by_key(rows):
+    return {(os.path.basename(r["file"]), str(r["label"])): r for r in rows}
+
+
+@pytest.fixture
+def main(monkeypatch, capsys):
+    """The CLI with ``batch`` wired in, as the lead's ``_OPTIONAL_SUBCOMMANDS`` will do."""
+    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "batch", "batch_cli")
+
+    def call(*args):
+        code = cli.main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        return code, out, err
+    return call
+
+
+# ---------------------------------------------------------------- the whole run
+
+
+def test_batch_summary_failure_resume_and_identical_bytes(tmp_path, stacks, cluster, main):
+    lc, client = cluster
+    out = tmp_path / "out"
+    code, stdout, err = main("batch", str(stacks / "*"), "--out", out,
+                             "--scheduler", lc.scheduler_address)
+    assert code == 1, err  # one file failed
+    assert "4 ok, 0 skipped, 1 failed" in stdout
+    assert "broken.nii.gz" in err and err.count("\n") == 1
+
+    rows = by_key(read_summary(out))
+    assert set(rows) == {("pair.nii.gz", "1"), ("pair.nii.gz", "2"), ("ball.nrrd", "1"),
+                         ("named.nrrd", "1"), ("broken.nii.gz", "")}
+    bad = rows[("broken.nii.gz", "")]
+    assert bad["status"] == "failed" and bad["error"].startswith("broken.nii.gz: ")
+    assert "\n" not in bad["error"] and bad["output"] == ""
+    names = {"pair_1.ply", "pair_2.ply", "ball_1.ply", "named_1_left_kidney.ply"}
+    assert {p.name for p in out.iterdir()} == names | {"summary.csv"}
+    assert rows[("named.nrrd", "1")]["name"] == "left kidney"
+    for key, r in rows.items():
+        if r["status"] != "ok":
+            continue
+        V, F = read_mesh(r["output"])
+        assert (int(r["vertices"]), int(r["faces"])) == (len(V), len(F))
+        # PLY stores float32 positions: the volume agrees to float32 round-off
+        assert float(r["volume"]) == pytest.approx(signed_volume(V, F), rel=1e-5)
+        assert float(r["volume"]) > 0 and float(r["seconds"]) > 0
+
+    # byte-identical to the main job on one file and one label, run in this process
+    single = tmp_path / "single"
+    single.mkdir()
+    for (fname, lab), r in rows.items():
+        if r["status"] != "ok":
+            continue
+        one = single / f"{fname}_{lab}.ply"
+        code, _, err = main(stacks / fname, "-o", one, "--label", lab, "-q")
+        assert code == 0, err
+        assert one.read_bytes() == open(r["output"], "rb").read(), (fname, lab)
+
+    # a rerun skips every finished output and leaves it untouched
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")}
+    code, stdout, _ = main("batch", str(stacks / "*"), "--out", out,
+                           "--scheduler", lc.scheduler_address)
+    assert code == 1 and "0 ok, 4 skipped, 1 failed" in stdout
+    again = by_key(read_summary(out))
+    assert {k for k, r in again.items() if r["status"] == "skipped"} == \
+        {k for k, r in rows.items() if r["status"] == "ok"}
+    for k, r in again.items():
+        if r["status"] == "skipped":
+            assert (r["vertices"], r["faces"], r["volume"]) == \
+                (rows[k]["vertices"], rows[k]["faces"], rows[k]["volume"])
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")} == stamps
+
+    # remove one output: only that task runs again, to the same bytes
+    first = out / "pair_2.ply"
+    kept = first.read_bytes()
+    first.unlink()
+    rows3 = run_batch(str(stacks / "[pn]*"), out, client=client)
+    assert [(os.path.basename(r["file"]), r["label"], r["status"]) for r in rows3] == [
+        ("named.nrrd", 1, "skipped"), ("pair.nii.gz", 1, "skipped"), ("pair.nii.gz", 2, "ok")]
+    assert first.read_bytes() == kept
+
+
+def test_failing_tasks_are_recorded_and_do_not_stop_the_others(tmp_path, stacks, cluster):
+    _, client = cluster
+    out = tmp_path / "out"
+    # an option no method takes: every task raises on its worker
+    rows = run_batch([stacks / "pair.nii.gz", stacks / "ball.nrrd"], out, method="mc",
+                     options={"bogus": 1}, client=client)
+    assert [r["status"] for r in rows] == ["failed"] * 3
+    assert all("unexpected keyword argument 'bogus'" in r["error"] for r in rows)
+    assert [p.name for p in out.iterdir()] == ["summary.csv"]
+    # a label a file lacks fails for that file alone; the other labels are made
+    rows = run_batch([stacks / "pair.nii.gz", stacks / "ball.nrrd"], out, method="mc",
+                     labels=[2], client=client)
+    got = {(os.path.basename(r["file"]), r["status"]) for r in rows}
+    assert got == {("ball.nrrd", "failed"), ("pair.nii.gz", "ok")}
+    (lack,) = [r for r in rows if r["status"] == "failed"]
+    assert "label 2 is not in the volume" in lack["error"]
+    assert sorted(p.name for p in out.iterdir()) == ["pair_2.ply", "summary.csv"]
+    assert list(read_summary(out)[0]) == list(SUMMARY_FIELDS)
+
+
+def test_default_local_cluster_and_other_format(tmp_path, stacks):
+    out = tmp_path / "out"
+    rows = run_batch(stacks / "ball.nrrd", out, method="mc", fmt="vtp", workers=1)
+    assert [(r["status"], os.path.basename(r["output"])) for r in rows] == [("ok", "ball_1.vtp")]
+    V, F = read_mesh(out / "ball_1.vtp")
+    # marching cubes on a 9 mm ball: its volume within 10 % of 4/3 pi r^3
+    assert signed_volume(V, F) == pytest.approx(4 / 3 * np.pi * 9.0 ** 3, rel=0.1)
+
+
+def test_run_task_in_process_matches_its_row(tmp_path, stacks):
+    row = run_task(str(stacks / "ball.nrrd"), 1, str(tmp_path / "b.stl"), "mc", {})
+    V, F = read_mesh(tmp_path / "b.stl")
+    assert row["status"] == "ok" and row["faces"] == len(F)
+    bad = run_task(str(stacks / "broken.nii.gz"), 1, str(tmp_path / "x.ply"), "mc", {})
+    assert bad["status"] == "failed" and bad["error"].startswith("broken.nii.gz:")
+    assert not (tmp_path / "x.ply").exists()
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--labels", "1,x"], "--labels takes"),
+    (["--labels", "0"], "0 is background"),
+    (["--labels", "3-1"], "--labels takes"),
+    (["--workers", "0"], "--workers must be 1 or more"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "one or the other"),
+    (["--format", "xyz"], "--format must be one of"),
+    (["--method", "nope"], "unknown method"),
+    (["--spacing", "1", "0", "1"], "spacing"),
+    (["--spacing", "1", "a", "1"], "three numbers"),
+    (["--frames", "1"], "--frames must be at least 2"),
+])
+def test_bad_options_exit_2(tmp_path, stacks, main, extra, match):
+    code, _, err = main("batch", stacks / "ball.nrrd", "--out", tmp_path / "o", *extra)
+    assert code == 2
+    assert err.startswith("slicerecon: error:") and err.count("\n") == 1 and match in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_glob_matching_nothing_is_one_line_exit_2(tmp_path, main):
+    code, out, err = main("batch", str(tmp_path / "inputs" / "*.nii.gz"), "--out", tmp_path / "o")
+    assert code == 2 and out == ""
+    assert err == f"slicerecon: error: no file matches {str(tmp_path / 'inputs' / '*.nii.gz')!r}\n"
+
+
+def test_inputs_with_one_stem_are_refused(tmp_path, stacks, main):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "ball.nrrd").write_bytes((stacks / "ball.nrrd").read_bytes())
+    code, _, err = main("batch", stacks / "ball.nrrd", other / "ball.nrrd", "--out", tmp_path / "o")
+    assert code == 2 and "same stem 'ball'" in err
+
+
+def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, stacks, main, monkeypatch):
+    import slicerecon.batch as batch
+
+    monkeypatch.setattr(batch, "SCHEDULER_TIMEOUT", 1.0)
+    code, _, err = main("batch", stacks / "ball.nrrd", "--out", tmp_path / "o",
+                        "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and "cannot reach the Dask scheduler" in err and err.count("\n") == 1
+
+
+# ---------------------------------------------------------------- pieces
+
+
+def test_parse_labels_and_output_path():
+    assert parse_labels("all") is None and parse_labels(None) is None
+    assert parse_labels(" 5, 1-3 ,2") == [1, 2, 3, 5]
+    for bad in ("", "a", "1,,2", "-1", "2-"):
+        with pytest.raises(SliceReconError, match="--labels"):
+            parse_labels(bad)
+    assert output_path("o", "x/case.nii.gz", 3, None, "ply").as_posix() == "o/case_3.ply"
+    assert output_path("o", "x/seg.seg.nrrd", 1, "a/b", ".stl").as_posix() == "o/seg_1_a_b.stl"
+    assert output_path("o", "x/stack.tif", 12, "", "obj").as_posix() == "o/stack_12.obj"
+
+
+def test_expand_inputs_natural_order_and_dedup(tmp_path):
+    for n in ("s10.nrrd", "s2.nrrd", "s1.nrrd"):
+        (tmp_path / n).write_bytes(b"")
+    got = expand_inputs([str(tmp_path / "s*.nrrd"), tmp_path / "s2.nrrd"])
+    assert [p.name for p in got] == ["s1.nrrd", "s2.nrrd", "s10.nrrd"]
+    with pytest.raises(InputFileError, match="no file matches"):
+        expand_inputs(tmp_path / "missing.nrrd")
