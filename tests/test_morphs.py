@@ -31,8 +31,10 @@ def ellipse_tangent(x, a, b, centre):
 def test_registry_holds_the_b_morphs():
     for name in ("linear", "circular", "parabolic"):
         assert MORPHS[name].family == "b-morph" and MORPHS[name].name == name
-    with pytest.raises(MethodError, match="valid morphs: circular, linear, parabolic"):
+    with pytest.raises(MethodError, match="valid morphs: ") as err:
         correspond(circle(20), circle(20, 0.5), method="heat")
+    listed = str(err.value).split("valid morphs: ")[1].split(", ")
+    assert sorted(listed) == sorted(MORPHS)  # every registered morph is offered
     with pytest.raises(MethodError, match="already registered"):
         register(MorphSpec("linear", MORPHS["linear"].correspond, "b-morph", "again"))
 
