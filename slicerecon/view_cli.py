@@ -4,7 +4,8 @@
 ``.obj``, ``.off``, ``.vtp``, ``.vtk``), a labelled scene (``.vtm``, or a ``.vtp`` with a
 ``label`` cell array, as :func:`slicerecon.scene.write_scene` writes them), or an input stack
 (anything :func:`slicerecon.volume.read_volume` reads, or a DICOM RTSTRUCT), which it
-reconstructs first: one label with ``--label N``, else every label as a scene.  Each label
+reconstructs first: the labels of ``--label`` (``N`` or a list ``1,4,7-9``), else every
+label, as a scene.  Each label
 has its colour (:mod:`slicerecon.scene`) and an entry with its name in the legend.
 ``--screenshot out.png`` renders off-screen instead (no display needed) and writes the PNG.
 """
@@ -42,8 +43,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "With --screenshot, render off-screen to a PNG instead of opening a "
                     "window.")
     p.add_argument("file", metavar="FILE", help="mesh, scene, or segmented stack")
-    p.add_argument("--label", type=int, default=None, metavar="N",
-                   help="show only label N (of a stack, a scene, or an RTSTRUCT's ROI number)")
+    p.add_argument("--label", default=None, metavar="N",
+                   help="show only label N, or labels like 1,4,7-9 (of a stack, a scene, or an "
+                        "RTSTRUCT's ROI numbers); default: every label")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"stack input: reconstruction method (default: {DEFAULT_METHOD})")
     p.add_argument("--names", default=None, metavar="FILE",
@@ -59,10 +61,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 # ---------------------------------------------------------------- loading
-
-
-def _part(label, name, color, V, F) -> dict:
-    return {"label": int(label), "name": name, "color": color, "vertices": V, "faces": F}
 
 
 def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
@@ -84,10 +82,13 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
                                   "needs a voxel stack (use a loft method)")
         rois = [r for r in read_rtstruct(path).rois if r.n_planes >= 2]
         if label is not None:
-            rois = [r for r in rois if r.number == label]
-            if not rois:
-                raise SliceReconError(f"{src}: no ROI number {label} with contours on two "
-                                      "planes or more ('slicerecon info' lists them)")
+            have = {r.number for r in rois}
+            missing = [lab for lab in label if lab not in have]
+            if missing:
+                raise SliceReconError(f"{src}: no ROI number {', '.join(map(str, missing))} "
+                                      "with contours on two planes or more ('slicerecon info' "
+                                      "lists them)")
+            rois = [r for r in rois if r.number in set(label)]
         jobs = [(r.number, r.name, lambda r=r: loft_stack(
             r.stack_contours(sample_spacing=1.0, smooth=True, resolution=1.0),
             method=spec.name)[:2]) for r in rois]
@@ -95,7 +96,14 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
         from .volume import read_volume
 
         volume = read_volume(path)
-        labels = [int(label)] if label is not None else [int(v) for v in volume.labels_present()]
+        present = [int(v) for v in volume.labels_present()]
+        labels = list(label) if label is not None else present
+        missing = [lab for lab in labels if lab not in present]
+        if missing:
+            from .errors import LabelError
+
+            raise LabelError(f"{src}: label {', '.join(map(str, missing))} is not in the "
+                             f"volume; labels present: {', '.join(map(str, present[:20]))}")
         jobs = [(lab, volume.label_names.get(lab),
                  lambda lab=lab: reconstruct(volume, label=lab, method=method)) for lab in labels]
     from tqdm import tqdm
@@ -127,7 +135,7 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     return meshes
 
 
-def load_parts(path, *, label: int | None = None, method: str | None = None, names=None,
+def load_parts(path, *, label=None, method: str | None = None, names=None,
                show_progress: bool = False) -> list[dict]:
     """What ``slicerecon view`` shows: one part per label, with its name and colour.
 
@@ -135,8 +143,8 @@ def load_parts(path, *, label: int | None = None, method: str | None = None, nam
     ----------
     path : str or Path
         A mesh, a scene (``.vtm``, ``.vtp``) or an input stack (see the module docstring).
-    label : int, optional
-        Keep only this label (for a stack, reconstruct only it).
+    label : int or sequence of int, optional
+        Keep only this label or these labels (for a stack, reconstruct only them).
     method : str, optional
         Reconstruction method for a stack (default
         :data:`slicerecon.reconstruct.DEFAULT_METHOD`).
@@ -165,6 +173,8 @@ def load_parts(path, *, label: int | None = None, method: str | None = None, nam
     if not p.exists():
         raise InputFileError(f"{p}: no such file or directory")
     method = DEFAULT_METHOD if method is None else method
+    if label is not None:
+        label = sorted({int(label)} if np.ndim(label) == 0 else {int(v) for v in label})
     suffix = p.suffix.lower()
     if p.is_file() and suffix in MESH_SUFFIXES:
         from .mesh import Mesh
@@ -181,13 +191,14 @@ def load_parts(path, *, label: int | None = None, method: str | None = None, nam
             V, F = read_mesh(p)
             meshes = [Mesh(V, F, {"label": 1, "label_name": p.stem})]
         if label is not None:
-            keep = [m for m in meshes if m.info.get("label") == label]
-            if not keep:
+            have = [m.info.get("label") for m in meshes]
+            missing = [lab for lab in label if lab not in have]
+            if missing:
                 from .errors import LabelError
 
-                have = ", ".join(str(m.info.get("label")) for m in meshes)
-                raise LabelError(f"{p.name}: no label {label}; labels in the file: {have}")
-            meshes = keep
+                raise LabelError(f"{p.name}: no label {', '.join(map(str, missing))}; labels "
+                                 f"in the file: {', '.join(map(str, have))}")
+            meshes = [m for m in meshes if m.info.get("label") in label]
     else:
         meshes = _stack_meshes(p, label=label, method=method, show_progress=show_progress)
     return scene_parts(meshes, names=names)
@@ -376,6 +387,15 @@ def run(args) -> int:
     from .reconstruct import check_method
 
     check_method(args.method)
+    label = None
+    if args.label is not None:
+        from .batch import parse_labels
+
+        try:
+            label = parse_labels(args.label)
+        except SliceReconError:
+            raise SliceReconError(f"--label takes a label number or a list like 1,4,7-9; "
+                                  f"got {args.label!r}") from None
     if args.screenshot is None:
         import os
 
@@ -383,7 +403,7 @@ def run(args) -> int:
                 and not os.environ.get("WAYLAND_DISPLAY"):
             raise SliceReconError("no display to open a window on; use --screenshot out.png "
                                   "to render off-screen")
-    parts = load_parts(args.file, label=args.label, method=args.method, names=names,
+    parts = load_parts(args.file, label=label, method=args.method, names=names,
                        show_progress=_stderr_is_tty())
     render(parts, screenshot=args.screenshot, window=tuple(args.window), legend=args.legend,
            title=Path(args.file).name)

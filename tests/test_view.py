@@ -118,6 +118,7 @@ def test_load_parts_of_plain_mesh_and_scene(tmp_path, meshes):
     assert [(p["label"], p["name"]) for p in parts] == [(1, "label_1"), (2, "right")]
     with pytest.raises(LabelError, match="no label 7"):
         load_parts(tmp_path / "s.vtm", label=7)
+    assert [p["label"] for p in load_parts(tmp_path / "s.vtm", label=[2])] == [2]
     with pytest.raises(InputFileError, match="no such file"):
         load_parts(tmp_path / "missing.ply")
 
@@ -134,6 +135,9 @@ def test_load_parts_of_a_stack_reconstructs_each_label(stack_file):
         np.testing.assert_array_equal(p["vertices"], m.vertices)
     (only,) = load_parts(stack_file, label=2, method="mc")
     assert only["label"] == 2
+    assert [p["label"] for p in load_parts(stack_file, label=[2, 1], method="mc")] == [1, 2]
+    with pytest.raises(LabelError, match="label 3 is not in the volume"):
+        load_parts(stack_file, label=[1, 3], method="mc")
 
 
 def test_a_label_the_method_fails_on_is_skipped_with_a_warning(stack_file, monkeypatch):
@@ -180,6 +184,8 @@ def test_camera_looks_along_the_thinnest_axis_from_its_negative_side():
 
 @pytest.mark.parametrize("args, match", [
     (["--window", "10", "10"], "from 16 to 8192"),
+    (["--label", "x", "--screenshot", "x.png"], "--label takes a label number"),
+    (["--label", "9", "--screenshot", "x.png"], "no label 9"),
     (["--screenshot", "x.jpg"], r"\.png"),
     (["--screenshot", "nodir/x.png"], "does not exist"),
     (["--method", "nope", "--screenshot", "x.png"], "unknown method"),
