@@ -83,11 +83,10 @@ DEFAULT_SAMPLES = 512
 #: Default number of time steps ``T``: ``epsilon = 1 / T``.
 DEFAULT_STEPS = 128
 
-#: Default number of columns of the stacked surface on the shorter curve: its samples are
-#: ``min(L_P, L_Q) / DEFAULT_SURFACE_SAMPLES`` apart, coarser than the 2D measures' ``u`` and
-#: than the pairs of the registered morphs at their default sampling (at least 128 samples per
-#: curve), so that the surface's vertices are not mostly points on straight chords between
-#: pairs (whose cotangent mean curvature alternates between 0 and twice the true value).
+#: Default number of columns of the stacked surface (samples of its departure curve): no more
+#: than the registered morphs' pairs per curve at their default sampling (at least 128), so
+#: that the surface's vertices are not mostly points on straight chords between pairs (whose
+#: cotangent mean curvature alternates between 0 and twice the true value).
 DEFAULT_SURFACE_SAMPLES = 128
 
 #: Default number of frames (in-between curves, both ends included) of the stacked surface.
@@ -340,16 +339,38 @@ def _travel_per_sample(S: Sampling) -> np.ndarray:
     return np.linalg.norm(np.diff(S.X, axis=0), axis=-1).sum(axis=0)
 
 
+def _cross(u, v):
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _quad_area(a0, b0, b1, a1):
+    """Area of the quads ``a0 b0 b1 a1`` swept by the segment ``a0 b0`` moving to ``a1 b1``.
+
+    ``|(b1 - a0) x (a1 - b0)| / 2`` (the shoelace formula) where the two segments do not
+    cross; where they cross (the segment turns about a point inside it, as at a crossing of
+    ``P`` and ``Q``) the quad is a bow-tie and its area is that of its two lobes.
+    """
+    area = 0.5 * np.abs(_cross(b1 - a0, a1 - b0))
+    e0, e1 = b0 - a0, b1 - a1
+    den = _cross(e0, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = _cross(a1 - a0, e1) / den
+        mu = _cross(a1 - a0, e0) / den
+    tie = (np.abs(den) > ABS_ZERO) & (lam > 0) & (lam < 1) & (mu > 0) & (mu < 1)
+    if np.any(tie):
+        x = a0[tie] + lam[tie][:, None] * e0[tie]
+        area[tie] = 0.5 * (np.abs(_cross(a0[tie] - x, a1[tie] - x))
+                           + np.abs(_cross(b0[tie] - x, b1[tie] - x)))
+    return area
+
+
 def _distortion_per_sample(S: Sampling) -> np.ndarray:
     A, B = _segment_ends(S.X, S.closed)            # p_t, p'_t over all t
     L = np.linalg.norm(B - A, axis=-1)              # (T+1, s)
     Vp = np.linalg.norm(np.diff(A, axis=0), axis=-1)  # (T, s)
     Vq = np.linalg.norm(np.diff(B, axis=0), axis=-1)
     num = 0.25 * (L[:-1] + L[1:]) * (Vp + Vq)
-    # quad p_t, p'_t, p'_{t+e}, p_{t+e}: area = |diagonal x diagonal| / 2
-    d1 = B[1:] - A[:-1]
-    d2 = A[1:] - B[:-1]
-    area = 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
+    area = _quad_area(A[:-1], B[:-1], B[1:], A[1:])
     scale = S.spacing * max(float(np.mean(Vp)), ABS_ZERO)
     moving = num > ABS_ZERO * scale
     ratio = np.ones_like(num)
@@ -364,11 +385,15 @@ def _stretch_total(S: Sampling) -> float:
 
 
 def _barycentric(a, b, c, x):
-    """Barycentric coordinates (..., 3) of x in triangles (a, b, c) and a degeneracy mask."""
+    """Barycentric coordinates (..., 3) of x in triangles (a, b, c) and a degeneracy mask.
+
+    Degenerate: the height of ``c`` over the line ``ab`` is at most ``MEASURE_DEGENERATE_REL``
+    times the longer of the steps ``a -> x`` and ``b -> c``.
+    """
     e1, e2, v = b - a, c - a, x - a
     det = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
-    size = np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1)
-    bad = np.abs(det) <= MEASURE_DEGENERATE_REL * size
+    step = np.maximum(np.linalg.norm(v, axis=-1), np.linalg.norm(c - b, axis=-1))
+    bad = np.abs(det) <= MEASURE_DEGENERATE_REL * np.linalg.norm(e1, axis=-1) * step
     safe = np.where(bad, 1.0, det)
     l1 = (v[..., 0] * e2[..., 1] - v[..., 1] * e2[..., 0]) / safe
     l2 = (e1[..., 0] * v[..., 1] - e1[..., 1] * v[..., 0]) / safe
@@ -383,7 +408,10 @@ def _acceleration_per_sample(S: Sampling):
     BL, badL = _barycentric(a, left[:-1], left[1:], head)
     BR, badR = _barycentric(a, right[:-1], right[1:], head)
     G = np.linalg.norm(BL - BR, axis=-1)            # (T, n)
-    bad = badL | badR
+    v = head - a
+    against = ((np.einsum("tij,tij->ti", v, left[1:] - left[:-1]) < 0)
+               | (np.einsum("tij,tij->ti", v, right[1:] - right[:-1]) < 0))
+    bad = badL | badR | against
     G[bad] = 0.0
     g = 0.5 * (G[:-1] + G[1:])                      # g_t at the interior times
     m = g.sum(axis=0) / (X.shape[0] - 1)
@@ -446,7 +474,11 @@ def distortion(morph, *, spacing=None, steps: int = DEFAULT_STEPS) -> float:
     ``r = (L(p, t) + L(p, t + e)) / 2 * (V(p, t) + V(p', t)) / 2 / Area(p_t p'_t p'_{t+e} p_{t+e})``
 
     with ``L`` the length of ``p_t p'_t``, ``V`` that of ``p_t p_{t+e}`` and the quad's area
-    from its diagonals, ``|(p'_{t+e} - p_t) x (p_{t+e} - p'_t)| / 2``.  For a parallelogram
+    from its diagonals, ``|(p'_{t+e} - p_t) x (p_{t+e} - p'_t)| / 2``; where the segments
+    ``p_t p'_t`` and ``p_{t+e} p'_{t+e}`` cross (the segment turns about a point inside it,
+    which happens at a crossing of ``P`` and ``Q``) the quad is a bow-tie and its area is the
+    sum of its two lobes, so that such a segment scores at most ``r = 2`` instead of a
+    near-zero area.  For a parallelogram
     swept at angle ``theta`` from the normal ``r = 1 / cos(theta)``; a trapezoid swept along
     the normal (a uniform scaling) gives ``r = 1``.  The paper sums ``r`` over the time
     steps; here each segment scores the time average ``e sum_t (r - 1)``, so that a
@@ -521,10 +553,15 @@ def acceleration(morph, *, spacing=None, steps: int = DEFAULT_STEPS) -> float:
     by the same vector as ``p``.  With ``G_t = |B_L - B_R|`` (Euclidean norm),
     ``g_t = (G_{t-e} + G_t) / 2`` at the interior times, and the sample scores the time
     average ``m = e sum_t g_t`` (the paper sums ``g_t``; the factor ``e`` keeps the number
-    of steps from scaling the value).  A step where either triangle is degenerate
-    (doubled area at most ``MEASURE_DEGENERATE_REL`` times the product of its two edges
-    from ``p_t``: a neighbour that does not move or moves along the segment) contributes
-    ``G_t = 0``.  The two end samples of a stroke have one neighbour and get weight 0.
+    of steps from scaling the value).  A step where either triangle is degenerate (the
+    height of ``p-_{t+e}`` over the line ``p_t p-_t`` at most ``MEASURE_DEGENERATE_REL``
+    times the longer of the steps of ``p`` and ``p-``: a neighbour that hardly moves while
+    ``p`` does, or that moves along the segment, where the coordinates grow without bound)
+    contributes ``G_t = 0``, and so does a step where a neighbour moves against ``p``
+    (negative dot product of the two steps: a crossing of ``P`` and ``Q`` lies between
+    them, where the trajectories shrink to points and turn round, and the coordinates
+    relative to the far side would score the sign change, not unsteadiness);
+    :func:`morph_measures` counts these steps.  The two end samples of a stroke have one neighbour and get weight 0.
     The coordinates are a first difference across neighbours: for a smooth non-rigid
     motion the value shrinks with the sample spacing ``u``, so methods are compared at one
     ``u`` (as this module's defaults and ``slicerecon compare`` do), not across spacings.
@@ -574,8 +611,8 @@ def _default_height(morph) -> float:
     return 0.5 * (curve_diameter(morph.P) + curve_diameter(morph.Q))
 
 
-def stacked_surface(morph, *, side: str = "P", spacing=None, frames: int = DEFAULT_SURFACE_FRAMES,
-                    height=None):
+def stacked_surface(morph, *, side: str = "P", columns: int = DEFAULT_SURFACE_SAMPLES,
+                    frames: int = DEFAULT_SURFACE_FRAMES, height=None):
     """The surface that stacks the morph curves along z (section 5.3, figures 11-13).
 
     Parameters
@@ -583,9 +620,13 @@ def stacked_surface(morph, *, side: str = "P", spacing=None, frames: int = DEFAU
     morph : Morph
     side : {"P", "Q"}
         Whose uniform samples (section 5.1) are the columns of the surface.
-    spacing : float, optional
-        Geodesic spacing of the surface's columns on the departure curve; default
-        ``min(L_P, L_Q) / DEFAULT_SURFACE_SAMPLES``.
+    columns : int
+        Samples of the departure curve (section 5.1's uniform sampling, at spacing
+        ``L / columns`` on a loop, ``L / (columns - 1)`` on a stroke): the same count on
+        ``P`` and on ``Q``, so that neither side samples its curve more finely than the
+        morph's pairs do (between two pairs the in-between curve is a straight chord, and
+        the cotangent mean curvature of vertices on chords alternates between 0 and twice
+        the curvature of the vertices at pairs).
     frames : int
         In-between curves stacked, both ends included (``>= 3``), at
         ``t = j / (frames - 1)``.
@@ -613,9 +654,11 @@ def stacked_surface(morph, *, side: str = "P", spacing=None, frames: int = DEFAU
     h = _check_height(height)
     if h is None:
         h = _default_height(morph)
-    spacing = _check_spacing(spacing, morph, DEFAULT_SURFACE_SAMPLES)
+    columns = _check_int(columns, "columns", 3)
+    closed = bool(morph.closed)
+    L = curve_length(morph.P if side == "P" else morph.Q, closed=closed)
     tt = _times(frames - 1)
-    S = sample_morph(morph, side=side, spacing=spacing, times=tt)
+    S = sample_morph(morph, side=side, spacing=L / (columns if closed else columns - 1), times=tt)
     X = S.X
     n = X.shape[1]
     z = (tt if side == "P" else 1.0 - tt) * h
@@ -635,10 +678,10 @@ def stacked_surface(morph, *, side: str = "P", spacing=None, frames: int = DEFAU
     return np.ascontiguousarray(V), np.ascontiguousarray(F, dtype=np.int64), interior.ravel()
 
 
-def _surface_measures(morph, side, spacing, frames, height, backend) -> dict:
+def _surface_measures(morph, side, columns, frames, height, backend) -> dict:
     from . import metrics
 
-    V, F, interior = stacked_surface(morph, side=side, spacing=spacing, frames=frames, height=height)
+    V, F, interior = stacked_surface(morph, side=side, columns=columns, frames=frames, height=height)
     H = (metrics.mean_curvature_igl(V, F) if metrics._check_backend(backend) == "igl"
          else metrics.mean_curvature_meshlab(V, F))
     A = metrics.vertex_areas(V, F)
@@ -650,10 +693,10 @@ def _surface_measures(morph, side, spacing, frames, height, backend) -> dict:
             "n_skipped": int(np.count_nonzero(interior & ~ok))}
 
 
-def _mesh_two_way(morph, key, spacing, frames, height, backend) -> float:
-    u = _check_spacing(spacing, _check_morph(morph), DEFAULT_SURFACE_SAMPLES)
+def _mesh_two_way(morph, key, columns, frames, height, backend) -> float:
+    _check_morph(morph)
     h = _check_height(height) or _default_height(morph)
-    vals = [_surface_measures(morph, s, u, frames, h, backend)[key] for s in ("P", "Q")]
+    vals = [_surface_measures(morph, s, columns, frames, h, backend)[key] for s in ("P", "Q")]
     return 0.5 * (vals[0] + vals[1])
 
 
@@ -661,7 +704,7 @@ _MESH_DOC = """
     Parameters
     ----------
     morph : Morph
-    spacing, frames, height
+    columns, frames, height
         As for :func:`stacked_surface`.
     backend : {{"igl", "meshlab"}}
         Which library computes the area and mean curvature (:mod:`slicerecon.metrics`).
@@ -673,19 +716,19 @@ _MESH_DOC = """
     """
 
 
-def surface_area(morph, *, spacing=None, frames: int = DEFAULT_SURFACE_FRAMES, height=None,
-                 backend: str = "igl") -> float:
-    return _mesh_two_way(morph, "area", spacing, frames, height, backend)
+def surface_area(morph, *, columns: int = DEFAULT_SURFACE_SAMPLES,
+                 frames: int = DEFAULT_SURFACE_FRAMES, height=None, backend: str = "igl") -> float:
+    return _mesh_two_way(morph, "area", columns, frames, height, backend)
 
 
-def average_curvature(morph, *, spacing=None, frames: int = DEFAULT_SURFACE_FRAMES, height=None,
-                      backend: str = "igl") -> float:
-    return _mesh_two_way(morph, "mean_sq_curvature", spacing, frames, height, backend)
+def average_curvature(morph, *, columns: int = DEFAULT_SURFACE_SAMPLES,
+                      frames: int = DEFAULT_SURFACE_FRAMES, height=None, backend: str = "igl") -> float:
+    return _mesh_two_way(morph, "mean_sq_curvature", columns, frames, height, backend)
 
 
-def maximal_curvature(morph, *, spacing=None, frames: int = DEFAULT_SURFACE_FRAMES, height=None,
-                      backend: str = "igl") -> float:
-    return _mesh_two_way(morph, "max_sq_curvature", spacing, frames, height, backend)
+def maximal_curvature(morph, *, columns: int = DEFAULT_SURFACE_SAMPLES,
+                      frames: int = DEFAULT_SURFACE_FRAMES, height=None, backend: str = "igl") -> float:
+    return _mesh_two_way(morph, "max_sq_curvature", columns, frames, height, backend)
 
 
 surface_area.__doc__ = ("Surface area of the stacked surface (section 5.3), area units.\n"
@@ -704,8 +747,9 @@ maximal_curvature.__doc__ = (
 # all seven
 # --------------------------------------------------------------------------------------
 
-def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS, surface_spacing=None,
-                   frames: int = DEFAULT_SURFACE_FRAMES, height=None, backend: str = "igl") -> dict:
+def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS,
+                   columns: int = DEFAULT_SURFACE_SAMPLES, frames: int = DEFAULT_SURFACE_FRAMES,
+                   height=None, backend: str = "igl") -> dict:
     """All seven measures of one morph, with the one-way values and the sampling used.
 
     Parameters
@@ -713,9 +757,7 @@ def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS, surface_s
     morph : Morph
     spacing, steps
         As for :func:`travel_distance`.
-    surface_spacing
-        The ``spacing`` of :func:`stacked_surface`.
-    frames, height, backend
+    columns, frames, height, backend
         As for :func:`surface_area`.
 
     Returns
@@ -724,14 +766,14 @@ def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS, surface_s
         JSON-ready: ``"travel"``, ``"distortion"``, ``"stretch"``, ``"acceleration"``,
         ``"area"``, ``"mean_sq_curvature"``, ``"max_sq_curvature"`` (the two-way values the
         single functions return); ``"from_P"`` and ``"from_Q"`` with the one-way values;
-        ``"sampling"``: ``spacing`` (requested ``u``), ``surface_spacing``, ``steps``, ``frames``, ``height``,
+        ``"sampling"``: ``spacing`` (requested ``u``), ``columns``, ``steps``, ``frames``, ``height``,
         ``n_P``, ``n_Q`` (samples), ``back_steps_P``, ``back_steps_Q``,
         ``degenerate_steps`` (acceleration steps skipped) and ``skipped_vertices``
         (interior surface vertices with no finite curvature).
     """
     morph = _check_morph(morph)
     u = _check_spacing(spacing, morph)
-    us = _check_spacing(surface_spacing, morph, DEFAULT_SURFACE_SAMPLES)
+    columns = _check_int(columns, "columns", 3)
     steps = _check_int(steps, "steps", 1)
     frames = _check_int(frames, "frames", 3)
     h = _check_height(height) or _default_height(morph)
@@ -743,7 +785,7 @@ def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS, surface_s
         samplings[side] = S
         acc, w_acc, nbad = _acceleration_per_sample(S)
         degenerate += nbad
-        surf = _surface_measures(morph, side, us, frames, h, backend)
+        surf = _surface_measures(morph, side, columns, frames, h, backend)
         skipped += surf.pop("n_skipped")
         one[side] = {"travel": _mean(_travel_per_sample(S), S.weights),
                      "distortion": _mean(_distortion_per_sample(S), S.weights),
@@ -751,7 +793,7 @@ def morph_measures(morph, *, spacing=None, steps: int = DEFAULT_STEPS, surface_s
                      "acceleration": _mean(acc, w_acc), **surf}
     out = {k: 0.5 * (one["P"][k] + one["Q"][k]) for k in MEASURES}
     out["from_P"], out["from_Q"] = one["P"], one["Q"]
-    out["sampling"] = {"spacing": u, "surface_spacing": us, "steps": steps, "frames": frames, "height": h,
+    out["sampling"] = {"spacing": u, "columns": columns, "steps": steps, "frames": frames, "height": h,
                        "n_P": samplings["P"].n, "n_Q": samplings["Q"].n,
                        "back_steps_P": samplings["P"].back_steps,
                        "back_steps_Q": samplings["Q"].back_steps,
@@ -770,8 +812,8 @@ def measure_pair(P, Q, *, method: str = "circular", closed=None, samples=None, *
     method, closed, samples
         As for :func:`slicerecon.morphs.correspond`.
     **options
-        ``spacing``, ``steps``, ``surface_spacing``, ``frames``, ``height``, ``backend`` of
-        :func:`morph_measures`.  The default spacings come from the input curves, so that
+        ``spacing``, ``steps``, ``columns``, ``frames``, ``height``, ``backend`` of
+        :func:`morph_measures`.  The default spacing comes from the input curves, so that
         every method is sampled alike.
 
     Returns
@@ -787,8 +829,6 @@ def measure_pair(P, Q, *, method: str = "circular", closed=None, samples=None, *
     L = min(curve_length(Pa, closed=mo.closed), curve_length(Qa, closed=mo.closed))
     if options.get("spacing") is None:
         options["spacing"] = L / DEFAULT_SAMPLES
-    if options.get("surface_spacing") is None:
-        options["surface_spacing"] = L / DEFAULT_SURFACE_SAMPLES
     out = morph_measures(mo, **options)
     out["method"] = method
     return out

@@ -74,10 +74,12 @@ GAP_PROBE_REL = 1e-4
 #: round-off, not a fold.
 MONOTONE_REL = 1e-8
 
-#: Morph measures (section 5): a triangle of the space-time mesh whose doubled area is at most
-#: this fraction of the product of its two edge lengths from the sample counts as degenerate
-#: (its barycentric coordinates are not used for the acceleration).
-MEASURE_DEGENERATE_REL = 1e-9
+#: Morph measures (section 5): a triangle ``(p_t, p'_t, p'_{t+e})`` of the space-time mesh
+#: counts as degenerate for the acceleration when the height of ``p'_{t+e}`` over the line
+#: ``p_t p'_t`` is at most this fraction of the longer of the two steps ``p_t p_{t+e}`` and
+#: ``p'_t p'_{t+e}`` (a neighbour that hardly moves, or moves along the segment): there the
+#: barycentric coordinates of the velocity grow without bound and are not used.
+MEASURE_DEGENERATE_REL = 1e-2
 
 #: Morph measures: the distortion ratio ``1 / cos(theta)`` of one space-time quad is capped at
 #: this value (theta about 89.4 degrees), so that motion along the curve counts as very large
