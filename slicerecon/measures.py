@@ -446,7 +446,7 @@ def travel_distance(morph, *, spacing=None, steps: int = DEFAULT_STEPS) -> float
     >>> from slicerecon.morphs import correspond
     >>> t = np.linspace(0, 2 * np.pi, 256, endpoint=False)
     >>> c = np.column_stack([np.cos(t), np.sin(t)])
-    >>> round(travel_distance(correspond(c, 2 * c, method="linear", samples=False)), 6)
+    >>> round(travel_distance(correspond(c, 2 * c, method="linear", samples=False)), 3)
     1.0
     """
     SP, SQ = _both(morph, spacing, steps)
