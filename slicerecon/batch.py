@@ -392,6 +392,8 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     from tqdm import tqdm
 
     cluster = _Cluster(client=client, scheduler=scheduler, workers=workers)
+    rows: list[dict] = []
+    pending: dict = {}
     try:
         c = cluster.client
         pf = c.map(probe_file, [str(f) for f in files], spacing=spacing, pure=False)
@@ -411,24 +413,29 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
                 except SliceReconError:
                     pass  # not a readable mesh after all: make it again
             todo.append(t)
-        futures = {c.submit(run_task, t.file, t.label, t.output, method, opts, spacing,
+        pending = {c.submit(run_task, t.file, t.label, t.output, method, opts, spacing,
                             pure=False): t for t in todo}
-        bar = tqdm(total=len(futures), desc="tasks", unit="task", disable=not progress)
-        try:
-            for fut in as_completed(futures):
-                t = futures[fut]
+        with tqdm(total=len(pending), desc="tasks", unit="task", disable=not progress) as bar:
+            for fut in as_completed(list(pending)):
+                t = pending.pop(fut)
                 try:
                     row = fut.result()
                 except Exception as exc:  # the worker died, or the task could not run
                     row = {"file": t.file, "label": t.label, "status": "failed",
                            "output": t.output, "error": _one_line(exc)}
-                row.setdefault("name", t.name or "")
-                if not row.get("name"):
-                    row["name"] = t.name or ""
+                row["name"] = row.get("name") or t.name or ""
                 rows.append(row)
                 bar.update(1)
-        finally:
-            bar.close()
+    except KeyboardInterrupt:
+        # what finished is on disk and in the summary; a rerun makes the rest
+        if pending:
+            cluster.client.cancel(list(pending))
+        for t in pending.values():
+            rows.append({"file": t.file, "label": t.label, "name": t.name or "",
+                         "status": "failed", "output": t.output,
+                         "error": "interrupted before it finished (rerun to resume)"})
+        write_summary(rows, out / "summary.csv")
+        raise
     finally:
         cluster.close()
     write_summary(rows, out / "summary.csv")

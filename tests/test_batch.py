@@ -158,6 +158,33 @@ def test_failing_tasks_are_recorded_and_do_not_stop_the_others(tmp_path, stacks,
     assert list(read_summary(out)[0]) == list(SUMMARY_FIELDS)
 
 
+def test_interrupt_writes_the_summary_so_far_and_a_rerun_resumes(tmp_path, stacks, cluster,
+                                                                 monkeypatch):
+    import distributed
+
+    _, client = cluster
+    out = tmp_path / "out"
+    real = distributed.as_completed
+
+    def one_then_interrupt(futures):
+        for fut in real(futures):
+            yield fut
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(distributed, "as_completed", one_then_interrupt)
+    files = [stacks / "pair.nii.gz", stacks / "ball.nrrd"]
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(files, out, method="mc", client=client)
+    rows = read_summary(out)
+    assert sorted(r["status"] for r in rows) == ["failed", "failed", "ok"]
+    assert sum("interrupted" in r["error"] for r in rows) == 2
+    monkeypatch.setattr(distributed, "as_completed", real)
+    again = run_batch(files, out, method="mc", client=client)
+    assert {r["status"] for r in again} <= {"ok", "skipped"} and len(again) == 3
+    assert sum(r["status"] == "skipped" for r in again) >= 1
+    assert sorted(p.name for p in out.glob("*.ply")) == ["ball_1.ply", "pair_1.ply", "pair_2.ply"]
+
+
 def test_default_local_cluster_and_other_format(tmp_path, stacks):
     out = tmp_path / "out"
     rows = run_batch(stacks / "ball.nrrd", out, method="mc", fmt="vtp", workers=1)
