@@ -71,6 +71,13 @@ def run(args) -> int:
     from .batch import loft_options, parse_labels, run_batch
     from .reconstruct import check_method
 
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise SliceReconError("slicerecon batch runs on Dask distributed, which is not "
+                              "installed: pip install 'slicerecon[batch]' (dask, distributed)"
+                              ) from None
+
     labels = parse_labels(args.labels)
     check_method(args.method)
     if args.workers is not None and args.workers < 1:

@@ -227,9 +227,10 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
     The coordinate convention is LPS, as in ITK and DICOM: slicerecon writes vertices in the
     physical frame SimpleITK reports for the input, which for NIfTI, NRRD, MetaImage and
     DICOM is LPS (for a TIFF or PNG stack, which has no patient frame, it is just the
-    image's ``(x, y, z)`` in mm).  3D Slicer's scene is RAS but it reads models as LPS by
-    default (it converts ``.vtk``/``.vtp`` models written in LPS, as recent Slicer versions
-    write them); pass ``ras=True`` for tools that expect RAS coordinates in the file.
+    image's ``(x, y, z)`` in mm).  3D Slicer's scene is RAS, but Slicer (4.11 and later)
+    writes model files in LPS and reads a model file as LPS unless told otherwise (its load
+    dialog has the choice); ParaView has no patient frame and shows the numbers as they
+    are.  Pass ``ras=True`` for tools that expect RAS coordinates in the file.
     Negating x and y is a rotation by 180 degrees about z, so the faces keep their winding
     and stay outward.
 

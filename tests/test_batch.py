@@ -231,6 +231,14 @@ def test_glob_matching_nothing_is_one_line_exit_2(tmp_path, main):
     assert err == f"slicerecon: error: no file matches {str(tmp_path / 'inputs' / '*.nii.gz')!r}\n"
 
 
+def test_missing_dask_is_one_line_exit_2(tmp_path, stacks, main, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import raises ImportError
+    code, _, err = main("batch", stacks / "ball.nrrd", "--out", tmp_path / "o")
+    assert code == 2 and "pip install 'slicerecon[batch]'" in err and err.count("\n") == 1
+
+
 def test_inputs_with_one_stem_are_refused(tmp_path, stacks, main):
     other = tmp_path / "other"
     other.mkdir()
