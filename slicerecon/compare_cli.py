@@ -635,7 +635,8 @@ def _measure_text(rep: dict) -> str:
         f"{f(rep['max_sq_mean_curvature_meshlab'])} 1/mm^2 (pymeshlab)",
         f"  Euler number    {c['euler_characteristic']}, genus {f(c['genus'])}",
         f"  watertight      {f(c['watertight'])}",
-        f"  manifold        {f(c['manifold'])} (edges {f(c['edge_manifold'])}, vertices "
+        f"  manifold        {f(c['edge_manifold'] and c['vertex_manifold'])} (edges "
+        f"{f(c['edge_manifold'])}, vertices "
         f"{f(c['vertex_manifold'])})",
         f"  oriented        {f(c['oriented'])}, outward {f(c['outward'])}",
         f"  self-intersections {f(c['n_self_intersecting_faces'])} face(s)",
