@@ -276,9 +276,11 @@ def _draw_bars(ax, methods, bars: dict, columns):
         ax.bar(x + (i - (nm - 1) / 2) * width, h, width, label=m, color=cmap(i % 10))
     ax.set_xticks(x)
     ax.set_xticklabels([COLUMNS[c][0] for c in columns], rotation=30, ha="right", fontsize=8)
-    ax.set_ylim(0, 1.05)
+    ax.set_ylim(0, 1.3)
+    ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
     ax.set_ylabel("value / largest", fontsize=8)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    ax.legend(fontsize=7, loc="upper left", ncol=min(nm, 8), frameon=False, handlelength=1.2,
+              columnspacing=1.0)
 
 
 def plot_bars(path, methods, bars: dict, columns, *, title=None):
@@ -346,7 +348,7 @@ def paper_figure(path, panels, *, bars=None, bar_columns=(), title=None, dpi=72)
         _draw_bars(ax, [p["method"] for p in panels if not p.get("error")], bars, list(bar_columns))
     if title:
         fig.suptitle(title, fontsize=12)
-    fig.subplots_adjust(left=0.02, right=0.98, top=0.93 if title else 0.96, bottom=0.1)
+    fig.subplots_adjust(left=0.05, right=0.99, top=0.93 if title else 0.96, bottom=0.1)
     _save(fig, path, dpi)
     plt.close(fig)
     return Path(path)
