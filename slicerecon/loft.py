@@ -39,9 +39,10 @@ import numpy as np
 from .curves import cumulative_length, signed_area
 from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength, loop_params,
                       outward_normals, project_params, quad_strip, triangulate_lid, zipper_strip)
+from .errors import SliceReconError
 from .pairing import pair_stack
 
-__all__ = ["LoftSummary", "loft_stack", "CAP_MODES"]
+__all__ = ["LoftSummary", "LoftError", "loft_stack", "CAP_MODES"]
 
 CAP_MODES = ("smooth", "flat", "none")
 
@@ -378,6 +379,15 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
     cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
     above the contour is joined to the contour's own vertices.
     """
+    for g in _grid_ladder(loops, h):
+        for nf in (max(4, frames), max(16, 4 * frames)):
+            if _eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height, h=g,
+                                   nf=nf):
+                return
+    raise _FallbackError("eroded cap: the level sets do not match the contours")
+
+
+def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     from skimage.measure import marching_cubes
 
     allp = np.vstack(loops)
@@ -387,14 +397,14 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
     X, Y = np.meshgrid(xs, ys)
     f0 = _sdf(loops, X, Y, h)
     D = float(f0.max())
-    for nf in (max(4, frames), max(8, 2 * frames), max(16, 4 * frames)):
+    if True:
         u = np.arange(1, nf + 1) / nf
         d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
         field = f0[None] - d[:, None, None]
         field[-1] = np.minimum(field[-1], -h)  # closed at the top
         field[field == 0] = 1e-9 * h
         if not (field[0] > 0).any():
-            continue
+            return False
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
                                             allow_degenerate=False)
         dzs = verts[:, 0] + height / nf
@@ -408,16 +418,15 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
         try:
             rings = _boundary_loops(F)
         except _FallbackError:
-            continue
+            return False
         match = _match_rings(V, rings, loops)
         if match is None:
-            continue
+            return False
         base = builder.add(V)[0]
         builder.faces(F + base)
         for ring, c in zip(rings, match):
             _join_ring(builder, V[ring], ring + base, loops[c], loop_ids[c], ring_above=top)
-        return
-    raise _FallbackError("eroded cap: the level sets do not match the contours")
+        return True
 
 
 def _lid(builder, loops_xy, loop_ids, *, facing_up):
@@ -441,19 +450,36 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up):
 # ------------------------------------------------------------------------------ fallback slab
 
 def _sdf(loops, X, Y, h):
-    """Signed distance (positive inside any loop, even-odd) on the grid points."""
+    """Signed distance (positive inside any loop, even-odd) on the grid points.
+
+    The distance is exact to the loops' edges next to each grid point's nearest vertex
+    (a KD-tree on the vertices, then the two adjacent edges), which is the distance to the
+    polyline wherever the nearest edge touches the nearest vertex.  ``h`` is unused but
+    kept for the callers' symmetry.
+    """
     from matplotlib.path import Path
     from scipy.spatial import cKDTree
 
-    from .curves import resample
-
-    dense = np.vstack([resample(lp, spacing=h / 4, closed=True) for lp in loops])
     pts = np.column_stack([X.ravel(), Y.ravel()])
-    d, _ = cKDTree(dense).query(pts)
+    verts = np.vstack(loops)
+    base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
+    owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
+    idx = np.arange(len(verts))
+    nxt = np.where(idx + 1 < base[owner + 1], idx + 1, base[owner])
+    prv = np.where(idx - 1 >= base[owner], idx - 1, base[owner + 1] - 1)
+    _, j = cKDTree(verts).query(pts)
+    best = np.full(len(pts), np.inf)
+    for a, b in ((j, nxt[j]), (prv[j], j)):
+        A, B = verts[a], verts[b]
+        e = B - A
+        ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
+        t = np.clip(np.einsum("ij,ij->i", pts - A, e) / ee, 0.0, 1.0)
+        d = np.linalg.norm(pts - (A + t[:, None] * e), axis=1)
+        best = np.minimum(best, d)
     inside = np.zeros(len(pts), dtype=bool)
     for lp in loops:
         inside ^= Path(lp).contains_points(pts)
-    return np.where(inside, d, -d).reshape(X.shape)
+    return np.where(inside, best, -best).reshape(X.shape)
 
 
 def _boundary_loops(F):
@@ -484,9 +510,41 @@ class _FallbackError(RuntimeError):
     pass
 
 
+class LoftError(SliceReconError):
+    """A group of contours the loft could not mesh (slices and treatment named)."""
+
+
 def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is_hole, h,
                       frames):
     """Shape-based slab between two sets of loops, joined to their vertices; see module notes."""
+    for g in _grid_ladder(lo_loops + up_loops, h):
+        made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
+                                         is_hole=is_hole, h=g, frames=frames)
+        if made:
+            return made
+    raise _FallbackError("shape-based slab: the level set does not match the contours")
+
+
+def _grid_ladder(loops, h):
+    """Grid spacings to try for a level-set piece: fine enough to resolve the smallest loop
+    (a quarter of its equivalent radius) and the narrowest gap between two loops, and no
+    finer than a quarter of the sample spacing."""
+    from scipy.spatial import cKDTree
+
+    need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
+    if len(loops) > 1:
+        pts = np.vstack(loops)
+        owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
+        d, j = cKDTree(pts).query(pts, k=min(8, len(pts)))
+        other = owner[j] != owner[:, None]
+        if other.any():
+            need = min(need, 0.5 * float(d[other].min()))
+    first = float(np.clip(need, h / 4.0, h))
+    return [first] if first <= h / 4.0 * 1.0001 else [first, max(first / 2.0, h / 4.0)]
+
+
+def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
+                              is_hole, h, frames):
     from skimage.measure import marching_cubes
 
     allp = np.vstack(lo_loops + up_loops)
@@ -497,13 +555,18 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
     X, Y = np.meshgrid(xs, ys)
     f0, f1 = _sdf(lo_loops, X, Y, h), _sdf(up_loops, X, Y, h)
     dz = z1 - z0
-    for nf in (max(3, frames), max(6, 2 * frames), max(12, 4 * frames)):
-        u = np.arange(1, nf) / nf
+    nf = max(3, frames)
+    # the first and last levels close to the contours, so that a small contour still has
+    # its own ring there before the blend closes it; tried nearer and nearer
+    for delta in (1.0 / nf, 0.25 / nf, 0.05 / nf, 0.01 / nf):
+        u = np.concatenate([[delta], np.arange(1, nf) / nf, [1.0 - delta]])
+        u = np.unique(u[(u >= delta) & (u <= 1.0 - delta)])
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
         field[field == 0] = 1e-9 * h
-        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(dz / nf, h, h),
+        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
                                             allow_degenerate=False)
-        V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0], verts[:, 0] + z0 + dz / nf])
+        zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), u)
+        V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0], zv])
         # with the vertices' axes reversed to (x, y, z), scikit-image's winding faces towards
         # lower field: out of the loops' interiors (tests check the winding of every piece)
         F = faces.astype(np.intp)
@@ -511,9 +574,9 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
             loops = _boundary_loops(F)
         except _FallbackError:
             continue
-        zb, zt = z0 + dz / nf, z1 - dz / nf
-        bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < 1e-6 * max(dz, 1)]
-        top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-6 * max(dz, 1)]
+        zb, zt = z0 + dz * u[0], z0 + dz * u[-1]
+        bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < 1e-9 * max(dz, 1)]
+        top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-9 * max(dz, 1)]
         if len(bot) + len(top) != len(loops):
             continue
         mb = _match_rings(V, bot, lo_loops)
@@ -529,7 +592,7 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
         for ring, c in zip(top, mt):
             _join_ring(builder, V[ring], ring + base, up_loops[c], up_ids[c], ring_above=False)
         return nf
-    raise _FallbackError("shape-based slab: the level set does not match the contours")
+    return 0
 
 
 def _match_rings(V, rings, loops):
@@ -602,6 +665,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
 
     if cap not in CAP_MODES:
         raise MethodError(f"unknown cap {cap!r}; choose one of {', '.join(CAP_MODES)}")
+    if stack.n_contours == 0:
+        raise LoftError("no contour to loft (every loop is below the speck size of "
+                        "slice_contours)")
     dz = float(stack.spacing[0])
     h = _sample_spacing(stack)
     if frames is None:
@@ -714,14 +780,21 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     for k, g in fallbacks:
         lo = [loops[k][i] for i in g.lower]
         up = [loops[k + 1][j] for j in g.upper]
-        _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
-                          [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
-                          is_hole=g.is_hole, h=h, frames=frames)
+        try:
+            _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
+                              [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
+                              is_hole=g.is_hole, h=h, frames=frames)
+        except _FallbackError as exc:
+            raise LoftError(f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
     for k, region, top in caps:
-        made = _cap_mesh(builder, [loops[k][i] for i in region], [ids[k][i] for i in region],
-                         z[k], top=top, height=H, v_loops=[speeds[k][i] for i in region],
-                         mode=cap, spacing=h, frames=max(2, frames // 2))
+        try:
+            made = _cap_mesh(builder, [loops[k][i] for i in region],
+                             [ids[k][i] for i in region], z[k], top=top, height=H,
+                             v_loops=[speeds[k][i] for i in region], mode=cap, spacing=h,
+                             frames=max(2, frames // 2))
+        except _FallbackError as exc:
+            raise LoftError(f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
     V, F = builder.result()
     return V, F, summary

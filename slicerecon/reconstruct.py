@@ -105,7 +105,12 @@ def _frame(V, volume):
     return V + np.asarray(volume.frame_origin, dtype=float)
 
 
+class LoftFallbackWarning(UserWarning):
+    """A loft method could not loft a label and used shape-based interpolation instead."""
+
+
 def _loft(path_kind):
+    from .loft import LoftError
     def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
             sample_spacing=None, progress=False):
         from .contours import stack_contours
@@ -113,8 +118,25 @@ def _loft(path_kind):
 
         stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
                                progress=False)
-        V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
-                                   cap_height=cap_height, progress=progress)
+        try:
+            V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
+                                       cap_height=cap_height, progress=progress)
+        except LoftError as exc:
+            # a closed surface all the same: the whole label by shape-based interpolation
+            import warnings
+
+            where = f"{volume.path and __import__('os').path.basename(volume.path)}: " \
+                if volume.path else ""
+            try:
+                V, F = _sbi(volume, label)
+                used = "sbi"
+            except (ValueError, RuntimeError):  # too small even for a level set: voxels
+                V, F = _mc(volume, label)
+                used = "mc"
+            warnings.warn(f"{where}label {label}: {exc}; reconstructed by {used} instead",
+                          LoftFallbackWarning, stacklevel=2)
+            return V, F, {"loft_failed": str(exc), "loft_line": f"{used} for the whole label "
+                          f"({exc})", "not_b_compatible": []}
         return V, F, {"loft": summary.as_dict(), "loft_line": summary.line(),
                       "not_b_compatible": [list(x) for x in summary.incompatible]}
     run.__name__ = f"_loft_{path_kind}"

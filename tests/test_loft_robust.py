@@ -1,0 +1,62 @@
+"""Awkward stacks through the default loft: a valid closed surface or a clear error."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from slicerecon.metrics import check_mesh
+from slicerecon.reconstruct import LoftFallbackWarning, reconstruct
+from slicerecon.volume import Volume
+
+
+def disk(shape, cx, cy, r):
+    yy, xx = np.mgrid[:shape[0], :shape[1]]
+    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+
+
+def cases():
+    out = {}
+    one = np.zeros((1, 30, 30), np.uint8)
+    one[0] = disk((30, 30), 15, 15, 9)
+    out["one slice"] = one
+    single = np.zeros((5, 30, 30), np.uint8)
+    single[2] = disk((30, 30), 14, 16, 8)
+    out["label on a single slice"] = single
+    border = np.zeros((4, 20, 20), np.uint8)
+    border[:, :, :12] = 1  # touches three faces of the grid on every slice
+    out["touching the border"] = border
+    rng = np.random.default_rng(7)
+    speck = np.zeros((4, 20, 20), np.uint8)
+    speck[1, 5, 5] = speck[2, 12, 7] = 1
+    out["one-pixel specks"] = speck
+    noisy = (rng.random((5, 24, 24)) < 0.5).astype(np.uint8)
+    out["random noise"] = noisy
+    check = np.indices((4, 16, 16)).sum(axis=0) % 2
+    out["checkerboard"] = check.astype(np.uint8)
+    return out
+
+
+@pytest.mark.parametrize("name", list(cases()))
+def test_awkward_stacks_give_closed_surfaces(name):
+    labels = cases()[name]
+    vol = Volume.from_array(labels, spacing=(3.0, 1.0, 1.0), path=f"{name}.npy")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = reconstruct(vol, label=1, method="circular")
+    c = check_mesh(mesh.vertices, mesh.faces)
+    assert c.ok, (name, c.problems())
+    # a fallback, where it happens, is said in one warning naming the file and the label
+    for w in caught:
+        if issubclass(w.category, LoftFallbackWarning):
+            assert str(w.message).startswith(f"{name}.npy: label 1: ")
+            assert "\n" not in str(w.message)
+
+
+def test_specks_only_fall_back_to_voxels_with_a_warning():
+    labels = cases()["one-pixel specks"]
+    vol = Volume.from_array(labels, spacing=(3.0, 1.0, 1.0), path="specks.npy")
+    with pytest.warns(LoftFallbackWarning, match="no contour to loft"):
+        mesh = reconstruct(vol, label=1, method="circular")
+    assert mesh.info["loft_line"].startswith(("sbi", "mc"))
+    assert mesh.volume > 0
