@@ -431,7 +431,7 @@ def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
     if not pairs:
         raise SliceReconError("no 1-1 contour pair between consecutive slices to morph")
     sums = {k: 0.0 for k in MEASURES}
-    n_ok, n_compat, fails, secs = 0, 0, [], 0.0
+    n_ok, n_compat, n_verdict, fails, secs = 0, 0, 0, [], 0.0
     drawn = None
     mid = len(pairs) // 2
     for i, (P, Q, k) in enumerate(pairs):
@@ -445,7 +445,9 @@ def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
         secs += s
         n_ok += 1
         comp = getattr(mo, "compatibility", None)
-        n_compat += int(comp is None or bool(comp))
+        if comp is not None:
+            n_verdict += 1
+            n_compat += int(bool(comp))
         for key in MEASURES:
             sums[key] += meas[key]
         if drawn is None or i <= mid:
@@ -453,11 +455,13 @@ def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
     if not n_ok:
         raise SliceReconError(f"every slice pair failed; first: {fails[0]}")
     out = {"measures": {k: v / n_ok for k, v in sums.items()},
-           "pairs": {"used": len(pairs), "measured": n_ok, "b_compatible": n_compat,
-                     "failed": fails[:10], "n_failed": len(fails)},
+           "pairs": {"used": len(pairs), "measured": n_ok, "with_verdict": n_verdict,
+                     "b_compatible": n_compat, "failed": fails[:10], "n_failed": len(fails)},
            "morph_seconds": secs}
-    out["compatibility"] = (f"{n_ok} of {len(pairs)} slice pair(s) measured, {n_compat} "
-                            "b-compatible (or with no verdict)")
+    verdict = (f"{n_compat} of {n_verdict} with a verdict b-compatible as morphed here "
+               "(contours resampled by correspond's default; the loft judges them as traced, so its "
+               "count can differ)" if n_verdict else "no b-compatibility verdict")
+    out["compatibility"] = f"{n_ok} of {len(pairs)} slice pair(s) measured, {verdict}"
     if outp is not None and drawn is not None:
         panel, files = _draw_morph(drawn[0], outp, method, height=dz, frames=frames, figures=figures,
                                    stem=f"{method}_pair")
