@@ -346,9 +346,11 @@ def paper_figure(path, panels, *, bars=None, bar_columns=(), title=None, dpi=72)
     if bars:
         ax = fig.add_subplot(gs[3, :])
         _draw_bars(ax, [p["method"] for p in panels if not p.get("error")], bars, list(bar_columns))
+    height = fig.get_size_inches()[1]
     if title:
-        fig.suptitle(title, fontsize=12)
-    fig.subplots_adjust(left=0.05, right=0.99, top=0.93 if title else 0.96, bottom=0.1)
+        fig.suptitle(title, fontsize=12, y=1 - 0.12 / height, va="top")
+    fig.subplots_adjust(left=0.05, right=0.99, top=1 - (0.8 if title else 0.3) / height,
+                        bottom=(0.7 if bars else 0.1) / height)
     _save(fig, path, dpi)
     plt.close(fig)
     return Path(path)
