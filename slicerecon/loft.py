@@ -266,12 +266,21 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     s = hermite_arclength(u, tr.length, vP * dz, vQ * dz)
     frac = np.divide(s, tr.length[:, None], out=np.zeros_like(s), where=tr.length[:, None] > 0)
     xy = tr.at(frac)  # (M, frames-1, 2)
+    # pairs that repeat their neighbour (both curves' points the same, as where the one-way
+    # maps meet at a crossing) would give zero-area triangles: keep one of each run
+    scale = max(float(np.ptp(bm.P, axis=0).max()), 1e-12)
+    same = (np.linalg.norm(bm.p - np.roll(bm.p, 1, axis=0), axis=1) <= 1e-9 * scale) & \
+           (np.linalg.norm(bm.q - np.roll(bm.q, 1, axis=0), axis=1) <= 1e-9 * scale)
+    keep = ~same
+    if not keep.any():
+        keep[0] = True
+    xy = xy[keep]
+    tP_all, tQ_all = bm.s_p / sP[-1], bm.s_q / sQ[-1]
     rows, pts = [], []
     for r in range(frames - 1):
         pts.append(np.column_stack([xy[:, r, :], np.full(len(xy), z0 + u[r] * dz)]))
         rows.append(builder.add(pts[-1]))
-    tP = bm.s_p / sP[-1]
-    tQ = bm.s_q / sQ[-1]
+    tP, tQ = tP_all[keep], tQ_all[keep]
     builder.faces(zipper_strip(ids_lo, sP[:-1] / sP[-1], rows[0], tP))
     for r in range(frames - 2):
         builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
@@ -402,7 +411,7 @@ def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
         d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
         field = f0[None] - d[:, None, None]
         field[-1] = np.minimum(field[-1], -h)  # closed at the top
-        field[field == 0] = 1e-9 * h
+        _push_off_zero(field, 1e-4 * h)
         if not (field[0] > 0).any():
             return False
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
@@ -480,6 +489,17 @@ def _sdf(loops, X, Y, h):
     for lp in loops:
         inside ^= Path(lp).contains_points(pts)
     return np.where(inside, best, -best).reshape(X.shape)
+
+
+def _push_off_zero(field, eps):
+    """Move values within ``eps`` of the level 0 to ``+-eps`` (in place).
+
+    A level crossing that lands almost on a grid node makes marching cubes emit slivers
+    (triangles with edges of 1e-6 mm); pushing the values off zero moves the surface by at
+    most ``eps / |grad|`` and keeps every triangle's edges at least about ``eps`` long.
+    """
+    near = np.abs(field) < eps
+    field[near] = np.where(field[near] < 0, -eps, eps)
 
 
 def _boundary_loops(F):
@@ -561,8 +581,11 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     for delta in (1.0 / nf, 0.25 / nf, 0.05 / nf, 0.01 / nf):
         u = np.concatenate([[delta], np.arange(1, nf) / nf, [1.0 - delta]])
         u = np.unique(u[(u >= delta) & (u <= 1.0 - delta)])
+        # drop levels that repeat a neighbour up to round-off (1 - 1/nf against
+        # (nf - 1)/nf): two levels an ulp apart give coincident vertices
+        u = u[np.concatenate([[True], np.diff(u) > 1e-9])]
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
-        field[field == 0] = 1e-9 * h
+        _push_off_zero(field, 1e-4 * h)
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
                                             allow_degenerate=False)
         zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), u)

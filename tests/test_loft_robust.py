@@ -60,3 +60,29 @@ def test_specks_only_fall_back_to_voxels_with_a_warning():
         mesh = reconstruct(vol, label=1, method="circular")
     assert mesh.info["loft_line"].startswith(("sbi", "mc"))
     assert mesh.volume > 0
+
+
+@pytest.mark.parametrize("frames", [3, 10, 11, 37])
+def test_shape_based_slab_has_no_zero_area_faces(frames):
+    """Levels 1 - 1/nf and (nf - 1)/nf differ by one ulp for some nf; kept both, they gave
+    coincident vertices and zero-area faces (found on the STS_001 RTSTRUCT)."""
+    from slicerecon.loft import _shape_based_slab
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.metrics import face_areas
+
+    t = 2 * np.pi * np.arange(80) / 80
+    lo = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
+    up = np.column_stack([3 + 8 * np.cos(t), 8 * np.sin(t)])
+    b = MeshBuilder()
+    ids_lo = b.add(np.column_stack([lo, np.zeros(80)]))
+    ids_up = b.add(np.column_stack([up, np.full(80, 4.0)]))
+    _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=0.8,
+                      frames=frames)
+    V, F = b.result()
+    from slicerecon.tolerances import DEGENERATE_AREA_REL
+
+    edge = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean()
+    assert face_areas(V, F).min() > DEGENERATE_AREA_REL * edge ** 2  # check_mesh's own rule
+    e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    _, c = np.unique(e, axis=0, return_counts=True)
+    assert (c == 1).sum() == 160 and c.max() == 2  # an open tube between the two contours
