@@ -70,6 +70,8 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                     "from a segmented slice stack.",
         epilog="other commands: 'slicerecon methods' lists the reconstruction methods; "
                "'slicerecon info INPUT' tells what a file holds; "
+               "'slicerecon compare INPUT --methods a,b --out DIR' compares methods; "
+               "'slicerecon measure MESH' measures a mesh; "
                "'slicerecon morph A B -o OUT' morphs two curves. "
                "Inputs: multi-page TIFF, a folder of TIFF/PNG slices, NIfTI, NRRD, MetaImage, .npy. "
                "Outputs: .ply .stl .obj .vtp .vtk.",
@@ -249,17 +251,24 @@ def _methods_main(argv) -> int:
     return EXIT_OK
 
 
-def _subcommand_from_module(module: str, prog: str):
-    """Run a command whose parser and runner live in ``slicerecon.<module>``."""
+def _subcommand_from_module(module, prog: str):
+    """Run a command whose parser and runner live in ``slicerecon.<module>``.
+
+    ``module`` is a module name (its ``add_parser`` and ``run``) or a tuple
+    ``(module, add_parser_name, run_name)``.
+    """
+    name, add_name, run_name = (module, "add_parser", "run") if isinstance(module, str) \
+        else module
+
     def run(argv) -> int:
         import importlib
 
-        mod = importlib.import_module(f"slicerecon.{module}")
+        mod = importlib.import_module(f"slicerecon.{name}")
         parser = _Parser(prog=prog.split()[0])
         sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-        mod.add_parser(sub)
+        getattr(mod, add_name)(sub)
         args = parser.parse_args([prog.split()[-1], *argv])
-        return int(mod.run(args) or 0)
+        return int(getattr(mod, run_name)(args) or 0)
     return run
 
 
@@ -267,7 +276,9 @@ SUBCOMMANDS = {
     "methods": _methods_main,
 }
 
-_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli", "info": "info_cli"}
+_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli", "info": "info_cli",
+                         "compare": ("compare_cli", "add_compare_parser", "run_compare"),
+                         "measure": ("compare_cli", "add_measure_parser", "run_measure")}
 
 
 def _subcommands():
@@ -275,7 +286,8 @@ def _subcommands():
 
     cmds = dict(SUBCOMMANDS)
     for name, module in _OPTIONAL_SUBCOMMANDS.items():
-        if importlib.util.find_spec(f"slicerecon.{module}") is not None:
+        modname = module if isinstance(module, str) else module[0]
+        if importlib.util.find_spec(f"slicerecon.{modname}") is not None:
             cmds[name] = _subcommand_from_module(module, f"slicerecon {name}")
     return cmds
 
