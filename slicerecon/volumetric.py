@@ -106,8 +106,13 @@ def drop_cancelling_faces(V: np.ndarray, F: np.ndarray):
     >>> drop_cancelling_faces(V, F)[1]
     array([[0, 1, 2]])
     """
-    key = np.sort(F, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    srt = np.sort(F, axis=1).astype(np.int64)
+    n = np.int64(max(len(V), 1))
+    if n < 2_000_000:  # one integer per face: a 1D unique is several times faster
+        key = (srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2]
+        _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    else:
+        _, inv, cnt = np.unique(srt, axis=0, return_inverse=True, return_counts=True)
     inv = inv.ravel()
     dup = cnt[inv] > 1
     if not dup.any():
@@ -222,39 +227,3 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
     if signed_volume(V, F) < 0:
         F = flip_faces(F)
     return V, F
-
-
-def drop_cancelling_faces(V: np.ndarray, F: np.ndarray):
-    """Remove pairs of faces on the same three vertices with opposite winding.
-
-    scikit-image's marching cubes emits such a pair, a zero-volume fin, in some
-    configurations of a binary mask; the fin makes its edges carry three or four faces.
-    Removing both faces of each pair leaves the surface around them closed.  Vertices
-    no face uses any more are dropped and the faces renumbered.
-
-    >>> V = np.zeros((4, 3)); F = np.array([[0, 1, 2], [2, 1, 0], [0, 1, 3]])
-    >>> drop_cancelling_faces(V, F)[1]
-    array([[0, 1, 2]])
-    """
-    key = np.sort(F, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
-    dup = cnt[inv] > 1
-    if not dup.any():
-        return V, F
-    # the winding of each face relative to its sorted key: even or odd permutation
-    rank = np.argsort(np.argsort(F, axis=1), axis=1)
-    parity = (rank[:, 0] > rank[:, 1]).astype(int) + (rank[:, 0] > rank[:, 2]) + (rank[:, 1] > rank[:, 2])
-    parity %= 2
-    drop = np.zeros(len(F), dtype=bool)
-    for g in np.unique(inv[dup]):
-        members = np.flatnonzero(inv == g)
-        even = members[parity[members] == 0].tolist()
-        odd = members[parity[members] == 1].tolist()
-        for a, b in zip(even, odd):
-            drop[a] = drop[b] = True
-    F = F[~drop]
-    used = np.zeros(len(V), dtype=bool)
-    used[F.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return np.ascontiguousarray(V[used]), remap[F]
