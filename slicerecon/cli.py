@@ -72,6 +72,8 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                "'slicerecon info INPUT' tells what a file holds; "
                "'slicerecon compare INPUT --methods a,b --out DIR' compares methods; "
                "'slicerecon measure MESH' measures a mesh; "
+               "'slicerecon view FILE [--screenshot PNG]' shows a mesh or a stack; "
+               "'slicerecon batch PATTERN --out DIR' runs many files on Dask; "
                "'slicerecon morph A B -o OUT' morphs two curves. "
                "Inputs: multi-page TIFF, a folder of TIFF/PNG slices, NIfTI, NRRD, MetaImage, .npy. "
                "Outputs: .ply .stl .obj .vtp .vtk.",
@@ -276,7 +278,8 @@ SUBCOMMANDS = {
     "methods": _methods_main,
 }
 
-_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli", "info": "info_cli",
+_OPTIONAL_SUBCOMMANDS = {"morph": "morph_cli", "info": "info_cli", "view": "view_cli",
+                         "batch": "batch_cli",
                          "compare": ("compare_cli", "add_compare_parser", "run_compare"),
                          "measure": ("compare_cli", "add_measure_parser", "run_measure")}
 
