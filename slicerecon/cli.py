@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+import numpy as np
 import warnings
 from pathlib import Path
 
@@ -90,6 +92,16 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                    help="voxel spacing DZ DY DX in mm, overriding the file's")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"reconstruction method (default: {DEFAULT_METHOD}; see 'slicerecon methods')")
+    p.add_argument("--scene", action="store_true",
+                   help="write every label into one labelled scene: OUTPUT .vtm (a named "
+                        "block per label) or .vtp (per-cell label and RGB arrays); an OUTPUT "
+                        "ending in .vtm is always a scene")
+    p.add_argument("--names", default=None, metavar="FILE",
+                   help="label names for output files and scenes: JSON {label: name} or a "
+                        "CSV of label,name (overrides names the input carries)")
+    p.add_argument("--ras", action="store_true",
+                   help="write RAS coordinates (x and y negated) instead of the input's LPS "
+                        "physical frame, for tools that expect RAS")
     p.add_argument("--roi", default=None, metavar="NAME",
                    help="DICOM RTSTRUCT input: the ROI to loft (name or number; "
                         "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
@@ -133,7 +145,23 @@ def _reconstruct_main(argv) -> int:
     if args.frames is not None and args.frames < 2:
         raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
     spacing = _parse_spacing(args.spacing, src)
-    check_mesh_path(args.output)
+    scene = args.scene or Path(args.output).suffix.lower() == ".vtm"
+    if scene:
+        from .scene import SCENE_FORMATS
+
+        if Path(args.output).suffix.lower() not in SCENE_FORMATS:
+            raise SliceReconError(f"{Path(args.output).name}: a scene is written as "
+                                  f"{' or '.join(SCENE_FORMATS)}")
+        if not Path(args.output).resolve().parent.is_dir():
+            raise SliceReconError(f"{args.output}: directory "
+                                  f"{Path(args.output).parent} does not exist")
+    else:
+        check_mesh_path(args.output)
+    names = None
+    if args.names is not None:
+        from .scene import read_names_file
+
+        names = read_names_file(args.names)
     from .dicom import dicom_modality, is_dicom_file
 
     if Path(args.input).is_file() and is_dicom_file(args.input) \
@@ -166,6 +194,24 @@ def _reconstruct_main(argv) -> int:
     meshes = []
     for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
         meshes.append(reconstruct(volume, label=lab, method=args.method, **options))
+    if names:
+        for m in meshes:
+            if m.info["label"] in names:
+                m.info["label_name"] = names[m.info["label"]]
+    if args.ras:
+        from .mesh import Mesh
+
+        meshes = [Mesh(m.vertices * np.array([-1.0, -1.0, 1.0]), m.faces,
+                       {**m.info, "coordinates": "RAS"}) for m in meshes]
+    if scene:
+        from .scene import colors_from_file, write_scene
+
+        write_scene(meshes, args.output, colors=colors_from_file(args.input) or None)
+        if not args.quiet:
+            print(f"{args.output}: scene of {len(meshes)} label(s), "
+                  f"{sum(m.n_faces for m in meshes)} faces, "
+                  f"{'RAS' if args.ras else 'LPS (the input physical frame)'}")
+        return EXIT_OK
     # every mesh is built before any is written: a failure leaves no partial set of files
     outputs = ([label_output_path(args.output, m.info["label"], m.info.get("label_name"))
                 for m in meshes] if args.all_labels else [Path(args.output)])

@@ -167,3 +167,37 @@ def test_subprocess_and_python_m(tmp_path, npy):
     r = subprocess.run([sys.executable, "-m", "slicerecon", str(tmp_path / "none.tif"), "-o",
                         str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("slicerecon: error: ")
+
+
+def test_all_labels_as_one_scene(tmp_path, capsys):
+    import json
+
+    import pyvista as pv
+
+    lab = ball()
+    lab[:, :, 12:] *= 2
+    src = tmp_path / "two.npy"
+    np.save(src, lab)
+    names = tmp_path / "names.json"
+    names.write_text(json.dumps({"1": "left", "2": "right"}))
+    vtm = tmp_path / "scene.vtm"
+    code, out, err = run(capsys, src, "-o", vtm, "--all-labels", "--spacing", 3, 1, 1,
+                         "--names", names, "--method", "mc")
+    assert code == 0, err
+    blocks = pv.read(vtm)
+    assert len(blocks) == 2 and all(b.n_cells > 0 for b in blocks)
+    assert "scene of 2 label(s)" in out
+    # one .vtp with a per-cell label array, in RAS: x and y negated, z kept
+    vtp = tmp_path / "scene.vtp"
+    assert run(capsys, src, "-o", vtp, "--all-labels", "--scene", "--ras", "--spacing", 3, 1,
+               1, "--method", "mc")[0] == 0
+    poly = pv.read(vtp)
+    assert sorted(set(np.asarray(poly.cell_data["label"]).tolist())) == [1, 2]
+    lps = tmp_path / "lps.vtp"
+    assert run(capsys, src, "-o", lps, "--all-labels", "--scene", "--spacing", 3, 1, 1,
+               "--method", "mc")[0] == 0
+    np.testing.assert_allclose(np.asarray(poly.points), np.asarray(pv.read(lps).points)
+                               * [-1, -1, 1])
+    # a scene needs a scene format
+    code, _, err = run(capsys, src, "-o", tmp_path / "x.ply", "--scene", "--spacing", 3, 1, 1)
+    assert code == 2 and "scene is written as" in err
