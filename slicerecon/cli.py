@@ -135,7 +135,7 @@ def _parse_spacing(values, source: str):
 
 
 def _reconstruct_main(argv) -> int:
-    from .meshio import check_mesh_path, write_mesh
+    from .meshio import check_mesh_path
     from .reconstruct import check_method, reconstruct
     from .volume import read_volume
 
@@ -166,7 +166,7 @@ def _reconstruct_main(argv) -> int:
 
     if Path(args.input).is_file() and is_dicom_file(args.input) \
             and dicom_modality(args.input) == "RTSTRUCT":
-        return _rtstruct_main(args, spec, src)
+        return _rtstruct_main(args, spec, src, scene=scene, names=names)
     if args.roi is not None:
         raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
                               "(use --label N)")
@@ -194,13 +194,19 @@ def _reconstruct_main(argv) -> int:
     meshes = []
     for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
         meshes.append(reconstruct(volume, label=lab, method=args.method, **options))
+    return _write_outputs(args, meshes, scene=scene, names=names)
+
+
+def _write_outputs(args, meshes, *, scene, names) -> int:
+    """Name, map (``--ras``) and write the meshes: one file, one per label, or a scene."""
+    from .mesh import Mesh
+    from .meshio import write_mesh
+
     if names:
         for m in meshes:
             if m.info["label"] in names:
                 m.info["label_name"] = names[m.info["label"]]
     if args.ras:
-        from .mesh import Mesh
-
         meshes = [Mesh(m.vertices * np.array([-1.0, -1.0, 1.0]), m.faces,
                        {**m.info, "coordinates": "RAS"}) for m in meshes]
     if scene:
@@ -225,10 +231,12 @@ def _reconstruct_main(argv) -> int:
         raise
     if not args.quiet:
         for m, out in zip(meshes, outputs):
-            print(f"{out}: label {m.info['label']}"
+            what = m.info.get("what", "label")
+            print(f"{out}: {what} {m.info['label']}"
                   + (f" ({m.info['label_name']})" if m.info.get("label_name") else "")
                   + f", {m.n_vertices} vertices, {m.n_faces} faces, "
-                    f"volume {m.volume:.1f} mm^3, {args.method} in {m.info['seconds']:.2f} s")
+                    f"volume {m.volume:.1f} mm^3, {m.info['method']} in "
+                    f"{m.info['seconds']:.2f} s")
             if "loft_line" in m.info:
                 bad = len(m.info["not_b_compatible"])
                 print(f"  groups: {m.info['loft_line']}; {bad} 1-1 pair(s) not b-compatible"
@@ -236,11 +244,13 @@ def _reconstruct_main(argv) -> int:
     return EXIT_OK
 
 
-def _rtstruct_main(args, spec, src) -> int:
+def _rtstruct_main(args, spec, src, *, scene, names) -> int:
     """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
+    import time
+
     from .dicom import read_rtstruct, select_roi
     from .loft import loft_stack
-    from .meshio import write_mesh
+    from .mesh import Mesh
 
     if spec.kind != "loft":
         raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
@@ -257,32 +267,18 @@ def _rtstruct_main(args, spec, src) -> int:
     else:
         raise SliceReconError(f"{src}: holds ROIs {', '.join(repr(r.name) for r in usable)}; "
                               "choose one with --roi NAME or use --all-labels")
-    results = []
+    meshes = []
     for roi in rois:
+        t0 = time.perf_counter()
         # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
         stack = roi.stack_contours(sample_spacing=1.0, smooth=args.smooth, resolution=1.0)
         V, F, summary = loft_stack(stack, method=spec.name, frames=args.frames, cap=args.cap)
-        results.append((roi, V, F, summary))
-    outputs = ([label_output_path(args.output, r.number, r.name) for r, *_ in results]
-               if args.all_labels else [Path(args.output)])
-    written = []
-    try:
-        for (roi, V, F, _), out in zip(results, outputs):
-            written.append(write_mesh(V, F, out))
-    except BaseException:
-        for w in written:
-            w.unlink(missing_ok=True)
-        raise
-    if not args.quiet:
-        from .mesh import signed_volume
-
-        for (roi, V, F, summary), out in zip(results, outputs):
-            print(f"{out}: ROI {roi.number} ({roi.name}), {len(V)} vertices, {len(F)} faces, "
-                  f"volume {signed_volume(V, F):.1f} mm^3, {spec.name} loft of "
-                  f"{roi.n_planes} planes (patient LPS mm)")
-            print(f"  groups: {summary.line()}; {len(summary.incompatible)} 1-1 pair(s) not "
-                  "b-compatible")
-    return EXIT_OK
+        meshes.append(Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name,
+                                  "method": spec.name, "seconds": time.perf_counter() - t0,
+                                  "loft_line": summary.line(),
+                                  "not_b_compatible": [list(x) for x in summary.incompatible],
+                                  "coordinates": "LPS (patient)"}))
+    return _write_outputs(args, meshes, scene=scene, names=names)
 
 
 # ---------------------------------------------------------------- other commands
