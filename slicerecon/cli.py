@@ -273,6 +273,14 @@ def _rtstruct_main(args, spec, src, *, scene, names) -> int:
         # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
         stack = roi.stack_contours(sample_spacing=1.0, smooth=args.smooth, resolution=1.0)
         V, F, summary = loft_stack(stack, method=spec.name, frames=args.frames, cap=args.cap)
+        from .metrics import check_mesh
+
+        verdict = check_mesh(V, F)
+        if not verdict.ok:
+            raise SliceReconError(f"{src}: ROI {roi.name!r}: the lofted surface fails its "
+                                  f"checks ({'; '.join(verdict.problems())}); no voxel "
+                                  "fallback exists for contours: try --method linear or "
+                                  "--frames")
         meshes.append(Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name,
                                   "method": spec.name, "seconds": time.perf_counter() - t0,
                                   "loft_line": summary.line(),

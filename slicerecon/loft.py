@@ -546,9 +546,9 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
 
 
 def _grid_ladder(loops, h):
-    """Grid spacings to try for a level-set piece: fine enough to resolve the smallest loop
-    (a quarter of its equivalent radius) and the narrowest gap between two loops, and no
-    finer than a quarter of the sample spacing."""
+    """Grid spacings to try for a level-set piece, coarse to fine: the sample spacing, then
+    fine enough to resolve the smallest loop (half its equivalent radius) and the narrowest
+    gap between two loops, never finer than a quarter of the sample spacing."""
     from scipy.spatial import cKDTree
 
     need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
@@ -559,8 +559,15 @@ def _grid_ladder(loops, h):
         other = owner[j] != owner[:, None]
         if other.any():
             need = min(need, 0.5 * float(d[other].min()))
-    first = float(np.clip(need, h / 4.0, h))
-    return [first] if first <= h / 4.0 * 1.0001 else [first, max(first / 2.0, h / 4.0)]
+    fine = float(np.clip(need, h / 4.0, h))
+    # the sample spacing first (as many faces as marching cubes would make), finer only
+    # where the level set at that grid does not match the contours
+    ladder = [h]
+    for g in (fine, fine / 2.0):
+        g = max(g, h / 4.0)
+        if g < ladder[-1] * 0.999:
+            ladder.append(g)
+    return ladder
 
 
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,

@@ -112,7 +112,7 @@ class LoftFallbackWarning(UserWarning):
 def _loft(path_kind):
     from .loft import LoftError
     def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
-            sample_spacing=None, progress=False):
+            sample_spacing=None, progress=False, check=True):
         from .contours import stack_contours
         from .loft import loft_stack
 
@@ -121,16 +121,32 @@ def _loft(path_kind):
         try:
             V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
                                        cap_height=cap_height, progress=progress)
+            if check:
+                # the contract is a closed, manifold, outward surface with no self-intersection;
+                # a loft that misses it on awkward data is not handed on
+                from .metrics import check_mesh
+
+                verdict = check_mesh(V, F)
+                if not verdict.ok:
+                    raise LoftError("the lofted surface fails its checks ("
+                                    + "; ".join(verdict.problems()) + ")")
         except LoftError as exc:
             # a closed surface all the same: the whole label by shape-based interpolation
             import warnings
 
             where = f"{volume.path and __import__('os').path.basename(volume.path)}: " \
                 if volume.path else ""
+            from .metrics import check_mesh
+
+            V = F = None
             try:
                 V, F = _sbi(volume, label)
                 used = "sbi"
-            except (ValueError, RuntimeError):  # too small even for a level set: voxels
+                if check and not check_mesh(V, F).ok:
+                    V = None
+            except (ValueError, RuntimeError):  # too small even for a level set
+                V = None
+            if V is None:  # the voxels themselves
                 V, F = _mc(volume, label)
                 used = "mc"
             warnings.warn(f"{where}label {label}: {exc}; reconstructed by {used} instead",

@@ -65,3 +65,22 @@ def test_rtstruct_bad_roi_and_method(real_data, tmp_path, capsys):
     assert main([str(rt), "-o", str(out), "--method", "mc"]) == 2
     assert "loft method" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_frog_all_labels_default_method_is_valid(real_data, tmp_path, capsys):
+    """The default loft on the 15 frog organs (and the stray labels): every output passes the
+    invariants; labels the loft could not mesh validly are said in one warning line each."""
+    src = real_data / "frogtissue" / "frogtissue.mhd"
+    assert main([str(src), "-o", str(tmp_path / "frog.ply"), "--all-labels"]) == 0
+    out, err = capsys.readouterr()
+    files = sorted(tmp_path.glob("frog_*.ply"))
+    assert len(files) == 25
+    for p in files:
+        V, F = read_mesh(p)
+        c = check_mesh(V, F)
+        assert c.ok, (p.name, c.problems())
+    warned = [ln for ln in err.splitlines() if ln.startswith("slicerecon: warning: ")]
+    fell_back = [ln for ln in out.splitlines() if "for the whole label" in ln]
+    assert len(fell_back) == len([w for w in warned if "instead" in w])
+    assert out.count("b-morph") >= 3  # some organs loft by b-morph slabs end to end
