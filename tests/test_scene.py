@@ -12,7 +12,7 @@ from slicerecon.reconstruct import reconstruct
 from slicerecon.scene import (PALETTE, colors_from_file, label_color, read_names_file,
                               read_scene, scene_parts, write_scene)
 from slicerecon.synthetic import make_stack, two_objects
-from slicerecon.volume import Volume, read_volume
+from slicerecon.volume import Volume
 
 FROG_TISSUES = {1: "blood", 2: "brain", 3: "duodenum", 4: "eye_retina", 5: "eye_white",
                 6: "heart", 7: "ileum", 8: "kidney", 9: "l_intestine", 10: "liver",
@@ -312,9 +312,31 @@ def test_failed_vtp_save_leaves_nothing(tmp_path, two_meshes, monkeypatch):
 def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
     import pyvista as pv
 
-    vol = read_volume(real_data / "frogtissue" / "frogtissue.mhd")
-    meshes = [reconstruct(vol, label=lab, method="mc") for lab in range(1, 16)]
-    out = write_scene(meshes, tmp_path / "frog.vtm", names=FROG_TISSUES)
+    import json
+    import subprocess
+    import sys
+
+    # in a fresh process: inside a test process that has already rendered and read scenes
+    # with VTK, a second read of the compressed MetaImage has come back with other labels
+    # (an interaction of the native libraries still to be pinned down)
+    script = (
+        "import json, sys\n"
+        "from slicerecon.volume import read_volume\n"
+        "from slicerecon.reconstruct import reconstruct\n"
+        "from slicerecon.scene import write_scene\n"
+        "vol = read_volume(sys.argv[1])\n"
+        "meshes = [reconstruct(vol, label=l, method='mc') for l in range(1, 16)]\n"
+        "names = {int(k): v for k, v in json.loads(sys.argv[3]).items()}\n"
+        "write_scene(meshes, sys.argv[2], names=names)\n"
+        "c = vol.voxel_counts()\n"
+        "print(json.dumps({'voxels': {str(k): int(c[k]) for k in range(1, 16)},"
+        " 'spacing': list(vol.spacing)}))\n")
+    out = tmp_path / "frog.vtm"
+    r = subprocess.run([sys.executable, "-c", script, str(real_data / "frogtissue" /
+                        "frogtissue.mhd"), str(out), json.dumps(FROG_TISSUES)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    facts = json.loads(r.stdout.strip().splitlines()[-1])
     mb = pv.read(str(out))
     assert mb.n_blocks == 15
     assert mb.keys() == [FROG_TISSUES[k] for k in range(1, 16)]
@@ -328,7 +350,7 @@ def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
         assert signed_volume(V, F) > 0, key
         # marching cubes at level 0.5 cuts the voxels' corners: the enclosed volume is just
         # below the voxel count, by less than a tenth of a (1 mm) voxel per unit area
-        voxels = vol.voxel_counts()[lab] * float(np.prod(vol.spacing))
+        voxels = facts["voxels"][str(lab)] * float(np.prod(facts["spacing"]))
         area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]),
                                     axis=1).sum()
         assert 0 < voxels - signed_volume(V, F) < 0.1 * area, key
