@@ -38,7 +38,7 @@ import numpy as np
 
 from .curves import cumulative_length, signed_area
 from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength, loop_params,
-                      outward_normals, project_params, quad_strip, triangulate_lid, zipper_strip)
+                      outward_normals, project_params, quad_strip, zipper_strip)
 from .errors import SliceReconError
 from .pairing import pair_stack
 
@@ -289,7 +289,8 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
 
 # ------------------------------------------------------------------------------ caps
 
-def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames):
+def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
+              fine_first=False):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
@@ -304,6 +305,7 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
     rows = _dome_rows(loops, height=height, v_loops=v_loops, spacing=spacing)
     if not _rows_nested(loops, rows):
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
+                    fine_first=fine_first,
                     frames=frames)
         return "eroded"
     sgn = 1.0 if top else -1.0
@@ -379,7 +381,7 @@ def _rows_nested(loops, rows) -> bool:
     return True
 
 
-def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
+def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_first=False):
     """Cap by erosion: the level sets of the region's signed distance less a growing offset.
 
     At height ``u * height`` the cap's cross-section is the region eroded by
@@ -388,7 +390,7 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames):
     cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
     above the contour is joined to the contour's own vertices.
     """
-    for g in _grid_ladder(loops, h):
+    for g in _grid_ladder(loops, h, fine_first):
         for nf in (max(4, frames), max(16, 4 * frames)):
             if _eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height, h=g,
                                    nf=nf):
@@ -535,9 +537,9 @@ class LoftError(SliceReconError):
 
 
 def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is_hole, h,
-                      frames):
+                      frames, fine_first=False):
     """Shape-based slab between two sets of loops, joined to their vertices; see module notes."""
-    for g in _grid_ladder(lo_loops + up_loops, h):
+    for g in _grid_ladder(lo_loops + up_loops, h, fine_first):
         made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
                                          is_hole=is_hole, h=g, frames=frames)
         if made:
@@ -545,7 +547,7 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
     raise _FallbackError("shape-based slab: the level set does not match the contours")
 
 
-def _grid_ladder(loops, h):
+def _grid_ladder(loops, h, fine_first=False):
     """Grid spacings to try for a level-set piece, coarse to fine: the sample spacing, then
     fine enough to resolve the smallest loop (half its equivalent radius) and the narrowest
     gap between two loops, never finer than a quarter of the sample spacing."""
@@ -567,7 +569,7 @@ def _grid_ladder(loops, h):
         g = max(g, h / 4.0)
         if g < ladder[-1] * 0.999:
             ladder.append(g)
-    return ladder
+    return ladder[1:] + ladder[:1] if fine_first and len(ladder) > 1 else ladder
 
 
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
@@ -659,7 +661,8 @@ def _join_ring(builder, V, ring_ids, loop, loop_ids, *, ring_above):
 # ------------------------------------------------------------------------------ the loft
 
 def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
-               cap: str = "smooth", cap_height: float | None = None, progress: bool = False):
+               cap: str = "smooth", cap_height: float | None = None, progress: bool = False,
+               fine_grids: bool = False):
     """Loft one closed surface through every contour of a stack.
 
     Parameters
@@ -679,6 +682,10 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         Height of a smooth cap in mm; default half the slice spacing.
     progress : bool
         Show a progress bar over the slice gaps.
+    fine_grids : bool
+        Mesh the level-set pieces (shape-based slabs, eroded caps) on the finest grid
+        first rather than on the sample spacing first: more faces, and a second chance
+        where the coarse pieces meet their neighbours badly.
 
     Returns
     -------
@@ -813,7 +820,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         try:
             _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
                               [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
-                              is_hole=g.is_hole, h=h, frames=frames)
+                              is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids)
         except _FallbackError as exc:
             raise LoftError(f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
@@ -822,7 +829,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             made = _cap_mesh(builder, [loops[k][i] for i in region],
                              [ids[k][i] for i in region], z[k], top=top, height=H,
                              v_loops=[speeds[k][i] for i in region], mode=cap, spacing=h,
-                             frames=max(2, frames // 2))
+                             frames=max(2, frames // 2), fine_first=fine_grids)
         except _FallbackError as exc:
             raise LoftError(f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)

@@ -112,7 +112,7 @@ class LoftFallbackWarning(UserWarning):
 def _loft(path_kind):
     from .loft import LoftError
     def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
-            sample_spacing=None, progress=False, check=True):
+            sample_spacing=None, progress=False, check=True, fine_grids=False):
         from .contours import stack_contours
         from .loft import loft_stack
 
@@ -120,7 +120,8 @@ def _loft(path_kind):
                                progress=False)
         try:
             V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
-                                       cap_height=cap_height, progress=progress)
+                                       cap_height=cap_height, progress=progress,
+                                       fine_grids=fine_grids)
             if check:
                 # the contract is a closed, manifold, outward surface with no self-intersection;
                 # a loft that misses it on awkward data is not handed on

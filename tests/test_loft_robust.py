@@ -86,3 +86,27 @@ def test_shape_based_slab_has_no_zero_area_faces(frames):
     e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
     _, c = np.unique(e, axis=0, return_counts=True)
     assert (c == 1).sum() == 160 and c.max() == 2  # an open tube between the two contours
+
+
+def test_grid_ladder_orders_and_fine_grids_option():
+    """The level-set grids: the sample spacing first by default, the finest first on request;
+    a branching shape lofts validly either way."""
+    from pathlib import Path
+
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import _grid_ladder, loft_stack
+    from slicerecon.volume import read_volume
+
+    t = 2 * np.pi * np.arange(60) / 60
+    a = np.column_stack([np.cos(t), np.sin(t)]) * 3.0
+    b = a + [6.3, 0.0]  # 0.3 mm apart: the gap asks for a finer grid
+    coarse = _grid_ladder([a, b], 1.0)
+    assert coarse[0] == 1.0 and all(x < y for x, y in zip(coarse[1:], coarse))
+    assert min(coarse) >= 0.25
+    fine = _grid_ladder([a, b], 1.0, fine_first=True)
+    assert sorted(fine) == sorted(coarse) and fine[-1] == 1.0 and fine[0] < 1.0
+    vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "y_tube_dz4.tif")
+    for flag in (False, True):
+        V, F, summary = loft_stack(stack_contours(vol, 1), fine_grids=flag)
+        assert summary.treatments.get("shape-based", 0) >= 1
+        assert check_mesh(V, F).ok, check_mesh(V, F).problems()
