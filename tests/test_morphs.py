@@ -185,12 +185,14 @@ def test_bad_input():
         correspond(np.full((5, 2), np.nan), circle(20))
 
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import example, given, settings, strategies as st  # noqa: E402
 
 
 @settings(max_examples=20, deadline=None)
-@given(st.lists(st.floats(-0.08, 0.08), min_size=6, max_size=6), st.integers(60, 300),
-       st.integers(60, 300))
+@given(st.lists(st.floats(-0.08, 0.08, allow_subnormal=False), min_size=6, max_size=6),
+       st.integers(60, 300), st.integers(60, 300))
+@example(c=[0.0] * 6, n1=60, n2=61)  # coincident strokes sampled differently
+@example(c=[1e-12, 0.0, 0.0, 0.0, 0.0, 0.0], n1=60, n2=61)  # nearly coincident
 def test_property_a_b_compatible_verdict_means_simple_frames(c, n1, n2):
     """Random smooth strokes over [0, 1] with shared end points (some crossing, some not
     b-compatible): whenever the verdict is ok, every in-between curve is simple."""
