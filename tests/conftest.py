@@ -16,3 +16,15 @@ def real_data() -> Path:
     if not REAL.is_dir():
         pytest.skip("../shared/data_real is not present")
     return REAL
+
+
+# CI runs the hypothesis properties on a fixed set of examples (derandomized), so that a
+# submission passes or fails on its own merits; a developer's run explores new examples
+# each time (and keeps the failures it finds in .hypothesis/).
+import os as _os
+
+from hypothesis import settings as _settings
+
+_settings.register_profile("ci", derandomize=True, print_blob=True)
+if _os.environ.get("CI"):
+    _settings.load_profile("ci")
