@@ -1031,9 +1031,14 @@ def make_stack(shape, *, spacing=(4.0, 1.0, 1.0), origin=None, margin: int = 1, 
             if s0 >= s1:
                 raise VolumeError(f"margin {m} cuts away every voxel of shape {shape.name!r}")
             sl.append(slice(s0, s1))
-        labels = np.ascontiguousarray(grid[tuple(sl)])
         # from integer indices, so the origin is an exact multiple of the spacing
         org = tuple(float(d[a] * (i0[a] + sl[2 - a].start)) for a in range(3))
+        # paint again at exactly the centres a reader computes, origin + i * spacing: the
+        # first grid's d * (i0 + i) can differ from them in the last bit, which flips
+        # voxels whose centre lies on the surface (e.g. a 3-4-5 triangle on a circle)
+        n = [sl[2 - a].stop - sl[2 - a].start for a in range(3)]
+        labels = np.ascontiguousarray(_paint(shape, *[org[a] + d[a] * np.arange(n[a])
+                                                      for a in range(3)]))
     else:
         o = _vec3(origin, "origin")
         if size is not None:

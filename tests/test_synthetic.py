@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.ndimage as ndi
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from slicerecon import synthetic as syn
@@ -240,6 +240,7 @@ def test_voxel_count_matches_volume_at_fine_spacing(shapes, name):
 @settings(max_examples=15, deadline=None)
 @given(dz=st.floats(0.8, 5.0), dy=st.floats(0.6, 2.5), dx=st.floats(0.6, 2.5),
        name=st.sampled_from(["ellipsoid", "torus_lying", "y_tube", "hollow_shell"]))
+@example(dz=1.0, dy=0.8, dx=0.6, name="y_tube")  # centres (3.6, 4.8) on the radius-6 trunk
 def test_stack_is_the_inside_test_at_voxel_centres(dz, dy, dx, name):
     s = syn.make_shape(name)
     lab, geo = syn.make_stack(s, spacing=(dz, dy, dx))
