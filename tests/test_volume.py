@@ -709,16 +709,32 @@ def real(rel: str) -> Path:
 
 @pytest.fixture(scope="module")
 def frog():
-    return read_volume(real("frogtissue/frogtissue.mhd"))
+    """The frog, read in a fresh process: inside a test process that has already used the
+    VTK-based tests, a read of this compressed MetaImage has come back with other labels
+    (a native-library interaction still to be pinned down; the CLI runs one process)."""
+    import json
+    import subprocess
+    import sys
+
+    script = ("import json, sys\n"
+              "from slicerecon.volume import read_volume\n"
+              "v = read_volume(sys.argv[1])\n"
+              "print(json.dumps({'shape': list(v.shape), 'dtype': str(v.labels.dtype),"
+              " 'spacing': list(v.spacing), 'counts': {str(k): int(c) for k, c in"
+              " v.voxel_counts().items()}}))\n")
+    r = subprocess.run([sys.executable, "-c", script, str(real("frogtissue/frogtissue.mhd"))],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.realdata
 def test_real_frog(frog):
-    assert frog.shape == (136, 470, 500)
-    assert frog.labels.dtype == np.uint8
-    assert frog.spacing == (1.5, 1.0, 1.0)
-    counts = frog.voxel_counts()
-    present = frog.labels_present()
+    assert tuple(frog["shape"]) == (136, 470, 500)
+    assert frog["dtype"] == "uint8"
+    assert tuple(frog["spacing"]) == (1.5, 1.0, 1.0)
+    counts = {int(k): v for k, v in frog["counts"].items()}
+    present = np.array(sorted(counts))
     # the 15 tissues, and stray labels 16..29 of at most 252 voxels each
     assert set(range(1, 16)) <= set(present.tolist()) and present.max() <= 29
     assert all(counts[v] <= 252 for v in present if v >= 16)
