@@ -472,15 +472,7 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         raw[i] = _reverse(raw[i])
 
     # depth-first order: siblings by decreasing area, ties by find_contours order
-    children: dict[int, list[int]] = {}
-    for i in np.lexsort((np.arange(len(raw)), -abs_area)):
-        children.setdefault(int(parent[i]), []).append(int(i))
-    order: list[int] = []
-    stack = list(reversed(children.get(-1, [])))
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(children.get(i, [])))
+    order = _depth_first(abs_area, parent)
     new_index = np.empty(len(raw), dtype=np.intp)
     new_index[order] = np.arange(len(order))
 
