@@ -86,6 +86,15 @@ def marching_cubes_mesh(mask: np.ndarray, spacing, *, level: float = 0.5, pad: b
     verts, faces, _, _ = marching_cubes(arr, level=level, spacing=(dz, dy, dx),
                                         allow_degenerate=False)
     verts = verts + offset * np.array([dz, dy, dx])
+    return _zyx_to_outward_mesh(verts, faces)
+
+
+def _zyx_to_outward_mesh(verts: np.ndarray, faces: np.ndarray):
+    """scikit-image's ``(z, y, x)`` marching-cubes output as an outward ``(x, y, z)`` mesh.
+
+    The axis reversal is an odd permutation, so the winding is reversed with it; fins are
+    dropped and the orientation is then checked by the signed volume.
+    """
     V = np.ascontiguousarray(verts[:, ::-1])
     F = flip_faces(faces.astype(np.intp))
     V, F = drop_cancelling_faces(V, F)
@@ -221,9 +230,4 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
                                         allow_degenerate=False)
     verts[:, 0] -= dz_fine  # the z pad
     verts += start * np.array([dz, dy, dx])
-    V = np.ascontiguousarray(verts[:, ::-1])
-    F = flip_faces(faces.astype(np.intp))
-    V, F = drop_cancelling_faces(V, F)
-    if signed_volume(V, F) < 0:
-        F = flip_faces(F)
-    return V, F
+    return _zyx_to_outward_mesh(verts, faces)
