@@ -38,7 +38,7 @@ import numpy as np
 
 from .curves import cumulative_length, signed_area
 from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength, loop_params,
-                      outward_normals, project_params, quad_strip, zipper_strip)
+                      outward_normals, project_params, quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
 from .pairing import pair_stack
 
@@ -94,8 +94,6 @@ def _region_medial(loops):
     the matching vertex of a smoothed copy of the loops; ``inward`` is the loop's own unit
     normal into the region, along which the cap leaves the vertex.
     """
-    from scipy.spatial import cKDTree
-
     from scipy.ndimage import gaussian_filter1d
 
     from .curves import normals, segment_lengths
@@ -114,30 +112,10 @@ def _region_medial(loops):
                             for i, lp in enumerate(loops)])
     loops = smoothed
     allp = np.vstack(loops)
-    owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
     base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
     inward = np.vstack([normals(lp, closed=True) * np.sign(signed_area(lp)) * (1 if i == 0 else -1)
                         for i, lp in enumerate(loops)])
-    tree = cKDTree(allp)
-    diam = float(np.linalg.norm(allp.max(0) - allp.min(0)))
-    r = np.full(len(allp), diam)
-    active = np.ones(len(allp), dtype=bool)
-    idx = np.arange(len(allp))
-    for _ in range(80):
-        a = np.flatnonzero(active)
-        if not len(a):
-            break
-        m = allp[a] + r[a, None] * inward[a]
-        d, j = tree.query(m)
-        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
-        ai, x = a[inside], allp[j[inside]] - allp[a[inside]]
-        denom = 2.0 * np.einsum("ij,ij->i", inward[ai], x)
-        new_r = np.einsum("ij,ij->i", x, x) / np.maximum(denom, 1e-300)
-        shrink = new_r < r[ai]
-        r[ai[shrink]] = new_r[shrink]
-        active[:] = False
-        active[ai[shrink]] = True
-    del owner
+    r = shrink_balls(allp, inward, max_iter=80)
     out = []
     for i in range(len(loops)):
         s = slice(base[i], base[i + 1])
@@ -408,36 +386,35 @@ def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     X, Y = np.meshgrid(xs, ys)
     f0 = _sdf(loops, X, Y, h)
     D = float(f0.max())
-    if True:
-        u = np.arange(1, nf + 1) / nf
-        d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
-        field = f0[None] - d[:, None, None]
-        field[-1] = np.minimum(field[-1], -h)  # closed at the top
-        _push_off_zero(field, 1e-4 * h)
-        if not (field[0] > 0).any():
-            return False
-        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
-                                            allow_degenerate=False)
-        dzs = verts[:, 0] + height / nf
-        V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0],
-                             z + dzs if top else z - dzs])
-        F = faces.astype(np.intp)
-        if not top:
-            F = F[:, ::-1]  # mirrored in z
-        if signed_area(loops[0]) < 0:
-            F = F[:, ::-1]  # a cavity: the solid is outside the loops
-        try:
-            rings = _boundary_loops(F)
-        except _FallbackError:
-            return False
-        match = _match_rings(V, rings, loops)
-        if match is None:
-            return False
-        base = builder.add(V)[0]
-        builder.faces(F + base)
-        for ring, c in zip(rings, match):
-            _join_ring(builder, V[ring], ring + base, loops[c], loop_ids[c], ring_above=top)
-        return True
+    u = np.arange(1, nf + 1) / nf
+    d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
+    field = f0[None] - d[:, None, None]
+    field[-1] = np.minimum(field[-1], -h)  # closed at the top
+    _push_off_zero(field, 1e-4 * h)
+    if not (field[0] > 0).any():
+        return False
+    verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
+                                        allow_degenerate=False)
+    dzs = verts[:, 0] + height / nf
+    V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0],
+                         z + dzs if top else z - dzs])
+    F = faces.astype(np.intp)
+    if not top:
+        F = F[:, ::-1]  # mirrored in z
+    if signed_area(loops[0]) < 0:
+        F = F[:, ::-1]  # a cavity: the solid is outside the loops
+    try:
+        rings = _boundary_loops(F)
+    except _FallbackError:
+        return False
+    match = _match_rings(V, rings, loops)
+    if match is None:
+        return False
+    base = builder.add(V)[0]
+    builder.faces(F + base)
+    for ring, c in zip(rings, match):
+        _join_ring(builder, V[ring], ring + base, loops[c], loop_ids[c], ring_above=top)
+    return True
 
 
 def _lid(builder, loops_xy, loop_ids, *, facing_up):

@@ -22,6 +22,7 @@ __all__ = [
     "loop_params",
     "project_params",
     "combine_speeds",
+    "shrink_balls",
     "medial_balls",
     "outward_normals",
     "cap_profile",
@@ -235,6 +236,46 @@ def outward_normals(loop: np.ndarray) -> np.ndarray:
     return -normals(loop, closed=True)
 
 
+def shrink_balls(points: np.ndarray, inward: np.ndarray, *, max_iter: int = 60) -> np.ndarray:
+    """Radius of the largest disk tangent at each point that holds no other point.
+
+    Parameters
+    ----------
+    points : (n, 2) float
+        Samples of one or several loops.
+    inward : (n, 2) float
+        Unit normal at each sample, on the side where its disk lies.
+
+    Returns
+    -------
+    (n,) float
+        The radii, by the shrinking-ball iteration (Ma, Bae, Choi 2012): start from a disk
+        larger than the samples, find the sample nearest its centre with a KD-tree, and
+        shrink the disk so that sample lies on its boundary, ``r = |x - p|^2 / (2 N.(x - p))``,
+        until none lies inside; all samples are iterated together.
+    """
+    P = np.asarray(points, dtype=float)
+    tree = cKDTree(P)
+    r = np.full(len(P), float(np.linalg.norm(P.max(0) - P.min(0))))
+    idx = np.arange(len(P))
+    active = np.ones(len(P), dtype=bool)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        a = np.flatnonzero(active)
+        d, j = tree.query(P[a] + r[a, None] * inward[a])
+        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
+        ai = a[inside]
+        x = P[j[inside]] - P[ai]
+        denom = 2.0 * np.einsum("ij,ij->i", inward[ai], x)
+        new_r = np.einsum("ij,ij->i", x, x) / np.maximum(denom, 1e-300)
+        shrink = new_r < r[ai]
+        r[ai[shrink]] = new_r[shrink]
+        active[:] = False
+        active[ai[shrink]] = True
+    return r
+
+
 def medial_balls(loop: np.ndarray, *, max_iter: int = 60):
     """Largest disk inside the loop's own interior tangent at each vertex (shrinking ball).
 
@@ -262,26 +303,7 @@ def medial_balls(loop: np.ndarray, *, max_iter: int = 60):
     """
     P = np.asarray(loop, dtype=float)
     inward = normals(P, closed=True) * np.sign(signed_area(P))
-    tree = cKDTree(P)
-    diam = float(np.linalg.norm(P.max(0) - P.min(0)))
-    r = np.full(len(P), diam)
-    idx = np.arange(len(P))
-    active = np.ones(len(P), dtype=bool)
-    for _ in range(max_iter):
-        if not active.any():
-            break
-        a = np.flatnonzero(active)
-        m = P[a] + r[a, None] * inward[a]
-        d, j = tree.query(m)
-        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
-        x = P[j[inside]] - P[a[inside]]
-        denom = 2.0 * np.einsum("ij,ij->i", inward[a[inside]], x)
-        new_r = np.einsum("ij,ij->i", x, x) / np.maximum(denom, 1e-300)
-        ai = a[inside]
-        shrink = new_r < r[ai]
-        r[ai[shrink]] = new_r[shrink]
-        active[:] = False
-        active[ai[shrink]] = True
+    r = shrink_balls(P, inward, max_iter=max_iter)
     return P + r[:, None] * inward, r, inward
 
 
