@@ -379,11 +379,7 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_fir
 def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     from skimage.measure import marching_cubes
 
-    allp = np.vstack(loops)
-    lo_xy = allp.min(0) - 3 * h
-    xs = np.arange(lo_xy[0], allp.max(0)[0] + 3 * h + h, h)
-    ys = np.arange(lo_xy[1], allp.max(0)[1] + 3 * h + h, h)
-    X, Y = np.meshgrid(xs, ys)
+    xs, ys, X, Y = _grid_around(loops, h)
     f0 = _sdf(loops, X, Y, h)
     D = float(f0.max())
     u = np.arange(1, nf + 1) / nf
@@ -436,6 +432,17 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up):
 
 
 # ------------------------------------------------------------------------------ fallback slab
+
+def _grid_around(loops, h):
+    """A grid of spacing ``h`` over the loops' bounding box grown by three cells:
+    ``xs (nx,), ys (ny,)`` and their ``(ny, nx)`` meshgrid ``X, Y``."""
+    allp = np.vstack(loops)
+    lo, hi = allp.min(0) - 3 * h, allp.max(0) + 3 * h
+    xs = np.arange(lo[0], hi[0] + h, h)
+    ys = np.arange(lo[1], hi[1] + h, h)
+    X, Y = np.meshgrid(xs, ys)
+    return xs, ys, X, Y
+
 
 def _sdf(loops, X, Y, h):
     """Signed distance (positive inside any loop, even-odd) on the grid points.
@@ -553,12 +560,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
                               is_hole, h, frames):
     from skimage.measure import marching_cubes
 
-    allp = np.vstack(lo_loops + up_loops)
-    lo_xy = allp.min(0) - 3 * h
-    hi_xy = allp.max(0) + 3 * h
-    xs = np.arange(lo_xy[0], hi_xy[0] + h, h)
-    ys = np.arange(lo_xy[1], hi_xy[1] + h, h)
-    X, Y = np.meshgrid(xs, ys)
+    xs, ys, X, Y = _grid_around(lo_loops + up_loops, h)
     f0, f1 = _sdf(lo_loops, X, Y, h), _sdf(up_loops, X, Y, h)
     dz = z1 - z0
     nf = max(3, frames)
