@@ -7,6 +7,10 @@ each group gets one treatment:
     A ``1-1`` pair that passes the b-compatibility check: the slab is swept by the ball-map
     trajectories of the chosen path (circular by default), sampled at ``frames - 1``
     horizontal rows; its bottom and top rows are the contours' own vertices.
+``li``, ``cp``, ``ci``, ``lb``, ``hp``
+    With ``method`` a baseline morph (section 2), every ``1-1`` pair is swept by that morph,
+    its in-between curves stacked linearly in z, whether or not the pair is b-compatible
+    (the baselines have no such test); a pair the morph cannot handle goes shape-based.
 ``shape-based``
     Every other group (``1-n``, ``n-1``, ``n-m`` branching, and ``1-1`` pairs that are not
     b-compatible): the zero level set of the linear blend of the two slices' signed
@@ -45,6 +49,10 @@ from .pairing import pair_stack
 __all__ = ["LoftSummary", "LoftError", "loft_stack", "CAP_MODES"]
 
 CAP_MODES = ("smooth", "flat", "none")
+
+#: The b-morph paths a loft can sweep its slabs along; any baseline morph of
+#: :data:`slicerecon.morphs.MORPHS` can sweep them too (``baseline`` treatment).
+BMORPHS = ("circular", "linear", "parabolic")
 
 
 @dataclass
@@ -263,6 +271,55 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     for r in range(frames - 2):
         builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
     builder.faces(zipper_strip(rows[-1], tQ, ids_up, sQ[:-1] / sQ[-1]))
+
+
+def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
+    """A slab swept by a baseline morph (section 2): its in-between curves stacked linearly in z.
+
+    The morph's curve at time ``t`` is placed at height ``z0 + t (z1 - z0)`` ("the surface
+    created by linearly interpolating the morph curves along the z-axis"), at the same
+    ``frames - 1`` inner rows as a b-morph slab; the morph's pairs are joined to the
+    contours' own vertices by zipper strips at their arc-length positions on each contour.
+    Not C1 across slices: the baselines have no speed to match.
+
+    Raises
+    ------
+    _FallbackError
+        The morph fails on this pair (the caller lofts it shape-based instead).
+    """
+    from .errors import SliceReconError
+    from .morphs import correspond
+
+    try:
+        mo = correspond(P, Q, method=method, closed=True)
+    except (SliceReconError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        raise _FallbackError(f"{method} morph failed ({exc})") from None
+    u = np.arange(1, frames) / frames
+    xy = np.asarray(mo.trajectory(u), dtype=float)             # (frames-1, k, 2)
+    if not np.all(np.isfinite(xy)) or xy.shape[1] < 3:
+        raise _FallbackError(f"{method} morph gave no usable in-between curves")
+    # the morph may have turned both curves to run counter-clockwise: follow the contours'
+    # own order
+    pts_p, pts_q = mo.p, mo.q
+    if np.sign(signed_area(mo.P)) != np.sign(signed_area(P)):
+        xy, pts_p, pts_q = xy[:, ::-1], pts_p[::-1], pts_q[::-1]
+    # pairs that repeat their neighbour at both ends give zero-area triangles: keep one
+    scale = max(float(np.ptp(P, axis=0).max()), 1e-12)
+    same = np.all(np.linalg.norm(xy - np.roll(xy, 1, axis=1), axis=2) <= 1e-9 * scale, axis=0)
+    keep = ~same
+    if not keep.any():
+        keep[0] = True
+    xy, pts_p, pts_q = xy[:, keep], pts_p[keep], pts_q[keep]
+    tP = project_params(pts_p, P)
+    tQ = project_params(pts_q, Q)
+    rows, pts = [], []
+    for r in range(frames - 1):
+        pts.append(np.column_stack([xy[r], np.full(len(xy[r]), z0 + u[r] * (z1 - z0))]))
+        rows.append(builder.add(pts[-1]))
+    builder.faces(zipper_strip(ids_lo, loop_params(P), rows[0], tP))
+    for r in range(frames - 2):
+        builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
+    builder.faces(zipper_strip(rows[-1], tQ, ids_up, loop_params(Q)))
 
 
 # ------------------------------------------------------------------------------ caps
@@ -650,7 +707,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         Contours of one label (frame mm, outer loops CCW, holes CW).
     method : str
         Trajectory path of the b-morph slabs: ``"circular"`` (default), ``"linear"`` or
-        ``"parabolic"``.
+        ``"parabolic"``; or a baseline morph (``"li"``, ``"cp"``, ``"ci"``, ``"lb"``,
+        ``"hp"``) that sweeps every ``1-1`` slab instead.
     frames : int, optional
         Number of in-between steps per slab (rows of vertices per slab is ``frames - 1``);
         default ``max(2, round(dz / h))`` with ``h`` the contours' sample spacing, so
@@ -679,6 +737,12 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     from .ballmap import ball_map, check_compatibility
     from .errors import MethodError
 
+    from .morphs import MORPHS
+
+    baseline = method not in BMORPHS
+    if baseline and (method not in MORPHS or MORPHS[method].family != "baseline"):
+        raise MethodError(f"unknown loft morph {method!r}; choose one of "
+                          f"{', '.join([*BMORPHS, *(n for n, m in MORPHS.items() if m.family == 'baseline')])}")
     if cap not in CAP_MODES:
         raise MethodError(f"unknown cap {cap!r}; choose one of {', '.join(CAP_MODES)}")
     if stack.n_contours == 0:
@@ -709,7 +773,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         for g in gs:
             summary.events[g.event] = summary.events.get(g.event, 0) + 1
 
-    slabs, fallbacks = [], []
+    slabs, fallbacks, baseline_slabs = [], [], []
     ends_top = [set() for _ in range(Z)]
     ends_bot = [set() for _ in range(Z)]
     for k in range(Z):
@@ -723,6 +787,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                 ends_top[k].add(g.lower[0])
             elif g.event == "0-1":
                 ends_bot[k + 1].add(g.upper[0])
+            elif g.event == "1-1" and baseline:
+                baseline_slabs.append((k, g))
             elif g.event == "1-1":
                 i, j = g.lower[0], g.upper[0]
                 bm = ball_map(loops[k][i], loops[k + 1][j])
@@ -792,7 +858,17 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         k = slab.k
         _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
                           speeds[k][slab.lo], speeds[k + 1][slab.up], frames)
-    summary.count("b-morph", len(slabs))
+    if slabs or not baseline:
+        summary.count("b-morph", len(slabs))
+    for k, g in tqdm(baseline_slabs, desc=f"{method} slabs", unit="slab", disable=not progress):
+        i, j = g.lower[0], g.upper[0]
+        try:
+            _baseline_slab_mesh(builder, method, loops[k][i], loops[k + 1][j], ids[k][i],
+                                ids[k + 1][j], z[k], z[k + 1], frames)
+            summary.count(method, 1)
+        except _FallbackError as exc:
+            summary.incompatible.append((k, i, j, str(exc)))
+            fallbacks.append((k, g))
     for k, g in fallbacks:
         lo = [loops[k][i] for i in g.lower]
         up = [loops[k + 1][j] for j in g.upper]

@@ -168,6 +168,20 @@ for _kind, _what in (("circular", "circular b-morph loft: arcs orthogonal to bot
     register(_kind, kind="loft", summary=_what)(_loft(_kind))
 
 
+def _register_baseline_lofts():
+    from .morphs import MORPHS
+
+    for name, spec in MORPHS.items():
+        if spec.family == "baseline":
+            what = spec.description.split(":")[0]
+            register(name, kind="loft", summary=f"{what} loft: every 1-1 slab swept by the "
+                     f"{name} morph, its curves stacked linearly in z; caps and branches as "
+                     "the b-morph loft")(_loft(name))
+
+
+_register_baseline_lofts()
+
+
 @register("mc", kind="volumetric",
           summary="marching cubes on the raw stack (zero-padded, level 0.5)")
 def _mc(volume, label):

@@ -124,3 +124,63 @@ def test_circular_is_closer_to_the_truth_than_marching_cubes(volumes, entry):
     # 1 mm pixels, 4 mm slices: a third of a pixel, and better than marching cubes
     assert score["circular"] < 0.35
     assert score["circular"] < 0.85 * score["mc"]
+
+
+BASELINES = [name for name in LOFTS if name not in ("circular", "linear", "parabolic")]
+
+
+def test_every_baseline_morph_drives_the_loft():
+    from slicerecon.morphs import MORPHS
+
+    assert sorted(BASELINES) == sorted(n for n, m in MORPHS.items() if m.family == "baseline")
+    assert sorted(BASELINES) == ["ci", "cp", "hp", "lb", "li"]
+
+
+@pytest.mark.parametrize("method", ["li", "cp"])
+def test_baseline_loft_of_a_cone_lies_on_the_cone(method):
+    """Concentric circles growing linearly in z: LI pairs points at the same angle and CP
+    projects radially, both along straight paths, and the curves stack linearly in z, so
+    every in-between row lies on the cone (up to the polygons' chord error)."""
+    zs = np.arange(0.0, 16.0, 4.0)
+    radii = 6.0 + 0.5 * zs
+    V, F, summary = loft_stack(_circle_stack(radii, zs), method=method, cap="flat", frames=8)
+    assert summary.treatments == {method: len(zs) - 1, "flat cap": 2}
+    side = (V[:, 2] > zs[0] + 1e-9) & (V[:, 2] < zs[-1] - 1e-9)
+    r = np.hypot(V[side, 0], V[side, 1])
+    n = np.maximum(12, np.round(2 * np.pi * radii / 0.5))
+    sagitta = float(np.max(radii * (1 - np.cos(np.pi / n))))
+    np.testing.assert_allclose(r, 6.0 + 0.5 * V[side, 2], rtol=0, atol=1.1 * sagitta)
+    check = check_mesh(V, F)
+    assert check.ok, check.problems()
+    # the curves are stacked linearly in z: rows at t = 1/8 ... 7/8 of each slab's height
+    want = np.union1d(zs[1:-1], (zs[:-1, None] + 4.0 * np.arange(1, 8) / 8).ravel())
+    np.testing.assert_allclose(np.unique(np.round(V[side, 2], 9)), want, atol=1e-9)
+
+
+def test_a_pair_the_baseline_cannot_morph_goes_shape_based(monkeypatch):
+    from slicerecon import morphs
+    from slicerecon.errors import CurveError
+
+    real = morphs.correspond
+    calls = []
+
+    def flaky(P, Q, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            raise CurveError("a pair this morph cannot handle")
+        return real(P, Q, **kw)
+
+    monkeypatch.setattr(morphs, "correspond", flaky)
+    zs = np.arange(0.0, 16.0, 4.0)
+    V, F, summary = loft_stack(_circle_stack(6.0 + 0.5 * zs, zs), method="li", cap="flat")
+    assert summary.treatments == {"li": 2, "shape-based": 1, "flat cap": 2}
+    assert len(summary.incompatible) == 1 and "cannot handle" in summary.incompatible[0][3]
+    assert check_mesh(V, F).ok
+
+
+def test_loft_rejects_a_morph_that_is_not_a_loft_path():
+    from slicerecon.errors import MethodError
+
+    zs = np.arange(0.0, 12.0, 4.0)
+    with pytest.raises(MethodError, match="unknown loft morph 'mc'.*circular.*li"):
+        loft_stack(_circle_stack(6.0 + 0.5 * zs, zs), method="mc")
