@@ -323,6 +323,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
     from .metrics import mesh_report
     from .morphs import MORPHS
     from .pairing import pair_stack
+    from .loft import BMORPHS
     from .reconstruct import METHODS, reconstruct
 
     outp = Path(out) if out is not None else None
@@ -362,9 +363,10 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
                     v.update(mean_distance=a["mean"], hd95=a["hd95"], hausdorff=a["hausdorff"],
                              abs_volume_error=a["abs_volume_error"])
                 if "loft_line" in mesh.info:
+                    why = "not b-compatible" if m in BMORPHS else f"the {m} morph failed on"
                     rec["compatibility"] = (f"groups: {mesh.info['loft_line']}; "
                                             f"{len(mesh.info['not_b_compatible'])} 1-1 pair(s) "
-                                            "not b-compatible")
+                                            + why)
                 if outp is not None:
                     from .meshio import write_mesh
 

@@ -150,13 +150,16 @@ def sphere_stack(tmp_path_factory):
 def test_compare_stack_meshes_checks_accuracy_and_slice_pair_measures(sphere_stack, tmp_path):
     stack, truth = sphere_stack
     out = tmp_path / "r"
-    assert run(["compare", stack, "--methods", "mc,circular,li" if "li" in MORPHS else "mc,circular",
+    assert run(["compare", stack, "--methods", "mc,circular,li",
                 "--truth", truth, "--out", out, "-q"]) == 0
     saved = json.loads((out / "report.json").read_text())
     recs = {r["method"]: r for r in saved["records"]}
-    mc, cir = recs["mc"], recs["circular"]
-    assert mc["kind"] == "volumetric" and cir["kind"] == "loft+morph"
-    for r in (mc, cir):
+    mc, cir, li = recs["mc"], recs["circular"], recs["li"]
+    assert mc["kind"] == "volumetric" and cir["kind"] == li["kind"] == "loft+morph"
+    # the baseline lofts its own surface: measured as a mesh and as a morph
+    assert all(np.isfinite(li["values"][k]) for k in MEASURES)
+    assert li["compatibility"].startswith("groups: ") and " li" in li["compatibility"]
+    for r in (mc, cir, li):
         assert r["ok"] and r["mesh_ok"], r.get("problems")
         v = r["values"]
         assert v["mesh_volume"] == pytest.approx(4 / 3 * np.pi * 7**3, rel=0.15)
