@@ -6,6 +6,11 @@
 one row per task.  Each mesh is made exactly as ``slicerecon FILE -o OUT --label N`` makes it
 (same reading, same method and options, same writer), so the files are byte-identical.
 
+A DICOM RTSTRUCT input gives one task per ROI instead: the ROI Number is the label, the ROI
+Name the name, and the surface is lofted straight from the contours by
+:func:`slicerecon.cli.loft_roi`, as ``slicerecon FILE -o OUT --roi NAME`` lofts it.  Masks and
+RTSTRUCTs can be mixed in one run.
+
 Resuming: every mesh is written to a temporary name and renamed, so an output that exists is
 complete; a rerun skips it.  A task that fails is recorded in the summary with its error and
 does not stop the others.
@@ -18,6 +23,7 @@ import glob
 import io
 import logging
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +46,10 @@ _COMPOUND = (".nii.gz", ".seg.nrrd")
 
 @dataclass(frozen=True)
 class Task:
-    """One (file, label) job: the input, the label (and its name) and the output path."""
+    """One (file, label) job: the input, the label (and its name) and the output path.
+
+    For an RTSTRUCT, ``label`` is the ROI Number and ``name`` the ROI Name.
+    """
 
     file: str
     label: int
@@ -81,37 +90,46 @@ def expand_inputs(patterns) -> list[Path]:
     return found
 
 
-def parse_labels(text) -> list[int] | None:
-    """``"all"`` -> None; ``"1,2,5-7"`` -> ``[1, 2, 5, 6, 7]`` (sorted, unique, >= 1).
+_NUMBER = re.compile(r"\d+")
+_RANGE = re.compile(r"(\d+)\s*-\s*(\d+)")
+_NUMERIC = re.compile(r"[\d\s-]+")
 
-    >>> parse_labels("3,1-2,3"), parse_labels("all")
-    ([1, 2, 3], None)
+
+def parse_labels(text) -> list | None:
+    """``"all"`` -> None; ``"1,2,5-7"`` -> ``[1, 2, 5, 6, 7]``; names kept as strings.
+
+    Each comma-separated item is a label number, a range ``a-b`` of them, or a name: a
+    label name the file carries, or an RTSTRUCT's ROI Name (``GTV``, ``PTV-1``).  Numbers
+    come first (sorted, unique, >= 1), then the names in the order given.
+
+    >>> parse_labels("3,1-2,3"), parse_labels("all"), parse_labels("2, GTV ,PTV-1")
+    ([1, 2, 3], None, [2, 'GTV', 'PTV-1'])
 
     Raises
     ------
     SliceReconError
-        Anything else, naming ``--labels``.
+        An empty item, a reversed range, label 0, or an item made of digits and dashes
+        that is neither a number nor a range (``-1``, ``2-``), naming ``--labels``.
     """
     if text is None or str(text).strip().lower() == "all":
         return None
-    out = set()
+    numbers, names = set(), []
     for item in str(text).split(","):
         item = item.strip()
-        try:
-            if "-" in item:
-                a, b = item.split("-", 1)
-                lo, hi = int(a), int(b)
-                if hi < lo:
-                    raise ValueError
-                out.update(range(lo, hi + 1))
-            else:
-                out.add(int(item))
-        except ValueError:
-            raise SliceReconError(f"--labels takes 'all' or label numbers like 1,2,5-7; "
-                                  f"got {text!r}") from None
-    if min(out) < 1:
+        rng = _RANGE.fullmatch(item)
+        if _NUMBER.fullmatch(item):
+            numbers.add(int(item))
+        elif rng and int(rng[2]) >= int(rng[1]):
+            numbers.update(range(int(rng[1]), int(rng[2]) + 1))
+        elif item and not _NUMERIC.fullmatch(item):
+            if item not in names:
+                names.append(item)
+        else:
+            raise SliceReconError(f"--labels takes 'all', label numbers like 1,2,5-7 or names; "
+                                  f"got {text!r}")
+    if numbers and min(numbers) < 1:
         raise SliceReconError(f"--labels: labels are 1 or more (0 is background); got {text!r}")
-    return sorted(out)
+    return sorted(numbers) + names
 
 
 def _stem(path: Path) -> str:
@@ -123,12 +141,12 @@ def _stem(path: Path) -> str:
 
 
 def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
-    """``DIR/<file stem>_<label>[_<name>].<fmt>`` (the name as :func:`slicerecon.cli.label_output_path` cleans it).
+    """``DIR/<file stem>_<label>[_<name>].<fmt>`` (the name as :func:`slicerecon.meshio.label_output_path` cleans it).
 
     >>> output_path("out", "scans/case1.nii.gz", 6, "left kidney", "ply").as_posix()
     'out/case1_6_left_kidney.ply'
     """
-    from .cli import label_output_path
+    from .meshio import label_output_path
 
     return label_output_path(Path(out_dir) / f"{_stem(Path(file))}.{fmt.lstrip('.')}",
                              int(label), name)
@@ -155,20 +173,44 @@ def _one_line(exc: BaseException) -> str:
 # ---------------------------------------------------------------- what runs on a worker
 
 
+def is_rtstruct(file) -> bool:
+    """Whether ``file`` is a DICOM RTSTRUCT, as the main command decides it (by content).
+
+    Raises what :func:`~slicerecon.dicom.dicom_modality` raises for a DICOM file it cannot
+    read.
+    """
+    from .dicom import dicom_modality, is_dicom_file
+
+    return Path(file).is_file() and is_dicom_file(file) and dicom_modality(file) == "RTSTRUCT"
+
+
 def probe_file(file: str, spacing=None) -> dict:
     """What a worker reports about an input.
 
-    Returns ``{"labels": [...], "names": {label: name}}``, or ``{"error": one line}`` when the
+    Returns ``{"kind", "labels", "names", "empty"}``, or ``{"error": one line}`` when the
     file cannot be read (returned rather than raised, so a worker logs no traceback).
+    ``kind`` is ``"image"`` (``labels`` present, ``names`` those the file carries) or
+    ``"rtstruct"`` (``labels`` the ROI Numbers with closed planar contours, ``names`` every
+    ROI's name, ``empty`` the ROI Numbers without contours).  ``spacing`` does not apply
+    to an RTSTRUCT, whose contours are in patient mm.
     """
     try:
+        if is_rtstruct(file):
+            from .dicom import read_rtstruct
+
+            rt = read_rtstruct(file)
+            return {"kind": "rtstruct",
+                    "labels": [int(r.number) for r in rt.rois if r.n_planes > 0],
+                    "names": {int(r.number): str(r.name) for r in rt.rois},
+                    "empty": [int(r.number) for r in rt.rois if r.n_planes == 0]}
         from .volume import read_volume
 
         vol = read_volume(file, spacing=spacing)
     except Exception as exc:  # recorded in the summary as a failed row
         return {"error": _one_line(exc)}
-    return {"labels": [int(v) for v in vol.labels_present()],
-            "names": {int(k): str(v) for k, v in (vol.label_names or {}).items()}}
+    return {"kind": "image", "labels": [int(v) for v in vol.labels_present()],
+            "names": {int(k): str(v) for k, v in (vol.label_names or {}).items()},
+            "empty": []}
 
 
 def run_task(file: str, label: int, output: str, method: str, options: dict,
@@ -176,18 +218,30 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
     """Reconstruct one label of one file and write it; returns its summary row.
 
     Exactly what ``slicerecon FILE -o OUTPUT --label LABEL`` does: :func:`read_volume`,
-    :func:`reconstruct` with ``options``, :func:`write_mesh` (atomic).  Any exception is
-    caught and returned as a row with status ``failed`` and a one-line error.
+    :func:`reconstruct` with ``options``, :func:`write_mesh` (atomic).  For an RTSTRUCT,
+    what ``slicerecon FILE -o OUTPUT --roi LABEL`` does: :func:`read_rtstruct`, the ROI
+    with ROI Number ``LABEL``, :func:`slicerecon.cli.loft_roi` with ``options`` (less
+    ``progress``), :func:`write_mesh`.  Any exception is caught and returned as a row with
+    status ``failed`` and a one-line error.
     """
     t0 = time.perf_counter()
     row = {"file": str(file), "label": int(label), "output": str(output)}
     try:
         from .meshio import write_mesh
-        from .reconstruct import reconstruct
-        from .volume import read_volume
 
-        vol = read_volume(file, spacing=spacing)
-        mesh = reconstruct(vol, label=int(label), method=method, **options)
+        if is_rtstruct(file):
+            from .cli import loft_roi
+            from .dicom import read_rtstruct, select_roi
+
+            roi = select_roi(read_rtstruct(file), int(label))
+            opts = {k: v for k, v in options.items() if k != "progress"}
+            mesh = loft_roi(roi, method=method, **opts)
+        else:
+            from .reconstruct import reconstruct
+            from .volume import read_volume
+
+            vol = read_volume(file, spacing=spacing)
+            mesh = reconstruct(vol, label=int(label), method=method, **options)
         write_mesh(mesh.vertices, mesh.faces, output)
         row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,
                    volume=mesh.volume, name=mesh.info.get("label_name", ""), error="")
@@ -247,8 +301,11 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
         :func:`probe_file` result for each file (possibly ``{"error": ...}``), or the
         error its task raised.
     out_dir : Path
-    labels : list of int or None
-        Labels wanted (None: every label present).
+    labels : list of int and str, or None
+        Labels wanted (None: every label present; for an RTSTRUCT every ROI with closed
+        planar contours), as :func:`parse_labels` returns them: numbers (for an RTSTRUCT,
+        ROI Numbers) and names (label names the file carries, ROI Names), a name matched
+        exactly, else case-insensitively when that is unique.
     fmt : str
         Mesh format (extension without dot).
 
@@ -265,21 +322,53 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
             failed.append({"file": str(f), "label": "", "status": "failed", "error": err,
                            "seconds": 0.0})
             continue
-        present = probe["labels"]
-        want = present if labels is None else labels
-        if not want:
+        present, names = probe["labels"], probe["names"]
+        rt = probe.get("kind") == "rtstruct"
+        if labels is None and not present:
             failed.append({"file": str(f), "label": "", "status": "failed", "seconds": 0.0,
-                           "error": f"{f.name}: holds no labels (every voxel is 0)"})
+                           "error": f"{f.name}: " + ("holds no ROI with closed planar contours"
+                                                     if rt else "holds no labels (every "
+                                                     "voxel is 0)")})
+        want, seen = [], set()
+        for item in (present if labels is None else labels):
+            lab, err = _resolve(item, f.name, present, names, probe.get("empty", []), rt)
+            if err is not None:
+                failed.append({"file": str(f), "label": "" if lab is None else lab,
+                               "name": "" if isinstance(item, int) else item,
+                               "status": "failed", "seconds": 0.0, "error": err})
+            elif lab not in seen:
+                seen.add(lab)
+                want.append(lab)
         for lab in want:
-            if lab not in present:
-                failed.append({"file": str(f), "label": lab, "status": "failed", "seconds": 0.0,
-                               "error": f"{f.name}: label {lab} is not in the volume; labels "
-                                        f"present: {', '.join(map(str, present[:20]))}"})
-                continue
-            name = probe["names"].get(lab)
+            name = names.get(lab)
             tasks.append(Task(str(f), int(lab), name,
                               str(output_path(out_dir, f, lab, name, fmt))))
     return tasks, failed
+
+
+def _resolve(item, fname: str, present, names: dict, empty, rt: bool):
+    """``(label, None)`` for a wanted item a file holds, else ``(label or None, one-line error)``."""
+    what = "ROI" if rt else "label"
+    listing = ", ".join(f"{lab} ({names[lab]})" if names.get(lab) else str(lab)
+                        for lab in present[:20]) or "none"
+    listing = (f"ROIs with closed planar contours: {listing}" if rt
+               else f"labels present: {listing}")
+    if isinstance(item, str):
+        hits = [lab for lab, n in names.items() if n == item] or \
+            [lab for lab, n in names.items() if n.casefold() == item.casefold()]
+        if not hits:
+            return None, f"{fname}: no {what} named {item!r}; {listing}"
+        if len(hits) > 1:
+            return None, (f"{fname}: {what} name {item!r} names {what}s "
+                          f"{', '.join(map(str, sorted(hits)))}; choose by number")
+        item = hits[0]
+    if item in present:
+        return int(item), None
+    if item in empty:
+        return int(item), (f"{fname}: ROI {item} ({names.get(item, '')!r}) has no closed "
+                           f"planar contours; {listing}")
+    return int(item), (f"{fname}: {what} {item} is not in the "
+                       f"{'structure set' if rt else 'volume'}; {listing}")
 
 
 class _Cluster:
@@ -364,9 +453,9 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     -----
     Outputs are written to a temporary name and renamed, so an existing output is complete
     and a rerun skips it (status ``skipped``; vertices, faces and volume read back from the
-    file).  The meshes are byte-identical to ``slicerecon FILE -o OUT --label N`` with the
-    same method and options: each task runs the same code on one label, and the writers
-    put nothing that varies (no time stamp) in the files.
+    file).  The meshes are byte-identical to ``slicerecon FILE -o OUT --label N`` (for an
+    RTSTRUCT ``--roi N``) with the same method and options: each task runs the same code
+    on one label, and the writers put nothing that varies (no time stamp) in the files.
     """
     from .meshio import MESH_FORMATS
     from .reconstruct import DEFAULT_METHOD, check_method

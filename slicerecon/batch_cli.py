@@ -4,7 +4,9 @@
 as its own task on a Dask cluster (a local one of ``--workers`` processes, or the scheduler at
 ``--scheduler ADDRESS``), with a progress bar over finished tasks.  Meshes are written as
 ``DIR/<file stem>_<label>[_<name>].<format>``, byte-identical to ``slicerecon FILE -o OUT
---label N``; ``DIR/summary.csv`` has one row per task.  Rerunning skips the outputs that
+--label N``; ``DIR/summary.csv`` has one row per task.  A DICOM RTSTRUCT among the inputs
+gives one task per ROI (label: ROI Number, name: ROI Name), lofted from its contours as
+``slicerecon FILE -o OUT --roi N`` lofts it.  Rerunning skips the outputs that
 exist.  Exit code 0 when every task succeeded or was skipped, 1 when some failed (see the
 summary), 2 for bad options or a pattern that matches nothing.
 """
@@ -30,12 +32,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Reconstruct every label of every input on Dask distributed: one task per "
                     "(file, label), outputs DIR/<stem>_<label>[_<name>].<format> identical to "
                     "single runs, DIR/summary.csv with a row per task (ok, skipped, failed). "
+                    "A DICOM RTSTRUCT input gives one task per ROI (ROI Number and Name), "
+                    "lofted from its contours as 'slicerecon FILE --roi N' lofts it. "
                     "A rerun skips outputs that exist. Exit code 1 if a task failed.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
-                   help="glob pattern(s) or files, e.g. 'inputs/*.nii.gz' (quote the pattern)")
+                   help="glob pattern(s) or files, e.g. 'inputs/*.nii.gz' (quote the pattern); "
+                        "stacks and RTSTRUCT .dcm files may be mixed")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
     p.add_argument("--labels", default="all", metavar="LIST",
-                   help="labels to reconstruct in each file: 'all' (default) or e.g. 1,2,5-7")
+                   help="labels to reconstruct in each file: 'all' (default), numbers like "
+                        "1,2,5-7 (for an RTSTRUCT, ROI Numbers) and/or names (label names the "
+                        "file carries, RTSTRUCT ROI Names, e.g. GTV,PTV-1)")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"reconstruction method (default: {DEFAULT_METHOD})")
     p.add_argument("--format", default="ply", metavar="EXT",
@@ -47,7 +54,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="use the running Dask scheduler at ADDRESS (e.g. tcp://host:8786) "
                         "instead of a local cluster; workers must see the same paths")
     p.add_argument("--spacing", nargs=3, default=None, metavar=("DZ", "DY", "DX"),
-                   help="voxel spacing in mm for every file, overriding the files'")
+                   help="voxel spacing in mm for every image, overriding the files' "
+                        "(RTSTRUCT contours keep their patient mm)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="loft methods: in-between steps per slab (as the main command)")
     p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",

@@ -17,8 +17,9 @@ from pathlib import Path
 
 from . import __version__
 from .errors import SliceReconError, SpacingError
+from .meshio import label_output_path
 
-__all__ = ["main", "label_output_path"]
+__all__ = ["main", "label_output_path", "loft_roi", "pick_roi"]
 
 EXIT_OK, EXIT_USAGE = 0, 2
 
@@ -39,26 +40,6 @@ def _stderr_is_tty() -> bool:
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"slicerecon: warning: {message}", file=sys.stderr)
-
-
-def label_output_path(output, label: int, name: str | None = None) -> Path:
-    """File name for one label of ``--all-labels``: ``surface.ply`` -> ``surface_6_heart.ply``.
-
-    The label number comes first, then the label's name where the input carries one
-    (characters other than letters, digits, ``-`` and ``_`` become ``_``).
-
-    >>> label_output_path("out/surface.ply", 6, "heart").as_posix()
-    'out/surface_6_heart.ply'
-    >>> label_output_path("surface.vtp", 12).as_posix()
-    'surface_12.vtp'
-    """
-    p = Path(output)
-    tag = f"{label}"
-    if name:
-        safe = "".join(c if (c.isalnum() or c in "-_") else "_" for c in name).strip("_")
-        if safe:
-            tag += f"_{safe}"
-    return p.with_name(f"{p.stem}_{tag}{p.suffix}")
 
 
 # ---------------------------------------------------------------- reconstruct (the main job)
@@ -244,13 +225,91 @@ def _write_outputs(args, meshes, *, scene, names) -> int:
     return EXIT_OK
 
 
-def _rtstruct_main(args, spec, src, *, scene, names) -> int:
-    """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
+def pick_roi(rtstruct, text):
+    """The ROI ``--roi TEXT`` names: its ROI Name, else, for digits, its ROI Number.
+
+    A name is matched as :func:`~slicerecon.dicom.select_roi` matches it (exactly, else
+    case-insensitively when that is unique); ``TEXT`` made of digits that names no ROI is
+    taken as an ROI Number.
+
+    Raises
+    ------
+    LabelError
+        No ROI has that name (or number), or it has no closed planar contours.
+    """
+    from .dicom import select_roi
+    from .errors import LabelError
+
+    text = str(text).strip()
+    try:
+        return select_roi(rtstruct, text)
+    except LabelError:
+        if not text.isdigit() or not any(r.number == int(text) for r in rtstruct.rois):
+            raise
+    return select_roi(rtstruct, int(text))
+
+
+def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool = True):
+    """Loft one RTSTRUCT ROI straight from its planar contours, as ``slicerecon FILE --roi NAME``.
+
+    Parameters
+    ----------
+    roi : slicerecon.dicom.Roi
+        The ROI, with closed planar contours on two planes or more.
+    method : str
+        A loft method (``circular``, ``linear``, ``parabolic``).
+    frames, cap, smooth
+        As the main command's ``--frames``, ``--cap`` and ``--no-smooth``.  The contours,
+        traced on pixel edges, are smoothed (when ``smooth``) and sampled at 1 mm, about a
+        CT pixel.
+
+    Returns
+    -------
+    Mesh
+        Closed, outward surface in patient LPS mm; ``info`` has ``what`` ``"ROI"``,
+        ``label`` the ROI Number, ``label_name`` the ROI Name, ``method``, ``seconds``,
+        ``loft_line``, ``not_b_compatible`` and ``coordinates``.
+
+    Raises
+    ------
+    SliceReconError
+        A method that is not a loft (contours have no voxel stack), or a lofted surface
+        that fails :func:`~slicerecon.metrics.check_mesh` (no voxel fallback exists for
+        contours).
+    """
     import time
 
-    from .dicom import read_rtstruct, select_roi
     from .loft import loft_stack
     from .mesh import Mesh
+    from .metrics import check_mesh
+    from .reconstruct import check_method
+
+    spec = check_method(method)
+    src = Path(roi.path).name if roi.path else "RTSTRUCT"
+    if spec.kind != "loft":
+        raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
+                              "needs a voxel stack; use a loft method (circular, linear, "
+                              "parabolic)")
+    t0 = time.perf_counter()
+    # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
+    stack = roi.stack_contours(sample_spacing=1.0, smooth=smooth, resolution=1.0)
+    V, F, summary = loft_stack(stack, method=spec.name, frames=frames, cap=cap)
+    verdict = check_mesh(V, F)
+    if not verdict.ok:
+        raise SliceReconError(f"{src}: ROI {roi.name!r}: the lofted surface fails its "
+                              f"checks ({'; '.join(verdict.problems())}); no voxel "
+                              "fallback exists for contours: try --method linear or "
+                              "--frames")
+    return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name,
+                       "method": spec.name, "seconds": time.perf_counter() - t0,
+                       "loft_line": summary.line(),
+                       "not_b_compatible": [list(x) for x in summary.incompatible],
+                       "coordinates": "LPS (patient)"})
+
+
+def _rtstruct_main(args, spec, src, *, scene, names) -> int:
+    """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
+    from .dicom import read_rtstruct
 
     if spec.kind != "loft":
         raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
@@ -261,31 +320,14 @@ def _rtstruct_main(args, spec, src, *, scene, names) -> int:
     if args.all_labels:
         rois = usable
     elif args.roi is not None:
-        rois = [select_roi(rt, args.roi)]
+        rois = [pick_roi(rt, args.roi)]
     elif len(usable) == 1:
         rois = usable
     else:
         raise SliceReconError(f"{src}: holds ROIs {', '.join(repr(r.name) for r in usable)}; "
                               "choose one with --roi NAME or use --all-labels")
-    meshes = []
-    for roi in rois:
-        t0 = time.perf_counter()
-        # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
-        stack = roi.stack_contours(sample_spacing=1.0, smooth=args.smooth, resolution=1.0)
-        V, F, summary = loft_stack(stack, method=spec.name, frames=args.frames, cap=args.cap)
-        from .metrics import check_mesh
-
-        verdict = check_mesh(V, F)
-        if not verdict.ok:
-            raise SliceReconError(f"{src}: ROI {roi.name!r}: the lofted surface fails its "
-                                  f"checks ({'; '.join(verdict.problems())}); no voxel "
-                                  "fallback exists for contours: try --method linear or "
-                                  "--frames")
-        meshes.append(Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name,
-                                  "method": spec.name, "seconds": time.perf_counter() - t0,
-                                  "loft_line": summary.line(),
-                                  "not_b_compatible": [list(x) for x in summary.incompatible],
-                                  "coordinates": "LPS (patient)"}))
+    meshes = [loft_roi(roi, method=spec.name, frames=args.frames, cap=args.cap,
+                       smooth=args.smooth) for roi in rois]
     return _write_outputs(args, meshes, scene=scene, names=names)
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from .errors import InputFileError, SliceReconError
 from .mesh import as_mesh_arrays
 
-__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_mesh_path"]
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_mesh_path",
+           "label_output_path"]
 
 #: Extensions write_mesh understands, with the library that writes them.
 MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
@@ -43,6 +44,26 @@ def check_mesh_path(path) -> Path:
     if not parent.is_dir():
         raise InputFileError(f"{p}: directory {parent} does not exist")
     return p
+
+
+def label_output_path(output, label: int, name: str | None = None) -> Path:
+    """File name for one label of ``--all-labels``: ``surface.ply`` -> ``surface_6_heart.ply``.
+
+    The label number comes first, then the label's name where the input carries one
+    (characters other than letters, digits, ``-`` and ``_`` become ``_``).
+
+    >>> label_output_path("out/surface.ply", 6, "heart").as_posix()
+    'out/surface_6_heart.ply'
+    >>> label_output_path("surface.vtp", 12).as_posix()
+    'surface_12.vtp'
+    """
+    p = Path(output)
+    tag = f"{label}"
+    if name:
+        safe = "".join(c if (c.isalnum() or c in "-_") else "_" for c in name).strip("_")
+        if safe:
+            tag += f"_{safe}"
+    return p.with_name(f"{p.stem}_{tag}{p.suffix}")
 
 
 @contextmanager

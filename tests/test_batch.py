@@ -3,13 +3,15 @@
 import csv
 import logging
 import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from slicerecon import cli
 from slicerecon.batch import (SUMMARY_FIELDS, expand_inputs, output_path, parse_labels,
-                              run_batch, run_task)
+                              plan_tasks, probe_file, run_batch, run_task)
 from slicerecon.errors import InputFileError, SliceReconError
 from slicerecon.mesh import signed_volume
 from slicerecon.meshio import read_mesh
@@ -207,7 +209,8 @@ def test_run_task_in_process_matches_its_row(tmp_path, stacks):
 
 
 @pytest.mark.parametrize("extra, match", [
-    (["--labels", "1,x"], "--labels takes"),
+    (["--labels", "1,-2"], "--labels takes"),
+    (["--labels", "1,,GTV"], "--labels takes"),
     (["--labels", "0"], "0 is background"),
     (["--labels", "3-1"], "--labels takes"),
     (["--workers", "0"], "--workers must be 1 or more"),
@@ -262,7 +265,9 @@ def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, stacks, main, monkey
 def test_parse_labels_and_output_path():
     assert parse_labels("all") is None and parse_labels(None) is None
     assert parse_labels(" 5, 1-3 ,2") == [1, 2, 3, 5]
-    for bad in ("", "a", "1,,2", "-1", "2-"):
+    # names (ROI Names may hold dashes and spaces) follow the numbers, in the order given
+    assert parse_labels("PTV-1, 3 ,GTV Mass,PTV-1,2 - 3") == [2, 3, "PTV-1", "GTV Mass"]
+    for bad in ("", "1,,2", "-1", "2-", "3-1", "1-2-3", " , "):
         with pytest.raises(SliceReconError, match="--labels"):
             parse_labels(bad)
     assert output_path("o", "x/case.nii.gz", 3, None, "ply").as_posix() == "o/case_3.ply"
@@ -277,3 +282,113 @@ def test_expand_inputs_natural_order_and_dedup(tmp_path):
     assert [p.name for p in got] == ["s1.nrrd", "s2.nrrd", "s10.nrrd"]
     with pytest.raises(InputFileError, match="no file matches"):
         expand_inputs(tmp_path / "missing.nrrd")
+
+
+# ---------------------------------------------------------------- RTSTRUCT inputs
+
+
+def test_plan_tasks_resolves_roi_numbers_and_names():
+    """ROIs are chosen by ROI Number or Name; a lack, an empty ROI, an ambiguity are rows."""
+    files = [Path("a/rt.dcm"), Path("a/img.nrrd")]
+    rt = {"kind": "rtstruct", "labels": [1, 4, 5], "empty": [9],
+          "names": {1: "GTV", 4: "PTV-1", 5: "ptv-1", 9: "Couch"}}
+    img = {"kind": "image", "labels": [1, 2], "names": {2: "gtv"}, "empty": []}
+    tasks, failed = plan_tasks(files, [rt, img], Path("o"),
+                               labels=[1, 9, "gtv", "PTV-1", "Couch", "Lung", "GTV x"],
+                               fmt="ply")
+    # rt: 1 and "gtv" (case-insensitive, unique) are ROI 1, made once; "PTV-1" exactly ROI 4;
+    # img: 1, and "gtv" its label 2
+    assert [(Path(t.file).name, t.label, t.name, Path(t.output).name) for t in tasks] == [
+        ("rt.dcm", 1, "GTV", "rt_1_GTV.ply"), ("rt.dcm", 4, "PTV-1", "rt_4_PTV-1.ply"),
+        ("img.nrrd", 1, None, "img_1.ply"), ("img.nrrd", 2, "gtv", "img_2_gtv.ply")]
+    errs = {(Path(r["file"]).name, r["label"], r["name"]): r["error"] for r in failed}
+    assert set(errs) == {("rt.dcm", 9, ""), ("rt.dcm", 9, "Couch"), ("rt.dcm", "", "Lung"),
+                         ("rt.dcm", "", "GTV x"), ("img.nrrd", 9, ""),
+                         ("img.nrrd", "", "PTV-1"), ("img.nrrd", "", "Couch"),
+                         ("img.nrrd", "", "Lung"), ("img.nrrd", "", "GTV x")}
+    assert errs[("rt.dcm", 9, "")] == ("rt.dcm: ROI 9 ('Couch') has no closed planar contours; "
+                                       "ROIs with closed planar contours: 1 (GTV), 4 (PTV-1), "
+                                       "5 (ptv-1)")
+    assert errs[("rt.dcm", "", "Lung")].startswith("rt.dcm: no ROI named 'Lung'; ROIs with")
+    assert errs[("img.nrrd", 9, "")] == ("img.nrrd: label 9 is not in the volume; labels "
+                                         "present: 1, 2 (gtv)")
+    # "ptv-1" alone matches ROI 5 exactly; "PTV-1" matched 4 exactly; "Ptv-1" is ambiguous
+    tasks, failed = plan_tasks(files[:1], [rt], Path("o"), labels=["ptv-1", "Ptv-1"], fmt="ply")
+    assert [t.label for t in tasks] == [5]
+    assert "names ROIs 4, 5; choose by number" in failed[0]["error"]
+    # every ROI by default; a structure set with none is one failed row
+    tasks, _ = plan_tasks(files[:1], [rt], Path("o"), labels=None, fmt="ply")
+    assert [t.label for t in tasks] == [1, 4, 5]
+    none = {"kind": "rtstruct", "labels": [], "empty": [9], "names": {9: "Couch"}}
+    tasks, failed = plan_tasks(files[:1], [none], Path("o"), labels=None, fmt="ply")
+    assert tasks == [] and failed[0]["error"] == \
+        "rt.dcm: holds no ROI with closed planar contours"
+
+
+@pytest.mark.realdata
+def test_rtstruct_probe_and_task_errors_in_process(real_data, tmp_path):
+    rt = real_data / "ibsi_sts001" / "rtstruct.dcm"
+    assert probe_file(str(rt)) == {"kind": "rtstruct", "labels": [1],
+                                   "names": {1: "GTV_Mass_CT"}, "empty": []}
+    cut = tmp_path / "cut.dcm"
+    cut.write_bytes(rt.read_bytes()[:4096])  # a DICOM file cut short
+    assert probe_file(str(cut))["error"].startswith("cut.dcm: cannot read this DICOM file")
+    # a volumetric method has no stack to work on; an ROI Number the file lacks
+    row = run_task(str(rt), 1, str(tmp_path / "x.ply"), "mc", {})
+    assert row["status"] == "failed" and "needs a voxel stack" in row["error"]
+    row = run_task(str(rt), 7, str(tmp_path / "x.ply"), "circular", {})
+    assert row["status"] == "failed" and row["error"].startswith("rtstruct.dcm: no ROI number 7")
+    assert not (tmp_path / "x.ply").exists()
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_batch_mixes_rtstruct_and_masks_identical_bytes_and_resumes(real_data, tmp_path,
+                                                                    cluster, main):
+    lc, _ = cluster
+    d = tmp_path / "in"
+    d.mkdir()
+    rt = real_data / "ibsi_sts001" / "rtstruct.dcm"
+    shutil.copy(rt, d / "sts001.dcm")
+    (d / "broken.dcm").write_bytes(rt.read_bytes()[:4096])
+    labels, geo = make_stack(sphere(radius=6.0), spacing=(2.0, 1.0, 1.0))
+    write_stack(d / "ball.nrrd", labels, geo.spacing, geo.origin)
+    out = tmp_path / "out"
+    code, stdout, err = main("batch", str(d / "*"), "--out", out,
+                             "--scheduler", lc.scheduler_address)
+    assert code == 1 and "2 ok, 0 skipped, 1 failed" in stdout, err
+    assert "broken.dcm: cannot read this DICOM file" in err and err.count("\n") == 1
+    rows = by_key(read_summary(out))
+    assert set(rows) == {("sts001.dcm", "1"), ("ball.nrrd", "1"), ("broken.dcm", "")}
+    roi = rows[("sts001.dcm", "1")]
+    assert roi["status"] == "ok" and roi["name"] == "GTV_Mass_CT"
+    assert os.path.basename(roi["output"]) == "sts001_1_GTV_Mass_CT.ply"
+    assert {p.name for p in out.iterdir()} == {"sts001_1_GTV_Mass_CT.ply", "ball_1.ply",
+                                               "summary.csv"}
+    V, F = read_mesh(roi["output"])
+    assert (int(roi["vertices"]), int(roi["faces"])) == (len(V), len(F))
+    assert float(roi["volume"]) == pytest.approx(signed_volume(V, F), rel=1e-5)
+
+    # byte-identical to the main command: the ROI by name, the mask by label
+    one = tmp_path / "roi.ply"
+    code, _, err = main(rt, "-o", one, "--roi", "GTV_Mass_CT", "-q")
+    assert code == 0, err
+    assert one.read_bytes() == Path(roi["output"]).read_bytes()
+    code, _, err = main(d / "ball.nrrd", "-o", tmp_path / "ball.ply", "--label", "1", "-q")
+    assert code == 0, err
+    assert (tmp_path / "ball.ply").read_bytes() == (out / "ball_1.ply").read_bytes()
+
+    # a rerun that names the ROI (case-insensitively) and its number skips both outputs;
+    # the name is not a label of the mask (a failed row), and the corrupt file fails again
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")}
+    code, stdout, err = main("batch", str(d / "*"), "--out", out, "--labels", "1,gtv_mass_ct",
+                             "--scheduler", lc.scheduler_address)
+    assert code == 1 and "0 ok, 2 skipped, 2 failed" in stdout, err
+    again = read_summary(out)
+    assert sorted((os.path.basename(r["file"]), r["label"], r["status"]) for r in again) == [
+        ("ball.nrrd", "", "failed"), ("ball.nrrd", "1", "skipped"),
+        ("broken.dcm", "", "failed"), ("sts001.dcm", "1", "skipped")]
+    lack = [r for r in again if r["file"].endswith("ball.nrrd") and r["status"] == "failed"]
+    assert lack[0]["error"] == "ball.nrrd: no label named 'gtv_mass_ct'; labels present: 1"
+    assert lack[0]["name"] == "gtv_mass_ct"
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")} == stamps
