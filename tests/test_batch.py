@@ -339,6 +339,17 @@ def test_rtstruct_probe_and_task_errors_in_process(real_data, tmp_path):
     row = run_task(str(rt), 7, str(tmp_path / "x.ply"), "circular", {})
     assert row["status"] == "failed" and row["error"].startswith("rtstruct.dcm: no ROI number 7")
     assert not (tmp_path / "x.ply").exists()
+    # --roi of the main command: a name (any case), else digits as the ROI Number
+    from slicerecon.cli import pick_roi
+    from slicerecon.dicom import read_rtstruct
+    from slicerecon.errors import LabelError
+
+    rs = read_rtstruct(rt)
+    assert pick_roi(rs, "GTV_Mass_CT") is pick_roi(rs, "gtv_mass_ct") is pick_roi(rs, " 1") \
+        is rs.rois[0]
+    for bad in ("7", "GTV"):
+        with pytest.raises(LabelError, match=f"no ROI '{bad}'; ROIs with closed planar"):
+            pick_roi(rs, bad)
 
 
 @pytest.mark.realdata

@@ -246,6 +246,119 @@ def test_read_scene_bad_files(tmp_path):
         read_scene(bad)
 
 
+# ---------------------------------------------------------------- what ParaView and 3D Slicer read
+# Neither program runs here; these tests read the files with the plain VTK readers those
+# programs are built on (no pyvista in between), and the .vtm's XML as text.
+
+
+def _vtk_arrays(data):
+    return {data.GetArrayName(i): data.GetAbstractArray(i)
+            for i in range(data.GetNumberOfArrays())}
+
+
+def _vtk_faces(poly):
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    polys = poly.GetPolys()
+    offsets = vtk_to_numpy(polys.GetOffsetsArray())
+    assert np.all(np.diff(offsets) == 3), "triangles only"
+    return vtk_to_numpy(polys.GetConnectivityArray()).reshape(-1, 3)
+
+
+def test_vtm_xml_names_blocks_and_every_piece_reads_alone(tmp_path, two_meshes):
+    import xml.etree.ElementTree as ET
+
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    out = write_scene(two_meshes, tmp_path / "scene.vtm", names=["left lung", "right"],
+                      colors={2: (10, 200, 30)})
+    root = ET.parse(out).getroot()
+    assert root.tag == "VTKFile" and root.get("type") == "vtkMultiBlockDataSet"
+    sets = root.find("vtkMultiBlockDataSet").findall("DataSet")
+    # the block names ParaView's pipeline browser and multiblock inspector show
+    assert [(d.get("index"), d.get("name"), d.get("file")) for d in sets] == [
+        ("0", "left lung", "scene/scene_0.vtp"), ("1", "right", "scene/scene_1.vtp")]
+
+    # VTK's own multiblock reader hands the names on as block metadata
+    mbr = vtk.vtkXMLMultiBlockDataReader()
+    mbr.SetFileName(str(out))
+    mbr.Update()
+    mb = mbr.GetOutput()
+    assert mb.GetNumberOfBlocks() == 2
+    assert [mb.GetMetaData(i).Get(vtk.vtkCompositeDataSet.NAME()) for i in range(2)] == \
+        ["left lung", "right"]
+
+    # each piece is a complete PolyData on its own (a user may open one organ alone)
+    for d, lab, rgb, orig in zip(sets, (1, 2), (label_color(1), (10, 200, 30)), two_meshes):
+        reader = vtk.vtkXMLPolyDataReader()
+        reader.SetFileName(str(tmp_path / d.get("file")))
+        reader.Update()
+        poly = reader.GetOutput()
+        assert reader.GetErrorCode() == 0
+        np.testing.assert_array_equal(vtk_to_numpy(poly.GetPoints().GetData()), orig.vertices)
+        np.testing.assert_array_equal(_vtk_faces(poly), orig.faces)
+        cells = _vtk_arrays(poly.GetCellData())
+        np.testing.assert_array_equal(vtk_to_numpy(cells["label"]), np.full(orig.n_faces, lab))
+        colours = vtk_to_numpy(cells["RGB"])
+        assert colours.dtype == np.uint8 and colours.shape == (orig.n_faces, 3)
+        np.testing.assert_array_equal(colours, np.tile(rgb, (orig.n_faces, 1)))
+        field = _vtk_arrays(poly.GetFieldData())
+        assert field["name"].GetValue(0) == d.get("name")
+        assert field["coordinates"].GetValue(0) == "LPS"
+        np.testing.assert_array_equal(vtk_to_numpy(field["color"]).ravel(), rgb)
+
+
+def test_vtp_scene_reads_with_vtk_xml_reader(tmp_path, two_meshes):
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    out = write_scene(two_meshes, tmp_path / "scene.vtp", names={1: "a", 2: "b"})
+    reader = vtk.vtkXMLPolyDataReader()
+    reader.SetFileName(str(out))
+    reader.Update()
+    poly = reader.GetOutput()
+    a, b = two_meshes
+    F = _vtk_faces(poly)
+    assert len(F) == a.n_faces + b.n_faces
+    lab = vtk_to_numpy(_vtk_arrays(poly.GetCellData())["label"])
+    np.testing.assert_array_equal(lab, np.r_[np.ones(a.n_faces), np.full(b.n_faces, 2)])
+    field = _vtk_arrays(poly.GetFieldData())
+    names = field["label_names"]
+    assert isinstance(names, vtk.vtkStringArray)
+    assert [names.GetValue(i) for i in range(names.GetNumberOfValues())] == ["a", "b"]
+    np.testing.assert_array_equal(vtk_to_numpy(field["label_values"]), [1, 2])
+    np.testing.assert_array_equal(vtk_to_numpy(field["label_colors"]).reshape(-1, 3),
+                                  [label_color(1), label_color(2)])
+    # the faces of each label use only that label's vertices (the parts are separate)
+    V = vtk_to_numpy(poly.GetPoints().GetData())
+    assert set(np.unique(F[lab == 1])).isdisjoint(np.unique(F[lab == 2]))
+    assert signed_volume(V, F[lab == 2]) == pytest.approx(b.volume, rel=1e-12)
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_legacy_vtk_mesh_reads_with_vtk_polydata_reader(tmp_path, two_meshes, binary):
+    """``.vtk`` files are read by vtkPolyDataReader, the reader of 3D Slicer's models."""
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    from slicerecon.meshio import write_mesh
+
+    m = two_meshes[0]
+    out = write_mesh(m.vertices, m.faces, tmp_path / "m.vtk", binary=binary)
+    # the legacy layout VTK 9 writes (OFFSETS and CONNECTIVITY arrays): the readers of
+    # VTK 9 read it, those of VTK 8 and older do not
+    assert out.read_bytes().startswith(b"# vtk DataFile Version 5.1\n")
+    reader = vtk.vtkPolyDataReader()
+    reader.SetFileName(str(out))
+    assert reader.IsFilePolyData() == 1
+    reader.Update()
+    poly = reader.GetOutput()
+    assert reader.GetErrorCode() == 0
+    np.testing.assert_array_equal(vtk_to_numpy(poly.GetPoints().GetData()), m.vertices)
+    np.testing.assert_array_equal(_vtk_faces(poly), m.faces)
+
+
 # ---------------------------------------------------------------- failed writes
 
 
