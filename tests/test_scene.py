@@ -338,7 +338,7 @@ def test_vtp_scene_reads_with_vtk_xml_reader(tmp_path, two_meshes):
 
 @pytest.mark.parametrize("binary", [True, False])
 def test_legacy_vtk_mesh_reads_with_vtk_polydata_reader(tmp_path, two_meshes, binary):
-    """``.vtk`` files are read by vtkPolyDataReader, the reader of 3D Slicer's models."""
+    """``.vtk`` files read with vtkPolyDataReader, VTK's legacy polydata reader."""
     import vtk
     from vtk.util.numpy_support import vtk_to_numpy
 
