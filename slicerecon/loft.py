@@ -62,6 +62,8 @@ class LoftSummary:
     treatments: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
     incompatible: list = field(default_factory=list)  # (k, lower index, upper index, reason)
+    repairs: dict = field(default_factory=dict)        # what the check-and-repair changed
+    problems: list | None = None                       # what the check found at the end
 
     def count(self, key: str, n: int = 1) -> None:
         self.treatments[key] = self.treatments.get(key, 0) + n
@@ -69,11 +71,15 @@ class LoftSummary:
     def line(self) -> str:
         """One line for the CLI."""
         parts = [f"{v} {k}" for k, v in sorted(self.treatments.items())]
-        return ", ".join(parts) if parts else "nothing lofted"
+        line = ", ".join(parts) if parts else "nothing lofted"
+        if self.repairs:
+            line += " (repaired: " + ", ".join(f"{v} {k}" for k, v in self.repairs.items()) + ")"
+        return line
 
     def as_dict(self) -> dict:
         return {"treatments": dict(self.treatments), "events": dict(self.events),
-                "not_b_compatible": len(self.incompatible)}
+                "not_b_compatible": len(self.incompatible), "repairs": dict(self.repairs),
+                "problems": self.problems}
 
 
 # ------------------------------------------------------------------------------ regions
@@ -325,7 +331,7 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
 # ------------------------------------------------------------------------------ caps
 
 def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
-              fine_first=False):
+              fine_first=False, skip=0):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
@@ -337,11 +343,11 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
     if mode == "flat":
         _lid(builder, loops, loop_ids, facing_up=facing_up)
         return "flat"
-    rows = _dome_rows(loops, height=height, v_loops=v_loops, spacing=spacing)
-    if not _rows_nested(loops, rows):
+    rows = None if mode == "eroded" else _dome_rows(loops, height=height, v_loops=v_loops,
+                                                    spacing=spacing)
+    if rows is None or not _rows_nested(loops, rows):
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
-                    fine_first=fine_first,
-                    frames=frames)
+                    fine_first=fine_first, frames=frames, skip=skip)
         return "eroded"
     sgn = 1.0 if top else -1.0
     last_ids, last_xy = [], []
@@ -416,7 +422,8 @@ def _rows_nested(loops, rows) -> bool:
     return True
 
 
-def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_first=False):
+def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_first=False,
+                skip=0):
     """Cap by erosion: the level sets of the region's signed distance less a growing offset.
 
     At height ``u * height`` the cap's cross-section is the region eroded by
@@ -425,7 +432,7 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_fir
     cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
     above the contour is joined to the contour's own vertices.
     """
-    for g in _grid_ladder(loops, h, fine_first):
+    for g in _grid_ladder(loops, h, fine_first, skip=skip):
         for nf in (max(4, frames), max(16, 4 * frames)):
             if _eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height, h=g,
                                    nf=nf):
@@ -578,9 +585,9 @@ class LoftError(SliceReconError):
 
 
 def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is_hole, h,
-                      frames, fine_first=False):
+                      frames, fine_first=False, skip=0):
     """Shape-based slab between two sets of loops, joined to their vertices; see module notes."""
-    for g in _grid_ladder(lo_loops + up_loops, h, fine_first):
+    for g in _grid_ladder(lo_loops + up_loops, h, fine_first, skip=skip):
         made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
                                          is_hole=is_hole, h=g, frames=frames)
         if made:
@@ -588,10 +595,12 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
     raise _FallbackError("shape-based slab: the level set does not match the contours")
 
 
-def _grid_ladder(loops, h, fine_first=False):
+def _grid_ladder(loops, h, fine_first=False, skip=0):
     """Grid spacings to try for a level-set piece, coarse to fine: the sample spacing, then
     fine enough to resolve the smallest loop (half its equivalent radius) and the narrowest
-    gap between two loops, never finer than a quarter of the sample spacing."""
+    gap between two loops, never finer than a quarter of the sample spacing.  ``skip``
+    drops that many rungs from the front (the repair of a piece that met its neighbours
+    badly), keeping at least the last; a skipped ladder ends with a grid twice as fine."""
     from scipy.spatial import cKDTree
 
     need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
@@ -610,7 +619,11 @@ def _grid_ladder(loops, h, fine_first=False):
         g = max(g, h / 4.0)
         if g < ladder[-1] * 0.999:
             ladder.append(g)
-    return ladder[1:] + ladder[:1] if fine_first and len(ladder) > 1 else ladder
+    ladder = ladder[1:] + ladder[:1] if fine_first and len(ladder) > 1 else ladder
+    if skip:
+        finest = min(ladder)
+        ladder = (ladder + [max(finest / 2.0, h / 8.0)])[min(int(skip), len(ladder)):]
+    return ladder
 
 
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
@@ -698,7 +711,7 @@ def _join_ring(builder, V, ring_ids, loop, loop_ids, *, ring_above):
 
 def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                cap: str = "smooth", cap_height: float | None = None, progress: bool = False,
-               fine_grids: bool = False):
+               fine_grids: bool = False, repair: bool = True, max_rounds: int = 5):
     """Loft one closed surface through every contour of a stack.
 
     Parameters
@@ -723,6 +736,16 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         Mesh the level-set pieces (shape-based slabs, eroded caps) on the finest grid
         first rather than on the sample spacing first: more faces, and a second chance
         where the coarse pieces meet their neighbours badly.
+    repair : bool
+        Check the surface (:func:`slicerecon.metrics.problem_faces`: open, non-manifold,
+        misoriented, degenerate or self-intersecting faces) and re-make each piece that
+        holds a problem another way, then check again, for up to ``max_rounds`` rounds: a
+        b-morph or baseline slab goes shape-based; a shape-based slab or an eroded cap
+        moves one rung down its grid ladder; a smooth cap becomes eroded, an eroded cap
+        that has no rung left becomes flat.  ``summary.repairs`` counts what was changed
+        and ``summary.problems`` lists what is left (empty when the surface passes).
+    max_rounds : int
+        Rounds of checking with ``repair`` (each re-lofts the stack and re-checks it).
 
     Returns
     -------
@@ -731,6 +754,106 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     F : (m, 3) int
         Outward faces.
     summary : LoftSummary
+    """
+    from .errors import MethodError
+    from .metrics import check_mesh, problem_faces
+
+    overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    summary = None
+    last = None
+    for round_ in range(max(1, int(max_rounds)) if repair else 1):
+        try:
+            V, F, summary, keys, owner = _loft_once(
+                stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
+                progress=progress and round_ == 0, fine_grids=fine_grids, overrides=overrides)
+        except LoftError:
+            if last is None:
+                raise
+            V, F, summary = last  # a repair that cannot be made: keep what the last round made
+            break
+        last = (V, F, summary)
+        summary.repairs = {k: v for k, v in _repair_counts(overrides).items() if v}
+        if not repair:
+            return V, F, summary
+        bad = problem_faces(V, F, boundary=cap != "none")
+        if not bad.any():
+            summary.problems = []
+            return V, F, summary
+        pieces = sorted({keys[i] for i in np.unique(owner[bad]) if i >= 0})
+        if not _escalate(pieces, overrides, cap=cap, n_slices=len(stack)):
+            break
+    summary.problems = check_mesh(V, F).problems()
+    if cap == "none":
+        summary.problems = [p for p in summary.problems if not p.startswith("not watertight")]
+    return V, F, summary
+
+
+def _repair_counts(overrides) -> dict:
+    return {"slab to shape-based": len(overrides["shape"]),
+            "level-set piece on a finer grid": sum(1 for v in overrides["skip"].values() if v),
+            "cap re-made": len(overrides["cap"]),
+            "slice gap lofted whole, shape-based": len(overrides["gap"])}
+
+
+def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
+    """Change the treatment of every piece in ``pieces``; False when none can change.
+
+    The ladder of a piece: a slab goes shape-based; a level-set piece moves down its grid
+    ladder; a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
+    hands its whole slice gap to one shape-based slab of every loop on both slices (any
+    nesting and any change of topology between them; the regions that end there close
+    inside it), which moves down its own grid ladder in turn.
+    """
+    changed = False
+
+    def whole_gap(k):
+        nonlocal changed
+        if 0 <= k < n_slices - 1 and k not in overrides["gap"]:
+            overrides["gap"].add(k)
+            changed = True
+
+    def finer(key):
+        nonlocal changed
+        n = overrides["skip"].get(key, 0)
+        if n < _MAX_SKIP:
+            overrides["skip"][key] = n + 1
+            changed = True
+            return True
+        return False
+
+    for key in pieces:
+        kind = key[0]
+        if kind == "slab":
+            if key[1:] not in overrides["shape"]:
+                overrides["shape"].add(key[1:])
+                changed = True
+        elif kind == "group":
+            if not finer(key):
+                whole_gap(key[1])
+        elif kind == "gap":
+            finer(key)
+        elif kind == "cap" and cap != "none":
+            mode = overrides["cap"].get(key, cap)
+            if mode == "smooth":
+                overrides["cap"][key] = "eroded"
+                changed = True
+            elif mode == "eroded" and not finer(key):
+                overrides["cap"][key] = "flat"
+                changed = True
+            elif mode == "flat":
+                whole_gap(key[1] if key[3] else key[1] - 1)
+    return changed
+
+
+#: A level-set piece moves at most this many rungs down its grid ladder in repair.
+_MAX_SKIP = 1
+
+
+def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides):
+    """One loft with the treatments of ``overrides``; see :func:`loft_stack`.
+
+    Returns ``V, F, summary, keys, owner``: ``owner[f]`` indexes ``keys``, the pieces
+    (``("slab", k, i, j)``, ``("group", k, lower, upper)`` or ``("cap", k, i, top)``).
     """
     from tqdm import tqdm
 
@@ -760,6 +883,11 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     H = dz / 2.0 if cap_height is None else float(cap_height)
     summary = LoftSummary()
     builder = MeshBuilder()
+    keys: list = []
+
+    def own(key):
+        keys.append(key)
+        builder.owner = len(keys) - 1
     Z = len(stack)
     z = np.asarray(stack.z, dtype=float)
     loops = [[c.points for c in stack[k]] for k in range(Z)]
@@ -781,12 +909,17 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             ends_bot[0].update(range(len(loops[0])))
         if k == Z - 1:
             ends_top[k].update(range(len(loops[k])))
+    gaps = sorted(k for k in overrides.get("gap", ()) if loops[k] and loops[k + 1])
     for k, gs in enumerate(tqdm(groups, desc="pairing", unit="gap", disable=not progress)):
+        if k in gaps:
+            continue  # one shape-based slab of every loop on both slices (repair)
         for g in gs:
             if g.event == "1-0":
                 ends_top[k].add(g.lower[0])
             elif g.event == "0-1":
                 ends_bot[k + 1].add(g.upper[0])
+            elif g.event == "1-1" and (k, g.lower[0], g.upper[0]) in overrides["shape"]:
+                fallbacks.append((k, g))
             elif g.event == "1-1" and baseline:
                 baseline_slabs.append((k, g))
             elif g.event == "1-1":
@@ -856,12 +989,14 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
 
     for slab in tqdm(slabs, desc="b-morph slabs", unit="slab", disable=not progress):
         k = slab.k
+        own(("slab", k, slab.lo, slab.up))
         _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
                           speeds[k][slab.lo], speeds[k + 1][slab.up], frames)
     if slabs or not baseline:
         summary.count("b-morph", len(slabs))
     for k, g in tqdm(baseline_slabs, desc=f"{method} slabs", unit="slab", disable=not progress):
         i, j = g.lower[0], g.upper[0]
+        own(("slab", k, i, j))
         try:
             _baseline_slab_mesh(builder, method, loops[k][i], loops[k + 1][j], ids[k][i],
                                 ids[k + 1][j], z[k], z[k + 1], frames)
@@ -872,24 +1007,41 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     for k, g in fallbacks:
         lo = [loops[k][i] for i in g.lower]
         up = [loops[k + 1][j] for j in g.upper]
+        key = ("group", k, tuple(g.lower), tuple(g.upper))
+        own(key)
         try:
             _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
                               [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
-                              is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids)
+                              is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
+                              skip=overrides["skip"].get(key, 0))
         except _FallbackError as exc:
             raise LoftError(f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
+    for k in gaps:
+        key = ("gap", k)
+        own(key)
+        try:
+            _shape_based_slab(builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k],
+                              z[k + 1], is_hole=False, h=h, frames=frames,
+                              fine_first=fine_grids, skip=overrides["skip"].get(key, 0))
+        except _FallbackError as exc:
+            raise LoftError(f"slices {k}-{k + 1}: the whole gap: {exc}") from None
+        summary.count("shape-based gap", 1)
     for k, region, top in caps:
+        key = ("cap", k, region[0], top)
+        own(key)
         try:
             made = _cap_mesh(builder, [loops[k][i] for i in region],
                              [ids[k][i] for i in region], z[k], top=top, height=H,
-                             v_loops=[speeds[k][i] for i in region], mode=cap, spacing=h,
-                             frames=max(2, frames // 2), fine_first=fine_grids)
+                             v_loops=[speeds[k][i] for i in region],
+                             mode=overrides["cap"].get(key, cap), spacing=h,
+                             frames=max(2, frames // 2), fine_first=fine_grids,
+                             skip=overrides["skip"].get(key, 0))
         except _FallbackError as exc:
             raise LoftError(f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
     V, F = builder.result()
-    return V, F, summary
+    return V, F, summary, keys, builder.face_owner()
 
 
 def _sample_spacing(stack) -> float:

@@ -36,7 +36,10 @@ class MeshBuilder:
     def __init__(self):
         self._V: list[np.ndarray] = []
         self._F: list[np.ndarray] = []
+        self._own: list[np.ndarray] = []
         self.n = 0
+        #: The piece the next faces belong to (any int; see :meth:`face_owner`).
+        self.owner = -1
 
     def add(self, points: np.ndarray) -> np.ndarray:
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -49,6 +52,11 @@ class MeshBuilder:
         f = np.asarray(faces, dtype=np.intp).reshape(-1, 3)
         if len(f):
             self._F.append(f)
+            self._own.append(np.full(len(f), self.owner, dtype=np.intp))
+
+    def face_owner(self) -> np.ndarray:
+        """``(m,)`` int: the :attr:`owner` that was set when each face of :meth:`result` was added."""
+        return np.concatenate(self._own) if self._own else np.zeros(0, dtype=np.intp)
 
     def result(self):
         V = np.vstack(self._V) if self._V else np.zeros((0, 3))

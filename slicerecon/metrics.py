@@ -39,6 +39,7 @@ __all__ = [
     "MeshCheck",
     "check_mesh",
     "self_intersecting_faces",
+    "problem_faces",
     "points_on_mesh",
     "face_areas",
     "area",
@@ -498,6 +499,50 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     ms = _meshset(V, F)
     ms.compute_selection_by_self_intersections_per_face()
     return np.flatnonzero(ms.current_mesh().face_selection_array()).astype(np.int64)
+
+
+def problem_faces(V, F, *, boundary: bool = True) -> np.ndarray:
+    """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
+
+    A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
+    three faces or more, on an edge its neighbour runs the same way (misoriented), at a
+    vertex whose faces form more than one fan, or when it is degenerate, repeats another
+    face, or crosses another face (:func:`self_intersecting_faces`).  It locates the
+    problems that :func:`check_mesh` counts, so that a mesh made of pieces can re-make
+    just the pieces that hold them.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> problem_faces(V, F).tolist()
+    [False, False, False, False]
+    >>> problem_faces(V, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 3, 2]]).tolist()
+    [True, True, True, True]
+    """
+    V, F = as_mesh(V, F)
+    n, m = V.shape[0], F.shape[0]
+    bad = np.zeros(m, dtype=bool)
+    if m == 0:
+        return bad
+    he, eid, edges, count = _edge_table(F, n)
+    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
+    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
+    bad_edge = (count > 2) | ((count == 2) & (n_forward != 1))
+    if boundary:
+        bad_edge |= count == 1
+    bad |= bad_edge[eid].reshape(m, 3).any(axis=1)
+    bad_v = np.zeros(n, dtype=bool)
+    bad_v[_nonmanifold_vertices(F, eid, edges)] = True
+    bad |= bad_v[F].any(axis=1)
+    fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
+    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
+    bad |= fa <= DEGENERATE_AREA_REL * mean_edge**2
+    srt = np.sort(F, axis=1)
+    _, inv, cnt = np.unique(srt, axis=0, return_inverse=True, return_counts=True)
+    bad |= cnt[inv.ravel()] > 1
+    bad[self_intersecting_faces(V, F)] = True
+    return bad
 
 
 def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:

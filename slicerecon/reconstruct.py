@@ -119,18 +119,15 @@ def _loft(path_kind):
         stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
                                progress=False)
         try:
+            # the contract is a closed, manifold, outward surface with no self-intersection:
+            # the loft checks itself and re-makes the pieces that miss it, and a surface that
+            # still misses it on awkward data is not handed on
             V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
                                        cap_height=cap_height, progress=progress,
-                                       fine_grids=fine_grids)
-            if check:
-                # the contract is a closed, manifold, outward surface with no self-intersection;
-                # a loft that misses it on awkward data is not handed on
-                from .metrics import check_mesh
-
-                verdict = check_mesh(V, F)
-                if not verdict.ok:
-                    raise LoftError("the lofted surface fails its checks ("
-                                    + "; ".join(verdict.problems()) + ")")
+                                       fine_grids=fine_grids, repair=check)
+            if check and summary.problems:
+                raise LoftError("the lofted surface fails its checks ("
+                                + "; ".join(summary.problems) + ")")
         except LoftError as exc:
             # a closed surface all the same: the whole label by shape-based interpolation
             import warnings

@@ -110,3 +110,86 @@ def test_grid_ladder_orders_and_fine_grids_option():
         V, F, summary = loft_stack(stack_contours(vol, 1), fine_grids=flag)
         assert summary.treatments.get("shape-based", 0) >= 1
         assert check_mesh(V, F).ok, check_mesh(V, F).problems()
+
+
+# ---------------------------------------------------------------- check and repair
+
+def test_escalation_ladder_of_each_piece():
+    from slicerecon.loft import _escalate
+
+    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    slab, group, cap, gap = ("slab", 3, 0, 1), ("group", 4, (0,), (0, 1)), ("cap", 6, 2, True), ("gap", 1)
+    assert _escalate([slab, group, cap, gap], ov, cap="smooth", n_slices=8)
+    assert ov["shape"] == {(3, 0, 1)}                       # a slab goes shape-based
+    assert ov["skip"] == {group: 1, gap: 1}                 # level-set pieces: a finer grid
+    assert ov["cap"] == {cap: "eroded"}                     # a smooth cap is eroded
+    assert _escalate([group, cap], ov, cap="smooth", n_slices=8)
+    assert ov["gap"] == {4}                                 # the group's gap is lofted whole
+    assert ov["skip"][cap] == 1                             # the eroded cap on a finer grid
+    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["cap"][cap] == "flat"
+    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["gap"] == {4, 6}  # top cap
+    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: finer once
+    # nothing left to change: the caller stops
+    assert not _escalate([gap, ("gap", 4), slab], ov, cap="smooth", n_slices=8)
+    # a bottom cap of the first slice has no gap below to hand over to
+    ov2 = {"shape": set(), "skip": {}, "cap": {("cap", 0, 0, False): "flat"}, "gap": set()}
+    assert not _escalate([("cap", 0, 0, False)], ov2, cap="smooth", n_slices=8)
+
+
+@pytest.fixture(scope="module")
+def frog_liver_crop(real_data, tmp_path_factory):
+    """Four slices of the frog's liver (label 10) where a small island comes and goes inside
+    a hole: the slabs that meet there cross and misorient each other."""
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("liver") / "crop.npy"
+    code = f"""
+import numpy as np
+from scipy import ndimage
+from slicerecon.volume import read_volume
+vol = read_volume({str(real_data / "frogtissue" / "frogtissue.mhd")!r})
+box = ndimage.find_objects((vol.labels == 10).astype(np.uint8))[0]
+m = vol.labels[box[0].start - 1 + 59: box[0].start - 1 + 63] == 10
+zz, yy, xx = np.nonzero(m)
+m = m[:, yy.min() - 1: yy.max() + 2, xx.min() - 1: xx.max() + 2]
+np.save({str(out)!r}, m.astype(np.uint8))
+print(tuple(vol.spacing))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    spacing = tuple(float(v) for v in r.stdout.strip().strip("()").split(","))
+    return Volume.from_array(np.load(out), spacing=spacing)
+
+
+@pytest.mark.realdata
+def test_repair_remakes_the_pieces_that_fail(frog_liver_crop):
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import loft_stack
+    from slicerecon.metrics import points_on_mesh
+
+    stack = stack_contours(frog_liver_crop, 1)
+    V, F, raw = loft_stack(stack, repair=False)
+    before = check_mesh(V, F)
+    assert not before.ok and before.n_misoriented_edges > 0, before.problems()
+    assert raw.problems is None and raw.repairs == {}
+    V, F, summary = loft_stack(stack)
+    after = check_mesh(V, F)
+    assert after.ok, after.problems()
+    assert summary.problems == []
+    assert summary.repairs.get("slice gap lofted whole, shape-based", 0) >= 1
+    assert "repaired:" in summary.line()
+    pts = np.vstack([np.column_stack([c.points, np.full(len(c.points), stack.z[k])])
+                     for k in range(len(stack)) for c in stack[k]])
+    assert points_on_mesh(pts, V, F).max() <= 1e-9
+
+
+@pytest.mark.realdata
+def test_repair_rounds_are_bounded(frog_liver_crop):
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import loft_stack
+
+    stack = stack_contours(frog_liver_crop, 1)
+    V, F, summary = loft_stack(stack, max_rounds=1)  # one check, no second chance
+    assert summary.problems == check_mesh(V, F).problems() != []
+    assert summary.repairs == {}

@@ -935,3 +935,46 @@ def test_pyradiomics_baseline_mesh_volume_and_area(real_data, case):
     assert M.check_mesh(V, F).ok
     assert M.volume(V, F) == pytest.approx(float(rows["original_shape_MeshVolume"][case]), rel=1e-7)
     assert M.area(V, F) == pytest.approx(float(rows["original_shape_SurfaceArea"][case]), rel=1e-7)
+
+
+# ---------------------------------------------------------------- problem_faces
+
+def _neighbours_of(F, f):
+    e = {frozenset(p) for p in ((F[f, 0], F[f, 1]), (F[f, 1], F[f, 2]), (F[f, 2], F[f, 0]))}
+    return {g for g in range(len(F)) if g != f and
+            any(frozenset(p) in e for p in ((F[g, 0], F[g, 1]), (F[g, 1], F[g, 2]), (F[g, 2], F[g, 0])))}
+
+
+@pytest.mark.parametrize("name", ["closed", "open", "bowtie", "fin"])
+def test_problem_faces_flag_a_mesh_exactly_when_the_check_fails(name):
+    V, F = _variants()[name]
+    bad = M.problem_faces(V, F)
+    assert bad.shape == (len(F),)
+    assert bad.any() == (not M.check_mesh(V, F).ok)
+
+
+def test_problem_faces_locate_each_defect():
+    V, F = icosphere(1.0, 2)
+    assert not M.problem_faces(V, F).any()
+    # a flipped face: it and its three neighbours (each shares one misoriented edge)
+    Ff = F.copy()
+    Ff[7] = Ff[7, ::-1]
+    assert set(np.flatnonzero(M.problem_faces(V, Ff))) == {7} | _neighbours_of(F, 7)
+    # a removed face: the three faces around the hole, and an open mesh is fine without boundary
+    Fo = np.delete(F, 11, axis=0)
+    assert set(np.flatnonzero(M.problem_faces(V, Fo))) == {g - (g > 11) for g in _neighbours_of(F, 11)}
+    assert not M.problem_faces(V, Fo, boundary=False).any()
+    # two spheres that cross: exactly the self-intersecting faces
+    Vs, Fs = merge(icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0)))
+    np.testing.assert_array_equal(np.flatnonzero(M.problem_faces(Vs, Fs)),
+                                  M.self_intersecting_faces(Vs, Fs))
+    # a repeated face: both copies (and the faces whose edges they overload)
+    Fd = np.vstack([F, F[:1]])
+    bad = M.problem_faces(V, Fd)
+    assert bad[0] and bad[-1]
+    # a degenerate face (a zero-area sliver) is flagged
+    Vz = np.vstack([V, (V[F[3, 0]] + V[F[3, 1]]) / 2])
+    Fz = np.vstack([np.delete(F, 3, axis=0),
+                    [[F[3, 0], len(V), F[3, 2]], [len(V), F[3, 1], F[3, 2]]]])
+    sliver = np.vstack([Fz, [[F[3, 0], F[3, 1], len(V)]]])
+    assert M.problem_faces(Vz, sliver)[-1]
