@@ -31,7 +31,7 @@ from pathlib import Path
 from .errors import InputFileError, SliceReconError
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
-           "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
+           "is_rtstruct", "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
            "loft_options"]
 
 #: Columns of ``summary.csv``, in order.
@@ -95,25 +95,27 @@ _RANGE = re.compile(r"(\d+)\s*-\s*(\d+)")
 _NUMERIC = re.compile(r"[\d\s-]+")
 
 
-def parse_labels(text) -> list | None:
-    """``"all"`` -> None; ``"1,2,5-7"`` -> ``[1, 2, 5, 6, 7]``; names kept as strings.
+def parse_labels(text, *, names: bool = False) -> list | None:
+    """``"all"`` -> None; ``"1,2,5-7"`` -> ``[1, 2, 5, 6, 7]``; with ``names``, names too.
 
-    Each comma-separated item is a label number, a range ``a-b`` of them, or a name: a
-    label name the file carries, or an RTSTRUCT's ROI Name (``GTV``, ``PTV-1``).  Numbers
-    come first (sorted, unique, >= 1), then the names in the order given.
+    Each comma-separated item is a label number or a range ``a-b`` of them; with
+    ``names=True`` any other item is a name (a label name the file carries, or an
+    RTSTRUCT's ROI Name: ``GTV``, ``PTV-1``), kept as a string.  Numbers come first (sorted,
+    unique, >= 1), then the names in the order given.
 
-    >>> parse_labels("3,1-2,3"), parse_labels("all"), parse_labels("2, GTV ,PTV-1")
+    >>> parse_labels("3,1-2,3"), parse_labels("all"), parse_labels("2, GTV ,PTV-1", names=True)
     ([1, 2, 3], None, [2, 'GTV', 'PTV-1'])
 
     Raises
     ------
     SliceReconError
-        An empty item, a reversed range, label 0, or an item made of digits and dashes
-        that is neither a number nor a range (``-1``, ``2-``), naming ``--labels``.
+        An empty item, a reversed range, label 0, an item made of digits and dashes that is
+        neither a number nor a range (``-1``, ``2-``), or (without ``names``) a name,
+        naming ``--labels``.
     """
     if text is None or str(text).strip().lower() == "all":
         return None
-    numbers, names = set(), []
+    numbers, named = set(), []
     for item in str(text).split(","):
         item = item.strip()
         rng = _RANGE.fullmatch(item)
@@ -121,15 +123,16 @@ def parse_labels(text) -> list | None:
             numbers.add(int(item))
         elif rng and int(rng[2]) >= int(rng[1]):
             numbers.update(range(int(rng[1]), int(rng[2]) + 1))
-        elif item and not _NUMERIC.fullmatch(item):
-            if item not in names:
-                names.append(item)
+        elif names and item and not _NUMERIC.fullmatch(item):
+            if item not in named:
+                named.append(item)
         else:
-            raise SliceReconError(f"--labels takes 'all', label numbers like 1,2,5-7 or names; "
+            raise SliceReconError(f"--labels takes 'all'{',' if names else ' or'} label "
+                                  f"numbers like 1,2,5-7{' or names' if names else ''}; "
                                   f"got {text!r}")
     if numbers and min(numbers) < 1:
         raise SliceReconError(f"--labels: labels are 1 or more (0 is background); got {text!r}")
-    return sorted(numbers) + names
+    return sorted(numbers) + named
 
 
 def _stem(path: Path) -> str:
@@ -303,7 +306,7 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
     out_dir : Path
     labels : list of int and str, or None
         Labels wanted (None: every label present; for an RTSTRUCT every ROI with closed
-        planar contours), as :func:`parse_labels` returns them: numbers (for an RTSTRUCT,
+        planar contours), as :func:`parse_labels` with ``names=True`` returns them: numbers (for an RTSTRUCT,
         ROI Numbers) and names (label names the file carries, ROI Names), a name matched
         exactly, else case-insensitively when that is unique.
     fmt : str
@@ -410,13 +413,17 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     ----------
     inputs : str, Path or list of them
         Glob pattern(s) or paths of segmented stacks (anything
-        :func:`~slicerecon.volume.read_volume` reads).
+        :func:`~slicerecon.volume.read_volume` reads) and DICOM RTSTRUCT files (one task
+        per ROI, lofted from its contours), mixed as they come.
     out_dir : str or Path
         Output folder (made if missing): ``<file stem>_<label>[_<name>].<fmt>`` per task and
         ``summary.csv`` (columns :data:`SUMMARY_FIELDS`, status ``ok``/``skipped``/``failed``).
-    labels : list of int or None
-        Labels to reconstruct in each file; None for every label present.  A label a file
-        lacks is a failed row for that file.
+    labels : list of int and str, or None
+        Labels to reconstruct in each file; None for every label present (every ROI with
+        closed planar contours).  Numbers are label values, for an RTSTRUCT ROI Numbers;
+        strings are names (label names the file carries, ROI Names; see
+        :func:`parse_labels` with ``names=True``).  A label a file lacks is a failed row for
+        that file.
     method : str, optional
         Reconstruction method (default :data:`~slicerecon.reconstruct.DEFAULT_METHOD`).
     fmt : str
@@ -424,7 +431,8 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     options : dict, optional
         Options to the method; default :func:`loft_options` (the CLI's defaults).
     spacing : (dz, dy, dx) float, optional
-        Override every file's spacing, mm.
+        Override every image's spacing, mm (RTSTRUCT contours are in patient mm and keep
+        them, as in the main command).
     client : distributed.Client, optional
         Use this client (it is left open).
     scheduler : str, optional

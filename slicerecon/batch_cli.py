@@ -86,7 +86,7 @@ def run(args) -> int:
                               "installed: pip install 'slicerecon[batch]' (dask, distributed)"
                               ) from None
 
-    labels = parse_labels(args.labels)
+    labels = parse_labels(args.labels, names=True)
     check_method(args.method)
     if args.workers is not None and args.workers < 1:
         raise SliceReconError(f"--workers must be 1 or more; got {args.workers}")

@@ -266,9 +266,15 @@ def test_parse_labels_and_output_path():
     assert parse_labels("all") is None and parse_labels(None) is None
     assert parse_labels(" 5, 1-3 ,2") == [1, 2, 3, 5]
     # names (ROI Names may hold dashes and spaces) follow the numbers, in the order given
-    assert parse_labels("PTV-1, 3 ,GTV Mass,PTV-1,2 - 3") == [2, 3, "PTV-1", "GTV Mass"]
+    assert parse_labels("PTV-1, 3 ,GTV Mass,PTV-1,2 - 3", names=True) == \
+        [2, 3, "PTV-1", "GTV Mass"]
     for bad in ("", "1,,2", "-1", "2-", "3-1", "1-2-3", " , "):
-        with pytest.raises(SliceReconError, match="--labels"):
+        for named in (False, True):
+            with pytest.raises(SliceReconError, match="--labels"):
+                parse_labels(bad, names=named)
+    # without names=True (slicerecon view's --label), a name is an error
+    for bad in ("a", "1,x", "GTV"):
+        with pytest.raises(SliceReconError, match="label numbers like 1,2,5-7; got"):
             parse_labels(bad)
     assert output_path("o", "x/case.nii.gz", 3, None, "ply").as_posix() == "o/case_3.ply"
     assert output_path("o", "x/seg.seg.nrrd", 1, "a/b", ".stl").as_posix() == "o/seg_1_a_b.stl"
