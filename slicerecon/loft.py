@@ -849,6 +849,28 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
 _MAX_SKIP = 1
 
 
+def _replayed(builder, cache, key, make):
+    """Run ``make()`` (which adds one piece to ``builder``) once per ``key``; replay it after.
+
+    A piece may reference the vertices that were in the builder before it (the contours',
+    added first and in the same order every round) and its own; it is stored with its own
+    vertices renumbered from zero and the others as ``-(id + 1)``.
+    """
+    if key not in cache:
+        n0, v0, f0 = builder.n, len(builder._V), len(builder._F)
+        out = make()
+        Vp = np.vstack(builder._V[v0:]) if len(builder._V) > v0 else np.zeros((0, 3))
+        Fp = np.vstack(builder._F[f0:]) if len(builder._F) > f0 else np.zeros((0, 3), np.intp)
+        cache[key] = (Vp, np.where(Fp >= n0, Fp - n0, -(Fp + 1)), out)
+        return out
+    Vp, Fp, out = cache[key]
+    base = builder.n
+    if len(Vp):
+        builder.add(Vp)
+    builder.faces(np.where(Fp >= 0, Fp + base, -Fp - 1))
+    return out
+
+
 def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides):
     """One loft with the treatments of ``overrides``; see :func:`loft_stack`.
 
@@ -884,6 +906,8 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     summary = LoftSummary()
     builder = MeshBuilder()
     keys: list = []
+    # what does not change between repair rounds: ball-maps and the level-set pieces
+    cache = overrides.setdefault("cache", {})
 
     def own(key):
         keys.append(key)
@@ -924,8 +948,11 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                 baseline_slabs.append((k, g))
             elif g.event == "1-1":
                 i, j = g.lower[0], g.upper[0]
-                bm = ball_map(loops[k][i], loops[k + 1][j])
-                verdict = check_compatibility(loops[k][i], loops[k + 1][j], ball=bm)
+                if ("bm", k, i, j) not in cache:
+                    bm = ball_map(loops[k][i], loops[k + 1][j])
+                    cache["bm", k, i, j] = (bm, check_compatibility(loops[k][i], loops[k + 1][j],
+                                                                    ball=bm))
+                bm, verdict = cache["bm", k, i, j]
                 if verdict.ok and not bm.q_reversed:
                     slab = _Slab(k, i, j, bm, _paths(bm, method))
                     slabs.append(slab)
@@ -1010,10 +1037,10 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         key = ("group", k, tuple(g.lower), tuple(g.upper))
         own(key)
         try:
-            _shape_based_slab(builder, lo, [ids[k][i] for i in g.lower], up,
-                              [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
-                              is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
-                              skip=overrides["skip"].get(key, 0))
+            _replayed(builder, cache, (key, overrides["skip"].get(key, 0)), lambda: _shape_based_slab(
+                builder, lo, [ids[k][i] for i in g.lower], up, [ids[k + 1][j] for j in g.upper],
+                z[k], z[k + 1], is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
+                skip=overrides["skip"].get(key, 0)))
         except _FallbackError as exc:
             raise LoftError(f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
@@ -1021,9 +1048,10 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         key = ("gap", k)
         own(key)
         try:
-            _shape_based_slab(builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k],
-                              z[k + 1], is_hole=False, h=h, frames=frames,
-                              fine_first=fine_grids, skip=overrides["skip"].get(key, 0))
+            _replayed(builder, cache, (key, overrides["skip"].get(key, 0)), lambda: _shape_based_slab(
+                builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k], z[k + 1],
+                is_hole=False, h=h, frames=frames, fine_first=fine_grids,
+                skip=overrides["skip"].get(key, 0)))
         except _FallbackError as exc:
             raise LoftError(f"slices {k}-{k + 1}: the whole gap: {exc}") from None
         summary.count("shape-based gap", 1)
