@@ -660,8 +660,8 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-9 * max(dz, 1)]
         if len(bot) + len(top) != len(loops):
             continue
-        mb = _match_rings(V, bot, lo_loops)
-        mt = _match_rings(V, top, up_loops)
+        mb = _match_rings(V, bot, lo_loops, tol=2.0 * h)
+        mt = _match_rings(V, top, up_loops, tol=2.0 * h)
         if mb is None or mt is None:
             continue
         if is_hole:
@@ -676,8 +676,13 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     return 0
 
 
-def _match_rings(V, rings, loops):
-    """Assign each ring to the loop it runs along (a bijection), or None."""
+def _match_rings(V, rings, loops, *, tol=np.inf):
+    """Assign each ring to the loop it runs along (a bijection), or None.
+
+    None also when a ring lies further than ``tol`` (mean distance of its vertices) from
+    its loop: a ring that belongs to another part of the level set, as where one loop has
+    already closed at this level and another has split, would be zipped across the region.
+    """
     from scipy.spatial import cKDTree
 
     if len(rings) != len(loops):
@@ -688,6 +693,8 @@ def _match_rings(V, rings, loops):
     from scipy.optimize import linear_sum_assignment
 
     r, c = linear_sum_assignment(cost)
+    if np.any(cost[r, c] > tol):
+        return None
     out = np.empty(len(rings), dtype=int)
     out[r] = c
     return out

@@ -136,21 +136,19 @@ def test_escalation_ladder_of_each_piece():
     assert not _escalate([("cap", 0, 0, False)], ov2, cap="smooth", n_slices=8)
 
 
-@pytest.fixture(scope="module")
-def frog_liver_crop(real_data, tmp_path_factory):
-    """Four slices of the frog's liver (label 10) where a small island comes and goes inside
-    a hole: the slabs that meet there cross and misorient each other."""
+def _frog_crop(real_data, out, label, k0, k1):
+    """Slices ``k0:k1`` (counted from one slice below the label's first) of one frog label,
+    cut to the label's extent, read in a fresh process as the other frog tests do."""
     import subprocess
     import sys
 
-    out = tmp_path_factory.mktemp("liver") / "crop.npy"
     code = f"""
 import numpy as np
 from scipy import ndimage
 from slicerecon.volume import read_volume
 vol = read_volume({str(real_data / "frogtissue" / "frogtissue.mhd")!r})
-box = ndimage.find_objects((vol.labels == 10).astype(np.uint8))[0]
-m = vol.labels[box[0].start - 1 + 59: box[0].start - 1 + 63] == 10
+box = ndimage.find_objects((vol.labels == {label}).astype(np.uint8))[0]
+m = vol.labels[box[0].start - 1 + {k0}: box[0].start - 1 + {k1}] == {label}
 zz, yy, xx = np.nonzero(m)
 m = m[:, yy.min() - 1: yy.max() + 2, xx.min() - 1: xx.max() + 2]
 np.save({str(out)!r}, m.astype(np.uint8))
@@ -160,6 +158,40 @@ print(tuple(vol.spacing))
     assert r.returncode == 0, r.stderr
     spacing = tuple(float(v) for v in r.stdout.strip().strip("()").split(","))
     return Volume.from_array(np.load(out), spacing=spacing)
+
+
+@pytest.fixture(scope="module")
+def frog_liver_crop(real_data, tmp_path_factory):
+    """Four slices of the frog's liver (label 10) where a small island comes and goes inside
+    a hole: the slabs that meet there cross and misorient each other."""
+    return _frog_crop(real_data, tmp_path_factory.mktemp("liver") / "crop.npy", 10, 59, 63)
+
+
+@pytest.mark.realdata
+def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
+    """Two slices of the frog's duodenum (label 3), 2 loops below and 3 above: at the
+    first level a ring of one branch lay nearest (in the assignment) to another branch's
+    contour, and the zipper strip fanned across the region through the rest of the slab.
+    Rings are now matched only within two grid spacings of their contour."""
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import _sample_spacing, _shape_based_slab
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.metrics import self_intersecting_faces
+
+    stack = stack_contours(_frog_crop(real_data, tmp_path / "d.npy", 3, 14, 16), 1)
+    assert [len(stack[k]) for k in range(len(stack))] == [2, 3]
+    b = MeshBuilder()
+    ids = [[b.add(np.column_stack([c.points, np.full(len(c.points), stack.z[k])]))
+            for c in stack[k]] for k in range(2)]
+    h = _sample_spacing(stack)
+    _shape_based_slab(b, [c.points for c in stack[0]], ids[0], [c.points for c in stack[1]],
+                      ids[1], stack.z[0], stack.z[1], is_hole=False, h=h,
+                      frames=max(2, int(round(2 * stack.spacing[0] / h))))
+    V, F = b.result()
+    assert self_intersecting_faces(V, F).size == 0
+    # no face spans more than a few grid spacings: nothing zipped across the region
+    span = np.linalg.norm(V[F] - V[F].mean(axis=1, keepdims=True), axis=2).max()
+    assert span <= 3.0 * h, span
 
 
 @pytest.mark.realdata
