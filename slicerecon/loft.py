@@ -190,11 +190,49 @@ class _Trajectories:
         return self.path.point_along(np.clip(frac, 0.0, 1.0))
 
 
-def _paths(bm, method: str):
-    """Trajectories of a ball-map's pairs along the paths of ``method`` (section 4.2)."""
+def _paths(bm, method: str, repaired=None):
+    """Trajectories of a ball-map's pairs along the paths of ``method`` (section 4.2).
+
+    ``repaired`` marks pairs of a re-laced stretch (:func:`slicerecon.ballmap.repair_lacing`):
+    they have no disk and travel straight.
+    """
     from .paths import make_path
 
-    return _Trajectories(make_path(method, bm.p, bm.m, bm.q, normal=bm.normal_p))
+    if repaired is None or not repaired.any():
+        return _Trajectories(make_path(method, bm.p, bm.m, bm.q, normal=bm.normal_p))
+    ok = ~repaired
+    return _MixedTrajectories(
+        ok, make_path(method, bm.p[ok], bm.m[ok], bm.q[ok], normal=bm.normal_p[ok]),
+        make_path("linear", bm.p[repaired], bm.m[repaired], bm.q[repaired],
+                  normal=bm.normal_p[repaired]))
+
+
+class _MixedTrajectories:
+    """The b-morph paths for the good pairs, straight ones for the re-laced pairs."""
+
+    def __init__(self, ok, good, straight):
+        self.ok, self.good, self.straight = ok, good, straight
+
+    def _merge(self, a, b):
+        out = np.empty((len(self.ok),) + np.shape(a)[1:], dtype=float)
+        out[self.ok], out[~self.ok] = a, b
+        return out
+
+    @property
+    def length(self):
+        return self._merge(self.good.length, self.straight.length)
+
+    @property
+    def d0(self):
+        return self._merge(self.good.direction(0.0), self.straight.direction(0.0))
+
+    @property
+    def d1(self):
+        return self._merge(self.good.end_dir(), self.straight.end_dir())
+
+    def at(self, frac):
+        f = np.clip(frac, 0.0, 1.0)
+        return self._merge(self.good.point_along(f[self.ok]), self.straight.point_along(f[~self.ok]))
 
 
 def _bmorph_speeds(slab, dz, outP, outQ):
@@ -718,7 +756,8 @@ def _join_ring(builder, V, ring_ids, loop, loop_ids, *, ring_above):
 
 def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                cap: str = "smooth", cap_height: float | None = None, progress: bool = False,
-               fine_grids: bool = False, repair: bool = True, max_rounds: int = 5):
+               fine_grids: bool = False, repair: bool = True, max_rounds: int = 5,
+               relace: bool = True):
     """Loft one closed surface through every contour of a stack.
 
     Parameters
@@ -753,6 +792,12 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         and ``summary.problems`` lists what is left (empty when the surface passes).
     max_rounds : int
         Rounds of checking with ``repair`` (each re-lofts the stack and re-checks it).
+    relace : bool
+        A ``1-1`` pair that fails the b-compatibility check only on short stretches (at
+        most a quarter of either contour) is still b-morphed: the stretches are re-laced
+        in order along both contours and their pairs travel straight
+        (:func:`slicerecon.ballmap.repair_lacing`; treatment ``b-morph, re-laced
+        locally``).  ``False`` lofts every such pair shape-based.
 
     Returns
     -------
@@ -772,7 +817,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         try:
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
-                progress=progress and round_ == 0, fine_grids=fine_grids, overrides=overrides)
+                progress=progress and round_ == 0, fine_grids=fine_grids, overrides=overrides,
+                local_repair=relace)
         except LoftError:
             if last is None:
                 raise
@@ -878,7 +924,8 @@ def _replayed(builder, cache, key, make):
     return out
 
 
-def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides):
+def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides,
+               local_repair=True):
     """One loft with the treatments of ``overrides``; see :func:`loft_stack`.
 
     Returns ``V, F, summary, keys, owner``: ``owner[f]`` indexes ``keys``, the pieces
@@ -886,7 +933,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     """
     from tqdm import tqdm
 
-    from .ballmap import ball_map, check_compatibility
+    from .ballmap import ball_map, check_compatibility, repair_lacing
     from .errors import MethodError
 
     from .morphs import MORPHS
@@ -960,7 +1007,20 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                     cache["bm", k, i, j] = (bm, check_compatibility(loops[k][i], loops[k + 1][j],
                                                                     ball=bm))
                 bm, verdict = cache["bm", k, i, j]
-                if verdict.ok and not bm.q_reversed:
+                fixed = None
+                if not verdict.ok and local_repair:
+                    fixed = cache.get(("relace", k, i, j), False)
+                    if fixed is False:
+                        fixed = cache["relace", k, i, j] = repair_lacing(bm, verdict)
+                if fixed is not None:
+                    summary.incompatible.append((k, i, j, verdict.summary()))
+                    summary.count("b-morph, re-laced locally", 1)
+                    slab = _Slab(k, i, j, fixed.ball, _paths(fixed.ball, method, fixed.repaired))
+                    slabs.append(slab)
+                    dzk = z[k + 1] - z[k]
+                    a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])
+                    above[k][i], below[k + 1][j] = a, b
+                elif verdict.ok and not bm.q_reversed:
                     slab = _Slab(k, i, j, bm, _paths(bm, method))
                     slabs.append(slab)
                     dzk = z[k + 1] - z[k]
@@ -1026,8 +1086,9 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         own(("slab", k, slab.lo, slab.up))
         _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
                           speeds[k][slab.lo], speeds[k + 1][slab.up], frames)
-    if slabs or not baseline:
-        summary.count("b-morph", len(slabs))
+    n_plain = len(slabs) - summary.treatments.get("b-morph, re-laced locally", 0)
+    if n_plain:
+        summary.count("b-morph", n_plain)
     for k, g in tqdm(baseline_slabs, desc=f"{method} slabs", unit="slab", disable=not progress):
         i, j = g.lower[0], g.upper[0]
         own(("slab", k, i, j))

@@ -536,3 +536,70 @@ def test_mirror_s_strokes_are_b_compatible_up_to_a_closed_form_amplitude(factor,
     assert v.ok == ok, v.summary()
     if not ok:
         assert any(f.reason == "disk not empty" for f in v.failures)
+
+
+# ---------------------------------------------------------------- local re-lacing
+
+def _notched_pair():
+    """A circle and a slightly larger one with a narrow notch: the ball-map folds at the
+    notch (not monotone on Q) and is fine everywhere else."""
+    t = 2 * np.pi * np.arange(126) / 126
+    P = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
+    u = 2 * np.pi * np.arange(134) / 134
+    r = 10.6 - 1.6 * np.exp(-(np.angle(np.exp(1j * (u - 1.0))) / 0.06) ** 2)
+    return P, np.column_stack([r * np.cos(u), r * np.sin(u)])
+
+
+def _one_turn(s, L):
+    steps = np.diff(s, append=s[0] + L) % L
+    steps[np.abs(steps - L) < 1e-12 * L] = 0.0
+    return steps.sum() <= L * (1 + 1e-9)
+
+
+def test_repair_lacing_relaces_only_the_failing_stretch():
+    from slicerecon.ballmap import repair_lacing
+
+    P, Q = _notched_pair()
+    bm = ball_map(P, Q)
+    verdict = check_compatibility(P, Q, ball=bm)
+    assert not verdict.ok and not _one_turn(bm.s_q, bm.length_q)
+    fixed = repair_lacing(bm, verdict)
+    assert fixed is not None and fixed.n_stretches == 1
+    new = fixed.ball
+    # ordered along both curves, one turn each
+    assert _one_turn(new.s_p, new.length_p) and _one_turn(new.s_q, new.length_q)
+    # every vertex of both curves is still the source of a pair
+    assert set(range(len(P))) <= set(new.vertex_p[new.vertex_p >= 0].tolist())
+    assert set(range(len(Q))) <= set(new.vertex_q[new.vertex_q >= 0].tolist())
+    # the new pairs lie on the curves, at the notch (angle 1 rad), and nowhere else
+    from slicerecon.curves import closest_points
+
+    rep = fixed.repaired
+    assert closest_points(new.p[rep], P, closed=True)[1].max() < 1e-9
+    assert closest_points(new.q[rep], Q, closed=True)[1].max() < 1e-9
+    ang = np.angle(np.exp(1j * (np.arctan2(new.q[rep, 1], new.q[rep, 0]) - 1.0)))
+    assert np.abs(ang).max() < 0.35
+    assert 0 < fixed.fraction < 0.06
+    # the good pairs are the ball-map's own, disks and all
+    old = {tuple(np.round(x, 12)) for x in np.hstack([bm.p, bm.q, bm.m])}
+    kept = np.hstack([new.p[~rep], new.q[~rep], new.m[~rep]])
+    assert all(tuple(np.round(x, 12)) in old for x in kept)
+    np.testing.assert_allclose(np.linalg.norm(new.m[~rep] - new.p[~rep], axis=1), new.r[~rep],
+                               atol=1e-9)
+
+
+def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
+    from slicerecon.ballmap import repair_lacing
+
+    t = 2 * np.pi * np.arange(150) / 150
+    E = np.column_stack([12 * np.cos(t), 4 * np.sin(t)])
+    E2 = np.column_stack([-4 * np.sin(t), 12 * np.cos(t)])  # the same ellipse turned 90 degrees
+    bm = ball_map(E, E2)
+    v = check_compatibility(E, E2, ball=bm)
+    assert not v.ok and repair_lacing(bm, v) is None
+    P, Q = _notched_pair()
+    bm = ball_map(P, Q)
+    v = check_compatibility(P, Q, ball=bm)
+    assert repair_lacing(bm, v, max_fraction=0.01) is None   # 4 % of P is more than 1 %
+    ok = check_compatibility(P, 1.1 * P)
+    assert ok.ok and repair_lacing(ok.ball_map, ok) is None

@@ -225,3 +225,34 @@ def test_repair_rounds_are_bounded(frog_liver_crop):
     V, F, summary = loft_stack(stack, max_rounds=1)  # one check, no second chance
     assert summary.problems == check_mesh(V, F).problems() != []
     assert summary.repairs == {}
+
+
+def _notched_stack():
+    from slicerecon.contours import Contour, StackContours
+    from slicerecon.curves import signed_area
+
+    t = 2 * np.pi * np.arange(126) / 126
+    P = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
+    u = 2 * np.pi * np.arange(134) / 134
+    r = 10.6 - 1.6 * np.exp(-(np.angle(np.exp(1j * (u - 1.0))) / 0.06) ** 2)
+    Q = np.column_stack([r * np.cos(u), r * np.sin(u)])
+    slices = [[Contour(c, 0, -1, signed_area(c))] for c in (P, Q, P)]
+    return StackContours(1, np.array([0.0, 3.0, 6.0]), slices, (3.0, 0.5, 0.5))
+
+
+def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
+    from slicerecon.loft import loft_stack
+    from slicerecon.metrics import points_on_mesh
+
+    stack = _notched_stack()
+    V, F, summary = loft_stack(stack, cap="flat")
+    assert summary.treatments == {"b-morph, re-laced locally": 2, "flat cap": 2}
+    assert len(summary.incompatible) == 2 and summary.problems == []
+    c = check_mesh(V, F)
+    assert c.ok, c.problems()
+    pts = np.vstack([np.column_stack([s.points, np.full(len(s.points), stack.z[k])])
+                     for k in range(3) for s in stack[k]])
+    assert points_on_mesh(pts, V, F).max() <= 1e-9
+    # without re-lacing the same pairs go shape-based
+    V2, F2, s2 = loft_stack(stack, cap="flat", relace=False)
+    assert s2.treatments == {"shape-based": 2, "flat cap": 2} and check_mesh(V2, F2).ok
