@@ -220,8 +220,11 @@ def _write_outputs(args, meshes, *, scene, names) -> int:
                     f"{m.info['seconds']:.2f} s")
             if "loft_line" in m.info:
                 bad = len(m.info["not_b_compatible"])
-                print(f"  groups: {m.info['loft_line']}; {bad} 1-1 pair(s) not b-compatible"
-                      + (" (lofted shape-based)" if bad else ""))
+                from .loft import BMORPHS
+
+                what = ("not b-compatible" if m.info["method"] in BMORPHS
+                        else f"the {m.info['method']} morph could not sweep")
+                print(f"  groups: {m.info['loft_line']}; {bad} 1-1 pair(s) {what}")
     return EXIT_OK
 
 
