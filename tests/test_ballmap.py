@@ -603,3 +603,33 @@ def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
     assert repair_lacing(bm, v, max_fraction=0.01) is None   # 4 % of P is more than 1 %
     ok = check_compatibility(P, 1.1 * P)
     assert ok.ok and repair_lacing(ok.ball_map, ok) is None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.5, 2.0), st.floats(0.02, 0.12), st.floats(-1.0, 1.0))
+def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, shift):
+    """Whatever the notch (depth, angular width, a shift of the centre), a lacing that
+    repair_lacing returns keeps the order along both curves and pairs every vertex."""
+    from slicerecon.ballmap import repair_lacing
+
+    rng = np.random.default_rng(seed)
+    t = 2 * np.pi * np.arange(120) / 120
+    P = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
+    u = 2 * np.pi * np.arange(130) / 130
+    at = rng.uniform(0, 2 * np.pi)
+    r = 10.5 - depth * np.exp(-(np.angle(np.exp(1j * (u - at))) / width) ** 2)
+    Q = np.column_stack([shift + r * np.cos(u), r * np.sin(u)])
+    bm = ball_map(P, Q)
+    v = check_compatibility(P, Q, ball=bm)
+    fixed = repair_lacing(bm, v)
+    if v.ok:
+        assert fixed is None
+        return
+    if fixed is None:
+        return  # too long to re-lace: the loft lofts it shape-based
+    new = fixed.ball
+    assert _one_turn(new.s_p, new.length_p) and _one_turn(new.s_q, new.length_q)
+    assert set(range(len(P))) <= set(new.vertex_p[new.vertex_p >= 0].tolist())
+    assert set(range(len(Q))) <= set(new.vertex_q[new.vertex_q >= 0].tolist())
+    assert 0 < fixed.fraction <= 0.25 and fixed.repaired.any()
+    assert len(new.p) == len(new.q) == len(new.s_p) == len(fixed.repaired)
