@@ -93,3 +93,7 @@ CP_JUMP_RATIO = 10.0
 #: Heat Propagation: a grid link cut by the boundary keeps at least this fraction of the grid
 #: spacing (a node closer to the boundary is treated as this close; keeps the system well scaled).
 HP_MIN_LINK = 1e-3
+
+#: Morphological contour interpolation: the slice spacing counts as an integer multiple of
+#: the wanted fine spacing when their ratio is within this fraction of an integer.
+FINE_GRID_REL = 1e-9
