@@ -821,13 +821,76 @@ def _segment_names(img) -> dict[int, str]:
     return names
 
 
+_META_DATA_FILE = re.compile(rb"^[ \t]*ElementDataFile[ \t]*=[ \t]*(.*?)[ \t]*\r?$", re.M)
+_META_COMPRESSED = re.compile(rb"^[ \t]*CompressedData[ \t]*=[ \t]*(\w+)", re.M)
+_META_SIZE = re.compile(rb"^[ \t]*CompressedDataSize[ \t]*=[ \t]*(\d+)[ \t]*\r?$", re.M)
+
+
+def _metaimage_repair(p: Path, name: str, tmp: Path) -> Path:
+    """The MetaImage to read: ``p``, or a copy in ``tmp`` whose ``CompressedDataSize`` is right.
+
+    SimpleITK inflates exactly the ``CompressedDataSize`` bytes the header declares and
+    leaves the rest of the image as it found the memory.  A header that understates the
+    size (the frog tissue file declares 260020 bytes of its 262087) gives an image whose
+    last voxels are whatever the heap held: zeros in a fresh process, other labels later.
+    Such a header is read through a copy that declares the data's true size; a data file
+    shorter than its header says is an error.
+
+    Raises
+    ------
+    InputFileError
+        The compressed data is shorter than ``CompressedDataSize``.
+    """
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    where = _META_DATA_FILE.search(head)
+    fields = head[:where.start()] if where else b""
+    flag, size = _META_COMPRESSED.search(fields), _META_SIZE.search(fields)
+    if not (flag and size and flag.group(1).lower() == b"true"):
+        return p
+    declared, target = int(size.group(1)), where.group(1).decode("utf-8", "replace")
+    end = where.end() + (1 if head[where.end():where.end() + 1] == b"\n" else 0)
+    if target == "LOCAL":
+        actual = p.stat().st_size - end
+    elif target and " " not in target and target != "LIST":
+        data = p.parent / target
+        if not data.is_file():
+            return p  # SimpleITK names the missing file
+        actual = data.stat().st_size
+    else:
+        return p  # a list of slice files: sizes per file, left to SimpleITK
+    if actual == declared:
+        return p
+    if actual < declared:
+        raise InputFileError(f"{name}: the header declares CompressedDataSize = {declared} "
+                             f"bytes but the compressed data holds {actual}: the file is "
+                             "truncated")
+    header = head[:size.start(1)] + str(actual).encode() + head[size.end(1):where.start(1)]
+    if target == "LOCAL":
+        out = tmp / "image.mha"
+        with open(p, "rb") as src, open(out, "wb") as dst:
+            src.seek(end)
+            dst.write(header + b"LOCAL\n")
+            dst.write(src.read())
+    else:
+        out = tmp / "image.mhd"
+        os.symlink(os.path.abspath(p.parent / target), tmp / "image.data")
+        out.write_bytes(header + b"image.data\n")
+    return out
+
+
 def _read_itk(p: Path, name: str) -> dict:
+    import tempfile
+
     import SimpleITK as sitk
 
-    try:
-        img = sitk.ReadImage(os.fspath(p))
-    except RuntimeError as exc:
-        raise InputFileError(f"{name}: cannot read this file ({_brief(exc)})") from None
+    with tempfile.TemporaryDirectory(prefix="slicerecon-") as tmp:
+        src = _metaimage_repair(p, name, Path(tmp)) \
+            if p.suffix.lower() in (".mha", ".mhd") else p
+        try:
+            img = sitk.ReadImage(os.fspath(src))
+        except RuntimeError as exc:
+            raise InputFileError(f"{name}: cannot read this file ({_brief(exc)})") from None
     ncomp = img.GetNumberOfComponentsPerPixel()
     if ncomp > 1:
         raise VolumeError(
