@@ -205,3 +205,7 @@ def _sbi(volume, label):
 
     V, F = shape_based_interpolation(volume.mask(label), volume.spacing)
     return _frame(V, volume), F
+
+
+# optional methods: each registers itself only when its package is installed
+from . import mci  # noqa: E402,F401
