@@ -12,11 +12,11 @@ pytestmark = pytest.mark.realdata
 
 
 def _cli(*args):
-    """The CLI in a fresh process, as a user runs it.
+    """The CLI in a fresh process, as a user runs it (each run is its own process).
 
-    The frog tests run it so: inside a test process that has already rendered and read
-    scenes with VTK, a second read of the compressed MetaImage has come back with other
-    labels (an interaction of the native libraries still to be pinned down)."""
+    The frog's header under-states its compressed size; before ``read_volume`` corrected
+    that (tests/test_native_memory.py), the voxels SimpleITK left undecompressed held
+    whatever the process's memory held, so these tests ran the CLI in fresh processes."""
     import subprocess
     import sys
 

@@ -429,9 +429,7 @@ def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
     import subprocess
     import sys
 
-    # in a fresh process: inside a test process that has already rendered and read scenes
-    # with VTK, a second read of the compressed MetaImage has come back with other labels
-    # (an interaction of the native libraries still to be pinned down)
+    # in a fresh process, as the CLI runs (see test_realdata_cli._cli for the history)
     script = (
         "import json, sys\n"
         "from slicerecon.volume import read_volume\n"

@@ -709,9 +709,8 @@ def real(rel: str) -> Path:
 
 @pytest.fixture(scope="module")
 def frog():
-    """The frog, read in a fresh process: inside a test process that has already used the
-    VTK-based tests, a read of this compressed MetaImage has come back with other labels
-    (a native-library interaction still to be pinned down; the CLI runs one process)."""
+    """The frog, read in a fresh process, as the CLI reads it (see
+    tests/test_native_memory.py for the header fix that makes in-process reads exact)."""
     import json
     import subprocess
     import sys
