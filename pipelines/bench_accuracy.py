@@ -58,7 +58,9 @@ TRUTH_JSON = ROOT / "data_synthetic" / "truth.json"
 
 #: The method whose accuracy the target is about, and the methods run by default.
 REFERENCE = "circular"
-DEFAULT_METHODS = ("circular", "mc", "mc-smooth", "sbi")
+#: mci runs when its optional package is installed (else it is skipped with a note); the
+#: warm-up call in main() keeps ITK's first load out of its time.
+DEFAULT_METHODS = ("circular", "mc", "mc-smooth", "sbi", "mci")
 #: Bone name -> STL file in BONES_DIR.
 BONES = {"talus": "VHF_Left_Bone_Talus_smooth.stl",
          "patella": "VHF_Left_Bone_Patella_smooth.stl",
