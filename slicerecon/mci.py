@@ -4,8 +4,7 @@ This is the method behind 3D Slicer's "Fill between slices": the thick-slice sta
 grid that is fine in z, with the original slices at their own z and empty slices between;
 ``itk.MorphologicalContourInterpolator`` (Zukic et al., 2016, after Albu et al., 2008) fills
 the empty slices along z, and marching cubes at 0.5 gives the surface.  It is one of the
-volumetric anchors the b-morph loft is compared with (the paper's section 6 compares morphs;
-this is the comparison a segmentation viewer offers).
+volumetric anchors the b-morph loft is measured against: what a segmentation viewer gives.
 
 The ITK module is an optional dependency (``pip install 'slicerecon[mci]'``, package
 ``itk-morphologicalcontourinterpolation``).  It is looked for without being imported, and the

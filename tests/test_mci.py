@@ -225,7 +225,8 @@ def test_absent_package_leaves_the_registry_without_mci(monkeypatch):
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name.split(".")[0] == "itk" else real(name, *a))
-    saved = METHODS.pop("mci", None)
+    before = dict(METHODS)
+    METHODS.pop("mci", None)
     try:
         mod = importlib.reload(mci)
         assert not mod.available()
@@ -240,8 +241,9 @@ def test_absent_package_leaves_the_registry_without_mci(monkeypatch):
     finally:
         monkeypatch.undo()
         importlib.reload(mci)
-        if saved is not None:
-            assert "mci" in METHODS
+        assert ("mci" in METHODS) == ("mci" in before)
+        METHODS.clear()
+        METHODS.update(before)  # the registry as it was, in its order
 
 
 def test_import_does_not_load_itk():
