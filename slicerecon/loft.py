@@ -813,17 +813,26 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
     summary = None
     last = None
-    for round_ in range(max(1, int(max_rounds)) if repair else 1):
+    rounds = max(1, int(max_rounds)) if repair else 1
+    round_ = tries = 0
+    while round_ < rounds:
+        tries += 1
         try:
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
-                progress=progress and round_ == 0, fine_grids=fine_grids, overrides=overrides,
+                progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
                 local_repair=relace)
-        except LoftError:
+        except _PieceFailed as exc:
+            # a piece that cannot be meshed its way at all: the next treatment on its ladder,
+            # without spending a round of checking (bounded: each piece's ladder is short)
+            if repair and tries < 4 * rounds and _escalate_failed(exc.key, overrides, cap=cap,
+                                                                  n_slices=len(stack)):
+                continue
             if last is None:
                 raise
             V, F, summary = last  # a repair that cannot be made: keep what the last round made
             break
+        round_ += 1
         last = (V, F, summary)
         summary.repairs = {k: v for k, v in _repair_counts(overrides).items() if v}
         if not repair:
@@ -861,7 +870,7 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
 
     def whole_gap(k):
         nonlocal changed
-        if 0 <= k < n_slices - 1 and k not in overrides["gap"]:
+        if 0 <= k < n_slices - 1 and k not in overrides["gap"] and k not in overrides.get("nogap", ()):
             overrides["gap"].add(k)
             changed = True
 
@@ -896,6 +905,36 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
             elif mode == "flat":
                 whole_gap(key[1] if key[3] else key[1] - 1)
     return changed
+
+
+def _escalate_failed(key, overrides, *, cap, n_slices) -> bool:
+    """The treatment after one that could not mesh ``key`` at all; False when none is left.
+
+    A shape-based group whose level set matches its contours on no grid hands its slice
+    gap to one shape-based slab; an eroded cap that matches on no grid becomes flat.
+    """
+    kind = key[0]
+    nogap = overrides.setdefault("nogap", set())
+    if (kind == "group" and 0 <= key[1] < n_slices - 1 and key[1] not in overrides["gap"]
+            and key[1] not in nogap):
+        overrides["gap"].add(key[1])
+        return True
+    if kind == "gap":  # the gap cannot be lofted whole: its pieces keep their treatments
+        overrides["gap"].discard(key[1])
+        nogap.add(key[1])
+        return True
+    if kind == "cap" and cap != "none" and overrides["cap"].get(key, cap) != "flat":
+        overrides["cap"][key] = "flat"
+        return True
+    return False
+
+
+class _PieceFailed(LoftError):
+    """One piece of the loft could not be meshed by its treatment (``key`` names it)."""
+
+    def __init__(self, key, message):
+        super().__init__(message)
+        self.key = key
 
 
 #: A level-set piece moves at most this many rungs down its grid ladder in repair.
@@ -1110,7 +1149,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                 z[k], z[k + 1], is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
                 skip=overrides["skip"].get(key, 0)))
         except _FallbackError as exc:
-            raise LoftError(f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
+            raise _PieceFailed(key, f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
     for k in gaps:
         key = ("gap", k)
@@ -1121,7 +1160,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                 is_hole=False, h=h, frames=frames, fine_first=fine_grids,
                 skip=overrides["skip"].get(key, 0)))
         except _FallbackError as exc:
-            raise LoftError(f"slices {k}-{k + 1}: the whole gap: {exc}") from None
+            raise _PieceFailed(key, f"slices {k}-{k + 1}: the whole gap: {exc}") from None
         summary.count("shape-based gap", 1)
     for k, region, top in caps:
         key = ("cap", k, region[0], top)
@@ -1134,7 +1173,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                              frames=max(2, frames // 2), fine_first=fine_grids,
                              skip=overrides["skip"].get(key, 0))
         except _FallbackError as exc:
-            raise LoftError(f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
+            raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
     V, F = builder.result()
     return V, F, summary, keys, builder.face_owner()

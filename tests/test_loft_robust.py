@@ -256,3 +256,18 @@ def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
     # without re-lacing the same pairs go shape-based
     V2, F2, s2 = loft_stack(stack, cap="flat", relace=False)
     assert s2.treatments == {"shape-based": 2, "flat cap": 2} and check_mesh(V2, F2).ok
+
+
+def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
+    from slicerecon.loft import _escalate, _escalate_failed
+
+    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    group, cap = ("group", 2, (0,), (0, 1)), ("cap", 5, 0, True)
+    assert _escalate_failed(group, ov, cap="smooth", n_slices=8) and ov["gap"] == {2}
+    assert _escalate_failed(cap, ov, cap="smooth", n_slices=8) and ov["cap"][cap] == "flat"
+    assert not _escalate_failed(cap, ov, cap="smooth", n_slices=8)   # flat is the last
+    # a whole gap that cannot be meshed is given up, and never handed out again
+    assert _escalate_failed(("gap", 2), ov, cap="smooth", n_slices=8) and ov["gap"] == set()
+    assert not _escalate_failed(group, ov, cap="smooth", n_slices=8)
+    ov["skip"][group] = 1
+    assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov["gap"] == set()
