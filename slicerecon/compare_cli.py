@@ -342,6 +342,13 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
             pairs = [pairs[i] for i in idx]
     dz = float(volume.spacing[0])
     name = Path(volume.path).name if volume.path else "volume"
+    if "mci" in methods and "mci" in METHODS:
+        # ITK loads lazily (seconds): warm it up so that mci is timed as the others are
+        from .mci import morphological_contour_interpolation
+
+        warm = np.zeros((3, 6, 6), np.uint8)
+        warm[:, 2:4, 2:4] = 1
+        morphological_contour_interpolation(warm, (2.0, 1.0, 1.0))
     for m in methods:
         rec = {"method": m, "kind": [], "ok": True, "error": None, "values": {}, "files": []}
         errors = []
