@@ -91,9 +91,10 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     assert check.ok, check.problems()
 
 
-@pytest.mark.xfail(strict=True, reason="target of issue 4 not met yet: measured ratios 1.54 "
-                   "(sphere) and 2.07 (tilted ellipsoid); the bending concentrates where the "
-                   "caps must close within half a slice spacing")
+@pytest.mark.xfail(strict=True, reason="target of issue 4 not met: measured 1.54 (sphere) and "
+                   "2.07 (tilted ellipsoid); exact circles give 1.36 with no crease against the "
+                   "slabs' own rows (0.89), so the excess comes from the triangulation's "
+                   "anisotropy and the pixel contours' slice-to-slice noise (docs/crease.md)")
 @pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
 def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]

@@ -1,0 +1,143 @@
+"""Crease benchmark: how much the lofted surfaces bend at the slices, on every shipped shape.
+
+For each shipped synthetic stack (``data_synthetic/truth.json``) and each loft method, the
+surface is lofted (:func:`slicerecon.loft.loft_stack`, default options) and its dihedral
+angles measured (:func:`slicerecon.metrics.dihedral_angles`).  Three figures per surface:
+
+``crease``
+    The mean dihedral angle across the edges that lie on a slice plane (the contours' own
+    edges) over the mean across all other edges: the figure of the target (at most 1.5 on
+    the sphere and the tilted ellipsoid at 4 mm slices).
+``vs rows``
+    The same numerator over the mean across the other horizontal edges (the in-between rows
+    of the slabs): it compares like with like, since an edge's dihedral angle scales with
+    the width of the triangles across it and the rows and the contours run the same way.
+``rows / others``
+    Other horizontal edges over the non-horizontal ones: what the triangulation alone
+    gives (a surface with no crease at all has ``crease`` close to this).
+
+A reference row lofts exact circles of a sphere of radius 20 mm at 4 mm slices (no pixels,
+no smoothing), so that what the data add can be told from what the method does.
+
+    python pipelines/bench_crease.py            # writes docs/crease.md
+
+This is a benchmark, not a test: nothing here asserts (``tests/test_loft.py`` holds the
+target as a strict expected failure while it is not met).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import slicerecon  # noqa: F401
+except ModuleNotFoundError:  # run from a checkout without installing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from slicerecon.contours import Contour, StackContours, stack_contours  # noqa: E402
+from slicerecon.curves import signed_area  # noqa: E402
+from slicerecon.loft import loft_stack  # noqa: E402
+from slicerecon.metrics import check_mesh, dihedral_angles  # noqa: E402
+from slicerecon.volume import read_volume  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SYNTHETIC = ROOT / "data_synthetic"
+LOFTS = ("circular", "parabolic", "linear", "li")
+TARGET = 1.5
+TARGET_STACKS = ("sphere_dz4.tif", "ellipsoid_dz4.tif")
+
+
+def crease_figures(V, F, z_slices, tol=1e-9):
+    """``(crease, vs_rows, rows_over_others)`` of a lofted surface; see the module notes."""
+    edges, ang = dihedral_angles(V, F)
+    z = V[edges, 2]
+    flat = np.abs(z[:, 0] - z[:, 1]) < tol
+    on = flat & (np.min(np.abs(z[:, :1] - np.asarray(z_slices)[None, :]), axis=1) < tol)
+    rows = flat & ~on
+    others = ~on
+    return (float(ang[on].mean() / ang[others].mean()),
+            float(ang[on].mean() / ang[rows].mean()) if rows.any() else float("nan"),
+            float(ang[rows].mean() / ang[~flat].mean()) if rows.any() else float("nan"))
+
+
+def sphere_circles(radius=20.0, dz=4.0, h=1.0) -> StackContours:
+    zs = np.arange(-radius + dz / 2, radius, dz)
+    slices = []
+    for z in zs:
+        r = np.sqrt(radius**2 - z**2)
+        n = max(12, int(round(2 * np.pi * r / h)))
+        t = 2 * np.pi * np.arange(n) / n
+        P = np.column_stack([r * np.cos(t), r * np.sin(t)])
+        slices.append([Contour(P, 0, -1, signed_area(P))])
+    return StackContours(1, zs, slices, (dz, h, h))
+
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--methods", nargs="+", default=list(LOFTS))
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "crease.md")
+    args = ap.parse_args(argv)
+    truth = json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
+    cases = [("exact circles of a sphere, r 20, dz 4 (reference)", None, 1)]
+    for entry in truth:
+        for label in entry["labels"]:
+            cases.append((f"{entry['file']} label {label}", entry["file"], int(label)))
+    rows = []
+    t0 = time.perf_counter()
+    for name, file, label in cases:
+        stack = sphere_circles() if file is None else stack_contours(read_volume(SYNTHETIC / file), label)
+        z = np.asarray(stack.z)[stack.nonempty()] if file is not None else np.asarray(stack.z)
+        for m in args.methods:
+            V, F, summary = loft_stack(stack, method=m)
+            c, vr, ro = crease_figures(V, F, z)
+            ok = check_mesh(V, F, self_intersections=False).ok
+            rows.append({"case": name, "file": file, "method": m, "crease": c, "vs_rows": vr,
+                         "rows_over_others": ro, "treatments": summary.line(), "closed": ok})
+            print(f"{name:45s} {m:9s} crease {c:5.2f}  vs rows {vr:5.2f}  rows/others {ro:5.2f}  "
+                  f"{summary.line()}", flush=True)
+    total = time.perf_counter() - t0
+    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = ["# Creases at the slices", "",
+             "Written by `pipelines/bench_crease.py`; do not edit by hand.", "",
+             "    python pipelines/bench_crease.py", "",
+             f"Code: git {git_revision()}. Date: {date}. Python {platform.python_version()}. "
+             f"Run time {total:.0f} s.", "",
+             "Figures (see the script's notes): **crease** = mean dihedral angle across the edges on "
+             "slice planes / mean across all other edges (the target: at most "
+             f"{TARGET} on the sphere and the tilted ellipsoid at 4 mm); **vs rows** = the same over "
+             "the other horizontal edges (the slabs' rows); **rows / others** = those rows over the "
+             "non-horizontal edges, what the triangulation alone gives.", ""]
+    for t in TARGET_STACKS:
+        for r in rows:
+            if r["file"] == t and r["method"] == "circular":
+                met = "meets" if r["crease"] <= TARGET else "misses"
+                lines.append(f"- **{t}, circular: crease {r['crease']:.2f}** ({met} the target {TARGET}).")
+    lines += ["", "| case | method | crease | vs rows | rows / others | treatments |",
+              "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['method']} | {r['crease']:.2f} | {r['vs_rows']:.2f} | "
+                     f"{r['rows_over_others']:.2f} | {r['treatments']} |")
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
