@@ -812,7 +812,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
 
     overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
     summary = None
-    last = None
+    last = previous = None
     rounds = max(1, int(max_rounds)) if repair else 1
     round_ = tries = 0
     while round_ < rounds:
@@ -837,7 +837,14 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         summary.repairs = {k: v for k, v in _repair_counts(overrides).items() if v}
         if not repair:
             return V, F, summary
-        bad = problem_faces(V, F, boundary=cap != "none")
+        # after the first round only the pieces that moved can cross anything new
+        signature = _piece_signatures(V, F, owner, keys)
+        candidates = None
+        if previous is not None:
+            moved = [i for i, key in enumerate(keys) if previous.get(key) != signature[key]]
+            candidates = _faces_near(V, F, owner, moved)
+        previous = signature
+        bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates)
         if not bad.any():
             summary.problems = []
             return V, F, summary
@@ -905,6 +912,29 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
             elif mode == "flat":
                 whole_gap(key[1] if key[3] else key[1] - 1)
     return changed
+
+
+def _piece_signatures(V, F, owner, keys) -> dict:
+    """A hash of each piece's triangles (their corner positions), by piece key."""
+    order = np.argsort(owner, kind="stable")
+    bounds = np.searchsorted(owner[order], np.arange(len(keys) + 1))
+    corners = V[F[order]]
+    return {key: hash(corners[bounds[i]:bounds[i + 1]].tobytes()) for i, key in enumerate(keys)}
+
+
+def _faces_near(V, F, owner, pieces) -> np.ndarray:
+    """``(m,)`` bool: the faces of ``pieces`` and every face whose box meets one of theirs."""
+    near = np.isin(owner, pieces)
+    if not near.any():
+        return near
+    lo, hi = V[F].min(axis=1), V[F].max(axis=1)
+    for i in pieces:
+        mine = owner == i
+        if not mine.any():
+            continue
+        a, b = lo[mine].min(axis=0), hi[mine].max(axis=0)
+        near |= np.all((hi >= a) & (lo <= b), axis=1)
+    return near
 
 
 def _escalate_failed(key, overrides, *, cap, n_slices) -> bool:

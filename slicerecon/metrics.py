@@ -536,7 +536,7 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     return np.flatnonzero(ms.current_mesh().face_selection_array()).astype(np.int64)
 
 
-def problem_faces(V, F, *, boundary: bool = True) -> np.ndarray:
+def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
 
     A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
@@ -545,6 +545,10 @@ def problem_faces(V, F, *, boundary: bool = True) -> np.ndarray:
     face, or crosses another face (:func:`self_intersecting_faces`).  It locates the
     problems that :func:`check_mesh` counts, so that a mesh made of pieces can re-make
     just the pieces that hold them.
+
+    ``candidates`` (``(m,)`` bool), when given, limits the self-intersection test to those
+    faces among themselves: the caller knows that no two other faces cross (they were
+    tested before and have not moved) and includes every face that may meet a moved one.
 
     Examples
     --------
@@ -576,7 +580,14 @@ def problem_faces(V, F, *, boundary: bool = True) -> np.ndarray:
     srt = np.sort(F, axis=1)
     _, inv, cnt = np.unique(srt, axis=0, return_inverse=True, return_counts=True)
     bad |= cnt[inv.ravel()] > 1
-    bad[self_intersecting_faces(V, F)] = True
+    if candidates is None:
+        bad[self_intersecting_faces(V, F)] = True
+    else:
+        idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
+        if len(idx) > 1:
+            used, sub = np.unique(F[idx], return_inverse=True)
+            hit = self_intersecting_faces(V[used], sub.reshape(-1, 3))
+            bad[idx[hit]] = True
     return bad
 
 

@@ -978,3 +978,23 @@ def test_problem_faces_locate_each_defect():
                     [[F[3, 0], len(V), F[3, 2]], [len(V), F[3, 1], F[3, 2]]]])
     sliver = np.vstack([Fz, [[F[3, 0], F[3, 1], len(V)]]])
     assert M.problem_faces(Vz, sliver)[-1]
+
+
+def test_problem_faces_on_candidates_agree_with_the_full_test():
+    """Two crossing spheres and a third far away: testing only the faces of the second
+    sphere and the faces whose boxes meet its box finds exactly what the full test finds."""
+    A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0))
+    C = icosphere(1.0, 3, (6.0, 0, 0))
+    V, F = merge(merge(A, B), C)
+    full = M.problem_faces(V, F)
+    nA, nB = len(A[1]), len(B[1])
+    owner = np.repeat([0, 1, 2], [nA, nB, len(C[1])])
+    from slicerecon.loft import _faces_near
+
+    near = _faces_near(V, F, owner, [1])
+    assert near[nA:nA + nB].all() and not near[nA + nB:].any()
+    np.testing.assert_array_equal(M.problem_faces(V, F, candidates=near), full)
+    # the test is limited to the candidates: leave out the first sphere and nothing crosses
+    only_b = owner == 1
+    got = M.problem_faces(V, F, candidates=only_b)
+    assert not got.any() and full.any()
