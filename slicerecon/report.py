@@ -266,14 +266,16 @@ def render_surface(path, V, F, *, title=None, size=(480, 400), color="#e9dcc0", 
 def _draw_bars(ax, methods, bars: dict, columns):
     import matplotlib.pyplot as plt
 
-    cmap = plt.get_cmap("tab10")
     nm, nc = len(methods), len(columns)
+    # one distinct colour per method: tab10 up to ten methods, tab20 beyond
+    cmap = plt.get_cmap("tab10" if nm <= 10 else "tab20")
+    ncol = 10 if nm <= 10 else 20
     width = 0.8 / max(nm, 1)
     x = np.arange(nc)
     for i, m in enumerate(methods):
         vals = [bars[m].get(c) for c in columns]
         h = [0.0 if v is None or not math.isfinite(v) else v for v in vals]
-        ax.bar(x + (i - (nm - 1) / 2) * width, h, width, label=m, color=cmap(i % 10))
+        ax.bar(x + (i - (nm - 1) / 2) * width, h, width, label=m, color=cmap(i % ncol))
     ax.set_xticks(x)
     ax.set_xticklabels([COLUMNS[c][0] for c in columns], rotation=30, ha="right", fontsize=8)
     ax.set_ylim(0, 1.3)
