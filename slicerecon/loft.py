@@ -813,6 +813,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
     summary = None
     last = previous = None
+    was_bad: set = set()
     rounds = max(1, int(max_rounds)) if repair else 1
     round_ = tries = 0
     while round_ < rounds:
@@ -841,10 +842,14 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         signature = _piece_signatures(V, F, owner, keys)
         candidates = None
         if previous is not None:
-            moved = [i for i, key in enumerate(keys) if previous.get(key) != signature[key]]
+            # the pieces that moved, and those that held a problem last round (one that could
+            # not be changed still crosses what it crossed)
+            moved = [i for i, key in enumerate(keys)
+                     if previous.get(key) != signature[key] or key in was_bad]
             candidates = _faces_near(V, F, owner, moved)
         previous = signature
         bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates)
+        was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
         if not bad.any():
             summary.problems = []
             return V, F, summary

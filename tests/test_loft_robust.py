@@ -271,3 +271,26 @@ def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
     assert not _escalate_failed(group, ov, cap="smooth", n_slices=8)
     ov["skip"][group] = 1
     assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov["gap"] == set()
+
+
+@pytest.mark.realdata
+def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monkeypatch):
+    """A round that changes only other pieces must still see the problem it left alone
+    (the later rounds test only what moved, plus what was bad before)."""
+    from slicerecon import loft
+    from slicerecon.contours import stack_contours
+
+    calls = []
+
+    def elsewhere(pieces, overrides, **kw):
+        calls.append(pieces)
+        if len(calls) == 1:  # move one piece that holds no problem, leave the bad ones be
+            overrides["cap"][("cap", 0, 0, False)] = "eroded"
+            return True
+        return False
+
+    monkeypatch.setattr(loft, "_escalate", elsewhere)
+    stack = stack_contours(frog_liver_crop, 1)
+    V, F, summary = loft.loft_stack(stack)
+    assert len(calls) == 2 and calls[1] == calls[0]
+    assert summary.problems and summary.problems == check_mesh(V, F).problems()
