@@ -14,6 +14,7 @@ __all__ = [
     "LabelError",
     "CurveError",
     "CompatibilityError",
+    "MeshError",
 ]
 
 
@@ -47,3 +48,7 @@ class CurveError(SliceReconError):
 
 class CompatibilityError(SliceReconError):
     """Two curves that a method cannot correspond (not both loops or both strokes, ...)."""
+
+
+class MeshError(SliceReconError):
+    """A mesh ``(V, F)`` of the wrong shape or content (non-finite, indices out of range)."""

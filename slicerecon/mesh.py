@@ -10,27 +10,119 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import SliceReconError
+from .errors import MeshError
 
 __all__ = ["Mesh", "as_mesh_arrays", "signed_volume", "flip_faces", "merge_meshes"]
 
 
-def as_mesh_arrays(vertices, faces, *, name: str = "mesh"):
-    """Validate ``(V, F)`` and return them as float64 ``(n, 3)`` and intp ``(m, 3)`` arrays."""
-    V = np.asarray(vertices, dtype=float)
-    F = np.asarray(faces)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise SliceReconError(f"{name} vertices must be (n, 3) float; got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3:
-        raise SliceReconError(f"{name} faces must be (m, 3) int; got {F.shape}")
-    if F.size and not np.issubdtype(F.dtype, np.integer):
-        raise SliceReconError(f"{name} faces must be integers; got {F.dtype}")
-    F = F.astype(np.intp, copy=False)
-    if F.size and (F.min() < 0 or F.max() >= len(V)):
-        raise SliceReconError(f"{name} faces index vertices outside 0..{len(V) - 1}")
+#: The two wordings of the validation messages of :func:`as_mesh_arrays`: ``"vertices, faces"``
+#: (mesh files and scenes) and ``"V, F"`` (the measures of :mod:`slicerecon.metrics`).
+_MESSAGES = {
+    "vertices, faces": {
+        "v_ndim": "{name} vertices must be (n, 3) float; got {shape}",
+        "v_shape": "{name} vertices must be (n, 3) float; got {shape}",
+        "v_dtype": "{name} vertices must be (n, 3) float; got dtype {dtype}",
+        "v_finite": "{name} vertices hold NaN or infinite values",
+        "f_ndim": "{name} faces must be (m, 3) int; got {shape}",
+        "f_shape": "{name} faces must be (m, 3) int; got {shape}",
+        "f_few": "{name} faces must hold at least {min_faces} face(s); got {shape}",
+        "f_dtype": "{name} faces must be integers; got {dtype}",
+        "f_range": "{name} faces index vertices outside 0..{last}",
+    },
+    "V, F": {
+        "v_ndim": "{name} V must be (n, 3) float; got an array with {ndim} dimension(s)",
+        "v_shape": "{name} V must be (n, 3) float; got {shape}",
+        "v_dtype": "{name} V must be (n, 3) float; got dtype {dtype}",
+        "v_finite": "{name} V holds NaN or infinite values",
+        "f_ndim": "{name} F must be (m, 3) int; got an array with {ndim} dimension(s)",
+        "f_shape": "{name} F must be (m, 3) int; got {shape}",
+        "f_few": "{name} F must hold at least one face; got {shape}",
+        "f_dtype": "{name} F must be (m, 3) int; got dtype {dtype}",
+        "f_range": "{name} F indices must lie in [0, {n}) for {n} vertices; got range [{lo}, {hi}]",
+    },
+}
+
+
+def as_mesh_arrays(vertices, faces, *, name: str = "mesh", min_faces: int = 0,
+                   float_faces: bool = False, wording: str = "vertices, faces"):
+    """Validate a mesh and return it as C-contiguous ``float64`` / ``int64`` arrays.
+
+    The one validation of a ``(V, F)`` pair in slicerecon; :func:`slicerecon.metrics.as_mesh`
+    is this function with ``min_faces=1, float_faces=True, wording="V, F"``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+        Vertex positions (mm), finite.
+    faces : (m, 3) array_like of int
+        Triangles as indices into ``vertices``, each in ``[0, n)``.
+    name : str
+        Name of the mesh in error messages.
+    min_faces : int
+        Fewest faces accepted (0 accepts an empty ``(0, 3)`` face array).
+    float_faces : bool
+        Accept a float ``faces`` array whose values are all integers.
+    wording : {"vertices, faces", "V, F"}
+        What the error messages call the two arrays (and their phrasing).
+
+    Returns
+    -------
+    V : (n, 3) float64 ndarray
+    F : (m, 3) int64 ndarray
+
+    Raises
+    ------
+    MeshError
+        If ``vertices`` is not ``(n, 3)``, numeric and finite, if ``faces`` is not ``(m, 3)``
+        integer-valued with ``m >= min_faces``, or if an index of ``faces`` is outside
+        ``[0, n)``.
+
+    Examples
+    --------
+    >>> V, F = as_mesh_arrays([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> V.dtype, F.dtype, F.shape
+    (dtype('float64'), dtype('int64'), (1, 3))
+    >>> as_mesh_arrays([[0, 0, 0]], [[0, 1, 2]])
+    Traceback (most recent call last):
+    ...
+    slicerecon.errors.MeshError: mesh faces index vertices outside 0..0
+    >>> as_mesh_arrays([["a", "b", "c"]], [[0, 0, 0]], name="scan.ply")
+    Traceback (most recent call last):
+    ...
+    slicerecon.errors.MeshError: scan.ply vertices must be (n, 3) float; got dtype <U1
+    """
+    msg = _MESSAGES[wording]
+
+    def fail(key, **kw):
+        return MeshError(msg[key].format(name=name, **kw))
+
+    V = np.asarray(vertices)
+    if V.ndim != 2:
+        raise fail("v_ndim", ndim=V.ndim, shape=V.shape)
+    if V.shape[1] != 3:
+        raise fail("v_shape", shape=V.shape)
+    try:
+        V = np.ascontiguousarray(V, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise fail("v_dtype", dtype=V.dtype) from exc
     if not np.all(np.isfinite(V)):
-        raise SliceReconError(f"{name} vertices hold NaN or infinite values")
-    return np.ascontiguousarray(V), np.ascontiguousarray(F)
+        raise fail("v_finite")
+    F = np.asarray(faces)
+    if F.ndim != 2:
+        raise fail("f_ndim", ndim=F.ndim, shape=F.shape)
+    if F.shape[1] != 3:
+        raise fail("f_shape", shape=F.shape)
+    if F.shape[0] < min_faces:
+        raise fail("f_few", min_faces=min_faces, shape=F.shape)
+    if F.size and not np.issubdtype(F.dtype, np.integer):
+        if not (float_faces and np.issubdtype(F.dtype, np.floating) and np.all(F == np.round(F))):
+            raise fail("f_dtype", dtype=F.dtype)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    if F.size:
+        lo, hi = int(F.min()), int(F.max())
+        if lo < 0 or hi >= len(V):
+            raise fail("f_range", n=len(V), last=len(V) - 1, lo=lo, hi=hi)
+    return V, F
 
 
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:

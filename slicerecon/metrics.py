@@ -30,7 +30,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import MethodError, SliceReconError
+from .errors import MeshError, MethodError, SliceReconError
+from .mesh import as_mesh_arrays
 from .tolerances import DEGENERATE_AREA_REL
 
 __all__ = [
@@ -63,10 +64,6 @@ __all__ = [
 BACKENDS = ("igl", "meshlab")
 
 
-class MeshError(SliceReconError):
-    """A mesh ``(V, F)`` of the wrong shape or content (non-finite, indices out of range)."""
-
-
 # --------------------------------------------------------------------------------------
 # validation
 # --------------------------------------------------------------------------------------
@@ -74,6 +71,9 @@ class MeshError(SliceReconError):
 
 def as_mesh(V, F, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     """Validate and return a mesh as C-contiguous ``float64`` / ``int64`` arrays.
+
+    :func:`slicerecon.mesh.as_mesh_arrays` with at least one face, integral float faces
+    accepted, and the arrays called ``V`` and ``F`` in messages.
 
     Parameters
     ----------
@@ -102,35 +102,7 @@ def as_mesh(V, F, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     >>> V.dtype, F.dtype, F.shape
     (dtype('float64'), dtype('int64'), (1, 3))
     """
-    Va = np.asarray(V)
-    if Va.ndim != 2:
-        raise MeshError(f"{name} V must be (n, 3) float; got an array with {Va.ndim} dimension(s)")
-    if Va.shape[1] != 3:
-        raise MeshError(f"{name} V must be (n, 3) float; got {Va.shape}")
-    try:
-        Va = np.ascontiguousarray(Va, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise MeshError(f"{name} V must be (n, 3) float; got dtype {Va.dtype}") from exc
-    if not np.all(np.isfinite(Va)):
-        raise MeshError(f"{name} V holds NaN or infinite values")
-    Fa = np.asarray(F)
-    if Fa.ndim != 2:
-        raise MeshError(f"{name} F must be (m, 3) int; got an array with {Fa.ndim} dimension(s)")
-    if Fa.shape[1] != 3:
-        raise MeshError(f"{name} F must be (m, 3) int; got {Fa.shape}")
-    if Fa.shape[0] == 0:
-        raise MeshError(f"{name} F must hold at least one face; got (0, 3)")
-    if not np.issubdtype(Fa.dtype, np.integer):
-        if not (np.issubdtype(Fa.dtype, np.floating) and np.all(Fa == np.round(Fa))):
-            raise MeshError(f"{name} F must be (m, 3) int; got dtype {Fa.dtype}")
-    Fa = np.ascontiguousarray(Fa, dtype=np.int64)
-    lo, hi = int(Fa.min()), int(Fa.max())
-    if lo < 0 or hi >= Va.shape[0]:
-        raise MeshError(
-            f"{name} F indices must lie in [0, {Va.shape[0]}) for {Va.shape[0]} vertices; "
-            f"got range [{lo}, {hi}]"
-        )
-    return Va, Fa
+    return as_mesh_arrays(V, F, name=name, min_faces=1, float_faces=True, wording="V, F")
 
 
 def _check_backend(backend: str) -> str:
