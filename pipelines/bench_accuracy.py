@@ -31,9 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
-import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -51,6 +49,8 @@ from slicerecon.metrics import check_mesh, surface_distance  # noqa: E402
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
 from slicerecon.volume import Volume  # noqa: E402
 from slicerecon.voxelize import mesh_to_stack  # noqa: E402
+
+from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
 
 ROOT = Path(__file__).resolve().parents[1]
 BONES_DIR = ROOT.parent / "shared" / "data_real" / "vhf_meshes"
@@ -220,16 +220,6 @@ def summarise(comparison: list[dict]) -> dict:
 # --------------------------------------------------------------------------------------
 # output
 # --------------------------------------------------------------------------------------
-
-
-def git_revision() -> str:
-    """``git describe --always --dirty`` of the checkout (``-dirty``: uncommitted changes ran)."""
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _f(v, fmt=".3f"):
@@ -407,7 +397,7 @@ def main(argv=None) -> int:
         f"    {command}",
         "",
         f"Code: git {git_revision()}. "
-        f"Date: {date}. Machine: {cores} cores ({platform.machine()}, Python {platform.python_version()}). "
+        f"Date: {date}. {machine_line()}. "
         f"Total run time {total:.0f} s.",
         "",
         f"Methods run: {', '.join(methods)}."

@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
-import subprocess
 import sys
 import time
 from datetime import datetime, timezone
@@ -48,6 +46,8 @@ from slicerecon.curves import signed_area  # noqa: E402
 from slicerecon.loft import loft_stack  # noqa: E402
 from slicerecon.metrics import check_mesh, dihedral_angles  # noqa: E402
 from slicerecon.volume import read_volume  # noqa: E402
+
+from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "data_synthetic"
@@ -81,14 +81,6 @@ def sphere_circles(radius=20.0, dz=4.0, h=1.0) -> StackContours:
     return StackContours(1, zs, slices, (dz, h, h))
 
 
-def git_revision() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="+", default=list(LOFTS))
@@ -117,7 +109,7 @@ def main(argv=None) -> int:
     lines = ["# Creases at the slices", "",
              "Written by `pipelines/bench_crease.py`; do not edit by hand.", "",
              "    python pipelines/bench_crease.py", "",
-             f"Code: git {git_revision()}. Date: {date}. Python {platform.python_version()}. "
+             f"Code: git {git_revision()}. Date: {date}. {machine_line()}. "
              f"Run time {total:.0f} s.", "",
              "Figures (see the script's notes): **crease** = mean dihedral angle across the edges on "
              "slice planes / mean across all other edges (the target: at most "

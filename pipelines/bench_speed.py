@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import shlex
 import subprocess
@@ -43,6 +42,8 @@ try:
     import slicerecon  # noqa: F401
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
 
 ROOT = Path(__file__).resolve().parents[1]
 FROG = ROOT.parent / "shared" / "data_real" / "frogtissue" / "frogtissue.mhd"
@@ -205,16 +206,6 @@ def merge_repeats(runs: list[dict]) -> dict:
     out["labels_s"] = sum(r["seconds"] for r in rows if r.get("status") == "ok")
     out["repeats"] = len(good)
     return out
-
-
-def git_revision() -> str:
-    """``git describe --always --dirty`` of the checkout (``-dirty``: uncommitted changes ran)."""
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _f(v, fmt=".2f"):
@@ -393,8 +384,7 @@ def main(argv=None) -> int:
             "Written by `pipelines/bench_speed.py`; do not edit by hand.", "",
             f"    {command}", "",
             f"Code: git {git_revision()}. "
-            f"Date: {date}. Machine: {os.cpu_count()} cores ({platform.machine()}, Python "
-            f"{platform.python_version()}); the cores were shared with other work, so times "
+            f"Date: {date}. {machine_line()}; the cores were shared with other work, so times "
             "are indicative and the ratios (measured in the same run) are the figures to read.", "",
             f"Input: `{args.input.name}` (VTK frog tissue labels, VTKData copyright), labels "
             f"{', '.join(map(str, args.labels))}; each label cut to its bounding box plus one "
