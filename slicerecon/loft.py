@@ -554,7 +554,6 @@ def _sdf(loops, X, Y, h):
     polyline wherever the nearest edge touches the nearest vertex.  ``h`` is unused but
     kept for the callers' symmetry.
     """
-    from matplotlib.path import Path
     from scipy.spatial import cKDTree
 
     pts = np.column_stack([X.ravel(), Y.ravel()])
@@ -573,10 +572,43 @@ def _sdf(loops, X, Y, h):
         t = np.clip(np.einsum("ij,ij->i", pts - A, e) / ee, 0.0, 1.0)
         d = np.linalg.norm(pts - (A + t[:, None] * e), axis=1)
         best = np.minimum(best, d)
-    inside = np.zeros(len(pts), dtype=bool)
-    for lp in loops:
-        inside ^= Path(lp).contains_points(pts)
+    inside = _inside_even_odd(loops, X[0], Y[:, 0]).ravel()
     return np.where(inside, best, -best).reshape(X.shape)
+
+
+def _inside_even_odd(loops, xs, ys) -> np.ndarray:
+    """``(ny, nx)`` bool: which points of the grid ``xs`` x ``ys`` lie inside an odd number
+    of the loops (the region they bound, holes and all), by one scanline pass.
+
+    Every loop edge is crossed with every grid row it spans (half-open in y, so a vertex on
+    a row counts once); a point is inside when an odd number of crossings on its row lie
+    strictly to its left.  ``O((grid + crossings) log crossings)`` with no loop over rows.
+    """
+    xs = np.asarray(xs, dtype=float)
+    ys = np.asarray(ys, dtype=float)
+    A = np.vstack(loops)
+    B = np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
+    ylo, yhi = np.minimum(A[:, 1], B[:, 1]), np.maximum(A[:, 1], B[:, 1])
+    # rows j with ylo <= ys[j] < yhi: a contiguous run per edge (ys is increasing)
+    j0 = np.searchsorted(ys, ylo, side="left")
+    j1 = np.searchsorted(ys, yhi, side="left")
+    n = np.maximum(j1 - j0, 0)
+    if n.sum() == 0:
+        return np.zeros((len(ys), len(xs)), dtype=bool)
+    edge = np.repeat(np.arange(len(A)), n)
+    row = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(j0, n)
+    a, b = A[edge], B[edge]
+    t = (ys[row] - a[:, 1]) / (b[:, 1] - a[:, 1])
+    xc = a[:, 0] + t * (b[:, 0] - a[:, 0])
+    # crossings sorted by (row, x); a grid point's count is a search on the same key
+    span = float(max(xs[-1] - xs[0], 0.0) + 4.0 * max(np.ptp(A[:, 0]), 1.0) + 1.0)
+    base = min(float(xs[0]), float(A[:, 0].min())) - 1.0
+    key = row * span + (xc - base)
+    key.sort()
+    gk = np.arange(len(ys))[:, None] * span + (xs[None, :] - base)
+    before_row = np.searchsorted(key, np.arange(len(ys)) * span, side="left")
+    count = np.searchsorted(key, gk, side="left") - before_row[:, None]
+    return (count % 2).astype(bool)
 
 
 def _push_off_zero(field, eps):
@@ -932,13 +964,25 @@ def _faces_near(V, F, owner, pieces) -> np.ndarray:
     near = np.isin(owner, pieces)
     if not near.any():
         return near
-    lo, hi = V[F].min(axis=1), V[F].max(axis=1)
-    for i in pieces:
-        mine = owner == i
-        if not mine.any():
+    corners = V[F]
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    # each piece's box, from the faces sorted by owner
+    order = np.argsort(owner, kind="stable")
+    starts = np.searchsorted(owner[order], pieces, side="left")
+    ends = np.searchsorted(owner[order], pieces, side="right")
+    # faces sorted by their lowest z: those that can reach [a_z, b_z] form one run
+    zorder = np.argsort(lo[:, 2], kind="stable")
+    zlo = lo[zorder, 2]
+    reach = float((hi[:, 2] - lo[:, 2]).max())
+    for s0, s1 in zip(starts, ends):
+        if s1 <= s0:
             continue
+        mine = order[s0:s1]
         a, b = lo[mine].min(axis=0), hi[mine].max(axis=0)
-        near |= np.all((hi >= a) & (lo <= b), axis=1)
+        run = zorder[np.searchsorted(zlo, a[2] - reach, side="left"):
+                     np.searchsorted(zlo, b[2], side="right")]
+        hit = np.all((hi[run] >= a) & (lo[run] <= b), axis=1)
+        near[run[hit]] = True
     return near
 
 

@@ -4,6 +4,7 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from slicerecon.metrics import check_mesh
 from slicerecon.reconstruct import LoftFallbackWarning, reconstruct
@@ -294,3 +295,33 @@ def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monke
     V, F, summary = loft.loft_stack(stack)
     assert len(calls) == 2 and calls[1] == calls[0]
     assert summary.problems and summary.problems == check_mesh(V, F).problems()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(3, 60), st.floats(0.1, 1.5))
+def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
+    """Random star-shaped loops, one with a star-shaped hole and a separate island: the
+    even-odd scanline test of the level-set pieces equals matplotlib's point-in-path test at
+    every grid point not within 1e-9 of an edge."""
+    from matplotlib.path import Path
+
+    from slicerecon.curves import closest_points
+    from slicerecon.loft import _grid_around, _inside_even_odd
+
+    rng = np.random.default_rng(seed)
+
+    def star(cx, cy, r0, k):
+        t = np.sort(rng.uniform(0, 2 * np.pi, k))
+        r = r0 * rng.uniform(0.5, 1.0, k)
+        return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+
+    loops = [star(0, 0, 10, n), star(0, 0, 3, max(3, n // 2))[::-1], star(25, 3, 4, n)]
+    xs, ys, X, Y = _grid_around(loops, h)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    want = np.zeros(len(pts), bool)
+    for lp in loops:
+        want ^= Path(lp).contains_points(pts)
+    got = _inside_even_odd(loops, xs, ys).ravel()
+    d = np.min([closest_points(pts, lp, closed=True)[1] for lp in loops], axis=0)
+    far = d > 1e-9
+    np.testing.assert_array_equal(got[far], want[far])
