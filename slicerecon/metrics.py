@@ -549,9 +549,14 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray
     fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
     mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
     bad |= fa <= DEGENERATE_AREA_REL * mean_edge**2
+    # repeated faces: sort each face's corners, then the faces, and compare neighbours
     srt = np.sort(F, axis=1)
-    _, inv, cnt = np.unique(srt, axis=0, return_inverse=True, return_counts=True)
-    bad |= cnt[inv.ravel()] > 1
+    order = np.lexsort(srt.T[::-1])
+    same = np.all(srt[order][1:] == srt[order][:-1], axis=1)
+    rep = np.zeros(m, dtype=bool)
+    rep[order[1:][same]] = True
+    rep[order[:-1][same]] = True
+    bad |= rep
     if candidates is None:
         bad[self_intersecting_faces(V, F)] = True
     else:
