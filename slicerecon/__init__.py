@@ -15,6 +15,7 @@ from .errors import (  # noqa: F401
     LabelError,
     CurveError,
     CompatibilityError,
+    MeshError,
 )
 
 __all__ = [
@@ -27,4 +28,5 @@ __all__ = [
     "LabelError",
     "CurveError",
     "CompatibilityError",
+    "MeshError",
 ]
