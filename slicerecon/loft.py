@@ -818,10 +818,13 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         Check the surface (:func:`slicerecon.metrics.problem_faces`: open, non-manifold,
         misoriented, degenerate or self-intersecting faces) and re-make each piece that
         holds a problem another way, then check again, for up to ``max_rounds`` rounds: a
-        b-morph or baseline slab goes shape-based; a shape-based slab or an eroded cap
-        moves one rung down its grid ladder; a smooth cap becomes eroded, an eroded cap
-        that has no rung left becomes flat.  ``summary.repairs`` counts what was changed
-        and ``summary.problems`` lists what is left (empty when the surface passes).
+        circular or parabolic b-morph slab is made straight (the linear b-morph of the same
+        lacing), then shape-based; a baseline slab goes shape-based; a shape-based slab or
+        an eroded cap moves one rung down its grid ladder; a smooth cap becomes eroded, an
+        eroded cap that has no rung left becomes flat; a piece at the end of its ladder
+        hands its slice gap to one shape-based slab of every loop on both slices.
+        ``summary.repairs`` counts what was changed and ``summary.problems`` lists what is
+        left (empty when the surface passes).
     max_rounds : int
         Rounds of checking with ``repair`` (each re-lofts the stack and re-checks it).
     relace : bool
@@ -895,7 +898,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
 
 
 def _repair_counts(overrides) -> dict:
-    return {"slab to shape-based": len(overrides["shape"]),
+    return {"b-morph slab made straight": len(overrides.get("straight", ())),
+            "slab to shape-based": len(overrides["shape"]),
             "level-set piece on a finer grid": sum(1 for v in overrides["skip"].values() if v),
             "cap re-made": len(overrides["cap"]),
             "slice gap lofted whole, shape-based": len(overrides["gap"])}
@@ -904,7 +908,8 @@ def _repair_counts(overrides) -> dict:
 def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
     """Change the treatment of every piece in ``pieces``; False when none can change.
 
-    The ladder of a piece: a slab goes shape-based; a level-set piece moves down its grid
+    The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
+    same lacing), then a slab goes shape-based; a level-set piece moves down its grid
     ladder; a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
     hands its whole slice gap to one shape-based slab of every loop on both slices (any
     nesting and any change of topology between them; the regions that end there close
@@ -930,9 +935,14 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
     for key in pieces:
         kind = key[0]
         if kind == "slab":
-            if key[1:] not in overrides["shape"]:
+            straight = overrides.setdefault("straight", set())
+            if key[1:] in overrides["shape"]:
+                continue
+            if key[1:] not in straight and overrides.get("bmorph", {}).get(key[1:]):
+                straight.add(key[1:])  # the same lacing, every trajectory straight
+            else:
                 overrides["shape"].add(key[1:])
-                changed = True
+            changed = True
         elif kind == "group":
             if not finer(key):
                 whole_gap(key[1])
@@ -1133,13 +1143,19 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                 if fixed is not None:
                     summary.incompatible.append((k, i, j, verdict.summary()))
                     summary.count("b-morph, re-laced locally", 1)
-                    slab = _Slab(k, i, j, fixed.ball, _paths(fixed.ball, method, fixed.repaired))
+                    straight = (k, i, j) in overrides.get("straight", ())
+                    slab = _Slab(k, i, j, fixed.ball, _paths(
+                        fixed.ball, method,
+                        np.ones_like(fixed.repaired) if straight else fixed.repaired))
+                    overrides.setdefault("bmorph", {})[k, i, j] = method != "linear"
                     slabs.append(slab)
                     dzk = z[k + 1] - z[k]
                     a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])
                     above[k][i], below[k + 1][j] = a, b
                 elif verdict.ok and not bm.q_reversed:
-                    slab = _Slab(k, i, j, bm, _paths(bm, method))
+                    straight = (k, i, j) in overrides.get("straight", ())
+                    slab = _Slab(k, i, j, bm, _paths(bm, "linear" if straight else method))
+                    overrides.setdefault("bmorph", {})[k, i, j] = method != "linear"
                     slabs.append(slab)
                     dzk = z[k + 1] - z[k]
                     a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])

@@ -325,3 +325,35 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
     d = np.min([closest_points(pts, lp, closed=True)[1] for lp in loops], axis=0)
     far = d > 1e-9
     np.testing.assert_array_equal(got[far], want[far])
+
+
+def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
+    from slicerecon.loft import _escalate
+
+    slab = ("slab", 3, 0, 1)
+    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set(), "bmorph": {(3, 0, 1): True}}
+    assert _escalate([slab], ov, cap="smooth", n_slices=8)
+    assert ov["straight"] == {(3, 0, 1)} and ov["shape"] == set()
+    assert _escalate([slab], ov, cap="smooth", n_slices=8) and ov["shape"] == {(3, 0, 1)}
+    # a slab already straight (the linear b-morph) or a baseline's goes shape-based at once
+    ov2 = {"shape": set(), "skip": {}, "cap": {}, "gap": set(), "bmorph": {(3, 0, 1): False}}
+    assert _escalate([slab], ov2, cap="smooth", n_slices=8) and ov2["shape"] == {(3, 0, 1)}
+
+
+def test_straightened_slabs_pass_on_the_talus(real_data):
+    """The talus at 4 mm: four re-laced slabs cross their own straight stretches; made
+    straight they pass, and none of its slabs needs to go shape-based for it."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "pipelines"))
+    from bench_accuracy import load_case
+
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import loft_stack
+
+    vol, _, _, _ = load_case("talus", 4.0)
+    V, F, summary = loft_stack(stack_contours(vol, 1))
+    assert summary.problems == [] and check_mesh(V, F).ok
+    assert summary.repairs.get("b-morph slab made straight", 0) >= 3
+    assert "slab to shape-based" not in summary.repairs
