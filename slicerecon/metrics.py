@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import threading
+
 import numpy as np
 
 from .errors import MeshError, MethodError, SliceReconError
@@ -197,7 +199,7 @@ def volume(V, F) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-_PYMESHLAB_LOCK = __import__("threading").Lock()
+_PYMESHLAB_LOCK = threading.Lock()
 
 
 def _pymeshlab():
@@ -211,7 +213,6 @@ def _pymeshlab():
     thread, the module is therefore loaded on a daemon thread that never ends.
     """
     import sys
-    import threading
 
     with _PYMESHLAB_LOCK:
         if "pymeshlab" not in sys.modules and \
@@ -470,11 +471,40 @@ def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray) -> 
     return np.flatnonzero(fans > 1)
 
 
-def _n_duplicate_rows(rows: np.ndarray) -> int:
-    """Rows of an ``(m, 3)`` int array equal to an earlier row."""
-    order = np.lexsort(rows.T[::-1])
-    r = rows[order]
-    return int(np.count_nonzero(np.all(r[1:] == r[:-1], axis=1)))
+@dataclass(frozen=True)
+class _Defects:
+    """The local invariants of a mesh, per edge and per face, for :func:`check_mesh` (which
+    counts them) and :func:`problem_faces` (which locates them)."""
+
+    he: np.ndarray            # (3m, 2) half-edges
+    eid: np.ndarray           # (3m,) undirected edge of each half-edge
+    edges: np.ndarray         # (E, 2)
+    count: np.ndarray         # (E,) faces per edge
+    misoriented: np.ndarray   # (E,) bool: two faces that run the edge the same way
+    bad_vertices: np.ndarray  # indices of vertices whose faces form more than one fan
+    degenerate: np.ndarray    # (m,) bool
+    repeated: np.ndarray      # (m,) bool: the face and every copy of it
+    n_duplicate: int          # faces equal to an earlier one
+
+
+def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
+    n, m = V.shape[0], F.shape[0]
+    he, eid, edges, count = _edge_table(F, n)
+    # orientation: on an edge of two faces, exactly one half-edge runs low -> high
+    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
+    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
+    fa = face_areas(V, F)
+    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
+    # repeated faces: sort each face's corners, then the faces, and compare neighbours
+    srt = np.sort(F, axis=1)
+    order = np.lexsort(srt.T[::-1])
+    same = np.all(srt[order][1:] == srt[order][:-1], axis=1)
+    repeated = np.zeros(m, dtype=bool)
+    repeated[order[1:][same]] = True
+    repeated[order[:-1][same]] = True
+    return _Defects(he, eid, edges, count, (count == 2) & (n_forward != 1),
+                    _nonmanifold_vertices(F, eid, edges),
+                    fa <= DEGENERATE_AREA_REL * mean_edge**2, repeated, int(same.sum()))
 
 
 def self_intersecting_faces(V, F) -> np.ndarray:
@@ -533,30 +563,14 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray
     """
     V, F = as_mesh(V, F)
     n, m = V.shape[0], F.shape[0]
-    bad = np.zeros(m, dtype=bool)
-    if m == 0:
-        return bad
-    he, eid, edges, count = _edge_table(F, n)
-    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
-    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
-    bad_edge = (count > 2) | ((count == 2) & (n_forward != 1))
+    d = _defects(V, F)
+    bad_edge = (d.count > 2) | d.misoriented
     if boundary:
-        bad_edge |= count == 1
-    bad |= bad_edge[eid].reshape(m, 3).any(axis=1)
+        bad_edge |= d.count == 1
+    bad = bad_edge[d.eid].reshape(m, 3).any(axis=1)
     bad_v = np.zeros(n, dtype=bool)
-    bad_v[_nonmanifold_vertices(F, eid, edges)] = True
-    bad |= bad_v[F].any(axis=1)
-    fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
-    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
-    bad |= fa <= DEGENERATE_AREA_REL * mean_edge**2
-    # repeated faces: sort each face's corners, then the faces, and compare neighbours
-    srt = np.sort(F, axis=1)
-    order = np.lexsort(srt.T[::-1])
-    same = np.all(srt[order][1:] == srt[order][:-1], axis=1)
-    rep = np.zeros(m, dtype=bool)
-    rep[order[1:][same]] = True
-    rep[order[:-1][same]] = True
-    bad |= rep
+    bad_v[d.bad_vertices] = True
+    bad |= bad_v[F].any(axis=1) | d.degenerate | d.repeated
     if candidates is None:
         bad[self_intersecting_faces(V, F)] = True
     else:
@@ -608,16 +622,13 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     """
     V, F = as_mesh(V, F)
     n, m = V.shape[0], F.shape[0]
-    he, eid, edges, count = _edge_table(F, n)
+    d = _defects(V, F)
+    edges, count = d.edges, d.count
 
     n_boundary = int(np.count_nonzero(count == 1))
     n_nonmanifold_e = int(np.count_nonzero(count > 2))
-    # Orientation: on an edge of two faces, exactly one half-edge runs low -> high.
-    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
-    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
-    n_misoriented = int(np.count_nonzero((count == 2) & (n_forward != 1)))
-
-    bad_v = _nonmanifold_vertices(F, eid, edges)
+    n_misoriented = int(np.count_nonzero(d.misoriented))
+    bad_v = d.bad_vertices
 
     used = np.zeros(n, dtype=bool)
     used[F.ravel()] = True
@@ -625,11 +636,8 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     n_comp, _ = _n_components(F, n, edges)
     chi = n_used - len(edges) + m
 
-    cross = _face_cross(V, F)
-    fa = 0.5 * np.linalg.norm(cross, axis=1)
-    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
-    n_degenerate = int(np.count_nonzero(fa <= DEGENERATE_AREA_REL * mean_edge**2))
-    n_duplicate = _n_duplicate_rows(np.sort(F, axis=1))
+    n_degenerate = int(np.count_nonzero(d.degenerate))
+    n_duplicate = d.n_duplicate
 
     sv = volume(V, F)
     closed_manifold = n_boundary == 0 and n_nonmanifold_e == 0 and bad_v.size == 0 and n_misoriented == 0
