@@ -198,6 +198,8 @@ def _paths(bm, method: str, repaired=None):
     """
     from .paths import make_path
 
+    if repaired is not None and repaired.all():
+        return _Trajectories(make_path("linear", bm.p, bm.m, bm.q, normal=bm.normal_p))
     if repaired is None or not repaired.any():
         return _Trajectories(make_path(method, bm.p, bm.m, bm.q, normal=bm.normal_p))
     ok = ~repaired
@@ -304,17 +306,26 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     keep = ~same
     if not keep.any():
         keep[0] = True
-    xy = xy[keep]
-    tP_all, tQ_all = bm.s_p / sP[-1], bm.s_q / sQ[-1]
+    _rows_mesh(builder, xy[keep].transpose(1, 0, 2), z0 + u * dz,
+               ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
+               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep])
+
+
+def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q):
+    """The mesh of one slab from its rows: ``xy (R, k, 2)`` at ``heights (R,)``, quad strips
+    between the rows and zipper strips to the contours below and above.
+
+    ``t_lo``/``t_up`` are the contours' vertices' arc-length fractions, ``t_p``/``t_q`` the
+    rows' pairs' positions on the lower and the upper contour.
+    """
     rows, pts = [], []
-    for r in range(frames - 1):
-        pts.append(np.column_stack([xy[:, r, :], np.full(len(xy), z0 + u[r] * dz)]))
+    for r in range(len(heights)):
+        pts.append(np.column_stack([xy[r], np.full(xy.shape[1], heights[r])]))
         rows.append(builder.add(pts[-1]))
-    tP, tQ = tP_all[keep], tQ_all[keep]
-    builder.faces(zipper_strip(ids_lo, sP[:-1] / sP[-1], rows[0], tP))
-    for r in range(frames - 2):
+    builder.faces(zipper_strip(ids_lo, t_lo, rows[0], t_p))
+    for r in range(len(heights) - 1):
         builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
-    builder.faces(zipper_strip(rows[-1], tQ, ids_up, sQ[:-1] / sQ[-1]))
+    builder.faces(zipper_strip(rows[-1], t_q, ids_up, t_up))
 
 
 def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
@@ -353,17 +364,9 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
     keep = ~same
     if not keep.any():
         keep[0] = True
-    xy, pts_p, pts_q = xy[:, keep], pts_p[keep], pts_q[keep]
-    tP = project_params(pts_p, P)
-    tQ = project_params(pts_q, Q)
-    rows, pts = [], []
-    for r in range(frames - 1):
-        pts.append(np.column_stack([xy[r], np.full(len(xy[r]), z0 + u[r] * (z1 - z0))]))
-        rows.append(builder.add(pts[-1]))
-    builder.faces(zipper_strip(ids_lo, loop_params(P), rows[0], tP))
-    for r in range(frames - 2):
-        builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
-    builder.faces(zipper_strip(rows[-1], tQ, ids_up, loop_params(Q)))
+    _rows_mesh(builder, xy[:, keep], z0 + u * (z1 - z0),
+               ids_lo, loop_params(P), project_params(pts_p[keep], P),
+               ids_up, loop_params(Q), project_params(pts_q[keep], Q))
 
 
 # ------------------------------------------------------------------------------ caps
@@ -846,6 +849,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     from .metrics import check_mesh, problem_faces
 
     overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
     summary = None
     last = previous = None
     was_bad: set = set()
@@ -857,7 +861,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
                 progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
-                local_repair=relace)
+                cache=cache, local_repair=relace)
         except _PieceFailed as exc:
             # a piece that cannot be meshed its way at all: the next treatment on its ladder,
             # without spending a round of checking (bounded: each piece's ladder is short)
@@ -888,8 +892,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         if not bad.any():
             summary.problems = []
             return V, F, summary
-        pieces = sorted({keys[i] for i in np.unique(owner[bad]) if i >= 0})
-        if not _escalate(pieces, overrides, cap=cap, n_slices=len(stack)):
+        if not _escalate(sorted(was_bad), overrides, cap=cap, n_slices=len(stack),
+                         curved=method in ("circular", "parabolic")):
             break
     summary.problems = check_mesh(V, F).problems()
     if cap == "none":
@@ -905,7 +909,7 @@ def _repair_counts(overrides) -> dict:
             "slice gap lofted whole, shape-based": len(overrides["gap"])}
 
 
-def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
+def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
     """Change the treatment of every piece in ``pieces``; False when none can change.
 
     The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
@@ -913,7 +917,8 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
     ladder; a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
     hands its whole slice gap to one shape-based slab of every loop on both slices (any
     nesting and any change of topology between them; the regions that end there close
-    inside it), which moves down its own grid ladder in turn.
+    inside it), which moves down its own grid ladder in turn.  ``curved``: the slabs are
+    circular or parabolic b-morphs (a baseline's slabs and linear ones are straight already).
     """
     changed = False
 
@@ -938,7 +943,7 @@ def _escalate(pieces, overrides, *, cap, n_slices) -> bool:
             straight = overrides.setdefault("straight", set())
             if key[1:] in overrides["shape"]:
                 continue
-            if key[1:] not in straight and overrides.get("bmorph", {}).get(key[1:]):
+            if key[1:] not in straight and curved:
                 straight.add(key[1:])  # the same lacing, every trajectory straight
             else:
                 overrides["shape"].add(key[1:])
@@ -1038,22 +1043,17 @@ def _replayed(builder, cache, key, make):
     vertices renumbered from zero and the others as ``-(id + 1)``.
     """
     if key not in cache:
-        n0, v0, f0 = builder.n, len(builder._V), len(builder._F)
+        mark = builder.mark()
         out = make()
-        Vp = np.vstack(builder._V[v0:]) if len(builder._V) > v0 else np.zeros((0, 3))
-        Fp = np.vstack(builder._F[f0:]) if len(builder._F) > f0 else np.zeros((0, 3), np.intp)
-        cache[key] = (Vp, np.where(Fp >= n0, Fp - n0, -(Fp + 1)), out)
+        cache[key] = (builder.since(mark), out)
         return out
-    Vp, Fp, out = cache[key]
-    base = builder.n
-    if len(Vp):
-        builder.add(Vp)
-    builder.faces(np.where(Fp >= 0, Fp + base, -Fp - 1))
+    piece, out = cache[key]
+    builder.replay(piece)
     return out
 
 
 def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides,
-               local_repair=True):
+               cache, local_repair=True):
     """One loft with the treatments of ``overrides``; see :func:`loft_stack`.
 
     Returns ``V, F, summary, keys, owner``: ``owner[f]`` indexes ``keys``, the pieces
@@ -1088,8 +1088,6 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     summary = LoftSummary()
     builder = MeshBuilder()
     keys: list = []
-    # what does not change between repair rounds: ball-maps and the level-set pieces
-    cache = overrides.setdefault("cache", {})
 
     def own(key):
         keys.append(key)
@@ -1140,25 +1138,16 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                     fixed = cache.get(("relace", k, i, j), False)
                     if fixed is False:
                         fixed = cache["relace", k, i, j] = repair_lacing(bm, verdict)
-                if fixed is not None:
-                    summary.incompatible.append((k, i, j, verdict.summary()))
-                    summary.count("b-morph, re-laced locally", 1)
-                    straight = (k, i, j) in overrides.get("straight", ())
-                    slab = _Slab(k, i, j, fixed.ball, _paths(
-                        fixed.ball, method,
-                        np.ones_like(fixed.repaired) if straight else fixed.repaired))
-                    overrides.setdefault("bmorph", {})[k, i, j] = method != "linear"
+                if fixed is not None or (verdict.ok and not bm.q_reversed):
+                    lacing, repaired = (bm, None) if fixed is None else (fixed.ball, fixed.repaired)
+                    if fixed is not None:
+                        summary.incompatible.append((k, i, j, verdict.summary()))
+                        summary.count("b-morph, re-laced locally", 1)
+                    if (k, i, j) in overrides.get("straight", ()):
+                        repaired = np.ones(len(lacing.p), dtype=bool)
+                    slab = _Slab(k, i, j, lacing, _paths(lacing, method, repaired))
                     slabs.append(slab)
-                    dzk = z[k + 1] - z[k]
-                    a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])
-                    above[k][i], below[k + 1][j] = a, b
-                elif verdict.ok and not bm.q_reversed:
-                    straight = (k, i, j) in overrides.get("straight", ())
-                    slab = _Slab(k, i, j, bm, _paths(bm, "linear" if straight else method))
-                    overrides.setdefault("bmorph", {})[k, i, j] = method != "linear"
-                    slabs.append(slab)
-                    dzk = z[k + 1] - z[k]
-                    a, b = _bmorph_speeds(slab, dzk, outn[k][i], outn[k + 1][j])
+                    a, b = _bmorph_speeds(slab, z[k + 1] - z[k], outn[k][i], outn[k + 1][j])
                     above[k][i], below[k + 1][j] = a, b
                 else:
                     summary.incompatible.append((k, i, j, verdict.summary()))
@@ -1238,22 +1227,23 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         up = [loops[k + 1][j] for j in g.upper]
         key = ("group", k, tuple(g.lower), tuple(g.upper))
         own(key)
+        skip = overrides["skip"].get(key, 0)
         try:
-            _replayed(builder, cache, (key, overrides["skip"].get(key, 0)), lambda: _shape_based_slab(
+            _replayed(builder, cache, (key, skip), lambda: _shape_based_slab(
                 builder, lo, [ids[k][i] for i in g.lower], up, [ids[k + 1][j] for j in g.upper],
                 z[k], z[k + 1], is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
-                skip=overrides["skip"].get(key, 0)))
+                skip=skip))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
     for k in gaps:
         key = ("gap", k)
         own(key)
+        skip = overrides["skip"].get(key, 0)
         try:
-            _replayed(builder, cache, (key, overrides["skip"].get(key, 0)), lambda: _shape_based_slab(
+            _replayed(builder, cache, (key, skip), lambda: _shape_based_slab(
                 builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k], z[k + 1],
-                is_hole=False, h=h, frames=frames, fine_first=fine_grids,
-                skip=overrides["skip"].get(key, 0)))
+                is_hole=False, h=h, frames=frames, fine_first=fine_grids, skip=skip))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: the whole gap: {exc}") from None
         summary.count("shape-based gap", 1)

@@ -54,6 +54,26 @@ class MeshBuilder:
             self._F.append(f)
             self._own.append(np.full(len(f), self.owner, dtype=np.intp))
 
+    def mark(self):
+        """A point in the building, for :meth:`since`."""
+        return self.n, len(self._V), len(self._F)
+
+    def since(self, mark):
+        """What was added after ``mark``: ``(V, F)`` with the new vertices numbered from 0
+        and the vertices from before ``mark`` as ``-(id + 1)``, for :meth:`replay`."""
+        n0, v0, f0 = mark
+        V = np.vstack(self._V[v0:]) if len(self._V) > v0 else np.zeros((0, 3))
+        F = np.vstack(self._F[f0:]) if len(self._F) > f0 else np.zeros((0, 3), np.intp)
+        return V, np.where(F >= n0, F - n0, -(F + 1))
+
+    def replay(self, piece) -> None:
+        """Add a piece recorded by :meth:`since` again (its old vertices must be the same ids)."""
+        V, F = piece
+        base = self.n
+        if len(V):
+            self.add(V)
+        self.faces(np.where(F >= 0, F + base, -F - 1))
+
     def face_owner(self) -> np.ndarray:
         """``(m,)`` int: the :attr:`owner` that was set when each face of :meth:`result` was added."""
         return np.concatenate(self._own) if self._own else np.zeros(0, dtype=np.intp)

@@ -331,13 +331,13 @@ def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
     from slicerecon.loft import _escalate
 
     slab = ("slab", 3, 0, 1)
-    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set(), "bmorph": {(3, 0, 1): True}}
-    assert _escalate([slab], ov, cap="smooth", n_slices=8)
+    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    assert _escalate([slab], ov, cap="smooth", n_slices=8, curved=True)
     assert ov["straight"] == {(3, 0, 1)} and ov["shape"] == set()
-    assert _escalate([slab], ov, cap="smooth", n_slices=8) and ov["shape"] == {(3, 0, 1)}
+    assert _escalate([slab], ov, cap="smooth", n_slices=8, curved=True) and ov["shape"] == {(3, 0, 1)}
     # a slab already straight (the linear b-morph) or a baseline's goes shape-based at once
-    ov2 = {"shape": set(), "skip": {}, "cap": {}, "gap": set(), "bmorph": {(3, 0, 1): False}}
-    assert _escalate([slab], ov2, cap="smooth", n_slices=8) and ov2["shape"] == {(3, 0, 1)}
+    ov2 = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    assert _escalate([slab], ov2, cap="smooth", n_slices=8, curved=False) and ov2["shape"] == {(3, 0, 1)}
 
 
 def test_straightened_slabs_pass_on_the_talus(real_data):
