@@ -187,18 +187,22 @@ def _write_outputs(args, meshes, *, scene, names) -> int:
         for m in meshes:
             if m.info["label"] in names:
                 m.info["label_name"] = names[m.info["label"]]
-    if args.ras:
-        meshes = [Mesh(m.vertices * np.array([-1.0, -1.0, 1.0]), m.faces,
-                       {**m.info, "coordinates": "RAS"}) for m in meshes]
     if scene:
         from .scene import colors_from_file, write_scene
 
-        write_scene(meshes, args.output, colors=colors_from_file(args.input) or None)
+        # the scene writer maps to RAS itself and records the frame in the file
+        write_scene(meshes, args.output, colors=colors_from_file(args.input) or None,
+                    ras=args.ras)
         if not args.quiet:
             print(f"{args.output}: scene of {len(meshes)} label(s), "
                   f"{sum(m.n_faces for m in meshes)} faces, "
                   f"{'RAS' if args.ras else 'LPS (the input physical frame)'}")
         return EXIT_OK
+    if args.ras:
+        from .scene import _LPS_TO_RAS
+
+        meshes = [Mesh(m.vertices * _LPS_TO_RAS, m.faces, {**m.info, "coordinates": "RAS"})
+                  for m in meshes]
     # every mesh is built before any is written: a failure leaves no partial set of files
     outputs = ([label_output_path(args.output, m.info["label"], m.info.get("label_name"))
                 for m in meshes] if args.all_labels else [Path(args.output)])

@@ -198,6 +198,9 @@ def test_all_labels_as_one_scene(tmp_path, capsys):
                "--method", "mc")[0] == 0
     np.testing.assert_allclose(np.asarray(poly.points), np.asarray(pv.read(lps).points)
                                * [-1, -1, 1])
+    # and the file says which frame its points are in
+    assert list(poly.field_data["coordinates"]) == ["RAS"]
+    assert list(pv.read(lps).field_data["coordinates"]) == ["LPS"]
     # a scene needs a scene format
     code, _, err = run(capsys, src, "-o", tmp_path / "x.ply", "--scene", "--spacing", 3, 1, 1)
     assert code == 2 and "scene is written as" in err
