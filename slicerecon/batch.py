@@ -177,14 +177,10 @@ def _one_line(exc: BaseException) -> str:
 
 
 def is_rtstruct(file) -> bool:
-    """Whether ``file`` is a DICOM RTSTRUCT, as the main command decides it (by content).
+    """Whether ``file`` is a DICOM RTSTRUCT (:func:`slicerecon.dicom.is_rtstruct`)."""
+    from .dicom import is_rtstruct as _is_rtstruct
 
-    Raises what :func:`~slicerecon.dicom.dicom_modality` raises for a DICOM file it cannot
-    read.
-    """
-    from .dicom import dicom_modality, is_dicom_file
-
-    return Path(file).is_file() and is_dicom_file(file) and dicom_modality(file) == "RTSTRUCT"
+    return _is_rtstruct(file)
 
 
 def probe_file(file: str, spacing=None) -> dict:

@@ -67,13 +67,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _stderr_is_tty() -> bool:
-    try:
-        return sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        return False
-
-
 def run(args) -> int:
     """Run ``slicerecon batch`` on parsed arguments; returns the exit code (0, or 1 if a task failed)."""
     from .batch import loft_options, parse_labels, run_batch
@@ -106,6 +99,8 @@ def run(args) -> int:
                 raise
             raise SpacingError(f"--spacing takes three numbers DZ DY DX in mm; got "
                                f"{' '.join(args.spacing)}") from None
+    from .cli import _stderr_is_tty
+
     options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth)
     rows = run_batch(args.inputs, args.out, labels=labels, method=args.method,
                      fmt=args.format, options=options, spacing=spacing,

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
 import warnings
 from pathlib import Path
 
@@ -143,10 +142,9 @@ def _reconstruct_main(argv) -> int:
         from .scene import read_names_file
 
         names = read_names_file(args.names)
-    from .dicom import dicom_modality, is_dicom_file
+    from .dicom import is_rtstruct
 
-    if Path(args.input).is_file() and is_dicom_file(args.input) \
-            and dicom_modality(args.input) == "RTSTRUCT":
+    if is_rtstruct(args.input):
         return _rtstruct_main(args, spec, src, scene=scene, names=names)
     if args.roi is not None:
         raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "

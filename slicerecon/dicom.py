@@ -37,6 +37,7 @@ __all__ = [
     "RTStruct",
     "DicomWarning",
     "read_rtstruct",
+    "is_rtstruct",
     "select_roi",
     "read_dicom_seg",
     "read_dicom_volume",
@@ -122,6 +123,14 @@ def _modality(ds) -> str:
         return str(ds.get("Modality", "") or "").strip().upper()
     except Exception:  # a malformed element
         return ""
+
+
+def is_rtstruct(path) -> bool:
+    """Whether ``path`` is a DICOM RTSTRUCT file, by content (what the commands decide by).
+
+    Raises what :func:`dicom_modality` raises for a DICOM file it cannot read.
+    """
+    return Path(path).is_file() and is_dicom_file(path) and dicom_modality(path) == "RTSTRUCT"
 
 
 def dicom_modality(path) -> str:

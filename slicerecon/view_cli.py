@@ -65,7 +65,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     """Reconstruct a stack (or loft an RTSTRUCT): one Mesh per label, with colours where known."""
-    from .dicom import dicom_modality, is_dicom_file
+    from .dicom import is_rtstruct
     from .mesh import Mesh
     from .reconstruct import check_method, reconstruct
     from .scene import colors_from_file
@@ -73,7 +73,7 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     spec = check_method(method)
     src = path.name
     file_colors = colors_from_file(path)
-    if path.is_file() and is_dicom_file(path) and dicom_modality(path) == "RTSTRUCT":
+    if is_rtstruct(path):
         from .dicom import read_rtstruct
         from .loft import loft_stack
 
@@ -370,13 +370,6 @@ def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
 # ---------------------------------------------------------------- the command
 
 
-def _stderr_is_tty() -> bool:
-    try:
-        return sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        return False
-
-
 def run(args) -> int:
     """Run ``slicerecon view`` on parsed arguments; returns the exit code (0)."""
     names = None
@@ -403,6 +396,8 @@ def run(args) -> int:
                 and not os.environ.get("WAYLAND_DISPLAY"):
             raise SliceReconError("no display to open a window on; use --screenshot out.png "
                                   "to render off-screen")
+    from .cli import _stderr_is_tty
+
     parts = load_parts(args.file, label=label, method=args.method, names=names,
                        show_progress=_stderr_is_tty())
     render(parts, screenshot=args.screenshot, window=tuple(args.window), legend=args.legend,
