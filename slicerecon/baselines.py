@@ -49,7 +49,7 @@ import numpy as np
 
 from .ballmap import Compatibility, Failure, _runs, prepare_pair
 from .curves import (as_curve, closest_points, cumulative_length, curve_length, normals,
-                     point_in_polygon, resample, segment_lengths)
+                     point_in_polygon, resample)
 from .errors import CompatibilityError, CurveError
 from .morphs import (DEFAULT_MIN_SAMPLES, Morph, MorphSpec, SampledPaths, _prepare, register)
 from .paths import make_path
@@ -957,12 +957,13 @@ def _trace_piece(P, Q, closed, spacing):
 
     bounds, inside = _region(P, Q, closed)
     span = float(np.ptp(np.vstack([P, Q]), axis=0).max())
-    if not closed and np.max(closest_points(P, Q, closed=False)[1]) <= OVERLAP_REL * spacing:
+    on_q, to_q = closest_points(P, Q, closed=closed)[:2]   # each sample's foot on Q, distance
+    if not closed and np.max(to_q) <= OVERLAP_REL * spacing:
         return np.broadcast_to(P, (TIME_SAMPLES,) + P.shape).copy()   # a shared stretch: static
     try:
         xs, ys, _, grad = heat_field(bounds, [0.0, 1.0], inside, spacing=spacing)
     except CompatibilityError:  # a lune thinner than the grid: closest points, straight
-        foot = closest_points(P, Q, closed=closed)[0]
+        foot = on_q
         w = np.linspace(0.0, 1.0, TIME_SAMPLES)[:, None, None]
         return (1 - w) * P[None] + w * foot[None]
     gi = [RegularGridInterpolator((ys, xs), grad[..., c], bounds_error=False, fill_value=None)
@@ -1003,7 +1004,7 @@ def _trace_piece(P, Q, closed, spacing):
     later = np.arange(T)[:, None] >= first[None, :]
     S = np.where(later[..., None], foot[None], S)
     # pairs on both curves (crossings, shared end points) do not move
-    still = closest_points(P, Q, closed=closed)[1] <= OVERLAP_REL * spacing
+    still = to_q <= OVERLAP_REL * spacing
     S[:, still] = P[still]
     return S
 
@@ -1068,9 +1069,7 @@ def heat_propagation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Mo
         S = _join(fr, closed)
         Pm, Qm = _join(ps, closed), _join(qs, closed)
         resampled = True
-    path = FramePaths(S, kind="hp")
-    return Morph(method="hp", P=Pm, Q=Qm, closed=closed, p=S[0].copy(), q=S[-1].copy(), path=path,
-                 path_kind="hp", resampled=resampled)
+    return _frames_morph("hp", Pm, Qm, closed, S, resampled)
 
 
 # --------------------------------------------------------------------------------------------

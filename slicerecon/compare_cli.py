@@ -318,8 +318,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
         The report as written to ``report.json``.
     """
     from .contours import stack_contours
-    from .curves import curve_length
-    from .measures import DEFAULT_SAMPLES, MEASURES
+    from .measures import MEASURES
     from .metrics import mesh_report
     from .morphs import MORPHS
     from .pairing import pair_stack

@@ -682,8 +682,7 @@ def _surface_measures(morph, side, columns, frames, height, backend) -> dict:
     from . import metrics
 
     V, F, interior = stacked_surface(morph, side=side, columns=columns, frames=frames, height=height)
-    H = (metrics.mean_curvature_igl(V, F) if metrics._check_backend(backend) == "igl"
-         else metrics.mean_curvature_meshlab(V, F))
+    H = metrics._mean_curvature(V, F, backend)
     A = metrics.vertex_areas(V, F)
     ok = interior & (A > 0) & np.isfinite(H)
     H2 = H[ok] ** 2
