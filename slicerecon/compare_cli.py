@@ -161,14 +161,15 @@ def _pair_curves(pair):
 # one morph: measures and drawing arrays
 # --------------------------------------------------------------------------------------
 
-def _morph_run(P, Q, method, *, closed, spacing, height, names=("P", "Q")):
-    """Correspond (timed, the faster of two runs), then measure; returns (morph, seconds, measures)."""
+def _morph_run(P, Q, method, *, closed, spacing, height, names=("P", "Q"), repeats=2):
+    """Correspond (timed, the fastest of ``repeats`` runs), then measure; returns (morph,
+    seconds, measures)."""
     from .measures import morph_measures
     from .morphs import correspond
 
     # the faster of two runs: the first call of a method may pay for imports and caches
     seconds = math.inf
-    for _ in range(2):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         mo = correspond(P, Q, method=method, closed=closed, names=names)
         seconds = min(seconds, time.perf_counter() - t0)
@@ -445,8 +446,10 @@ def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
     for i, (P, Q, k) in enumerate(pairs):
         spacing = min(curve_length(P), curve_length(Q)) / DEFAULT_SAMPLES
         try:
+            # the first pair warms the method up; the others are timed once
             mo, s, meas = _morph_run(P, Q, method, closed=True, spacing=spacing, height=dz,
-                                     names=(f"slice {k}", f"slice {k + 1}"))
+                                     names=(f"slice {k}", f"slice {k + 1}"),
+                                     repeats=2 if i == 0 else 1)
         except Exception as exc:
             fails.append(f"slices {k}-{k + 1}: {_one_line(exc)}")
             continue
