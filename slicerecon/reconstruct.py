@@ -8,7 +8,9 @@ and is measured by the same code.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -109,6 +111,21 @@ class LoftFallbackWarning(UserWarning):
     """A loft method could not loft a label and used shape-based interpolation instead."""
 
 
+def _volumetric_fallback(volume, label, *, check):
+    """A closed surface all the same: shape-based interpolation, or the voxels themselves
+    (marching cubes) where that is too small for a level set or fails its checks."""
+    from .metrics import check_mesh
+
+    try:
+        V, F = _sbi(volume, label)
+        if not check or check_mesh(V, F).ok:
+            return V, F, "sbi"
+    except (ValueError, RuntimeError):  # too small even for a level set
+        pass
+    V, F = _mc(volume, label)
+    return V, F, "mc"
+
+
 def _loft(path_kind):
     from .loft import LoftError
     def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
@@ -129,24 +146,8 @@ def _loft(path_kind):
                 raise LoftError("the lofted surface fails its checks ("
                                 + "; ".join(summary.problems) + ")")
         except LoftError as exc:
-            # a closed surface all the same: the whole label by shape-based interpolation
-            import warnings
-
-            where = f"{volume.path and __import__('os').path.basename(volume.path)}: " \
-                if volume.path else ""
-            from .metrics import check_mesh
-
-            V = F = None
-            try:
-                V, F = _sbi(volume, label)
-                used = "sbi"
-                if check and not check_mesh(V, F).ok:
-                    V = None
-            except (ValueError, RuntimeError):  # too small even for a level set
-                V = None
-            if V is None:  # the voxels themselves
-                V, F = _mc(volume, label)
-                used = "mc"
+            V, F, used = _volumetric_fallback(volume, label, check=check)
+            where = f"{os.path.basename(volume.path)}: " if volume.path else ""
             warnings.warn(f"{where}label {label}: {exc}; reconstructed by {used} instead",
                           LoftFallbackWarning, stacklevel=2)
             return V, F, {"loft_failed": str(exc), "loft_line": f"{used} for the whole label "
