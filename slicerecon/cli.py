@@ -18,7 +18,7 @@ from . import __version__
 from .errors import SliceReconError, SpacingError
 from .meshio import label_output_path
 
-__all__ = ["main", "label_output_path", "loft_roi", "pick_roi"]
+__all__ = ["main", "label_output_path", "contour_method", "loft_roi", "pick_roi", "rtstruct_rois"]
 
 EXIT_OK, EXIT_USAGE = 0, 2
 
@@ -254,6 +254,25 @@ def pick_roi(rtstruct, text):
     return select_roi(rtstruct, int(text))
 
 
+def contour_method(method: str, src: str):
+    """The :class:`~slicerecon.reconstruct.MethodSpec` of ``method``, which must be a loft.
+
+    Raises
+    ------
+    SliceReconError
+        An unknown method, or one that needs a voxel stack (an RTSTRUCT holds contours);
+        the message starts with ``src``.
+    """
+    from .reconstruct import check_method
+
+    spec = check_method(method)
+    if spec.kind != "loft":
+        raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
+                              "needs a voxel stack; use a loft method (circular, linear, "
+                              "parabolic)")
+    return spec
+
+
 def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool = True):
     """Loft one RTSTRUCT ROI straight from its planar contours, as ``slicerecon FILE --roi NAME``.
 
@@ -287,14 +306,9 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     from .loft import loft_stack
     from .mesh import Mesh
     from .metrics import check_mesh
-    from .reconstruct import check_method
 
-    spec = check_method(method)
     src = Path(roi.path).name if roi.path else "RTSTRUCT"
-    if spec.kind != "loft":
-        raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
-                              "needs a voxel stack; use a loft method (circular, linear, "
-                              "parabolic)")
+    spec = contour_method(method, src)
     t0 = time.perf_counter()
     # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
     stack = roi.stack_contours(sample_spacing=1.0, smooth=smooth, resolution=1.0)
@@ -312,25 +326,72 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
                        "coordinates": "LPS (patient)"})
 
 
+def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> list:
+    """The ROIs of a structure set that ``slicerecon FILE`` (and ``slicerecon view``) lofts.
+
+    A surface needs closed planar contours on two planes or more; those ROIs are the
+    *loftable* ones.
+
+    Parameters
+    ----------
+    rtstruct : slicerecon.dicom.RTStruct
+    roi : str, optional
+        ``--roi TEXT``: the one ROI :func:`pick_roi` finds (:func:`loft_roi` then says if it
+        spans one plane only).
+    numbers : sequence of int, optional
+        ROI Numbers wanted (``view --label``); each must be loftable.
+    every : bool
+        Every loftable ROI (``--all-labels``); an ROI with contours on one plane only is
+        left out with a warning.
+
+    Returns
+    -------
+    list of slicerecon.dicom.Roi
+        With none of the options, the only loftable ROI.
+
+    Raises
+    ------
+    LabelError
+        A ``roi`` or ``numbers`` the file does not hold (or not on two planes), no loftable
+        ROI at all, or several with none chosen; the message lists the loftable ROIs.
+    """
+    from .dicom import _name
+    from .errors import LabelError
+
+    src = _name(rtstruct.path)
+    if roi is not None:
+        return [pick_roi(rtstruct, roi)]
+    loftable = [r for r in rtstruct.rois if r.n_planes >= 2]
+    listing = ", ".join(f"{r.name!r} ({r.number})" for r in loftable) or "none"
+    if numbers is not None:
+        have = {r.number for r in loftable}
+        missing = [n for n in numbers if n not in have]
+        if missing:
+            raise LabelError(f"{src}: no ROI number {', '.join(map(str, missing))} with "
+                             f"contours on two planes or more; ROIs that have them: {listing}")
+        return [r for r in loftable if r.number in set(numbers)]
+    if not loftable:
+        raise LabelError(f"{src}: no ROI has closed planar contours on two planes or more "
+                         "(a surface needs two)")
+    if every:
+        for r in rtstruct.rois:
+            if r.n_planes == 1:
+                warnings.warn(f"{src}: ROI {r.name!r} ({r.number}) has contours on one plane "
+                              "only; no surface spans one plane: left out", stacklevel=2)
+        return loftable
+    if len(loftable) > 1:
+        raise LabelError(f"{src}: holds ROIs {listing}; choose one with --roi NAME or use "
+                         "--all-labels")
+    return loftable
+
+
 def _rtstruct_main(args, spec, src, *, scene, names) -> int:
     """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
     from .dicom import read_rtstruct
 
-    if spec.kind != "loft":
-        raise SliceReconError(f"{src}: an RTSTRUCT holds contours, and method {spec.name!r} "
-                              "needs a voxel stack; use a loft method (circular, linear, "
-                              "parabolic)")
-    rt = read_rtstruct(args.input)
-    usable = [r for r in rt.rois if r.n_planes > 0]
-    if args.all_labels:
-        rois = usable
-    elif args.roi is not None:
-        rois = [pick_roi(rt, args.roi)]
-    elif len(usable) == 1:
-        rois = usable
-    else:
-        raise SliceReconError(f"{src}: holds ROIs {', '.join(repr(r.name) for r in usable)}; "
-                              "choose one with --roi NAME or use --all-labels")
+    contour_method(spec.name, src)
+    rois = rtstruct_rois(read_rtstruct(args.input), every=args.all_labels,
+                         roi=None if args.all_labels else args.roi)
     meshes = [loft_roi(roi, method=spec.name, frames=args.frames, cap=args.cap,
                        smooth=args.smooth) for roi in rois]
     return _write_outputs(args, meshes, scene=scene, names=names)

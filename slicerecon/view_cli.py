@@ -67,34 +67,23 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     """Reconstruct a stack (or loft an RTSTRUCT): one Mesh per label, with colours where known."""
     from .dicom import is_rtstruct
     from .mesh import Mesh
-    from .reconstruct import check_method, reconstruct
-    from .scene import colors_from_file
+    from .reconstruct import reconstruct
 
-    spec = check_method(method)
     src = path.name
-    file_colors = colors_from_file(path)
     if is_rtstruct(path):
+        from .cli import contour_method, loft_roi, rtstruct_rois
         from .dicom import read_rtstruct
-        from .loft import loft_stack
 
-        if spec.kind != "loft":
-            raise SliceReconError(f"{src}: an RTSTRUCT holds contours; method {spec.name!r} "
-                                  "needs a voxel stack (use a loft method)")
-        rois = [r for r in read_rtstruct(path).rois if r.n_planes >= 2]
-        if label is not None:
-            have = {r.number for r in rois}
-            missing = [lab for lab in label if lab not in have]
-            if missing:
-                raise SliceReconError(f"{src}: no ROI number {', '.join(map(str, missing))} "
-                                      "with contours on two planes or more ('slicerecon info' "
-                                      "lists them)")
-            rois = [r for r in rois if r.number in set(label)]
-        jobs = [(r.number, r.name, lambda r=r: loft_stack(
-            r.stack_contours(sample_spacing=1.0, smooth=True, resolution=1.0),
-            method=spec.name)[:2]) for r in rois]
+        contour_method(method, src)
+        rois = rtstruct_rois(read_rtstruct(path), numbers=label, every=label is None)
+        file_colors = {r.number: tuple(int(v) for v in r.color)
+                       for r in rois if r.color is not None}
+        jobs = [(r.number, r.name, lambda r=r: loft_roi(r, method=method)) for r in rois]
     else:
+        from .scene import colors_from_file
         from .volume import read_volume
 
+        file_colors = colors_from_file(path)
         volume = read_volume(path)
         present = [int(v) for v in volume.labels_present()]
         labels = list(label) if label is not None else present

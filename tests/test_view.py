@@ -1,5 +1,8 @@
 """``slicerecon view``: loading meshes, scenes and stacks, and off-screen screenshots."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,6 +14,9 @@ from slicerecon.scene import label_color, write_scene
 from slicerecon.synthetic import make_stack, two_objects, write_stack
 from slicerecon.view_cli import BACKGROUND, camera_for, load_parts, render
 from slicerecon.volume import Volume
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_dicom import circle, make_rtstruct  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -169,6 +175,87 @@ def test_rtstruct_rois_are_lofted_with_their_colours(real_data):
     z, half = rois[num].z, 0.5 * float(np.max(rois[num].gaps)) + 1e-6
     assert z.min() - half <= part["vertices"][:, 2].min() <= z.min() + 1e-6
     assert z.max() - 1e-6 <= part["vertices"][:, 2].max() <= z.max() + half
+
+@pytest.mark.realdata
+def test_rtstruct_view_and_cli_loft_the_same_mesh(real_data, tmp_path, capsys):
+    """``view`` lofts an RTSTRUCT ROI with the CLI's own function: the same vertices and
+    faces, to the bit, as ``slicerecon FILE -o OUT --roi NAME`` writes (``.vtp`` keeps the
+    float64 vertices)."""
+    from slicerecon.meshio import read_mesh
+
+    p = real_data / "ibsi_sts001" / "rtstruct.dcm"
+    out = tmp_path / "gtv.vtp"
+    assert cli.main([str(p), "-o", str(out), "--roi", "GTV_Mass_CT", "--method", "linear",
+                     "-q"]) == 0
+    V, F = read_mesh(out)
+    (part,) = load_parts(p, method="linear")
+    np.testing.assert_array_equal(part["faces"], F)
+    np.testing.assert_array_equal(part["vertices"], V)
+
+
+@pytest.fixture
+def flat_and_tall(tmp_path):
+    """ROI 3 'Tall': a disk r 5 on the planes z = 0, 3, 6; ROI 7 'Flat': one disk on z = 0."""
+    tall = [("CLOSED_PLANAR", circle(5.0, n=64, z=z)) for z in (0.0, 3.0, 6.0)]
+    return make_rtstruct(tmp_path / "two.dcm", [
+        {"number": 3, "name": "Tall", "color": (0, 128, 255), "contours": tall},
+        {"number": 7, "name": "Flat", "contours": [("CLOSED_PLANAR", circle(2.0, n=32, z=0.0))]}])
+
+
+def test_rtstruct_rois_with_one_plane_are_left_out_alike(flat_and_tall, tmp_path, capsys):
+    """An ROI with contours on one plane spans no surface: the CLI (``--all-labels``, and
+    by default when one ROI is left) and ``view`` leave it out alike, and lofted the same
+    ROI, the same way."""
+    out = tmp_path / "s.ply"
+    assert cli.main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
+                     "--method", "linear"]) == 0
+    err = capsys.readouterr().err
+    assert err == ("slicerecon: warning: two.dcm: ROI 'Flat' (7) has contours on one plane "
+                   "only; no surface spans one plane: left out\n")
+    written = sorted(x.name for x in tmp_path.glob("s_*.ply"))
+    assert written == ["s_3_Tall.ply"]
+    assert cli.main([str(flat_and_tall), "-o", str(out), "-q", "--method", "linear"]) == 0
+    from slicerecon.meshio import read_mesh
+
+    V, F = read_mesh(out)
+    with pytest.warns(UserWarning, match="'Flat'"):
+        parts = load_parts(flat_and_tall, method="linear")
+    assert [(q["label"], q["name"], q["color"]) for q in parts] == [(3, "Tall", (0, 128, 255))]
+    np.testing.assert_allclose(parts[0]["vertices"], V, atol=1e-5)  # .ply holds float32
+    np.testing.assert_array_equal(parts[0]["faces"], F)
+
+
+def test_rtstruct_bad_roi_choices(flat_and_tall, tmp_path, capsys):
+    with pytest.raises(LabelError, match=r"no ROI number 7 with contours on two planes.*"
+                                         r"'Tall' \(3\)"):
+        load_parts(flat_and_tall, label=7, method="linear")
+    with pytest.raises(SliceReconError, match="two.dcm: an RTSTRUCT holds contours, and method "
+                                              "'mc' needs a voxel stack"):
+        load_parts(flat_and_tall, method="mc")
+    out = tmp_path / "x.ply"
+    assert cli.main([str(flat_and_tall), "-o", str(out), "--roi", "Flat"]) == 2
+    assert "closed planar contours on 1 plane" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_rtstruct_rois_choice_rules(tmp_path):
+    from slicerecon.cli import rtstruct_rois
+    from slicerecon.dicom import read_rtstruct
+
+    flat = read_rtstruct(make_rtstruct(tmp_path / "flat.dcm", [
+        {"number": 1, "name": "F", "contours": [("CLOSED_PLANAR", circle(2.0, n=32, z=0.0))]}]))
+    with pytest.raises(LabelError, match="flat.dcm: no ROI has closed planar contours on two"):
+        rtstruct_rois(flat)
+    two = read_rtstruct(make_rtstruct(tmp_path / "pair.dcm", [
+        {"number": n, "name": f"R{n}", "contours": [("CLOSED_PLANAR", circle(2.0, n=32, z=z))
+                                                   for z in (0.0, 2.0)]} for n in (1, 2)]))
+    with pytest.raises(LabelError, match=r"pair.dcm: holds ROIs 'R1' \(1\), 'R2' \(2\); "
+                                         "choose one"):
+        rtstruct_rois(two)
+    assert [r.number for r in rtstruct_rois(two, every=True)] == [1, 2]
+    assert [r.number for r in rtstruct_rois(two, numbers=[2])] == [2]
+    assert [r.number for r in rtstruct_rois(two, roi="r1")] == [1]
+
 
 # ---------------------------------------------------------------- camera and bad input
 
