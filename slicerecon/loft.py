@@ -567,14 +567,16 @@ def _sdf(loops, X, Y, h):
     nxt = np.where(idx + 1 < base[owner + 1], idx + 1, base[owner])
     prv = np.where(idx - 1 >= base[owner], idx - 1, base[owner + 1] - 1)
     _, j = cKDTree(verts).query(pts)
-    best = np.full(len(pts), np.inf)
-    for a, b in ((j, nxt[j]), (prv[j], j)):
-        A, B = verts[a], verts[b]
-        e = B - A
-        ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
-        t = np.clip(np.einsum("ij,ij->i", pts - A, e) / ee, 0.0, 1.0)
-        d = np.linalg.norm(pts - (A + t[:, None] * e), axis=1)
-        best = np.minimum(best, d)
+    ex, ey = verts[nxt, 0] - verts[:, 0], verts[nxt, 1] - verts[:, 1]  # edge i -> nxt[i]
+    ee = np.maximum(ex * ex + ey * ey, 1e-300)
+    px, py = pts[:, 0], pts[:, 1]
+    best = None
+    for a in (j, prv[j]):  # the edges leaving the nearest vertex and arriving at it
+        ax, ay, bx, by = verts[a, 0], verts[a, 1], ex[a], ey[a]
+        rx, ry = px - ax, py - ay
+        t = np.clip((rx * bx + ry * by) / ee[a], 0.0, 1.0)
+        d = np.hypot(rx - t * bx, ry - t * by)
+        best = d if best is None else np.minimum(best, d)
     inside = _inside_even_odd(loops, X[0], Y[:, 0]).ravel()
     return np.where(inside, best, -best).reshape(X.shape)
 
@@ -627,13 +629,18 @@ def _push_off_zero(field, eps):
 
 def _boundary_loops(F):
     """Directed boundary loops of an oriented mesh with manifold boundary: list of vertex-id arrays."""
-    e = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    b = e[cnt[inv.ravel()] == 1]
-    nxt = dict(zip(b[:, 0].tolist(), b[:, 1].tolist()))
-    if len(nxt) != len(b):
+    e = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
+    n = int(e.max()) + 1 if len(e) else 1
+    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    first = np.concatenate([[True], ks[1:] != ks[:-1]])
+    run = np.cumsum(first) - 1
+    count = np.bincount(run)
+    b = e[np.sort(order[count[run] == 1])]  # in face order, as the loops start
+    if len(np.unique(b[:, 0])) != len(b):
         raise _FallbackError("boundary of the shape-based slab is not manifold")
+    nxt = dict(zip(b[:, 0].tolist(), b[:, 1].tolist()))
     loops, seen = [], set()
     for start in b[:, 0].tolist():
         if start in seen:
