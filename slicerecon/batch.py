@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .cli import loft_options  # noqa: F401  (the CLI's options; re-exported for batch users)
 from .errors import InputFileError, SliceReconError
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
@@ -153,19 +154,6 @@ def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
 
     return label_output_path(Path(out_dir) / f"{_stem(Path(file))}.{fmt.lstrip('.')}",
                              int(label), name)
-
-
-def loft_options(method: str, *, frames=None, cap: str = "smooth", smooth: bool = True) -> dict:
-    """The options ``slicerecon FILE -o OUT --label N`` passes to :func:`~slicerecon.reconstruct.reconstruct`.
-
-    Loft methods take ``frames``, ``cap`` and ``smooth`` (and ``progress``, off here);
-    volumetric methods take none.
-    """
-    from .reconstruct import check_method
-
-    if check_method(method).kind != "loft":
-        return {}
-    return {"frames": frames, "cap": cap, "smooth": smooth, "progress": False}
 
 
 def _one_line(exc: BaseException) -> str:

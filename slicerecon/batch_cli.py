@@ -17,13 +17,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import SliceReconError, SpacingError
+from .errors import SliceReconError
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``batch`` subparser to an ``argparse`` subparsers object and return it."""
+    from .cli import add_stack_arguments
     from .reconstruct import DEFAULT_METHOD
 
     p = subparsers.add_parser(
@@ -53,15 +54,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="use the running Dask scheduler at ADDRESS (e.g. tcp://host:8786) "
                         "instead of a local cluster; workers must see the same paths")
-    p.add_argument("--spacing", nargs=3, default=None, metavar=("DZ", "DY", "DX"),
-                   help="voxel spacing in mm for every image, overriding the files' "
-                        "(RTSTRUCT contours keep their patient mm)")
-    p.add_argument("--frames", type=int, default=None, metavar="N",
-                   help="loft methods: in-between steps per slab (as the main command)")
-    p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
-                   help="loft methods: how objects close where they end (default: smooth)")
-    p.add_argument("--no-smooth", dest="smooth", action="store_false",
-                   help="loft methods: use the raw marching-squares contours")
+    add_stack_arguments(p, spacing_nargs=3,
+                        spacing_help="voxel spacing in mm for every image, overriding the "
+                                     "files' (RTSTRUCT contours keep their patient mm)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=run)
     return p
@@ -69,7 +64,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``slicerecon batch`` on parsed arguments; returns the exit code (0, or 1 if a task failed)."""
-    from .batch import loft_options, parse_labels, run_batch
+    from .batch import parse_labels, run_batch
     from .reconstruct import check_method
 
     try:
@@ -86,22 +81,9 @@ def run(args) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise SliceReconError("--workers sizes the local cluster; with --scheduler the "
                               "cluster's own workers run the tasks (give one or the other)")
-    if args.frames is not None and args.frames < 2:
-        raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
-    spacing = None
-    if args.spacing is not None:
-        from .volume import validate_spacing
+    from .cli import _stderr_is_tty, stack_options
 
-        try:
-            spacing = validate_spacing([float(v) for v in args.spacing], name="--spacing")
-        except ValueError as exc:
-            if isinstance(exc, SpacingError):
-                raise
-            raise SpacingError(f"--spacing takes three numbers DZ DY DX in mm; got "
-                               f"{' '.join(args.spacing)}") from None
-    from .cli import _stderr_is_tty
-
-    options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    spacing, options = stack_options(args)
     rows = run_batch(args.inputs, args.out, labels=labels, method=args.method,
                      fmt=args.format, options=options, spacing=spacing,
                      scheduler=args.scheduler, workers=args.workers,

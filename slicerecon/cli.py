@@ -18,7 +18,8 @@ from . import __version__
 from .errors import SliceReconError, SpacingError
 from .meshio import label_output_path
 
-__all__ = ["main", "label_output_path", "contour_method", "loft_roi", "pick_roi", "rtstruct_rois"]
+__all__ = ["main", "label_output_path", "add_stack_arguments", "parse_spacing", "loft_options",
+           "stack_options", "contour_method", "loft_roi", "pick_roi", "rtstruct_rois"]
 
 EXIT_OK, EXIT_USAGE = 0, 2
 
@@ -68,8 +69,6 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     g.add_argument("--label", type=int, default=None, metavar="N",
                    help="label to reconstruct (default: 1 for a binary mask, else the only label)")
     g.add_argument("--all-labels", action="store_true", help="one mesh per label present")
-    p.add_argument("--spacing", nargs="+", default=None, metavar="D",
-                   help="voxel spacing DZ DY DX in mm, overriding the file's")
     p.add_argument("--method", default=DEFAULT_METHOD,
                    help=f"reconstruction method (default: {DEFAULT_METHOD}; see 'slicerecon methods')")
     p.add_argument("--scene", action="store_true",
@@ -85,6 +84,22 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
     p.add_argument("--roi", default=None, metavar="NAME",
                    help="DICOM RTSTRUCT input: the ROI to loft (name or number; "
                         "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
+    add_stack_arguments(p, spacing_help="voxel spacing DZ DY DX in mm, overriding the file's")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
+    return p
+
+
+def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
+    """Add the options the main command and ``batch`` share: ``--spacing`` and the loft's.
+
+    ``--spacing DZ DY DX`` (mm), ``--frames N``, ``--cap {smooth,flat,none}`` and
+    ``--no-smooth`` (``smooth``); read them back with :func:`stack_options`.  ``batch``
+    takes exactly three spacing numbers (``spacing_nargs=3``), so that its input patterns
+    may follow them; the main command takes any count and names the input in the error.
+    """
+    p.add_argument("--spacing", nargs=spacing_nargs, default=None,
+                   metavar=("DZ", "DY", "DX") if spacing_nargs == 3 else "D", help=spacing_help)
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="loft methods: in-between steps per slab (default: triangles about as "
                         "tall as wide)")
@@ -93,25 +108,61 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                         "(default: smooth, within half a slice spacing)")
     p.add_argument("--no-smooth", dest="smooth", action="store_false",
                    help="loft methods: use the raw marching-squares contours")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
-    p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
-    return p
 
 
-def _parse_spacing(values, source: str):
+def parse_spacing(values, source: str | None = None):
+    """``--spacing`` as ``(dz, dy, dx)`` float mm, or None when it was not given.
+
+    Raises
+    ------
+    SpacingError
+        Not three finite numbers > 0; the message starts with ``source`` where given.
+    """
     if values is None:
         return None
     from .volume import validate_spacing
 
+    where = f"{source}: " if source else ""
     try:
         nums = [float(v) for v in values]
     except ValueError:
-        raise SpacingError(f"{source}: --spacing takes three numbers DZ DY DX in mm; "
+        raise SpacingError(f"{where}--spacing takes three numbers DZ DY DX in mm; "
                            f"got {' '.join(values)}") from None
     try:
         return validate_spacing(nums, name="--spacing")
     except SpacingError as exc:
-        raise SpacingError(f"{source}: {exc}") from None
+        raise SpacingError(f"{where}{exc}") from None
+
+
+def loft_options(method: str, *, frames=None, cap: str = "smooth", smooth: bool = True,
+                 progress: bool = False) -> dict:
+    """The options the CLI passes to :func:`~slicerecon.reconstruct.reconstruct` for ``method``.
+
+    Loft methods take ``frames``, ``cap``, ``smooth`` and ``progress``; volumetric methods
+    take none (``{}``).
+
+    Raises
+    ------
+    SliceReconError
+        An unknown method, or ``frames`` below 2.
+    """
+    from .reconstruct import check_method
+
+    if frames is not None and frames < 2:
+        raise SliceReconError(f"--frames must be at least 2; got {frames}")
+    if check_method(method).kind != "loft":
+        return {}
+    return {"frames": frames, "cap": cap, "smooth": smooth, "progress": progress}
+
+
+def stack_options(args, *, source: str | None = None):
+    """``(spacing, options)`` from the arguments :func:`add_stack_arguments` added.
+
+    ``spacing`` as :func:`parse_spacing`; ``options`` as :func:`loft_options` for
+    ``args.method`` (``progress`` off).
+    """
+    options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    return parse_spacing(args.spacing, source), options
 
 
 def _reconstruct_main(argv) -> int:
@@ -122,9 +173,7 @@ def _reconstruct_main(argv) -> int:
     args = _reconstruct_parser().parse_args(argv)
     src = Path(args.input).name
     spec = check_method(args.method)
-    if args.frames is not None and args.frames < 2:
-        raise SliceReconError(f"--frames must be at least 2; got {args.frames}")
-    spacing = _parse_spacing(args.spacing, src)
+    spacing, options = stack_options(args, source=src)
     scene = args.scene or Path(args.output).suffix.lower() == ".vtm"
     if scene:
         from .scene import SCENE_FORMATS
@@ -166,10 +215,8 @@ def _reconstruct_main(argv) -> int:
     from tqdm import tqdm
 
     show = not args.quiet and _stderr_is_tty()
-    options = {}
-    if spec.kind == "loft":
-        options = {"frames": args.frames, "cap": args.cap, "smooth": args.smooth,
-                   "progress": show and len(labels) == 1}
+    if options:
+        options["progress"] = show and len(labels) == 1
     meshes = []
     for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
         meshes.append(reconstruct(volume, label=lab, method=args.method, **options))

@@ -228,6 +228,33 @@ def test_bad_options_exit_2(tmp_path, stacks, main, extra, match):
     assert not (tmp_path / "o").exists()
 
 
+def test_batch_and_main_command_share_the_loft_options():
+    """One definition of --spacing/--frames/--cap/--no-smooth and one options dict: the
+    batch parser and the main one read the same words into the same options (the CLI adds
+    its progress bar on top), and batch's three spacing numbers may precede the inputs."""
+    import argparse
+
+    from slicerecon import batch, batch_cli
+
+    assert batch.loft_options is cli.loft_options
+    words = ["--frames", "5", "--cap", "flat", "--no-smooth", "--method", "linear"]
+    sub = argparse.ArgumentParser().add_subparsers(dest="command")
+    batch_cli.add_parser(sub)
+    b = sub.choices["batch"].parse_args(["--spacing", "3", "1", "1", "in/*.nii", "--out", "o",
+                                         *words])
+    m = cli._reconstruct_parser().parse_args(["x.nii", "-o", "x.ply", "--spacing", "3", "1",
+                                              "1", *words])
+    assert b.inputs == ["in/*.nii"]
+    assert cli.stack_options(b) == cli.stack_options(m, source="x.nii") == (
+        (3.0, 1.0, 1.0), {"frames": 5, "cap": "flat", "smooth": False, "progress": False})
+    m.method = b.method = "mc"
+    assert cli.stack_options(b)[1] == cli.stack_options(m)[1] == {}
+    with pytest.raises(SliceReconError, match="--frames must be at least 2; got 1"):
+        cli.loft_options("mc", frames=1)
+    with pytest.raises(SliceReconError, match="x.nii: --spacing takes three numbers"):
+        cli.parse_spacing(["a"], "x.nii")
+
+
 def test_glob_matching_nothing_is_one_line_exit_2(tmp_path, main):
     code, out, err = main("batch", str(tmp_path / "inputs" / "*.nii.gz"), "--out", tmp_path / "o")
     assert code == 2 and out == ""
