@@ -176,14 +176,9 @@ def _reconstruct_main(argv) -> int:
     spacing, options = stack_options(args, source=src)
     scene = args.scene or Path(args.output).suffix.lower() == ".vtm"
     if scene:
-        from .scene import SCENE_FORMATS
+        from .scene import check_scene_path
 
-        if Path(args.output).suffix.lower() not in SCENE_FORMATS:
-            raise SliceReconError(f"{Path(args.output).name}: a scene is written as "
-                                  f"{' or '.join(SCENE_FORMATS)}")
-        if not Path(args.output).resolve().parent.is_dir():
-            raise SliceReconError(f"{args.output}: directory "
-                                  f"{Path(args.output).parent} does not exist")
+        check_scene_path(args.output)
     else:
         check_mesh_path(args.output)
     names = None

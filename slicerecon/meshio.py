@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputFileError, SliceReconError
-from .mesh import as_mesh_arrays
+from .mesh import as_mesh_arrays, polydata, polydata_arrays
 
-__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_mesh_path",
-           "label_output_path"]
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
+           "check_mesh_path", "label_output_path"]
 
 #: Extensions write_mesh understands, with the library that writes them.
 MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
@@ -28,6 +28,38 @@ def _ext(path) -> str:
     return Path(path).suffix.lower()
 
 
+def check_output_path(path, *, suffixes=None, what: str = "output") -> Path:
+    """Check an output file's extension (when ``suffixes`` is given) and directory; return it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to be written.
+    suffixes : sequence of str, optional
+        Extensions allowed (lower case, with the dot), compared case-insensitively.
+    what : str
+        What the file is, for the message (``"mesh"``, ``"scene"``, ...).
+
+    Raises
+    ------
+    InputFileError
+        Naming the path: an extension not among ``suffixes`` (listing them), or a
+        directory that does not exist.
+
+    Examples
+    --------
+    >>> check_output_path("surface.PLY", suffixes=(".ply",)).name
+    'surface.PLY'
+    """
+    p = Path(path)
+    if suffixes is not None and _ext(p) not in suffixes:
+        raise InputFileError(f"{p}: unknown {what} format {p.suffix or '(no extension)'!r}; "
+                             f"use one of {', '.join(suffixes)}")
+    if not p.parent.is_dir():  # Path("x").parent is Path("."), never empty
+        raise InputFileError(f"{p}: directory {p.parent} does not exist")
+    return p
+
+
 def check_mesh_path(path) -> Path:
     """Check that ``path`` has a mesh extension and a directory that exists; return it.
 
@@ -36,14 +68,7 @@ def check_mesh_path(path) -> Path:
     InputFileError
         Naming the path and the supported extensions, or the missing directory.
     """
-    p = Path(path)
-    if _ext(p) not in MESH_FORMATS:
-        raise InputFileError(f"{p}: unknown mesh format {p.suffix or '(no extension)'!r}; "
-                             f"use one of {', '.join(MESH_FORMATS)}")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputFileError(f"{p}: directory {parent} does not exist")
-    return p
+    return check_output_path(path, suffixes=tuple(MESH_FORMATS), what="mesh")
 
 
 def label_output_path(output, label: int, name: str | None = None) -> Path:
@@ -74,7 +99,7 @@ def atomic_path(path):
     """
     p = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=f".partial{p.suffix}",
-                               dir=p.parent if str(p.parent) else ".")
+                               dir=p.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -144,10 +169,7 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
             with open(tmp, mode) as fh:
                 fh.write(data)
         else:
-            import pyvista as pv
-
-            cells = np.hstack([np.full((len(F), 1), 3, dtype=np.int64), F.astype(np.int64)])
-            poly = pv.PolyData(V, cells.ravel())
+            poly = polydata(V, F)
             for k, v in (cell_data or {}).items():
                 poly.cell_data[k] = np.asarray(v)
             for k, v in (point_data or {}).items():
@@ -169,9 +191,8 @@ def read_mesh(path):
         if _ext(p) in (".vtp", ".vtk"):
             import pyvista as pv
 
-            poly = pv.read(str(p)).extract_surface(algorithm=None).triangulate()
-            V = np.asarray(poly.points, dtype=float)
-            F = np.asarray(poly.faces).reshape(-1, 4)[:, 1:]
+            V, F = polydata_arrays(pv.read(str(p)).extract_surface(algorithm=None)
+                                   .triangulate())
         else:
             import trimesh
 

@@ -19,9 +19,7 @@ so no half-written output is left behind.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -255,19 +253,11 @@ def _parse_path_d(d: str, name: str):
 
 
 def _atomic_write(path: FsPath, write):
-    path = FsPath(path)
-    d = path.parent if str(path.parent) else FsPath(".")
-    if not d.is_dir():
-        raise InputFileError(f"{path}: the folder {d} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=d)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """``write(tmp)`` to a temporary file beside ``path``, renamed onto it on success."""
+    from .meshio import atomic_path
+
+    with atomic_path(path) as tmp:
+        write(str(tmp))
 
 
 def svg_document(frames, *, P=None, Q=None, closed=True, trajectories=None, size=640) -> str:
@@ -350,14 +340,19 @@ def write_frames(path, frames, *, P=None, Q=None, closed=True, trajectories=None
     InputFileError
         Unknown suffix or missing output folder (the message names the file).
     """
-    p = FsPath(path)
+    from .meshio import check_output_path
+
+    p = check_output_path(path, suffixes=FRAME_SUFFIXES, what="output")
     suffix = p.suffix.lower()
     frames = np.asarray(frames, dtype=float)
-    if suffix not in FRAME_SUFFIXES:
-        raise InputFileError(f"{path}: unknown output format {suffix or '(none)'!r}; expected one of "
-                             f"{', '.join(FRAME_SUFFIXES)}")
     if suffix == ".npy":
-        _atomic_write(p, lambda tmp: np.save(tmp, frames))
+        def w(tmp):
+            # a file object: given a name not ending in ".npy" (as "OUT.NPY"), np.save
+            # would write to that name + ".npy" instead
+            with open(tmp, "wb") as fh:
+                np.save(fh, frames)
+
+        _atomic_write(p, w)
     elif suffix == ".csv":
         F, k, _ = frames.shape
         table = np.column_stack([np.repeat(np.arange(F), k), frames.reshape(-1, 2)])

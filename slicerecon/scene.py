@@ -27,7 +27,7 @@ import numpy as np
 from .errors import InputFileError, SliceReconError
 from .mesh import Mesh, as_mesh_arrays
 
-__all__ = ["SCENE_FORMATS", "PALETTE", "label_color", "write_scene", "read_scene",
+__all__ = ["SCENE_FORMATS", "PALETTE", "label_color", "check_scene_path", "write_scene", "read_scene",
            "colors_from_file", "read_names_file", "scene_parts"]
 
 #: Extensions :func:`write_scene` writes.
@@ -160,22 +160,17 @@ def scene_parts(meshes, *, names=None, colors=None) -> list[dict]:
     return parts
 
 
-def _check_scene_path(path) -> Path:
-    p = Path(path)
-    if p.suffix.lower() not in SCENE_FORMATS:
-        raise InputFileError(f"{p}: a scene is written as {' or '.join(SCENE_FORMATS)}; "
-                             f"got {p.suffix or '(no extension)'!r}")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputFileError(f"{p}: directory {parent} does not exist")
-    return p
+def check_scene_path(path) -> Path:
+    """Check that ``path`` ends in ``.vtm`` or ``.vtp`` and its directory exists; return it.
 
+    Raises
+    ------
+    InputFileError
+        Another extension, or a missing directory (:func:`slicerecon.meshio.check_output_path`).
+    """
+    from .meshio import check_output_path
 
-def _polydata(V, F):
-    import pyvista as pv
-
-    cells = np.hstack([np.full((len(F), 1), 3, dtype=np.int64), F.astype(np.int64)])
-    return pv.PolyData(V, cells.ravel())
+    return check_output_path(path, suffixes=SCENE_FORMATS, what="scene")
 
 
 # ---------------------------------------------------------------- writing
@@ -252,7 +247,7 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
     [(1, 'a'), (2, 'b')]
     """
     parts = scene_parts(meshes, names=names, colors=colors)
-    p = _check_scene_path(path)
+    p = check_scene_path(path)
     frame = "RAS" if ras else "LPS"
     if ras:
         for part in parts:
@@ -266,6 +261,7 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
 
 def _write_vtp(parts, p: Path, frame: str) -> None:
     from .meshio import atomic_path
+    from .mesh import polydata
 
     Vs, Fs, lab, rgb, off = [], [], [], [], 0
     for part in parts:
@@ -275,7 +271,7 @@ def _write_vtp(parts, p: Path, frame: str) -> None:
         off += len(V)
         lab.append(np.full(len(F), part["label"], dtype=np.int32))
         rgb.append(np.tile(np.array(part["color"], dtype=np.uint8), (len(F), 1)))
-    poly = _polydata(np.vstack(Vs), np.vstack(Fs))
+    poly = polydata(np.vstack(Vs), np.vstack(Fs))
     poly.cell_data["label"] = np.concatenate(lab)
     poly.cell_data["RGB"] = np.vstack(rgb)
     poly.field_data["label_values"] = np.array([q["label"] for q in parts], dtype=np.int32)
@@ -303,7 +299,9 @@ def _is_piece_folder(folder: Path, stem: str) -> bool:
 def _write_vtm(parts, p: Path, frame: str) -> None:
     import pyvista as pv
 
-    parent = p.parent if str(p.parent) else Path(".")
+    from .mesh import polydata
+
+    parent = p.parent
     folder = parent / p.stem
     if folder.exists() and not (folder.is_dir() and _is_piece_folder(folder, p.stem)):
         raise InputFileError(f"{p}: the scene's pieces go in {folder}/, which exists and "
@@ -311,7 +309,7 @@ def _write_vtm(parts, p: Path, frame: str) -> None:
     blocks = pv.MultiBlock()
     used: set = set()
     for part in parts:
-        poly = _polydata(part["vertices"], part["faces"])
+        poly = polydata(part["vertices"], part["faces"])
         poly.cell_data["label"] = np.full(poly.n_cells, part["label"], dtype=np.int32)
         poly.cell_data["RGB"] = np.tile(np.array(part["color"], dtype=np.uint8),
                                         (poly.n_cells, 1))
@@ -387,6 +385,8 @@ def read_scene(path) -> list[Mesh]:
     """
     import pyvista as pv
 
+    from .mesh import polydata_arrays
+
     p = Path(path)
     if not p.exists():
         raise InputFileError(f"{p}: no such file or directory")
@@ -414,14 +414,12 @@ def read_scene(path) -> list[Mesh]:
             frame = _field_str(poly, "coordinates")
             if frame:
                 info["coordinates"] = frame[0]
-            V = np.asarray(poly.points, dtype=float)
-            F = np.asarray(poly.faces).reshape(-1, 4)[:, 1:]
+            V, F = polydata_arrays(poly)
             meshes.append(Mesh(V, F, info))
     else:
         poly = data if isinstance(data, pv.PolyData) else data.extract_surface(algorithm=None)
         poly = poly.triangulate()
-        V = np.asarray(poly.points, dtype=float)
-        F = np.asarray(poly.faces).reshape(-1, 4)[:, 1:]
+        V, F = polydata_arrays(poly)
         cell_labels = (np.asarray(poly.cell_data["label"]).astype(int)
                        if "label" in poly.cell_data else np.ones(len(F), dtype=int))
         values = poly.field_data["label_values"] if "label_values" in poly.field_data else []

@@ -288,24 +288,23 @@ def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
     Raises
     ------
     SliceReconError
-        ``window`` not two integers 16..8192, or a screenshot path that is not ``.png``.
+        ``window`` not two integers 16..8192.
+    InputFileError
+        A screenshot path that is not ``.png``, or in a directory that does not exist.
     """
     w = np.asarray(window)
     if w.shape != (2,) or not np.issubdtype(w.dtype, np.integer) or w.min() < 16 or w.max() > 8192:
         raise SliceReconError(f"--window must be two integers W H from 16 to 8192; "
                               f"got {' '.join(map(str, np.ravel(w)))}")
     if screenshot is not None:
-        shot = Path(screenshot)
-        if shot.suffix.lower() != ".png":
-            raise SliceReconError(f"{shot}: --screenshot writes a .png file")
-        parent = shot.parent if str(shot.parent) else Path(".")
-        if not parent.is_dir():
-            raise InputFileError(f"{shot}: directory {parent} does not exist")
+        from .meshio import check_output_path
+
+        shot = check_output_path(screenshot, suffixes=(".png",), what="--screenshot")
     if not parts:
         raise SliceReconError("nothing to show: no surfaces")
     import pyvista as pv
 
-    from .scene import _polydata
+    from .mesh import polydata
 
     off = screenshot is not None
     pl = pv.Plotter(off_screen=off, window_size=[int(w[0]), int(w[1])])
@@ -313,7 +312,7 @@ def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
     entries = []
     for part in parts:
         rgb = tuple(c / 255.0 for c in part["color"])
-        poly = _polydata(part["vertices"], part["faces"])
+        poly = polydata(part["vertices"], part["faces"])
         pl.add_mesh(poly, color=rgb, smooth_shading=True, specular=0.25, specular_power=20,
                     name=f"label_{part['label']}")
         entries.append([part["name"], rgb])

@@ -203,4 +203,6 @@ def test_all_labels_as_one_scene(tmp_path, capsys):
     assert list(pv.read(lps).field_data["coordinates"]) == ["LPS"]
     # a scene needs a scene format
     code, _, err = run(capsys, src, "-o", tmp_path / "x.ply", "--scene", "--spacing", 3, 1, 1)
-    assert code == 2 and "scene is written as" in err
+    assert code == 2 and "x.ply: unknown scene format '.ply'; use one of .vtm, .vtp" in err
+    code, _, err = run(capsys, src, "-o", tmp_path / "no" / "x.vtm", "--all-labels")
+    assert code == 2 and f"directory {tmp_path / 'no'} does not exist" in err

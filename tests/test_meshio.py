@@ -70,6 +70,35 @@ def test_missing_directory(tmp_path, blob):
         write_mesh(*blob, tmp_path / "nope" / "m.ply")
 
 
+def test_check_output_path(tmp_path, monkeypatch):
+    from slicerecon.meshio import check_output_path
+
+    monkeypatch.chdir(tmp_path)
+    assert check_output_path("bare.PNG", suffixes=(".png",)) == tmp_path.joinpath("bare.PNG") \
+        .relative_to(tmp_path)  # a bare name is in the working directory
+    with pytest.raises(InputFileError, match=r"^x.jpg: unknown picture format '.jpg'; "
+                                             r"use one of .png, .svg$"):
+        check_output_path("x.jpg", suffixes=(".png", ".svg"), what="picture")
+    with pytest.raises(InputFileError, match=r"^x: unknown output format '\(no extension\)'"):
+        check_output_path("x", suffixes=(".png",))
+    with pytest.raises(InputFileError, match=r"^gone/x.png: directory gone does not exist$"):
+        check_output_path("gone/x.png")
+
+
+def test_polydata_round_trip(blob):
+    """``polydata`` and ``polydata_arrays`` are inverse: same points, faces, order, winding."""
+    from slicerecon.mesh import polydata, polydata_arrays
+
+    V, F = blob
+    poly = polydata(V, F.astype(np.int32))
+    assert poly.n_points == len(V) and poly.n_cells == len(F) and poly.is_all_triangles
+    V2, F2 = polydata_arrays(poly)
+    np.testing.assert_array_equal(V2, V)
+    np.testing.assert_array_equal(F2, F)
+    # the winding survives: VTK's outward normals agree with the signed volume's sign
+    assert poly.volume == pytest.approx(signed_volume(V, F), rel=1e-9)
+
+
 def test_read_mesh_errors(tmp_path):
     with pytest.raises(InputFileError, match="no such file"):
         read_mesh(tmp_path / "absent.ply")

@@ -133,6 +133,15 @@ def test_write_errors(tmp_path):
         write_frames(tmp_path / "no" / "f.npy", np.zeros((2, 3, 2)))
 
 
+def test_npy_suffix_in_capitals_is_written_where_asked(tmp_path):
+    """``OUT.NPY`` holds the frames (np.save given a name not ending in ``.npy`` writes to
+    that name + ``.npy``; the frames went there and ``OUT.NPY`` was left empty)."""
+    frames = np.arange(12.0).reshape(2, 3, 2)
+    write_frames(tmp_path / "f.NPY", frames)
+    np.testing.assert_array_equal(np.load(tmp_path / "f.NPY"), frames)
+    assert [p.name for p in tmp_path.iterdir()] == ["f.NPY"]
+
+
 # ----------------------------------------------------------------------------- CLI
 
 

@@ -226,7 +226,8 @@ def test_vtm_duplicate_names_get_label_suffix(tmp_path):
 
 
 def test_write_scene_bad_paths(tmp_path):
-    with pytest.raises(InputFileError, match=r"\.vtm or \.vtp"):
+    with pytest.raises(InputFileError, match=r"s.ply: unknown scene format '.ply'; use one of "
+                                             r"\.vtm, \.vtp"):
         write_scene([(TET_V, TET_F)], tmp_path / "s.ply")
     with pytest.raises(InputFileError, match="does not exist"):
         write_scene([(TET_V, TET_F)], tmp_path / "no" / "s.vtm")
