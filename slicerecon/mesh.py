@@ -12,7 +12,8 @@ import numpy as np
 
 from .errors import MeshError
 
-__all__ = ["Mesh", "as_mesh_arrays", "signed_volume", "flip_faces", "merge_meshes"]
+__all__ = ["Mesh", "as_mesh_arrays", "signed_volume", "flip_faces", "merge_meshes", "polydata",
+           "polydata_arrays"]
 
 
 #: The two wordings of the validation messages of :func:`as_mesh_arrays`: ``"vertices, faces"``
@@ -152,6 +153,31 @@ def merge_meshes(meshes):
     if not Vs:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.intp)
     return np.vstack(Vs), np.vstack(Fs)
+
+
+def polydata(vertices, faces):
+    """A ``pyvista.PolyData`` of a triangle mesh: vertices ``(n, 3)`` float64, faces ``(m, 3)``.
+
+    The inverse of :func:`polydata_arrays`; faces keep their order and winding.
+
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0]])
+    >>> poly = polydata(V, np.array([[0, 1, 2]]))
+    >>> poly.n_points, poly.n_cells
+    (3, 1)
+    """
+    import pyvista as pv
+
+    return pv.PolyData.from_regular_faces(np.asarray(vertices, dtype=np.float64),
+                                          np.asarray(faces, dtype=np.int64))
+
+
+def polydata_arrays(poly):
+    """``(V, F)`` of a ``pyvista.PolyData`` of triangles: ``(n, 3)`` float64, ``(m, 3)`` int.
+
+    Triangulate a PolyData with other polygons first (``poly.triangulate()``).
+    """
+    return (np.asarray(poly.points, dtype=float),
+            np.asarray(poly.faces).reshape(-1, 4)[:, 1:])
 
 
 @dataclass(frozen=True, eq=False)

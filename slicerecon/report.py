@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -62,14 +61,11 @@ def format_value(v) -> str:
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> Path:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    from .meshio import atomic_path
+
+    with atomic_path(path) as tmp:
         tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def write_text(path, text: str) -> Path:
@@ -240,8 +236,10 @@ def render_surface(path, V, F, *, title=None, size=(480, 400), color="#e9dcc0", 
         vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
     except ImportError:  # pragma: no cover - older VTK
         pass
-    faces = np.hstack([np.full((len(F), 1), 3), np.asarray(F)]).ravel()
-    mesh = pv.PolyData(np.asarray(V, dtype=float), faces)
+    from .meshio import atomic_path
+    from .mesh import polydata
+
+    mesh = polydata(V, F)
     pl = pv.Plotter(off_screen=True, window_size=list(size))
     pl.set_background("white")
     pl.add_mesh(mesh, color=color, smooth_shading=True, show_edges=False, ambient=0.35,
@@ -253,13 +251,11 @@ def render_surface(path, V, F, *, title=None, size=(480, 400), color="#e9dcc0", 
     else:
         pl.view_isometric()
     pl.camera.zoom(1.2)
-    tmp = Path(path).with_name(f".{Path(path).name}.{os.getpid()}.png")
     try:
-        pl.screenshot(str(tmp))
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            pl.screenshot(str(tmp))
     finally:
         pl.close()
-        tmp.unlink(missing_ok=True)
     return Path(path)
 
 

@@ -163,10 +163,9 @@ def smooth_windowed_sinc(V: np.ndarray, F: np.ndarray, *, iterations: int = 20,
     (n, 3) float, (m, 3) int
         Smoothed vertices (same connectivity) and the faces.
     """
-    import pyvista as pv
+    from .mesh import polydata
 
-    cells = np.hstack([np.full((len(F), 1), 3, dtype=np.int64), F.astype(np.int64)]).ravel()
-    poly = pv.PolyData(V, cells)
+    poly = polydata(V, F)
     out = poly.smooth_taubin(n_iter=iterations, pass_band=pass_band, normalize_coordinates=True,
                              non_manifold_smoothing=True, boundary_smoothing=False,
                              feature_smoothing=False)
