@@ -30,6 +30,7 @@ from pathlib import Path
 
 from .cli import loft_options  # noqa: F401  (the CLI's options; re-exported for batch users)
 from .errors import InputFileError, SliceReconError
+from .errors import one_line as _one_line
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
            "is_rtstruct", "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
@@ -154,11 +155,6 @@ def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
 
     return label_output_path(Path(out_dir) / f"{_stem(Path(file))}.{fmt.lstrip('.')}",
                              int(label), name)
-
-
-def _one_line(exc: BaseException) -> str:
-    msg = str(exc) if isinstance(exc, SliceReconError) else f"{type(exc).__name__}: {exc}"
-    return " ".join(msg.split())
 
 
 # ---------------------------------------------------------------- what runs on a worker

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputFileError, MethodError, SliceReconError
+from .errors import one_line as _one_line
 
 __all__ = ["add_compare_parser", "run_compare", "add_measure_parser", "run_measure",
            "compare_pair", "compare_stack", "normalise", "BUILTIN_PAIRS", "PAIR_COLUMNS",
@@ -59,11 +60,6 @@ DEFAULT_MAX_PAIRS = 40
 # --------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------
-
-def _one_line(exc: BaseException) -> str:
-    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
-    return msg if isinstance(exc, SliceReconError) else f"{type(exc).__name__}: {msg}"
-
 
 def _jsonable(x):
     """Plain JSON values: numpy scalars to Python, non-finite floats to ``None``."""

@@ -15,6 +15,7 @@ __all__ = [
     "CurveError",
     "CompatibilityError",
     "MeshError",
+    "one_line",
 ]
 
 
@@ -52,3 +53,23 @@ class CompatibilityError(SliceReconError):
 
 class MeshError(SliceReconError):
     """A mesh ``(V, F)`` of the wrong shape or content (non-finite, indices out of range)."""
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception as one line, for a summary row, a table cell or a warning.
+
+    A :class:`SliceReconError` gives its message (it names the file already); any other
+    exception its type and message, ``"RuntimeError: ..."``.  White space, newlines
+    included, is folded to single spaces.
+
+    >>> one_line(LabelError("a.nii: no label 3"))
+    'a.nii: no label 3'
+    >>> one_line(RuntimeError("solver failed\\n  at step 4"))
+    'RuntimeError: solver failed at step 4'
+    >>> one_line(KeyError())
+    'KeyError'
+    """
+    msg = " ".join(str(exc).split())
+    if isinstance(exc, SliceReconError):
+        return msg or type(exc).__name__
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, SliceReconError
+from .errors import InputFileError, SliceReconError, one_line
 
 __all__ = ["add_parser", "run", "load_parts", "render", "camera_for"]
 
@@ -108,9 +108,9 @@ def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
                 if isinstance(exc, SliceReconError):
                     raise
                 raise SliceReconError(f"{src}: label {lab}: {method} failed "
-                                      f"({type(exc).__name__}: {exc})") from None
+                                      f"({one_line(exc)})") from None
             warnings.warn(f"{src}: label {lab}{f' ({name})' if name else ''}: {method} failed "
-                          f"({exc}); not shown", stacklevel=2)
+                          f"({one_line(exc)}); not shown", stacklevel=2)
             continue
         mesh = out if isinstance(out, Mesh) else Mesh(out[0], out[1], {"label": lab})
         info = {**mesh.info, "label": lab}

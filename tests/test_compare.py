@@ -84,10 +84,11 @@ def test_a_failing_method_is_recorded_and_the_others_go_on(tmp_path, monkeypatch
     P, Q = offset_circles(n=64)
     rep = C.compare_pair(P, Q, ["broken", "linear"], out=tmp_path, figures=False)
     bad, good = rep["records"]
-    assert not bad["ok"] and bad["error"] == "RuntimeError: solver diverged"
+    # one line: the message's lines folded into one (errors.one_line)
+    assert not bad["ok"] and bad["error"] == "RuntimeError: solver diverged second line"
     assert good["ok"] and good["normalised"]["travel"] == 1.0
     md = (tmp_path / "report.md").read_text()
-    assert "broken**: RuntimeError: solver diverged" in md
+    assert "broken**: RuntimeError: solver diverged second line" in md
     assert not (tmp_path / "figure.png").exists()
 
 
