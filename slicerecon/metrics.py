@@ -423,14 +423,25 @@ def _edge_table(F: np.ndarray, n: int):
     Returns ``he`` (3m, 2) directed half-edges (half-edge ``3 f + k`` runs from corner ``k``
     to corner ``k + 1`` of face ``f``), ``eid`` (3m,) index of each half-edge's undirected
     edge, ``edges`` (E, 2) sorted endpoint pairs and ``count`` (E,) faces per edge.
+
+    Each undirected edge ``(lo, hi)`` is one ``int64`` key ``lo * n + hi``; the keys are
+    sorted once (one 1-D sort, no ``np.unique`` over rows), so the edges come in increasing
+    ``(lo, hi)`` order and ``eid`` numbers them in that order.
     """
     he = np.stack([F, np.roll(F, -1, axis=1)], axis=-1).reshape(-1, 2)
-    lo = he.min(axis=1)
-    hi = he.max(axis=1)
-    key = lo * n + hi
-    ukey, eid, count = np.unique(key, return_inverse=True, return_counts=True)
+    key = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key)
+    sk = key[order]
+    new = np.empty(len(sk), dtype=bool)
+    new[:1] = True
+    np.not_equal(sk[1:], sk[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    eid = np.empty(len(sk), dtype=np.intp)
+    eid[order] = np.cumsum(new) - 1
+    count = np.diff(np.append(starts, len(sk)))
+    ukey = sk[starts]
     edges = np.stack([ukey // n, ukey % n], axis=1)
-    return he, eid.ravel(), edges, count
+    return he, eid, edges, count
 
 
 def _n_components(F: np.ndarray, n: int, edges: np.ndarray) -> tuple[int, np.ndarray]:
@@ -491,14 +502,15 @@ def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
     n, m = V.shape[0], F.shape[0]
     he, eid, edges, count = _edge_table(F, n)
     # orientation: on an edge of two faces, exactly one half-edge runs low -> high
-    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
-    n_forward = np.bincount(eid, weights=forward, minlength=len(edges))
-    fa = face_areas(V, F)
+    n_forward = np.bincount(eid, weights=he[:, 0] < he[:, 1], minlength=len(edges))
+    fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
     mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
-    # repeated faces: sort each face's corners, then the faces, and compare neighbours
-    srt = np.sort(F, axis=1)
-    order = np.lexsort(srt.T[::-1])
-    same = np.all(srt[order][1:] == srt[order][:-1], axis=1)
+    # repeated faces: a face's vertex set {a <= b <= c} is its edge (a, b) (the smallest
+    # edge key of its three, hence the smallest edge index) and c, one int64 key
+    fkey = eid.reshape(m, 3).min(axis=1) * n + F.max(axis=1)
+    order = np.argsort(fkey)
+    sk = fkey[order]
+    same = sk[1:] == sk[:-1]
     repeated = np.zeros(m, dtype=bool)
     repeated[order[1:][same]] = True
     repeated[order[:-1][same]] = True

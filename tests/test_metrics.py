@@ -998,3 +998,46 @@ def test_problem_faces_on_candidates_agree_with_the_full_test():
     only_b = owner == 1
     got = M.problem_faces(V, F, candidates=only_b)
     assert not got.any() and full.any()
+
+
+# ---------------------------------------------------------------- the edge table
+
+def _damaged_mesh(seed):
+    """An icosphere with random defects: faces deleted, flipped, repeated (either way round),
+    vertices welded (bow-ties, fins, degenerate faces that repeat an index)."""
+    rng = np.random.default_rng(seed)
+    V, F = icosphere(1.0, int(rng.integers(0, 3)))
+    F = F[rng.random(len(F)) > rng.uniform(0, 0.3)]
+    F = np.where((rng.random(len(F)) < rng.uniform(0, 0.1))[:, None], F[:, ::-1], F)
+    if len(F):
+        extra = F[rng.integers(0, len(F), rng.integers(0, 4))]
+        F = np.vstack([F, extra[:, ::-1] if rng.random() < 0.5 else extra])
+    for a, b in rng.integers(0, len(V), (rng.integers(0, 4), 2)):
+        F = np.where(F == a, b, F)
+    return V, F
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_edge_table_matches_a_row_unique_reference(seed):
+    """The int64-keyed edge table equals ``np.unique`` over sorted endpoint rows: the same
+    edges in the same order, the same edge of each half-edge, the same face counts; and the
+    repeated-face flags equal a per-face comparison of sorted vertex triples."""
+    V, F = _damaged_mesh(seed)
+    if len(F) == 0:
+        return
+    he, eid, edges, count = M._edge_table(F, len(V))
+    np.testing.assert_array_equal(he.reshape(-1, 3, 2)[:, :, 0], F)
+    np.testing.assert_array_equal(he.reshape(-1, 3, 2)[:, :, 1], np.roll(F, -1, axis=1))
+    ref_edges, ref_eid, ref_count = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True,
+                                              return_counts=True)
+    np.testing.assert_array_equal(edges, ref_edges)
+    np.testing.assert_array_equal(eid, ref_eid.ravel())
+    np.testing.assert_array_equal(count, ref_count)
+    d = M._defects(V, F)
+    triples = [tuple(sorted(f)) for f in F.tolist()]
+    seen = {}
+    for t in triples:
+        seen[t] = seen.get(t, 0) + 1
+    np.testing.assert_array_equal(d.repeated, [seen[t] > 1 for t in triples])
+    assert d.n_duplicate == sum(c - 1 for c in seen.values())
