@@ -21,15 +21,17 @@ each group gets one treatment:
     Where an object or a hole starts or ends (``1-0``, ``0-1``, and every contour of the
     first and last slice): the region closes within ``cap_height`` (default half the slice
     spacing) by a dome whose trajectories run from each contour vertex to its point on the
-    region's medial axis, leaving the contour at the slab's speed and arriving horizontally,
-    then a small flat lid.  ``cap="flat"`` closes with the flat region at the contour's
+    region's medial axis, leaving the contour at the slab's speed and arriving horizontally
+    with no bend at either end (:func:`slicerecon.lofting.cap_profile`), then a small flat
+    lid.  ``cap="flat"`` closes with the flat region at the contour's
     height; ``cap="none"`` leaves the ends open.
 
 C1 timing: every contour vertex on an interior slice has a trajectory down and one up.  Each
 trajectory keeps its 2D path and gets a monotone cubic Hermite timing of arc length against
-height; the in-plane speed per unit height at the vertex is the harmonic mean of the two
-slabs' secant speeds where both move the same way, and zero where they move opposite ways
-(the contour is at its widest or narrowest: the surface stands vertical there).  Circular
+height; the in-plane speed per unit height at the vertex is the mean of the two slabs'
+secant speeds (the Catmull-Rom tangent, clipped to three times the smaller so both timings
+stay monotone) where both move the same way, and zero where they move opposite ways (the
+contour is at its widest or narrowest: the surface stands vertical there).  Circular
 and parabolic paths meet the contours at right angles, so matching that one number makes
 the surface tangent-continuous across the slice.
 """
@@ -281,6 +283,26 @@ def _end_speed(sigma1, slab, *, above, beyond):
     ok = np.isfinite(est) & (np.sign(est) == np.sign(sigma1))
     est = np.sign(sigma1) * np.minimum(np.abs(est), 3.0 * np.abs(sigma1))
     return np.where(ok, est, sigma1)
+
+
+
+#: A slab's default rows follow its trajectories' 3D length up to this many times the
+#: rows of a vertical slab.
+_MAX_FRAMES_GROWTH = 4
+
+
+def _slab_frames(slab, dz, h) -> int:
+    """Default steps of a b-morph slab: rows half a sample apart along the trajectories.
+
+    The rows of a slab are evenly spaced in height, so where the trajectories travel far
+    in the plane (the surface leans towards the horizontal, as near the poles of a
+    sphere) the triangles would be taller than they are wide by ``sqrt(1 + (L / dz)^2)``;
+    the rows follow the mean 3D length ``sqrt(dz^2 + L^2)`` of the slab's trajectories
+    instead, at most ``_MAX_FRAMES_GROWTH`` times the rows of a vertical slab.
+    """
+    base = max(2, int(round(2.0 * dz / h)))
+    along = float(np.mean(np.hypot(dz, slab.traj.length))) if len(slab.traj.length) else dz
+    return int(np.clip(round(2.0 * along / h), base, _MAX_FRAMES_GROWTH * base))
 
 
 def _interp_cyclic(s, s_vertices, values, period):
@@ -811,9 +833,11 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         ``"parabolic"``; or a baseline morph (``"li"``, ``"cp"``, ``"ci"``, ``"lb"``,
         ``"hp"``) that sweeps every ``1-1`` slab instead.
     frames : int, optional
-        Number of in-between steps per slab (rows of vertices per slab is ``frames - 1``);
-        default ``max(2, round(dz / h))`` with ``h`` the contours' sample spacing, so
-        triangles are about as tall as they are wide.
+        Number of in-between steps per slab (rows of vertices per slab is ``frames - 1``).
+        By default each b-morph slab takes rows half a sample spacing ``h`` apart along its
+        trajectories (``round(2 sqrt(dz^2 + L^2) / h)`` for their mean in-plane length
+        ``L``, between ``round(2 dz / h)`` and four times that) and every other piece
+        ``max(2, round(2 dz / h))``, so triangles are about as tall as they are wide.
     cap : {"smooth", "flat", "none"}
         How regions close where an object or a hole starts or ends.
     cap_height : float, optional
@@ -1084,6 +1108,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                         "slice_contours)")
     dz = float(stack.spacing[0])
     h = _sample_spacing(stack)
+    adapt = frames is None
     if frames is None:
         # the merged ball-map pairs of a slab are about two per contour sample, so rows
         # half a sample apart make triangles about as tall as they are wide
@@ -1215,7 +1240,8 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         k = slab.k
         own(("slab", k, slab.lo, slab.up))
         _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
-                          speeds[k][slab.lo], speeds[k + 1][slab.up], frames)
+                          speeds[k][slab.lo], speeds[k + 1][slab.up],
+                          _slab_frames(slab, z[k + 1] - z[k], h) if adapt else frames)
     n_plain = len(slabs) - summary.treatments.get("b-morph, re-laced locally", 0)
     if n_plain:
         summary.count("b-morph", n_plain)

@@ -335,17 +335,28 @@ def medial_balls(loop: np.ndarray, *, max_iter: int = 60):
     return P + r[:, None] * inward, r, inward
 
 
+#: Nodes of the fillet's tabulated angle integral (trapezoid rule, linear in between):
+#: positions to about 1e-6 of the fillet length, directions to 1.5 alpha / 1024.
+_FILLET_NODES = 1025
+
+
 def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndarray):
     """In-plane travel and rise of cap trajectories at profile parameters ``tau``, ``(k, r)`` each.
 
     The profile in the (travel, rise) plane leaves the contour with in-plane speed
     ``v = lead / height`` per unit rise (matching the slab on the other side of the
-    contour), turns at constant curvature until it is horizontal at ``rise = height``, and
-    runs flat to ``travel = reach``: a fillet and a plateau, so the cap meets the slab with
-    no crease and spreads its bending evenly.  Where the fillet would need more travel
-    than ``reach`` (a nearly flat start on a small region) the profile is the quadratic
-    Bezier from ``(0, 0)`` through ``(lead, height)`` to ``(reach, height)``.  ``tau`` is the
-    fraction of the profile's arc length.
+    contour), turns until it is horizontal at ``rise = height``, and runs flat to
+    ``travel = reach``: a fillet and a plateau.  The fillet's angle above the horizontal
+    falls from its start ``alpha`` (``tan alpha = height / lead``) as
+    ``alpha (1 - 3x^2 + 2x^3)`` of its arc-length fraction ``x``, so its curvature
+    ``6 alpha x (1 - x) / S`` is zero where it leaves the contour and where it meets the
+    plateau: the cap continues the slab's direction with no bend at the contour (the slab's
+    own curvature there is small), and bends most halfway up.  Where the fillet would need
+    more travel than ``reach`` (a nearly flat start on a small region) the profile is the
+    cubic Bezier with control points ``(0, 0)``, ``(lead, height)`` twice and
+    ``(reach, height)``: monotone in both travel and rise, and also with no curvature at
+    either end.
+    ``tau`` is the fraction of the profile's arc length.
 
     Parameters
     ----------
@@ -361,22 +372,32 @@ def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndar
     R = np.asarray(reach, dtype=float)[:, None]
     c = np.clip(np.asarray(lead, dtype=float)[:, None], 0.0, R)
     H = float(height)
-    # fillet: start angle alpha above horizontal, tan(alpha) = H / c (rise per travel)
-    alpha = np.arctan2(H, c)
-    one_minus = np.maximum(1.0 - np.cos(alpha), 1e-12)
-    rho = H / one_minus
-    ext = rho * np.sin(alpha)
-    arc = rho * alpha
+    alpha = np.arctan2(H, c)  # (k, 1), start angle above the horizontal
+    x = np.linspace(0.0, 1.0, _FILLET_NODES)[None, :]
+    theta = alpha * (1.0 - x * x * (3.0 - 2.0 * x))
+    dx = x[0, 1] - x[0, 0]
+
+    def cumtrapz(f):
+        return np.concatenate([np.zeros((f.shape[0], 1)),
+                               np.cumsum(0.5 * dx * (f[:, 1:] + f[:, :-1]), axis=1)], axis=1)
+
+    gx, gy = cumtrapz(np.cos(theta)), cumtrapz(np.sin(theta))  # per unit fillet length
+    S = H / np.maximum(gy[:, -1:], 1e-300)                      # fillet length
+    ext = S * gx[:, -1:]                                       # its travel
     fillet = ext <= R
-    total = arc + np.maximum(R - ext, 0.0)
+    total = S + np.maximum(R - ext, 0.0)
     sarc = t * total
-    theta = np.minimum(sarc, arc) / rho
-    phi = alpha - theta
-    travel_f = rho * np.sin(alpha) - rho * np.sin(phi) + np.maximum(sarc - arc, 0.0)
-    rise_f = -rho * np.cos(alpha) + rho * np.cos(phi)
-    # quadratic Bezier where the fillet does not fit
-    travel_q = 2 * t * (1 - t) * c + t * t * R
-    rise_q = H * (2 * t - t * t) + 0.0 * R
+    # the fillet's tabulated positions at arc-length fraction min(sarc / S, 1)
+    q = np.clip(sarc / S, 0.0, 1.0) * (_FILLET_NODES - 1)
+    j = np.minimum(np.floor(q).astype(np.intp), _FILLET_NODES - 2)
+    w = q - j
+    travel_f = S * ((1 - w) * np.take_along_axis(gx, j, 1) + w * np.take_along_axis(gx, j + 1, 1))
+    rise_f = S * ((1 - w) * np.take_along_axis(gy, j, 1) + w * np.take_along_axis(gy, j + 1, 1))
+    travel_f = travel_f + np.maximum(sarc - S, 0.0)
+    # where the fillet does not fit: the cubic Bezier through (0, 0), (lead, height) twice
+    # and (reach, height), whose curvature is zero at both ends too
+    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
+    rise_q = H * (1 - (1 - t) ** 3) + 0.0 * R
     travel = np.where(fillet, travel_f, travel_q)
     rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
     return travel, rise

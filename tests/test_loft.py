@@ -91,11 +91,30 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     assert check.ok, check.problems()
 
 
-@pytest.mark.xfail(strict=True, reason="target of issue 4 not met: measured 1.54 (sphere) and "
-                   "2.07 (tilted ellipsoid); exact circles give 1.36 with no crease against the "
-                   "slabs' own rows (0.89), so the excess comes from the triangulation's "
-                   "anisotropy and the pixel contours' slice-to-slice noise (docs/crease.md)")
-@pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
+def _slice_over_neighbour_rows(V, F, z_slices, tol=1e-9):
+    """Per slice: mean dihedral angle across its edges over that across the nearest rows of
+    horizontal edges below and above it (a crease is local; this compares like with like)."""
+    edges, ang = dihedral_angles(V, F)
+    z = V[edges, 2]
+    flat = np.abs(z[:, 0] - z[:, 1]) < tol
+    zl, a = z[flat, 0], ang[flat]
+    levels = np.unique(np.round(zl, 9))
+    out = []
+    for zk in z_slices:
+        i = int(np.argmin(np.abs(levels - zk)))
+        nb = [levels[j] for j in (i - 1, i + 1) if 0 <= j < len(levels)]
+        rows = np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb])
+        out.append(a[np.abs(zl - zk) < tol].mean() / rows)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", [
+    "sphere_dz4.tif",
+    pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
+        strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72; "
+        "each slice bends within 1.3x of its neighbouring rows (test below), the excess is the "
+        "steep slabs near its ends, whose edges all bend more than the mean (docs/crease.md)")),
+])
 def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]
     stack = stack_contours(vol, 1)
@@ -104,6 +123,21 @@ def test_no_crease_at_the_slices(volumes, name):
     print(f"{name}: crease ratio (slice-plane edges / other edges) = {ratio:.3f}")
     assert ratio <= 1.5
     assert summary.treatments.get("shape-based", 0) == 0, "every 1-1 pair is b-compatible here"
+
+
+@pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
+def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
+    """The local form of the crease target: at every slice (the end contours, where the caps
+    join, included) the edges on the slice plane bend at most 1.35 times as much as the
+    rows just below and above it (measured: at most 1.06 on the sphere, 1.26 on the tilted
+    ellipsoid; where the cap's fillet did not fit, a quadratic Bezier with a bend at the
+    contour gave 2.15 at the ellipsoid's bottom slice)."""
+    vol = volumes[name]
+    stack = stack_contours(vol, 1)
+    V, F, _ = loft_stack(stack, method="circular")
+    local = _slice_over_neighbour_rows(V, F, stack.z[stack.nonempty()])
+    print(f"{name}: slice / neighbouring rows = {np.round(local, 2)}")
+    assert local.max() <= 1.35
 
 
 @pytest.mark.parametrize("entry", STACKS, ids=[s["file"] for s in STACKS])

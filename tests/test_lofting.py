@@ -150,13 +150,31 @@ def test_cap_profile_ends_and_tangents():
     # slope d(rise)/d(travel) at the end is O(step) in a one-sided difference: 0 in the limit
     assert np.all(rise[:, -1] - rise[:, -2] < 0.01 * (travel[:, -1] - travel[:, -2]))
     assert np.all(np.diff(rise, axis=1) >= -1e-12) and np.all(np.diff(travel, axis=1) >= -1e-12)
-    # the fillet: constant curvature 1 / rho = (1 - cos a) / H while it turns
+    # the fillet: its angle above the horizontal falls as a (1 - 3x^2 + 2x^3) of its
+    # arc-length fraction x, so the curvature is zero where it leaves and where it levels
     a = np.arctan2(1.5, 0.5)
-    rho = 1.5 / (1 - np.cos(a))
     x, y = travel[1], rise[1]
-    turning = x < rho * np.sin(a) - 1e-6
-    cx, cy = rho * np.sin(a), 1.5 - rho  # centre of the fillet
-    np.testing.assert_allclose(np.hypot(x[turning] - cx, y[turning] - cy), rho, rtol=1e-9)
+    seg = np.hypot(np.diff(x), np.diff(y))
+    ang = np.arctan2(np.diff(y), np.diff(x))
+    turning = y[1:] < 1.5 - 1e-9
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    S = arc[1:][turning].max()  # the fillet's length: where the rise reaches the height
+    xm = (0.5 * (arc[:-1] + arc[1:]) / S)[turning]
+    want = a * (1 - 3 * xm**2 + 2 * xm**3)
+    # (the fillet is tabulated at _FILLET_NODES and linear in between: a direction is off by
+    # at most one node's turn)
+    from slicerecon.lofting import _FILLET_NODES
+
+    np.testing.assert_allclose(ang[turning], want, atol=1.5 * a / (_FILLET_NODES - 1))
+    # no bend where it leaves or where it levels: over the first and the last 2 % of its
+    # length it turns by under 0.5 % of alpha (a fillet of constant curvature turns 2 %)
+    assert ang[turning][xm < 0.02].min() > a * (1 - 0.005)
+    assert ang[turning][xm > 0.98].max() < a * 0.005
+    # the cubic where the fillet does not fit: the same zero curvature at both ends
+    xq, yq = travel[2], rise[2]
+    angq = np.arctan2(np.diff(yq), np.diff(xq))
+    turn = np.abs(np.diff(angq))
+    assert turn[:5].max() < 0.05 * turn.max() and turn[-5:].max() < 0.05 * turn.max()
 
 
 @pytest.mark.parametrize("facing_up", [True, False])
