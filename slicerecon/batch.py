@@ -178,10 +178,10 @@ def probe_file(file: str, spacing=None) -> dict:
     to an RTSTRUCT, whose contours are in patient mm.
     """
     try:
-        if is_rtstruct(file):
-            from .dicom import read_rtstruct
+        from .dicom import rtstruct_of
 
-            rt = read_rtstruct(file)
+        rt = rtstruct_of(file)
+        if rt is not None:
             return {"kind": "rtstruct",
                     "labels": [int(r.number) for r in rt.rois if r.n_planes > 0],
                     "names": {int(r.number): str(r.name) for r in rt.rois},
@@ -212,11 +212,14 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
     try:
         from .meshio import write_mesh
 
-        if is_rtstruct(file):
-            from .cli import loft_roi
-            from .dicom import read_rtstruct, select_roi
+        from .dicom import rtstruct_of
 
-            roi = select_roi(read_rtstruct(file), int(label))
+        rt = rtstruct_of(file)  # the file read once: what it is and what it holds
+        if rt is not None:
+            from .cli import loft_roi
+            from .dicom import select_roi
+
+            roi = select_roi(rt, int(label))
             opts = {k: v for k, v in options.items() if k != "progress"}
             mesh = loft_roi(roi, method=method, **opts)
         else:

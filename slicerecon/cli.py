@@ -186,10 +186,11 @@ def _reconstruct_main(argv) -> int:
         from .scene import read_names_file
 
         names = read_names_file(args.names)
-    from .dicom import is_rtstruct
+    from .dicom import rtstruct_of
 
-    if is_rtstruct(args.input):
-        return _rtstruct_main(args, spec, src, scene=scene, names=names)
+    rt = rtstruct_of(args.input)
+    if rt is not None:
+        return _rtstruct_main(args, rt, spec, src, scene=scene, names=names)
     if args.roi is not None:
         raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
                               "(use --label N)")
@@ -215,11 +216,17 @@ def _reconstruct_main(argv) -> int:
     meshes = []
     for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
         meshes.append(reconstruct(volume, label=lab, method=args.method, **options))
-    return _write_outputs(args, meshes, scene=scene, names=names)
+    colors = None
+    if scene:
+        from .scene import colors_from_file
+
+        colors = colors_from_file(args.input) or None
+    return _write_outputs(args, meshes, scene=scene, names=names, colors=colors)
 
 
-def _write_outputs(args, meshes, *, scene, names) -> int:
-    """Name, map (``--ras``) and write the meshes: one file, one per label, or a scene."""
+def _write_outputs(args, meshes, *, scene, names, colors) -> int:
+    """Name, map (``--ras``) and write the meshes: one file, one per label, or a scene
+    (coloured by ``colors``, a dict label -> RGB, over the meshes' ``info["color"]``)."""
     from .mesh import Mesh
     from .meshio import write_mesh
 
@@ -228,11 +235,10 @@ def _write_outputs(args, meshes, *, scene, names) -> int:
             if m.info["label"] in names:
                 m.info["label_name"] = names[m.info["label"]]
     if scene:
-        from .scene import colors_from_file, write_scene
+        from .scene import write_scene
 
         # the scene writer maps to RAS itself and records the frame in the file
-        write_scene(meshes, args.output, colors=colors_from_file(args.input) or None,
-                    ras=args.ras)
+        write_scene(meshes, args.output, colors=colors, ras=args.ras)
         if not args.quiet:
             print(f"{args.output}: scene of {len(meshes)} label(s), "
                   f"{sum(m.n_faces for m in meshes)} faces, "
@@ -333,7 +339,8 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     -------
     Mesh
         Closed, outward surface in patient LPS mm; ``info`` has ``what`` ``"ROI"``,
-        ``label`` the ROI Number, ``label_name`` the ROI Name, ``method``, ``seconds``,
+        ``label`` the ROI Number, ``label_name`` the ROI Name, ``color`` its ROI Display
+        Colour ``(r, g, b)`` 0-255 where the file gives one, ``method``, ``seconds``,
         ``loft_line``, ``not_b_compatible`` and ``coordinates``.
 
     Raises
@@ -361,7 +368,8 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
                               f"checks ({'; '.join(verdict.problems())}); no voxel "
                               "fallback exists for contours: try --method linear or "
                               "--frames")
-    return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name,
+    colour = {} if roi.color is None else {"color": tuple(int(v) for v in roi.color)}
+    return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name, **colour,
                        "method": spec.name, "seconds": time.perf_counter() - t0,
                        "loft_line": summary.line(),
                        "not_b_compatible": [list(x) for x in summary.incompatible],
@@ -427,16 +435,15 @@ def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> l
     return loftable
 
 
-def _rtstruct_main(args, spec, src, *, scene, names) -> int:
+def _rtstruct_main(args, rt, spec, src, *, scene, names) -> int:
     """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
-    from .dicom import read_rtstruct
-
     contour_method(spec.name, src)
-    rois = rtstruct_rois(read_rtstruct(args.input), every=args.all_labels,
+    rois = rtstruct_rois(rt, every=args.all_labels,
                          roi=None if args.all_labels else args.roi)
     meshes = [loft_roi(roi, method=spec.name, frames=args.frames, cap=args.cap,
                        smooth=args.smooth) for roi in rois]
-    return _write_outputs(args, meshes, scene=scene, names=names)
+    # the ROI colours are in the meshes' info: the file is not read again for them
+    return _write_outputs(args, meshes, scene=scene, names=names, colors=None)
 
 
 # ---------------------------------------------------------------- other commands

@@ -37,6 +37,7 @@ __all__ = [
     "RTStruct",
     "DicomWarning",
     "read_rtstruct",
+    "rtstruct_of",
     "is_rtstruct",
     "select_roi",
     "read_dicom_seg",
@@ -485,12 +486,34 @@ def read_rtstruct(path) -> RTStruct:
     """
     p = Path(os.fspath(path))
     name = _name(p)
-    ds = _dcmread(p)
+    ds = _dcmread(p, stop_before_pixels=True)  # an RTSTRUCT has no pixels
     mod = _modality(ds)
     if mod != "RTSTRUCT":
         hint = ("; it is a DICOM SEG, read it as a volume (read_dicom_volume)" if mod == "SEG"
                 else "")
         raise InputFileError(f"{name}: not an RTSTRUCT (Modality {mod or 'missing'}){hint}")
+    return _guarded(name, "RTSTRUCT", _rtstruct_from, ds, p, name)
+
+
+def rtstruct_of(path) -> RTStruct | None:
+    """The structure set of ``path`` when it is a DICOM RTSTRUCT, else None; one read.
+
+    What :func:`is_rtstruct` decides, and :func:`read_rtstruct` of the same dataset when
+    it says yes: the commands call this instead of the two, so that the file is read once.
+
+    Raises
+    ------
+    InputFileError
+        As :func:`read_rtstruct`, for a DICOM file that cannot be read or an RTSTRUCT that
+        is malformed; a file that is not DICOM, or DICOM of another modality, gives None.
+    """
+    p = Path(os.fspath(path))
+    if not (p.is_file() and is_dicom_file(p)):
+        return None
+    ds = _dcmread(p, stop_before_pixels=True)
+    if _modality(ds) != "RTSTRUCT":
+        return None
+    name = _name(p)
     return _guarded(name, "RTSTRUCT", _rtstruct_from, ds, p, name)
 
 

@@ -461,15 +461,12 @@ def colors_from_file(path) -> dict[int, tuple[int, int, int]]:
     p = Path(path)
     if not p.exists():
         raise InputFileError(f"{p}: no such file or directory")
-    from .dicom import dicom_modality, is_dicom_file
+    from .dicom import is_dicom_file, rtstruct_of
 
     if p.is_file() and is_dicom_file(p):
-        if dicom_modality(p) != "RTSTRUCT":
-            return {}
-        from .dicom import read_rtstruct
-
-        return {int(r.number): tuple(int(v) for v in r.color)
-                for r in read_rtstruct(p).rois if r.color is not None}
+        rt = rtstruct_of(p)
+        return {} if rt is None else {int(r.number): tuple(int(v) for v in r.color)
+                                      for r in rt.rois if r.color is not None}
     name = p.name.lower()
     if not name.endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".mha", ".mhd")):
         return {}

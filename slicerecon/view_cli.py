@@ -65,19 +65,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     """Reconstruct a stack (or loft an RTSTRUCT): one Mesh per label, with colours where known."""
-    from .dicom import is_rtstruct
+    from .dicom import rtstruct_of
     from .mesh import Mesh
     from .reconstruct import reconstruct
 
     src = path.name
-    if is_rtstruct(path):
+    rt = rtstruct_of(path)
+    if rt is not None:
         from .cli import contour_method, loft_roi, rtstruct_rois
-        from .dicom import read_rtstruct
 
         contour_method(method, src)
-        rois = rtstruct_rois(read_rtstruct(path), numbers=label, every=label is None)
-        file_colors = {r.number: tuple(int(v) for v in r.color)
-                       for r in rois if r.color is not None}
+        rois = rtstruct_rois(rt, numbers=label, every=label is None)
+        file_colors = {}  # loft_roi puts each ROI's colour in its mesh's info
         jobs = [(r.number, r.name, lambda r=r: loft_roi(r, method=method)) for r in rois]
     else:
         from .scene import colors_from_file

@@ -446,6 +446,58 @@ def test_select_roi(body_rtstruct):
         select_roi(rs, 5)
 
 
+def test_rtstruct_of_reads_the_file_once(body_rtstruct, tmp_path, monkeypatch):
+    """``rtstruct_of``: the structure set ``read_rtstruct`` gives, from one read of the file;
+    None for a SEG, a NIfTI or a folder; the CLI, view and batch go through it."""
+    import pydicom
+
+    from slicerecon import cli
+    from slicerecon.batch import probe_file
+    from slicerecon.dicom import rtstruct_of
+
+    reads = []
+    real = pydicom.dcmread
+
+    def counting(*a, **k):
+        reads.append(a[0])
+        return real(*a, **k)
+
+    monkeypatch.setattr(pydicom, "dcmread", counting)
+    with pytest.warns(DicomWarning):
+        rt, ref = rtstruct_of(body_rtstruct), read_rtstruct(body_rtstruct)
+    assert len(reads) == 2
+    assert [(r.number, r.name, r.color, r.n_planes, r.n_contours) for r in rt.rois] == \
+        [(r.number, r.name, r.color, r.n_planes, r.n_contours) for r in ref.rois]
+    for a, b in zip(rt.rois[0].loops, ref.rois[0].loops):
+        for la, lb in zip(a, b):
+            np.testing.assert_array_equal(la, lb)
+    seg = make_seg(tmp_path / "seg.dcm", [(1, (0, 0, 0), np.ones((8, 8)))])
+    (tmp_path / "x.nii.gz").write_bytes(b"not dicom")
+    assert rtstruct_of(seg) is None and rtstruct_of(tmp_path / "x.nii.gz") is None
+    assert rtstruct_of(tmp_path) is None
+    # one read per command: the CLI's scene (colours from the ROIs) and batch's probe
+    reads.clear()
+    with pytest.warns(DicomWarning):
+        assert probe_file(str(body_rtstruct))["kind"] == "rtstruct"
+    assert len(reads) == 1
+    tall = make_rtstruct(tmp_path / "tall.dcm", [
+        {"number": 2, "name": "Tall", "color": (9, 99, 199),
+         "contours": [("CLOSED_PLANAR", circle(4.0, n=48, z=z)) for z in (0.0, 2.0)]}])
+    reads.clear()
+    out = tmp_path / "s.vtp"
+    assert cli.main([str(tall), "-o", str(out), "--scene", "--method", "linear", "-q"]) == 0
+    assert len(reads) == 1
+    from slicerecon.scene import read_scene
+
+    (m,) = read_scene(out)
+    assert (m.info["label"], m.info["label_name"], m.info["color"]) == (2, "Tall", (9, 99, 199))
+    bad = tmp_path / "corrupt.dcm"
+    data = tall.read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputFileError, match="^corrupt.dcm: (cannot read|malformed or truncated)"):
+        rtstruct_of(bad)
+
+
 def test_rtstruct_ambiguous_name(tmp_path):
     disk = [("CLOSED_PLANAR", circle(3.0, z=0.0)), ("CLOSED_PLANAR", circle(3.0, z=1.0))]
     p = make_rtstruct(tmp_path / "twice.dcm", [{"number": 1, "name": "GTV", "contours": disk},
