@@ -15,6 +15,11 @@ angles measured (:func:`slicerecon.metrics.dihedral_angles`).  Three figures per
 ``rows / others``
     Other horizontal edges over the non-horizontal ones: what the triangulation alone
     gives (a surface with no crease at all has ``crease`` close to this).
+``worst slice``
+    The largest, over the slices, of the mean dihedral angle across a slice's edges over
+    the mean across the nearest rows of horizontal edges just below and above it: the
+    crease where it is, with the rest of the surface out of the comparison (1 or less:
+    the slice bends no more than its neighbourhood).
 
 A reference row lofts exact circles of a sphere of radius 20 mm at 4 mm slices (no pixels,
 no smoothing), so that what the data add can be told from what the method does.
@@ -69,6 +74,25 @@ def crease_figures(V, F, z_slices, tol=1e-9):
             float(ang[rows].mean() / ang[~flat].mean()) if rows.any() else float("nan"))
 
 
+def worst_slice(V, F, z_slices, tol=1e-9):
+    """Largest ratio of a slice's mean dihedral angle to that of its neighbouring rows."""
+    edges, ang = dihedral_angles(V, F)
+    z = V[edges, 2]
+    flat = np.abs(z[:, 0] - z[:, 1]) < tol
+    zl, a = z[flat, 0], ang[flat]
+    levels = np.unique(np.round(zl, 9))
+    ratios = []
+    for zk in z_slices:
+        i = int(np.argmin(np.abs(levels - zk)))
+        nb = [levels[j] for j in (i - 1, i + 1) if 0 <= j < len(levels)]
+        on = np.abs(zl - zk) < tol
+        if not on.any() or not nb:  # a slice with no horizontal edge (static walls only)
+            continue
+        rows = np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb])
+        ratios.append(float(a[on].mean() / rows))
+    return max(ratios) if ratios else float("nan")
+
+
 def sphere_circles(radius=20.0, dz=4.0, h=1.0) -> StackContours:
     zs = np.arange(-radius + dz / 2, radius, dz)
     slices = []
@@ -99,10 +123,11 @@ def main(argv=None) -> int:
         for m in args.methods:
             V, F, summary = loft_stack(stack, method=m)
             c, vr, ro = crease_figures(V, F, z)
+            ws = worst_slice(V, F, z)
             ok = check_mesh(V, F, self_intersections=False).ok
             rows.append({"case": name, "file": file, "method": m, "crease": c, "vs_rows": vr,
-                         "rows_over_others": ro, "treatments": summary.line(), "closed": ok})
-            print(f"{name:45s} {m:9s} crease {c:5.2f}  vs rows {vr:5.2f}  rows/others {ro:5.2f}  "
+                         "rows_over_others": ro, "worst_slice": ws, "treatments": summary.line(), "closed": ok})
+            print(f"{name:45s} {m:9s} crease {c:5.2f}  vs rows {vr:5.2f}  rows/others {ro:5.2f}  worst slice {ws:5.2f}  "
                   f"{summary.line()}", flush=True)
     total = time.perf_counter() - t0
     date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -115,17 +140,19 @@ def main(argv=None) -> int:
              "slice planes / mean across all other edges (the target: at most "
              f"{TARGET} on the sphere and the tilted ellipsoid at 4 mm); **vs rows** = the same over "
              "the other horizontal edges (the slabs' rows); **rows / others** = those rows over the "
-             "non-horizontal edges, what the triangulation alone gives.", ""]
+             "non-horizontal edges, what the triangulation alone gives; **worst slice** = the largest, "
+             "over the slices, of a slice's mean dihedral angle over that of the rows just below "
+             "and above it (the crease where it is).", ""]
     for t in TARGET_STACKS:
         for r in rows:
             if r["file"] == t and r["method"] == "circular":
                 met = "meets" if r["crease"] <= TARGET else "misses"
                 lines.append(f"- **{t}, circular: crease {r['crease']:.2f}** ({met} the target {TARGET}).")
-    lines += ["", "| case | method | crease | vs rows | rows / others | treatments |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| case | method | crease | vs rows | rows / others | worst slice | treatments |",
+              "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['case']} | {r['method']} | {r['crease']:.2f} | {r['vs_rows']:.2f} | "
-                     f"{r['rows_over_others']:.2f} | {r['treatments']} |")
+                     f"{r['rows_over_others']:.2f} | {r['worst_slice']:.2f} | {r['treatments']} |")
     args.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
