@@ -89,7 +89,11 @@ def worst_slice(V, F, z_slices, tol=1e-9):
         if not on.any() or not nb:  # a slice with no horizontal edge (static walls only)
             continue
         rows = np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb])
-        ratios.append(float(a[on].mean() / rows))
+        bend = float(a[on].mean())
+        if rows > 0:
+            ratios.append(bend / float(rows))
+        elif bend > 1e-12:  # a bend between straight walls
+            ratios.append(float("inf"))
     return max(ratios) if ratios else float("nan")
 
 
