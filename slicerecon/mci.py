@@ -22,9 +22,8 @@ import warnings
 import numpy as np
 
 from .errors import SpacingError, VolumeError
-from .tolerances import FINE_GRID_REL
 from .volume import validate_spacing
-from .volumetric import label_bbox, marching_cubes_mesh
+from .volumetric import fine_steps, label_bbox, marching_cubes_mesh
 
 __all__ = ["available", "fine_steps", "fill_between_slices", "morphological_contour_interpolation"]
 
@@ -44,36 +43,6 @@ def available() -> bool:
     if spec is None or not spec.submodule_search_locations:
         return False
     return any(os.path.isfile(os.path.join(d, _MODULE_FILE)) for d in spec.submodule_search_locations)
-
-
-def fine_steps(dz: float, fine_dz: float) -> int:
-    """Number ``n`` of fine slices per slice gap: the fine spacing is ``dz / n``.
-
-    Parameters
-    ----------
-    dz : float
-        Distance between the original slice centres, mm.
-    fine_dz : float
-        Wanted spacing of the fine grid, mm.
-
-    Returns
-    -------
-    int
-        ``round(dz / fine_dz)`` when ``dz`` is an integer multiple of ``fine_dz`` (up to
-        ``FINE_GRID_REL``), else ``ceil(dz / fine_dz)``; at least 1.  So the fine spacing
-        ``dz / n`` is ``fine_dz`` itself when it divides ``dz``, and otherwise the largest
-        spacing below ``fine_dz`` that does, which keeps every original slice on the fine grid.
-
-    Examples
-    --------
-    >>> fine_steps(4.0, 1.0), fine_steps(5.0, 0.78), fine_steps(1.0, 2.0)
-    (4, 7, 1)
-    """
-    ratio = float(dz) / float(fine_dz)
-    n = round(ratio)
-    if abs(ratio - n) > FINE_GRID_REL * ratio:
-        n = math.ceil(ratio)
-    return max(1, int(n))
 
 
 def _check_inputs(mask, spacing, fine_dz):

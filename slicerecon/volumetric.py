@@ -8,13 +8,46 @@ moves it to the physical frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import VolumeError
 from .mesh import signed_volume, flip_faces
+from .tolerances import FINE_GRID_REL
 
-__all__ = ["marching_cubes_mesh", "label_bbox", "smooth_windowed_sinc", "shape_based_interpolation",
+__all__ = ["fine_steps", "marching_cubes_mesh", "label_bbox", "smooth_windowed_sinc", "shape_based_interpolation",
            "drop_cancelling_faces"]
+
+
+def fine_steps(dz: float, fine_dz: float) -> int:
+    """Number ``n`` of fine slices per slice gap: the fine spacing is ``dz / n``.
+
+    Parameters
+    ----------
+    dz : float
+        Distance between the original slice centres, mm.
+    fine_dz : float
+        Wanted spacing of the fine grid, mm.
+
+    Returns
+    -------
+    int
+        ``round(dz / fine_dz)`` when ``dz`` is an integer multiple of ``fine_dz`` (up to
+        ``FINE_GRID_REL``), else ``ceil(dz / fine_dz)``; at least 1.  So the fine spacing
+        ``dz / n`` is ``fine_dz`` itself when it divides ``dz``, and otherwise the largest
+        spacing below ``fine_dz`` that does, which keeps every original slice on the fine grid.
+
+    Examples
+    --------
+    >>> fine_steps(4.0, 1.0), fine_steps(5.0, 0.78), fine_steps(1.0, 2.0)
+    (4, 7, 1)
+    """
+    ratio = float(dz) / float(fine_dz)
+    n = round(ratio)
+    if abs(ratio - n) > FINE_GRID_REL * ratio:
+        n = math.ceil(ratio)
+    return max(1, int(n))
 
 
 def label_bbox(mask: np.ndarray):
@@ -180,7 +213,9 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
     mask : (Z, Y, X) bool
     spacing : (dz, dy, dx) float, mm
     dz_out : float, optional
-        Spacing of the interpolated slices; default the smaller in-plane spacing.
+        Wanted spacing of the interpolated slices, mm; default the smaller in-plane
+        spacing.  The spacing used is ``dz / n`` with ``n = fine_steps(dz, dz_out)``, so
+        that every original slice lies on the fine grid.
 
     Returns
     -------
@@ -215,16 +250,16 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
             sdf[k] = np.where(sl, inside - half, half - outside)
         else:
             sdf[k] = -1e3
-    dz_out = float(dz_out) if dz_out else min(dx, dy)
-    n_out = int(np.ceil((m.shape[0] - 1) * dz / dz_out)) + 1
-    zq = np.linspace(0.0, m.shape[0] - 1, n_out)
-    k0 = np.clip(np.floor(zq).astype(int), 0, m.shape[0] - 2)
-    w = (zq - k0).astype(np.float32)[:, None, None]
+    n = fine_steps(dz, float(dz_out) if dz_out else min(dx, dy))
+    # n fine steps per slice gap: slice k is fine slice k n, weight 0 on it
+    zq = np.arange((m.shape[0] - 1) * n + 1)
+    k0 = np.minimum(zq // n, m.shape[0] - 2)
+    w = ((zq - k0 * n) / n).astype(np.float32)[:, None, None]
     fine = (1 - w) * sdf[k0] + w * sdf[k0 + 1]
     fine = np.pad(fine, ((1, 1), (0, 0), (0, 0)), constant_values=-1e3)
     from skimage.measure import marching_cubes
 
-    dz_fine = (m.shape[0] - 1) * dz / (n_out - 1)
+    dz_fine = dz / n
     verts, faces, _, _ = marching_cubes(fine, level=0.0, spacing=(dz_fine, dy, dx),
                                         allow_degenerate=False)
     verts[:, 0] -= dz_fine  # the z pad

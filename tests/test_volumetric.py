@@ -88,6 +88,31 @@ def test_sbi_sphere_thick_slices():
     assert V[:, 2].min() < zc[0] and V[:, 2].max() > zc[-1]
 
 
+def test_sbi_fine_grid_holds_every_original_slice():
+    """SBI's fine grid is ``dz / n`` with ``n = fine_steps(dz, dz_out)`` per gap, the grid
+    ``mci`` uses: every slice is a fine plane, so the surface crosses each slice plane on
+    that slice's own distance map.  (At 5 mm slices and 0.78 mm pixels a grid of
+    ``ceil(13 * 5 / 0.78) = 84`` steps over the 13 gaps had only the end slices on it.)
+    Widths that change from slice to slice (a cone): on each slice plane, the surface's
+    vertices lie on that slice's circle, within a pixel."""
+    from slicerecon.mci import fine_steps as mci_fine_steps
+    from slicerecon.volumetric import fine_steps
+
+    assert mci_fine_steps is fine_steps
+    dz, d = 5.0, 0.78
+    z, y, x = np.mgrid[:12, :90, :90]
+    radius = 6.0 + 1.5 * z  # mm, per slice, at most 22.5 of the 34.3 to the image's edge
+    c = 45 * d  # the centre, on a pixel centre
+    m = np.hypot(x * d - c, y * d - c) <= radius
+    V, F = shape_based_interpolation(m, (dz, d, d))
+    assert _closed_outward(V, F)
+    for k in range(12):
+        on = np.abs(V[:, 2] - k * dz) < 1e-4  # marching cubes gives float32 vertices
+        assert on.sum() > 20, k
+        r = np.hypot(V[on, 0] - c, V[on, 1] - c)
+        assert np.all(np.abs(r - radius[k, 0, 0]) < d), (k, np.abs(r - radius[k, 0, 0]).max())
+
+
 def test_empty_mask_errors():
     with pytest.raises(VolumeError, match="empty"):
         marching_cubes_mesh(np.zeros((3, 3, 3), bool), (1, 1, 1))
