@@ -826,8 +826,11 @@ _META_COMPRESSED = re.compile(rb"^[ \t]*CompressedData[ \t]*=[ \t]*(\w+)", re.M)
 _META_SIZE = re.compile(rb"^[ \t]*CompressedDataSize[ \t]*=[ \t]*(\d+)[ \t]*\r?$", re.M)
 
 
-def _metaimage_repair(p: Path, name: str, tmp: Path) -> Path:
-    """The MetaImage to read: ``p``, or a copy in ``tmp`` whose ``CompressedDataSize`` is right.
+def _metaimage_repair(p: Path, name: str, stack) -> Path:
+    """The MetaImage to read: ``p``, or a copy whose ``CompressedDataSize`` is right.
+
+    The copy goes in a temporary folder that ``stack`` (a :class:`contextlib.ExitStack`)
+    removes when it closes; no folder is made when the header is right.
 
     SimpleITK inflates exactly the ``CompressedDataSize`` bytes the header declares and
     leaves the rest of the image as it found the memory.  A header that understates the
@@ -866,6 +869,9 @@ def _metaimage_repair(p: Path, name: str, tmp: Path) -> Path:
                              f"bytes but the compressed data holds {actual}: the file is "
                              "truncated")
     header = head[:size.start(1)] + str(actual).encode() + head[size.end(1):where.start(1)]
+    import tempfile
+
+    tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slicerecon-")))
     if target == "LOCAL":
         out = tmp / "image.mha"
         with open(p, "rb") as src, open(out, "wb") as dst:
@@ -880,12 +886,12 @@ def _metaimage_repair(p: Path, name: str, tmp: Path) -> Path:
 
 
 def _read_itk(p: Path, name: str) -> dict:
-    import tempfile
+    from contextlib import ExitStack
 
     import SimpleITK as sitk
 
-    with tempfile.TemporaryDirectory(prefix="slicerecon-") as tmp:
-        src = _metaimage_repair(p, name, Path(tmp)) \
+    with ExitStack() as stack:  # a temporary folder only for a MetaImage that needs repair
+        src = _metaimage_repair(p, name, stack) \
             if p.suffix.lower() in (".mha", ".mhd") else p
         try:
             img = sitk.ReadImage(os.fspath(src))

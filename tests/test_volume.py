@@ -772,3 +772,49 @@ def test_real_ibsi_masks():
     sts = read_volume(real("ibsi_sts001/CT_mask.nii.gz"))
     assert sts.shape == (59, 202, 198)
     assert sts.spacing == pytest.approx((3.27, 0.976562, 0.976562), rel=1e-6)
+
+
+# ---- MetaImage with a wrong CompressedDataSize -----------------------------------------
+
+
+@pytest.mark.parametrize("detached", [False, True])
+def test_metaimage_compressed_size_repair_and_no_temp_folder_otherwise(tmp_path, monkeypatch,
+                                                                       detached):
+    """A header that understates ``CompressedDataSize`` (as the frog tissue file does) is
+    read through a corrected copy in a temporary folder and gives the labels written; a
+    right header is read as it is, with no temporary folder; one that overstates it (the
+    data is cut short) is a one-line error."""
+    import re
+    import tempfile
+
+    made = []
+    real = tempfile.TemporaryDirectory
+
+    def counting(*a, **k):
+        made.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(tempfile, "TemporaryDirectory", counting)
+    labels = (np.random.default_rng(1).random((5, 16, 16)) * 4).astype(np.uint8)
+    labels[0, 0, 0] = 1
+    path = tmp_path / ("a.mhd" if detached else "a.mha")
+    sitk.WriteImage(sitk.GetImageFromArray(labels), str(path), useCompression=True)
+    np.testing.assert_array_equal(read_volume(path).labels, labels)
+    assert made == [], "a right header needs no temporary folder"
+    head = path.read_bytes()
+    size = int(re.search(rb"CompressedDataSize = (\d+)", head).group(1))
+    for declared, ok in ((size - 7, True), (size + 7, False)):
+        edited = head.replace(b"CompressedDataSize = %d" % size,
+                              b"CompressedDataSize = %d" % declared)
+        path.write_bytes(edited)
+        made.clear()
+        if ok:
+            np.testing.assert_array_equal(read_volume(path).labels, labels)
+            assert made == [1]
+        else:
+            with pytest.raises(InputFileError, match=rf"{path.name}: the header declares "
+                                                     rf"CompressedDataSize = {declared}"):
+                read_volume(path)
+            assert made == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["a.mhd", "a.zraw"] if detached else ["a.mha"])
