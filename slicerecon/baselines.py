@@ -51,7 +51,8 @@ from .ballmap import Compatibility, Failure, _runs, prepare_pair
 from .curves import (as_curve, closest_points, cumulative_length, curve_length, normals,
                      point_in_polygon, resample)
 from .errors import CompatibilityError, CurveError
-from .morphs import (DEFAULT_MIN_SAMPLES, Morph, MorphSpec, SampledPaths, _prepare, register)
+from .morphs import (Morph, MorphSpec, SampledPaths, _check_closed, _prepare, _resample_pair,
+                     _sample_count, register)
 from .paths import make_path
 from .tolerances import (ABS_ZERO, CP_JUMP_RATIO, HP_MIN_LINK, MONOTONE_REL, OVERLAP_REL)
 
@@ -162,44 +163,24 @@ class FramePaths(SampledPaths):
 # inputs
 
 
-def _count(L, h, closed):
-    k = int(round(L / h))
-    return max(3, k) if closed else max(2, k + 1)
-
-
 def _inputs(P, Q, closed, samples, names, *, equal):
     """Validated, resampled, commonly oriented curves.
 
     ``equal``: the same number of uniform arc-length samples on both curves (LI, CI, LB);
-    otherwise a common spacing (CP, HP), as for the b-morphs.
+    otherwise a common spacing (CP, HP), as for the b-morphs (:func:`morphs._resample_pair`).
     """
     P, Q, closed = _prepare(P, Q, closed, False, names)
-    cp, cq = closed
-    for name, c, cl in ((names[0], P, cp), (names[1], Q, cq)):
-        as_curve(c, name=name, closed=cl)
-    if cp != cq:
+    _check_closed(P, Q, closed, names)
+    if closed[0] != closed[1]:
         prepare_pair(P, Q, closed=closed, names=names)  # raises: a loop with a stroke
-    closed = cp
-    resampled = not (samples is False or (samples == 0 and not isinstance(samples, bool)))
+    resampled = not (samples is False or samples == 0)
     if resampled:
-        LP, LQ = curve_length(P, closed=closed), curve_length(Q, closed=closed)
-        if samples is None:
-            h = min(LP / max(len(P), DEFAULT_MIN_SAMPLES), LQ / max(len(Q), DEFAULT_MIN_SAMPLES))
-            if equal:
-                n = max(_count(LP, h, closed), _count(LQ, h, closed))
-                P, Q = resample(P, n=n, closed=closed), resample(Q, n=n, closed=closed)
-            else:
-                P, Q = resample(P, spacing=h, closed=closed), resample(Q, spacing=h, closed=closed)
-        else:
-            n = int(samples)
-            if n < (3 if closed else 2):
-                raise CurveError(f"samples must be >= 3 for loops and >= 2 for strokes; got {samples}")
-            P, Q = resample(P, n=n, closed=closed), resample(Q, n=n, closed=closed)
+        P, Q = _resample_pair(P, Q, closed, samples, equal=equal)
     elif equal and len(P) != len(Q):
         n = max(len(P), len(Q))
-        P, Q = resample(P, n=n, closed=closed), resample(Q, n=n, closed=closed)
+        P, Q = resample(P, n=n, closed=closed[0]), resample(Q, n=n, closed=closed[0])
         resampled = True
-    P, Q, closed, _ = prepare_pair(P, Q, closed=closed, names=names)
+    P, Q, closed, _ = prepare_pair(P, Q, closed=closed[0], names=names)
     return P, Q, closed, resampled
 
 
@@ -367,8 +348,8 @@ def _pieces_equal(pieces, h):
     """Each stroke pair resampled to a common count at spacing about ``h``."""
     out = []
     for a, b in pieces:
-        n = max(_count(curve_length(a, closed=False), h, False),
-                _count(curve_length(b, closed=False), h, False))
+        n = max(_sample_count(curve_length(a, closed=False), h, False),
+                _sample_count(curve_length(b, closed=False), h, False))
         ra, rb = resample(a, n=n, closed=False), resample(b, n=n, closed=False)
         rb[0], rb[-1] = ra[0], ra[-1]
         out.append((ra, rb))
@@ -1059,8 +1040,8 @@ def heat_propagation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Mo
     else:
         fr, ps, qs = [], [], []
         for a, b in pieces:
-            na = _count(curve_length(a, closed=False), h, False)
-            nb = _count(curve_length(b, closed=False), h, False)
+            na = _sample_count(curve_length(a, closed=False), h, False)
+            nb = _sample_count(curve_length(b, closed=False), h, False)
             ra, rb = resample(a, n=na, closed=False), resample(b, n=nb, closed=False)
             rb[0], rb[-1] = ra[0], ra[-1]
             fr.append(_trace_piece(ra, rb, False, grid))

@@ -240,30 +240,57 @@ def infer_closed(P: np.ndarray, Q: np.ndarray):
 
 
 def _prepare(P, Q, closed, samples, names):
+    """Validated curves and their closedness, resampled as ``samples`` says
+    (:func:`_resample_pair`; ``False`` or ``0``: as given, without the closedness check)."""
     P = as_curve(P, name=names[0])
     Q = as_curve(Q, name=names[1])
     if closed is None:
         P, Q, closed = infer_closed(P, Q)
     elif isinstance(closed, (bool, np.bool_)):
         closed = (bool(closed), bool(closed))
-    cp, cq = closed
     if samples is False or samples == 0:
         return P, Q, closed
-    for name, c, cl in ((names[0], P, cp), (names[1], Q, cq)):
+    _check_closed(P, Q, closed, names)
+    P, Q = _resample_pair(P, Q, closed, samples)
+    return P, Q, closed
+
+
+def _check_closed(P, Q, closed, names) -> None:
+    """Each curve valid as the loop or stroke ``closed`` says (:func:`as_curve` raises)."""
+    for name, c, cl in ((names[0], P, closed[0]), (names[1], Q, closed[1])):
         as_curve(c, name=name, closed=cl)
+
+
+def _sample_count(L: float, h: float, closed: bool) -> int:
+    """Samples of a curve of length ``L`` at spacing about ``h``: at least 3 on a loop, 2 on a stroke."""
+    k = int(round(L / h))
+    return max(3, k) if closed else max(2, k + 1)
+
+
+def _resample_pair(P, Q, closed, samples, *, equal: bool = False):
+    """``P`` and ``Q`` resampled uniformly in arc length, as every morph samples them.
+
+    ``samples`` None: at the finer of the two input spacings, with at least
+    ``DEFAULT_MIN_SAMPLES`` samples per curve; with ``equal``, the same count on both (the
+    larger).  An int: that many samples on each.
+
+    Raises
+    ------
+    CurveError
+        An int ``samples`` below 3 for loops or 2 for strokes.
+    """
+    cp, cq = closed
     if samples is None:
-        # dense, uniform: the finer input spacing, and at least DEFAULT_MIN_SAMPLES per curve
         LP, LQ = curve_length(P, closed=cp), curve_length(Q, closed=cq)
         h = min(LP / max(len(P), DEFAULT_MIN_SAMPLES), LQ / max(len(Q), DEFAULT_MIN_SAMPLES))
-        P = resample(P, spacing=h, closed=cp)
-        Q = resample(Q, spacing=h, closed=cq)
+        if not equal:
+            return resample(P, spacing=h, closed=cp), resample(Q, spacing=h, closed=cq)
+        n = max(_sample_count(LP, h, cp), _sample_count(LQ, h, cq))
     else:
         n = int(samples)
         if n < (3 if cp else 2):
             raise CurveError(f"samples must be >= 3 for loops and >= 2 for strokes; got {samples}")
-        P = resample(P, n=n, closed=cp)
-        Q = resample(Q, n=n, closed=cq)
-    return P, Q, closed
+    return resample(P, n=n, closed=cp), resample(Q, n=n, closed=cq)
 
 
 def _bmorph_factory(kind: str):

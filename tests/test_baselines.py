@@ -71,6 +71,31 @@ def test_registered_with_the_b_morph_signature():
         assert mo.path.point_along(np.full((40, 3), 1.0)).shape == (40, 3, 2)
 
 
+def test_default_sampling_is_the_b_morphs():
+    """With ``samples=None`` every morph samples the curves alike: the spacing-based
+    baselines (cp, hp) at the b-morphs' spacing (the finer input spacing, at least
+    ``DEFAULT_MIN_SAMPLES`` per curve), the count-based ones (li, ci, lb) with the larger of
+    the two counts that spacing gives; ``samples=n`` puts n samples on each."""
+    from slicerecon.curves import curve_length
+    from slicerecon.morphs import DEFAULT_MIN_SAMPLES
+
+    P, Q = circle(40, 3.0), circle(300, 5.0, (0.4, 0.1))  # Q spaced 0.105, P 0.47 mm
+    h = min(curve_length(P, closed=True) / max(40, DEFAULT_MIN_SAMPLES),
+            curve_length(Q, closed=True) / 300)
+    nP = round(curve_length(P, closed=True) / h)
+    nQ = round(curve_length(Q, closed=True) / h)
+    for name in ("cp", "hp", "linear"):
+        mo = correspond(P, Q, method=name)
+        assert mo.resampled
+        assert (len(mo.P), len(mo.Q)) == (nP, nQ), name
+    for name in ("li", "ci", "lb"):
+        mo = correspond(P, Q, method=name)
+        assert len(mo.P) == len(mo.Q) == max(nP, nQ), name
+    for name in ("cp", "li", "linear"):
+        mo = correspond(P, Q, method=name, samples=64)
+        assert len(mo.P) == len(mo.Q) == 64, name
+
+
 def test_best_cyclic_shift_agrees_with_brute_force():
     rng = np.random.default_rng(3)
     for n in (3, 17, 64):
