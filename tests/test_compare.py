@@ -58,14 +58,14 @@ def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
             assert np.isfinite(r["values"][k])
         assert r["values"]["seconds"] > 0
         assert r["compatibility"] == "b-compatible"
+        for f in r["files"]:
+            assert _is_png(tmp_path / f.split("/")[-1])
     # strokes: every morph measured at u = min(L_P, L_Q) / DEFAULT_SAMPLES of the open curves
     from slicerecon.curves import curve_length
     from slicerecon.measures import DEFAULT_SAMPLES
 
     u = min(curve_length(P, closed=False), curve_length(Q, closed=False)) / DEFAULT_SAMPLES
     assert saved["sampling"]["spacing"] == pytest.approx(u, rel=1e-12)
-        for f in r["files"]:
-            assert _is_png(tmp_path / f.split("/")[-1])
     # the circular b-morph between mirror S-strokes has (nearly) no distortion, the linear some
     lin, cir = saved["records"]
     assert cir["values"]["distortion"] < 0.1 * lin["values"]["distortion"]
