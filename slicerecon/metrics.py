@@ -519,6 +519,60 @@ def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
                     fa <= DEGENERATE_AREA_REL * mean_edge**2, repeated, int(same.sum()))
 
 
+#: Faces per pymeshlab call in :func:`self_intersecting_faces`; larger meshes are cut into
+#: boxes of about this many faces (pymeshlab's uniform grid gets slower per face as the mesh
+#: grows, and more so for a sparse subset of a large mesh).
+_SI_CHUNK = 6000
+
+
+def _box_chunks(lo: np.ndarray, hi: np.ndarray, target: int) -> list[np.ndarray]:
+    """Sets of faces such that any two faces whose bounding boxes meet share a set.
+
+    ``lo``, ``hi`` are the ``(m, 3)`` corners of the faces' boxes.  Space is cut into a
+    grid of equal cubic blocks, of a side that puts about ``target`` faces of mean area in
+    a block crossed by the surface, and each face goes to every block its box reaches,
+    widened by a relative ``1e-6`` of the coordinates (most faces lie in one block).  Two
+    boxes that meet share a point, and the block that holds it holds both faces.  Each set
+    is in increasing face order; empty blocks give no set.
+    """
+    m = len(lo)
+    eps = 1e-6 * max(-float(lo.min()), float(hi.max()), 1.0)
+    origin = lo.min(axis=0) - eps
+    ext = hi.max(axis=0) + eps - origin
+    # the faces' mean box size stands for their size; about `target` of them per block face
+    size = float(np.mean(np.max(hi - lo, axis=1)))
+    side = max(size * np.sqrt(target), float(ext.max()) / 64, 1e-300)
+    dims = np.maximum(np.ceil(ext / side).astype(np.int64), 1)
+    b0 = np.clip(((lo - eps - origin) // side).astype(np.int64), 0, dims - 1)
+    b1 = np.clip(((hi + eps - origin) // side).astype(np.int64), 0, dims - 1)
+    blk = (b0[:, 0] * dims[1] + b0[:, 1]) * dims[2] + b0[:, 2]
+    multi = np.flatnonzero(np.any(b1 != b0, axis=1))
+    if multi.size:
+        # the faces that reach into more than one block: the k-th block of a face's range,
+        # k in [1, reps), decoded in the mixed radix of the range's sides
+        span = b1[multi] - b0[multi] + 1
+        reps = span.prod(axis=1)
+        row = np.repeat(np.arange(len(multi)), reps - 1)
+        k = np.arange(len(row)) - np.repeat(np.cumsum(reps - 1) - (reps - 1), reps - 1) + 1
+        sp = span[row]
+        c = np.stack([k // (sp[:, 2] * sp[:, 1]), (k // sp[:, 2]) % sp[:, 1], k % sp[:, 2]], axis=1)
+        c += b0[multi][row]
+        blk = np.concatenate([blk, (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]])
+        face = np.concatenate([np.arange(m), multi[row]])
+    else:
+        face = np.arange(m)
+    key = np.sort(blk * m + face)  # by block, then by face
+    blk, face = key // m, key % m
+    cuts = np.flatnonzero(blk[1:] != blk[:-1]) + 1
+    return np.split(face, cuts)
+
+
+def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    ms = _meshset(V, F)
+    ms.compute_selection_by_self_intersections_per_face()
+    return np.flatnonzero(ms.current_mesh().face_selection_array())
+
+
 def self_intersecting_faces(V, F) -> np.ndarray:
     """Indices of the faces that cross another face of the same mesh, by pymeshlab.
 
@@ -538,6 +592,17 @@ def self_intersecting_faces(V, F) -> np.ndarray:
         elsewhere.  Not reported: two faces sharing an edge, even when folded flat onto
         each other, and exact duplicates (:func:`check_mesh` counts those separately).
 
+    Notes
+    -----
+    pymeshlab tests every pair of faces whose bounding boxes meet, each pair on its own
+    (the verdict depends on the two triangles and on which vertices they share, with the
+    face that comes first in ``F`` first).  A mesh of more than ``_SI_CHUNK`` faces is
+    therefore cut into boxes (:func:`_box_chunks`) such that every such pair lies together
+    in at least one box; each box is tested as a mesh of its own faces in their order in
+    ``F`` (and their vertices, unmoved), and the selections are merged: the same faces as
+    one call on the whole mesh, faster because pymeshlab's uniform grid then holds fewer
+    faces per cell.
+
     Examples
     --------
     >>> V = [[0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 0.5, -1], [0.5, 1, 1]]
@@ -545,9 +610,17 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     [0, 1]
     """
     V, F = as_mesh(V, F)
-    ms = _meshset(V, F)
-    ms.compute_selection_by_self_intersections_per_face()
-    return np.flatnonzero(ms.current_mesh().face_selection_array()).astype(np.int64)
+    if len(F) <= _SI_CHUNK:
+        return _self_intersecting(V, F).astype(np.int64)
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    parts = _box_chunks(lo, hi, _SI_CHUNK)
+    hit = np.zeros(len(F), dtype=bool)
+    for ids in parts:
+        used, sub = np.unique(F[ids], return_inverse=True)
+        hit[ids[_self_intersecting(V[used], sub.reshape(-1, 3))]] = True
+    return np.flatnonzero(hit).astype(np.int64)
 
 
 def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray:

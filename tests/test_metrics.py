@@ -1041,3 +1041,54 @@ def test_edge_table_matches_a_row_unique_reference(seed):
         seen[t] = seen.get(t, 0) + 1
     np.testing.assert_array_equal(d.repeated, [seen[t] > 1 for t in triples])
     assert d.n_duplicate == sum(c - 1 for c in seen.values())
+
+
+# ---------------------------------------------------------------- self-intersections in boxes
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), target=st.integers(1, 40))
+def test_box_chunks_put_every_pair_of_meeting_boxes_together(seed, target):
+    """Brute force over all pairs of random boxes (sizes from points to a third of the
+    scene, some on a common plane): two boxes that meet (strictly, as pymeshlab's grid
+    tests them) share a set; every box is in a set; each set is increasing."""
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 120))
+    lo = rng.uniform(-5, 5, (m, 3)) * rng.choice([1.0, 1e-3, 1e3])
+    scale = float(np.abs(lo).max()) + 1.0
+    hi = lo + rng.uniform(0, 1, (m, 3)) ** 3 * scale / 3
+    flat = rng.random(m) < 0.2
+    lo[flat, 2] = hi[flat, 2] = lo[0, 2]
+    parts = M._box_chunks(lo, hi, target)
+    assert all(np.all(np.diff(p) > 0) for p in parts)
+    where = np.zeros((m, len(parts)), dtype=bool)
+    for i, p in enumerate(parts):
+        where[p, i] = True
+    assert where.any(axis=1).all()
+    meet = np.all((lo[:, None, :] < hi[None, :, :]) & (hi[:, None, :] > lo[None, :, :]), axis=2)
+    together = (where.astype(int) @ where.T.astype(int)) > 0
+    assert not np.any(meet & ~together)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
+    """A mesh cut into boxes of a few dozen faces selects exactly the faces that one
+    pymeshlab call on the whole mesh selects: crossing spheres, a sphere pierced by a
+    soup of random triangles, some of which share a vertex with the sphere."""
+    rng = np.random.default_rng(seed)
+    A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.1 + 0.2 * seed, 0.3, 0))
+    V, F = merge(A, B)
+    k = 400  # small triangles across the first sphere, each crossing a face or two
+    u = rng.normal(size=(k, 3))
+    centre = u / np.linalg.norm(u, axis=1, keepdims=True)
+    soup = centre[:, None, :] + rng.normal(0, 0.08, (k, 3, 3))
+    Vs = np.vstack([V, soup.reshape(-1, 3)])
+    Fs = np.vstack([F, len(V) + np.arange(3 * k).reshape(-1, 3)])
+    share = rng.random(k) < 0.3  # some triangles of the soup use a vertex of the spheres
+    Fs[len(F):][share, 0] = rng.integers(0, len(V), share.sum())
+    Fs = Fs[rng.permutation(len(Fs))]
+    whole = M._self_intersecting(*M.as_mesh(Vs, Fs))
+    assert whole.size > 300
+    monkeypatch.setattr(M, "_SI_CHUNK", 40)
+    corners = Vs[Fs]
+    assert len(M._box_chunks(corners.min(axis=1), corners.max(axis=1), 40)) > 8
+    np.testing.assert_array_equal(M.self_intersecting_faces(Vs, Fs), whole)
