@@ -257,6 +257,12 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
     w = ((zq - k0 * n) / n).astype(np.float32)[:, None, None]
     fine = (1 - w) * sdf[k0] + w * sdf[k0 + 1]
     fine = np.pad(fine, ((1, 1), (0, 0), (0, 0)), constant_values=-1e3)
+    # a blend of +-half pixel distances is exactly 0 on grid nodes (halfway between a pixel
+    # just inside and one just outside); marching cubes then drops the degenerate triangles
+    # there and leaves a hole, so such values move off the level by a hair
+    eps = np.float32(1e-4 * min(dx, dy))
+    near = np.abs(fine) < eps
+    fine[near] = np.where(fine[near] < 0, -eps, eps)
     from skimage.measure import marching_cubes
 
     dz_fine = dz / n

@@ -146,3 +146,20 @@ def test_cancelling_fins_are_removed():
     V, F = marching_cubes_mesh(m, (1.5, 1.0, 1.0))
     check = check_mesh(V, F)
     assert check.ok, check.problems()
+
+
+def test_sbi_stays_closed_where_the_blend_is_exactly_zero_on_grid_nodes():
+    """At 1.5 mm slices and 1 mm pixels the fine grid has a plane halfway between slices,
+    where a pixel just inside one slice (+0.5) and just outside the next (-0.5) blend to
+    exactly 0; marching cubes dropped the degenerate triangles there and left holes (blob
+    22 of this seed: 3 boundary edges and a non-manifold vertex)."""
+    from scipy import ndimage
+
+    from slicerecon.metrics import check_mesh
+
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        m = ndimage.gaussian_filter(rng.random((6, 40, 40)), 3) > 0.5
+        V, F = shape_based_interpolation(m, (1.5, 1.0, 1.0))[:2]
+        check = check_mesh(V, F, self_intersections=False)
+        assert check.ok, (trial, check.problems())
