@@ -612,10 +612,18 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     V, F = as_mesh(V, F)
     if len(F) <= _SI_CHUNK:
         return _self_intersecting(V, F).astype(np.int64)
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    lo = np.minimum(np.minimum(a, b), c)
-    hi = np.maximum(np.maximum(a, b), c)
-    parts = _box_chunks(lo, hi, _SI_CHUNK)
+    return _self_intersecting_in_boxes(V, F)
+
+
+def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """:func:`self_intersecting_faces` on validated arrays, the faces cut into boxes of about
+    ``_SI_CHUNK`` faces; each box is passed with only the vertices it uses."""
+    if len(F) <= _SI_CHUNK:
+        parts = [np.arange(len(F))]
+    else:
+        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        parts = _box_chunks(np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c),
+                            _SI_CHUNK)
     hit = np.zeros(len(F), dtype=bool)
     for ids in parts:
         used, sub = np.unique(F[ids], return_inverse=True)
@@ -661,9 +669,7 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray
     else:
         idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
         if len(idx) > 1:
-            used, sub = np.unique(F[idx], return_inverse=True)
-            hit = self_intersecting_faces(V[used], sub.reshape(-1, 3))
-            bad[idx[hit]] = True
+            bad[idx[_self_intersecting_in_boxes(V, F[idx])]] = True
     return bad
 
 
