@@ -24,7 +24,6 @@ import argparse
 import datetime
 import json
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -32,11 +31,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _bench import git_revision  # noqa: E402  (pipelines/ is on sys.path: see _bench.py)
+
 from slicerecon import synthetic  # noqa: E402
 from slicerecon.compare_cli import _jsonable, compare_pair  # noqa: E402
-from slicerecon.measures import MEASURES  # noqa: E402
+from slicerecon.measures import (DEFAULT_SAMPLES, DEFAULT_STEPS, DEFAULT_SURFACE_FRAMES,  # noqa: E402
+                                 DEFAULT_SURFACE_SAMPLES, MEASURES)
 from slicerecon.morphs import MORPHS  # noqa: E402
-from slicerecon.report import COLUMNS, format_value  # noqa: E402
+from slicerecon.report import COLUMNS, format_value, normalised_table, values_table  # noqa: E402
 
 CASES = (
     ("fig11", "offset_circles", "Figure 11: offset circles (radius 10 mm, centres 6 mm apart)"),
@@ -46,17 +48,6 @@ CASES = (
 
 #: The four morphs the paper shows in figure 13.
 FIG13_FOUR = ("linear", "circular", "hp", "lb")
-
-
-def _revision() -> str:
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "slicerecon"], cwd=ROOT,
-                               capture_output=True, text=True).stdout.strip()
-        return rev + (" (working tree with uncommitted changes under slicerecon/)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _argmin(records, key, among=None):
@@ -89,21 +80,16 @@ def _finding(records, key, claim, among=None):
             f"{format_value(v)} ({format_value(v / best['values'][key] if best['values'][key] else float('inf'))} times the best)")
 
 
-def _table(records, cols, normalised=False):
-    head = "| method | " + " | ".join(COLUMNS[c][0] + ("" if normalised or not COLUMNS[c][1]
-                                                      else f" ({COLUMNS[c][1]})") for c in cols) + " |"
-    lines = [head, "|" + "---|" * (len(cols) + 1)]
-    for r in records:
-        if not r["ok"]:
-            lines.append(f"| {r['method']} | failed: {r['error']} |" + " |" * (len(cols) - 1))
-            continue
-        src = r["normalised"] if normalised else r["values"]
-        cells = []
-        for c in cols:
-            v = src.get(c)
-            cells.append("-" if v is None else (f"{v:.3g}" if normalised else format_value(v)))
-        lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
-    return lines
+def _ratio_line(results, key, a, b) -> str:
+    """``b``'s ``key`` over ``a``'s on each case, with the two values:
+    ``fig11 1.012 (3.86 / 3.82), fig12 ...``."""
+    out = []
+    for fig, _, _ in CASES:
+        vals = {r["method"]: r["values"].get(key) for r in results[fig]["records"] if r["ok"]}
+        if vals.get(a) and vals.get(b) is not None:
+            out.append(f"{fig} {vals[b] / vals[a]:.3f} ({format_value(vals[b])} / "
+                       f"{format_value(vals[a])})")
+    return ", ".join(out) or "not measured (a method failed)"
 
 
 def main(argv=None) -> int:
@@ -115,6 +101,7 @@ def main(argv=None) -> int:
     img.mkdir(parents=True, exist_ok=True)
     methods = list(MORPHS)
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    revision = git_revision()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for fig, case, title in CASES:
@@ -127,14 +114,15 @@ def main(argv=None) -> int:
             print(f"{fig}: wrote {img / (fig + '.png')}", flush=True)
 
     lines = ["# Section 6 of the b-morph paper, reproduced", "",
-             f"Made by `python pipelines/paper_section6.py` at revision {_revision()}, {started}.",
+             f"Made by `python pipelines/paper_section6.py` at revision {revision}, {started}.",
              f"Methods: every registered 2D morph ({', '.join(methods)}).", "",
              "All seven measures are computed by `slicerecon.measures` with the two-way sampling of "
              "section 5.1 (uniform samples of P and of Q at the same geodesic spacing "
-             "u = min(L_P, L_Q) / 512, correspondence interpolated along each curve by arc length "
-             "between the morph's pairs, weights w_i, mean of both ways), 128 time steps, and the "
-             "stacked surface of section 5.3 at a height equal to the mean of the curves' diameters "
-             "(128 columns per curve, 65 frames; libigl curvature, boundary vertices excluded). "
+             f"u = min(L_P, L_Q) / {DEFAULT_SAMPLES}, correspondence interpolated along each curve "
+             f"by arc length between the morph's pairs, weights w_i, mean of both ways), "
+             f"{DEFAULT_STEPS} time steps, and the stacked surface of section 5.3 at a height equal "
+             f"to the mean of the curves' diameters ({DEFAULT_SURFACE_SAMPLES} columns per curve, "
+             f"{DEFAULT_SURFACE_FRAMES} frames; libigl curvature, boundary vertices excluded). "
              "Every choice is documented in `slicerecon/measures.py`. Lower is better in every "
              "measure; the normalised tables divide by the best method's value; the bars in the "
              "figures divide by the largest. Times are the faster of two runs of the correspondence "
@@ -146,9 +134,9 @@ def main(argv=None) -> int:
         lines += [f"## {title}", "", f"![{fig}](img/{fig}.png)", "",
                   f"Sampling: u = {rep['sampling']['spacing']:.4g} mm, surface height "
                   f"{rep['sampling']['height']:.4g} mm.", ""]
-        lines += _table(recs, list(MEASURES) + ["seconds"]) + [""]
+        lines += values_table(recs, list(MEASURES) + ["seconds"]) + [""]
         lines += ["Normalised to the best method:", ""]
-        lines += _table(recs, list(MEASURES), normalised=True) + [""]
+        lines += normalised_table(recs, list(MEASURES)) + [""]
         comp = [f"{r['method']}: {r['compatibility']}" for r in recs if r["ok"] and r.get("compatibility")]
         if comp:
             lines += ["b-compatibility verdicts: " + "; ".join(comp) + ".", ""]
@@ -185,10 +173,12 @@ def main(argv=None) -> int:
               "13 says where: not onto Q): its short travel there is that of a map that is not a "
               "correspondence of the whole curves. The paper leaves CP out of section 6 for this "
               "reason; the findings are checked with and without it.",
-              "- The margins are small where the b-morphs are compared with each other: the "
-              "circular and parabolic paths are both orthogonal to the curves at their ends and "
-              "differ little on these gently curved pairs, and the linear b-morph beats HP's "
-              "travel by about 1 %.",
+              "- Where the b-morphs are compared with each other the margins are small in "
+              "absolute terms: the circular and parabolic paths are both orthogonal to the curves "
+              "at their ends (parabolic over circular distortion: "
+              f"{_ratio_line(results, 'distortion', 'circular', 'parabolic')}), and HP's travel "
+              "over the linear b-morph's is "
+              f"{_ratio_line(results, 'travel', 'linear', 'hp')}.",
               "- The S-strokes here are exact mirror images across the line through their end "
               "points, so a uniform arc-length correspondence (LI, CI, LB) pairs the same points as "
               "the ball-map: LI equals the linear b-morph on this case, and the extreme distortion "
@@ -202,7 +192,7 @@ def main(argv=None) -> int:
               ""]
     (docs / "paper_section6.md").write_text("\n".join(lines))
     (docs / "paper_section6.json").write_text(json.dumps(_jsonable(
-        {"revision": _revision(), "made": started, "methods": methods, "cases": results}), indent=1) + "\n")
+        {"revision": revision, "made": started, "methods": methods, "cases": results}), indent=1) + "\n")
     print(f"wrote {docs / 'paper_section6.md'}")
     return 0
 

@@ -201,7 +201,6 @@ def _draw_morph(mo, out: Path, method: str, *, height, frames: int, figures: boo
 
     F = mo.frames(frames)
     X = sample_morph(mo, side="P", steps=32).X
-    V, Fs, _ = stacked_surface(mo, height=height, frames=17, columns=96)
     panel = {"method": method, "frames": F, "X": X, "P": mo.P, "Q": mo.Q, "closed": mo.closed,
              "surface_png": None}
     files = []
@@ -211,6 +210,7 @@ def _draw_morph(mo, out: Path, method: str, *, height, frames: int, figures: boo
                                         closed=mo.closed, title=f"{method}: morph curves"))
         files.append(report.plot_trajectories(out / f"{stem}_trajectories.png", X, mo.P, mo.Q,
                                               closed=mo.closed, title=f"{method}: trajectories"))
+        V, Fs, _ = stacked_surface(mo, height=height, frames=17, columns=96)  # only to draw
         png = report.render_surface(out / f"{stem}_surface.png", V, Fs, size=(360, 320))
         panel["surface_png"] = str(png)
         files.append(png)

@@ -78,6 +78,56 @@ def write_json(path, obj) -> Path:
     return write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=True) + "\n")
 
 
+def values_table(records, columns) -> list[str]:
+    """Markdown lines of a table of the records' values: a row per method, a column per key.
+
+    Parameters
+    ----------
+    records : list of dict
+        As in ``report.json``: ``"method"``, ``"ok"``, ``"error"``, ``"values"``.
+    columns : sequence of str
+        Keys of :data:`COLUMNS`; headed by name and unit, cells by :func:`format_value`.
+        A failed method's row says why.
+
+    >>> values_table([{"method": "linear", "ok": True, "values": {"travel": 12.345678}}],
+    ...              ["travel"])
+    ['| method | travel (mm) |', '|---|---|', '| linear | 12.35 |']
+    """
+    head = ["method"] + [f"{COLUMNS[c][0]}" + (f" ({COLUMNS[c][1]})" if COLUMNS[c][1] else "")
+                         for c in columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in records:
+        if not r["ok"]:
+            lines.append(f"| {r['method']} | failed: {r['error']} |" + " |" * (len(columns) - 1))
+            continue
+        lines.append("| " + " | ".join([r["method"]] + [format_value(r["values"].get(c))
+                                                         for c in columns]) + " |")
+    return lines
+
+
+def normalised_table(records, columns) -> list[str]:
+    """Markdown lines of a table of the records' values divided by the best method's.
+
+    As :func:`values_table`, from each record's ``"normalised"``, in 3 significant digits
+    (1 = best, lower is better), with no unit; failed methods are left out.
+
+    >>> normalised_table([{"method": "hp", "ok": True, "normalised": {"travel": 1.0123}},
+    ...                   {"method": "x", "ok": False, "error": "no"}], ["travel"])
+    ['| method | travel |', '|---|---|', '| hp | 1.01 |']
+    """
+    lines = ["| method | " + " | ".join(COLUMNS[c][0] for c in columns) + " |",
+             "|" + "---|" * (len(columns) + 1)]
+    for r in records:
+        if not r["ok"]:
+            continue
+        cells = []
+        for c in columns:
+            v = r["normalised"].get(c)
+            cells.append("-" if v is None else ("inf" if v == float("inf") else f"{v:.3g}"))
+        lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown_report(report: dict) -> str:
     """The comparison as Markdown: a table of values and a table normalised to the best.
 
@@ -100,28 +150,11 @@ def markdown_report(report: dict) -> str:
         lines.append(f"- {note}")
     if report.get("notes"):
         lines.append("")
-    head = ["method"] + [f"{COLUMNS[c][0]}" + (f" ({COLUMNS[c][1]})" if COLUMNS[c][1] else "")
-                         for c in cols]
-    lines += ["## Values", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in recs:
-        if not r["ok"]:
-            lines.append(f"| {r['method']} | failed: {r['error']} |" + " |" * (len(cols) - 1))
-            continue
-        lines.append("| " + " | ".join([r["method"]] + [format_value(r["values"].get(c)) for c in cols])
-                     + " |")
+    lines += ["## Values", ""] + values_table(recs, cols)
     norm_cols = [c for c in cols if c in report.get("normalised_columns", cols) and c != "seconds"]
     if norm_cols:
-        lines += ["", "## Normalised to the best method (1 = best; lower is better)", "",
-                  "| method | " + " | ".join(COLUMNS[c][0] for c in norm_cols) + " |",
-                  "|" + "---|" * (len(norm_cols) + 1)]
-        for r in recs:
-            if not r["ok"]:
-                continue
-            cells = []
-            for c in norm_cols:
-                v = r["normalised"].get(c)
-                cells.append("-" if v is None else ("inf" if v == float("inf") else f"{v:.3g}"))
-            lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
+        lines += ["", "## Normalised to the best method (1 = best; lower is better)", ""]
+        lines += normalised_table(recs, norm_cols)
     extra = [r for r in recs if r["ok"] and (r.get("compatibility") or r.get("problems"))]
     if extra:
         lines += ["", "## Checks", ""]

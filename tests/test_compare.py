@@ -80,6 +80,26 @@ def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
     assert len(rep["panels"]) == 2
 
 
+def test_the_drawn_surface_is_made_only_for_figures(tmp_path, monkeypatch):
+    """The 96-column surface a panel shows is made when the figures are drawn, not without."""
+    from slicerecon import measures
+    from slicerecon.synthetic import offset_circles
+
+    drawn = []
+    real = measures.stacked_surface
+
+    def spy(*a, **k):
+        drawn.append(k.get("columns"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(measures, "stacked_surface", spy)
+    P, Q = offset_circles(n=64)
+    C.compare_pair(P, Q, ["linear"], out=tmp_path / "a", figures=False)
+    assert 96 not in drawn
+    C.compare_pair(P, Q, ["linear"], out=tmp_path / "b", figures=True)
+    assert drawn.count(96) == 1
+
+
 def test_a_failing_method_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
     def broken(P, Q, **kw):
         raise RuntimeError("solver diverged\nsecond line")
