@@ -176,11 +176,12 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
     line_q = shapely.LineString(np.vstack([Q, Q[:1]]) if closed else Q)
     pts = shapely.get_coordinates(shapely.intersection(line_p, line_q))
     s_cross = np.sort(shapely.line_locate_point(line_p, shapely.points(pts))) if len(pts) else np.zeros(0)
-    s = cumulative_length(P, closed=closed)[:len(P)]
+    cum = cumulative_length(P, closed=closed)
+    s = cum[:len(P)]
     tol = REL_LENGTH * max(float(s[-1]), ABS_ZERO)
     wrap = False
     if closed and len(s_cross):
-        total = float(cumulative_length(P, closed=True)[-1])
+        total = float(cum[-1])
         at_start = np.any((s_cross <= tol) | (s_cross >= total - tol))
         s_cross = s_cross[(s_cross > tol) & (s_cross < total - tol)]
         # the stretch that wraps past vertex 0 is one stretch, unless a crossing is there
@@ -294,6 +295,9 @@ class OneWay:
     seg: np.ndarray     #: (n,) index of the other curve's segment holding q (-1 if none)
     u: np.ndarray       #: (n,) parameter of q on that segment
     iterations: int     #: shrinking-ball iterations used
+    #: the capsule hierarchy of the other curve's segments that the map was found with
+    #: (:func:`check_compatibility` reuses it for the map the other way)
+    ctree: "CapsuleTree | None" = field(default=None, repr=False)
 
 
 def _segments(Q: np.ndarray, closed: bool):
@@ -381,6 +385,7 @@ class CapsuleTree:
 
     def __init__(self, Q: np.ndarray, *, closed: bool):
         a, b = _segments(Q, closed)
+        self.curve, self.closed = Q, bool(closed)
         self.a, self.b = a, b
         levels = [(a, b, np.zeros(len(a)))]
         while len(levels[-1][0]) > 1:
@@ -389,11 +394,13 @@ class CapsuleTree:
             first = np.arange(0, m, 2)
             last = np.minimum(first + 1, m - 1)
             A, B = ca[first], cb[last]
-            rad = np.zeros(len(first))
-            for child in (first, last):
-                d = np.maximum(_point_segment_distance(ca[child], A, B),
-                               _point_segment_distance(cb[child], A, B))
-                rad = np.maximum(rad, d + cr[child])
+            h = len(first)
+            # the distances of both children's end points to the chord, in one call:
+            # rows [ca[first], cb[first], ca[last], cb[last]]
+            ends = np.concatenate([ca[first], cb[first], ca[last], cb[last]])
+            d = _point_segment_distance(ends, np.tile(A, (4, 1)), np.tile(B, (4, 1))).reshape(4, h)
+            rad = np.maximum(np.maximum(d[0], d[1]) + cr[first], 0.0)
+            rad = np.maximum(rad, np.maximum(d[2], d[3]) + cr[last])
             levels.append((A, B, rad * (1 + 1e-12)))
         # per level, as columns: chord start (x, y), chord vector (x, y), 1 / |chord|^2, radius
         self.levels = []
@@ -556,7 +563,8 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
     best_r[zero] = 0.0
     m = p + np.where(np.isfinite(best_r), best_r, 0.0)[:, None] * N
     q = np.where(np.isfinite(best_r)[:, None], best_x, np.nan)
-    return OneWay(p=p, normal=N, r=best_r, m=m, q=q, seg=best_s, u=best_u, iterations=it)
+    return OneWay(p=p, normal=N, r=best_r, m=m, q=q, seg=best_s, u=best_u, iterations=it,
+                  ctree=ctree)
 
 
 # --------------------------------------------------------------------------------------------
@@ -635,9 +643,9 @@ class BallMap:
                        source=1 - self.source, length_p=self.length_q, length_q=self.length_p)
 
 
-def _arc_param(curve, closed, seg, u):
-    """Arc length of the point ``u`` along segment ``seg``, and the vertex it sits on (or -1)."""
-    cum = cumulative_length(curve, closed=closed)
+def _arc_param(curve, closed, seg, u, cum):
+    """Arc length of the point ``u`` along segment ``seg``, and the vertex it sits on (or -1);
+    ``cum`` is the curve's :func:`~slicerecon.curves.cumulative_length`."""
     n = len(curve)
     lens = np.diff(cum)
     segc = np.clip(seg, 0, len(lens) - 1)
@@ -715,8 +723,8 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     iQ = np.arange(len(Q))
     okf = np.isfinite(fw.r)
     okb = np.isfinite(bw.r)
-    sQ_f, vQ_f = _arc_param(Q, closed, fw.seg, fw.u)
-    sP_b, vP_b = _arc_param(P, closed, bw.seg, bw.u)
+    sQ_f, vQ_f = _arc_param(Q, closed, fw.seg, fw.u, cumQ)
+    sP_b, vP_b = _arc_param(P, closed, bw.seg, bw.u, cumP)
     sP_f = cumP[:len(P)]
     sQ_b = cumQ[:len(Q)]
     # a P vertex that lands on a Q vertex whose own image is that P vertex: one pair
@@ -764,12 +772,12 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
                   vertex_p=vert_p, vertex_q=vert_q, source=source)
     order = np.lexsort((tie_key(s_p, s_q), s_p))
     arrays = {k: v[order] for k, v in arrays.items()}
-    arrays = _join_crossed_vertices(arrays, P, Q, nP, nQ, cumQ, closed, LQ, tie_key)
+    arrays = _join_crossed_vertices(arrays, P, Q, nP, nQ, cumQ, closed, LP, LQ, tie_key)
     return BallMap(P=P, Q=Q, closed=closed, q_reversed=rev, forward=fw, backward=bw,
                    length_p=LP, length_q=LQ, **arrays)
 
 
-def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4):
+def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LP, LQ, tie_key, passes=4):
     """Where the one-way maps of a vertex of P and a vertex of Q cross, pair the two vertices.
 
     At a vertex that is a convex corner of the gap the polygon's medial axis branches: a disk
@@ -782,7 +790,6 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LQ, tie_key, passes=4)
     """
     hq = float(segment_lengths(Q, closed=closed).max())
     hp = float(segment_lengths(P, closed=closed).max())
-    LP = float(cumulative_length(P, closed=closed)[-1])
     for _ in range(passes):
         sq = A["s_q"]
         k = len(sq)
@@ -949,9 +956,11 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
     bm = ball if ball is not None else ball_map(P, Q, closed=closed, names=names)
     fails: list[Failure] = []
     LP, LQ = bm.length_p, bm.length_q
+    cum_of = {"P": cumulative_length(bm.P, closed=bm.closed),
+              "Q": cumulative_length(bm.Q, closed=bm.closed)}
     # onto: samples whose disk touches nothing
-    for ow, cname, cum_curve in ((bm.forward, "P", bm.P), (bm.backward, "Q", bm.Q)):
-        cum = cumulative_length(cum_curve, closed=bm.closed)
+    for ow, cname in ((bm.forward, "P"), (bm.backward, "Q")):
+        cum = cum_of[cname]
         for a, b in _runs(~np.isfinite(ow.r), bm.closed):
             fails.append(Failure(cname, float(cum[a]), float(cum[b]), "not onto"))
     # monotone along both curves
@@ -972,22 +981,26 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
                 # the run of backward steps goes from s[a] down to s[b + 1]
                 fails.append(Failure(cname, float(s[(b + 1) % k]), float(s[a]), "not monotone"))
     # empty disks with respect to the own curve
-    for ow, own, cname in ((bm.forward, bm.P, "P"), (bm.backward, bm.Q, "Q")):
+    for ow, other, own, cname in ((bm.forward, bm.backward, bm.P, "P"),
+                                  (bm.backward, bm.forward, bm.Q, "Q")):
         fin = np.isfinite(ow.r) & (ow.r > 0)
         if not fin.any():
             continue
         # vertices of the own curve inside the disk: end points of the segments that reach
-        # into the slightly shrunk disk (found with the capsule hierarchy)
+        # into the slightly shrunk disk (found with the capsule hierarchy of the own curve,
+        # the one the map the other way was found with)
         shrunk = np.where(fin, ow.r * (1.0 - BALL_EMPTY_REL) - ABS_ZERO, 0.0)
-        samp, seg = CapsuleTree(own, closed=bm.closed).segments_reaching(
-            ow.m, shrunk, np.flatnonzero(fin))
+        tree = other.ctree
+        if tree is None or tree.closed != bm.closed or not np.array_equal(tree.curve, own):
+            tree = CapsuleTree(own, closed=bm.closed)
+        samp, seg = tree.segments_reaching(ow.m, shrunk, np.flatnonzero(fin))
         nown = len(own)
         bad = np.zeros(nown, dtype=bool)
         for v in (seg, (seg + 1) % nown if bm.closed else seg + 1):
             d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
             inside = d < shrunk[samp]
             bad[samp[inside]] = True
-        cum = cumulative_length(own, closed=bm.closed)
+        cum = cum_of[cname]
         for a, b in _runs(bad, bm.closed):
             fails.append(Failure(cname, float(cum[a]), float(cum[b]), "disk not empty"))
     return Compatibility(ok=not fails, failures=fails, ball_map=bm)

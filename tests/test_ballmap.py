@@ -633,3 +633,43 @@ def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, 
     assert set(range(len(Q))) <= set(new.vertex_q[new.vertex_q >= 0].tolist())
     assert 0 < fixed.fraction <= 0.25 and fixed.repaired.any()
     assert len(new.p) == len(new.q) == len(new.s_p) == len(fixed.repaired)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), closed=st.booleans())
+def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict(seed, closed):
+    """Every capsule of every level holds all the points of the segments below it (sampled
+    densely), and :func:`check_compatibility` with the capsule trees the ball-map was found
+    with gives exactly the verdict it gives when it builds new trees."""
+    from slicerecon.ballmap import CapsuleTree
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 200))
+    amps = ((int(rng.integers(2, 7)), rng.uniform(0, 0.25), rng.uniform(0, 6)),)
+    P = star(n, 1.0, amps)
+    Q = star(int(rng.integers(5, 200)), rng.uniform(0.6, 1.4), amps, centre=rng.normal(0, 0.1, 2))
+    if not closed:
+        P, Q = P[: n // 2 + 2], Q[: len(Q) // 2 + 2]
+        Q[0], Q[-1] = P[0], P[-1]
+    try:
+        bm = ball_map(P, Q, closed=closed)
+    except (CurveError, CompatibilityError):
+        return
+    tree = bm.backward.ctree
+    assert isinstance(tree, CapsuleTree) and np.array_equal(tree.curve, bm.P)
+    t = np.linspace(0, 1, 9)
+    pts = (tree.a[:, None, :] + t[None, :, None] * (tree.b - tree.a)[:, None, :])  # (s, 9, 2)
+    for level, (ax, ay, ex, ey, inv, rad) in enumerate(tree.levels[::-1]):
+        span = 2 ** level  # node i of this level covers segments [i span, (i + 1) span)
+        node = np.arange(len(tree.a)) // span
+        x = pts - np.stack([ax, ay], axis=1)[node][:, None, :]
+        e = np.stack([ex, ey], axis=1)[node][:, None, :]
+        u = np.clip(np.sum(x * e, axis=2) * inv[node][:, None], 0.0, 1.0)
+        d = np.linalg.norm(x - u[..., None] * e, axis=2)
+        assert np.all(d <= rad[node][:, None] * (1 + 1e-9) + 1e-12)
+    fresh = dataclasses.replace(bm, forward=dataclasses.replace(bm.forward, ctree=None),
+                                backward=dataclasses.replace(bm.backward, ctree=None))
+    a, b = check_compatibility(P, Q, ball=bm, closed=closed), check_compatibility(P, Q, ball=fresh, closed=closed)
+    assert a.ok == b.ok
+    assert [(f.curve, f.start, f.end, f.reason) for f in a.failures] == \
+        [(f.curve, f.start, f.end, f.reason) for f in b.failures]
