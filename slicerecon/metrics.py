@@ -455,31 +455,79 @@ def _n_components(F: np.ndarray, n: int, edges: np.ndarray) -> tuple[int, np.nda
     return int(np.unique(labels[used]).size), labels
 
 
-def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray) -> np.ndarray:
+def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray, count: np.ndarray,
+                          misoriented: np.ndarray) -> np.ndarray:
     """Referenced vertices whose incident faces form more than one fan.
 
     The graph has one node per (edge, endpoint) pair, ``2 e`` for the lower endpoint of
     edge ``e`` and ``2 e + 1`` for the higher; each face corner at vertex ``v`` joins the
     nodes of its two edges at ``v``.  The faces around ``v`` form one fan exactly when the
     nodes of ``v`` form one connected component.
+
+    Most vertices are *regular*: every face at ``v`` has three distinct vertices and every
+    edge at ``v`` has two faces that run it in opposite directions.  Around such a vertex
+    the graph is a union of cycles, and stepping from a corner (half-edge ``h`` out of
+    ``v``) across its incoming edge to the twin half-edge, which leaves ``v`` in the next
+    face, walks one cycle; the vertex has one fan exactly when the walk from one of its
+    corners visits all of them.  The walks run together, one step per round.  The other
+    vertices are counted on the graph of their corners alone.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     m = F.shape[0]
+    n = int(F.max()) + 1
+    v = F.ravel()
     e_out = eid.reshape(m, 3)  # edge of half-edge k -> k+1, at corners k and k+1
     e_in = np.roll(e_out, 1, axis=1)  # edge of half-edge k-1 -> k, at corner k
-    v = F
-    node_out = 2 * e_out + (edges[e_out, 1] == v)
-    node_in = 2 * e_in + (edges[e_in, 1] == v)
-    n_nodes = 2 * len(edges)
-    g = coo_matrix((np.ones(3 * m), (node_out.ravel(), node_in.ravel())), shape=(n_nodes, n_nodes))
-    n_comp, comp = connected_components(g, directed=False)
-    # Every component lies at one vertex (a corner joins two nodes of the same vertex).
-    comp_vertex = np.empty(n_comp, dtype=np.int64)
-    comp_vertex[comp] = edges.ravel()  # node 2e -> edges[e, 0], node 2e+1 -> edges[e, 1]
-    fans = np.bincount(comp_vertex, minlength=int(F.max()) + 1)
-    return np.flatnonzero(fans > 1)
+    good_edge = (count == 2) & ~misoriented
+    distinct = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])
+    good_corner = (good_edge[e_out] & good_edge[e_in] & distinct[:, None]).ravel()
+    irregular = np.bincount(v[~good_corner], minlength=n) > 0
+    degree = np.bincount(v, minlength=n)
+    bad = np.zeros(n, dtype=bool)
+
+    # regular vertices: walk the cycle of one corner each
+    he = np.arange(3 * m)
+    h_in = np.roll(he.reshape(m, 3), 1, axis=1).ravel()  # the half-edge into each corner
+    twin_sum = np.bincount(eid, weights=he, minlength=len(count))  # h + twin(h) on 2-face edges
+    step = twin_sum[e_in.ravel()].astype(np.int64) - h_in  # the next corner round the vertex
+    seed = np.full(n, -1, dtype=np.int64)
+    seed[v] = he
+    verts = np.flatnonzero((degree > 0) & ~irregular)
+    start = seed[verts]
+    cur = step[start]
+    length = np.zeros(len(verts), dtype=np.int64)
+    live = np.arange(len(verts))
+    rounds = 1
+    while live.size:
+        back = cur == start
+        length[live[back]] = rounds
+        live, cur, start = live[~back], step[cur[~back]], start[~back]
+        rounds += 1
+    bad[verts[length < degree[verts]]] = True
+
+    # the other vertices: components of the graph of their corners
+    if irregular.any():
+        sel = np.flatnonzero(irregular[v])
+        f, k = sel // 3, sel % 3
+        eo, ei, vv = e_out[f, k], e_in[f, k], v[sel]
+        node_out = 2 * eo + (edges[eo, 1] == vv)
+        node_in = 2 * ei + (edges[ei, 1] == vv)
+        # every node at an irregular vertex, linked or not (the lower node of an edge (v, v)
+        # of a degenerate face is a component of its own, as in the graph of all corners)
+        touched = np.unique(np.concatenate([eo, ei]))
+        ends = np.stack([2 * touched, 2 * touched + 1], axis=1)
+        nodes = ends[irregular[edges[touched]]]  # sorted: touched is, and 2e < 2e + 1
+        src = np.searchsorted(nodes, node_out)
+        dst = np.searchsorted(nodes, node_in)
+        g = coo_matrix((np.ones(len(sel)), (src, dst)), shape=(len(nodes), len(nodes)))
+        n_comp, comp = connected_components(g, directed=False)
+        # every component lies at one vertex (a corner joins two nodes of the same vertex)
+        comp_vertex = np.empty(n_comp, dtype=np.int64)
+        comp_vertex[comp] = edges[nodes // 2, nodes % 2]
+        bad |= np.bincount(comp_vertex, minlength=n) > 1
+    return np.flatnonzero(bad)
 
 
 @dataclass(frozen=True)
@@ -514,8 +562,9 @@ def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
     repeated = np.zeros(m, dtype=bool)
     repeated[order[1:][same]] = True
     repeated[order[:-1][same]] = True
-    return _Defects(he, eid, edges, count, (count == 2) & (n_forward != 1),
-                    _nonmanifold_vertices(F, eid, edges),
+    misoriented = (count == 2) & (n_forward != 1)
+    return _Defects(he, eid, edges, count, misoriented,
+                    _nonmanifold_vertices(F, eid, edges, count, misoriented),
                     fa <= DEGENERATE_AREA_REL * mean_edge**2, repeated, int(same.sum()))
 
 

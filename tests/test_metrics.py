@@ -1092,3 +1092,42 @@ def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     corners = Vs[Fs]
     assert len(M._box_chunks(corners.min(axis=1), corners.max(axis=1), 40)) > 8
     np.testing.assert_array_equal(M.self_intersecting_faces(Vs, Fs), whole)
+
+
+def _fans_by_the_graph_of_all_corners(F, eid, edges):
+    """Reference: a node per (edge, endpoint), each corner joining its two edges' nodes at its
+    vertex; a vertex with more than one component among its nodes has more than one fan."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    m = len(F)
+    e_out = eid.reshape(m, 3)
+    e_in = np.roll(e_out, 1, axis=1)
+    node_out = 2 * e_out + (edges[e_out, 1] == F)
+    node_in = 2 * e_in + (edges[e_in, 1] == F)
+    g = coo_matrix((np.ones(3 * m), (node_out.ravel(), node_in.ravel())),
+                   shape=(2 * len(edges), 2 * len(edges)))
+    n_comp, comp = connected_components(g, directed=False)
+    comp_vertex = np.empty(n_comp, dtype=np.int64)
+    comp_vertex[comp] = edges.ravel()
+    return np.flatnonzero(np.bincount(comp_vertex, minlength=int(F.max()) + 1) > 1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_fans_by_walks_match_the_graph_of_all_corners(seed):
+    """The non-manifold vertices found by walking round the regular vertices (and the graph
+    of the corners of the others) are those of the graph of all corners, on damaged
+    spheres and on two spheres welded at up to three vertices (bow-ties)."""
+    V, F = _damaged_mesh(seed)
+    rng = np.random.default_rng(seed)
+    if rng.random() < 0.3:  # bow-ties: weld vertices of a second copy onto the first
+        n = len(V)
+        G = F + n
+        for a in rng.integers(0, n, rng.integers(1, 4)):
+            G = np.where(G == a + n, a, G)
+        V, F = np.vstack([V, V + 3.0]), np.vstack([F, G])
+    if len(F) == 0:
+        return
+    d = M._defects(V, F)
+    np.testing.assert_array_equal(d.bad_vertices, _fans_by_the_graph_of_all_corners(F, d.eid, d.edges))
