@@ -546,13 +546,23 @@ class _Defects:
     n_duplicate: int          # faces equal to an earlier one
 
 
+def _row_norm(x: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(x, axis=-1)`` for a last axis of 3, bit for bit (the squares summed
+    left to right), without the strided reduction; raveled."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2).ravel()
+
+
 def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
     n, m = V.shape[0], F.shape[0]
     he, eid, edges, count = _edge_table(F, n)
     # orientation: on an edge of two faces, exactly one half-edge runs low -> high
     n_forward = np.bincount(eid, weights=he[:, 0] < he[:, 1], minlength=len(edges))
-    fa = 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
-    mean_edge = float(np.linalg.norm(V[he[:, 1]] - V[he[:, 0]], axis=1).mean())
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    ab, ca = b - a, a - c
+    fa = 0.5 * _row_norm(np.cross(ab, -ca))  # as _face_cross: (b - a) x (c - a)
+    # half-edge 3 f + k is V[F[f, k + 1]] - V[F[f, k]]: the same differences, in that order
+    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
     # repeated faces: a face's vertex set {a <= b <= c} is its edge (a, b) (the smallest
     # edge key of its three, hence the smallest edge index) and c, one int64 key
     fkey = eid.reshape(m, 3).min(axis=1) * n + F.max(axis=1)

@@ -1131,3 +1131,13 @@ def test_fans_by_walks_match_the_graph_of_all_corners(seed):
         return
     d = M._defects(V, F)
     np.testing.assert_array_equal(d.bad_vertices, _fans_by_the_graph_of_all_corners(F, d.eid, d.edges))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_row_norm_is_numpy_norm_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(int(rng.integers(1, 500)), 3)) * rng.lognormal(0, 4, (1, 1))
+    np.testing.assert_array_equal(M._row_norm(x), np.linalg.norm(x, axis=1))
+    y = x[: len(x) // 3 * 3].reshape(-1, 3, 3)
+    np.testing.assert_array_equal(M._row_norm(y), np.linalg.norm(y.reshape(-1, 3), axis=1))
