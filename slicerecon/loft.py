@@ -571,17 +571,25 @@ def _grid_around(loops, h):
     return xs, ys, X, Y
 
 
-def _sdf(loops, X, Y, h):
+def _sdf(loops, X, Y, h, *, inside=None, where=None):
     """Signed distance (positive inside any loop, even-odd) on the grid points.
 
     The distance is exact to the loops' edges next to each grid point's nearest vertex
     (a KD-tree on the vertices, then the two adjacent edges), which is the distance to the
     polyline wherever the nearest edge touches the nearest vertex.  ``h`` is unused but
-    kept for the callers' symmetry.
+    kept for the callers' symmetry.  ``inside`` (the grid's even-odd inside test, computed
+    here if not given) and ``where``, a ``(ny, nx)`` bool mask: the distance is computed only
+    there, and elsewhere the field is plus or minus the grid's diagonal (more than any
+    distance on it) by the side (see :func:`_band`).
     """
     from scipy.spatial import cKDTree
 
-    pts = np.column_stack([X.ravel(), Y.ravel()])
+    if inside is None:
+        inside = _inside_even_odd(loops, X[0], Y[:, 0])
+    far = float(np.hypot(np.ptp(X), np.ptp(Y))) + 1.0
+    out = np.where(inside, far, -far)
+    sel = np.ones(X.shape, dtype=bool) if where is None else where
+    pts = np.column_stack([X[sel], Y[sel]])
     verts = np.vstack(loops)
     base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
     owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(loops)])
@@ -599,8 +607,31 @@ def _sdf(loops, X, Y, h):
         t = np.clip((rx * bx + ry * by) / ee[a], 0.0, 1.0)
         d = np.hypot(rx - t * bx, ry - t * by)
         best = d if best is None else np.minimum(best, d)
-    inside = _inside_even_odd(loops, X[0], Y[:, 0]).ravel()
-    return np.where(inside, best, -best).reshape(X.shape)
+    out[sel] = np.where(inside[sel], best, -best)
+    return out
+
+
+def _band(m0, m1):
+    """``(ny, nx)`` bool: the grid points where a blend of the two slices' signed distances
+    can take part in marching cubes.
+
+    A cube edge of the blended field changes sign only between two points on either side of
+    one slice's boundary (4-neighbours with different inside tests) or at a point inside one
+    slice and outside the other; every corner of a cube that holds such an edge lies within
+    one step (8-neighbours) of it.  Elsewhere every cube has one sign at all its corners and
+    only the sign of the field matters, so the distances are needed on this band alone.
+    """
+    from scipy import ndimage
+
+    edge = np.zeros(m0.shape, dtype=bool)
+    for m in (m0, m1):
+        dx = m[:, 1:] != m[:, :-1]
+        dy = m[1:, :] != m[:-1, :]
+        edge[:, 1:] |= dx
+        edge[:, :-1] |= dx
+        edge[1:, :] |= dy
+        edge[:-1, :] |= dy
+    return ndimage.binary_dilation(edge | (m0 != m1), structure=np.ones((3, 3), dtype=bool))
 
 
 def _inside_even_odd(loops, xs, ys) -> np.ndarray:
@@ -733,7 +764,10 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     from skimage.measure import marching_cubes
 
     xs, ys, X, Y = _grid_around(lo_loops + up_loops, h)
-    f0, f1 = _sdf(lo_loops, X, Y, h), _sdf(up_loops, X, Y, h)
+    m0, m1 = _inside_even_odd(lo_loops, xs, ys), _inside_even_odd(up_loops, xs, ys)
+    band = _band(m0, m1)
+    f0 = _sdf(lo_loops, X, Y, h, inside=m0, where=band)
+    f1 = _sdf(up_loops, X, Y, h, inside=m1, where=band)
     dz = z1 - z0
     nf = max(3, frames)
     # the first and last levels close to the contours, so that a small contour still has

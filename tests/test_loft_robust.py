@@ -4,7 +4,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from slicerecon.metrics import check_mesh
 from slicerecon.reconstruct import LoftFallbackWarning, reconstruct
@@ -325,6 +325,48 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
     d = np.min([closest_points(pts, lp, closed=True)[1] for lp in loops], axis=0)
     far = d > 1e-9
     np.testing.assert_array_equal(got[far], want[far])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(3, 40), st.floats(0.3, 1.5))
+@example(0, 3, 1.0)  # a star's vertex on a grid node
+def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
+    """The shape-based slab computes its signed distances only on the band where the blend
+    can change sign (loft._band): on random star-shaped loops (with a hole, an island, and a
+    second slice that moved) marching cubes makes exactly the same mesh from the banded field
+    as from the distances on the whole grid, at every level of the blend."""
+    from skimage.measure import marching_cubes
+
+    from slicerecon.loft import _band, _grid_around, _inside_even_odd, _sdf
+
+    rng = np.random.default_rng(seed)
+
+    def star(cx, cy, r0, k):
+        t = np.sort(rng.uniform(0, 2 * np.pi, k))
+        r = r0 * rng.uniform(0.5, 1.0, k)
+        return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+
+    lo = [star(0, 0, 10, n), star(0, 0, 3, max(3, n // 2))[::-1], star(25, 3, 4, n)]
+    up = [star(rng.uniform(-4, 4), rng.uniform(-4, 4), 9, n), star(22, 0, 5, n)]
+    xs, ys, X, Y = _grid_around(lo + up, h)
+    m0, m1 = _inside_even_odd(lo, xs, ys), _inside_even_odd(up, xs, ys)
+    band = _band(m0, m1)
+    assert not band.all()  # the test means something: part of the grid is left out
+    full = [_sdf(lo, X, Y, h), _sdf(up, X, Y, h)]
+    banded = [_sdf(lo, X, Y, h, inside=m0, where=band), _sdf(up, X, Y, h, inside=m1, where=band)]
+    for f, g in zip(full, banded):
+        np.testing.assert_array_equal(f[band], g[band])
+        on = f != 0  # a grid point exactly on a loop is 0 in the full field, either side here
+        np.testing.assert_array_equal(np.sign(f[on]), np.sign(g[on]))
+    u = np.array([0.05, 0.3, 0.5, 0.7, 0.95])
+    meshes = []
+    for f0, f1 in (full, banded):
+        field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
+        verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
+                                            allow_degenerate=False)
+        meshes.append((verts, faces))
+    np.testing.assert_array_equal(meshes[0][0], meshes[1][0])
+    np.testing.assert_array_equal(meshes[0][1], meshes[1][1])
 
 
 def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
