@@ -1273,9 +1273,16 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     for slab in tqdm(slabs, desc="b-morph slabs", unit="slab", disable=not progress):
         k = slab.k
         own(("slab", k, slab.lo, slab.up))
-        _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up], z[k], z[k + 1],
-                          speeds[k][slab.lo], speeds[k + 1][slab.up],
-                          _slab_frames(slab, z[k + 1] - z[k], h) if adapt else frames)
+        v_lo, v_up = speeds[k][slab.lo], speeds[k + 1][slab.up]
+        straight = (k, slab.lo, slab.up) in overrides.get("straight", ())
+        # a slab's mesh depends on its lacing and paths (fixed per pair and straightness)
+        # and the speeds at both contours
+        _replayed(builder, cache, (("slab", k, slab.lo, slab.up), straight, v_lo.tobytes(),
+                                   v_up.tobytes()),
+                  lambda: _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up],
+                                            z[k], z[k + 1], v_lo, v_up,
+                                            _slab_frames(slab, z[k + 1] - z[k], h) if adapt
+                                            else frames))
     n_plain = len(slabs) - summary.treatments.get("b-morph, re-laced locally", 0)
     if n_plain:
         summary.count("b-morph", n_plain)
@@ -1317,13 +1324,16 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     for k, region, top in caps:
         key = ("cap", k, region[0], top)
         own(key)
+        mode, skip = overrides["cap"].get(key, cap), overrides["skip"].get(key, 0)
+        v_loops = [speeds[k][i] for i in region]
         try:
-            made = _cap_mesh(builder, [loops[k][i] for i in region],
-                             [ids[k][i] for i in region], z[k], top=top, height=H,
-                             v_loops=[speeds[k][i] for i in region],
-                             mode=overrides["cap"].get(key, cap), spacing=h,
-                             frames=max(2, frames // 2), fine_first=fine_grids,
-                             skip=overrides["skip"].get(key, 0))
+            # a cap depends on its loops, its mode and rung, and the speeds it leaves with
+            made = _replayed(builder, cache, (key, mode, skip, *(v.tobytes() for v in v_loops)),
+                             lambda: _cap_mesh(builder, [loops[k][i] for i in region],
+                                               [ids[k][i] for i in region], z[k], top=top,
+                                               height=H, v_loops=v_loops, mode=mode, spacing=h,
+                                               frames=max(2, frames // 2),
+                                               fine_first=fine_grids, skip=skip))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
