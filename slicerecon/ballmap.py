@@ -387,28 +387,46 @@ class CapsuleTree:
         a, b = _segments(Q, closed)
         self.curve, self.closed = Q, bool(closed)
         self.a, self.b = a, b
-        levels = [(a, b, np.zeros(len(a)))]
-        while len(levels[-1][0]) > 1:
-            ca, cb, cr = levels[-1]
-            m = len(ca)
-            first = np.arange(0, m, 2)
-            last = np.minimum(first + 1, m - 1)
-            A, B = ca[first], cb[last]
+        # the chords of every level first (node i of a level joins the first vertex of
+        # child 2i to the last of child 2i + 1), then the distances of all children's end
+        # points to their parent's chord in one call, then the radii level by level
+        chords, kids = [(a, b)], []
+        while len(chords[-1][0]) > 1:
+            ca, cb = chords[-1]
+            first = np.arange(0, len(ca), 2)
+            last = np.minimum(first + 1, len(ca) - 1)
+            kids.append((first, last))
+            chords.append((ca[first], cb[last]))
+        ends, As, Bs = [], [], []
+        for (ca, cb), (A, B), (first, last) in zip(chords, chords[1:], kids):
+            ends += [ca[first], cb[first], ca[last], cb[last]]
+            As += [A] * 4
+            Bs += [B] * 4
+        d_all = (_point_segment_distance(np.concatenate(ends), np.concatenate(As),
+                                         np.concatenate(Bs)) if kids else np.zeros(0))
+        rads, pos = [np.zeros(len(a))], 0
+        for first, last in kids:
             h = len(first)
-            # the distances of both children's end points to the chord, in one call:
-            # rows [ca[first], cb[first], ca[last], cb[last]]
-            ends = np.concatenate([ca[first], cb[first], ca[last], cb[last]])
-            d = _point_segment_distance(ends, np.tile(A, (4, 1)), np.tile(B, (4, 1))).reshape(4, h)
+            d = d_all[pos:pos + 4 * h].reshape(4, h)
+            pos += 4 * h
+            cr = rads[-1]
             rad = np.maximum(np.maximum(d[0], d[1]) + cr[first], 0.0)
             rad = np.maximum(rad, np.maximum(d[2], d[3]) + cr[last])
-            levels.append((A, B, rad * (1 + 1e-12)))
-        # per level, as columns: chord start (x, y), chord vector (x, y), 1 / |chord|^2, radius
+            rads.append(rad * (1 + 1e-12))
+        # per level, root first, as columns: chord start (x, y), chord vector (x, y),
+        # 1 / |chord|^2, radius; all levels computed together, each a slice
+        A = np.concatenate([c[0] for c in chords[::-1]])
+        e = np.concatenate([c[1] for c in chords[::-1]]) - A
+        ee = np.einsum("ij,ij->i", e, e)
+        inv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0)
+        ax, ay = A[:, 0].copy(), A[:, 1].copy()
+        ex, ey = e[:, 0].copy(), e[:, 1].copy()
         self.levels = []
-        for A, B, rad in levels[::-1]:  # root first
-            e = B - A
-            ee = np.einsum("ij,ij->i", e, e)
-            inv = np.divide(1.0, ee, out=np.zeros_like(ee), where=ee > 0)
-            self.levels.append((A[:, 0].copy(), A[:, 1].copy(), e[:, 0].copy(), e[:, 1].copy(), inv, rad))
+        pos = 0
+        for (ca, _), rad in zip(chords[::-1], rads[::-1]):
+            sl = slice(pos, pos + len(ca))
+            pos += len(ca)
+            self.levels.append((ax[sl], ay[sl], ex[sl], ey[sl], inv[sl], rad))
 
     def segments_reaching(self, m: np.ndarray, r: np.ndarray, idx: np.ndarray):
         """Pairs (sample, segment) whose segment comes within ``r`` of the centre ``m``.
