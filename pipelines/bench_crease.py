@@ -21,8 +21,10 @@ angles measured (:func:`slicerecon.metrics.dihedral_angles`).  Three figures per
     crease where it is, with the rest of the surface out of the comparison (1 or less:
     the slice bends no more than its neighbourhood).
 
-A reference row lofts exact circles of a sphere of radius 20 mm at 4 mm slices (no pixels,
-no smoothing), so that what the data add can be told from what the method does.
+Two reference rows loft exact contours (no pixels, no smoothing): circles of a sphere of
+radius 20 mm at 4 mm slices, and the sections of the tilted ellipsoid's true surface at
+the slices of ``ellipsoid_dz4.tif``, so that what the data add can be told from what the
+method and the shape do.
 
     python pipelines/bench_crease.py            # writes docs/crease.md
 
@@ -109,21 +111,52 @@ def sphere_circles(radius=20.0, dz=4.0, h=1.0) -> StackContours:
     return StackContours(1, zs, slices, (dz, h, h))
 
 
+def ellipsoid_sections(file="ellipsoid_dz4.tif") -> StackContours:
+    """The true surface of a shipped shape cut at its stack's slices, resampled at the
+    pixel contours' sample spacing: one exact contour per slice (outer loops only)."""
+    import trimesh
+
+    from slicerecon.curves import resample
+    from slicerecon.synthetic import make_shape
+
+    entry = next(e for e in json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
+                 if e["file"] == file)
+    pixel = stack_contours(read_volume(SYNTHETIC / file), 1)
+    h = float(np.median([np.median(np.linalg.norm(np.diff(c.points, axis=0), axis=1))
+                         for sl in pixel.slices for c in sl]))
+    truth = trimesh.Trimesh(*make_shape(entry["shape"], **entry["params"]).truth_mesh())
+    zs = np.asarray(pixel.z)[pixel.nonempty()]
+    slices = []
+    for z in zs:
+        P = truth.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0]).discrete[0][:, :2]
+        P = P[:-1] if np.allclose(P[0], P[-1]) else P
+        P = P if signed_area(P) > 0 else P[::-1]
+        P = resample(P, spacing=h, closed=True)
+        slices.append([Contour(P, 0, -1, signed_area(P))])
+    return StackContours(1, zs, slices, pixel.spacing)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="+", default=list(LOFTS))
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "crease.md")
     args = ap.parse_args(argv)
     truth = json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
-    cases = [("exact circles of a sphere, r 20, dz 4 (reference)", None, 1)]
+    cases = [("exact circles of a sphere, r 20, dz 4 (reference)", "circles", 1),
+             ("exact sections of the tilted ellipsoid, dz 4 (reference)", "sections", 1)]
     for entry in truth:
         for label in entry["labels"]:
             cases.append((f"{entry['file']} label {label}", entry["file"], int(label)))
     rows = []
     t0 = time.perf_counter()
     for name, file, label in cases:
-        stack = sphere_circles() if file is None else stack_contours(read_volume(SYNTHETIC / file), label)
-        z = np.asarray(stack.z)[stack.nonempty()] if file is not None else np.asarray(stack.z)
+        if file == "circles":
+            stack = sphere_circles()
+        elif file == "sections":
+            stack = ellipsoid_sections()
+        else:
+            stack = stack_contours(read_volume(SYNTHETIC / file), label)
+        z = np.asarray(stack.z)[stack.nonempty()]
         for m in args.methods:
             V, F, summary = loft_stack(stack, method=m)
             c, vr, ro = crease_figures(V, F, z)

@@ -111,9 +111,11 @@ def _slice_over_neighbour_rows(V, F, z_slices, tol=1e-9):
 @pytest.mark.parametrize("name", [
     "sphere_dz4.tif",
     pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
-        strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72; "
+        strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72, "
+        "and 1.73 from the exact sections of its true surface, so the figure is the shape's: "
         "each slice bends within 1.3x of its neighbouring rows (test below), the excess is the "
-        "steep slabs near its ends, whose edges all bend more than the mean (docs/crease.md)")),
+        "steep slabs and the caps at its ends, whose edges all bend more than the mean "
+        "(docs/crease.md)")),
 ])
 def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]
