@@ -718,11 +718,18 @@ class LoftError(SliceReconError):
 
 
 def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is_hole, h,
-                      frames, fine_first=False, skip=0):
-    """Shape-based slab between two sets of loops, joined to their vertices; see module notes."""
+                      frames, fine_first=False, skip=0, near=False):
+    """Shape-based slab between two sets of loops, joined to their vertices; see module notes.
+
+    ``near``: the first and last levels sit at 5 % of a step from the contours (then 1 %)
+    instead of one step, so the strips that join them to the contours are thin and the
+    level set does the change of shape (the repair of a slab whose strips fold, as between
+    two thin slits that slide along each other).
+    """
+    deltas = _NEAR_RING_DELTAS if near else _RING_DELTAS
     for g in _grid_ladder(lo_loops + up_loops, h, fine_first, skip=skip):
         made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
-                                         is_hole=is_hole, h=g, frames=frames)
+                                         is_hole=is_hole, h=g, frames=frames, deltas=deltas)
         if made:
             return made
     raise _FallbackError("shape-based slab: the level set does not match the contours")
@@ -759,8 +766,14 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
     return ladder
 
 
+#: Heights (in steps of the slab) of a level-set piece's first and last levels, tried in
+#: turn until its rings match the contours: one step, then closer and closer.
+_RING_DELTAS = (1.0, 0.25, 0.05, 0.01)
+_NEAR_RING_DELTAS = (0.05, 0.01)
+
+
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
-                              is_hole, h, frames):
+                              is_hole, h, frames, deltas=_RING_DELTAS):
     from skimage.measure import marching_cubes
 
     xs, ys, X, Y = _grid_around(lo_loops + up_loops, h)
@@ -772,7 +785,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     nf = max(3, frames)
     # the first and last levels close to the contours, so that a small contour still has
     # its own ring there before the blend closes it; tried nearer and nearer
-    for delta in (1.0 / nf, 0.25 / nf, 0.05 / nf, 0.01 / nf):
+    for delta in (d / nf for d in deltas):
         u = np.concatenate([[delta], np.arange(1, nf) / nf, [1.0 - delta]])
         u = np.unique(u[(u >= delta) & (u <= 1.0 - delta)])
         # drop levels that repeat a neighbour up to round-off (1 - 1/nf against
@@ -970,6 +983,7 @@ def _repair_counts(overrides) -> dict:
     return {"b-morph slab made straight": len(overrides.get("straight", ())),
             "slab to shape-based": len(overrides["shape"]),
             "level-set piece on a finer grid": sum(1 for v in overrides["skip"].values() if v),
+            "shape-based piece with its rings near the contours": len(overrides.get("near", ())),
             "cap re-made": len(overrides["cap"]),
             "slice gap lofted whole, shape-based": len(overrides["gap"])}
 
@@ -979,7 +993,8 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
 
     The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
     same lacing), then a slab goes shape-based; a level-set piece moves down its grid
-    ladder; a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
+    ladder, then a shape-based one takes its first and last levels near the contours
+    (``near`` of :func:`_shape_based_slab`); a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
     hands its whole slice gap to one shape-based slab of every loop on both slices (any
     nesting and any change of topology between them; the regions that end there close
     inside it), which moves down its own grid ladder in turn.  ``curved``: the slabs are
@@ -1002,6 +1017,15 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
             return True
         return False
 
+    def nearer(key):
+        nonlocal changed
+        near = overrides.setdefault("near", set())
+        if key not in near:
+            near.add(key)
+            changed = True
+            return True
+        return False
+
     for key in pieces:
         kind = key[0]
         if kind == "slab":
@@ -1014,10 +1038,11 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
                 overrides["shape"].add(key[1:])
             changed = True
         elif kind == "group":
-            if not finer(key):
+            if not finer(key) and not nearer(key):
                 whole_gap(key[1])
         elif kind == "gap":
-            finer(key)
+            if not finer(key):
+                nearer(key)
         elif kind == "cap" and cap != "none":
             mode = overrides["cap"].get(key, cap)
             if mode == "smooth":
@@ -1302,11 +1327,12 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         key = ("group", k, tuple(g.lower), tuple(g.upper))
         own(key)
         skip = overrides["skip"].get(key, 0)
+        near = key in overrides.get("near", ())
         try:
-            _replayed(builder, cache, (key, skip), lambda: _shape_based_slab(
+            _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
                 builder, lo, [ids[k][i] for i in g.lower], up, [ids[k + 1][j] for j in g.upper],
                 z[k], z[k + 1], is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
-                skip=skip))
+                skip=skip, near=near))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
         summary.count("shape-based", 1)
@@ -1314,10 +1340,12 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         key = ("gap", k)
         own(key)
         skip = overrides["skip"].get(key, 0)
+        near = key in overrides.get("near", ())
         try:
-            _replayed(builder, cache, (key, skip), lambda: _shape_based_slab(
+            _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
                 builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k], z[k + 1],
-                is_hole=False, h=h, frames=frames, fine_first=fine_grids, skip=skip))
+                is_hole=False, h=h, frames=frames, fine_first=fine_grids, skip=skip,
+                near=near))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: the whole gap: {exc}") from None
         summary.count("shape-based gap", 1)

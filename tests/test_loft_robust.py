@@ -382,6 +382,50 @@ def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
     assert _escalate([slab], ov2, cap="smooth", n_slices=8, curved=False) and ov2["shape"] == {(3, 0, 1)}
 
 
+def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_goes_whole():
+    from slicerecon.loft import _escalate
+
+    group = ("group", 20, (1,), (1,))
+    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    assert _escalate([group], ov, cap="smooth", n_slices=40)
+    assert ov["skip"] == {group: 1} and not ov.get("near") and ov["gap"] == set()
+    assert _escalate([group], ov, cap="smooth", n_slices=40)
+    assert ov["near"] == {group} and ov["gap"] == set()
+    assert _escalate([group], ov, cap="smooth", n_slices=40) and ov["gap"] == {20}
+    # the whole gap: a finer grid, then near rings, then nothing left
+    gap = ("gap", 20)
+    assert _escalate([gap], ov, cap="smooth", n_slices=40) and ov["skip"][gap] == 1
+    assert _escalate([gap], ov, cap="smooth", n_slices=40) and gap in ov["near"]
+    assert not _escalate([gap], ov, cap="smooth", n_slices=40)
+
+
+def test_near_rings_join_the_contours_within_a_twentieth_of_a_step():
+    """With ``near`` the level-set piece's first and last levels sit 5 % of a step from the
+    slices (one step without), so the strips that join it to the contours are that thin."""
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.loft import _shape_based_slab
+
+    def ellipse(cx, a, b, n=80):
+        t = 2 * np.pi * np.arange(n) / n
+        return np.column_stack([cx + a * np.cos(t), b * np.sin(t)])
+
+    lo, up = [ellipse(0.0, 6.0, 3.0)], [ellipse(2.0, 4.0, 4.0)]
+    heights = {}
+    for near in (False, True):
+        b = MeshBuilder()
+        ids_lo = b.add(np.column_stack([lo[0], np.zeros(80)]))
+        ids_up = b.add(np.column_stack([up[0], np.full(80, 3.0)]))
+        nf = _shape_based_slab(b, lo, [ids_lo], up, [ids_up], 0.0, 3.0, is_hole=False, h=0.5,
+                               frames=6, near=near)
+        V, _ = b.result()
+        z = np.unique(np.round(V[:, 2], 9))
+        heights[near] = (z[1] - z[0], z[-1] - z[-2], 3.0 / nf)
+    lo_gap, up_gap, step = heights[True]
+    assert lo_gap == pytest.approx(0.05 * step) and up_gap == pytest.approx(0.05 * step)
+    lo_gap, up_gap, step = heights[False]
+    assert lo_gap == pytest.approx(step) and up_gap == pytest.approx(step)
+
+
 def test_straightened_slabs_pass_on_the_talus(real_data):
     """The talus at 4 mm: four re-laced slabs cross their own straight stretches; made
     straight they pass, and none of its slabs needs to go shape-based for it."""

@@ -100,4 +100,9 @@ def test_frog_all_labels_default_method_is_valid(real_data, tmp_path, capsys):
     warned = [ln for ln in err.splitlines() if ln.startswith("slicerecon: warning: ")]
     fell_back = [ln for ln in out.splitlines() if "for the whole label" in ln]
     assert len(fell_back) == len([w for w in warned if "instead" in w])
-    assert out.count("b-morph") >= 3  # some organs loft by b-morph slabs end to end
+    # every label with a contour lofts: the only fall-backs are the two stray labels made of
+    # specks (nothing above the speck size to loft); the nerve's thin hole pair, whose strips
+    # folded on every grid, lofts since its rings can move near the contours
+    assert len(fell_back) == 2
+    assert all("no contour to loft" in ln for ln in fell_back), fell_back
+    assert out.count("b-morph") >= 23
