@@ -125,11 +125,14 @@ def test_escalation_ladder_of_each_piece():
     assert ov["skip"] == {group: 1, gap: 1}                 # level-set pieces: a finer grid
     assert ov["cap"] == {cap: "eroded"}                     # a smooth cap is eroded
     assert _escalate([group, cap], ov, cap="smooth", n_slices=8)
-    assert ov["gap"] == {4}                                 # the group's gap is lofted whole
+    assert ov["near"] == {group}                            # then rings near the contours
     assert ov["skip"][cap] == 1                             # the eroded cap on a finer grid
+    assert _escalate([group], ov, cap="smooth", n_slices=8)
+    assert ov["gap"] == {4}                                 # the group's gap is lofted whole
     assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["cap"][cap] == "flat"
     assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["gap"] == {4, 6}  # top cap
     assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: finer once
+    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # and its rings near
     # nothing left to change: the caller stops
     assert not _escalate([gap, ("gap", 4), slab], ov, cap="smooth", n_slices=8)
     # a bottom cap of the first slice has no gap below to hand over to
