@@ -133,6 +133,7 @@ def test_escalation_ladder_of_each_piece():
     assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["gap"] == {4, 6}  # top cap
     assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: finer once
     assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # and its rings near
+    assert _escalate([gap], ov, cap="smooth", n_slices=8) and gap in ov["near"]
     # nothing left to change: the caller stops
     assert not _escalate([gap, ("gap", 4), slab], ov, cap="smooth", n_slices=8)
     # a bottom cap of the first slice has no gap below to hand over to
@@ -274,6 +275,7 @@ def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
     assert _escalate_failed(("gap", 2), ov, cap="smooth", n_slices=8) and ov["gap"] == set()
     assert not _escalate_failed(group, ov, cap="smooth", n_slices=8)
     ov["skip"][group] = 1
+    assert _escalate([group], ov, cap="smooth", n_slices=8) and ov["near"] == {group}
     assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov["gap"] == set()
 
 
