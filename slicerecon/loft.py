@@ -901,7 +901,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         holds a problem another way, then check again, for up to ``max_rounds`` rounds: a
         circular or parabolic b-morph slab is made straight (the linear b-morph of the same
         lacing), then shape-based; a baseline slab goes shape-based; a shape-based slab or
-        an eroded cap moves one rung down its grid ladder; a smooth cap becomes eroded, an
+        an eroded cap moves one rung down its grid ladder, and a shape-based one then takes
+        its first and last levels near the contours; a smooth cap becomes eroded, an
         eroded cap that has no rung left becomes flat; a piece at the end of its ladder
         hands its slice gap to one shape-based slab of every loop on both slices.
         ``summary.repairs`` counts what was changed and ``summary.problems`` lists what is
