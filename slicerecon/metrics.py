@@ -499,13 +499,16 @@ def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray, cou
     cur = step[start]
     length = np.zeros(len(verts), dtype=np.int64)
     live = np.arange(len(verts))
-    rounds = 1
-    while live.size:
+    rounds, top = 1, int(degree.max())
+    while live.size and rounds <= top:  # a walk closes within its vertex's degree
         back = cur == start
         length[live[back]] = rounds
         live, cur, start = live[~back], step[cur[~back]], start[~back]
         rounds += 1
-    bad[verts[length < degree[verts]]] = True
+    irregular[verts[live]] = True  # none: counted on the graph if ever one did not close
+    done = np.ones(len(verts), dtype=bool)
+    done[live] = False
+    bad[verts[done & (length < degree[verts])]] = True
 
     # the other vertices: components of the graph of their corners
     if irregular.any():
@@ -655,12 +658,12 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     -----
     pymeshlab tests every pair of faces whose bounding boxes meet, each pair on its own
     (the verdict depends on the two triangles and on which vertices they share, with the
-    face that comes first in ``F`` first).  A mesh of more than ``_SI_CHUNK`` faces is
-    therefore cut into boxes (:func:`_box_chunks`) such that every such pair lies together
-    in at least one box; each box is tested as a mesh of its own faces in their order in
-    ``F`` (and their vertices, unmoved), and the selections are merged: the same faces as
-    one call on the whole mesh, faster because pymeshlab's uniform grid then holds fewer
-    faces per cell.
+    face that comes first in ``F`` first).  A mesh of more than 6000 faces is therefore cut
+    into blocks of a grid such that every such pair lies together in at least one block;
+    each block is tested as a mesh of its own faces in their order in ``F`` (and their
+    vertices, unmoved), and the selections are merged: the same faces as one call on the
+    whole mesh, and faster, most of all on a sparse subset of a large mesh (pymeshlab's
+    uniform grid then holds fewer faces per cell).
 
     Examples
     --------
