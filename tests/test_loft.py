@@ -72,6 +72,23 @@ def _circle_stack(radii, zs, *, h=0.5, centre=(0.0, 0.0)):
     return StackContours(1, np.asarray(zs, float), slices, (float(zs[1] - zs[0]), h, h))
 
 
+@pytest.mark.parametrize("r_top, rows", [(5.0, 15), (15.0, 42), (45.0, 63)])
+def test_slab_rows_follow_the_trajectories_length(r_top, rows):
+    """Rows half a sample apart along the trajectories: two concentric circles 4 mm apart
+    sampled every 0.5 mm (base 16 steps) have radial trajectories of length L = r_top - 5,
+    so round(2 sqrt(16 + L^2) / 0.5) steps: 16 for a cylinder, 43 for L = 10, and at most
+    four times the base (64) however flat the slab."""
+    V, F, summary = loft_stack(_circle_stack([5.0, r_top], [0.0, 4.0]), method="circular",
+                               cap="none")
+    assert summary.treatments == {"b-morph": 1}
+    inner = np.unique(np.round(V[(V[:, 2] > 1e-9) & (V[:, 2] < 4 - 1e-9), 2], 9))
+    assert len(inner) == rows
+    # an explicit frames= is kept as given
+    V2, _, _ = loft_stack(_circle_stack([5.0, r_top], [0.0, 4.0]), method="circular",
+                          cap="none", frames=8)
+    assert len(np.unique(np.round(V2[(V2[:, 2] > 1e-9) & (V2[:, 2] < 4 - 1e-9), 2], 9))) == 7
+
+
 def test_cone_is_reproduced_exactly_between_its_slices():
     """Concentric circles whose radius grows linearly: the ball-map is radial, the circular
     path is the radial segment, the matched speeds equal the secant, so every in-between row
