@@ -958,15 +958,17 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             return V, F, summary
         # after the first round only the pieces that moved can cross anything new
         signature = _piece_signatures(V, F, owner, keys)
-        candidates = None
+        candidates = moved_faces = None
         if previous is not None:
             # the pieces that moved, and those that held a problem last round (one that could
-            # not be changed still crosses what it crossed)
+            # not be changed still crosses what it crossed); the rest was checked clean
             moved = [i for i, key in enumerate(keys)
                      if previous.get(key) != signature[key] or key in was_bad]
             candidates = _faces_near(V, F, owner, moved)
+            moved_faces = np.isin(owner, moved) | (owner < 0)
         previous = signature
-        bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates)
+        bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
+                            moved=moved_faces)
         was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
         if not bad.any():
             summary.problems = []

@@ -556,7 +556,17 @@ def _row_norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2).ravel()
 
 
-def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
+def _degenerate(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(m,)`` bool degenerate faces and the mean edge length, as :func:`_defects` finds them."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    ab, ca = b - a, a - c
+    fa = 0.5 * _row_norm(np.cross(ab, -ca))
+    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
+    return fa <= DEGENERATE_AREA_REL * mean_edge**2, mean_edge
+
+
+def _defects(V: np.ndarray, F: np.ndarray, mean_edge: float | None = None) -> _Defects:
+    """``mean_edge`` sets the scale of the degenerate-area test (default: that of ``F``)."""
     n, m = V.shape[0], F.shape[0]
     he, eid, edges, count = _edge_table(F, n)
     # orientation: on an edge of two faces, exactly one half-edge runs low -> high
@@ -565,7 +575,8 @@ def _defects(V: np.ndarray, F: np.ndarray) -> _Defects:
     ab, ca = b - a, a - c
     fa = 0.5 * _row_norm(np.cross(ab, -ca))  # as _face_cross: (b - a) x (c - a)
     # half-edge 3 f + k is V[F[f, k + 1]] - V[F[f, k]]: the same differences, in that order
-    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
+    if mean_edge is None:
+        mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
     # repeated faces: a face's vertex set {a <= b <= c} is its edge (a, b) (the smallest
     # edge key of its three, hence the smallest edge index) and c, one int64 key
     fkey = eid.reshape(m, 3).min(axis=1) * n + F.max(axis=1)
@@ -693,7 +704,7 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.flatnonzero(hit).astype(np.int64)
 
 
-def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray:
+def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
 
     A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
@@ -707,6 +718,13 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray
     faces among themselves: the caller knows that no two other faces cross (they were
     tested before and have not moved) and includes every face that may meet a moved one.
 
+    ``moved`` (``(m,)`` bool), when given, limits the local tests (edges, vertices, faces)
+    to the faces that share a vertex with a moved face: the caller knows that the rest of
+    the mesh held no local problem before and has not changed.  An edge or a vertex of a
+    moved face has all its faces in that star, so its verdict is the one the whole mesh
+    gives; every other edge and vertex is as it was.  The degenerate-area test runs on
+    every face (its scale is the whole mesh's mean edge).
+
     Examples
     --------
     >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
@@ -718,14 +736,35 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None) -> np.ndarray
     """
     V, F = as_mesh(V, F)
     n, m = V.shape[0], F.shape[0]
-    d = _defects(V, F)
-    bad_edge = (d.count > 2) | d.misoriented
-    if boundary:
-        bad_edge |= d.count == 1
-    bad = bad_edge[d.eid].reshape(m, 3).any(axis=1)
-    bad_v = np.zeros(n, dtype=bool)
-    bad_v[d.bad_vertices] = True
-    bad |= bad_v[F].any(axis=1) | d.degenerate | d.repeated
+    if moved is None:
+        d = _defects(V, F)
+        bad_edge = (d.count > 2) | d.misoriented
+        if boundary:
+            bad_edge |= d.count == 1
+        bad = bad_edge[d.eid].reshape(m, 3).any(axis=1)
+        bad_v = np.zeros(n, dtype=bool)
+        bad_v[d.bad_vertices] = True
+        bad |= bad_v[F].any(axis=1) | d.degenerate | d.repeated
+    else:
+        moved = np.asarray(moved, dtype=bool)
+        mv = np.zeros(n, dtype=bool)
+        mv[F[moved]] = True                       # the moved faces' vertices
+        star = np.flatnonzero(mv[F].any(axis=1))  # every face at one of them
+        Fs = F[star]
+        degenerate, mean_edge = _degenerate(V, F)  # the whole mesh's scale, every face
+        d = _defects(V, Fs, mean_edge=mean_edge)
+        bad_edge = (d.count > 2) | d.misoriented
+        if boundary:
+            bad_edge |= d.count == 1
+        # only edges and vertices of moved faces have all their faces in the star
+        bad_edge &= mv[d.edges].any(axis=1)
+        bad_v = np.zeros(n, dtype=bool)
+        bad_v[d.bad_vertices] = True
+        bad_v &= mv
+        bad_s = bad_edge[d.eid].reshape(len(Fs), 3).any(axis=1)
+        bad_s |= bad_v[Fs].any(axis=1) | d.repeated
+        bad = degenerate
+        bad[star[bad_s]] = True
     if candidates is None:
         bad[self_intersecting_faces(V, F)] = True
     else:

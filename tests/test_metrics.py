@@ -1141,3 +1141,41 @@ def test_row_norm_is_numpy_norm_bit_for_bit(seed):
     np.testing.assert_array_equal(M._row_norm(x), np.linalg.norm(x, axis=1))
     y = x[: len(x) // 3 * 3].reshape(-1, 3, 3)
     np.testing.assert_array_equal(M._row_norm(y), np.linalg.norm(y.reshape(-1, 3), axis=1))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 4), st.integers(1, 6))
+def test_problem_faces_on_the_moved_star_agree_with_the_whole_mesh(seed, kind, k):
+    """``moved=``: the local tests run on the faces at a vertex of a moved face only.  When the
+    rest of the mesh was clean and has not changed (a closed sphere damaged only where it
+    moved: flipped, removed, repeated or collapsed faces, a displaced vertex) the flags are
+    exactly those of the whole-mesh test, with other faces marked moved at random too."""
+    import trimesh
+
+    from slicerecon.metrics import problem_faces
+
+    rng = np.random.default_rng(seed)
+    ico = trimesh.creation.icosphere(3)
+    V, F = ico.vertices.copy(), ico.faces.copy()
+    dmg = rng.choice(len(F), k, replace=False)
+    touched = np.zeros(len(V), dtype=bool)
+    touched[F[dmg]] = True
+    if kind == 0:
+        F[dmg] = F[dmg][:, ::-1]
+    elif kind == 1:
+        F = np.delete(F, dmg, axis=0)
+    elif kind == 2:
+        F = np.vstack([F, F[dmg]])
+    elif kind == 3:
+        v = F[dmg[0], 0]
+        V[v] += rng.normal(0.0, 0.4, 3)
+        touched[:] = False
+        touched[v] = True
+    else:
+        F[dmg, 1] = F[dmg, 0]
+    # what changed: every face at a touched vertex (the faces around a hole included)
+    moved = touched[F].any(axis=1) | (rng.random(len(F)) < 0.02)
+    full = problem_faces(V, F)
+    np.testing.assert_array_equal(problem_faces(V, F, moved=moved), full)
+    if kind != 3:
+        assert full.any()  # the damage is seen
