@@ -157,23 +157,6 @@ def _pair_curves(pair):
 # one morph: measures and drawing arrays
 # --------------------------------------------------------------------------------------
 
-def common_spacing(P, Q, *, closed: bool) -> float:
-    """The geodesic spacing ``u`` every method of a comparison is measured at, mm.
-
-    ``u = min(L_P, L_Q) / DEFAULT_SAMPLES`` (:data:`slicerecon.measures.DEFAULT_SAMPLES`)
-    from the input curves' lengths, so that all morphs of one pair share it (section 5.1).
-
-    >>> t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
-    >>> round(common_spacing(np.c_[np.cos(t), np.sin(t)], 2 * np.c_[np.cos(t), np.sin(t)],
-    ...                      closed=True) * 512 / (2 * np.pi), 4)
-    1.0
-    """
-    from .curves import curve_length
-    from .measures import DEFAULT_SAMPLES
-
-    return min(curve_length(P, closed=closed), curve_length(Q, closed=closed)) / DEFAULT_SAMPLES
-
-
 def _morph_run(P, Q, method, *, closed, spacing, height, names=("P", "Q"), repeats=2):
     """Correspond (timed, the fastest of ``repeats`` runs), then measure; returns (morph,
     seconds, measures)."""
@@ -266,6 +249,8 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
     if cl is None:
         _, _, cl = infer_closed(P, Q)
     c0 = cl[0] if isinstance(cl, tuple) else bool(cl)
+    from .measures import common_spacing
+
     spacing = common_spacing(P, Q, closed=c0)
     height = 0.5 * (curve_diameter(P) + curve_diameter(Q))
     outp = Path(out) if out is not None else None
@@ -456,6 +441,8 @@ def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
     drawn = None
     mid = len(pairs) // 2
     for i, (P, Q, k) in enumerate(pairs):
+        from .measures import common_spacing
+
         spacing = common_spacing(P, Q, closed=True)
         try:
             # the first pair warms the method up; the others are timed once

@@ -59,6 +59,7 @@ __all__ = [
     "MORPH_MEASURES",
     "MESH_MEASURES",
     "DEFAULT_SAMPLES",
+    "common_spacing",
     "DEFAULT_STEPS",
     "DEFAULT_SURFACE_FRAMES",
     "DEFAULT_SURFACE_SAMPLES",
@@ -119,10 +120,23 @@ def _check_morph(morph):
     return morph
 
 
+def common_spacing(P, Q, *, closed: bool, samples: int = DEFAULT_SAMPLES) -> float:
+    """The geodesic spacing ``u`` a pair's morphs are measured at, mm.
+
+    ``u = min(L_P, L_Q) / samples`` from the input curves' lengths, so that every morph of
+    one pair (and every slice pair of a comparison) shares it (section 5.1).
+
+    >>> t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    >>> round(common_spacing(np.c_[np.cos(t), np.sin(t)], 2 * np.c_[np.cos(t), np.sin(t)],
+    ...                      closed=True) * 512 / (2 * np.pi), 4)
+    1.0
+    """
+    return min(curve_length(P, closed=closed), curve_length(Q, closed=closed)) / samples
+
+
 def _check_spacing(spacing, morph, default: int = DEFAULT_SAMPLES) -> float:
     if spacing is None:
-        L = min(curve_length(morph.P, closed=morph.closed), curve_length(morph.Q, closed=morph.closed))
-        return L / default
+        return common_spacing(morph.P, morph.Q, closed=morph.closed, samples=default)
     try:
         u = float(spacing)
     except (TypeError, ValueError):
