@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 from .curves import as_curve, cumulative_length, normals, point_in_polygon, segment_lengths, signed_area
 from .errors import CompatibilityError, CurveError
 from .tolerances import (ABS_ZERO, BALL_EMPTY_REL, BALL_REACH_REL, BALL_SHRINK_REL, BALL_SNAP_U,
-                         GAP_PROBE_REL, MONOTONE_REL, OVERLAP_REL, REL_LENGTH)
+                         DISK_RADIUS_CAP, GAP_PROBE_REL, MONOTONE_REL, OVERLAP_REL, REL_LENGTH)
 
 __all__ = [
     "BallMap",
@@ -253,8 +253,8 @@ def disk_radius_to_segments(p, N, a, b):
         d = x - p
         dd = np.einsum("...i,...i->...", d, d)
         dn = np.einsum("...i,...i->...", d, N)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            r = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
         return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
 
     ra, rb = r_point(a), r_point(b)
@@ -271,8 +271,8 @@ def disk_radius_to_segments(p, N, a, b):
     d0 = d0 * sgn
     k = np.einsum("...i,...i->...", nl, N)
     den = 1.0 - k
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rl = np.where(den > ABS_ZERO, d0 / den, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rl = np.where(den > ABS_ZERO, np.minimum(d0 / den, DISK_RADIUS_CAP), np.inf)
     rl_f = np.where(np.isfinite(rl), rl, 0.0)
     xl = p + rl_f[..., None] * (N - nl)
     ul = np.einsum("...i,...i->...", xl - a, e) / np.where(ok_e, ee, 1.0)
@@ -331,8 +331,8 @@ def _first_radius(p, N, Q, tree, diam, r_of_all, idx):
         d = Q[None, :, :] - p[sel, None, :]
         dd = np.einsum("kij,kij->ki", d, d)
         dn = np.einsum("kij,kj->ki", d, N[sel])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rr = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            rr = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
         r[sel] = rr.min(axis=1)
     return r
 
@@ -537,8 +537,8 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
         d = x - p[idx]
         dd = np.einsum("ij,ij->i", d, d)
         dn = np.einsum("ij,ij->i", d, N[idx])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(dn > 0, dd / (2.0 * dn), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            r = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
         return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
 
     # step 0: a first disk through some vertex in front of p: any vertex x with

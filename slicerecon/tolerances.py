@@ -97,3 +97,9 @@ HP_MIN_LINK = 1e-3
 #: Morphological contour interpolation: the slice spacing counts as an integer multiple of
 #: the wanted fine spacing when their ratio is within this fraction of an integer.
 FINE_GRID_REL = 1e-9
+
+#: Largest finite disk radius of the ball-map, mm.  Two curves that coincide to round-off
+#: (offsets of 1e-160 mm) give tangent disks of radius 1e300 and more, whose squares and
+#: centres overflow; any radius beyond this is a half-plane for every purpose here, and
+#: the square of a sum of two such lengths stays finite.
+DISK_RADIUS_CAP = 1e150

@@ -673,3 +673,25 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     assert a.ok == b.ok
     assert [(f.curve, f.start, f.end, f.reason) for f in a.failures] == \
         [(f.curve, f.start, f.end, f.reason) for f in b.failures]
+
+
+@pytest.mark.parametrize("amp", [1.6e-304, -1e-200, 3e-160])
+def test_curves_that_coincide_to_round_off_give_finite_disks_and_no_overflow(amp):
+    """Strokes offset by 1e-160 mm or less: the tangent disks' radii (1e300 and more) used to
+    overflow their squares and centres (RuntimeWarning, an error in the tests); radii are
+    capped at DISK_RADIUS_CAP, where a disk is a half-plane, and the map is still made."""
+    import warnings
+
+    from slicerecon.ballmap import ball_map, check_compatibility
+    from slicerecon.tolerances import DISK_RADIUS_CAP
+
+    x1, x2 = np.linspace(0, 1, 60), np.linspace(0, 1, 61)
+    P = np.column_stack([x1, np.zeros(60)])
+    Q = np.column_stack([x2, amp * np.sin(3 * np.pi * x2)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bm = ball_map(P, Q, closed=False)
+        check_compatibility(P, Q, closed=False, ball=bm)
+    r = np.concatenate([bm.forward.r, bm.backward.r])
+    assert np.all(np.isfinite(bm.p)) and np.all(np.isfinite(bm.q))
+    assert np.isfinite(r).any() and np.all(r[np.isfinite(r)] <= DISK_RADIUS_CAP)

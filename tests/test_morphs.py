@@ -193,6 +193,8 @@ from hypothesis import example, given, settings, strategies as st  # noqa: E402
        st.integers(60, 300), st.integers(60, 300))
 @example(c=[0.0] * 6, n1=60, n2=61)  # coincident strokes sampled differently
 @example(c=[1e-12, 0.0, 0.0, 0.0, 0.0, 0.0], n1=60, n2=61)  # nearly coincident
+@example(c=[0.0, 0.0, 1.6045142169605414e-304, 0.0, 0.0, 0.0], n1=60, n2=60)  # radii past 1e300
+@example(c=[0.0, 0.0, 0.0, 0.0, 0.0, 1.6045142169605414e-304], n1=60, n2=61)
 def test_property_a_b_compatible_verdict_means_simple_frames(c, n1, n2):
     """Random smooth strokes over [0, 1] with shared end points (some crossing, some not
     b-compatible): whenever the verdict is ok, every in-between curve is simple."""
