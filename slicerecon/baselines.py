@@ -122,15 +122,9 @@ class FramePaths(SampledPaths):
             raise CurveError("t must lie in [0, 1]")
         single = ta.ndim == 1
         tt = ta[:, None] if single else ta                          # (k, R)
-        s = tt * self.length[:, None]
-        T = self.cum.shape[0]
-        cum = self.cum.T                                            # (k, T)
-        j = np.clip((cum[:, None, 1:] < s[:, :, None]).sum(axis=2), 0, T - 2)   # (k, R)
-        kk = np.arange(k)[:, None]
-        s0, s1 = cum[kk, j], cum[kk, j + 1]
-        w = np.divide(s - s0, s1 - s0, out=np.zeros_like(s), where=s1 > s0)
-        a, b = self.samples[j, kk], self.samples[j + 1, kk]         # (k, R, 2)
-        out = a + w[..., None] * (b - a)
+        j, kk, w = self._locate_s((tt * self.length[:, None]).T)   # (R, k) each
+        a, b = self.samples[j, kk], self.samples[j + 1, kk]         # (R, k, 2)
+        out = np.swapaxes(a + w[..., None] * (b - a), 0, 1)         # (k, R, 2)
         return out[:, 0] if single else out
 
     def end_dir(self):

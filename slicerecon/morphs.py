@@ -66,13 +66,18 @@ class SampledPaths:
         if np.any((ta < 0) | (ta > 1)) or not np.all(np.isfinite(ta)):
             raise CurveError("t must lie in [0, 1]")
         tt = np.atleast_1d(ta)
-        s = tt[:, None] * self.length[None, :]                      # (R, k)
+        j, kk, w = self._locate_s(tt[:, None] * self.length[None, :])
+        return ta.ndim == 0, j, kk, w
+
+    def _locate_s(self, s):
+        """Polyline edge ``j`` and weight ``w`` of arc lengths ``s`` ``(R, k)``, one column
+        per trajectory: the point is ``samples[j, kk] + w (samples[j + 1, kk] - ...)``."""
         T = self.cum.shape[0]
         j = np.clip((self.cum[None, 1:, :] < s[:, None, :]).sum(axis=1), 0, T - 2)  # (R, k)
         kk = np.arange(self.cum.shape[1])[None, :]
         s0, s1 = self.cum[j, kk], self.cum[j + 1, kk]
         w = np.divide(s - s0, s1 - s0, out=np.zeros_like(s), where=s1 > s0)
-        return ta.ndim == 0, j, kk, w
+        return j, kk, w
 
     def point(self, t):
         """Points at uniform arc-length parameter ``t``: (k, 2) or (T, k, 2)."""
