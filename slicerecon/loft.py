@@ -927,7 +927,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     from .errors import MethodError
     from .metrics import check_mesh, problem_faces
 
-    overrides = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    overrides = _Overrides()
     cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
     summary = None
     last = previous = None
@@ -982,13 +982,26 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     return V, F, summary
 
 
+@dataclass
+class _Overrides:
+    """The treatments the repair chose, by piece (see :func:`_escalate`); empty at first."""
+
+    shape: set = field(default_factory=set)     # (k, i, j): 1-1 pairs lofted shape-based
+    straight: set = field(default_factory=set)  # (k, i, j): b-morph slabs made straight
+    skip: dict = field(default_factory=dict)    # level-set piece key -> grid rungs skipped
+    near: set = field(default_factory=set)      # shape-based pieces with near rings
+    cap: dict = field(default_factory=dict)     # cap key -> mode
+    gap: set = field(default_factory=set)       # slice gaps lofted whole, shape-based
+    nogap: set = field(default_factory=set)     # slice gaps that cannot be lofted whole
+
+
 def _repair_counts(overrides) -> dict:
-    return {"b-morph slab made straight": len(overrides.get("straight", ())),
-            "slab to shape-based": len(overrides["shape"]),
-            "level-set piece on a finer grid": sum(1 for v in overrides["skip"].values() if v),
-            "shape-based piece with its rings near the contours": len(overrides.get("near", ())),
-            "cap re-made": len(overrides["cap"]),
-            "slice gap lofted whole, shape-based": len(overrides["gap"])}
+    return {"b-morph slab made straight": len(overrides.straight),
+            "slab to shape-based": len(overrides.shape),
+            "level-set piece on a finer grid": sum(1 for v in overrides.skip.values() if v),
+            "shape-based piece with its rings near the contours": len(overrides.near),
+            "cap re-made": len(overrides.cap),
+            "slice gap lofted whole, shape-based": len(overrides.gap)}
 
 
 def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
@@ -997,32 +1010,32 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
     The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
     same lacing), then a slab goes shape-based; a level-set piece moves down its grid
     ladder, then a shape-based one takes its first and last levels near the contours
-    (``near`` of :func:`_shape_based_slab`); a smooth cap becomes eroded, then flat.  A piece at the end of its ladder
-    hands its whole slice gap to one shape-based slab of every loop on both slices (any
-    nesting and any change of topology between them; the regions that end there close
-    inside it), which moves down its own grid ladder in turn.  ``curved``: the slabs are
+    (``near`` of :func:`_shape_based_slab`); a smooth cap becomes eroded, then flat.  A piece
+    at the end of its ladder hands its whole slice gap to one shape-based slab of every loop
+    on both slices (any nesting and any change of topology between them; the regions that
+    end there close inside it), which moves down its own grid ladder in turn.  ``curved``: the slabs are
     circular or parabolic b-morphs (a baseline's slabs and linear ones are straight already).
     """
     changed = False
 
     def whole_gap(k):
         nonlocal changed
-        if 0 <= k < n_slices - 1 and k not in overrides["gap"] and k not in overrides.get("nogap", ()):
-            overrides["gap"].add(k)
+        if 0 <= k < n_slices - 1 and k not in overrides.gap and k not in overrides.nogap:
+            overrides.gap.add(k)
             changed = True
 
     def finer(key):
         nonlocal changed
-        n = overrides["skip"].get(key, 0)
+        n = overrides.skip.get(key, 0)
         if n < _MAX_SKIP:
-            overrides["skip"][key] = n + 1
+            overrides.skip[key] = n + 1
             changed = True
             return True
         return False
 
     def nearer(key):
         nonlocal changed
-        near = overrides.setdefault("near", set())
+        near = overrides.near
         if key not in near:
             near.add(key)
             changed = True
@@ -1032,13 +1045,13 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
     for key in pieces:
         kind = key[0]
         if kind == "slab":
-            straight = overrides.setdefault("straight", set())
-            if key[1:] in overrides["shape"]:
+            straight = overrides.straight
+            if key[1:] in overrides.shape:
                 continue
             if key[1:] not in straight and curved:
                 straight.add(key[1:])  # the same lacing, every trajectory straight
             else:
-                overrides["shape"].add(key[1:])
+                overrides.shape.add(key[1:])
             changed = True
         elif kind == "group":
             if not finer(key) and not nearer(key):
@@ -1047,12 +1060,12 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
             if not finer(key):
                 nearer(key)
         elif kind == "cap" and cap != "none":
-            mode = overrides["cap"].get(key, cap)
+            mode = overrides.cap.get(key, cap)
             if mode == "smooth":
-                overrides["cap"][key] = "eroded"
+                overrides.cap[key] = "eroded"
                 changed = True
             elif mode == "eroded" and not finer(key):
-                overrides["cap"][key] = "flat"
+                overrides.cap[key] = "flat"
                 changed = True
             elif mode == "flat":
                 whole_gap(key[1] if key[3] else key[1] - 1)
@@ -1101,17 +1114,17 @@ def _escalate_failed(key, overrides, *, cap, n_slices) -> bool:
     gap to one shape-based slab; an eroded cap that matches on no grid becomes flat.
     """
     kind = key[0]
-    nogap = overrides.setdefault("nogap", set())
-    if (kind == "group" and 0 <= key[1] < n_slices - 1 and key[1] not in overrides["gap"]
+    nogap = overrides.nogap
+    if (kind == "group" and 0 <= key[1] < n_slices - 1 and key[1] not in overrides.gap
             and key[1] not in nogap):
-        overrides["gap"].add(key[1])
+        overrides.gap.add(key[1])
         return True
     if kind == "gap":  # the gap cannot be lofted whole: its pieces keep their treatments
-        overrides["gap"].discard(key[1])
+        overrides.gap.discard(key[1])
         nogap.add(key[1])
         return True
-    if kind == "cap" and cap != "none" and overrides["cap"].get(key, cap) != "flat":
-        overrides["cap"][key] = "flat"
+    if kind == "cap" and cap != "none" and overrides.cap.get(key, cap) != "flat":
+        overrides.cap[key] = "flat"
         return True
     return False
 
@@ -1207,7 +1220,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             ends_bot[0].update(range(len(loops[0])))
         if k == Z - 1:
             ends_top[k].update(range(len(loops[k])))
-    gaps = sorted(k for k in overrides.get("gap", ()) if loops[k] and loops[k + 1])
+    gaps = sorted(k for k in overrides.gap if loops[k] and loops[k + 1])
     for k, gs in enumerate(tqdm(groups, desc="pairing", unit="gap", disable=not progress)):
         if k in gaps:
             continue  # one shape-based slab of every loop on both slices (repair)
@@ -1216,7 +1229,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                 ends_top[k].add(g.lower[0])
             elif g.event == "0-1":
                 ends_bot[k + 1].add(g.upper[0])
-            elif g.event == "1-1" and (k, g.lower[0], g.upper[0]) in overrides["shape"]:
+            elif g.event == "1-1" and (k, g.lower[0], g.upper[0]) in overrides.shape:
                 fallbacks.append((k, g))
             elif g.event == "1-1" and baseline:
                 baseline_slabs.append((k, g))
@@ -1237,7 +1250,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                     if fixed is not None:
                         summary.incompatible.append((k, i, j, verdict.summary()))
                         summary.count("b-morph, re-laced locally", 1)
-                    if (k, i, j) in overrides.get("straight", ()):
+                    if (k, i, j) in overrides.straight:
                         repaired = np.ones(len(lacing.p), dtype=bool)
                     slab = _Slab(k, i, j, lacing, _paths(lacing, method, repaired))
                     slabs.append(slab)
@@ -1302,7 +1315,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         k = slab.k
         own(("slab", k, slab.lo, slab.up))
         v_lo, v_up = speeds[k][slab.lo], speeds[k + 1][slab.up]
-        straight = (k, slab.lo, slab.up) in overrides.get("straight", ())
+        straight = (k, slab.lo, slab.up) in overrides.straight
         # a slab's mesh depends on its lacing and paths (fixed per pair and straightness)
         # and the speeds at both contours
         _replayed(builder, cache, (("slab", k, slab.lo, slab.up), straight, v_lo.tobytes(),
@@ -1329,8 +1342,8 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         up = [loops[k + 1][j] for j in g.upper]
         key = ("group", k, tuple(g.lower), tuple(g.upper))
         own(key)
-        skip = overrides["skip"].get(key, 0)
-        near = key in overrides.get("near", ())
+        skip = overrides.skip.get(key, 0)
+        near = key in overrides.near
         try:
             _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
                 builder, lo, [ids[k][i] for i in g.lower], up, [ids[k + 1][j] for j in g.upper],
@@ -1342,8 +1355,8 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     for k in gaps:
         key = ("gap", k)
         own(key)
-        skip = overrides["skip"].get(key, 0)
-        near = key in overrides.get("near", ())
+        skip = overrides.skip.get(key, 0)
+        near = key in overrides.near
         try:
             _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
                 builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k], z[k + 1],
@@ -1355,7 +1368,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     for k, region, top in caps:
         key = ("cap", k, region[0], top)
         own(key)
-        mode, skip = overrides["cap"].get(key, cap), overrides["skip"].get(key, 0)
+        mode, skip = overrides.cap.get(key, cap), overrides.skip.get(key, 0)
         v_loops = [speeds[k][i] for i in region]
         try:
             # a cap depends on its loops, its mode and rung, and the speeds it leaves with

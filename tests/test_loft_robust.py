@@ -116,28 +116,28 @@ def test_grid_ladder_orders_and_fine_grids_option():
 # ---------------------------------------------------------------- check and repair
 
 def test_escalation_ladder_of_each_piece():
-    from slicerecon.loft import _escalate
+    from slicerecon.loft import _Overrides, _escalate
 
-    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    ov = _Overrides()
     slab, group, cap, gap = ("slab", 3, 0, 1), ("group", 4, (0,), (0, 1)), ("cap", 6, 2, True), ("gap", 1)
     assert _escalate([slab, group, cap, gap], ov, cap="smooth", n_slices=8)
-    assert ov["shape"] == {(3, 0, 1)}                       # a slab goes shape-based
-    assert ov["skip"] == {group: 1, gap: 1}                 # level-set pieces: a finer grid
-    assert ov["cap"] == {cap: "eroded"}                     # a smooth cap is eroded
+    assert ov.shape == {(3, 0, 1)}                       # a slab goes shape-based
+    assert ov.skip == {group: 1, gap: 1}                 # level-set pieces: a finer grid
+    assert ov.cap == {cap: "eroded"}                     # a smooth cap is eroded
     assert _escalate([group, cap], ov, cap="smooth", n_slices=8)
-    assert ov["near"] == {group}                            # then rings near the contours
-    assert ov["skip"][cap] == 1                             # the eroded cap on a finer grid
+    assert ov.near == {group}                            # then rings near the contours
+    assert ov.skip[cap] == 1                             # the eroded cap on a finer grid
     assert _escalate([group], ov, cap="smooth", n_slices=8)
-    assert ov["gap"] == {4}                                 # the group's gap is lofted whole
-    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["cap"][cap] == "flat"
-    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov["gap"] == {4, 6}  # top cap
+    assert ov.gap == {4}                                 # the group's gap is lofted whole
+    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov.cap[cap] == "flat"
+    assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov.gap == {4, 6}  # top cap
     assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: finer once
     assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # and its rings near
-    assert _escalate([gap], ov, cap="smooth", n_slices=8) and gap in ov["near"]
+    assert _escalate([gap], ov, cap="smooth", n_slices=8) and gap in ov.near
     # nothing left to change: the caller stops
     assert not _escalate([gap, ("gap", 4), slab], ov, cap="smooth", n_slices=8)
     # a bottom cap of the first slice has no gap below to hand over to
-    ov2 = {"shape": set(), "skip": {}, "cap": {("cap", 0, 0, False): "flat"}, "gap": set()}
+    ov2 = _Overrides(cap={("cap", 0, 0, False): "flat"})
     assert not _escalate([("cap", 0, 0, False)], ov2, cap="smooth", n_slices=8)
 
 
@@ -264,19 +264,19 @@ def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
 
 
 def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
-    from slicerecon.loft import _escalate, _escalate_failed
+    from slicerecon.loft import _Overrides, _escalate, _escalate_failed
 
-    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    ov = _Overrides()
     group, cap = ("group", 2, (0,), (0, 1)), ("cap", 5, 0, True)
-    assert _escalate_failed(group, ov, cap="smooth", n_slices=8) and ov["gap"] == {2}
-    assert _escalate_failed(cap, ov, cap="smooth", n_slices=8) and ov["cap"][cap] == "flat"
+    assert _escalate_failed(group, ov, cap="smooth", n_slices=8) and ov.gap == {2}
+    assert _escalate_failed(cap, ov, cap="smooth", n_slices=8) and ov.cap[cap] == "flat"
     assert not _escalate_failed(cap, ov, cap="smooth", n_slices=8)   # flat is the last
     # a whole gap that cannot be meshed is given up, and never handed out again
-    assert _escalate_failed(("gap", 2), ov, cap="smooth", n_slices=8) and ov["gap"] == set()
+    assert _escalate_failed(("gap", 2), ov, cap="smooth", n_slices=8) and ov.gap == set()
     assert not _escalate_failed(group, ov, cap="smooth", n_slices=8)
-    ov["skip"][group] = 1
-    assert _escalate([group], ov, cap="smooth", n_slices=8) and ov["near"] == {group}
-    assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov["gap"] == set()
+    ov.skip[group] = 1
+    assert _escalate([group], ov, cap="smooth", n_slices=8) and ov.near == {group}
+    assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov.gap == set()
 
 
 @pytest.mark.realdata
@@ -291,7 +291,7 @@ def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monke
     def elsewhere(pieces, overrides, **kw):
         calls.append(pieces)
         if len(calls) == 1:  # move one piece that holds no problem, leave the bad ones be
-            overrides["cap"][("cap", 0, 0, False)] = "eroded"
+            overrides.cap[("cap", 0, 0, False)] = "eroded"
             return True
         return False
 
@@ -375,32 +375,32 @@ def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
 
 
 def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
-    from slicerecon.loft import _escalate
+    from slicerecon.loft import _Overrides, _escalate
 
     slab = ("slab", 3, 0, 1)
-    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    ov = _Overrides()
     assert _escalate([slab], ov, cap="smooth", n_slices=8, curved=True)
-    assert ov["straight"] == {(3, 0, 1)} and ov["shape"] == set()
-    assert _escalate([slab], ov, cap="smooth", n_slices=8, curved=True) and ov["shape"] == {(3, 0, 1)}
+    assert ov.straight == {(3, 0, 1)} and ov.shape == set()
+    assert _escalate([slab], ov, cap="smooth", n_slices=8, curved=True) and ov.shape == {(3, 0, 1)}
     # a slab already straight (the linear b-morph) or a baseline's goes shape-based at once
-    ov2 = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
-    assert _escalate([slab], ov2, cap="smooth", n_slices=8, curved=False) and ov2["shape"] == {(3, 0, 1)}
+    ov2 = _Overrides()
+    assert _escalate([slab], ov2, cap="smooth", n_slices=8, curved=False) and ov2.shape == {(3, 0, 1)}
 
 
 def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_goes_whole():
-    from slicerecon.loft import _escalate
+    from slicerecon.loft import _Overrides, _escalate
 
     group = ("group", 20, (1,), (1,))
-    ov = {"shape": set(), "skip": {}, "cap": {}, "gap": set()}
+    ov = _Overrides()
     assert _escalate([group], ov, cap="smooth", n_slices=40)
-    assert ov["skip"] == {group: 1} and not ov.get("near") and ov["gap"] == set()
+    assert ov.skip == {group: 1} and not ov.near and ov.gap == set()
     assert _escalate([group], ov, cap="smooth", n_slices=40)
-    assert ov["near"] == {group} and ov["gap"] == set()
-    assert _escalate([group], ov, cap="smooth", n_slices=40) and ov["gap"] == {20}
+    assert ov.near == {group} and ov.gap == set()
+    assert _escalate([group], ov, cap="smooth", n_slices=40) and ov.gap == {20}
     # the whole gap: a finer grid, then near rings, then nothing left
     gap = ("gap", 20)
-    assert _escalate([gap], ov, cap="smooth", n_slices=40) and ov["skip"][gap] == 1
-    assert _escalate([gap], ov, cap="smooth", n_slices=40) and gap in ov["near"]
+    assert _escalate([gap], ov, cap="smooth", n_slices=40) and ov.skip[gap] == 1
+    assert _escalate([gap], ov, cap="smooth", n_slices=40) and gap in ov.near
     assert not _escalate([gap], ov, cap="smooth", n_slices=40)
 
 
