@@ -2,7 +2,7 @@
 
 For each shipped synthetic stack (``data_synthetic/truth.json``) and each loft method, the
 surface is lofted (:func:`slicerecon.loft.loft_stack`, default options) and its dihedral
-angles measured (:func:`slicerecon.metrics.dihedral_angles`).  Three figures per surface:
+angles measured (:func:`slicerecon.metrics.crease_figures`).  Three figures per surface:
 
 ``crease``
     The mean dihedral angle across the edges that lie on a slice plane (the contours' own
@@ -51,7 +51,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
 from slicerecon.contours import Contour, StackContours, stack_contours  # noqa: E402
 from slicerecon.curves import signed_area  # noqa: E402
 from slicerecon.loft import loft_stack  # noqa: E402
-from slicerecon.metrics import check_mesh, dihedral_angles  # noqa: E402
+from slicerecon.metrics import check_mesh, crease_figures  # noqa: E402
 from slicerecon.volume import read_volume  # noqa: E402
 
 from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
@@ -61,42 +61,6 @@ SYNTHETIC = ROOT / "data_synthetic"
 LOFTS = ("circular", "parabolic", "linear", "li")
 TARGET = 1.5
 TARGET_STACKS = ("sphere_dz4.tif", "ellipsoid_dz4.tif")
-
-
-def crease_figures(V, F, z_slices, tol=1e-9):
-    """``(crease, vs_rows, rows_over_others)`` of a lofted surface; see the module notes."""
-    edges, ang = dihedral_angles(V, F)
-    z = V[edges, 2]
-    flat = np.abs(z[:, 0] - z[:, 1]) < tol
-    on = flat & (np.min(np.abs(z[:, :1] - np.asarray(z_slices)[None, :]), axis=1) < tol)
-    rows = flat & ~on
-    others = ~on
-    return (float(ang[on].mean() / ang[others].mean()),
-            float(ang[on].mean() / ang[rows].mean()) if rows.any() else float("nan"),
-            float(ang[rows].mean() / ang[~flat].mean()) if rows.any() else float("nan"))
-
-
-def worst_slice(V, F, z_slices, tol=1e-9):
-    """Largest ratio of a slice's mean dihedral angle to that of its neighbouring rows."""
-    edges, ang = dihedral_angles(V, F)
-    z = V[edges, 2]
-    flat = np.abs(z[:, 0] - z[:, 1]) < tol
-    zl, a = z[flat, 0], ang[flat]
-    levels = np.unique(np.round(zl, 9))
-    ratios = []
-    for zk in z_slices:
-        i = int(np.argmin(np.abs(levels - zk)))
-        nb = [levels[j] for j in (i - 1, i + 1) if 0 <= j < len(levels)]
-        on = np.abs(zl - zk) < tol
-        if not on.any() or not nb:  # a slice with no horizontal edge (static walls only)
-            continue
-        rows = np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb])
-        bend = float(a[on].mean())
-        if rows > 0:
-            ratios.append(bend / float(rows))
-        elif bend > 1e-12:  # a bend between straight walls
-            ratios.append(float("inf"))
-    return max(ratios) if ratios else float("nan")
 
 
 def sphere_circles(radius=20.0, dz=4.0, h=1.0) -> StackContours:
@@ -159,8 +123,8 @@ def main(argv=None) -> int:
         z = np.asarray(stack.z)[stack.nonempty()]
         for m in args.methods:
             V, F, summary = loft_stack(stack, method=m)
-            c, vr, ro = crease_figures(V, F, z)
-            ws = worst_slice(V, F, z)
+            d = crease_figures(V, F, z)
+            c, vr, ro, ws = d["crease"], d["vs_rows"], d["rows_over_others"], d["worst_slice"]
             ok = check_mesh(V, F, self_intersections=False).ok
             rows.append({"case": name, "file": file, "method": m, "crease": c, "vs_rows": vr,
                          "rows_over_others": ro, "worst_slice": ws, "treatments": summary.line(), "closed": ok})

@@ -59,6 +59,7 @@ __all__ = [
     "max_sq_mean_curvature",
     "surface_distance",
     "dihedral_angles",
+    "crease_figures",
     "mesh_report",
 ]
 
@@ -1367,6 +1368,72 @@ def dihedral_angles(V, F, *, signed: bool = False) -> tuple[np.ndarray, np.ndarr
         # For the half-edge a -> b in face 1, n1 x n2 points along a -> b when convex.
         ang = np.where(np.einsum("ij,ij->i", c, e_dir) < 0.0, -ang, ang)
     return edges[interior], ang
+
+
+def crease_figures(V, F, z_slices, *, tol: float = 1e-9) -> dict:
+    """How much a lofted surface bends at its slices, from its dihedral angles.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm), slices at constant ``z``.
+    F : (m, 3) int
+        Triangles, consistently oriented.
+    z_slices : (s,) float
+        Heights of the slice planes (mm).
+    tol : float
+        Two heights within ``tol`` mm are the same.
+
+    Returns
+    -------
+    dict
+        ``crease``: the mean :func:`dihedral_angles` angle across the edges that lie on a
+        slice plane over the mean across all other edges (issue 4's figure: at most 1.5).
+        ``vs_rows``: the same numerator over the mean across the other horizontal edges.
+        ``rows_over_others``: those horizontal edges over the non-horizontal ones (what the
+        triangulation alone gives).  ``per_slice``: ``(s,)`` each slice's mean angle over
+        that of the nearest rows of horizontal edges just below and above it (NaN for a
+        slice with no horizontal edge or between straight walls, ``inf`` for a bend there);
+        ``worst_slice``: their largest finite-or-infinite value (the crease where it is).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> m = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=32)
+    >>> d = crease_figures(m.vertices, m.faces, [-1.0, 1.0])
+    >>> round(d["crease"], 3) > 1.0  # the rims of a cylinder are creases
+    True
+    """
+    V, F = as_mesh(V, F)
+    zs = np.asarray(z_slices, dtype=float).ravel()
+    edges, ang = dihedral_angles(V, F)
+    z = V[edges, 2]
+    flat = np.abs(z[:, 0] - z[:, 1]) < tol
+    on = flat & (np.min(np.abs(z[:, :1] - zs[None, :]), axis=1) < tol)
+    rows = flat & ~on
+    out = {"crease": float(ang[on].mean() / ang[~on].mean()),
+           "vs_rows": float(ang[on].mean() / ang[rows].mean()) if rows.any() else float("nan"),
+           "rows_over_others": (float(ang[rows].mean() / ang[~flat].mean()) if rows.any()
+                                else float("nan"))}
+    zl, a = z[flat, 0], ang[flat]
+    levels = np.unique(np.round(zl, 9))
+    per = np.full(len(zs), np.nan)
+    for i, zk in enumerate(zs):
+        here = np.abs(zl - zk) < tol
+        j = int(np.argmin(np.abs(levels - zk))) if len(levels) else 0
+        nb = [levels[q] for q in (j - 1, j + 1) if 0 <= q < len(levels)]
+        if not here.any() or not nb:
+            continue
+        near = float(np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb]))
+        bend = float(a[here].mean())
+        if near > 0:
+            per[i] = bend / near
+        elif bend > 1e-12:  # a bend between straight walls
+            per[i] = np.inf
+    out["per_slice"] = per
+    out["worst_slice"] = float(np.nanmax(per)) if np.isfinite(per).any() or np.isinf(per).any() \
+        else float("nan")
+    return out
 
 
 def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: float = 4.0,

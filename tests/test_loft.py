@@ -7,7 +7,7 @@ import pytest
 
 from slicerecon.contours import stack_contours
 from slicerecon.loft import loft_stack
-from slicerecon.metrics import check_mesh, dihedral_angles, points_on_mesh
+from slicerecon.metrics import check_mesh, crease_figures, points_on_mesh
 from slicerecon.reconstruct import METHODS, reconstruct
 from slicerecon.volume import Volume, read_volume
 
@@ -49,14 +49,6 @@ def test_invariants_every_shape_every_loft(volumes, entry, method):
         # the topology of the truth: a torus has genus 1, everything else genus 0 per component
         want_euler = 0 if entry["shape"].startswith("torus") else 2 * check.n_components
         assert check.euler_characteristic == want_euler
-
-
-def _crease_ratio(V, F, z_slices, tol=1e-9):
-    """Mean dihedral angle across edges lying on a slice plane over the mean across the others."""
-    edges, ang = dihedral_angles(V, F)
-    z = V[edges, 2]
-    on = (np.abs(z[:, 0] - z[:, 1]) < tol) & (np.min(np.abs(z[:, :1] - z_slices[None, :]), axis=1) < tol)
-    return ang[on].mean() / ang[~on].mean()
 
 
 def _circle_stack(radii, zs, *, h=0.5, centre=(0.0, 0.0)):
@@ -108,23 +100,6 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     assert check.ok, check.problems()
 
 
-def _slice_over_neighbour_rows(V, F, z_slices, tol=1e-9):
-    """Per slice: mean dihedral angle across its edges over that across the nearest rows of
-    horizontal edges below and above it (a crease is local; this compares like with like)."""
-    edges, ang = dihedral_angles(V, F)
-    z = V[edges, 2]
-    flat = np.abs(z[:, 0] - z[:, 1]) < tol
-    zl, a = z[flat, 0], ang[flat]
-    levels = np.unique(np.round(zl, 9))
-    out = []
-    for zk in z_slices:
-        i = int(np.argmin(np.abs(levels - zk)))
-        nb = [levels[j] for j in (i - 1, i + 1) if 0 <= j < len(levels)]
-        rows = np.mean([a[np.abs(zl - lv) < tol].mean() for lv in nb])
-        out.append(a[np.abs(zl - zk) < tol].mean() / rows)
-    return np.array(out)
-
-
 @pytest.mark.parametrize("name", [
     "sphere_dz4.tif",
     pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
@@ -138,7 +113,7 @@ def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]
     stack = stack_contours(vol, 1)
     V, F, summary = loft_stack(stack, method="circular")
-    ratio = _crease_ratio(V, F, stack.z[stack.nonempty()])
+    ratio = crease_figures(V, F, stack.z[stack.nonempty()])["crease"]
     print(f"{name}: crease ratio (slice-plane edges / other edges) = {ratio:.3f}")
     assert ratio <= 1.5
     assert summary.treatments.get("shape-based", 0) == 0, "every 1-1 pair is b-compatible here"
@@ -154,7 +129,7 @@ def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
     vol = volumes[name]
     stack = stack_contours(vol, 1)
     V, F, _ = loft_stack(stack, method="circular")
-    local = _slice_over_neighbour_rows(V, F, stack.z[stack.nonempty()])
+    local = crease_figures(V, F, stack.z[stack.nonempty()])["per_slice"]
     print(f"{name}: slice / neighbouring rows = {np.round(local, 2)}")
     assert local.max() <= 1.35
 

@@ -1179,3 +1179,23 @@ def test_problem_faces_on_the_moved_star_agree_with_the_whole_mesh(seed, kind, k
     np.testing.assert_array_equal(problem_faces(V, F, moved=moved), full)
     if kind != 3:
         assert full.any()  # the damage is seen
+
+
+def test_crease_figures_of_a_cylinder_and_of_a_sphere():
+    """A closed cylinder cut at its rims: the rims are right-angle creases (pi/2 against the
+    side walls' pi/16 across their vertical edges and 0 across the lids' chords), so the
+    crease figure is large; a UV sphere cut at one ring of latitude has no crease there: that
+    ring bends like the rings next to it, to within 5 %."""
+    import trimesh
+
+    from slicerecon.metrics import crease_figures
+
+    cyl = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=32)
+    d = crease_figures(cyl.vertices, cyl.faces, [-1.0, 1.0])
+    assert d["crease"] > 5.0
+    sph = trimesh.creation.uv_sphere(radius=1.0, count=[32, 32])
+    zr = np.unique(np.round(sph.vertices[:, 2], 9))
+    z0 = zr[len(zr) // 2 + 3]  # a ring of latitude above the equator
+    d = crease_figures(sph.vertices, sph.faces, [z0])
+    assert d["per_slice"].shape == (1,)
+    assert abs(d["per_slice"][0] - 1.0) < 0.05
