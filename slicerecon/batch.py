@@ -173,8 +173,9 @@ def probe_file(file: str, spacing=None) -> dict:
     Returns ``{"kind", "labels", "names", "empty"}``, or ``{"error": one line}`` when the
     file cannot be read (returned rather than raised, so a worker logs no traceback).
     ``kind`` is ``"image"`` (``labels`` present, ``names`` those the file carries) or
-    ``"rtstruct"`` (``labels`` the ROI Numbers with closed planar contours, ``names`` every
-    ROI's name, ``empty`` the ROI Numbers without contours).  ``spacing`` does not apply
+    ``"rtstruct"`` (``labels`` the ROI Numbers with closed planar contours on two planes or
+    more, ``names`` every ROI's name, ``empty`` the ROI Numbers without contours, ``flat``
+    those with contours on one plane only: no surface spans one plane).  ``spacing`` does not apply
     to an RTSTRUCT, whose contours are in patient mm.
     """
     try:
@@ -183,9 +184,10 @@ def probe_file(file: str, spacing=None) -> dict:
         rt = rtstruct_of(file)
         if rt is not None:
             return {"kind": "rtstruct",
-                    "labels": [int(r.number) for r in rt.rois if r.n_planes > 0],
+                    "labels": [int(r.number) for r in rt.rois if r.n_planes >= 2],
                     "names": {int(r.number): str(r.name) for r in rt.rois},
-                    "empty": [int(r.number) for r in rt.rois if r.n_planes == 0]}
+                    "empty": [int(r.number) for r in rt.rois if r.n_planes == 0],
+                    "flat": [int(r.number) for r in rt.rois if r.n_planes == 1]}
         from .volume import read_volume
 
         vol = read_volume(file, spacing=spacing)
@@ -299,7 +301,10 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
     -------
     tasks : list of Task
     failed : list of dict
-        Summary rows for files that could not be read and labels they do not hold.
+        Summary rows for files that could not be read and labels they do not hold
+        (``failed``), and, when every ROI is wanted, for ROIs with contours on one plane
+        only (``skipped``: no surface spans one plane, as ``slicerecon FILE --all-labels``
+        leaves them out).
     """
     tasks, failed = [], []
     for f, probe in zip(files, probes):
@@ -312,12 +317,20 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
         rt = probe.get("kind") == "rtstruct"
         if labels is None and not present:
             failed.append({"file": str(f), "label": "", "status": "failed", "seconds": 0.0,
-                           "error": f"{f.name}: " + ("holds no ROI with closed planar contours"
-                                                     if rt else "holds no labels (every "
-                                                     "voxel is 0)")})
+                           "error": f"{f.name}: " + ("holds no ROI with closed planar contours "
+                                                     "on two planes or more" if rt else
+                                                     "holds no labels (every voxel is 0)")})
+        if labels is None:  # every ROI: those on one plane are left out, as by the CLI
+            for lab in probe.get("flat", []):
+                failed.append({"file": str(f), "label": lab, "name": names.get(lab, ""),
+                               "status": "skipped", "seconds": 0.0,
+                               "error": f"{f.name}: ROI {lab} ({names.get(lab, '')!r}) has "
+                                        "contours on one plane only; no surface spans one "
+                                        "plane: left out"})
         want, seen = [], set()
         for item in (present if labels is None else labels):
-            lab, err = _resolve(item, f.name, present, names, probe.get("empty", []), rt)
+            lab, err = _resolve(item, f.name, present, names, probe.get("empty", []), rt,
+                                flat=probe.get("flat", []))
             if err is not None:
                 failed.append({"file": str(f), "label": "" if lab is None else lab,
                                "name": "" if isinstance(item, int) else item,
@@ -332,12 +345,12 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
     return tasks, failed
 
 
-def _resolve(item, fname: str, present, names: dict, empty, rt: bool):
+def _resolve(item, fname: str, present, names: dict, empty, rt: bool, flat=()):
     """``(label, None)`` for a wanted item a file holds, else ``(label or None, one-line error)``."""
     what = "ROI" if rt else "label"
     listing = ", ".join(f"{lab} ({names[lab]})" if names.get(lab) else str(lab)
                         for lab in present[:20]) or "none"
-    listing = (f"ROIs with closed planar contours: {listing}" if rt
+    listing = (f"ROIs with closed planar contours on two planes or more: {listing}" if rt
                else f"labels present: {listing}")
     if isinstance(item, str):
         hits = [lab for lab, n in names.items() if n == item] or \
@@ -353,6 +366,9 @@ def _resolve(item, fname: str, present, names: dict, empty, rt: bool):
     if item in empty:
         return int(item), (f"{fname}: ROI {item} ({names.get(item, '')!r}) has no closed "
                            f"planar contours; {listing}")
+    if item in flat:
+        return int(item), (f"{fname}: ROI {item} ({names.get(item, '')!r}) has contours on "
+                           f"one plane only (a surface needs two); {listing}")
     return int(item), (f"{fname}: {what} {item} is not in the "
                        f"{'structure set' if rt else 'volume'}; {listing}")
 
@@ -444,7 +460,8 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     -----
     Outputs are written to a temporary name and renamed, so an existing output is complete
     and a rerun skips it (status ``skipped``; vertices, faces and volume read back from the
-    file).  The meshes are byte-identical to ``slicerecon FILE -o OUT --label N`` (for an
+    file); an RTSTRUCT's ROIs with contours on one plane only are also ``skipped`` when every
+    ROI is wanted, and ``failed`` when asked for by ``labels``.  The meshes are byte-identical to ``slicerecon FILE -o OUT --label N`` (for an
     RTSTRUCT ``--roi N``) with the same method and options: each task runs the same code
     on one label, and the writers put nothing that varies (no time stamp) in the files.
     """

@@ -340,8 +340,8 @@ def test_plan_tasks_resolves_roi_numbers_and_names():
                          ("img.nrrd", "", "PTV-1"), ("img.nrrd", "", "Couch"),
                          ("img.nrrd", "", "Lung"), ("img.nrrd", "", "GTV x")}
     assert errs[("rt.dcm", 9, "")] == ("rt.dcm: ROI 9 ('Couch') has no closed planar contours; "
-                                       "ROIs with closed planar contours: 1 (GTV), 4 (PTV-1), "
-                                       "5 (ptv-1)")
+                                       "ROIs with closed planar contours on two planes or "
+                                       "more: 1 (GTV), 4 (PTV-1), 5 (ptv-1)")
     assert errs[("rt.dcm", "", "Lung")].startswith("rt.dcm: no ROI named 'Lung'; ROIs with")
     assert errs[("img.nrrd", 9, "")] == ("img.nrrd: label 9 is not in the volume; labels "
                                          "present: 1, 2 (gtv)")
@@ -355,14 +355,33 @@ def test_plan_tasks_resolves_roi_numbers_and_names():
     none = {"kind": "rtstruct", "labels": [], "empty": [9], "names": {9: "Couch"}}
     tasks, failed = plan_tasks(files[:1], [none], Path("o"), labels=None, fmt="ply")
     assert tasks == [] and failed[0]["error"] == \
-        "rt.dcm: holds no ROI with closed planar contours"
+        "rt.dcm: holds no ROI with closed planar contours on two planes or more"
+
+
+def test_plan_tasks_leaves_out_rois_on_one_plane_as_the_cli_does():
+    """An ROI with contours on one plane only (no surface spans one plane): every ROI leaves
+    it out with a ``skipped`` row saying why (the CLI's --all-labels warns and leaves it
+    out); asked for by number or name it is a ``failed`` row."""
+    files = [Path("a/rt.dcm")]
+    rt = {"kind": "rtstruct", "labels": [1, 4], "empty": [9], "flat": [7],
+          "names": {1: "GTV", 4: "PTV", 7: "Marker", 9: "Couch"}}
+    tasks, rows = plan_tasks(files, [rt], Path("o"), labels=None, fmt="ply")
+    assert [t.label for t in tasks] == [1, 4]
+    assert [(r["label"], r["name"], r["status"]) for r in rows] == [(7, "Marker", "skipped")]
+    assert rows[0]["error"] == ("rt.dcm: ROI 7 ('Marker') has contours on one plane only; "
+                                "no surface spans one plane: left out")
+    for want in (7, "Marker"):
+        tasks, rows = plan_tasks(files, [rt], Path("o"), labels=[want], fmt="ply")
+        assert tasks == [] and [r["status"] for r in rows] == ["failed"]
+        assert rows[0]["error"].startswith("rt.dcm: ROI 7 ('Marker') has contours on one "
+                                           "plane only (a surface needs two); ROIs with")
 
 
 @pytest.mark.realdata
 def test_rtstruct_probe_and_task_errors_in_process(real_data, tmp_path):
     rt = real_data / "ibsi_sts001" / "rtstruct.dcm"
     assert probe_file(str(rt)) == {"kind": "rtstruct", "labels": [1],
-                                   "names": {1: "GTV_Mass_CT"}, "empty": []}
+                                   "names": {1: "GTV_Mass_CT"}, "empty": [], "flat": []}
     cut = tmp_path / "cut.dcm"
     cut.write_bytes(rt.read_bytes()[:4096])  # a DICOM file cut short
     assert probe_file(str(cut))["error"].startswith("cut.dcm: cannot read this DICOM file")
