@@ -34,8 +34,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "(file, label), outputs DIR/<stem>_<label>[_<name>].<format> identical to "
                     "single runs, DIR/summary.csv with a row per task (ok, skipped, failed). "
                     "A DICOM RTSTRUCT input gives one task per ROI (ROI Number and Name), "
-                    "lofted from its contours as 'slicerecon FILE --roi N' lofts it. "
-                    "A rerun skips outputs that exist. Exit code 1 if a task failed.")
+                    "lofted from its contours as 'slicerecon FILE --roi N' lofts it (an ROI "
+                    "with contours on one plane only is a skipped row). A rerun skips "
+                    "outputs that exist. Exit code 1 if a task failed.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="glob pattern(s) or files, e.g. 'inputs/*.nii.gz' (quote the pattern); "
                         "stacks and RTSTRUCT .dcm files may be mixed")
