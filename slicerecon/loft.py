@@ -47,6 +47,7 @@ from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclengt
                       outward_normals, project_params, quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
 from .pairing import pair_stack
+from .volumetric import push_off_zero
 
 __all__ = ["LoftSummary", "LoftError", "loft_stack", "CAP_MODES"]
 
@@ -513,7 +514,7 @@ def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
     field = f0[None] - d[:, None, None]
     field[-1] = np.minimum(field[-1], -h)  # closed at the top
-    _push_off_zero(field, 1e-4 * h)
+    push_off_zero(field, 1e-4 * h)
     if not (field[0] > 0).any():
         return False
     verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
@@ -669,17 +670,6 @@ def _inside_even_odd(loops, xs, ys) -> np.ndarray:
     return (count % 2).astype(bool)
 
 
-def _push_off_zero(field, eps):
-    """Move values within ``eps`` of the level 0 to ``+-eps`` (in place).
-
-    A level crossing that lands almost on a grid node makes marching cubes emit slivers
-    (triangles with edges of 1e-6 mm); pushing the values off zero moves the surface by at
-    most ``eps / |grad|`` and keeps every triangle's edges at least about ``eps`` long.
-    """
-    near = np.abs(field) < eps
-    field[near] = np.where(field[near] < 0, -eps, eps)
-
-
 def _boundary_loops(F):
     """Directed boundary loops of an oriented mesh with manifold boundary: list of vertex-id arrays."""
     e = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
@@ -792,7 +782,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         # (nf - 1)/nf): two levels an ulp apart give coincident vertices
         u = u[np.concatenate([[True], np.diff(u) > 1e-9])]
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
-        _push_off_zero(field, 1e-4 * h)
+        push_off_zero(field, 1e-4 * h)
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
                                             allow_degenerate=False)
         zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), u)

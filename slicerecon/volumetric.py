@@ -16,8 +16,8 @@ from .errors import VolumeError
 from .mesh import signed_volume, flip_faces
 from .tolerances import FINE_GRID_REL
 
-__all__ = ["fine_steps", "marching_cubes_mesh", "label_bbox", "smooth_windowed_sinc", "shape_based_interpolation",
-           "drop_cancelling_faces"]
+__all__ = ["fine_steps", "push_off_zero", "marching_cubes_mesh", "label_bbox",
+           "smooth_windowed_sinc", "shape_based_interpolation", "drop_cancelling_faces"]
 
 
 def fine_steps(dz: float, fine_dz: float) -> int:
@@ -48,6 +48,19 @@ def fine_steps(dz: float, fine_dz: float) -> int:
     if abs(ratio - n) > FINE_GRID_REL * ratio:
         n = math.ceil(ratio)
     return max(1, int(n))
+
+
+def push_off_zero(field, eps):
+    """Move values within ``eps`` of the level 0 to ``+-eps`` (in place).
+
+    A level crossing that lands almost on a grid node makes marching cubes emit slivers
+    (triangles with edges of 1e-6 mm); pushing the values off zero moves the surface by at
+    most ``eps / |grad|`` and keeps every triangle's edges at least about ``eps`` long; a
+    value exactly 0 would lose its degenerate triangles and leave a hole.  Used by the
+    loft's level-set pieces and by :func:`shape_based_interpolation`.
+    """
+    near = np.abs(field) < eps
+    field[near] = np.where(field[near] < 0, -eps, eps)
 
 
 def label_bbox(mask: np.ndarray):
@@ -260,9 +273,7 @@ def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None
     # a blend of +-half pixel distances is exactly 0 on grid nodes (halfway between a pixel
     # just inside and one just outside); marching cubes then drops the degenerate triangles
     # there and leaves a hole, so such values move off the level by a hair
-    eps = np.float32(1e-4 * min(dx, dy))
-    near = np.abs(fine) < eps
-    fine[near] = np.where(fine[near] < 0, -eps, eps)
+    push_off_zero(fine, np.float32(1e-4 * min(dx, dy)))
     from skimage.measure import marching_cubes
 
     dz_fine = dz / n
