@@ -672,15 +672,13 @@ def _inside_even_odd(loops, xs, ys) -> np.ndarray:
 
 def _boundary_loops(F):
     """Directed boundary loops of an oriented mesh with manifold boundary: list of vertex-id arrays."""
-    e = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
-    n = int(e.max()) + 1 if len(e) else 1
-    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    first = np.concatenate([[True], ks[1:] != ks[:-1]])
-    run = np.cumsum(first) - 1
-    count = np.bincount(run)
-    b = e[np.sort(order[count[run] == 1])]  # in face order, as the loops start
+    from .metrics import _edge_table
+
+    F = np.asarray(F)
+    m = len(F)
+    he, eid, _, count = _edge_table(F, int(F.max()) + 1 if m else 1)
+    h = np.flatnonzero(count[eid] == 1)  # half-edge 3 f + k: corner k -> k + 1 of face f
+    b = he[h[np.argsort((h % 3) * m + h // 3, kind="stable")]]  # by corner, then face
     if len(np.unique(b[:, 0])) != len(b):
         raise _FallbackError("boundary of the shape-based slab is not manifold")
     nxt = dict(zip(b[:, 0].tolist(), b[:, 1].tolist()))
