@@ -292,6 +292,13 @@ def _end_speed(sigma1, slab, *, above, beyond):
 _MAX_FRAMES_GROWTH = 4
 
 
+def _default_frames(length, h) -> int:
+    """Steps of a piece ``length`` mm long: rows half a sample spacing ``h`` apart (the
+    merged ball-map pairs of a slab are about two per contour sample, so the triangles are
+    about as tall as they are wide), at least two."""
+    return max(2, int(round(2.0 * length / h)))
+
+
 def _slab_frames(slab, dz, h) -> int:
     """Default steps of a b-morph slab: rows half a sample apart along the trajectories.
 
@@ -301,9 +308,9 @@ def _slab_frames(slab, dz, h) -> int:
     the rows follow the mean 3D length ``sqrt(dz^2 + L^2)`` of the slab's trajectories
     instead, at most ``_MAX_FRAMES_GROWTH`` times the rows of a vertical slab.
     """
-    base = max(2, int(round(2.0 * dz / h)))
+    base = _default_frames(dz, h)
     along = float(np.mean(np.hypot(dz, slab.traj.length))) if len(slab.traj.length) else dz
-    return int(np.clip(round(2.0 * along / h), base, _MAX_FRAMES_GROWTH * base))
+    return int(np.clip(_default_frames(along, h), base, _MAX_FRAMES_GROWTH * base))
 
 
 def _interp_cyclic(s, s_vertices, values, period):
@@ -1173,9 +1180,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     h = _sample_spacing(stack)
     adapt = frames is None
     if frames is None:
-        # the merged ball-map pairs of a slab are about two per contour sample, so rows
-        # half a sample apart make triangles about as tall as they are wide
-        frames = max(2, int(round(2.0 * dz / h)))
+        frames = _default_frames(dz, h)
     frames = int(frames)
     if frames < 2:
         raise MethodError(f"frames must be >= 2; got {frames}")
