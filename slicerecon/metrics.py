@@ -557,27 +557,26 @@ def _row_norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2).ravel()
 
 
-def _degenerate(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(m,)`` bool degenerate faces and the mean edge length, as :func:`_defects` finds them."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    ab, ca = b - a, a - c
-    fa = 0.5 * _row_norm(np.cross(ab, -ca))
-    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
-    return fa <= DEGENERATE_AREA_REL * mean_edge**2, mean_edge
-
-
-def _defects(V: np.ndarray, F: np.ndarray, mean_edge: float | None = None) -> _Defects:
-    """``mean_edge`` sets the scale of the degenerate-area test (default: that of ``F``)."""
-    n, m = V.shape[0], F.shape[0]
-    he, eid, edges, count = _edge_table(F, n)
-    # orientation: on an edge of two faces, exactly one half-edge runs low -> high
-    n_forward = np.bincount(eid, weights=he[:, 0] < he[:, 1], minlength=len(edges))
+def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m,)`` bool: faces of area at most ``DEGENERATE_AREA_REL`` times the squared mean
+    edge length of ``F`` (each face's three edges counted)."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     ab, ca = b - a, a - c
     fa = 0.5 * _row_norm(np.cross(ab, -ca))  # as _face_cross: (b - a) x (c - a)
     # half-edge 3 f + k is V[F[f, k + 1]] - V[F[f, k]]: the same differences, in that order
-    if mean_edge is None:
-        mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
+    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
+    return fa <= DEGENERATE_AREA_REL * mean_edge**2
+
+
+def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None) -> _Defects:
+    """``degenerate``: the faces' degenerate-area verdicts when known (at the scale of a
+    larger mesh that ``F`` is part of); default :func:`_degenerate` of ``F``."""
+    n, m = V.shape[0], F.shape[0]
+    he, eid, edges, count = _edge_table(F, n)
+    # orientation: on an edge of two faces, exactly one half-edge runs low -> high
+    n_forward = np.bincount(eid, weights=he[:, 0] < he[:, 1], minlength=len(edges))
+    if degenerate is None:
+        degenerate = _degenerate(V, F)
     # repeated faces: a face's vertex set {a <= b <= c} is its edge (a, b) (the smallest
     # edge key of its three, hence the smallest edge index) and c, one int64 key
     fkey = eid.reshape(m, 3).min(axis=1) * n + F.max(axis=1)
@@ -590,7 +589,7 @@ def _defects(V: np.ndarray, F: np.ndarray, mean_edge: float | None = None) -> _D
     misoriented = (count == 2) & (n_forward != 1)
     return _Defects(he, eid, edges, count, misoriented,
                     _nonmanifold_vertices(F, eid, edges, count, misoriented),
-                    fa <= DEGENERATE_AREA_REL * mean_edge**2, repeated, int(same.sum()))
+                    degenerate, repeated, int(same.sum()))
 
 
 #: Faces per pymeshlab call in :func:`self_intersecting_faces`; larger meshes are cut into
@@ -736,34 +735,30 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None) -
     [True, True, True, True]
     """
     V, F = as_mesh(V, F)
-    n, m = V.shape[0], F.shape[0]
+    n = V.shape[0]
     if moved is None:
-        d = _defects(V, F)
-        bad_edge = (d.count > 2) | d.misoriented
-        if boundary:
-            bad_edge |= d.count == 1
-        bad = bad_edge[d.eid].reshape(m, 3).any(axis=1)
-        bad_v = np.zeros(n, dtype=bool)
-        bad_v[d.bad_vertices] = True
-        bad |= bad_v[F].any(axis=1) | d.degenerate | d.repeated
+        Fs, d = F, _defects(V, F)
     else:
-        moved = np.asarray(moved, dtype=bool)
         mv = np.zeros(n, dtype=bool)
-        mv[F[moved]] = True                       # the moved faces' vertices
-        star = np.flatnonzero(mv[F].any(axis=1))  # every face at one of them
+        mv[F[np.asarray(moved, dtype=bool)]] = True  # the moved faces' vertices
+        star = np.flatnonzero(mv[F].any(axis=1))      # every face at one of them
+        degenerate = _degenerate(V, F)               # the whole mesh's scale, every face
         Fs = F[star]
-        degenerate, mean_edge = _degenerate(V, F)  # the whole mesh's scale, every face
-        d = _defects(V, Fs, mean_edge=mean_edge)
-        bad_edge = (d.count > 2) | d.misoriented
-        if boundary:
-            bad_edge |= d.count == 1
+        d = _defects(V, Fs, degenerate=degenerate[star])
+    bad_edge = (d.count > 2) | d.misoriented
+    if boundary:
+        bad_edge |= d.count == 1
+    bad_v = np.zeros(n, dtype=bool)
+    bad_v[d.bad_vertices] = True
+    if moved is not None:
         # only edges and vertices of moved faces have all their faces in the star
         bad_edge &= mv[d.edges].any(axis=1)
-        bad_v = np.zeros(n, dtype=bool)
-        bad_v[d.bad_vertices] = True
         bad_v &= mv
-        bad_s = bad_edge[d.eid].reshape(len(Fs), 3).any(axis=1)
-        bad_s |= bad_v[Fs].any(axis=1) | d.repeated
+    bad_s = bad_edge[d.eid].reshape(len(Fs), 3).any(axis=1)
+    bad_s |= bad_v[Fs].any(axis=1) | d.degenerate | d.repeated
+    if moved is None:
+        bad = bad_s
+    else:
         bad = degenerate
         bad[star[bad_s]] = True
     if candidates is None:
