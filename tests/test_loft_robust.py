@@ -302,6 +302,18 @@ def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monke
     assert summary.problems and summary.problems == check_mesh(V, F).problems()
 
 
+def _star_maker(rng):
+    """``star(cx, cy, r0, k)``: a random star-shaped loop of ``k`` vertices (CCW) about
+    ``(cx, cy)``, radii between ``r0 / 2`` and ``r0``."""
+
+    def star(cx, cy, r0, k):
+        t = np.sort(rng.uniform(0, 2 * np.pi, k))
+        r = r0 * rng.uniform(0.5, 1.0, k)
+        return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+
+    return star
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.integers(3, 60), st.floats(0.1, 1.5))
 def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
@@ -314,12 +326,7 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
     from slicerecon.loft import _grid_around, _inside_even_odd
 
     rng = np.random.default_rng(seed)
-
-    def star(cx, cy, r0, k):
-        t = np.sort(rng.uniform(0, 2 * np.pi, k))
-        r = r0 * rng.uniform(0.5, 1.0, k)
-        return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
-
+    star = _star_maker(rng)
     loops = [star(0, 0, 10, n), star(0, 0, 3, max(3, n // 2))[::-1], star(25, 3, 4, n)]
     xs, ys, X, Y = _grid_around(loops, h)
     pts = np.column_stack([X.ravel(), Y.ravel()])
@@ -345,12 +352,7 @@ def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
     from slicerecon.loft import _band, _grid_around, _inside_even_odd, _sdf
 
     rng = np.random.default_rng(seed)
-
-    def star(cx, cy, r0, k):
-        t = np.sort(rng.uniform(0, 2 * np.pi, k))
-        r = r0 * rng.uniform(0.5, 1.0, k)
-        return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
-
+    star = _star_maker(rng)
     lo = [star(0, 0, 10, n), star(0, 0, 3, max(3, n // 2))[::-1], star(25, 3, 4, n)]
     up = [star(rng.uniform(-4, 4), rng.uniform(-4, 4), 9, n), star(22, 0, 5, n)]
     xs, ys, X, Y = _grid_around(lo + up, h)
