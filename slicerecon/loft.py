@@ -1330,34 +1330,23 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         except _FallbackError as exc:
             summary.incompatible.append((k, i, j, str(exc)))
             fallbacks.append((k, g))
-    for k, g in fallbacks:
-        lo = [loops[k][i] for i in g.lower]
-        up = [loops[k + 1][j] for j in g.upper]
-        key = ("group", k, tuple(g.lower), tuple(g.upper))
+    # the level-set pieces: shape-based groups, and slice gaps lofted whole by the repair
+    pieces = [(("group", k, tuple(g.lower), tuple(g.upper)), k, g.lower, g.upper, g.is_hole,
+               f"{g.event} group", "shape-based") for k, g in fallbacks]
+    pieces += [(("gap", k), k, range(len(loops[k])), range(len(loops[k + 1])), False,
+                "the whole gap", "shape-based gap") for k in gaps]
+    for key, k, lower, upper, is_hole, what, treatment in pieces:
         own(key)
-        skip = overrides.skip.get(key, 0)
-        near = key in overrides.near
+        skip, near = overrides.skip.get(key, 0), key in overrides.near
         try:
             _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
-                builder, lo, [ids[k][i] for i in g.lower], up, [ids[k + 1][j] for j in g.upper],
-                z[k], z[k + 1], is_hole=g.is_hole, h=h, frames=frames, fine_first=fine_grids,
+                builder, [loops[k][i] for i in lower], [ids[k][i] for i in lower],
+                [loops[k + 1][j] for j in upper], [ids[k + 1][j] for j in upper],
+                z[k], z[k + 1], is_hole=is_hole, h=h, frames=frames, fine_first=fine_grids,
                 skip=skip, near=near))
         except _FallbackError as exc:
-            raise _PieceFailed(key, f"slices {k}-{k + 1}: {g.event} group: {exc}") from None
-        summary.count("shape-based", 1)
-    for k in gaps:
-        key = ("gap", k)
-        own(key)
-        skip = overrides.skip.get(key, 0)
-        near = key in overrides.near
-        try:
-            _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
-                builder, loops[k], ids[k], loops[k + 1], ids[k + 1], z[k], z[k + 1],
-                is_hole=False, h=h, frames=frames, fine_first=fine_grids, skip=skip,
-                near=near))
-        except _FallbackError as exc:
-            raise _PieceFailed(key, f"slices {k}-{k + 1}: the whole gap: {exc}") from None
-        summary.count("shape-based gap", 1)
+            raise _PieceFailed(key, f"slices {k}-{k + 1}: {what}: {exc}") from None
+        summary.count(treatment, 1)
     for k, region, top in caps:
         key = ("cap", k, region[0], top)
         own(key)
