@@ -50,7 +50,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
 
 from slicerecon.contours import Contour, StackContours, stack_contours  # noqa: E402
 from slicerecon.curves import signed_area  # noqa: E402
-from slicerecon.loft import loft_stack  # noqa: E402
+from slicerecon.loft import _sample_spacing, loft_stack  # noqa: E402
 from slicerecon.metrics import check_mesh, crease_figures  # noqa: E402
 from slicerecon.volume import read_volume  # noqa: E402
 
@@ -86,8 +86,7 @@ def ellipsoid_sections(file="ellipsoid_dz4.tif") -> StackContours:
     entry = next(e for e in json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
                  if e["file"] == file)
     pixel = stack_contours(read_volume(SYNTHETIC / file), 1)
-    h = float(np.median([np.median(np.linalg.norm(np.diff(c.points, axis=0), axis=1))
-                         for sl in pixel.slices for c in sl]))
+    h = _sample_spacing(pixel)  # the loft's own sample spacing of the pixel contours
     truth = trimesh.Trimesh(*make_shape(entry["shape"], **entry["params"]).truth_mesh())
     zs = np.asarray(pixel.z)[pixel.nonempty()]
     slices = []
