@@ -221,6 +221,15 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
 # the exact kernel
 
 
+def _radius_through(dd, dn):
+    """Radius of the disk tangent to a curve at ``p`` (inner normal ``N``) whose circle
+    passes through a point ``x``, from ``dd = |x - p|^2`` and ``dn = (x - p) . N``:
+    ``dd / (2 dn)`` where ``x`` is in front (``dn > 0``), at most ``DISK_RADIUS_CAP``, and
+    ``inf`` where it is not."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
+
+
 def disk_radius_to_segments(p, N, a, b):
     """Smallest disk tangent at ``p`` along ``N`` that touches each segment ``[a, b]``.
 
@@ -253,8 +262,7 @@ def disk_radius_to_segments(p, N, a, b):
         d = x - p
         dd = np.einsum("...i,...i->...", d, d)
         dn = np.einsum("...i,...i->...", d, N)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            r = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
+        r = _radius_through(dd, dn)
         return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
 
     ra, rb = r_point(a), r_point(b)
@@ -331,8 +339,7 @@ def _first_radius(p, N, Q, tree, diam, r_of_all, idx):
         d = Q[None, :, :] - p[sel, None, :]
         dd = np.einsum("kij,kij->ki", d, d)
         dn = np.einsum("kij,kj->ki", d, N[sel])
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            rr = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
+        rr = _radius_through(dd, dn)
         r[sel] = rr.min(axis=1)
     return r
 
@@ -537,8 +544,7 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
         d = x - p[idx]
         dd = np.einsum("ij,ij->i", d, d)
         dn = np.einsum("ij,ij->i", d, N[idx])
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            r = np.where(dn > 0, np.minimum(dd / (2.0 * dn), DISK_RADIUS_CAP), np.inf)
+        r = _radius_through(dd, dn)
         return np.where(dd <= ABS_ZERO * ABS_ZERO, 0.0, r)
 
     # step 0: a first disk through some vertex in front of p: any vertex x with
