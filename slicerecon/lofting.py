@@ -375,13 +375,11 @@ def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndar
     alpha = np.arctan2(H, c)  # (k, 1), start angle above the horizontal
     x = np.linspace(0.0, 1.0, _FILLET_NODES)[None, :]
     theta = alpha * (1.0 - x * x * (3.0 - 2.0 * x))
+    from scipy.integrate import cumulative_trapezoid
+
     dx = x[0, 1] - x[0, 0]
-
-    def cumtrapz(f):
-        return np.concatenate([np.zeros((f.shape[0], 1)),
-                               np.cumsum(0.5 * dx * (f[:, 1:] + f[:, :-1]), axis=1)], axis=1)
-
-    gx, gy = cumtrapz(np.cos(theta)), cumtrapz(np.sin(theta))  # per unit fillet length
+    gx, gy = (cumulative_trapezoid(g, dx=dx, axis=1, initial=0.0)  # per unit fillet length
+              for g in (np.cos(theta), np.sin(theta)))
     S = H / np.maximum(gy[:, -1:], 1e-300)                      # fillet length
     ext = S * gx[:, -1:]                                       # its travel
     fillet = ext <= R
