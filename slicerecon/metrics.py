@@ -1426,8 +1426,7 @@ def crease_figures(V, F, z_slices, *, tol: float = 1e-9) -> dict:
         elif bend > 1e-12:  # a bend between straight walls
             per[i] = np.inf
     out["per_slice"] = per
-    out["worst_slice"] = float(np.nanmax(per)) if np.isfinite(per).any() or np.isinf(per).any() \
-        else float("nan")
+    out["worst_slice"] = float("nan") if np.isnan(per).all() else float(np.nanmax(per))
     return out
 
 
