@@ -230,6 +230,8 @@ def closest_points(points: np.ndarray, curve: np.ndarray, *, closed: bool = True
     ee = np.einsum("ij,ij->i", e, e)
     ee_safe = np.where(ee > ABS_ZERO, ee, 1.0)
     k = len(pts)
+    if k * len(a) > _PRUNE_PAIRS:
+        return _closest_pruned(pts, curve, a, e, ee_safe, closed)
     foot = np.empty((k, 2))
     dist = np.empty(k)
     seg = np.empty(k, dtype=np.intp)
@@ -247,3 +249,45 @@ def closest_points(points: np.ndarray, curve: np.ndarray, *, closed: bool = True
         seg[s:s + chunk] = j
         uu[s:s + chunk] = u[r, j]
     return foot, dist, seg, uu
+
+
+#: Above this many (point, edge) pairs :func:`closest_points` tests only the edges near each
+#: point instead of all of them.
+_PRUNE_PAIRS = 20000
+
+
+def _closest_pruned(pts, curve, a, e, ee_safe, closed):
+    """:func:`closest_points` over the candidate edges of each point only; the same result.
+
+    The nearest vertex, at distance ``dv``, bounds the distance to the polyline, and an edge
+    with a point within ``dv`` has an end within ``dv + L / 2`` (``L`` the longest edge):
+    those ends' edges are the candidates.  Each pair is computed as in the full test, and
+    ties go to the lowest edge index as ``argmin`` gives them.
+    """
+    from scipy.spatial import cKDTree
+
+    n_seg = len(a)
+    tree = cKDTree(curve)
+    dv = tree.query(pts)[0]
+    reach = 0.5 * float(np.sqrt(np.einsum("ij,ij->i", e, e)).max())
+    radius = (dv + reach) * (1.0 + 1e-9) + ABS_ZERO
+    near = tree.query_ball_point(pts, radius, return_sorted=False)
+    counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))
+    vert = np.fromiter((j for v in near for j in v), dtype=np.intp, count=int(counts.sum()))
+    q = np.repeat(np.arange(len(pts)), counts)
+    # vertex j ends edge j - 1 and starts edge j (on a stroke, only those that exist)
+    q = np.concatenate([q, q])
+    seg = np.concatenate([vert, vert - 1])
+    if closed:
+        seg %= n_seg
+    ok = (seg >= 0) & (seg < n_seg)
+    key = np.unique(q[ok] * n_seg + seg[ok])
+    q, seg = key // n_seg, key % n_seg
+    p = pts[q]
+    d = p - a[seg]
+    u = np.clip(np.einsum("ij,ij->i", d, e[seg]) / ee_safe[seg], 0.0, 1.0)
+    f = a[seg] + u[:, None] * e[seg]
+    d2 = np.einsum("ij,ij->i", p - f, p - f)
+    order = np.lexsort((seg, d2, q))
+    first = order[np.concatenate([[True], np.diff(q[order]) > 0])]
+    return f[first], np.sqrt(d2[first]), seg[first], u[first]

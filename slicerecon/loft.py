@@ -788,6 +788,8 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         u = u[np.concatenate([[True], np.diff(u) > 1e-9])]
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
         push_off_zero(field, 1e-4 * h)
+        if not field.min() < 0.0 < field.max():
+            continue  # loops too small for this grid: no level set at all
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
                                             allow_degenerate=False)
         zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), u)

@@ -450,3 +450,21 @@ def test_straightened_slabs_pass_on_the_talus(real_data):
     assert summary.problems == [] and check_mesh(V, F).ok
     assert summary.repairs.get("b-morph slab made straight", 0) >= 3
     assert "slab to shape-based" not in summary.repairs
+
+
+def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
+    """Loops smaller than every grid step of the ladder leave the blended field one sign
+    everywhere; marching cubes raised ValueError there (a traceback out of the loft), and
+    the piece must instead report that it cannot be meshed, for the repair to take over."""
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.loft import _FallbackError, _shape_based_slab
+
+    t = 2 * np.pi * np.arange(12) / 12
+    lo = np.column_stack([0.3 * np.cos(t), 0.3 * np.sin(t)])
+    up = lo + [0.2, 0.0]
+    b = MeshBuilder()
+    ids_lo = b.add(np.column_stack([lo, np.zeros(12)]))
+    ids_up = b.add(np.column_stack([up, np.full(12, 4.0)]))
+    with pytest.raises(_FallbackError, match="level set does not match"):
+        _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=5.0,
+                          frames=3)

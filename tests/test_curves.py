@@ -1,0 +1,41 @@
+"""Polyline primitives: the pruned closest-point search against the full one."""
+
+import numpy as np
+import pytest
+
+import slicerecon.curves as curves
+
+
+@pytest.mark.parametrize("closed", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_closest_points_pruned_equals_the_full_search_bit_for_bit(monkeypatch, closed, seed):
+    """Above ``_PRUNE_PAIRS`` only the edges near each point are tested; the feet, distances,
+    edges and positions are those of the test over every edge, ties included (rounded
+    vertices make equal distances, which go to the lowest edge either way)."""
+    rng = np.random.default_rng(seed)
+    n, k = int(rng.integers(3, 300)), int(rng.integers(1, 500))
+    t = np.sort(rng.uniform(0, 2 * np.pi, n))
+    r = 10 + rng.uniform(-4, 4, n)
+    curve = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    if seed % 2:
+        curve = np.round(curve)
+    pts = np.vstack([rng.normal(scale=15.0, size=(k, 2)), curve[rng.integers(0, n, 20)]])
+    monkeypatch.setattr(curves, "_PRUNE_PAIRS", 10 ** 12)
+    full = curves.closest_points(pts, curve, closed=closed)
+    monkeypatch.setattr(curves, "_PRUNE_PAIRS", 0)
+    pruned = curves.closest_points(pts, curve, closed=closed)
+    for a, b in zip(full, pruned):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("prune", [10 ** 12, 0])
+def test_closest_points_on_a_square_closed_form(monkeypatch, prune):
+    """Feet and distances on the unit square's edges, by the full and the pruned search."""
+    monkeypatch.setattr(curves, "_PRUNE_PAIRS", prune)
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    pts = np.array([[0.5, -2.0], [3.0, 0.25], [0.5, 0.4], [-1.0, -1.0]])
+    foot, dist, seg, u = curves.closest_points(pts, sq)
+    np.testing.assert_allclose(foot, [[0.5, 0.0], [1.0, 0.25], [0.5, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(dist, [2.0, 2.0, 0.4, np.sqrt(2.0)])
+    np.testing.assert_allclose(u, [0.5, 0.25, 0.5, 0.0])
+    assert seg[:3].tolist() == [0, 1, 0]
