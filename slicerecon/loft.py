@@ -402,7 +402,7 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
 # ------------------------------------------------------------------------------ caps
 
 def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
-              fine_first=False, skip=0):
+              fine_first=False, skip=0, medial=None):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
@@ -415,7 +415,7 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         _lid(builder, loops, loop_ids, facing_up=facing_up)
         return "flat"
     rows = None if mode == "eroded" else _dome_rows(loops, height=height, v_loops=v_loops,
-                                                    spacing=spacing)
+                                                    spacing=spacing, medial=medial)
     if rows is None or not _rows_nested(loops, rows):
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
                     fine_first=fine_first, frames=frames, skip=skip)
@@ -438,9 +438,10 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
     return "smooth"
 
 
-def _dome_rows(loops, *, height, v_loops, spacing):
-    """Rows of a medial dome: per loop, a list of ``(n, 2)`` row positions and their rises."""
-    med = _region_medial(loops)
+def _dome_rows(loops, *, height, v_loops, spacing, medial=None):
+    """Rows of a medial dome: per loop, a list of ``(n, 2)`` row positions and their rises.
+    ``medial``: :func:`_region_medial` of ``loops`` when known."""
+    med = _region_medial(loops) if medial is None else medial
     reach_all = np.concatenate([np.linalg.norm(t - lp, axis=1) for (t, _), lp in zip(med, loops)])
     rows_n = int(np.clip(np.ceil(max(height, np.percentile(reach_all, 90)) / spacing), 2, 32))
     tau_max = 0.92
@@ -1202,7 +1203,9 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     outn = [[outward_normals(lp) for lp in loops[k]] for k in range(Z)]
     below = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
     above = [[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)]
-    groups = pair_stack(stack)
+    if "groups" not in cache:  # the pairing depends on the contours alone
+        cache["groups"] = pair_stack(stack)
+    groups = cache["groups"]
     for gs in groups:
         for g in gs:
             summary.events[g.event] = summary.events.get(g.event, 0) + 1
@@ -1272,7 +1275,10 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                         # outward normal) as the cap rises; a cavity's the other way
                         solid = signed_area(rl[0]) > 0
                         d = (-1.0 if solid else 1.0) * (1.0 if top else -1.0)
-                        for i, (target, _) in zip(region, _region_medial(rl)):
+                        mkey = ("medial", k, tuple(region))  # the loops' alone
+                        if mkey not in cache:
+                            cache[mkey] = _region_medial(rl)
+                        for i, (target, _) in zip(region, cache[mkey]):
                             reach = np.linalg.norm(target - loops[k][i], axis=1)
                             (cap_above if top else cap_below)[k][i] = d * reach / H
                             cap_limit[k][i] = np.minimum(cap_limit[k][i], reach / H)
@@ -1361,7 +1367,8 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                                                [ids[k][i] for i in region], z[k], top=top,
                                                height=H, v_loops=v_loops, mode=mode, spacing=h,
                                                frames=max(2, frames // 2),
-                                               fine_first=fine_grids, skip=skip))
+                                               fine_first=fine_grids, skip=skip,
+                                               medial=cache.get(("medial", k, tuple(region)))))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
