@@ -31,6 +31,7 @@ from pathlib import Path
 from .cli import loft_options  # noqa: F401  (the CLI's options; re-exported for batch users)
 from .errors import InputFileError, SliceReconError
 from .errors import one_line as _one_line
+from .dicom import one_plane_left_out
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
            "is_rtstruct", "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
@@ -324,9 +325,7 @@ def plan_tasks(files, probes, out_dir, *, labels, fmt: str):
             for lab in probe.get("flat", []):
                 failed.append({"file": str(f), "label": lab, "name": names.get(lab, ""),
                                "status": "skipped", "seconds": 0.0,
-                               "error": f"{f.name}: ROI {lab} ({names.get(lab, '')!r}) has "
-                                        "contours on one plane only; no surface spans one "
-                                        "plane: left out"})
+                               "error": one_plane_left_out(f.name, lab, names.get(lab, ""))})
         want, seen = [], set()
         for item in (present if labels is None else labels):
             lab, err = _resolve(item, f.name, present, names, probe.get("empty", []), rt,

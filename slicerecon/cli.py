@@ -405,7 +405,7 @@ def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> l
         A ``roi`` or ``numbers`` the file does not hold (or not on two planes), no loftable
         ROI at all, or several with none chosen; the message lists the loftable ROIs.
     """
-    from .dicom import _name
+    from .dicom import _name, one_plane_left_out
     from .errors import LabelError
 
     src = _name(rtstruct.path)
@@ -426,8 +426,7 @@ def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> l
     if every:
         for r in rtstruct.rois:
             if r.n_planes == 1:
-                warnings.warn(f"{src}: ROI {r.name!r} ({r.number}) has contours on one plane "
-                              "only; no surface spans one plane: left out", stacklevel=2)
+                warnings.warn(one_plane_left_out(src, r.number, r.name), stacklevel=2)
         return loftable
     if len(loftable) > 1:
         raise LabelError(f"{src}: holds ROIs {listing}; choose one with --roi NAME or use "

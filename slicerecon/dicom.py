@@ -45,6 +45,7 @@ __all__ = [
     "dicom_modality",
     "is_dicom_file",
     "default_sample_spacing",
+    "one_plane_left_out",
 ]
 
 #: Default sample spacing of RTSTRUCT contours: the median over an ROI's contours of
@@ -68,6 +69,17 @@ class DicomWarning(UserWarning):
 def _name(path) -> str:
     name = Path(os.fspath(path)).name
     return name or os.fspath(path)
+
+
+def one_plane_left_out(src: str, number: int, name: str) -> str:
+    """The one line that says an ROI is left out of "every ROI" for spanning one plane only
+    (the CLI's warning and the batch's ``skipped`` row).
+
+    >>> one_plane_left_out("rt.dcm", 7, "Marker")
+    "rt.dcm: ROI 7 ('Marker') has contours on one plane only; no surface spans one plane: left out"
+    """
+    return (f"{src}: ROI {number} ({name!r}) has contours on one plane only; no surface "
+            "spans one plane: left out")
 
 
 def _brief(exc: BaseException) -> str:
@@ -409,7 +421,10 @@ def _axial_loop(pts: np.ndarray, where: str) -> tuple[np.ndarray, float]:
         return np.ascontiguousarray(pts[:, :2]), float(np.median(z))
     centred = pts - pts.mean(axis=0)
     _, sv, vt = np.linalg.svd(centred, full_matrices=False)
-    normal = vt[-1] * np.sign(vt[-1][np.argmax(np.abs(vt[-1]))])
+    # a sign that does not depend on the SVD's: the first of z, y, x that is not 0 positive
+    # (the largest component would tie on a plane at 45 degrees)
+    normal = np.where(np.abs(vt[-1]) < 5e-4, 0.0, vt[-1])
+    normal = normal * np.sign(next(c for c in normal[::-1] if c != 0.0)) + 0.0  # no -0.000
     off = float(np.abs(centred @ vt[-1]).max())
     if off <= DICOM_PLANE_ABS:
         raise InputFileError(

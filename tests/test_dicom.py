@@ -1000,3 +1000,17 @@ def test_unreadable_dicom(tmp_path, monkeypatch, body_rtstruct):
     monkeypatch.setattr(pydicom, "dcmread", denied)
     with pytest.raises(InputFileError, match="^body.dcm: permission denied$"):
         read_rtstruct(body_rtstruct)
+
+
+@pytest.mark.parametrize("order", ["forward", "backward", "rolled"])
+def test_oblique_contour_message_gives_one_normal_whatever_the_point_order(tmp_path, order):
+    """The plane normal in the message had the sign of its largest component, which ties on
+    a plane at 45 degrees, so the SVD's own sign showed through ((-0.000, 0.707, -0.707) on
+    one machine, (0.000, -0.707, 0.707) on another); z first, then y, then x now decide it."""
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    pts = np.c_[5 * np.cos(t), 5 * np.sin(t), 5 * np.sin(t)]
+    pts = {"forward": pts, "backward": pts[::-1], "rolled": np.roll(pts, 13, axis=0)}[order]
+    p = make_rtstruct(tmp_path / "oblique.dcm", [
+        {"number": 1, "name": "Tilted", "contours": [("CLOSED_PLANAR", pts)]}])
+    with pytest.raises(InputFileError, match=r"\(plane normal \(0.000, -0.707, 0.707\), z spans"):
+        read_rtstruct(p)

@@ -210,7 +210,7 @@ def test_rtstruct_rois_with_one_plane_are_left_out_alike(flat_and_tall, tmp_path
     assert cli.main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
                      "--method", "linear"]) == 0
     err = capsys.readouterr().err
-    assert err == ("slicerecon: warning: two.dcm: ROI 'Flat' (7) has contours on one plane "
+    assert err == ("slicerecon: warning: two.dcm: ROI 7 ('Flat') has contours on one plane "
                    "only; no surface spans one plane: left out\n")
     written = sorted(x.name for x in tmp_path.glob("s_*.ply"))
     assert written == ["s_3_Tall.ply"]
