@@ -286,6 +286,28 @@ def _end_speed(sigma1, slab, *, above, beyond):
     return np.where(ok, est, sigma1)
 
 
+def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
+    """Secant speeds at the vertices of ``loop`` of a level-set piece that joins it to
+    ``others``, the loops on the far side of the piece (``dz`` mm away, above or below).
+
+    The piece blends signed distances linearly over the slab, ``(1 - u) f_here + u f_far``,
+    so at a vertex of ``loop`` (where ``f_here = 0``, its gradient the unit normal) the
+    level set moves along the normal by ``-f_far`` per unit of ``u``: the speed is the
+    signed distance to the far region over ``dz``, signed as :func:`_bmorph_speeds` signs
+    a b-morph slab's (positive where the surface moves out of the solid as ``z`` grows).
+    ``solid``: the far loops bound solid (a hole group's bound its void).
+    """
+    from .curves import closest_points, point_in_polygon
+
+    dist = np.full(len(loop), np.inf)
+    inside = np.zeros(len(loop), dtype=bool)
+    for other in others:
+        dist = np.minimum(dist, closest_points(loop, other, closed=True)[1])
+        inside ^= point_in_polygon(loop, other)
+    f_far = np.where(inside, -dist, dist) / dz
+    out = -f_far if others_above else f_far
+    return out if solid else -out
+
 
 #: A slab's default rows follow its trajectories' 3D length up to this many times the
 #: rows of a vertical slab.
@@ -414,9 +436,17 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
     if mode == "flat":
         _lid(builder, loops, loop_ids, facing_up=facing_up)
         return "flat"
-    rows = None if mode == "eroded" else _dome_rows(loops, height=height, v_loops=v_loops,
-                                                    spacing=spacing, medial=medial)
-    if rows is None or not _rows_nested(loops, rows):
+    rows = None
+    # the dome leaves the contour at the speed of the slab on the other side; where its rows
+    # cross, at a fraction of it (``_DOME_LEADS``), and then the eroded cap
+    leads = (1.0, *_DOME_LEADS) if any(np.any(v) for v in v_loops) else (1.0,)
+    for lead in leads if mode != "eroded" else ():
+        rows = _dome_rows(loops, height=height, v_loops=[lead * v for v in v_loops],
+                          spacing=spacing, medial=medial)
+        if _rows_nested(loops, rows):
+            break
+        rows = None
+    if rows is None:
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
                     fine_first=fine_first, frames=frames, skip=skip)
         return "eroded"
@@ -436,6 +466,11 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         last_xy.append(prev_pts[:, :2])
     _lid(builder, last_xy, last_ids, facing_up=facing_up)
     return "smooth"
+
+
+#: A dome whose rows cross when it leaves its contour at the full speed of the slab on the
+#: other side tries these fractions of it before the eroded cap.
+_DOME_LEADS = (0.5, 0.25)
 
 
 def _dome_rows(loops, *, height, v_loops, spacing, medial=None):
@@ -967,17 +1002,56 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         previous = signature
         bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
                             moved=moved_faces)
+        if not bad.any():
+            # and as written: PLY and STL files hold float32 coordinates, in which a sliver
+            # sound in float64 can vanish or fold (the loft works in frame mm)
+            risky = _risky_in_float32(V, F)
+            if risky.any():
+                bad = problem_faces(_as_written(V), F, boundary=cap != "none",
+                                    candidates=risky, moved=risky)
         was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
         if not bad.any():
             summary.problems = []
             return V, F, summary
         if not _escalate(sorted(was_bad), overrides, cap=cap, n_slices=len(stack),
-                         curved=method in ("circular", "parabolic")):
+                         curved=method in ("circular", "parabolic"),
+                         timed=cache.get("level-set timed", frozenset())):
             break
-    summary.problems = check_mesh(V, F).problems()
+    summary.problems = check_mesh(V, F).problems() or [
+        f"{p} (in float32, as PLY and STL files hold it)"
+        for p in check_mesh(_as_written(V), F).problems()]
     if cap == "none":
         summary.problems = [p for p in summary.problems if not p.startswith("not watertight")]
     return V, F, summary
+
+
+def _as_written(V) -> np.ndarray:
+    """The vertices as a float32 mesh file holds them (PLY and STL), back in float64."""
+    return np.asarray(V, dtype=np.float32).astype(np.float64)
+
+
+#: Faces thinner than this many float32 steps (at the mesh's largest coordinate) are checked
+#: again as written; rounding moves a vertex by half a step at most.
+_FLOAT32_RISK_STEPS = 1000.0
+
+
+def _risky_in_float32(V, F) -> np.ndarray:
+    """``(m,)`` bool: the faces at a vertex of a face whose height (twice its area over its
+    longest edge) is under ``_FLOAT32_RISK_STEPS`` float32 steps, the only faces whose
+    verdicts rounding to float32 can change (a face that thin can flip or flatten, and
+    then cross or coincide with its neighbours)."""
+    from .metrics import face_areas
+
+    V = np.asarray(V, dtype=np.float64)
+    step = float(np.spacing(np.float32(np.abs(V).max())))
+    e = V[F[:, [1, 2, 0]]] - V[F]
+    longest = np.sqrt(np.einsum("fkj,fkj->fk", e, e).max(axis=1))
+    thin = 2.0 * face_areas(V, F) <= _FLOAT32_RISK_STEPS * step * longest
+    if not thin.any():
+        return thin
+    at = np.zeros(len(V), dtype=bool)
+    at[F[thin]] = True
+    return at[F].any(axis=1)
 
 
 @dataclass
@@ -986,6 +1060,7 @@ class _Overrides:
 
     shape: set = field(default_factory=set)     # (k, i, j): 1-1 pairs lofted shape-based
     straight: set = field(default_factory=set)  # (k, i, j): b-morph slabs made straight
+    own: set = field(default_factory=set)       # (k, i, j): slabs timed by b-morph sides only
     skip: dict = field(default_factory=dict)    # level-set piece key -> grid rungs skipped
     near: set = field(default_factory=set)      # shape-based pieces with near rings
     cap: dict = field(default_factory=dict)     # cap key -> mode
@@ -995,6 +1070,7 @@ class _Overrides:
 
 def _repair_counts(overrides) -> dict:
     return {"b-morph slab made straight": len(overrides.straight),
+            "b-morph slab timed without its level-set neighbour": len(overrides.own),
             "slab to shape-based": len(overrides.shape),
             "level-set piece on a finer grid": sum(1 for v in overrides.skip.values() if v),
             "shape-based piece with its rings near the contours": len(overrides.near),
@@ -1002,17 +1078,20 @@ def _repair_counts(overrides) -> dict:
             "slice gap lofted whole, shape-based": len(overrides.gap)}
 
 
-def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
+def _escalate(pieces, overrides, *, cap, n_slices, curved=False, timed=frozenset()) -> bool:
     """Change the treatment of every piece in ``pieces``; False when none can change.
 
     The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
-    same lacing), then a slab goes shape-based; a level-set piece moves down its grid
+    same lacing); then, if a level-set piece next to it gave its contour a speed (``timed``:
+    the slab leaves that contour at the mean of both sides' secants), it is timed by its own
+    secant there instead; then it goes shape-based.  A level-set piece moves down its grid
     ladder, then a shape-based one takes its first and last levels near the contours
     (``near`` of :func:`_shape_based_slab`); a smooth cap becomes eroded, then flat.  A piece
     at the end of its ladder hands its whole slice gap to one shape-based slab of every loop
     on both slices (any nesting and any change of topology between them; the regions that
-    end there close inside it), which moves down its own grid ladder in turn.  ``curved``: the slabs are
-    circular or parabolic b-morphs (a baseline's slabs and linear ones are straight already).
+    end there close inside it), which moves down its own grid ladder in turn.  ``curved``:
+    the slabs are circular or parabolic b-morphs (a baseline's slabs and linear ones are
+    straight already).
     """
     changed = False
 
@@ -1048,6 +1127,8 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False) -> bool:
                 continue
             if key[1:] not in straight and curved:
                 straight.add(key[1:])  # the same lacing, every trajectory straight
+            elif key[1:] in timed and key[1:] not in overrides.own:
+                overrides.own.add(key[1:])
             else:
                 overrides.shape.add(key[1:])
             changed = True
@@ -1260,6 +1341,28 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             else:
                 fallbacks.append((k, g))
 
+    # the speeds of the level-set pieces at their contours, so that a b-morph slab or a
+    # cap on a contour's other side meets the piece tangent to it (C1 as between two
+    # b-morph slabs) instead of standing vertical there
+    # (the b-morph sides alone kept for the slabs the repair times by them, ``own``)
+    below_bm = [[b.copy() for b in row] for row in below]
+    above_bm = [[a.copy() for a in row] for row in above]
+    level_sets = [(k, g.lower, g.upper, g.is_hole) for k, g in fallbacks]
+    level_sets += [(k, range(len(loops[k])), range(len(loops[k + 1])), False) for k in gaps]
+    timed = set()  # contours that a level-set piece gave a speed
+    for k, lower, upper, hole in level_sets:
+        dzk = z[k + 1] - z[k]
+        for i in lower:
+            above[k][i] = _level_set_speeds(loops[k][i], [loops[k + 1][j] for j in upper], dzk,
+                                            others_above=True, solid=not hole)
+            timed.add((k, i))
+        for j in upper:
+            below[k + 1][j] = _level_set_speeds(loops[k + 1][j], [loops[k][i] for i in lower],
+                                                dzk, others_above=False, solid=not hole)
+            timed.add((k + 1, j))
+    cache["level-set timed"] = {(sl.k, sl.lo, sl.up) for sl in slabs
+                                if (sl.k, sl.lo) in timed or (sl.k + 1, sl.up) in timed}
+
     # caps: speeds first (they enter the C1 matching), meshes after
     caps = []
     cap_limit = [[np.full(len(lp), np.inf) for lp in loops[k]] for k in range(Z)]
@@ -1287,35 +1390,38 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     # it leaves the contour at the slab's speed if both move the same way, else vertically
     slab_above = {(sl.k, sl.lo): sl for sl in slabs}      # the slab above contour (k, i)
     slab_below = {(sl.k + 1, sl.up): sl for sl in slabs}  # the slab below contour (k, i)
-    speeds = []
-    for k in range(Z):
-        row = []
-        for i in range(len(loops[k])):
-            ca, cb = cap_above[k][i], cap_below[k][i]
-            b, a = below[k][i], above[k][i]
-            if np.isfinite(ca).any() and np.isfinite(cb).any():
-                v = np.zeros(len(ca))
-            elif np.isfinite(ca).any():
-                b = _end_speed(b, slab_below.get((k, i)), above=False, beyond=below)
-                v = np.where(np.isfinite(b) & (np.sign(b) == np.sign(ca)), b, 0.0)
-            elif np.isfinite(cb).any():
-                a = _end_speed(a, slab_above.get((k, i)), above=True, beyond=above)
-                v = np.where(np.isfinite(a) & (np.sign(a) == np.sign(cb)), a, 0.0)
-            else:
-                v = combine_speeds(b, a)
-            row.append(v)
-        speeds.append(row)
-    for k in range(Z):
-        for i in range(len(loops[k])):
-            s = speeds[k][i]
-            s[~np.isfinite(s)] = 0.0
-            # a cap's lead cannot pass its reach (the control point stays inside the profile)
-            s[:] = np.sign(s) * np.minimum(np.abs(s), cap_limit[k][i])
+
+    def combined(below, above):
+        speeds = []
+        for k in range(Z):
+            row = []
+            for i in range(len(loops[k])):
+                ca, cb = cap_above[k][i], cap_below[k][i]
+                b, a = below[k][i], above[k][i]
+                if np.isfinite(ca).any() and np.isfinite(cb).any():
+                    v = np.zeros(len(ca))
+                elif np.isfinite(ca).any():
+                    b = _end_speed(b, slab_below.get((k, i)), above=False, beyond=below)
+                    v = np.where(np.isfinite(b) & (np.sign(b) == np.sign(ca)), b, 0.0)
+                elif np.isfinite(cb).any():
+                    a = _end_speed(a, slab_above.get((k, i)), above=True, beyond=above)
+                    v = np.where(np.isfinite(a) & (np.sign(a) == np.sign(cb)), a, 0.0)
+                else:
+                    v = combine_speeds(b, a)
+                v[~np.isfinite(v)] = 0.0
+                # a cap's lead cannot pass its reach (the control point stays in the profile)
+                row.append(np.sign(v) * np.minimum(np.abs(v), cap_limit[k][i]))
+            speeds.append(row)
+        return speeds
+
+    speeds = combined(below, above)
+    own_speeds = combined(below_bm, above_bm) if overrides.own else speeds
 
     for slab in tqdm(slabs, desc="b-morph slabs", unit="slab", disable=not progress):
         k = slab.k
         own(("slab", k, slab.lo, slab.up))
-        v_lo, v_up = speeds[k][slab.lo], speeds[k + 1][slab.up]
+        by = own_speeds if (k, slab.lo, slab.up) in overrides.own else speeds
+        v_lo, v_up = by[k][slab.lo], by[k + 1][slab.up]
         straight = (k, slab.lo, slab.up) in overrides.straight
         # a slab's mesh depends on its lacing and paths (fixed per pair and straightness)
         # and the speeds at both contours

@@ -468,3 +468,115 @@ def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
     with pytest.raises(_FallbackError, match="level set does not match"):
         _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=5.0,
                           frames=3)
+
+
+def _circle(r, n=200, *, ccw=True):
+    t = 2 * np.pi * np.arange(n) / n
+    pts = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    return pts if ccw else pts[::-1].copy()
+
+
+def test_level_set_speeds_agree_with_the_b_morph_secants_on_concentric_circles():
+    """A level-set piece between circles of radius 10 and 8, 4 mm apart, moves each contour
+    vertex 2 mm along its normal: secant speed -0.5 (inward as z grows) at both contours,
+    what the b-morph slab of the same pair gives; +0.5 for the same loops as holes (a hole
+    that narrows as z grows is solid that grows)."""
+    from slicerecon.ballmap import ball_map
+    from slicerecon.lofting import outward_normals
+    from slicerecon.loft import _Slab, _bmorph_speeds, _level_set_speeds, _paths
+
+    lo, up = _circle(10.0), _circle(8.0)
+    sag = 10.0 * (1 - np.cos(np.pi / 200))  # the polygons' own error, mm
+    ls_lo = _level_set_speeds(lo, [up], 4.0, others_above=True)
+    ls_up = _level_set_speeds(up, [lo], 4.0, others_above=False)
+    np.testing.assert_allclose(ls_lo, -0.5, atol=sag / 4.0)
+    np.testing.assert_allclose(ls_up, -0.5, atol=sag / 4.0)
+    bm = ball_map(lo, up)
+    b_lo, b_up = _bmorph_speeds(_Slab(0, 0, 0, bm, _paths(bm, "circular")), 4.0,
+                                outward_normals(lo), outward_normals(up))
+    np.testing.assert_allclose(ls_lo, b_lo, atol=sag / 4.0)
+    np.testing.assert_allclose(ls_up, b_up, atol=sag / 4.0)
+    holes = [_circle(10.0, ccw=False), _circle(8.0, ccw=False)]
+    np.testing.assert_allclose(_level_set_speeds(holes[0], [holes[1]], 4.0, others_above=True,
+                                                 solid=False), 0.5, atol=sag / 4.0)
+
+
+@pytest.mark.parametrize("name, worst, crease", [("y_tube_dz4.tif", 1.9, 1.0),
+                                                 ("torus_lying_dz4.tif", 5.2, 2.0)])
+def test_b_morph_slabs_meet_level_set_pieces_tangent_to_them(name, worst, crease):
+    """A contour between a b-morph slab and a level-set piece (a branch, lofted shape-based)
+    takes the Catmull-Rom mean of both sides' secant speeds, the level set's from its signed
+    distances, as between two b-morph slabs.  When the level-set side gave no speed, the
+    b-morph slab stood vertical there whatever the piece did: the slices at the branches
+    bent 3.42 (Y-tube) and 9.26 (lying torus) times their neighbouring rows, and the crease
+    figures were 0.99 and 2.94; now at most 1.78 and 4.92, and 0.81 and 1.94."""
+    from pathlib import Path
+
+    from slicerecon.contours import stack_contours
+    from slicerecon.loft import loft_stack
+    from slicerecon.metrics import crease_figures
+    from slicerecon.volume import read_volume
+
+    stack = stack_contours(read_volume(Path(__file__).resolve().parents[1] / "data_synthetic"
+                                       / name), 1)
+    V, F, summary = loft_stack(stack, method="circular")
+    assert summary.treatments.get("shape-based", 0) >= 1 and not summary.problems
+    figures = crease_figures(V, F, stack.z[stack.nonempty()])
+    assert figures["worst_slice"] <= worst
+    assert figures["crease"] <= crease
+
+
+def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
+    """Leaving an irregular contour at the full speed of the slab below, a dome's rows cross;
+    at half of it they nest, and the cap is that dome (leaving the contour on the slab's side
+    of vertical) instead of the eroded cap, which meets the contour with no tangent
+    matching at all (on the talus at 8 mm: mean distance 0.785 -> 0.773 mm, HD95 1.001 ->
+    0.927 times the best other method's)."""
+    import slicerecon.loft as loft
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.loft import _cap_mesh, _dome_rows, _region_medial, _rows_nested
+    from slicerecon.metrics import self_intersecting_faces
+
+    t = 2 * np.pi * np.arange(120) / 120
+    lp = np.column_stack([10 * np.cos(t), 4 * np.sin(t)]) * (1 + 0.15 * np.sin(2 * t))[:, None]
+    reach = np.linalg.norm(_region_medial([lp])[0][0] - lp, axis=1)
+    v = -(reach / 2.0) * (0.5 + 0.5 * np.sin(4 * t))  # inward, up to the reach over the height
+    assert not _rows_nested([lp], _dome_rows([lp], height=2.0, v_loops=[v], spacing=1.0))
+    made = {}
+    for leads in (loft._DOME_LEADS, ()):
+        b = MeshBuilder()
+        ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
+        old, loft._DOME_LEADS = loft._DOME_LEADS, leads
+        try:
+            made[leads] = _cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
+                                    mode="smooth", spacing=1.0, frames=3)
+        finally:
+            loft._DOME_LEADS = old
+        V, F = b.result()
+        e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+        _, count = np.unique(e, axis=0, return_counts=True)
+        assert (count == 1).sum() == len(lp) and count.max() == 2  # open only at the contour
+        assert not self_intersecting_faces(V, F).any()
+        assert 1.5 < V[:, 2].max() <= 2.0 and V[:, 2].min() == 0.0  # closed within the height
+    assert made == {loft._DOME_LEADS: "smooth", (): "eroded"}
+
+
+def test_slivers_that_float32_files_would_break_are_flagged_for_the_check():
+    """PLY and STL hold float32 coordinates.  An octahedron at 500 mm with one face fanned
+    round a point 1e-5 mm off an edge passes every check in float64; written, the point
+    rounds onto the edge (a float32 step there is 3e-5 mm) and a face degenerates: the frog's
+    ileum passed the loft's own check and failed it read back from its PLY.  The faces at
+    such a sliver are the ones the loft checks again as written."""
+    from slicerecon.loft import _as_written, _risky_in_float32
+
+    V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                  [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    mid = 0.5 * (V[0] + V[2]) + 1e-6 * np.array([-1.0, -1.0, 2.0]) / np.sqrt(6.0)  # in face 0
+    V = np.vstack([V, mid]) * 10.0 + 500.0
+    F = np.vstack([F[1:], [[0, 2, 6], [2, 4, 6], [4, 0, 6]]])  # face 0 fanned round the point
+    assert check_mesh(V, F).ok, check_mesh(V, F).problems()
+    assert not check_mesh(_as_written(V), F).ok
+    risky = _risky_in_float32(V, F)
+    sliver = np.flatnonzero(np.isin(F, [6]).any(axis=1))
+    assert risky[sliver].all() and risky.sum() < len(F)
