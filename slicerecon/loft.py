@@ -1009,6 +1009,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             if risky.any():
                 bad = problem_faces(_as_written(V), F, boundary=cap != "none",
                                     candidates=risky, moved=risky)
+                if bad.any() and rounds < 2 * max(1, int(max_rounds)):
+                    rounds += 1  # its repairs get rounds of their own (on the frog upsampled
+                    # 2x in-plane, the stomach's 51 such faces took four more)
         was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
         if not bad.any():
             summary.problems = []
@@ -1031,8 +1034,8 @@ def _as_written(V) -> np.ndarray:
 
 
 #: Faces thinner than this many float32 steps (at the mesh's largest coordinate) are checked
-#: again as written; rounding moves a vertex by half a step at most.
-_FLOAT32_RISK_STEPS = 1000.0
+#: again as written; rounding moves a vertex by half a step along each axis at most.
+_FLOAT32_RISK_STEPS = 10.0
 
 
 def _risky_in_float32(V, F) -> np.ndarray:
