@@ -231,7 +231,7 @@ def closest_points(points: np.ndarray, curve: np.ndarray, *, closed: bool = True
     ee_safe = np.where(ee > ABS_ZERO, ee, 1.0)
     k = len(pts)
     if k * len(a) > _PRUNE_PAIRS:
-        return _closest_pruned(pts, curve, a, e, ee_safe, closed)
+        return _closest_pruned(pts, curve, a, e, ee, ee_safe, closed)
     foot = np.empty((k, 2))
     dist = np.empty(k)
     seg = np.empty(k, dtype=np.intp)
@@ -256,7 +256,7 @@ def closest_points(points: np.ndarray, curve: np.ndarray, *, closed: bool = True
 _PRUNE_PAIRS = 20000
 
 
-def _closest_pruned(pts, curve, a, e, ee_safe, closed):
+def _closest_pruned(pts, curve, a, e, ee, ee_safe, closed):
     """:func:`closest_points` over the candidate edges of each point only; the same result.
 
     The nearest vertex, at distance ``dv``, bounds the distance to the polyline, and an edge
@@ -269,7 +269,7 @@ def _closest_pruned(pts, curve, a, e, ee_safe, closed):
     n_seg = len(a)
     tree = cKDTree(curve)
     dv = tree.query(pts)[0]
-    reach = 0.5 * float(np.sqrt(np.einsum("ij,ij->i", e, e)).max())
+    reach = 0.5 * float(np.sqrt(ee.max()))
     radius = (dv + reach) * (1.0 + 1e-9) + ABS_ZERO
     near = tree.query_ball_point(pts, radius, return_sorted=False)
     counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))

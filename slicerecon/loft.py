@@ -437,15 +437,16 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         _lid(builder, loops, loop_ids, facing_up=facing_up)
         return "flat"
     rows = None
-    # the dome leaves the contour at the speed of the slab on the other side; where its rows
-    # cross, at a fraction of it (``_DOME_LEADS``), and then the eroded cap
-    leads = (1.0, *_DOME_LEADS) if any(np.any(v) for v in v_loops) else (1.0,)
-    for lead in leads if mode != "eroded" else ():
-        rows = _dome_rows(loops, height=height, v_loops=[lead * v for v in v_loops],
-                          spacing=spacing, medial=medial)
-        if _rows_nested(loops, rows):
-            break
-        rows = None
+    if mode != "eroded":
+        # the dome leaves the contour at the speed of the slab on the other side; where its
+        # rows cross, at a fraction of it (``_DOME_LEADS``), and then the eroded cap
+        moving = any(np.any(v) for v in v_loops)
+        for lead in (1.0, *_DOME_LEADS) if moving else (1.0,):
+            tried = _dome_rows(loops, height=height, v_loops=[lead * v for v in v_loops],
+                               spacing=spacing, medial=medial)
+            if _rows_nested(loops, tried):
+                rows = tried
+                break
     if rows is None:
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
                     fine_first=fine_first, frames=frames, skip=skip)
@@ -1348,20 +1349,26 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     # cap on a contour's other side meets the piece tangent to it (C1 as between two
     # b-morph slabs) instead of standing vertical there
     # (the b-morph sides alone kept for the slabs the repair times by them, ``own``)
-    below_bm = [[b.copy() for b in row] for row in below]
-    above_bm = [[a.copy() for a in row] for row in above]
+    if overrides.own:
+        below_bm = [[b.copy() for b in row] for row in below]
+        above_bm = [[a.copy() for a in row] for row in above]
     level_sets = [(k, g.lower, g.upper, g.is_hole) for k, g in fallbacks]
     level_sets += [(k, range(len(loops[k])), range(len(loops[k + 1])), False) for k in gaps]
     timed = set()  # contours that a level-set piece gave a speed
     for k, lower, upper, hole in level_sets:
-        dzk = z[k + 1] - z[k]
-        for i in lower:
-            above[k][i] = _level_set_speeds(loops[k][i], [loops[k + 1][j] for j in upper], dzk,
-                                            others_above=True, solid=not hole)
+        key = ("level-set speeds", k, tuple(lower), tuple(upper), hole)  # the loops' alone
+        if key not in cache:
+            dzk = z[k + 1] - z[k]
+            cache[key] = (
+                [_level_set_speeds(loops[k][i], [loops[k + 1][j] for j in upper], dzk,
+                                   others_above=True, solid=not hole) for i in lower],
+                [_level_set_speeds(loops[k + 1][j], [loops[k][i] for i in lower], dzk,
+                                   others_above=False, solid=not hole) for j in upper])
+        for i, v in zip(lower, cache[key][0]):
+            above[k][i] = v
             timed.add((k, i))
-        for j in upper:
-            below[k + 1][j] = _level_set_speeds(loops[k + 1][j], [loops[k][i] for i in lower],
-                                                dzk, others_above=False, solid=not hole)
+        for j, v in zip(upper, cache[key][1]):
+            below[k + 1][j] = v
             timed.add((k + 1, j))
     cache["level-set timed"] = {(sl.k, sl.lo, sl.up) for sl in slabs
                                 if (sl.k, sl.lo) in timed or (sl.k + 1, sl.up) in timed}
@@ -1376,6 +1383,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             for top, ends in ((True, ends_top[k]), (False, ends_bot[k])):
                 for region in _regions_that_end(stack[k], ends):
                     rl = [loops[k][i] for i in region]
+                    medial = None
                     if cap == "smooth":
                         # every vertex of a solid region moves into the solid (against its
                         # outward normal) as the cap rises; a cavity's the other way
@@ -1384,11 +1392,12 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                         mkey = ("medial", k, tuple(region))  # the loops' alone
                         if mkey not in cache:
                             cache[mkey] = _region_medial(rl)
-                        for i, (target, _) in zip(region, cache[mkey]):
+                        medial = cache[mkey]
+                        for i, (target, _) in zip(region, medial):
                             reach = np.linalg.norm(target - loops[k][i], axis=1)
                             (cap_above if top else cap_below)[k][i] = d * reach / H
                             cap_limit[k][i] = np.minimum(cap_limit[k][i], reach / H)
-                    caps.append((k, region, top))
+                    caps.append((k, region, top, medial))
     # a cap follows the slab on its other side (its own secant speed only sets the sign):
     # it leaves the contour at the slab's speed if both move the same way, else vertically
     slab_above = {(sl.k, sl.lo): sl for sl in slabs}      # the slab above contour (k, i)
@@ -1464,7 +1473,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: {what}: {exc}") from None
         summary.count(treatment, 1)
-    for k, region, top in caps:
+    for k, region, top, medial in caps:
         key = ("cap", k, region[0], top)
         own(key)
         mode, skip = overrides.cap.get(key, cap), overrides.skip.get(key, 0)
@@ -1477,7 +1486,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                                                height=H, v_loops=v_loops, mode=mode, spacing=h,
                                                frames=max(2, frames // 2),
                                                fine_first=fine_grids, skip=skip,
-                                               medial=cache.get(("medial", k, tuple(region)))))
+                                               medial=medial))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)
