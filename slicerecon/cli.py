@@ -9,6 +9,7 @@ no output file is left behind.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import warnings
@@ -85,6 +86,10 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                    help="DICOM RTSTRUCT input: the ROI to loft (name or number; "
                         "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
     add_stack_arguments(p, spacing_help="voxel spacing DZ DY DX in mm, overriding the file's")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="with several labels or ROIs: reconstruct them in N worker processes "
+                        "at once (default 1; each holds a copy of the stack and its own "
+                        "peak memory; 0 for one per core)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
     return p
@@ -174,6 +179,7 @@ def _reconstruct_main(argv) -> int:
     src = Path(args.input).name
     spec = check_method(args.method)
     spacing, options = stack_options(args, source=src)
+    workers = check_workers(args.workers)
     scene = args.scene or Path(args.output).suffix.lower() == ".vtm"
     if scene:
         from .scene import check_scene_path
@@ -213,9 +219,19 @@ def _reconstruct_main(argv) -> int:
     show = not args.quiet and _stderr_is_tty()
     if options:
         options["progress"] = show and len(labels) == 1
-    meshes = []
-    for lab in tqdm(labels, desc="labels", unit="label", disable=not show or len(labels) < 2):
-        meshes.append(reconstruct(volume, label=lab, method=args.method, **options))
+    if workers > 1 and len(labels) > 1:
+        import numpy as np
+
+        # the largest labels first, so that no worker is left with a big one at the end
+        sizes = np.bincount(volume.labels.ravel().astype(np.int64, copy=False))
+        meshes = run_in_workers(_reconstruct_label, labels, workers=workers,
+                                shared=(volume, args.method, options),
+                                cost=lambda lab: sizes[lab] if lab < len(sizes) else 0,
+                                show=show, desc="labels")
+    else:
+        meshes = [reconstruct(volume, label=lab, method=args.method, **options)
+                  for lab in tqdm(labels, desc="labels", unit="label",
+                                  disable=not show or len(labels) < 2)]
     colors = None
     if scene:
         from .scene import colors_from_file
@@ -439,10 +455,99 @@ def _rtstruct_main(args, rt, spec, src, *, scene, names) -> int:
     contour_method(spec.name, src)
     rois = rtstruct_rois(rt, every=args.all_labels,
                          roi=None if args.all_labels else args.roi)
-    meshes = [loft_roi(roi, method=spec.name, frames=args.frames, cap=args.cap,
-                       smooth=args.smooth) for roi in rois]
+    loft = dict(method=spec.name, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    workers = check_workers(args.workers)
+    if workers > 1 and len(rois) > 1:
+        meshes = run_in_workers(_loft_roi_task, rois, workers=workers, shared=loft,
+                                cost=lambda roi: sum(len(lp) for plane in roi.loops for lp in plane),
+                                show=not args.quiet and _stderr_is_tty(), desc="ROIs")
+    else:
+        meshes = [loft_roi(roi, **loft) for roi in rois]
     # the ROI colours are in the meshes' info: the file is not read again for them
     return _write_outputs(args, meshes, scene=scene, names=names, colors=None)
+
+
+# ---------------------------------------------------------------- worker processes
+
+def check_workers(n: int) -> int:
+    """``--workers N`` as a process count: ``N`` itself, or one per usable core for 0.
+
+    Raises
+    ------
+    SliceReconError
+        A negative ``N``.
+    """
+    if n < 0:
+        raise SliceReconError(f"--workers must be 0 (one per core) or more; got {n}")
+    if n == 0:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            return max(1, os.cpu_count() or 1)
+    return n
+
+
+#: What every task of a worker process shares (set once per process by :func:`_worker_init`).
+_SHARED = None
+
+
+def _worker_init(shared) -> None:
+    global _SHARED
+    _SHARED = shared
+    warnings.showwarning = _show_warning  # warnings read as in the main process
+
+
+def _reconstruct_label(label):
+    from .reconstruct import reconstruct
+
+    volume, method, options = _SHARED
+    return reconstruct(volume, label=label, method=method, **options)
+
+
+def _loft_roi_task(roi):
+    return loft_roi(roi, **_SHARED)
+
+
+def run_in_workers(task, items, *, workers: int, shared, cost=None, show: bool = False,
+                   desc: str = "items") -> list:
+    """``[task(item) for item in items]``, run in ``workers`` fresh processes.
+
+    ``task`` is a module-level function that finds ``shared`` (sent once to each process,
+    not once per item) in :data:`_SHARED`.  Items go out in decreasing ``cost(item)``, so
+    the largest start first, and come back in the order of ``items``.  Processes are
+    spawned, not forked, so that no lock or thread of this process is copied half-held.
+    The first error an item raises is raised here once the items already running are done;
+    the others are cancelled.
+    """
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+    from tqdm import tqdm
+
+    items = list(items)
+    order = sorted(range(len(items)), key=lambda i: -cost(items[i])) if cost else range(len(items))
+    ctx = multiprocessing.get_context("spawn")
+    out = [None] * len(items)
+    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
+                             initializer=_worker_init, initargs=(shared,)) as pool:
+        futures = {pool.submit(task, items[i]): i for i in order}
+        pending = set(futures)
+        with tqdm(total=len(items), desc=desc, unit=desc.rstrip("s") or "item",
+                  disable=not show) as bar:
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    for f in done:
+                        exc = f.exception()
+                        if exc is not None:
+                            raise exc
+                        out[futures[f]] = f.result()
+                        bar.update(1)
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                raise
+    return out
 
 
 # ---------------------------------------------------------------- other commands

@@ -82,6 +82,44 @@ def test_all_labels_one_file_each(tmp_path, capsys):
     assert v1 > 0 and v2 > 0
 
 
+def test_workers_give_the_same_files(tmp_path, capsys):
+    """--workers 2 reconstructs the labels in two processes: the very same bytes, in the
+    same order of output lines, as one process."""
+    lab = ball()
+    lab[:, :, 12:] *= 2
+    lab[:, 3:6, 3:6] = 3  # a third, small label: the largest go out first
+    src = tmp_path / "three.npy"
+    np.save(src, lab)
+    outs = {}
+    for n in (1, 2):
+        (tmp_path / str(n)).mkdir()
+        code, stdout, err = run(capsys, src, "-o", tmp_path / str(n) / "o.ply", "--all-labels",
+                                "--workers", n)
+        assert code == 0, err
+        outs[n] = stdout
+    names = sorted(os.listdir(tmp_path / "1"))
+    assert names == ["o_1.ply", "o_2.ply", "o_3.ply"] == sorted(os.listdir(tmp_path / "2"))
+    for name in names:
+        assert (tmp_path / "1" / name).read_bytes() == (tmp_path / "2" / name).read_bytes()
+    strip = [[line.split(" in ")[0].replace(str(tmp_path / str(n)), "")
+              for line in outs[n].splitlines()] for n in (1, 2)]
+    assert strip[0] == strip[1] and len(strip[0]) >= 3
+
+
+def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
+    from slicerecon.cli import _reconstruct_label, run_in_workers
+    from slicerecon.errors import LabelError
+    from slicerecon.volume import read_volume
+
+    code, _, err = run(capsys, npy, "-o", tmp_path / "x.ply", "--workers", -1)
+    assert code == 2 and err.count("\n") == 1 and "--workers" in err
+    assert not (tmp_path / "x.ply").exists()
+    # an error in a worker reaches the caller as itself (the CLI's one line, exit code 2)
+    volume = read_volume(npy, spacing=(3.0, 1.0, 1.0))
+    with pytest.raises(LabelError, match="7"):
+        run_in_workers(_reconstruct_label, [1, 7], workers=2, shared=(volume, "mc", {}))
+
+
 def test_label_choice(tmp_path, capsys):
     lab = ball() * 3
     lab[0, 0, 0] = 5

@@ -1014,3 +1014,25 @@ def test_oblique_contour_message_gives_one_normal_whatever_the_point_order(tmp_p
         {"number": 1, "name": "Tilted", "contours": [("CLOSED_PLANAR", pts)]}])
     with pytest.raises(InputFileError, match=r"\(plane normal \(0.000, -0.707, 0.707\), z spans"):
         read_rtstruct(p)
+
+
+def test_rtstruct_rois_in_workers_same_files(tmp_path):
+    """``--all-labels --workers 2`` lofts the ROIs in two processes: the same files, byte for
+    byte, as one process."""
+    from slicerecon import cli
+
+    src = make_rtstruct(tmp_path / "two.dcm", [
+        {"number": 1, "name": "Big", "contours": [("CLOSED_PLANAR", circle(6.0, n=64, z=z))
+                                                  for z in (0.0, 2.0, 4.0)]},
+        {"number": 3, "name": "Small", "contours": [("CLOSED_PLANAR", circle(3.0, n=40, z=z,
+                                                                          centre=(20.0, 0.0)))
+                                                    for z in (0.0, 2.0)]}])
+    for n in (1, 2):
+        (tmp_path / str(n)).mkdir()
+        assert cli.main([str(src), "-o", str(tmp_path / str(n) / "s.ply"), "--all-labels",
+                         "--workers", str(n), "-q"]) == 0
+    names = sorted(p.name for p in (tmp_path / "1").iterdir())
+    assert names == ["s_1_Big.ply", "s_3_Small.ply"]
+    assert names == sorted(p.name for p in (tmp_path / "2").iterdir())
+    for name in names:
+        assert (tmp_path / "1" / name).read_bytes() == (tmp_path / "2" / name).read_bytes()
