@@ -1246,13 +1246,23 @@ class RepairedLacing:
 
 
 def _on_intervals(s, intervals, L):
-    """Which parameters ``s`` fall in any of the cyclic arc-length ``intervals`` of period ``L``."""
+    """Which parameters ``s`` fall in any of the cyclic arc-length ``intervals`` of period ``L``.
+
+    An interval that holds no parameter (a failure at one vertex that no pair of the map
+    reaches, as where the merged map skips a vertex whose own disk is not empty) marks the
+    two parameters on either side of it, the pairs between which the failure lies.
+    """
+    s = np.asarray(s, dtype=float)
     hit = np.zeros(len(s), dtype=bool)
     for a, b in intervals:
         if b >= a:
-            hit |= (s >= a) & (s <= b)
+            here = (s >= a) & (s <= b)
         else:  # wraps round the start
-            hit |= (s >= a) | (s <= b)
+            here = (s >= a) | (s <= b)
+        if not here.any() and len(s):
+            here[int(np.argmin(np.mod(a - s, L)))] = True  # the last before it
+            here[int(np.argmin(np.mod(s - b, L)))] = True  # the first after it
+        hit |= here
     return hit
 
 

@@ -87,9 +87,9 @@ def _reconstruct_parser() -> argparse.ArgumentParser:
                         "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
     add_stack_arguments(p, spacing_help="voxel spacing DZ DY DX in mm, overriding the file's")
     p.add_argument("--workers", type=int, default=1, metavar="N",
-                   help="with several labels or ROIs: reconstruct them in N worker processes "
-                        "at once (default 1; each holds a copy of the stack and its own "
-                        "peak memory; 0 for one per core)")
+                   help="worker processes (default 1; 0 for one per core): several labels "
+                        "or ROIs are reconstructed N at once, each worker holding a copy of "
+                        "the stack; one large label lofts its independent pieces in them")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.add_argument("--version", action="version", version=f"slicerecon {__version__}")
     return p
@@ -219,6 +219,8 @@ def _reconstruct_main(argv) -> int:
     show = not args.quiet and _stderr_is_tty()
     if options:
         options["progress"] = show and len(labels) == 1
+        if len(labels) == 1 and workers > 1:
+            options["workers"] = workers  # one label: its pieces in the workers
     if workers > 1 and len(labels) > 1:
         import numpy as np
 
@@ -337,7 +339,8 @@ def contour_method(method: str, src: str):
     return spec
 
 
-def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool = True):
+def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool = True,
+             workers: int = 1):
     """Loft one RTSTRUCT ROI straight from its planar contours, as ``slicerecon FILE --roi NAME``.
 
     Parameters
@@ -350,6 +353,9 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
         As the main command's ``--frames``, ``--cap`` and ``--no-smooth``.  The contours,
         traced on pixel edges, are smoothed (when ``smooth``) and sampled at 1 mm, about a
         CT pixel.
+    workers : int
+        Worker processes for the loft's independent pieces (see
+        :func:`~slicerecon.loft.loft_stack`).
 
     Returns
     -------
@@ -377,7 +383,8 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     t0 = time.perf_counter()
     # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
     stack = roi.stack_contours(sample_spacing=1.0, smooth=smooth, resolution=1.0)
-    V, F, summary = loft_stack(stack, method=spec.name, frames=frames, cap=cap)
+    V, F, summary = loft_stack(stack, method=spec.name, frames=frames, cap=cap,
+                               workers=workers)
     verdict = check_mesh(V, F)
     if not verdict.ok:
         raise SliceReconError(f"{src}: ROI {roi.name!r}: the lofted surface fails its "
@@ -462,7 +469,7 @@ def _rtstruct_main(args, rt, spec, src, *, scene, names) -> int:
                                 cost=lambda roi: sum(len(lp) for plane in roi.loops for lp in plane),
                                 show=not args.quiet and _stderr_is_tty(), desc="ROIs")
     else:
-        meshes = [loft_roi(roi, **loft) for roi in rois]
+        meshes = [loft_roi(roi, **loft, workers=workers) for roi in rois]
     # the ROI colours are in the meshes' info: the file is not read again for them
     return _write_outputs(args, meshes, scene=scene, names=names, colors=None)
 

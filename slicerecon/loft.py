@@ -38,6 +38,7 @@ the surface tangent-continuous across the slice.
 
 from __future__ import annotations
 
+from concurrent.futures import BrokenExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -902,7 +903,7 @@ def _join_ring(builder, V, ring_ids, loop, loop_ids, *, ring_above):
 def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                cap: str = "smooth", cap_height: float | None = None, progress: bool = False,
                fine_grids: bool = False, repair: bool = True, max_rounds: int = 5,
-               relace: bool = True):
+               relace: bool = True, workers: int = 1):
     """Loft one closed surface through every contour of a stack.
 
     Parameters
@@ -949,6 +950,12 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         in order along both contours and their pairs travel straight
         (:func:`slicerecon.ballmap.repair_lacing`; treatment ``b-morph, re-laced
         locally``).  ``False`` lofts every such pair shape-based.
+    workers : int
+        Worker processes for the pieces that need no other piece (the ball-maps of the
+        ``1-1`` pairs, the shape-based pieces, the level-set speeds, the caps' medial
+        targets) and for the self-intersection test of the check.  Used on a stack of at
+        least ``_POOL_MIN_VERTICES`` contour vertices (below that, starting the processes
+        costs more than they save); the surface is the same, bit for bit, whatever the count.
 
     Returns
     -------
@@ -958,11 +965,29 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         Outward faces.
     summary : LoftSummary
     """
-    from .errors import MethodError
+    pool = _piece_pool(stack, workers)
+    try:
+        return _loft_rounds(stack, method=method, frames=frames, cap=cap,
+                            cap_height=cap_height, progress=progress, fine_grids=fine_grids,
+                            repair=repair, max_rounds=max_rounds, relace=relace, pool=pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+
+
+def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids, repair,
+                 max_rounds, relace, pool):
+    """:func:`loft_stack`'s rounds of lofting and checking; ``pool`` an executor or None."""
     from .metrics import check_mesh, problem_faces
 
     overrides = _Overrides()
     cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
+    if pool is not None and method in BMORPHS:
+        try:
+            _prefetch(stack, pool, cache, frames=frames, cap=cap, fine_grids=fine_grids,
+                      local_repair=relace, progress=progress)
+        except BrokenExecutor as exc:
+            pool = _pool_broke(exc)  # what came back is in the cache; the rest is made here
     summary = None
     last = previous = None
     was_bad: set = set()
@@ -1001,8 +1026,13 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
             candidates = _faces_near(V, F, owner, moved)
             moved_faces = np.isin(owner, moved) | (owner < 0)
         previous = signature
-        bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
-                            moved=moved_faces)
+        try:
+            bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
+                                moved=moved_faces, pool=pool)
+        except BrokenExecutor as exc:
+            pool = _pool_broke(exc)
+            bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
+                                moved=moved_faces)
         if not bad.any():
             # and as written: PLY and STL files hold float32 coordinates, in which a sliver
             # sound in float64 can vanish or fold (the loft works in frame mm)
@@ -1027,6 +1057,201 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     if cap == "none":
         summary.problems = [p for p in summary.problems if not p.startswith("not watertight")]
     return V, F, summary
+
+
+#: A stack of fewer contour vertices is lofted in this process whatever ``workers`` says:
+#: starting the worker processes (each imports numpy, scipy, scikit-image and pymeshlab,
+#: about two seconds) costs more than they save below it.
+_POOL_MIN_VERTICES = 20000
+
+
+def _piece_pool(stack, workers: int):
+    """A pool of ``workers`` spawned processes for the stack's independent pieces, or None
+    (one worker, or a stack too small to gain from more)."""
+    if int(workers) <= 1:
+        return None
+    n = sum(len(c.points) for s in stack.slices for c in s)
+    if n < _POOL_MIN_VERTICES:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawned, not forked: no lock or thread of this process is copied half-held
+    return ProcessPoolExecutor(max_workers=int(workers),
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_warm_worker)
+
+
+class WorkersWarning(UserWarning):
+    """The worker processes of a loft could not start or died; it goes on in this process."""
+
+
+def _pool_broke(exc):
+    """Warn that the pool broke (returns None, the pool the loft goes on with)."""
+    import warnings
+
+    warnings.warn("the loft's worker processes failed (" + " ".join(str(exc).split())
+                  + "); a script that passes workers > 1 must run its code under "
+                  "'if __name__ == \"__main__\":'; lofting in this process instead",
+                  WorkersWarning, stacklevel=3)
+    return None
+
+
+def _warm_worker() -> None:
+    """Import in each worker, as it starts, what its first piece would wait for."""
+    import pymeshlab  # noqa: F401
+    import skimage.measure  # noqa: F401
+
+    from . import ballmap, metrics  # noqa: F401
+
+
+def _ball_maps_job(pairs, local_repair):
+    """The ball-map of each ``1-1`` pair ``(A, B)``, its b-compatibility verdict and (where
+    it fails and ``local_repair``) its local re-lacing, else False: the cache entries of
+    :func:`_loft_once`, for a few pairs at a time (one round trip for them all)."""
+    from .ballmap import ball_map, check_compatibility, repair_lacing
+
+    out = []
+    for A, B in pairs:
+        bm = ball_map(A, B)
+        verdict = check_compatibility(A, B, ball=bm)
+        fixed = repair_lacing(bm, verdict) if (not verdict.ok and local_repair) else False
+        out.append((bm, verdict, fixed))
+    return out
+
+
+def _level_set_job(n_before, lo_loops, lo_ids, up_loops, up_ids, z0, z1, kwargs):
+    """A shape-based piece made on its own, and the level-set speeds at its contours.
+
+    The piece is the cache entry of :func:`_replayed` (its own vertices from 0, the
+    ``n_before`` contour vertices as ``-(id + 1)``), or None where it cannot be made (the
+    loft then meets the failure itself); the speeds the entry ``("level-set speeds", ...)``
+    of :func:`_loft_once`.
+    """
+    hole = kwargs["is_hole"]
+    speeds = ([_level_set_speeds(lp, up_loops, z1 - z0, others_above=True, solid=not hole)
+               for lp in lo_loops],
+              [_level_set_speeds(lp, lo_loops, z1 - z0, others_above=False, solid=not hole)
+               for lp in up_loops])
+    builder = MeshBuilder()
+    builder.n = n_before  # the contour vertices come first, with these ids, in every round
+    mark = builder.mark()
+    try:
+        out = _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, **kwargs)
+    except _FallbackError:
+        return None, speeds
+    return (builder.since(mark), out), speeds
+
+
+def _medials_job(regions):
+    """:func:`_region_medial` of each region's loops."""
+    return [_region_medial(rl) for rl in regions]
+
+
+#: Ball-maps (and medial targets) per task of :func:`_prefetch`: each task costs a round trip
+#: to a worker, about a millisecond, and a ball-map a few.
+_PREFETCH_BATCH = 16
+
+
+def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, progress=False):
+    """Fill ``cache`` with the first round's independent pieces, made in ``pool``.
+
+    The ball-maps of every ``1-1`` pair; the shape-based pieces and their level-set speeds,
+    of the groups that are not ``1-1`` at once and of the pairs that are not b-compatible
+    (nor re-laced) as their ball-maps come back; and the medial targets of the regions that
+    end.  Each entry is the one :func:`_loft_once` would compute under the same key, by the
+    same function, so the loft is the same; a piece that fails in a worker is left out, and
+    the loft meets the failure itself.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from tqdm import tqdm
+
+    if stack.n_contours == 0:
+        return
+    Z = len(stack)
+    z = np.asarray(stack.z, dtype=float)
+    loops = [[c.points for c in stack[k]] for k in range(Z)]
+    ids, start = [], 0
+    for k in range(Z):  # the contour vertices' ids, as _loft_once adds them
+        row = []
+        for lp in loops[k]:
+            row.append(np.arange(start, start + len(lp)))
+            start += len(lp)
+        ids.append(row)
+    h = _sample_spacing(stack)
+    nf = _default_frames(float(stack.spacing[0]), h) if frames is None else int(frames)
+    if "groups" not in cache:
+        cache["groups"] = pair_stack(stack)
+    groups = cache["groups"]
+    tasks = {}  # future -> what it brings back
+
+    def level_set(k, g):
+        f = pool.submit(_level_set_job, start, [loops[k][i] for i in g.lower],
+                        [ids[k][i] for i in g.lower], [loops[k + 1][j] for j in g.upper],
+                        [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
+                        dict(is_hole=g.is_hole, h=h, frames=nf, fine_first=fine_grids,
+                             skip=0, near=False))
+        tasks[f] = ("level set", k, g)
+        return f
+
+    ends_top = [set() for _ in range(Z)]
+    ends_bot = [set() for _ in range(Z)]
+    ends_bot[0].update(range(len(loops[0])))
+    ends_top[Z - 1].update(range(len(loops[Z - 1])))
+    pairs = []
+    for k, gs in enumerate(groups):
+        for g in gs:
+            if g.event == "1-0":
+                ends_top[k].add(g.lower[0])
+            elif g.event == "0-1":
+                ends_bot[k + 1].add(g.upper[0])
+            elif g.event == "1-1":
+                pairs.append((k, g))
+            else:
+                level_set(k, g)
+    for b in range(0, len(pairs), _PREFETCH_BATCH):
+        batch = pairs[b:b + _PREFETCH_BATCH]
+        f = pool.submit(_ball_maps_job, [(loops[k][g.lower[0]], loops[k + 1][g.upper[0]])
+                                         for k, g in batch], local_repair)
+        tasks[f] = ("ball maps", batch)
+    if cap == "smooth":
+        keys = list(dict.fromkeys(("medial", k, tuple(region)) for k in range(Z)
+                                  for ends in (ends_top[k], ends_bot[k])
+                                  for region in _regions_that_end(stack[k], ends)))
+        for b in range(0, len(keys), _PREFETCH_BATCH):
+            batch = keys[b:b + _PREFETCH_BATCH]
+            f = pool.submit(_medials_job, [[loops[k][i] for i in region]
+                                           for _, k, region in batch])
+            tasks[f] = ("medials", batch)
+    pending = set(tasks)
+    with tqdm(total=len(pending), desc="pieces", unit="task", disable=not progress) as bar:
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                bar.update(1)
+                what = tasks.pop(f)
+                out = f.result()
+                if what[0] == "ball maps":
+                    for (k, g), (bm, verdict, fixed) in zip(what[1], out):
+                        i, j = g.lower[0], g.upper[0]
+                        cache["bm", k, i, j] = (bm, verdict)
+                        if fixed is not False:
+                            cache["relace", k, i, j] = fixed
+                        if not ((fixed is not False and fixed is not None)
+                                or (verdict.ok and not bm.q_reversed)):
+                            pending.add(level_set(k, g))  # lofted shape-based
+                            bar.total += 1
+                elif what[0] == "medials":
+                    for key, medial in zip(what[1], out):
+                        cache[key] = medial
+                else:
+                    _, k, g = what
+                    piece, speeds = out
+                    if piece is not None:
+                        cache[("group", k, tuple(g.lower), tuple(g.upper)), 0, False] = piece
+                    cache["level-set speeds", k, tuple(g.lower), tuple(g.upper),
+                          g.is_hole] = speeds
 
 
 def _as_written(V) -> np.ndarray:

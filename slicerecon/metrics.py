@@ -688,9 +688,11 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     return _self_intersecting_in_boxes(V, F)
 
 
-def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None) -> np.ndarray:
     """:func:`self_intersecting_faces` on validated arrays, the faces cut into boxes of about
-    ``_SI_CHUNK`` faces; each box is passed with only the vertices it uses."""
+    ``_SI_CHUNK`` faces; each box is passed with only the vertices it uses.  ``pool``: an
+    executor (``concurrent.futures``) that tests the boxes, a few at a time, in its
+    workers; the same faces either way."""
     if len(F) <= _SI_CHUNK:
         parts = [np.arange(len(F))]
     else:
@@ -698,13 +700,32 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         parts = _box_chunks(np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c),
                             _SI_CHUNK)
     hit = np.zeros(len(F), dtype=bool)
+    boxes = []
     for ids in parts:
         used, sub = np.unique(F[ids], return_inverse=True)
-        hit[ids[_self_intersecting(V[used], sub.reshape(-1, 3))]] = True
+        boxes.append((ids, V[used], sub.reshape(-1, 3)))
+    if pool is None or len(boxes) < 2:
+        for ids, Vb, Fb in boxes:
+            hit[ids[_self_intersecting(Vb, Fb)]] = True
+    else:
+        # about four tasks per worker, each of whole boxes: few round trips, even loads
+        n_tasks = 4 * max(1, getattr(pool, "_max_workers", 2))
+        batches = np.array_split(np.arange(len(boxes)), min(n_tasks, len(boxes)))
+        futures = [pool.submit(_self_intersecting_boxes, [boxes[i][1:] for i in b])
+                   for b in batches]
+        for b, f in zip(batches, futures):
+            for i, sel in zip(b, f.result()):
+                hit[boxes[i][0][sel]] = True
     return np.flatnonzero(hit).astype(np.int64)
 
 
-def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None) -> np.ndarray:
+def _self_intersecting_boxes(boxes) -> list:
+    """:func:`_self_intersecting` of each ``(V, F)`` box (a worker's task)."""
+    return [_self_intersecting(Vb, Fb) for Vb, Fb in boxes]
+
+
+def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
+                  pool=None) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
 
     A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
@@ -724,6 +745,9 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None) -
     moved face has all its faces in that star, so its verdict is the one the whole mesh
     gives; every other edge and vertex is as it was.  The degenerate-area test runs on
     every face (its scale is the whole mesh's mean edge).
+
+    ``pool`` (a ``concurrent.futures`` executor), when given, runs the self-intersection
+    test of a large mesh in its workers, box by box (the same faces).
 
     Examples
     --------
@@ -762,11 +786,12 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None) -
         bad = degenerate
         bad[star[bad_s]] = True
     if candidates is None:
-        bad[self_intersecting_faces(V, F)] = True
+        bad[self_intersecting_faces(V, F) if pool is None or len(F) <= _SI_CHUNK
+            else _self_intersecting_in_boxes(V, F, pool=pool)] = True
     else:
         idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
         if len(idx) > 1:
-            bad[idx[_self_intersecting_in_boxes(V, F[idx])]] = True
+            bad[idx[_self_intersecting_in_boxes(V, F[idx], pool=pool)]] = True
     return bad
 
 

@@ -129,7 +129,7 @@ def _volumetric_fallback(volume, label, *, check):
 def _loft(path_kind):
     from .loft import LoftError
     def run(volume, label, *, frames=None, cap="smooth", cap_height=None, smooth=True,
-            sample_spacing=None, progress=False, check=True, fine_grids=False):
+            sample_spacing=None, progress=False, check=True, fine_grids=False, workers=1):
         from .contours import stack_contours
         from .loft import loft_stack
 
@@ -141,7 +141,8 @@ def _loft(path_kind):
             # still misses it on awkward data is not handed on
             V, F, summary = loft_stack(stack, method=path_kind, frames=frames, cap=cap,
                                        cap_height=cap_height, progress=progress,
-                                       fine_grids=fine_grids, repair=check)
+                                       fine_grids=fine_grids, repair=check,
+                                       workers=workers)
             if check and summary.problems:
                 raise LoftError("the lofted surface fails its checks ("
                                 + "; ".join(summary.problems) + ")")

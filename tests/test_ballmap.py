@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from slicerecon.ballmap import (
     ball_map, check_compatibility, disk_radius_to_segments, gap_normals, one_way, prepare_pair,
@@ -607,6 +607,9 @@ def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0.5, 2.0), st.floats(0.02, 0.12), st.floats(-1.0, 1.0))
+# a vertex of Q whose own disk is not empty and that no pair of the merged map reaches: its
+# failure is an interval of no length with no pair in it (it was left out of the re-lacing)
+@example(seed=450, depth=1.0, width=0.03125, shift=-1.0)
 def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, shift):
     """Whatever the notch (depth, angular width, a shift of the centre), a lacing that
     repair_lacing returns keeps the order along both curves and pairs every vertex."""

@@ -213,3 +213,93 @@ def test_loft_rejects_a_morph_that_is_not_a_loft_path():
     zs = np.arange(0.0, 12.0, 4.0)
     with pytest.raises(MethodError, match="unknown loft morph 'mc'.*circular.*li"):
         loft_stack(_circle_stack(6.0 + 0.5 * zs, zs), method="mc")
+
+
+@pytest.mark.parametrize("name", ["y_tube_dz4.tif", "torus_lying_dz4.tif", "hollow_shell_dz4.tif"])
+def test_workers_make_the_same_surface(volumes, name, monkeypatch):
+    """``workers=2`` makes the independent pieces (ball-maps, shape-based groups, level-set
+    speeds, medial targets) and the self-intersection test in two spawned processes: the
+    surface is the same, bit for bit, and so is the summary (these shapes hold branches,
+    shape-based pairs and holes)."""
+    import slicerecon.loft as loft
+
+    stack = stack_contours(volumes[name], 1)
+    V1, F1, s1 = loft_stack(stack)
+    monkeypatch.setattr(loft, "_POOL_MIN_VERTICES", 0)  # these stacks are small
+    V2, F2, s2 = loft_stack(stack, workers=2)
+    assert np.array_equal(V1, V2) and np.array_equal(F1, F2)
+    assert s2.as_dict() == s1.as_dict() and s1.problems == []
+    if name != "hollow_shell_dz4.tif":  # the pieces made in the workers include level sets
+        assert s1.treatments.get("shape-based", 0) > 0
+
+
+class _InProcess:
+    """A ``concurrent.futures`` executor that runs each task at once, in this process."""
+
+    _max_workers = 1
+
+    def submit(self, fn, *args, **kwargs):
+        from concurrent.futures import Future
+
+        f = Future()
+        f.set_result(fn(*args, **kwargs))
+        return f
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    if isinstance(a, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(map(_same, a, b))
+    if hasattr(a, "__dict__") and not isinstance(a, type):
+        return type(a) is type(b) and _same(list(vars(a).values()), list(vars(b).values()))
+    return a == b
+
+
+@pytest.mark.parametrize("name", ["y_tube_dz4.tif", "torus_lying_dz4.tif", "hollow_shell_dz4.tif",
+                                  "two_objects_dz4.tif"])
+def test_prefetch_fills_what_the_first_round_uses(volumes, name):
+    """The pieces made ahead (in workers) are, key for key and bit for bit, the ones the
+    first round of the loft makes itself: the ball-maps, re-lacings, shape-based pieces,
+    level-set speeds and medial targets, and nothing the round would not use."""
+    import slicerecon.loft as loft
+
+    stack = stack_contours(volumes[name], 1)
+    ahead = {}
+    loft._prefetch(stack, _InProcess(), ahead, frames=None, cap="smooth", fine_grids=False,
+                   local_repair=True)
+    made = {}
+    loft._loft_once(stack, method="circular", frames=None, cap="smooth", cap_height=None,
+                    progress=False, fine_grids=False, overrides=loft._Overrides(), cache=made)
+    kinds = ("bm", "relace", "level-set speeds", "medial")
+    wanted = {k for k in made if k[0] in kinds or (isinstance(k[0], tuple) and k[0][0] == "group")}
+    assert set(ahead) - {"groups"} == wanted and len(wanted) > 0
+    for k in wanted:
+        assert _same(ahead[k], made[k]), k
+
+
+class _Broken(_InProcess):
+    """An executor whose processes have died: every task fails as a broken pool."""
+
+    def submit(self, fn, *args, **kwargs):
+        from concurrent.futures import Future
+        from concurrent.futures.process import BrokenProcessPool
+
+        f = Future()
+        f.set_exception(BrokenProcessPool("a child process terminated abruptly"))
+        return f
+
+
+def test_a_broken_pool_warns_and_the_loft_goes_on(volumes):
+    """Worker processes that die (as in a script without the ``__main__`` guard, whose
+    spawned children fail to start) cost a warning, not the surface: the loft goes on in
+    this process and makes the same one."""
+    import slicerecon.loft as loft
+
+    stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
+    V1, F1, _ = loft_stack(stack)
+    opts = dict(method="circular", frames=None, cap="smooth", cap_height=None, progress=False,
+                fine_grids=False, repair=True, max_rounds=5, relace=True)
+    with pytest.warns(loft.WorkersWarning, match="__main__"):
+        V2, F2, s2 = loft._loft_rounds(stack, pool=_Broken(), **opts)
+    assert np.array_equal(V1, V2) and np.array_equal(F1, F2) and s2.problems == []
