@@ -106,6 +106,22 @@ def test_workers_give_the_same_files(tmp_path, capsys):
     assert strip[0] == strip[1] and len(strip[0]) >= 3
 
 
+def test_workers_with_one_label_share_its_pieces(tmp_path, npy, capsys, monkeypatch):
+    """With one label, --workers goes to the loft, whose pieces the workers make (the
+    threshold lowered so that this small ball uses them): the same file."""
+    import slicerecon.loft as loft
+
+    monkeypatch.setattr(loft, "_POOL_MIN_VERTICES", 0)
+    calls, prefetch = [], loft._prefetch
+    monkeypatch.setattr(loft, "_prefetch", lambda *a, **k: calls.append(1) or prefetch(*a, **k))
+    for n in (1, 2):
+        code, _, err = run(capsys, npy, "-o", tmp_path / f"w{n}.ply", "--spacing", 3, 1, 1,
+                           "--workers", n, "-q")
+        assert code == 0, err
+        assert len(calls) == n - 1  # the pieces went to the workers with 2 only
+    assert (tmp_path / "w1.ply").read_bytes() == (tmp_path / "w2.ply").read_bytes()
+
+
 def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
     from slicerecon.cli import _reconstruct_label, run_in_workers
     from slicerecon.errors import LabelError
