@@ -27,6 +27,7 @@ __all__ = [
     "normals",
     "point_in_polygon",
     "closest_points",
+    "distance_to_loops",
 ]
 
 
@@ -291,3 +292,48 @@ def _closest_pruned(pts, curve, a, e, ee, ee_safe, closed):
     order = np.lexsort((seg, d2, q))
     first = order[np.concatenate([[True], np.diff(q[order]) > 0])]
     return f[first], np.sqrt(d2[first]), seg[first], u[first]
+
+
+def distance_to_loops(points: np.ndarray, loops) -> np.ndarray:
+    """Exact distance from each point to the nearest of several closed polylines, ``(k,)``.
+
+    The same numbers, bit for bit, as the smallest :func:`closest_points` distance over the
+    loops one at a time, in one pass: the edges of every loop are tested together (those
+    with an end within the nearest vertex's distance plus half the longest edge, as in the
+    pruned search), each pair as :func:`closest_points` computes it.
+
+    >>> sq = np.array([[0., 0.], [1., 0.], [1., 1.], [0., 1.]])
+    >>> distance_to_loops([[0.5, -2.0], [3.0, 0.5]], [sq, sq + [5.0, 0.0]]).tolist()
+    [2.0, 2.0]
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    loops = [np.asarray(lp, dtype=float) for lp in loops if len(lp)]
+    if not loops or not len(pts):
+        return np.full(len(pts), np.inf)
+    a = np.vstack(loops)
+    e = np.vstack([_edges(lp, True) for lp in loops])
+    ee = np.einsum("ij,ij->i", e, e)
+    ee_safe = np.where(ee > ABS_ZERO, ee, 1.0)
+    # vertex j starts edge j and ends its loop's previous edge
+    base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
+    owner = np.repeat(np.arange(len(loops)), np.diff(base))
+    idx = np.arange(len(a))
+    prev = np.where(idx > base[owner], idx - 1, base[owner + 1] - 1)
+    tree = cKDTree(a)
+    dv = tree.query(pts)[0]
+    radius = (dv + 0.5 * float(np.sqrt(ee.max()))) * (1.0 + 1e-9) + ABS_ZERO
+    near = tree.query_ball_point(pts, radius, return_sorted=False)
+    counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))
+    vert = np.fromiter((j for v in near for j in v), dtype=np.intp, count=int(counts.sum()))
+    q = np.repeat(np.arange(len(pts)), counts)
+    q = np.concatenate([q, q])
+    seg = np.concatenate([vert, prev[vert]])
+    d = pts[q] - a[seg]
+    u = np.clip(np.einsum("ij,ij->i", d, e[seg]) / ee_safe[seg], 0.0, 1.0)
+    f = a[seg] + u[:, None] * e[seg]
+    g = pts[q] - f
+    d2 = np.full(len(pts), np.inf)
+    np.minimum.at(d2, q, np.einsum("ij,ij->i", g, g))
+    return np.sqrt(d2)

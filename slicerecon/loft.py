@@ -298,12 +298,11 @@ def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
     a b-morph slab's (positive where the surface moves out of the solid as ``z`` grows).
     ``solid``: the far loops bound solid (a hole group's bound its void).
     """
-    from .curves import closest_points, point_in_polygon
+    from .curves import distance_to_loops, point_in_polygon
 
-    dist = np.full(len(loop), np.inf)
+    dist = distance_to_loops(loop, others)
     inside = np.zeros(len(loop), dtype=bool)
     for other in others:
-        dist = np.minimum(dist, closest_points(loop, other, closed=True)[1])
         inside ^= point_in_polygon(loop, other)
     f_far = np.where(inside, -dist, dist) / dz
     out = -f_far if others_above else f_far

@@ -39,3 +39,30 @@ def test_closest_points_on_a_square_closed_form(monkeypatch, prune):
     np.testing.assert_allclose(dist, [2.0, 2.0, 0.4, np.sqrt(2.0)])
     np.testing.assert_allclose(u, [0.5, 0.25, 0.5, 0.0])
     assert seg[:3].tolist() == [0, 1, 0]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_distance_to_loops_is_the_smallest_closest_points_distance(seed):
+    """One pass over several loops gives, bit for bit, the smallest of the distances that
+    :func:`closest_points` gives loop by loop (small and pruned searches both), points on
+    and off the loops, with rounded vertices for ties."""
+    rng = np.random.default_rng(seed)
+    loops = []
+    for _ in range(int(rng.integers(1, 7))):
+        n = int(rng.integers(3, 200))
+        t = np.sort(rng.uniform(0, 2 * np.pi, n))
+        r = rng.uniform(1, 8) + rng.uniform(-0.5, 0.5, n)
+        c = rng.uniform(-20, 20, 2)
+        lp = c + np.column_stack([r * np.cos(t), r * np.sin(t)])
+        loops.append(np.round(lp) if seed % 2 else lp)
+    k = int(rng.integers(1, 400))
+    pts = np.vstack([rng.normal(scale=20.0, size=(k, 2)), loops[0][rng.integers(0, len(loops[0]), 10)]])
+    want = np.min([curves.closest_points(pts, lp, closed=True)[1] for lp in loops], axis=0)
+    np.testing.assert_array_equal(curves.distance_to_loops(pts, loops), want)
+
+
+def test_distance_to_loops_closed_form_and_empty():
+    sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    d = curves.distance_to_loops([[0.5, 0.4], [2.5, 0.5], [-1.0, -1.0]], [sq, sq + [3.0, 0.0]])
+    np.testing.assert_allclose(d, [0.4, 0.5, np.sqrt(2.0)], rtol=0, atol=1e-15)
+    assert np.isinf(curves.distance_to_loops([[0.0, 0.0]], [])).all()
