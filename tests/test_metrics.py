@@ -1000,6 +1000,34 @@ def test_problem_faces_on_candidates_agree_with_the_full_test():
     assert not got.any() and full.any()
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_faces_near_holds_every_face_whose_box_meets_a_moved_one(seed):
+    """The loft's candidates for the self-intersection test after a repair: every face whose
+    box meets the box of a face of the moved pieces (by brute force over all pairs) is in,
+    and so are the moved faces; a piece far from them is out."""
+    from slicerecon.loft import _faces_near
+
+    rng = np.random.default_rng(seed)
+    parts = [icosphere(float(rng.uniform(0.5, 1.5)), int(rng.integers(1, 3)),
+                       tuple(rng.uniform(-1.5, 1.5, 3))) for _ in range(4)]
+    parts.append(icosphere(1.0, 2, (20.0, 0.0, 0.0)))  # far from everything
+    V, F = parts[0]
+    for q in parts[1:]:
+        V, F = merge((V, F), q)
+    owner = np.repeat(np.arange(len(parts)), [len(q[1]) for q in parts])
+    moved = [int(rng.integers(0, 4))]
+    near = _faces_near(V, F, owner, moved)
+    c = V[F]
+    lo, hi = c.min(axis=1), c.max(axis=1)
+    mine = owner == moved[0]
+    meets = np.zeros(len(F), dtype=bool)
+    for f in np.flatnonzero(mine):
+        meets |= np.all((hi >= lo[f]) & (lo <= hi[f]), axis=1)
+    assert near[meets].all() and near[mine].all()
+    assert not near[owner == len(parts) - 1].any()
+    assert near.sum() < len(F)
+
+
 # ---------------------------------------------------------------- the edge table
 
 def _damaged_mesh(seed):
