@@ -502,6 +502,24 @@ def _worker_init(shared) -> None:
     global _SHARED
     _SHARED = shared
     warnings.showwarning = _show_warning  # warnings read as in the main process
+    ignore_interrupts()
+
+
+def ignore_interrupts() -> None:
+    """In a worker process: leave Ctrl-C to the main process, which stops the workers
+    (each would otherwise print its own traceback and go on to its next task)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def stop_workers(pool) -> None:
+    """Stop an executor's processes now: cancel what has not started, end what runs."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown drops them
+    for proc in procs:
+        proc.terminate()
+    # then wait: the executor's thread sees them gone and closes its queues
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _reconstruct_label(label):
@@ -523,8 +541,8 @@ def run_in_workers(task, items, *, workers: int, shared, cost=None, show: bool =
     not once per item) in :data:`_SHARED`.  Items go out in decreasing ``cost(item)``, so
     the largest start first, and come back in the order of ``items``.  Processes are
     spawned, not forked, so that no lock or thread of this process is copied half-held.
-    The first error an item raises is raised here once the items already running are done;
-    the others are cancelled.
+    The first error an item raises is raised here; the items not started are cancelled
+    and the workers stopped (so is Ctrl-C, which the workers leave to this process).
     """
     import multiprocessing
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -535,25 +553,26 @@ def run_in_workers(task, items, *, workers: int, shared, cost=None, show: bool =
     order = sorted(range(len(items)), key=lambda i: -cost(items[i])) if cost else range(len(items))
     ctx = multiprocessing.get_context("spawn")
     out = [None] * len(items)
-    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
-                             initializer=_worker_init, initargs=(shared,)) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
+                               initializer=_worker_init, initargs=(shared,))
+    try:
         futures = {pool.submit(task, items[i]): i for i in order}
         pending = set(futures)
         with tqdm(total=len(items), desc=desc, unit=desc.rstrip("s") or "item",
                   disable=not show) as bar:
-            try:
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                    for f in done:
-                        exc = f.exception()
-                        if exc is not None:
-                            raise exc
-                        out[futures[f]] = f.result()
-                        bar.update(1)
-            except BaseException:
-                for f in pending:
-                    f.cancel()
-                raise
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for f in done:
+                    exc = f.exception()
+                    if exc is not None:
+                        raise exc
+                    out[futures[f]] = f.result()
+                    bar.update(1)
+    except BaseException:
+        stop_workers(pool)
+        del pool  # its queues' semaphores go now, not at exit (where they would be "leaked")
+        raise
+    pool.shutdown()
     return out
 
 

@@ -966,12 +966,18 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     """
     pool = _piece_pool(stack, workers)
     try:
-        return _loft_rounds(stack, method=method, frames=frames, cap=cap,
-                            cap_height=cap_height, progress=progress, fine_grids=fine_grids,
-                            repair=repair, max_rounds=max_rounds, relace=relace, pool=pool)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+        out = _loft_rounds(stack, method=method, frames=frames, cap=cap,
+                           cap_height=cap_height, progress=progress, fine_grids=fine_grids,
+                           repair=repair, max_rounds=max_rounds, relace=relace, pool=pool)
+    except BaseException:
+        if pool is not None:  # an error or Ctrl-C: the workers stop now
+            from .cli import stop_workers
+
+            stop_workers(pool)
+        raise
+    if pool is not None:
+        pool.shutdown()
+    return out
 
 
 def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids, repair,
@@ -1097,11 +1103,15 @@ def _pool_broke(exc):
 
 
 def _warm_worker() -> None:
-    """Import in each worker, as it starts, what its first piece would wait for."""
+    """Import in each worker, as it starts, what its first piece would wait for; leave
+    Ctrl-C to the main process (which stops the workers)."""
     import pymeshlab  # noqa: F401
     import skimage.measure  # noqa: F401
 
     from . import ballmap, metrics  # noqa: F401
+    from .cli import ignore_interrupts
+
+    ignore_interrupts()
 
 
 def _ball_maps_job(pairs, local_repair):

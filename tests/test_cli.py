@@ -260,3 +260,27 @@ def test_all_labels_as_one_scene(tmp_path, capsys):
     assert code == 2 and "x.ply: unknown scene format '.ply'; use one of .vtm, .vtp" in err
     code, _, err = run(capsys, src, "-o", tmp_path / "no" / "x.vtm", "--all-labels")
     assert code == 2 and f"directory {tmp_path / 'no'} does not exist" in err
+
+
+def test_stop_workers_ends_a_running_task_at_once():
+    """Ctrl-C (or an error) in the main process stops the workers now: a task that would
+    run a minute is ended, the processes are gone, and the workers themselves leave SIGINT
+    to the main process."""
+    import multiprocessing
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from slicerecon.cli import ignore_interrupts, stop_workers
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=ignore_interrupts)
+    f = pool.submit(time.sleep, 60)
+    t0 = time.monotonic()
+    while not f.running() and time.monotonic() - t0 < 30:
+        time.sleep(0.05)
+    assert f.running()
+    procs = list(pool._processes.values())
+    t1 = time.monotonic()
+    stop_workers(pool)
+    assert time.monotonic() - t1 < 10
+    assert procs and not any(p.is_alive() for p in procs)
