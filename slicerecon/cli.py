@@ -9,7 +9,6 @@ no output file is left behind.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import warnings
@@ -18,6 +17,8 @@ from pathlib import Path
 from . import __version__
 from .errors import SliceReconError, SpacingError
 from .meshio import label_output_path
+from .workers import check_count as check_workers
+from .workers import shared as worker_shared
 
 __all__ = ["main", "label_output_path", "add_stack_arguments", "parse_spacing", "loft_options",
            "stack_options", "contour_method", "loft_roi", "pick_roi", "rtstruct_rois"]
@@ -196,7 +197,7 @@ def _reconstruct_main(argv) -> int:
 
     rt = rtstruct_of(args.input)
     if rt is not None:
-        return _rtstruct_main(args, rt, spec, src, scene=scene, names=names)
+        return _rtstruct_main(args, rt, spec, src, scene=scene, names=names, workers=workers)
     if args.roi is not None:
         raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
                               "(use --label N)")
@@ -457,13 +458,12 @@ def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> l
     return loftable
 
 
-def _rtstruct_main(args, rt, spec, src, *, scene, names) -> int:
+def _rtstruct_main(args, rt, spec, src, *, scene, names, workers=1) -> int:
     """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
     contour_method(spec.name, src)
     rois = rtstruct_rois(rt, every=args.all_labels,
                          roi=None if args.all_labels else args.roi)
     loft = dict(method=spec.name, frames=args.frames, cap=args.cap, smooth=args.smooth)
-    workers = check_workers(args.workers)
     if workers > 1 and len(rois) > 1:
         meshes = run_in_workers(_loft_roi_task, rois, workers=workers, shared=loft,
                                 cost=lambda roi: sum(len(lp) for plane in roi.loops for lp in plane),
@@ -476,104 +476,25 @@ def _rtstruct_main(args, rt, spec, src, *, scene, names) -> int:
 
 # ---------------------------------------------------------------- worker processes
 
-def check_workers(n: int) -> int:
-    """``--workers N`` as a process count: ``N`` itself, or one per usable core for 0.
-
-    Raises
-    ------
-    SliceReconError
-        A negative ``N``.
-    """
-    if n < 0:
-        raise SliceReconError(f"--workers must be 0 (one per core) or more; got {n}")
-    if n == 0:
-        try:
-            return max(1, len(os.sched_getaffinity(0)))
-        except AttributeError:  # not on Linux
-            return max(1, os.cpu_count() or 1)
-    return n
-
-
-#: What every task of a worker process shares (set once per process by :func:`_worker_init`).
-_SHARED = None
-
-
-def _worker_init(shared) -> None:
-    global _SHARED
-    _SHARED = shared
-    warnings.showwarning = _show_warning  # warnings read as in the main process
-    ignore_interrupts()
-
-
-def ignore_interrupts() -> None:
-    """In a worker process: leave Ctrl-C to the main process, which stops the workers
-    (each would otherwise print its own traceback and go on to its next task)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def stop_workers(pool) -> None:
-    """Stop an executor's processes now: cancel what has not started, end what runs."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown drops them
-    for proc in procs:
-        proc.terminate()
-    # then wait: the executor's thread sees them gone and closes its queues
-    pool.shutdown(wait=True, cancel_futures=True)
-
-
 def _reconstruct_label(label):
     from .reconstruct import reconstruct
 
-    volume, method, options = _SHARED
+    volume, method, options = worker_shared()
     return reconstruct(volume, label=label, method=method, **options)
 
 
 def _loft_roi_task(roi):
-    return loft_roi(roi, **_SHARED)
+    return loft_roi(roi, **worker_shared())
 
 
 def run_in_workers(task, items, *, workers: int, shared, cost=None, show: bool = False,
                    desc: str = "items") -> list:
-    """``[task(item) for item in items]``, run in ``workers`` fresh processes.
+    """:func:`slicerecon.workers.run_in_workers`, the workers printing warnings as the CLI
+    does."""
+    from .workers import run_in_workers as run
 
-    ``task`` is a module-level function that finds ``shared`` (sent once to each process,
-    not once per item) in :data:`_SHARED`.  Items go out in decreasing ``cost(item)``, so
-    the largest start first, and come back in the order of ``items``.  Processes are
-    spawned, not forked, so that no lock or thread of this process is copied half-held.
-    The first error an item raises is raised here; the items not started are cancelled
-    and the workers stopped (so is Ctrl-C, which the workers leave to this process).
-    """
-    import multiprocessing
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-
-    from tqdm import tqdm
-
-    items = list(items)
-    order = sorted(range(len(items)), key=lambda i: -cost(items[i])) if cost else range(len(items))
-    ctx = multiprocessing.get_context("spawn")
-    out = [None] * len(items)
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx,
-                               initializer=_worker_init, initargs=(shared,))
-    try:
-        futures = {pool.submit(task, items[i]): i for i in order}
-        pending = set(futures)
-        with tqdm(total=len(items), desc=desc, unit=desc.rstrip("s") or "item",
-                  disable=not show) as bar:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for f in done:
-                    exc = f.exception()
-                    if exc is not None:
-                        raise exc
-                    out[futures[f]] = f.result()
-                    bar.update(1)
-    except BaseException:
-        stop_workers(pool)
-        del pool  # its queues' semaphores go now, not at exit (where they would be "leaked")
-        raise
-    pool.shutdown()
-    return out
+    return run(task, items, workers=workers, shared=shared, cost=cost, show=show, desc=desc,
+               show_warning=_show_warning)
 
 
 # ---------------------------------------------------------------- other commands

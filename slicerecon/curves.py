@@ -260,38 +260,53 @@ _PRUNE_PAIRS = 20000
 def _closest_pruned(pts, curve, a, e, ee, ee_safe, closed):
     """:func:`closest_points` over the candidate edges of each point only; the same result.
 
+    The candidates are those of :func:`_near_pairs`.  Each pair is computed as in the full
+    test, and ties go to the lowest edge index as ``argmin`` gives them.
+    """
+    n_seg = len(a)
+    idx = np.arange(len(curve))
+    # vertex j starts edge j and ends edge j - 1 (on a stroke, only those that exist)
+    starts = np.where(idx < n_seg, idx, -1)
+    ends = (idx - 1) % n_seg if closed else idx - 1
+    q, seg = _near_pairs(pts, curve, ee, starts, ends)
+    f, u, d2 = _pair_feet(pts, q, seg, a, e, ee_safe)
+    order = np.lexsort((seg, d2, q))
+    first = order[np.concatenate([[True], np.diff(q[order]) > 0])]
+    return f[first], np.sqrt(d2[first]), seg[first], u[first]
+
+
+def _near_pairs(pts, verts, ee, starts, ends):
+    """``(q, seg)``: each point ``q`` with the edges ``seg`` that may hold its closest point.
+
     The nearest vertex, at distance ``dv``, bounds the distance to the polyline, and an edge
     with a point within ``dv`` has an end within ``dv + L / 2`` (``L`` the longest edge):
-    those ends' edges are the candidates.  Each pair is computed as in the full test, and
-    ties go to the lowest edge index as ``argmin`` gives them.
+    the edges that start (``starts[j]``) or end (``ends[j]``) at those vertices ``j`` are
+    the candidates (``-1``: no such edge); each pair once, sorted by point then edge.
     """
     from scipy.spatial import cKDTree
 
-    n_seg = len(a)
-    tree = cKDTree(curve)
+    tree = cKDTree(verts)
     dv = tree.query(pts)[0]
-    reach = 0.5 * float(np.sqrt(ee.max()))
-    radius = (dv + reach) * (1.0 + 1e-9) + ABS_ZERO
+    radius = (dv + 0.5 * float(np.sqrt(ee.max()))) * (1.0 + 1e-9) + ABS_ZERO
     near = tree.query_ball_point(pts, radius, return_sorted=False)
     counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))
     vert = np.fromiter((j for v in near for j in v), dtype=np.intp, count=int(counts.sum()))
     q = np.repeat(np.arange(len(pts)), counts)
-    # vertex j ends edge j - 1 and starts edge j (on a stroke, only those that exist)
     q = np.concatenate([q, q])
-    seg = np.concatenate([vert, vert - 1])
-    if closed:
-        seg %= n_seg
-    ok = (seg >= 0) & (seg < n_seg)
+    seg = np.concatenate([starts[vert], ends[vert]])
+    ok = seg >= 0
+    n_seg = len(ee)
     key = np.unique(q[ok] * n_seg + seg[ok])
-    q, seg = key // n_seg, key % n_seg
+    return key // n_seg, key % n_seg
+
+
+def _pair_feet(pts, q, seg, a, e, ee_safe):
+    """Foot ``f``, position ``u`` and squared distance of point ``q`` on edge ``seg``."""
     p = pts[q]
     d = p - a[seg]
     u = np.clip(np.einsum("ij,ij->i", d, e[seg]) / ee_safe[seg], 0.0, 1.0)
     f = a[seg] + u[:, None] * e[seg]
-    d2 = np.einsum("ij,ij->i", p - f, p - f)
-    order = np.lexsort((seg, d2, q))
-    first = order[np.concatenate([[True], np.diff(q[order]) > 0])]
-    return f[first], np.sqrt(d2[first]), seg[first], u[first]
+    return f, u, np.einsum("ij,ij->i", p - f, p - f)
 
 
 def distance_to_loops(points: np.ndarray, loops) -> np.ndarray:
@@ -306,8 +321,6 @@ def distance_to_loops(points: np.ndarray, loops) -> np.ndarray:
     >>> distance_to_loops([[0.5, -2.0], [3.0, 0.5]], [sq, sq + [5.0, 0.0]]).tolist()
     [2.0, 2.0]
     """
-    from scipy.spatial import cKDTree
-
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     loops = [np.asarray(lp, dtype=float) for lp in loops if len(lp)]
     if not loops or not len(pts):
@@ -320,20 +333,7 @@ def distance_to_loops(points: np.ndarray, loops) -> np.ndarray:
     base = np.concatenate([[0], np.cumsum([len(lp) for lp in loops])])
     owner = np.repeat(np.arange(len(loops)), np.diff(base))
     idx = np.arange(len(a))
-    prev = np.where(idx > base[owner], idx - 1, base[owner + 1] - 1)
-    tree = cKDTree(a)
-    dv = tree.query(pts)[0]
-    radius = (dv + 0.5 * float(np.sqrt(ee.max()))) * (1.0 + 1e-9) + ABS_ZERO
-    near = tree.query_ball_point(pts, radius, return_sorted=False)
-    counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))
-    vert = np.fromiter((j for v in near for j in v), dtype=np.intp, count=int(counts.sum()))
-    q = np.repeat(np.arange(len(pts)), counts)
-    q = np.concatenate([q, q])
-    seg = np.concatenate([vert, prev[vert]])
-    d = pts[q] - a[seg]
-    u = np.clip(np.einsum("ij,ij->i", d, e[seg]) / ee_safe[seg], 0.0, 1.0)
-    f = a[seg] + u[:, None] * e[seg]
-    g = pts[q] - f
+    q, seg = _near_pairs(pts, a, ee, idx, np.where(idx > base[owner], idx - 1, base[owner + 1] - 1))
     d2 = np.full(len(pts), np.inf)
-    np.minimum.at(d2, q, np.einsum("ij,ij->i", g, g))
+    np.minimum.at(d2, q, _pair_feet(pts, q, seg, a, e, ee_safe)[2])
     return np.sqrt(d2)

@@ -309,6 +309,48 @@ def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
     return out if solid else -out
 
 
+def _piece_speeds(lower_loops, upper_loops, dz, hole):
+    """The level-set speeds of one piece at its lower and upper loops: the cache entry
+    :func:`_speeds_key` of :func:`_loft_once`."""
+    return ([_level_set_speeds(lp, upper_loops, dz, others_above=True, solid=not hole)
+             for lp in lower_loops],
+            [_level_set_speeds(lp, lower_loops, dz, others_above=False, solid=not hole)
+             for lp in upper_loops])
+
+
+# the cache keys of what depends on the loops alone (shared by _loft_once and _prefetch)
+def _group_key(k, lower, upper):
+    return ("group", k, tuple(lower), tuple(upper))
+
+
+def _speeds_key(k, lower, upper, hole):
+    return ("level-set speeds", k, tuple(lower), tuple(upper), hole)
+
+
+def _medial_key(k, region):
+    return ("medial", k, tuple(region))
+
+
+def _ends(groups, loops, skip=()):
+    """``(ends_top, ends_bot)``: per slice, the loops where a region ends above or below
+    (the first and last slices', and the ``1-0`` and ``0-1`` events of the slice gaps not
+    in ``skip``)."""
+    Z = len(loops)
+    ends_top = [set() for _ in range(Z)]
+    ends_bot = [set() for _ in range(Z)]
+    ends_bot[0].update(range(len(loops[0])))
+    ends_top[Z - 1].update(range(len(loops[Z - 1])))
+    for k, gs in enumerate(groups):
+        if k in skip:
+            continue
+        for g in gs:
+            if g.event == "1-0":
+                ends_top[k].add(g.lower[0])
+            elif g.event == "0-1":
+                ends_bot[k + 1].add(g.upper[0])
+    return ends_top, ends_bot
+
+
 #: A slab's default rows follow its trajectories' 3D length up to this many times the
 #: rows of a vertical slab.
 _MAX_FRAMES_GROWTH = 4
@@ -971,9 +1013,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                            repair=repair, max_rounds=max_rounds, relace=relace, pool=pool)
     except BaseException:
         if pool is not None:  # an error or Ctrl-C: the workers stop now
-            from .cli import stop_workers
+            from .workers import stop
 
-            stop_workers(pool)
+            stop(pool)
         raise
     if pool is not None:
         pool.shutdown()
@@ -1031,13 +1073,12 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
             candidates = _faces_near(V, F, owner, moved)
             moved_faces = np.isin(owner, moved) | (owner < 0)
         previous = signature
+        check = dict(boundary=cap != "none", candidates=candidates, moved=moved_faces)
         try:
-            bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
-                                moved=moved_faces, pool=pool)
-        except BrokenExecutor as exc:
+            bad = problem_faces(V, F, **check, pool=pool)
+        except BrokenExecutor as exc:  # the same test in this process
             pool = _pool_broke(exc)
-            bad = problem_faces(V, F, boundary=cap != "none", candidates=candidates,
-                                moved=moved_faces)
+            bad = problem_faces(V, F, **check)
         if not bad.any():
             # and as written: PLY and STL files hold float32 coordinates, in which a sliver
             # sound in float64 can vanish or fold (the loft works in frame mm)
@@ -1078,13 +1119,9 @@ def _piece_pool(stack, workers: int):
     n = sum(len(c.points) for s in stack.slices for c in s)
     if n < _POOL_MIN_VERTICES:
         return None
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from .workers import spawn_pool
 
-    # spawned, not forked: no lock or thread of this process is copied half-held
-    return ProcessPoolExecutor(max_workers=int(workers),
-                               mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_warm_worker)
+    return spawn_pool(int(workers), initializer=_warm_worker)
 
 
 class WorkersWarning(UserWarning):
@@ -1109,24 +1146,30 @@ def _warm_worker() -> None:
     import skimage.measure  # noqa: F401
 
     from . import ballmap, metrics  # noqa: F401
-    from .cli import ignore_interrupts
+    from .workers import ignore_interrupts
 
     ignore_interrupts()
 
 
-def _ball_maps_job(pairs, local_repair):
-    """The ball-map of each ``1-1`` pair ``(A, B)``, its b-compatibility verdict and (where
-    it fails and ``local_repair``) its local re-lacing, else False: the cache entries of
-    :func:`_loft_once`, for a few pairs at a time (one round trip for them all)."""
+def _pair_lacing(A, B, local_repair):
+    """A ``1-1`` pair's ``(ball-map, b-compatibility verdict, local re-lacing)``, the cache
+    entry ``("bm", k, i, j)`` of :func:`_loft_once`; the re-lacing is None where the pair is
+    b-compatible, where ``local_repair`` is off, or where it cannot be re-laced."""
     from .ballmap import ball_map, check_compatibility, repair_lacing
 
-    out = []
-    for A, B in pairs:
-        bm = ball_map(A, B)
-        verdict = check_compatibility(A, B, ball=bm)
-        fixed = repair_lacing(bm, verdict) if (not verdict.ok and local_repair) else False
-        out.append((bm, verdict, fixed))
-    return out
+    bm = ball_map(A, B)
+    verdict = check_compatibility(A, B, ball=bm)
+    return bm, verdict, (repair_lacing(bm, verdict) if not verdict.ok and local_repair else None)
+
+
+def _b_morphed(bm, verdict, fixed) -> bool:
+    """Whether a ``1-1`` pair with this :func:`_pair_lacing` is b-morphed (else shape-based)."""
+    return fixed is not None or (verdict.ok and not bm.q_reversed)
+
+
+def _ball_maps_job(pairs, local_repair):
+    """:func:`_pair_lacing` of a few pairs ``(A, B)`` at a time (one round trip for them all)."""
+    return [_pair_lacing(A, B, local_repair) for A, B in pairs]
 
 
 def _level_set_job(n_before, lo_loops, lo_ids, up_loops, up_ids, z0, z1, kwargs):
@@ -1137,11 +1180,7 @@ def _level_set_job(n_before, lo_loops, lo_ids, up_loops, up_ids, z0, z1, kwargs)
     loft then meets the failure itself); the speeds the entry ``("level-set speeds", ...)``
     of :func:`_loft_once`.
     """
-    hole = kwargs["is_hole"]
-    speeds = ([_level_set_speeds(lp, up_loops, z1 - z0, others_above=True, solid=not hole)
-               for lp in lo_loops],
-              [_level_set_speeds(lp, lo_loops, z1 - z0, others_above=False, solid=not hole)
-               for lp in up_loops])
+    speeds = _piece_speeds(lo_loops, up_loops, z1 - z0, kwargs["is_hole"])
     builder = MeshBuilder()
     builder.n = n_before  # the contour vertices come first, with these ids, in every round
     mark = builder.mark()
@@ -1204,20 +1243,12 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
         tasks[f] = ("level set", k, g)
         return f
 
-    ends_top = [set() for _ in range(Z)]
-    ends_bot = [set() for _ in range(Z)]
-    ends_bot[0].update(range(len(loops[0])))
-    ends_top[Z - 1].update(range(len(loops[Z - 1])))
     pairs = []
     for k, gs in enumerate(groups):
         for g in gs:
-            if g.event == "1-0":
-                ends_top[k].add(g.lower[0])
-            elif g.event == "0-1":
-                ends_bot[k + 1].add(g.upper[0])
-            elif g.event == "1-1":
+            if g.event == "1-1":
                 pairs.append((k, g))
-            else:
+            elif g.event not in ("1-0", "0-1"):
                 level_set(k, g)
     for b in range(0, len(pairs), _PREFETCH_BATCH):
         batch = pairs[b:b + _PREFETCH_BATCH]
@@ -1225,7 +1256,8 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
                                          for k, g in batch], local_repair)
         tasks[f] = ("ball maps", batch)
     if cap == "smooth":
-        keys = list(dict.fromkeys(("medial", k, tuple(region)) for k in range(Z)
+        ends_top, ends_bot = _ends(groups, loops)
+        keys = list(dict.fromkeys(_medial_key(k, region) for k in range(Z)
                                   for ends in (ends_top[k], ends_bot[k])
                                   for region in _regions_that_end(stack[k], ends)))
         for b in range(0, len(keys), _PREFETCH_BATCH):
@@ -1242,13 +1274,9 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
                 what = tasks.pop(f)
                 out = f.result()
                 if what[0] == "ball maps":
-                    for (k, g), (bm, verdict, fixed) in zip(what[1], out):
-                        i, j = g.lower[0], g.upper[0]
-                        cache["bm", k, i, j] = (bm, verdict)
-                        if fixed is not False:
-                            cache["relace", k, i, j] = fixed
-                        if not ((fixed is not False and fixed is not None)
-                                or (verdict.ok and not bm.q_reversed)):
+                    for (k, g), lacing in zip(what[1], out):
+                        cache["bm", k, g.lower[0], g.upper[0]] = lacing
+                        if not _b_morphed(*lacing):
                             pending.add(level_set(k, g))  # lofted shape-based
                             bar.total += 1
                 elif what[0] == "medials":
@@ -1258,9 +1286,8 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
                     _, k, g = what
                     piece, speeds = out
                     if piece is not None:
-                        cache[("group", k, tuple(g.lower), tuple(g.upper)), 0, False] = piece
-                    cache["level-set speeds", k, tuple(g.lower), tuple(g.upper),
-                          g.is_hole] = speeds
+                        cache[_group_key(k, g.lower, g.upper), 0, False] = piece
+                    cache[_speeds_key(k, g.lower, g.upper, g.is_hole)] = speeds
 
 
 def _as_written(V) -> np.ndarray:
@@ -1484,7 +1511,6 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     """
     from tqdm import tqdm
 
-    from .ballmap import ball_map, check_compatibility, repair_lacing
     from .errors import MethodError
 
     from .morphs import MORPHS
@@ -1530,22 +1556,14 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             summary.events[g.event] = summary.events.get(g.event, 0) + 1
 
     slabs, fallbacks, baseline_slabs = [], [], []
-    ends_top = [set() for _ in range(Z)]
-    ends_bot = [set() for _ in range(Z)]
-    for k in range(Z):
-        if k == 0:
-            ends_bot[0].update(range(len(loops[0])))
-        if k == Z - 1:
-            ends_top[k].update(range(len(loops[k])))
     gaps = sorted(k for k in overrides.gap if loops[k] and loops[k + 1])
+    ends_top, ends_bot = _ends(groups, loops, skip=gaps)
     for k, gs in enumerate(tqdm(groups, desc="pairing", unit="gap", disable=not progress)):
         if k in gaps:
             continue  # one shape-based slab of every loop on both slices (repair)
         for g in gs:
-            if g.event == "1-0":
-                ends_top[k].add(g.lower[0])
-            elif g.event == "0-1":
-                ends_bot[k + 1].add(g.upper[0])
+            if g.event in ("1-0", "0-1"):
+                continue  # a region that ends: a cap (ends_top, ends_bot)
             elif g.event == "1-1" and (k, g.lower[0], g.upper[0]) in overrides.shape:
                 fallbacks.append((k, g))
             elif g.event == "1-1" and baseline:
@@ -1553,16 +1571,10 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             elif g.event == "1-1":
                 i, j = g.lower[0], g.upper[0]
                 if ("bm", k, i, j) not in cache:
-                    bm = ball_map(loops[k][i], loops[k + 1][j])
-                    cache["bm", k, i, j] = (bm, check_compatibility(loops[k][i], loops[k + 1][j],
-                                                                    ball=bm))
-                bm, verdict = cache["bm", k, i, j]
-                fixed = None
-                if not verdict.ok and local_repair:
-                    fixed = cache.get(("relace", k, i, j), False)
-                    if fixed is False:
-                        fixed = cache["relace", k, i, j] = repair_lacing(bm, verdict)
-                if fixed is not None or (verdict.ok and not bm.q_reversed):
+                    cache["bm", k, i, j] = _pair_lacing(loops[k][i], loops[k + 1][j],
+                                                        local_repair)
+                bm, verdict, fixed = cache["bm", k, i, j]
+                if _b_morphed(bm, verdict, fixed):
                     lacing, repaired = (bm, None) if fixed is None else (fixed.ball, fixed.repaired)
                     if fixed is not None:
                         summary.incompatible.append((k, i, j, verdict.summary()))
@@ -1590,14 +1602,10 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     level_sets += [(k, range(len(loops[k])), range(len(loops[k + 1])), False) for k in gaps]
     timed = set()  # contours that a level-set piece gave a speed
     for k, lower, upper, hole in level_sets:
-        key = ("level-set speeds", k, tuple(lower), tuple(upper), hole)  # the loops' alone
+        key = _speeds_key(k, lower, upper, hole)
         if key not in cache:
-            dzk = z[k + 1] - z[k]
-            cache[key] = (
-                [_level_set_speeds(loops[k][i], [loops[k + 1][j] for j in upper], dzk,
-                                   others_above=True, solid=not hole) for i in lower],
-                [_level_set_speeds(loops[k + 1][j], [loops[k][i] for i in lower], dzk,
-                                   others_above=False, solid=not hole) for j in upper])
+            cache[key] = _piece_speeds([loops[k][i] for i in lower],
+                                       [loops[k + 1][j] for j in upper], z[k + 1] - z[k], hole)
         for i, v in zip(lower, cache[key][0]):
             above[k][i] = v
             timed.add((k, i))
@@ -1623,7 +1631,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                         # outward normal) as the cap rises; a cavity's the other way
                         solid = signed_area(rl[0]) > 0
                         d = (-1.0 if solid else 1.0) * (1.0 if top else -1.0)
-                        mkey = ("medial", k, tuple(region))  # the loops' alone
+                        mkey = _medial_key(k, region)
                         if mkey not in cache:
                             cache[mkey] = _region_medial(rl)
                         medial = cache[mkey]
@@ -1691,7 +1699,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             summary.incompatible.append((k, i, j, str(exc)))
             fallbacks.append((k, g))
     # the level-set pieces: shape-based groups, and slice gaps lofted whole by the repair
-    pieces = [(("group", k, tuple(g.lower), tuple(g.upper)), k, g.lower, g.upper, g.is_hole,
+    pieces = [(_group_key(k, g.lower, g.upper), k, g.lower, g.upper, g.is_hole,
                f"{g.event} group", "shape-based") for k, g in fallbacks]
     pieces += [(("gap", k), k, range(len(loops[k])), range(len(loops[k + 1])), False,
                 "the whole gap", "shape-based gap") for k in gaps]

@@ -646,7 +646,7 @@ def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.flatnonzero(ms.current_mesh().face_selection_array())
 
 
-def self_intersecting_faces(V, F) -> np.ndarray:
+def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     """Indices of the faces that cross another face of the same mesh, by pymeshlab.
 
     Parameters
@@ -655,6 +655,8 @@ def self_intersecting_faces(V, F) -> np.ndarray:
         Vertex positions (mm).
     F : (m, 3) int
         Triangles.
+    pool : concurrent.futures.Executor, optional
+        Test the boxes of a large mesh (see Notes) in its workers; the same faces.
 
     Returns
     -------
@@ -685,7 +687,7 @@ def self_intersecting_faces(V, F) -> np.ndarray:
     V, F = as_mesh(V, F)
     if len(F) <= _SI_CHUNK:
         return _self_intersecting(V, F).astype(np.int64)
-    return _self_intersecting_in_boxes(V, F)
+    return _self_intersecting_in_boxes(V, F, pool=pool)
 
 
 def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None) -> np.ndarray:
@@ -786,8 +788,7 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
         bad = degenerate
         bad[star[bad_s]] = True
     if candidates is None:
-        bad[self_intersecting_faces(V, F) if pool is None or len(F) <= _SI_CHUNK
-            else _self_intersecting_in_boxes(V, F, pool=pool)] = True
+        bad[self_intersecting_faces(V, F, pool=pool)] = True
     else:
         idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
         if len(idx) > 1:

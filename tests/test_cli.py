@@ -270,7 +270,7 @@ def test_stop_workers_ends_a_running_task_at_once():
     import time
     from concurrent.futures import ProcessPoolExecutor
 
-    from slicerecon.cli import ignore_interrupts, stop_workers
+    from slicerecon.workers import ignore_interrupts, stop as stop_workers
 
     pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                                initializer=ignore_interrupts)
