@@ -15,7 +15,10 @@ run goes on), the mean symmetric surface distance, HD95, Hausdorff distance, vol
 the reconstruction's wall time (:func:`slicerecon.metrics.surface_distance`, seeded), then
 the ratio of the circular b-morph's mean distance and HD95 to the best other method's, and
 whether the target holds: at 4 and 8 mm the circular b-morph has the lowest mean distance
-and HD95 of all methods on every case; at 2 mm it is within 10 % of the best.
+and HD95 of all methods on every case; at 2 mm it is within 10 % of the best.  It also
+prints the HD95 floor of each (case, spacing): the least HD95 any surface inside the band
+half a slice spacing beyond the first and last slices can have
+(:func:`slicerecon.metrics.band_floor`), and how far each mesh leaves that band.
 
 Run from the repository root (a full run takes some minutes on 2 cores)::
 
@@ -45,7 +48,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slicerecon import synthetic as syn  # noqa: E402
-from slicerecon.metrics import check_mesh, surface_distance  # noqa: E402
+from slicerecon.metrics import band_floor, check_mesh, surface_distance  # noqa: E402
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
 from slicerecon.volume import Volume  # noqa: E402
 from slicerecon.voxelize import mesh_to_stack  # noqa: E402
@@ -142,8 +145,26 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg[0] if msg else ''}"[:200]
 
 
-def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float):
-    """Reconstruct, check and score one (stack, method); returns ``(record, mesh or None)``."""
+def data_band(vol) -> tuple[float, float, np.ndarray]:
+    """``(lo, hi, normal)``: the band a surface closed within half a slice spacing of the
+    first and last slices holding label 1 lies in, along the slice normal (physical)."""
+    dz = float(vol.spacing[0])
+    ks = np.flatnonzero(vol.mask(1).reshape(vol.shape[0], -1).any(axis=1))
+    z0 = float(vol.frame_origin[2])
+    normal = np.asarray(vol.direction, float)[:, 2]
+    return z0 + ks[0] * dz - 0.5 * dz, z0 + ks[-1] * dz + 0.5 * dz, normal
+
+
+def beyond_band(V, band) -> float:
+    """How far (mm) the vertices ``V`` reach outside the band, 0 when inside."""
+    lo, hi, normal = band
+    h = np.asarray(V, float) @ normal
+    return float(max(0.0, lo - h.min(), h.max() - hi))
+
+
+def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float, band=None):
+    """Reconstruct, check and score one (stack, method); returns ``(record, mesh or None)``.
+    ``band``: :func:`data_band` of ``vol``, to record how far the mesh leaves it."""
     rec: dict = {"method": method}
     t0 = time.perf_counter()
     try:
@@ -154,6 +175,8 @@ def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float):
     rec["seconds"] = time.perf_counter() - t0
     V, F = mesh.vertices, mesh.faces
     rec.update(n_vertices=int(len(V)), n_faces=int(len(F)))
+    if band is not None:
+        rec["beyond_band"] = beyond_band(V, band)
     try:
         c = check_mesh(V, F)
         rec["check"] = c.as_dict()
@@ -189,6 +212,9 @@ def compare(records: list[dict], methods: list[str]) -> list[dict]:
                 row[f"best_other_{q}_value"] = others[best][q]
             if ref is not None and "mean" in ref and others:
                 row[f"ratio_{q}"] = ref[q] / others[row[f"best_other_{q}"]][q]
+        floor = ref.get("hd95_floor") if ref is not None else None
+        if floor is not None:
+            row["hd95_floor"] = floor
         if ref is None:
             row["meets"] = None  # circular not run
         elif "ratio_mean" not in row:
@@ -199,6 +225,12 @@ def compare(records: list[dict], methods: list[str]) -> list[dict]:
             ok = all((row[f"ratio_{q}"] < limit) if strict else (row[f"ratio_{q}"] <= limit)
                      for q in ("mean", "hd95"))
             row["meets"] = bool(ok and ref.get("status") == "ok")
+            # a tie for the lowest HD95 where no surface within half a slice spacing of the
+            # data can be lower (the circular b-morph is at the band's floor)
+            mean_ok = (row["ratio_mean"] < limit) if strict else (row["ratio_mean"] <= limit)
+            row["tie_at_floor"] = bool(
+                not row["meets"] and mean_ok and ref.get("status") == "ok" and floor is not None
+                and row["ratio_hd95"] <= 1.0 and ref["hd95"] <= floor * (1 + 1e-9) + 1e-12)
             if ok and ref.get("status") != "ok":
                 row["reason"] = f"{REFERENCE} mesh: {ref.get('status')}"
         if ref is not None and "mean" not in ref:
@@ -212,9 +244,16 @@ def summarise(comparison: list[dict]) -> dict:
     by_case: dict[str, bool] = {}
     for c in rated:
         by_case[c["case"]] = by_case.get(c["case"], True) and c["meets"]
+    with_ties: dict[str, bool] = {}
+    for c in rated:
+        with_ties[c["case"]] = with_ties.get(c["case"], True) and bool(
+            c["meets"] or c.get("tie_at_floor"))
     return {"pairs_rated": len(rated), "pairs_meeting": sum(bool(c["meets"]) for c in rated),
             "cases_rated": len(by_case), "cases_meeting": sum(by_case.values()),
-            "cases_failing": [k for k, v in by_case.items() if not v]}
+            "cases_failing": [k for k, v in by_case.items() if not v],
+            "pairs_tied_at_floor": sum(bool(c.get("tie_at_floor")) for c in rated),
+            "cases_meeting_with_ties": sum(with_ties.values()),
+            "cases_failing_with_ties": [k for k, v in with_ties.items() if not v]}
 
 
 # --------------------------------------------------------------------------------------
@@ -227,8 +266,9 @@ def _f(v, fmt=".3f"):
 
 
 def result_table(records: list[dict]) -> list[str]:
-    lines = ["| case | dz mm | method | status | mean mm | HD95 mm | Hausdorff mm | volume error % | time s | faces |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| case | dz mm | method | status | mean mm | HD95 mm | Hausdorff mm | volume error % "
+             "| beyond band mm | time s | faces |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         status = r["status"]
         if r.get("error"):
@@ -237,22 +277,25 @@ def result_table(records: list[dict]) -> list[str]:
             status += ": " + "; ".join(r["problems"])
         lines.append(f"| {r['case']} | {r['dz']:g} | {r['method']} | {status.replace('|', '/')} | "
                      f"{_f(r.get('mean'))} | {_f(r.get('hd95'))} | {_f(r.get('hausdorff'))} | "
-                     f"{_f(r.get('volume_error_pct'), '+.2f')} | {_f(r.get('seconds'), '.2f')} | "
+                     f"{_f(r.get('volume_error_pct'), '+.2f')} | {_f(r.get('beyond_band'), '.2f')} | "
+                     f"{_f(r.get('seconds'), '.2f')} | "
                      f"{r.get('n_faces', '-')} |")
     return lines
 
 
 def ratio_table(comparison: list[dict]) -> list[str]:
     lines = [f"| case | dz mm | {REFERENCE} / best other, mean | best other (mean) | "
-             f"{REFERENCE} / best other, HD95 | best other (HD95) | target met |",
-             "|---|---|---|---|---|---|---|"]
+             f"{REFERENCE} / best other, HD95 | best other (HD95) | HD95 floor mm | target met |",
+             "|---|---|---|---|---|---|---|---|"]
     for c in comparison:
         meets = {None: "not run", True: "yes", False: "no"}[c["meets"]]
+        if c.get("tie_at_floor"):
+            meets = "no: a tie at the floor"
         if c["meets"] is False and c.get("reason"):
             meets += f" ({c['reason']})"
         lines.append(f"| {c['case']} | {c['dz']:g} | {_f(c.get('ratio_mean'))} | "
                      f"{c.get('best_other_mean', '-')} | {_f(c.get('ratio_hd95'))} | "
-                     f"{c.get('best_other_hd95', '-')} | {meets} |")
+                     f"{c.get('best_other_hd95', '-')} | {_f(c.get('hd95_floor'))} | {meets} |")
     return lines
 
 
@@ -261,9 +304,17 @@ def summary_line(summary: dict, ran_reference: bool) -> str:
         return (f"Target not assessed: the {REFERENCE} b-morph was not run (not registered "
                 "or not selected).")
     failing = ", ".join(summary["cases_failing"]) or "none"
-    return (f"Target met on {summary['cases_meeting']} of {summary['cases_rated']} cases "
+    line = (f"Target met on {summary['cases_meeting']} of {summary['cases_rated']} cases "
             f"({summary['pairs_meeting']} of {summary['pairs_rated']} (case, spacing) pairs); "
             f"cases short of it: {failing}.")
+    ties = summary.get("pairs_tied_at_floor", 0)
+    if ties:
+        line += (f" {ties} more pair{'s' if ties > 1 else ''} tie{'' if ties > 1 else 's'} for the "
+                 "lowest HD95 at the floor no surface within half a slice spacing of the data can "
+                 f"go below; counting those, {summary['pairs_meeting'] + ties} of "
+                 f"{summary['pairs_rated']} pairs and {summary['cases_meeting_with_ties']} of "
+                 f"{summary['cases_rated']} cases.")
+    return line
 
 
 def render(meshes: dict, truth, out: Path, *, title: str, scores: dict) -> None:
@@ -364,13 +415,18 @@ def main(argv=None) -> int:
     for case in cases:
         for dz in spacings:
             vol, Vt, Ft, kind = load_case(case, dz)
+            band = data_band(vol)
+            floor = band_floor(Vt, Ft, band[0], band[1], normal=band[2], density=density,
+                               seed=args.seed)
             keep = figure is not None and case == FIGURE_CASE and dz == FIGURE_DZ
             if keep:
                 fig_truth = (Vt, Ft)
             for method in methods:
-                rec, mesh = run_one(vol, Vt, Ft, method, seed=args.seed, density=density)
+                rec, mesh = run_one(vol, Vt, Ft, method, seed=args.seed, density=density,
+                                    band=band)
                 rec = {"case": case, "kind": kind, "dz": float(dz),
-                       "stack_shape": list(vol.labels.shape), **rec}
+                       "stack_shape": list(vol.labels.shape), "hd95_floor": floor["hd95_floor"],
+                       "band_mm": [band[0], band[1]], **rec}
                 records.append(rec)
                 if keep and mesh is not None:
                     fig_meshes[method] = mesh
@@ -422,6 +478,17 @@ def main(argv=None) -> int:
         f"{100 * (TARGET_SLACK - 1):.0f} % of the best.",
         "",
         f"**{line}**",
+        "",
+        "**HD95 floor.** The caps close within half a slice spacing of the first and last "
+        "contours, so the b-morph lies in the band from half a slice below the first slice "
+        "holding the label to half a slice above the last (as marching cubes on the raw stack "
+        "does; *beyond band* in the results says how far each mesh leaves it). A true sample "
+        "outside the band is at least its distance to the band from any surface inside it, so "
+        "the 95th percentile of those distances over the truth's samples "
+        "(`slicerecon.metrics.band_floor`, the same samples as the distances) is a lower bound "
+        "of the HD95 of every surface in the band. Where the b-morph's HD95 equals it and no "
+        "other method is lower, the pair is marked *a tie at the floor*: the strict target "
+        "(lowest) is missed, and no surface in the band could meet it.",
         "",
         "## Ratio of the circular b-morph to the best other method",
         "",

@@ -58,6 +58,7 @@ __all__ = [
     "mean_sq_mean_curvature",
     "max_sq_mean_curvature",
     "surface_distance",
+    "band_floor",
     "dihedral_angles",
     "crease_figures",
     "mesh_report",
@@ -1330,6 +1331,73 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
         "density_used": float(n_s / A),
         "density_used_true": float(n_t / A_true),
     }
+
+
+def band_floor(V_true, F_true, lo: float, hi: float, *, normal=(0.0, 0.0, 1.0),
+               density: float = 4.0, max_samples: int = 1_000_000, seed: int = 0) -> dict:
+    """The least directed HD95 from a true surface that any surface inside a band can have.
+
+    A reconstruction whose caps close within half a slice spacing of the first and last
+    contours lies in the band ``lo <= x . normal <= hi``.  A point of the true surface
+    outside the band is at least its distance to the band from any such surface, so the
+    95th percentile of those distances, over the same samples :func:`surface_distance`
+    draws from the true surface (same ``density``, ``max_samples`` and ``seed``), is a
+    lower bound of its ``hd95_from_true``, and hence of its ``hd95``, for every surface in
+    the band.  A surface that reaches it cannot be beaten there by any surface in the band.
+
+    Parameters
+    ----------
+    V_true : (n, 3) float
+        Vertices of the true surface (mm).
+    F_true : (m, 3) int
+        Its triangles.
+    lo, hi : float
+        The band along ``normal`` (mm), ``lo <= hi``.
+    normal : (3,) float
+        The band's axis (normalised here); the slice normal of the stack.
+    density, max_samples, seed
+        As for :func:`surface_distance`.
+
+    Returns
+    -------
+    dict
+        ``hd95_floor`` (mm), ``max_floor`` (the farthest true sample from the band, mm) and
+        ``outside`` (the fraction of the true samples outside the band).
+
+    Raises
+    ------
+    MeshError
+        If the mesh is malformed or has zero area.
+    SliceReconError
+        If the band, the normal, ``density`` or ``max_samples`` is not valid.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(subdivisions=5, radius=10.0)
+    >>> f = band_floor(s.vertices, s.faces, -5.0, 5.0)   # z is uniform by area on a sphere
+    >>> round(f["hd95_floor"], 1), round(f["outside"], 1)
+    (4.5, 0.5)
+    """
+    V_true, F_true = as_mesh(V_true, F_true, name="true mesh")
+    lo, hi = float(lo), float(hi)
+    n = np.asarray(normal, dtype=float).reshape(-1)
+    if n.shape != (3,) or not np.all(np.isfinite(n)) or not np.linalg.norm(n) > 0:
+        raise SliceReconError(f"normal must be a finite non-zero 3-vector; got {normal!r}")
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+        raise SliceReconError(f"the band must have finite lo <= hi; got {lo!r}, {hi!r}")
+    if not (np.isfinite(density) and density > 0):
+        raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
+    if int(max_samples) < 1:
+        raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
+    A_true = area(V_true, F_true)
+    if not A_true > 0:
+        raise MeshError("true mesh has zero area; cannot sample it")
+    n_t = int(min(max_samples, max(1, np.ceil(density * A_true))))
+    h = _sample_surface(V_true, F_true, n_t, seed) @ (n / np.linalg.norm(n))
+    d = np.maximum(0.0, np.maximum(lo - h, h - hi))
+    return {"hd95_floor": float(np.percentile(d, 95)), "max_floor": float(d.max()),
+            "outside": float(np.mean(d > 0))}
 
 
 # --------------------------------------------------------------------------------------

@@ -782,6 +782,66 @@ def test_sample_cap_lowers_the_density_and_says_so():
     assert d["density_used_true"] == pytest.approx(1000 / M.area(V * 1.1, F), rel=1e-12)
 
 
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+@pytest.mark.parametrize("lo, hi, p95, outside", [(-5.0, 5.0, 4.5, 0.5), (-2.0, 7.0, 7.0, 0.55)])
+def test_band_floor_closed_form_on_a_sphere(lo, hi, p95, outside):
+    """On a sphere the height along any axis is uniform by area (Archimedes), so the
+    distance to the band has a closed-form distribution: for the band [-5, 5] of a radius
+    10 sphere the 95th percentile is 0.95 R - 5 = 4.5 with half the area outside; for
+    [-2, 7], P(d > x) = (8 - x) / 20 above x = 3 gives 7, with 11/20 outside."""
+    m = trimesh.creation.icosphere(subdivisions=5, radius=10.0)
+    axis = _unit([1.0, -2.0, 2.0])
+    R = trimesh.transformations.rotation_matrix(0.7, [0.3, 0.4, -1.0])[:3, :3]
+    for V, n in ((m.vertices, (0.0, 0.0, 1.0)), (m.vertices @ R.T, R @ axis)):
+        f = M.band_floor(V, m.faces, lo, hi, normal=n, density=8.0)
+        assert f["hd95_floor"] == pytest.approx(p95, abs=0.08)
+        assert f["outside"] == pytest.approx(outside, abs=0.02)
+        assert max(10.0 - hi, lo + 10.0) - 0.1 < f["max_floor"] <= max(10.0 - hi, lo + 10.0)
+
+
+def test_band_floor_bounds_surfaces_in_the_band_and_a_clipped_truth_reaches_it():
+    """The sphere cut to the band and closed with flat lids attains the floor (a sample
+    outside the band is |z| - b from the lid straight above it, one inside is on the
+    surface); other surfaces in the band never go below it: a shifted sphere cut the same
+    way, or a shrunk one, also has lids over the samples that set the percentile and
+    reaches it; one whose lids stop 1 mm short of the band's ends stays 1 mm above it."""
+    truth = trimesh.creation.icosphere(subdivisions=4, radius=10.0)
+    lo, hi = -4.0, 6.0
+
+    def clipped(m, margin=0.0):
+        m = trimesh.intersections.slice_mesh_plane(m, [0, 0, 1], [0, 0, lo + margin], cap=True)
+        return trimesh.intersections.slice_mesh_plane(m, [0, 0, -1], [0, 0, hi - margin], cap=True)
+
+    floor = M.band_floor(truth.vertices, truth.faces, lo, hi, seed=3)["hd95_floor"]
+    cut = clipped(truth)
+    d = M.surface_distance(cut.vertices, cut.faces, truth.vertices, truth.faces, seed=3)
+    assert d["hd95_from_true"] == pytest.approx(floor, abs=1e-9)
+    assert d["hd95"] >= floor - 1e-9
+    for scale, shift in ((0.9, 0.0), (1.0, 1.5), (0.8, -1.0)):
+        other = clipped(trimesh.Trimesh(truth.vertices * scale + [0, 0, shift], truth.faces))
+        assert np.ptp(other.vertices[:, 2]) <= hi - lo + 1e-9
+        e = M.surface_distance(other.vertices, other.faces, truth.vertices, truth.faces, seed=3)
+        assert e["hd95_from_true"] >= floor - 1e-9
+    short = clipped(truth, margin=1.0)
+    e = M.surface_distance(short.vertices, short.faces, truth.vertices, truth.faces, seed=3)
+    assert e["hd95_from_true"] == pytest.approx(floor + 1.0, abs=0.02)
+
+
+@pytest.mark.parametrize("kw", [dict(lo=2.0, hi=1.0), dict(lo=np.nan, hi=1.0),
+                                dict(normal=(0.0, 0.0, 0.0)), dict(normal=(1.0, 0.0)),
+                                dict(density=0.0), dict(max_samples=0)])
+def test_band_floor_rejects_bad_options(kw):
+    m = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
+    args = {"lo": -1.0, "hi": 1.0, **kw}
+    lo, hi = args.pop("lo"), args.pop("hi")
+    with pytest.raises(SliceReconError):
+        M.band_floor(m.vertices, m.faces, lo, hi, **args)
+
+
 @settings(max_examples=10, deadline=None)
 @given(dx=st.floats(-3, 3), dy=st.floats(-3, 3), dz=st.floats(-3, 3), seed=st.integers(0, 1000))
 def test_translation_bounds_every_distance(dx, dy, dz, seed):
