@@ -100,7 +100,7 @@ def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
     """Add the options the main command and ``batch`` share: ``--spacing`` and the loft's.
 
     ``--spacing DZ DY DX`` (mm), ``--frames N``, ``--cap {smooth,flat,none}`` and
-    ``--no-smooth`` (``smooth``); read them back with :func:`stack_options`.  ``batch``
+    ``--smooth``/``--no-smooth`` (``smooth``); read them back with :func:`stack_options`.  ``batch``
     takes exactly three spacing numbers (``spacing_nargs=3``), so that its input patterns
     may follow them; the main command takes any count and names the input in the error.
     """
@@ -112,8 +112,10 @@ def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
     p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
                    help="loft methods: how objects and holes close where they start or end "
                         "(default: smooth, within half a slice spacing)")
-    p.add_argument("--no-smooth", dest="smooth", action="store_false",
-                   help="loft methods: use the raw marching-squares contours")
+    p.add_argument("--smooth", dest="smooth", action=argparse.BooleanOptionalAction,
+                   default=True,
+                   help="loft methods: smooth the contours below the pixel scale (default); "
+                        "--no-smooth lofts the raw marching-squares contours")
 
 
 def parse_spacing(values, source: str | None = None):

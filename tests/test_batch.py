@@ -247,6 +247,11 @@ def test_batch_and_main_command_share_the_loft_options():
     assert b.inputs == ["in/*.nii"]
     assert cli.stack_options(b) == cli.stack_options(m, source="x.nii") == (
         (3.0, 1.0, 1.0), {"frames": 5, "cap": "flat", "smooth": False, "progress": False})
+    # --smooth is the default, said out loud; the last of the pair wins
+    for tail, smooth in (([], True), (["--smooth"], True), (["--no-smooth", "--smooth"], True),
+                         (["--smooth", "--no-smooth"], False)):
+        m = cli._reconstruct_parser().parse_args(["x.nii", "-o", "x.ply", *tail])
+        assert cli.stack_options(m)[1]["smooth"] is smooth
     m.method = b.method = "mc"
     assert cli.stack_options(b)[1] == cli.stack_options(m)[1] == {}
     with pytest.raises(SliceReconError, match="--frames must be at least 2; got 1"):

@@ -284,3 +284,23 @@ def test_stop_workers_ends_a_running_task_at_once():
     stop_workers(pool)
     assert time.monotonic() - t1 < 10
     assert procs and not any(p.is_alive() for p in procs)
+
+
+def test_docs_cli_help_blocks_are_the_parsers_help():
+    """docs/cli.md shows every command's --help as the parsers print it (80 columns):
+    each ``usage: slicerecon ...`` block is re-made here and must match, so an option
+    changed in the code cannot leave the page behind."""
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    blocks = re.findall(r"```text\n(usage: slicerecon.*?)\n```", page, flags=re.S)
+    assert len(blocks) >= 8
+    env = dict(os.environ, COLUMNS="80")
+    for block in blocks:
+        first = block.splitlines()[0]
+        sub = [] if first.startswith("usage: slicerecon [") else [first.split()[2]]
+        r = subprocess.run([sys.executable, "-m", "slicerecon", *sub, "--help"],
+                           capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.rstrip("\n") == block, f"docs/cli.md: the help of {sub or 'the main command'} is stale"
