@@ -14,8 +14,10 @@ each group gets one treatment:
 ``shape-based``
     Every other group (``1-n``, ``n-1``, ``n-m`` branching, and ``1-1`` pairs that are not
     b-compatible): the zero level set of the linear blend of the two slices' signed
-    distances, extracted by marching cubes strictly inside the slab and joined to the
-    contours' own vertices by a strip one frame high.  It handles any change of topology
+    distances, each clipped to plus or minus one slice spacing (``LEVEL_SET_CLIP``), so
+    that a region present on one slice only changes sides half-way up the slab wherever it
+    is farther than that from both contours, extracted by marching cubes strictly inside
+    the slab and joined to the contours' own vertices by a strip one frame high.  It handles any change of topology
     and stays closed and manifold; it is not C1 at the slices.
 ``cap``
     Where an object or a hole starts or ends (``1-0``, ``0-1``, and every contour of the
@@ -287,15 +289,27 @@ def _end_speed(sigma1, slab, *, above, beyond):
     return np.where(ok, est, sigma1)
 
 
+#: The shape-based pieces blend the two slices' signed distances clipped to plus or minus
+#: this many slice spacings.  Unclipped (the textbook shape-based interpolation), a region
+#: present on one slice only is drawn out along a ramp whose height grows with the distance
+#: from the other slice's contour, to the far slice at its far edge; clipped, every point
+#: farther than a slice spacing from both contours changes sides half-way up the slab, as
+#: the nearer slice would say, and the ramps stay within a slice spacing of the contours.
+#: Measured (docs/accuracy.md): the talus at 4 mm, whose lobe grows between two slices, HD95
+#: 1.384 -> 1.122 mm.
+LEVEL_SET_CLIP = 1.0
+
+
 def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
     """Secant speeds at the vertices of ``loop`` of a level-set piece that joins it to
     ``others``, the loops on the far side of the piece (``dz`` mm away, above or below).
 
     The piece blends signed distances linearly over the slab, ``(1 - u) f_here + u f_far``,
-    so at a vertex of ``loop`` (where ``f_here = 0``, its gradient the unit normal) the
-    level set moves along the normal by ``-f_far`` per unit of ``u``: the speed is the
-    signed distance to the far region over ``dz``, signed as :func:`_bmorph_speeds` signs
-    a b-morph slab's (positive where the surface moves out of the solid as ``z`` grows).
+    each clipped to ``LEVEL_SET_CLIP * dz`` in size, so at a vertex of ``loop`` (where
+    ``f_here = 0``, its gradient the unit normal) the level set moves along the normal by
+    ``-f_far`` per unit of ``u``: the speed is the (clipped) signed distance to the far
+    region over ``dz``, signed as :func:`_bmorph_speeds` signs a b-morph slab's (positive
+    where the surface moves out of the solid as ``z`` grows).
     ``solid``: the far loops bound solid (a hole group's bound its void).
     """
     from .curves import distance_to_loops, point_in_polygon
@@ -304,6 +318,7 @@ def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
     inside = np.zeros(len(loop), dtype=bool)
     for other in others:
         inside ^= point_in_polygon(loop, other)
+    dist = np.minimum(dist, LEVEL_SET_CLIP * dz)
     f_far = np.where(inside, -dist, dist) / dz
     out = -f_far if others_above else f_far
     return out if solid else -out
@@ -856,6 +871,10 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     f0 = _sdf(lo_loops, X, Y, h, inside=m0, where=band)
     f1 = _sdf(up_loops, X, Y, h, inside=m1, where=band)
     dz = z1 - z0
+    # clipped to a slice spacing (LEVEL_SET_CLIP): the sign of each field, hence the band,
+    # is unchanged
+    clip = LEVEL_SET_CLIP * abs(dz)
+    f0, f1 = np.clip(f0, -clip, clip), np.clip(f1, -clip, clip)
     nf = max(3, frames)
     # the first and last levels close to the contours, so that a small contour still has
     # its own ring there before the blend closes it; tried nearer and nearer
