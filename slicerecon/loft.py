@@ -296,7 +296,7 @@ def _end_speed(sigma1, slab, *, above, beyond):
 #: farther than a slice spacing from both contours changes sides half-way up the slab, as
 #: the nearer slice would say, and the ramps stay within a slice spacing of the contours.
 #: Measured (docs/accuracy.md): the talus at 4 mm, whose lobe grows between two slices, HD95
-#: 1.384 -> 1.122 mm.
+#: 1.384 -> 1.123 mm, mean 0.295 -> 0.270 mm.
 LEVEL_SET_CLIP = 1.0
 
 
