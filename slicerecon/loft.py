@@ -14,7 +14,7 @@ each group gets one treatment:
 ``shape-based``
     Every other group (``1-n``, ``n-1``, ``n-m`` branching, and ``1-1`` pairs that are not
     b-compatible): the zero level set of the linear blend of the two slices' signed
-    distances, each clipped to plus or minus one slice spacing (``LEVEL_SET_CLIP``), so
+    distances, each clipped to plus or minus two slice spacings (``LEVEL_SET_CLIP``), so
     that a region present on one slice only changes sides half-way up the slab wherever it
     is farther than that from both contours, extracted by marching cubes strictly inside
     the slab and joined to the contours' own vertices by a strip one frame high.  It handles any change of topology
@@ -292,12 +292,14 @@ def _end_speed(sigma1, slab, *, above, beyond):
 #: The shape-based pieces blend the two slices' signed distances clipped to plus or minus
 #: this many slice spacings.  Unclipped (the textbook shape-based interpolation), a region
 #: present on one slice only is drawn out along a ramp whose height grows with the distance
-#: from the other slice's contour, to the far slice at its far edge; clipped, every point
-#: farther than a slice spacing from both contours changes sides half-way up the slab, as
-#: the nearer slice would say, and the ramps stay within a slice spacing of the contours.
-#: Measured (docs/accuracy.md): the talus at 4 mm, whose lobe grows between two slices, HD95
-#: 1.384 -> 1.123 mm, mean 0.295 -> 0.270 mm.
-LEVEL_SET_CLIP = 1.0
+#: from the other slice's contour, up to the far slice at its far edge; clipped, every point
+#: farther than two slice spacings from both contours changes sides half-way up the slab,
+#: as the nearer slice would say.  Surfaces steeper than that (in-plane travel under two
+#: slice spacings per slab) keep the linear blend.  Measured (docs/accuracy.md): the talus,
+#: whose lobe grows between two slices, HD95 1.384 -> 1.231 mm at 4 mm slices and
+#: 0.392 -> 0.374 mm at 2 mm; no other case changed.  One slice spacing did more on the
+#: talus (1.123 mm) but cost the patella's dome 14 % of HD95.
+LEVEL_SET_CLIP = 2.0
 
 
 def _level_set_speeds(loop, others, dz, *, others_above, solid=True):
@@ -871,8 +873,8 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
     f0 = _sdf(lo_loops, X, Y, h, inside=m0, where=band)
     f1 = _sdf(up_loops, X, Y, h, inside=m1, where=band)
     dz = z1 - z0
-    # clipped to a slice spacing (LEVEL_SET_CLIP): the sign of each field, hence the band,
-    # is unchanged
+    # clipped to LEVEL_SET_CLIP slice spacings: the sign of each field, hence the band, is
+    # unchanged
     clip = LEVEL_SET_CLIP * abs(dz)
     f0, f1 = np.clip(f0, -clip, clip), np.clip(f1, -clip, clip)
     nf = max(3, frames)

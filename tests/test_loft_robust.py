@@ -501,44 +501,46 @@ def test_level_set_speeds_agree_with_the_b_morph_secants_on_concentric_circles()
                                                  solid=False), 0.5, atol=sag / 4.0)
 
 
-def test_level_set_speeds_are_clipped_to_a_slice_spacing():
+def test_level_set_speeds_are_clipped_to_two_slice_spacings():
     """Circles of radius 3 and 15, 4 mm apart: the far contour is 12 mm away, clipped to
-    one slice spacing (loft.LEVEL_SET_CLIP), so the level set leaves each contour at
-    4 / 4 = 1 mm per mm (out of the small circle as z grows, into the large one as z falls),
+    two slice spacings (loft.LEVEL_SET_CLIP), so the level set leaves each contour at
+    8 / 4 = 2 mm per mm (out of the small circle as z grows, into the large one as z falls),
     not 3."""
     from slicerecon.loft import LEVEL_SET_CLIP, _level_set_speeds
 
-    assert LEVEL_SET_CLIP == 1.0
+    assert LEVEL_SET_CLIP == 2.0
     lo, up = _circle(3.0), _circle(15.0)
-    np.testing.assert_allclose(_level_set_speeds(lo, [up], 4.0, others_above=True), 1.0)
-    np.testing.assert_allclose(_level_set_speeds(up, [lo], 4.0, others_above=False), 1.0)
-    # nearer than a slice spacing: the distance itself (radius 10 to 8: -0.5, as before)
+    np.testing.assert_allclose(_level_set_speeds(lo, [up], 4.0, others_above=True), 2.0)
+    np.testing.assert_allclose(_level_set_speeds(up, [lo], 4.0, others_above=False), 2.0)
+    # nearer than that: the distance itself (radius 10 to 8: -0.5, as before)
     np.testing.assert_allclose(_level_set_speeds(_circle(10.0), [_circle(8.0)], 4.0,
                                                  others_above=True), -0.5, atol=2e-3)
 
 
 def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
-    """A shape-based slab from a circle of radius 3 to one of radius 15, 4 mm higher: the
-    blend of distances clipped to 4 mm is (1 - u)(-4) + 4 u = 0 at u = 1/2 wherever the
-    point is more than 4 mm outside the small circle and inside the large one (radius 7 to
-    11), so the surface there is flat at mid-slab, exactly; with the distances unclipped it
-    would climb from u = 1/3 to 2/3 over that stretch.  Nearer the contours it ramps."""
+    """A shape-based slab from a circle of radius 3 to one of radius 15, 2 mm higher: the
+    blend of distances clipped to two slice spacings, 4 mm, is (1 - u)(-4) + 4 u = 0 at
+    u = 1/2 wherever the point is more than 4 mm outside the small circle and inside the
+    large one (radius 7 to 11), so the surface there is flat at mid-slab, exactly; with the
+    distances unclipped it would climb from u = 1/3 to 2/3 over that stretch.  Nearer the
+    contours it ramps."""
     from slicerecon.loft import _shape_based_slab
     from slicerecon.lofting import MeshBuilder
 
     lo, up = _circle(3.0), _circle(15.0)
     b = MeshBuilder()
     ids_lo = b.add(np.column_stack([lo, np.zeros(len(lo))]))
-    ids_up = b.add(np.column_stack([up, np.full(len(up), 4.0)]))
-    _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=0.5,
+    ids_up = b.add(np.column_stack([up, np.full(len(up), 2.0)]))
+    _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 2.0, is_hole=False, h=0.5,
                       frames=8)
     V, F = b.result()
     r = np.hypot(V[:, 0], V[:, 1])
     mid = (r > 7.5) & (r < 10.5)
     assert mid.sum() > 50
     # to marching cubes' float32 and the 1e-4-step nudge of exact zeros (push_off_zero)
-    np.testing.assert_allclose(V[mid, 2], 2.0, atol=1e-4)
-    assert np.all(V[r < 6.5, 2] < 2.0 - 1e-3) and np.all(V[(r > 11.5) & (V[:, 2] < 4.0), 2] > 2.0 + 1e-3)
+    np.testing.assert_allclose(V[mid, 2], 1.0, atol=1e-4)
+    assert np.all(V[r < 6.5, 2] < 1.0 - 1e-3)
+    assert np.all(V[(r > 11.5) & (V[:, 2] < 2.0), 2] > 1.0 + 1e-3)
 
 
 @pytest.mark.parametrize("name, worst, crease", [("y_tube_dz4.tif", 1.9, 1.0),
