@@ -303,3 +303,31 @@ def test_a_broken_pool_warns_and_the_loft_goes_on(volumes):
     with pytest.warns(loft.WorkersWarning, match="__main__"):
         V2, F2, s2 = loft._loft_rounds(stack, pool=_Broken(), **opts)
     assert np.array_equal(V1, V2) and np.array_equal(F1, F2) and s2.problems == []
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_blob_stacks_loft_to_valid_surfaces(seed):
+    """Thresholded smoothed noise (many objects, holes, branches and specks on every slice),
+    2 to 8 mm slices, anisotropic pixels: each b-morph path gives a closed, manifold,
+    outward surface with no self-intersection through every contour vertex (100 such
+    stacks passed in a longer run; mc-smooth folded on 4 of 26)."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(1000 + seed)
+    nz, ny, nx = int(rng.integers(2, 7)), int(rng.integers(15, 45)), int(rng.integers(15, 45))
+    sig = float(rng.uniform(1.0, 4.0))
+    f = ndimage.gaussian_filter(rng.standard_normal((3 * nz, ny, nx)), (0.6 * sig, sig, sig))[::3]
+    lab = (f > np.quantile(f, rng.uniform(0.5, 0.85))).astype(np.uint8)
+    spacing = (float(rng.choice([2.0, 4.0, 6.5, 8.0])), float(rng.uniform(0.5, 1.2)),
+               float(rng.uniform(0.5, 1.2)))
+    vol = Volume.from_array(lab, spacing=spacing)
+    stack = stack_contours(vol, 1)
+    assert stack.n_contours > 2
+    for method in ("circular", "linear", "parabolic"):
+        mesh = reconstruct(vol, label=1, method=method)
+        assert "loft_failed" not in mesh.info, mesh.info.get("loft_failed")
+        check = check_mesh(mesh.vertices, mesh.faces)
+        assert check.ok, (seed, method, check.problems())
+        assert mesh.volume > 0
+        d = points_on_mesh(contour_points(stack), mesh.vertices, mesh.faces)
+        assert d.max() <= 1e-9, (seed, method, d.max())
