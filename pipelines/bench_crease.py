@@ -24,10 +24,7 @@ angles measured (:func:`slicerecon.metrics.crease_figures`).  Three figures per 
 Two reference rows loft exact contours (no pixels, no smoothing): circles of a sphere of
 radius 20 mm at 4 mm slices, and the sections of the tilted ellipsoid's true surface at
 the slices of ``ellipsoid_dz4.tif``, so that what the data add can be told from what the
-method and the shape do.  A third moves the circular loft of those sections onto the true
-surface, each vertex horizontally (:func:`onto_truth`), keeping its triangles: what the
-triangulation gives on the true surface, so that what the shape does can be told from
-what the loft does.
+method and the shape do.
 
     python pipelines/bench_crease.py            # writes docs/crease.md
 
@@ -102,41 +99,6 @@ def ellipsoid_sections(file="ellipsoid_dz4.tif") -> StackContours:
     return StackContours(1, zs, slices, pixel.spacing)
 
 
-def onto_truth(V, F, file="ellipsoid_dz4.tif"):
-    """``V`` moved horizontally onto the true surface of a shipped shape, the connectivity
-    kept: each vertex along the horizontal part of its normal (both ways, the nearest hit
-    of the true mesh), so every vertex keeps its height and the slice edges stay on their
-    planes.  Vertices whose normal is within about 3 degrees of vertical (the caps' tops)
-    stay where they are.  What the loft's triangulation gives on the true surface itself."""
-    import trimesh
-    from trimesh.ray.ray_triangle import RayMeshIntersector
-
-    from slicerecon.synthetic import make_shape
-
-    entry = next(e for e in json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
-                 if e["file"] == file)
-    truth = trimesh.Trimesh(*make_shape(entry["shape"], **entry["params"]).truth_mesh())
-    d = trimesh.Trimesh(V, F, process=False).vertex_normals.copy()
-    d[:, 2] = 0.0
-    n = np.linalg.norm(d, axis=1)
-    move = n > 0.05
-    d = d[move] / n[move, None]
-    W = np.array(V, dtype=float)
-    best = np.full(int(move.sum()), np.inf)
-    shift = np.zeros((int(move.sum()), 3))
-    ray = RayMeshIntersector(truth)
-    for sign in (1.0, -1.0):
-        loc, idx, _ = ray.intersects_location(W[move], sign * d, multiple_hits=True)
-        dist = np.linalg.norm(loc - W[move][idx], axis=1)
-        order = np.argsort(dist)[::-1]  # nearest last, so it wins the assignment below
-        for i, l, t in zip(idx[order], loc[order], dist[order]):
-            if t < best[i]:
-                best[i], shift[i] = t, l - W[move][i]
-    hit = np.isfinite(best)
-    W[np.flatnonzero(move)[hit]] += shift[hit]
-    return W
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="+", default=list(LOFTS))
@@ -160,15 +122,6 @@ def main(argv=None) -> int:
         z = np.asarray(stack.z)[stack.nonempty()]
         for m in args.methods:
             V, F, summary = loft_stack(stack, method=m)
-            if file == "sections" and m == "circular":
-                # the same triangulation on the true surface: what the mesh alone gives
-                d = crease_figures(onto_truth(V, F), F, z)
-                name_t = "the circular loft of those sections, moved onto the true surface (reference)"
-                rows.append({"case": name_t, "file": "onto truth", "method": m, "crease": d["crease"],
-                             "vs_rows": d["vs_rows"], "rows_over_others": d["rows_over_others"],
-                             "worst_slice": d["worst_slice"], "treatments": summary.line(),
-                             "closed": True})
-                print(f"{name_t:45s} {m:9s} crease {d['crease']:5.2f}  vs rows {d['vs_rows']:5.2f}", flush=True)
             d = crease_figures(V, F, z)
             c, vr, ro, ws = d["crease"], d["vs_rows"], d["rows_over_others"], d["worst_slice"]
             ok = check_mesh(V, F, self_intersections=False).ok

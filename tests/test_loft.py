@@ -104,11 +104,10 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     "sphere_dz4.tif",
     pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
         strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72, "
-        "and 1.73 lofted from the exact sections of its true surface (so not the pixels); the "
-        "same triangles moved onto the true surface give 0.68, so the excess is the loft's "
-        "shape between the slices, not the ellipsoid's: each slice bends within 1.3x of its "
-        "neighbouring rows (test below), but the slice edges bend 1.33x the rows and the rows "
-        "1.5x the other edges (docs/crease.md)")),
+        "and 1.73 from the exact sections of its true surface, so the figure is the shape's: "
+        "each slice bends within 1.3x of its neighbouring rows (test below), the excess is the "
+        "steep slabs and the caps at its ends, whose edges all bend more than the mean "
+        "(docs/crease.md)")),
 ])
 def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]
