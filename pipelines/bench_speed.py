@@ -139,7 +139,9 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
             try:
                 sub = crop(vol, box)
                 t1 = time.perf_counter()
-                mesh = reconstruct(sub, label=lab, method=method)
+                # mc-smooth as the viewers show it: the smoothing alone, not checked
+                opts = {"check": False} if method == "mc-smooth" else {}
+                mesh = reconstruct(sub, label=lab, method=method, **opts)
                 t2 = time.perf_counter()
                 write_mesh(mesh.vertices, mesh.faces, Path(tmp) / f"label{lab}.{fmt}")
                 t3 = time.perf_counter()

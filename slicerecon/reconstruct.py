@@ -192,12 +192,21 @@ def _mc(volume, label):
 
 @register("mc-smooth", kind="volumetric",
           summary="marching cubes then windowed-sinc smoothing (20 iterations, pass band 0.01)")
-def _mc_smooth(volume, label, *, iterations: int = 20, pass_band: float = 0.01):
-    from .volumetric import marching_cubes_mesh, smooth_windowed_sinc
+def _mc_smooth(volume, label, *, iterations: int = 20, pass_band: float = 0.01,
+               check: bool = True):
+    """``check``: where the smoothing folded the surface onto itself (noisy masks), put the
+    vertices around the crossing faces back (:func:`volumetric.unfold_smoothing`); False
+    gives the smoothing alone, as the viewers show it."""
+    from .volumetric import marching_cubes_mesh, smooth_windowed_sinc, unfold_smoothing
 
-    V, F = marching_cubes_mesh(volume.mask(label), volume.spacing)
-    V, F = smooth_windowed_sinc(V, F, iterations=iterations, pass_band=pass_band)
-    return _frame(V, volume), F
+    V0, F = marching_cubes_mesh(volume.mask(label), volume.spacing)
+    V, F = smooth_windowed_sinc(V0, F, iterations=iterations, pass_band=pass_band)
+    extra = {}
+    if check:
+        V, restored = unfold_smoothing(V0, V, F)
+        if restored:
+            extra["unsmoothed_vertices"] = restored
+    return _frame(V, volume), F, extra
 
 
 @register("sbi", kind="volumetric",

@@ -17,7 +17,8 @@ from .mesh import signed_volume, flip_faces
 from .tolerances import FINE_GRID_REL
 
 __all__ = ["fine_steps", "push_off_zero", "marching_cubes_mesh", "label_bbox",
-           "smooth_windowed_sinc", "shape_based_interpolation", "drop_cancelling_faces"]
+           "smooth_windowed_sinc", "unfold_smoothing", "shape_based_interpolation",
+           "drop_cancelling_faces"]
 
 
 def fine_steps(dz: float, fine_dz: float) -> int:
@@ -216,6 +217,55 @@ def smooth_windowed_sinc(V: np.ndarray, F: np.ndarray, *, iterations: int = 20,
                              non_manifold_smoothing=True, boundary_smoothing=False,
                              feature_smoothing=False)
     return np.asarray(out.points, dtype=float), F
+
+
+#: Rings of neighbours around the self-intersecting faces of a smoothed mesh that
+#: :func:`unfold_smoothing` moves back to their unsmoothed places, tried in turn.
+_UNFOLD_RINGS = (1, 2, 4, 8)
+
+
+def unfold_smoothing(V_raw: np.ndarray, V_smooth: np.ndarray, F: np.ndarray):
+    """Undo a smoothing where it folded the surface onto itself.
+
+    Windowed-sinc smoothing moves each vertex by a filter of its neighbourhood and checks
+    nothing; on noisy masks (thin walls, pinched necks) it can push one sheet of the
+    surface through another.  The vertices of the faces that cross another face
+    (:func:`slicerecon.metrics.self_intersecting_faces`) and their neighbours within
+    ``_UNFOLD_RINGS`` rings go back to their places in ``V_raw`` (same connectivity), the
+    ring widened until no face crosses another; the rest of the mesh keeps its smoothing.
+    ``V_raw`` itself is the last resort.
+
+    Returns
+    -------
+    V : (n, 3) float
+        The vertices, ``V_smooth`` itself when nothing crosses.
+    n_restored : int
+        How many vertices went back (0: none).
+    """
+    from scipy import sparse
+
+    from .metrics import self_intersecting_faces
+
+    bad = self_intersecting_faces(V_smooth, F)
+    if bad.size == 0:
+        return V_smooth, 0
+    n = len(V_smooth)
+    rows = np.repeat(np.arange(len(F)), 3)
+    incidence = sparse.csr_matrix((np.ones(rows.size), (rows, F.ravel())), shape=(len(F), n))
+    adjacency = (incidence.T @ incidence).tocsr()  # vertices that share a face
+    V = V_smooth
+    for rings in _UNFOLD_RINGS:
+        region = np.zeros(n, dtype=bool)
+        region[F[bad].ravel()] = True
+        for _ in range(rings):
+            region |= (adjacency @ region.astype(np.float64)) > 0
+        V = np.array(V_smooth, dtype=float)
+        V[region] = V_raw[region]
+        more = self_intersecting_faces(V, F)
+        if more.size == 0:
+            return V, int(region.sum())
+        bad = np.union1d(bad, more)
+    return np.array(V_raw, dtype=float), n
 
 
 def shape_based_interpolation(mask: np.ndarray, spacing, *, dz_out: float | None = None):

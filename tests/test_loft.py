@@ -104,7 +104,7 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     "sphere_dz4.tif",
     pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
         strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72, "
-        "and 1.73 from the exact sections of its true surface, so the figure is the shape's: "
+        "and 1.73 lofted from the exact sections of its true surface, so it is not the pixels': "
         "each slice bends within 1.3x of its neighbouring rows (test below), the excess is the "
         "steep slabs and the caps at its ends, whose edges all bend more than the mean "
         "(docs/crease.md)")),

@@ -163,3 +163,50 @@ def test_sbi_stays_closed_where_the_blend_is_exactly_zero_on_grid_nodes():
         V, F = shape_based_interpolation(m, (1.5, 1.0, 1.0))[:2]
         check = check_mesh(V, F, self_intersections=False)
         assert check.ok, (trial, check.problems())
+
+
+def _noise_stack(seed):
+    """Thresholded smoothed noise, as in the loft's robustness sweep (docs/methods.md)."""
+    from scipy import ndimage
+
+    from slicerecon.volume import Volume
+
+    rng = np.random.default_rng(seed)
+    nz, ny, nx = int(rng.integers(2, 12)), int(rng.integers(15, 110)), int(rng.integers(15, 110))
+    sig = float(rng.uniform(0.8, 5.0))
+    f = ndimage.gaussian_filter(rng.standard_normal((3 * nz, ny, nx)), (0.6 * sig, sig, sig))[::3]
+    lab = (f > np.quantile(f, rng.uniform(0.5, 0.85))).astype(np.uint8)
+    spacing = (float(rng.choice([2.0, 4.0, 6.5, 8.0])), float(rng.uniform(0.4, 1.2)),
+               float(rng.uniform(0.4, 1.2)))
+    return Volume.from_array(lab, spacing=spacing)
+
+
+@pytest.mark.parametrize("seed", [301, 318])
+def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(seed):
+    """On these noisy stacks windowed-sinc smoothing pushes one sheet through another (4
+    and 8 crossing faces); mc-smooth then moves the vertices around the crossing faces
+    back to their marching-cubes places, and only those: a valid surface, smoothed
+    everywhere else."""
+    from slicerecon.metrics import check_mesh, self_intersecting_faces
+    from slicerecon.reconstruct import reconstruct
+
+    vol = _noise_stack(seed)
+    raw = reconstruct(vol, label=1, method="mc")
+    folded = reconstruct(vol, label=1, method="mc-smooth", check=False)
+    assert self_intersecting_faces(folded.vertices, folded.faces).size > 0
+    fixed = reconstruct(vol, label=1, method="mc-smooth")
+    assert check_mesh(fixed.vertices, fixed.faces).ok
+    np.testing.assert_array_equal(fixed.faces, folded.faces)
+    moved = np.any(fixed.vertices != folded.vertices, axis=1)
+    assert 0 < moved.sum() == fixed.info["unsmoothed_vertices"] < 0.02 * len(moved)
+    np.testing.assert_array_equal(fixed.vertices[moved], raw.vertices[moved])
+
+
+def test_unfold_smoothing_leaves_a_clean_mesh_alone():
+    from slicerecon.volumetric import unfold_smoothing
+
+    m = _sphere_mask(10, (1.0, 1.0, 1.0), (26, 26, 26), (12.5, 12.5, 12.5))
+    V, F = marching_cubes_mesh(m, (1.0, 1.0, 1.0))
+    Vs, _ = smooth_windowed_sinc(V, F)
+    out, n = unfold_smoothing(V, Vs, F)
+    assert out is Vs and n == 0
