@@ -222,14 +222,15 @@ def compare(records: list[dict], methods: list[str]) -> list[dict]:
         else:
             limit = 1.0 if dz >= TARGET_STRICT_FROM else TARGET_SLACK
             strict = dz >= TARGET_STRICT_FROM
-            ok = all((row[f"ratio_{q}"] < limit) if strict else (row[f"ratio_{q}"] <= limit)
-                     for q in ("mean", "hd95"))
+            passes = {q: (row[f"ratio_{q}"] < limit) if strict else (row[f"ratio_{q}"] <= limit)
+                      for q in ("mean", "hd95")}
+            ok = all(passes.values())
             row["meets"] = bool(ok and ref.get("status") == "ok")
             # a tie for the lowest HD95 where no surface within half a slice spacing of the
             # data can be lower (the circular b-morph is at the band's floor)
-            mean_ok = (row["ratio_mean"] < limit) if strict else (row["ratio_mean"] <= limit)
             row["tie_at_floor"] = bool(
-                not row["meets"] and mean_ok and ref.get("status") == "ok" and floor is not None
+                not row["meets"] and passes["mean"] and ref.get("status") == "ok"
+                and floor is not None
                 and row["ratio_hd95"] <= 1.0 and ref["hd95"] <= floor * (1 + 1e-9) + 1e-12)
             if ok and ref.get("status") != "ok":
                 row["reason"] = f"{REFERENCE} mesh: {ref.get('status')}"
@@ -241,13 +242,14 @@ def compare(records: list[dict], methods: list[str]) -> list[dict]:
 
 def summarise(comparison: list[dict]) -> dict:
     rated = [c for c in comparison if c["meets"] is not None]
-    by_case: dict[str, bool] = {}
-    for c in rated:
-        by_case[c["case"]] = by_case.get(c["case"], True) and c["meets"]
-    with_ties: dict[str, bool] = {}
-    for c in rated:
-        with_ties[c["case"]] = with_ties.get(c["case"], True) and bool(
-            c["meets"] or c.get("tie_at_floor"))
+    def every_pair(verdict) -> dict[str, bool]:  # case -> whether all its pairs pass
+        out: dict[str, bool] = {}
+        for c in rated:
+            out[c["case"]] = out.get(c["case"], True) and bool(verdict(c))
+        return out
+
+    by_case = every_pair(lambda c: c["meets"])
+    with_ties = every_pair(lambda c: c["meets"] or c.get("tie_at_floor"))
     return {"pairs_rated": len(rated), "pairs_meeting": sum(bool(c["meets"]) for c in rated),
             "cases_rated": len(by_case), "cases_meeting": sum(by_case.values()),
             "cases_failing": [k for k, v in by_case.items() if not v],

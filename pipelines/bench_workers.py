@@ -4,11 +4,12 @@
 the default method and for ``mc-smooth`` (the reference), each with ``--workers 1`` and
 ``--workers N`` (default 2, the cores of the machines this project runs on), every run in
 a fresh process; then the same for a few large labels alone (``--label L``, default the
-skeleton and the stomach), where the workers share one label's pieces.  It prints the wall time of each run, the speed-up from the workers, the
-ratio of the default method to the reference with the same workers, and whether the files
-are the same, byte for byte, whatever the number of workers.  Peak memory is the largest
-resident set of any one process of the run (the CLI or one of its workers); with workers
-the machine holds about that much per worker.
+skeleton and the stomach), where the workers share one label's pieces.  It prints the wall
+time of each run, the speed-up from the workers, the ratio of the default method to the
+reference with the same workers, and whether the files are the same, byte for byte,
+whatever the number of workers.  Peak memory is the largest resident set of any one
+process of the run (the CLI or one of its workers); with workers the machine holds about
+that much per worker.
 
     python pipelines/bench_workers.py                 # writes docs/workers.md
     python pipelines/bench_workers.py --workers 4 --out /tmp/workers.md

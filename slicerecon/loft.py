@@ -17,8 +17,9 @@ each group gets one treatment:
     distances, each clipped to plus or minus two slice spacings (``LEVEL_SET_CLIP``), so
     that a region present on one slice only changes sides half-way up the slab wherever it
     is farther than that from both contours, extracted by marching cubes strictly inside
-    the slab and joined to the contours' own vertices by a strip one frame high.  It handles any change of topology
-    and stays closed and manifold; it is not C1 at the slices.
+    the slab and joined to the contours' own vertices by a strip one frame high.  It
+    handles any change of topology and stays closed and manifold; it is not C1 at the
+    slices.
 ``cap``
     Where an object or a hole starts or ends (``1-0``, ``0-1``, and every contour of the
     first and last slice): the region closes within ``cap_height`` (default half the slice

@@ -1210,6 +1210,23 @@ def _sample_surface(V: np.ndarray, F: np.ndarray, n: int, seed: int) -> np.ndarr
     return a + u[:, None] * (b - a) + v[:, None] * (c - a)
 
 
+def _check_sampling(density, max_samples) -> None:
+    """The sampling options of :func:`surface_distance` and :func:`band_floor`."""
+    if not (np.isfinite(density) and density > 0):
+        raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
+    if int(max_samples) < 1:
+        raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
+
+
+def _area_samples(V, F, name: str, *, density: float, max_samples: int, seed: int):
+    """``(points, area)``: ``ceil(density * area)`` points (at most ``max_samples``) uniform
+    by area on a validated mesh (:func:`_sample_surface`, seeded); zero area raises."""
+    A = area(V, F)
+    if not A > 0:
+        raise MeshError(f"{name} has zero area; cannot sample it")
+    return _sample_surface(V, F, int(min(max_samples, max(1, np.ceil(density * A)))), seed), A
+
+
 def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples: int = 1_000_000,
                      seed: int = 0, include_vertices: bool = True) -> dict:
     """Distances between a surface ``(V, F)`` and a ground-truth surface, and the volume error.
@@ -1293,18 +1310,11 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
     """
     V, F = as_mesh(V, F, name="mesh")
     V_true, F_true = as_mesh(V_true, F_true, name="true mesh")
-    if not (np.isfinite(density) and density > 0):
-        raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
-    if int(max_samples) < 1:
-        raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
-    A, A_true = area(V, F), area(V_true, F_true)
-    for a_, nm in ((A, "mesh"), (A_true, "true mesh")):
-        if not a_ > 0:
-            raise MeshError(f"{nm} has zero area; cannot sample it")
-    n_s = int(min(max_samples, max(1, np.ceil(density * A))))
-    n_t = int(min(max_samples, max(1, np.ceil(density * A_true))))
-    S = _sample_surface(V, F, n_s, seed)
-    T = _sample_surface(V_true, F_true, n_t, seed)
+    _check_sampling(density, max_samples)
+    sampling = dict(density=density, max_samples=max_samples, seed=seed)
+    S, A = _area_samples(V, F, "mesh", **sampling)
+    T, A_true = _area_samples(V_true, F_true, "true mesh", **sampling)
+    n_s, n_t = len(S), len(T)
 
     d_st = points_on_mesh(np.concatenate([S, V]) if include_vertices else S, V_true, F_true)
     d_ts = points_on_mesh(np.concatenate([T, V_true]) if include_vertices else T, V, F)
@@ -1386,15 +1396,10 @@ def band_floor(V_true, F_true, lo: float, hi: float, *, normal=(0.0, 0.0, 1.0),
         raise SliceReconError(f"normal must be a finite non-zero 3-vector; got {normal!r}")
     if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
         raise SliceReconError(f"the band must have finite lo <= hi; got {lo!r}, {hi!r}")
-    if not (np.isfinite(density) and density > 0):
-        raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
-    if int(max_samples) < 1:
-        raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
-    A_true = area(V_true, F_true)
-    if not A_true > 0:
-        raise MeshError("true mesh has zero area; cannot sample it")
-    n_t = int(min(max_samples, max(1, np.ceil(density * A_true))))
-    h = _sample_surface(V_true, F_true, n_t, seed) @ (n / np.linalg.norm(n))
+    _check_sampling(density, max_samples)
+    T, _ = _area_samples(V_true, F_true, "true mesh", density=density, max_samples=max_samples,
+                         seed=seed)
+    h = T @ (n / np.linalg.norm(n))
     d = np.maximum(0.0, np.maximum(lo - h, h - hi))
     return {"hd95_floor": float(np.percentile(d, 95)), "max_floor": float(d.max()),
             "outside": float(np.mean(d > 0))}

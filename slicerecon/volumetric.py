@@ -253,7 +253,6 @@ def unfold_smoothing(V_raw: np.ndarray, V_smooth: np.ndarray, F: np.ndarray):
     rows = np.repeat(np.arange(len(F)), 3)
     incidence = sparse.csr_matrix((np.ones(rows.size), (rows, F.ravel())), shape=(len(F), n))
     adjacency = (incidence.T @ incidence).tocsr()  # vertices that share a face
-    V = V_smooth
     for rings in _UNFOLD_RINGS:
         region = np.zeros(n, dtype=bool)
         region[F[bad].ravel()] = True

@@ -306,21 +306,13 @@ def test_a_broken_pool_warns_and_the_loft_goes_on(volumes):
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_random_blob_stacks_loft_to_valid_surfaces(seed):
+def test_random_blob_stacks_loft_to_valid_surfaces(seed, noise_stack):
     """Thresholded smoothed noise (many objects, holes, branches and specks on every slice),
     2 to 8 mm slices, anisotropic pixels: each b-morph path gives a closed, manifold,
     outward surface with no self-intersection through every contour vertex (100 such
     stacks passed in a longer run; mc-smooth folded on 4 of 26)."""
-    from scipy import ndimage
-
-    rng = np.random.default_rng(1000 + seed)
-    nz, ny, nx = int(rng.integers(2, 7)), int(rng.integers(15, 45)), int(rng.integers(15, 45))
-    sig = float(rng.uniform(1.0, 4.0))
-    f = ndimage.gaussian_filter(rng.standard_normal((3 * nz, ny, nx)), (0.6 * sig, sig, sig))[::3]
-    lab = (f > np.quantile(f, rng.uniform(0.5, 0.85))).astype(np.uint8)
-    spacing = (float(rng.choice([2.0, 4.0, 6.5, 8.0])), float(rng.uniform(0.5, 1.2)),
-               float(rng.uniform(0.5, 1.2)))
-    vol = Volume.from_array(lab, spacing=spacing)
+    vol = noise_stack(1000 + seed, slices=(2, 7), side=(15, 45), sigma=(1.0, 4.0),
+                      pixel=(0.5, 1.2))
     stack = stack_contours(vol, 1)
     assert stack.n_contours > 2
     for method in ("circular", "linear", "parabolic"):

@@ -165,24 +165,8 @@ def test_sbi_stays_closed_where_the_blend_is_exactly_zero_on_grid_nodes():
         assert check.ok, (trial, check.problems())
 
 
-def _noise_stack(seed):
-    """Thresholded smoothed noise, as in the loft's robustness sweep (docs/methods.md)."""
-    from scipy import ndimage
-
-    from slicerecon.volume import Volume
-
-    rng = np.random.default_rng(seed)
-    nz, ny, nx = int(rng.integers(2, 12)), int(rng.integers(15, 110)), int(rng.integers(15, 110))
-    sig = float(rng.uniform(0.8, 5.0))
-    f = ndimage.gaussian_filter(rng.standard_normal((3 * nz, ny, nx)), (0.6 * sig, sig, sig))[::3]
-    lab = (f > np.quantile(f, rng.uniform(0.5, 0.85))).astype(np.uint8)
-    spacing = (float(rng.choice([2.0, 4.0, 6.5, 8.0])), float(rng.uniform(0.4, 1.2)),
-               float(rng.uniform(0.4, 1.2)))
-    return Volume.from_array(lab, spacing=spacing)
-
-
 @pytest.mark.parametrize("seed", [301, 318])
-def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(seed):
+def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(seed, noise_stack):
     """On these noisy stacks windowed-sinc smoothing pushes one sheet through another (4
     and 8 crossing faces); mc-smooth then moves the vertices around the crossing faces
     back to their marching-cubes places, and only those: a valid surface, smoothed
@@ -190,7 +174,7 @@ def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(see
     from slicerecon.metrics import check_mesh, self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
 
-    vol = _noise_stack(seed)
+    vol = noise_stack(seed)  # as in the loft's robustness sweep (docs/methods.md)
     raw = reconstruct(vol, label=1, method="mc")
     folded = reconstruct(vol, label=1, method="mc-smooth", check=False)
     assert self_intersecting_faces(folded.vertices, folded.faces).size > 0
