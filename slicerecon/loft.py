@@ -998,10 +998,10 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         misoriented, degenerate or self-intersecting faces) and re-make each piece that
         holds a problem another way, then check again, for up to ``max_rounds`` rounds: a
         circular or parabolic b-morph slab is made straight (the linear b-morph of the same
-        lacing), then shape-based; a baseline slab goes shape-based; a shape-based slab or
-        an eroded cap moves one rung down its grid ladder, and a shape-based one then takes
-        its first and last levels near the contours; a smooth cap becomes eroded, an
-        eroded cap that has no rung left becomes flat; a piece at the end of its ladder
+        lacing), then shape-based; a baseline slab goes shape-based; a shape-based slab
+        takes its first and last levels near the contours, then moves one rung down its
+        grid ladder; a smooth cap becomes eroded, then moves one rung down its grid ladder,
+        then becomes flat; a piece at the end of its ladder
         hands its slice gap to one shape-based slab of every loop on both slices.
         ``summary.repairs`` counts what was changed and ``summary.problems`` lists what is
         left (empty when the surface passes).
@@ -1086,16 +1086,16 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
             return V, F, summary
         # after the first round only the pieces that moved can cross anything new
         signature = _piece_signatures(V, F, owner, keys)
-        candidates = moved_faces = None
+        moved_faces = None
         if previous is not None:
             # the pieces that moved, and those that held a problem last round (one that could
-            # not be changed still crosses what it crossed); the rest was checked clean
+            # not be changed still crosses what it crossed); the rest was checked clean, so
+            # only pairs with a face of these can cross
             moved = [i for i, key in enumerate(keys)
                      if previous.get(key) != signature[key] or key in was_bad]
-            candidates = _faces_near(V, F, owner, moved)
             moved_faces = np.isin(owner, moved) | (owner < 0)
         previous = signature
-        check = dict(boundary=cap != "none", candidates=candidates, moved=moved_faces)
+        check = dict(boundary=cap != "none", changed=moved_faces, moved=moved_faces)
         try:
             bad = problem_faces(V, F, **check, pool=pool)
         except BrokenExecutor as exc:  # the same test in this process
@@ -1371,9 +1371,10 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False, timed=frozenset
     The ladder of a piece: a curved b-morph slab is made straight (the linear b-morph of the
     same lacing); then, if a level-set piece next to it gave its contour a speed (``timed``:
     the slab leaves that contour at the mean of both sides' secants), it is timed by its own
-    secant there instead; then it goes shape-based.  A level-set piece moves down its grid
-    ladder, then a shape-based one takes its first and last levels near the contours
-    (``near`` of :func:`_shape_based_slab`); a smooth cap becomes eroded, then flat.  A piece
+    secant there instead; then it goes shape-based.  A shape-based piece takes its first and
+    last levels near the contours (``near`` of :func:`_shape_based_slab`), then moves down
+    its grid ladder (the costlier rung: a grid half as fine has four times the faces); a
+    smooth cap becomes eroded, then moves down its grid ladder, then becomes flat.  A piece
     at the end of its ladder hands its whole slice gap to one shape-based slab of every loop
     on both slices (any nesting and any change of topology between them; the regions that
     end there close inside it), which moves down its own grid ladder in turn.  ``curved``:
@@ -1420,11 +1421,14 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False, timed=frozenset
                 overrides.shape.add(key[1:])
             changed = True
         elif kind == "group":
-            if not finer(key) and not nearer(key):
+            # near rings first: they keep the piece's grid, a finer grid makes up to 16
+            # times its faces (on the frog's stomach upsampled 2x in-plane, one group went
+            # from 39 000 faces to 286 000 and crossed its neighbours more, not less)
+            if not nearer(key) and not finer(key):
                 whole_gap(key[1])
         elif kind == "gap":
-            if not finer(key):
-                nearer(key)
+            if not nearer(key):
+                finer(key)
         elif kind == "cap" and cap != "none":
             mode = overrides.cap.get(key, cap)
             if mode == "smooth":
@@ -1444,33 +1448,6 @@ def _piece_signatures(V, F, owner, keys) -> dict:
     bounds = np.searchsorted(owner[order], np.arange(len(keys) + 1))
     corners = V[F[order]]
     return {key: hash(corners[bounds[i]:bounds[i + 1]].tobytes()) for i, key in enumerate(keys)}
-
-
-def _faces_near(V, F, owner, pieces) -> np.ndarray:
-    """``(m,)`` bool: the faces of ``pieces`` and every face whose box meets one of theirs."""
-    near = np.isin(owner, pieces)
-    if not near.any():
-        return near
-    corners = V[F]
-    lo, hi = corners.min(axis=1), corners.max(axis=1)
-    # each piece's box, from the faces sorted by owner
-    order = np.argsort(owner, kind="stable")
-    starts = np.searchsorted(owner[order], pieces, side="left")
-    ends = np.searchsorted(owner[order], pieces, side="right")
-    # faces sorted by their lowest z: those that can reach [a_z, b_z] form one run
-    zorder = np.argsort(lo[:, 2], kind="stable")
-    zlo = lo[zorder, 2]
-    reach = float((hi[:, 2] - lo[:, 2]).max())
-    for s0, s1 in zip(starts, ends):
-        if s1 <= s0:
-            continue
-        mine = order[s0:s1]
-        a, b = lo[mine].min(axis=0), hi[mine].max(axis=0)
-        run = zorder[np.searchsorted(zlo, a[2] - reach, side="left"):
-                     np.searchsorted(zlo, b[2], side="right")]
-        hit = np.all((hi[run] >= a) & (lo[run] <= b), axis=1)
-        near[run[hit]] = True
-    return near
 
 
 def _escalate_failed(key, overrides, *, cap, n_slices) -> bool:

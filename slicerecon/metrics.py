@@ -691,17 +691,48 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     return _self_intersecting_in_boxes(V, F, pool=pool)
 
 
-def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None) -> np.ndarray:
+def _face_boxes(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(m, 3)`` lower and upper corners of each face's bounding box."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+
+
+def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
+                                changed=None) -> np.ndarray:
     """:func:`self_intersecting_faces` on validated arrays, the faces cut into boxes of about
     ``_SI_CHUNK`` faces; each box is passed with only the vertices it uses.  ``pool``: an
     executor (``concurrent.futures``) that tests the boxes, a few at a time, in its
-    workers; the same faces either way."""
+    workers; the same faces either way.
+
+    ``changed`` (``(m,)`` bool), when given, limits the test to the pairs of faces of which
+    at least one is changed: only the boxes that hold a changed face are tested, each with
+    its changed faces and the faces whose bounding box meets their common box (a pair
+    whose boxes meet shares a box of :func:`_box_chunks`, and the unchanged face of such a
+    pair meets its changed face's box).  Faces that cross only unchanged faces are not
+    reported; the caller knows there are none.
+    """
+    if changed is not None:
+        changed = np.asarray(changed, dtype=bool)
+        if not changed.any():
+            return np.zeros(0, dtype=np.int64)
     if len(F) <= _SI_CHUNK:
         parts = [np.arange(len(F))]
+        if changed is not None:
+            lo, hi = _face_boxes(V, F)
     else:
-        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-        parts = _box_chunks(np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c),
-                            _SI_CHUNK)
+        lo, hi = _face_boxes(V, F)
+        parts = _box_chunks(lo, hi, _SI_CHUNK)
+    if changed is not None:
+        kept = []
+        for ids in parts:
+            mine = changed[ids]
+            if not mine.any():
+                continue
+            a, b = lo[ids[mine]].min(axis=0), hi[ids[mine]].max(axis=0)
+            meets = np.all((hi[ids] >= a) & (lo[ids] <= b), axis=1)
+            if meets.sum() > 1:
+                kept.append(ids[meets])
+        parts = kept
     hit = np.zeros(len(F), dtype=bool)
     boxes = []
     for ids in parts:
@@ -728,7 +759,7 @@ def _self_intersecting_boxes(boxes) -> list:
 
 
 def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
-                  pool=None) -> np.ndarray:
+                  changed=None, pool=None) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
 
     A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
@@ -741,6 +772,11 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     ``candidates`` (``(m,)`` bool), when given, limits the self-intersection test to those
     faces among themselves: the caller knows that no two other faces cross (they were
     tested before and have not moved) and includes every face that may meet a moved one.
+
+    ``changed`` (``(m,)`` bool), when given instead, limits the self-intersection test to
+    the pairs of faces of which at least one is changed: the caller knows that no two
+    unchanged faces cross.  It finds the faces that a test of ``candidates`` holding every
+    face whose box meets a changed one finds, with less to test.
 
     ``moved`` (``(m,)`` bool), when given, limits the local tests (edges, vertices, faces)
     to the faces that share a vertex with a moved face: the caller knows that the rest of
@@ -788,7 +824,11 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     else:
         bad = degenerate
         bad[star[bad_s]] = True
-    if candidates is None:
+    if candidates is not None and changed is not None:
+        raise ValueError("problem_faces: give candidates or changed, not both")
+    if changed is not None:
+        bad[_self_intersecting_in_boxes(V, F, pool=pool, changed=changed)] = True
+    elif candidates is None:
         bad[self_intersecting_faces(V, F, pool=pool)] = True
     else:
         idx = np.flatnonzero(np.asarray(candidates, dtype=bool))

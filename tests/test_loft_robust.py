@@ -122,17 +122,18 @@ def test_escalation_ladder_of_each_piece():
     slab, group, cap, gap = ("slab", 3, 0, 1), ("group", 4, (0,), (0, 1)), ("cap", 6, 2, True), ("gap", 1)
     assert _escalate([slab, group, cap, gap], ov, cap="smooth", n_slices=8)
     assert ov.shape == {(3, 0, 1)}                       # a slab goes shape-based
-    assert ov.skip == {group: 1, gap: 1}                 # level-set pieces: a finer grid
+    assert ov.near == {group, gap} and not ov.skip       # shape-based: rings near the contours
     assert ov.cap == {cap: "eroded"}                     # a smooth cap is eroded
     assert _escalate([group, cap], ov, cap="smooth", n_slices=8)
-    assert ov.near == {group}                            # then rings near the contours
-    assert ov.skip[cap] == 1                             # the eroded cap on a finer grid
+    assert ov.skip == {group: 1, cap: 1}                 # then a finer grid, the cap's too
     assert _escalate([group], ov, cap="smooth", n_slices=8)
     assert ov.gap == {4}                                 # the group's gap is lofted whole
     assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov.cap[cap] == "flat"
     assert _escalate([cap], ov, cap="smooth", n_slices=8) and ov.gap == {4, 6}  # top cap
-    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: finer once
-    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # and its rings near
+    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # a whole gap: near rings
+    assert _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)   # and a finer grid once
+    assert ov.skip[("gap", 4)] == 1 and ("gap", 4) in ov.near
+    assert not _escalate([("gap", 4)], ov, cap="smooth", n_slices=8)  # nothing left
     assert _escalate([gap], ov, cap="smooth", n_slices=8) and gap in ov.near
     # nothing left to change: the caller stops
     assert not _escalate([gap, ("gap", 4), slab], ov, cap="smooth", n_slices=8)
@@ -274,8 +275,8 @@ def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
     # a whole gap that cannot be meshed is given up, and never handed out again
     assert _escalate_failed(("gap", 2), ov, cap="smooth", n_slices=8) and ov.gap == set()
     assert not _escalate_failed(group, ov, cap="smooth", n_slices=8)
-    ov.skip[group] = 1
-    assert _escalate([group], ov, cap="smooth", n_slices=8) and ov.near == {group}
+    ov.near.add(group)
+    assert _escalate([group], ov, cap="smooth", n_slices=8) and ov.skip == {group: 1}
     assert not _escalate([group], ov, cap="smooth", n_slices=8) and ov.gap == set()
 
 
@@ -394,15 +395,17 @@ def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_go
 
     group = ("group", 20, (1,), (1,))
     ov = _Overrides()
+    # near rings first (the same grid), then the finer grid (up to 16 times the faces)
     assert _escalate([group], ov, cap="smooth", n_slices=40)
-    assert ov.skip == {group: 1} and not ov.near and ov.gap == set()
+    assert ov.near == {group} and not ov.skip and ov.gap == set()
     assert _escalate([group], ov, cap="smooth", n_slices=40)
-    assert ov.near == {group} and ov.gap == set()
+    assert ov.skip == {group: 1} and ov.gap == set()
     assert _escalate([group], ov, cap="smooth", n_slices=40) and ov.gap == {20}
-    # the whole gap: a finer grid, then near rings, then nothing left
+    # the whole gap: near rings, then a finer grid, then nothing left
     gap = ("gap", 20)
-    assert _escalate([gap], ov, cap="smooth", n_slices=40) and ov.skip[gap] == 1
     assert _escalate([gap], ov, cap="smooth", n_slices=40) and gap in ov.near
+    assert gap not in ov.skip
+    assert _escalate([gap], ov, cap="smooth", n_slices=40) and ov.skip[gap] == 1
     assert not _escalate([gap], ov, cap="smooth", n_slices=40)
 
 

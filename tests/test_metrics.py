@@ -1049,43 +1049,47 @@ def test_problem_faces_on_candidates_agree_with_the_full_test():
     full = M.problem_faces(V, F)
     nA, nB = len(A[1]), len(B[1])
     owner = np.repeat([0, 1, 2], [nA, nB, len(C[1])])
-    from slicerecon.loft import _faces_near
-
-    near = _faces_near(V, F, owner, [1])
-    assert near[nA:nA + nB].all() and not near[nA + nB:].any()
+    near = owner < 2  # every face whose box meets the second sphere's
     np.testing.assert_array_equal(M.problem_faces(V, F, candidates=near), full)
     # the test is limited to the candidates: leave out the first sphere and nothing crosses
     only_b = owner == 1
     got = M.problem_faces(V, F, candidates=only_b)
     assert not got.any() and full.any()
+    # changed faces: the pairs with a face of the second sphere, the same faces
+    np.testing.assert_array_equal(M.problem_faces(V, F, changed=only_b, moved=only_b), full)
+    # a change far from the crossing: the crossing of two unchanged spheres is not sought
+    assert not M.problem_faces(V, F, changed=owner == 2, moved=owner == 2).any()
+    with pytest.raises(ValueError, match="not both"):
+        M.problem_faces(V, F, candidates=near, changed=only_b)
 
 
+@pytest.mark.parametrize("chunk", [40, 300, 100000])
 @pytest.mark.parametrize("seed", range(4))
-def test_faces_near_holds_every_face_whose_box_meets_a_moved_one(seed):
-    """The loft's candidates for the self-intersection test after a repair: every face whose
-    box meets the box of a face of the moved pieces (by brute force over all pairs) is in,
-    and so are the moved faces; a piece far from them is out."""
-    from slicerecon.loft import _faces_near
-
+def test_changed_faces_find_every_crossing_of_a_changed_face(seed, chunk, monkeypatch):
+    """The repair rounds' self-intersection test: unchanged spheres that do not cross one
+    another, changed ones anywhere among them (crossing them, each other, or nothing).  The
+    test of the pairs with a changed face finds exactly the faces the full test finds, cut
+    into boxes of 40 or 300 faces or in one piece, and a changed sphere far from the rest
+    adds nothing."""
+    monkeypatch.setattr(M, "_SI_CHUNK", chunk)
     rng = np.random.default_rng(seed)
-    parts = [icosphere(float(rng.uniform(0.5, 1.5)), int(rng.integers(1, 3)),
-                       tuple(rng.uniform(-1.5, 1.5, 3))) for _ in range(4)]
-    parts.append(icosphere(1.0, 2, (20.0, 0.0, 0.0)))  # far from everything
-    V, F = parts[0]
-    for q in parts[1:]:
-        V, F = merge((V, F), q)
+    parts = [icosphere(1.0, 2, (3.0 * i, 0.0, 0.0)) for i in range(4)]  # 1 mm apart
+    changed = [False] * 4
+    for _ in range(3):
+        parts.append(icosphere(float(rng.uniform(0.4, 1.2)), 2,
+                               (float(rng.uniform(-1, 10)), *rng.uniform(-1, 1, 2))))
+        changed.append(True)
+    parts.append(icosphere(0.5, 1, (40.0, 0.0, 0.0)))
+    changed.append(True)
+    V, F = merge(*parts)
     owner = np.repeat(np.arange(len(parts)), [len(q[1]) for q in parts])
-    moved = [int(rng.integers(0, 4))]
-    near = _faces_near(V, F, owner, moved)
-    c = V[F]
-    lo, hi = c.min(axis=1), c.max(axis=1)
-    mine = owner == moved[0]
-    meets = np.zeros(len(F), dtype=bool)
-    for f in np.flatnonzero(mine):
-        meets |= np.all((hi >= lo[f]) & (lo <= hi[f]), axis=1)
-    assert near[meets].all() and near[mine].all()
-    assert not near[owner == len(parts) - 1].any()
-    assert near.sum() < len(F)
+    mask = np.asarray(changed)[owner]
+    full = M._self_intersecting(V, F)
+    assert full.size and np.isin(np.flatnonzero(~mask), full).any()  # unchanged faces cross
+    got = M._self_intersecting_in_boxes(V, F, changed=mask)
+    np.testing.assert_array_equal(got, full)
+    assert not np.isin(np.flatnonzero(owner == len(parts) - 1), got).any()
+    assert M._self_intersecting_in_boxes(V, F, changed=np.zeros(len(F), bool)).size == 0
 
 
 # ---------------------------------------------------------------- the edge table
