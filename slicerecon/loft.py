@@ -1327,13 +1327,19 @@ def _risky_in_float32(V, F) -> np.ndarray:
     longest edge) is under ``_FLOAT32_RISK_STEPS`` float32 steps, the only faces whose
     verdicts rounding to float32 can change (a face that thin can flip or flatten, and
     then cross or coincide with its neighbours)."""
-    from .metrics import face_areas
-
     V = np.asarray(V, dtype=np.float64)
     step = float(np.spacing(np.float32(np.abs(V).max())))
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    longest = np.sqrt(np.einsum("fkj,fkj->fk", e, e).max(axis=1))
-    thin = 2.0 * face_areas(V, F) <= _FLOAT32_RISK_STEPS * step * longest
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    u, v, w = b - a, c - b, c - a
+
+    def sq(d):
+        return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+
+    longest = np.sqrt(np.maximum(np.maximum(sq(u), sq(v)), sq(w)))
+    cross = np.column_stack([u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1],
+                             u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
+                             u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]])
+    thin = np.sqrt(sq(cross)) <= _FLOAT32_RISK_STEPS * step * longest  # twice the area
     if not thin.any():
         return thin
     at = np.zeros(len(V), dtype=bool)

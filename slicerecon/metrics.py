@@ -562,10 +562,15 @@ def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m,)`` bool: faces of area at most ``DEGENERATE_AREA_REL`` times the squared mean
     edge length of ``F`` (each face's three edges counted)."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    ab, ca = b - a, a - c
-    fa = 0.5 * _row_norm(np.cross(ab, -ca))  # as _face_cross: (b - a) x (c - a)
-    # half-edge 3 f + k is V[F[f, k + 1]] - V[F[f, k]]: the same differences, in that order
-    mean_edge = float(_row_norm(np.stack([ab, c - b, ca], axis=1)).mean())
+    u, w = b - a, c - a
+    # (b - a) x (c - a) as _face_cross, by components (np.cross copies its operands)
+    cx = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    cy = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    cz = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    fa = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz)
+    # the three edges of every face, each edge's length summed once per face side
+    total = float(_row_norm(u).sum() + _row_norm(c - b).sum() + _row_norm(w).sum())
+    mean_edge = total / (3 * len(F)) if len(F) else 0.0
     return fa <= DEGENERATE_AREA_REL * mean_edge**2
 
 
@@ -599,6 +604,42 @@ def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None)
 _SI_CHUNK = 6000
 
 
+def _box_blocks(lo: np.ndarray, hi: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(block, face)`` pairs: every block of :func:`_box_chunks`' grid that each face's
+    box reaches (one pair per face and block, the first block of every face first), and
+    the number of blocks of the grid."""
+    m = len(lo)
+    eps = 1e-6 * max(-float(lo.min()), float(hi.max()), 1.0)
+    origin = lo.min(axis=0) - eps
+    ext = hi.max(axis=0) + eps - origin
+    # the faces' mean box size stands for their size; about `target` of them per block face
+    d = hi - lo
+    size = float(np.mean(np.maximum(np.maximum(d[:, 0], d[:, 1]), d[:, 2])))
+    side = max(size * np.sqrt(target), float(ext.max()) / 64, 1e-300)
+    dims = np.maximum(np.ceil(ext / side).astype(np.int64), 1)
+    # any map of a coordinate to its block that never decreases keeps the guarantee (the
+    # point two boxes share falls in both ranges); the products are >= 0, so astype floors
+    r = 1.0 / side
+    b0 = np.clip(((lo - (origin + eps)) * r).astype(np.int64), 0, dims - 1)
+    b1 = np.clip(((hi - (origin - eps)) * r).astype(np.int64), 0, dims - 1)
+    blk = (b0[:, 0] * dims[1] + b0[:, 1]) * dims[2] + b0[:, 2]
+    multi = np.flatnonzero((b1[:, 0] != b0[:, 0]) | (b1[:, 1] != b0[:, 1]) | (b1[:, 2] != b0[:, 2]))
+    n_blocks = int(dims.prod())
+    if not multi.size:
+        return blk, np.arange(m), n_blocks
+    # the faces that reach into more than one block: the k-th block of a face's range,
+    # k in [1, reps), decoded in the mixed radix of the range's sides
+    span = b1[multi] - b0[multi] + 1
+    reps = span.prod(axis=1)
+    row = np.repeat(np.arange(len(multi)), reps - 1)
+    k = np.arange(len(row)) - np.repeat(np.cumsum(reps - 1) - (reps - 1), reps - 1) + 1
+    sp = span[row]
+    c = np.stack([k // (sp[:, 2] * sp[:, 1]), (k // sp[:, 2]) % sp[:, 1], k % sp[:, 2]], axis=1)
+    c += b0[multi][row]
+    return (np.concatenate([blk, (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]]),
+            np.concatenate([np.arange(m), multi[row]]), n_blocks)
+
+
 def _box_chunks(lo: np.ndarray, hi: np.ndarray, target: int) -> list[np.ndarray]:
     """Sets of faces such that any two faces whose bounding boxes meet share a set.
 
@@ -610,35 +651,28 @@ def _box_chunks(lo: np.ndarray, hi: np.ndarray, target: int) -> list[np.ndarray]
     is in increasing face order; empty blocks give no set.
     """
     m = len(lo)
-    eps = 1e-6 * max(-float(lo.min()), float(hi.max()), 1.0)
-    origin = lo.min(axis=0) - eps
-    ext = hi.max(axis=0) + eps - origin
-    # the faces' mean box size stands for their size; about `target` of them per block face
-    size = float(np.mean(np.max(hi - lo, axis=1)))
-    side = max(size * np.sqrt(target), float(ext.max()) / 64, 1e-300)
-    dims = np.maximum(np.ceil(ext / side).astype(np.int64), 1)
-    b0 = np.clip(((lo - eps - origin) // side).astype(np.int64), 0, dims - 1)
-    b1 = np.clip(((hi + eps - origin) // side).astype(np.int64), 0, dims - 1)
-    blk = (b0[:, 0] * dims[1] + b0[:, 1]) * dims[2] + b0[:, 2]
-    multi = np.flatnonzero(np.any(b1 != b0, axis=1))
-    if multi.size:
-        # the faces that reach into more than one block: the k-th block of a face's range,
-        # k in [1, reps), decoded in the mixed radix of the range's sides
-        span = b1[multi] - b0[multi] + 1
-        reps = span.prod(axis=1)
-        row = np.repeat(np.arange(len(multi)), reps - 1)
-        k = np.arange(len(row)) - np.repeat(np.cumsum(reps - 1) - (reps - 1), reps - 1) + 1
-        sp = span[row]
-        c = np.stack([k // (sp[:, 2] * sp[:, 1]), (k // sp[:, 2]) % sp[:, 1], k % sp[:, 2]], axis=1)
-        c += b0[multi][row]
-        blk = np.concatenate([blk, (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]])
-        face = np.concatenate([np.arange(m), multi[row]])
-    else:
-        face = np.arange(m)
+    blk, face, _ = _box_blocks(lo, hi, target)
     key = np.sort(blk * m + face)  # by block, then by face
     blk, face = key // m, key % m
     cuts = np.flatnonzero(blk[1:] != blk[:-1]) + 1
     return np.split(face, cuts)
+
+
+#: Faces per block of the grid that picks the faces near the changed ones
+#: (:func:`_near_changed`): smaller blocks than the boxes tested, so fewer faces are kept.
+_NEAR_BLOCK = 256
+
+
+def _near_changed(lo: np.ndarray, hi: np.ndarray, changed: np.ndarray,
+                  target: int = _NEAR_BLOCK) -> np.ndarray:
+    """``(m,)`` bool: the faces in a block of :func:`_box_blocks`' grid that a changed face
+    reaches (so every face whose box meets a changed face's box, and more)."""
+    blk, face, n_blocks = _box_blocks(lo, hi, target)
+    touched = np.zeros(n_blocks, dtype=bool)
+    touched[blk[changed[face]]] = True
+    near = np.zeros(len(lo), dtype=bool)
+    near[face[touched[blk]]] = True
+    return near
 
 
 def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -705,34 +739,39 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
     workers; the same faces either way.
 
     ``changed`` (``(m,)`` bool), when given, limits the test to the pairs of faces of which
-    at least one is changed: only the boxes that hold a changed face are tested, each with
-    its changed faces and the faces whose bounding box meets their common box (a pair
-    whose boxes meet shares a box of :func:`_box_chunks`, and the unchanged face of such a
-    pair meets its changed face's box).  Faces that cross only unchanged faces are not
-    reported; the caller knows there are none.
+    at least one is changed.  Of a large mesh only the faces in the blocks of
+    :func:`_box_blocks`' grid that a changed face reaches are kept (a pair whose boxes meet
+    shares a block); those are cut into boxes, and only the boxes that hold a changed face
+    are tested, each with its changed faces and the faces whose bounding box meets their
+    common box (the unchanged face of a pair meets its changed face's box).  Faces that
+    cross only unchanged faces are not reported; the caller knows there are none.
     """
-    if changed is not None:
+    if changed is None:
+        if len(F) <= _SI_CHUNK:
+            parts = [np.arange(len(F))]
+        else:
+            parts = _box_chunks(*_face_boxes(V, F), _SI_CHUNK)
+    else:
         changed = np.asarray(changed, dtype=bool)
         if not changed.any():
             return np.zeros(0, dtype=np.int64)
-    if len(F) <= _SI_CHUNK:
-        parts = [np.arange(len(F))]
-        if changed is not None:
-            lo, hi = _face_boxes(V, F)
-    else:
         lo, hi = _face_boxes(V, F)
-        parts = _box_chunks(lo, hi, _SI_CHUNK)
-    if changed is not None:
-        kept = []
-        for ids in parts:
+        at = np.arange(len(F))
+        if len(F) > _SI_CHUNK:
+            # first only the faces in the blocks the changed ones reach (a pair whose boxes
+            # meet shares such a block), then the boxes of those faces alone
+            at = np.flatnonzero(_near_changed(lo, hi, changed))
+            lo, hi, changed = lo[at], hi[at], changed[at]
+        local = [np.arange(len(at))] if len(at) <= _SI_CHUNK else _box_chunks(lo, hi, _SI_CHUNK)
+        parts = []
+        for ids in local:
             mine = changed[ids]
             if not mine.any():
                 continue
             a, b = lo[ids[mine]].min(axis=0), hi[ids[mine]].max(axis=0)
             meets = np.all((hi[ids] >= a) & (lo[ids] <= b), axis=1)
             if meets.sum() > 1:
-                kept.append(ids[meets])
-        parts = kept
+                parts.append(at[ids[meets]])
     hit = np.zeros(len(F), dtype=bool)
     boxes = []
     for ids in parts:

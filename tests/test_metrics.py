@@ -1161,6 +1161,40 @@ def test_box_chunks_put_every_pair_of_meeting_boxes_together(seed, target):
     assert not np.any(meet & ~together)
 
 
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), target=st.integers(1, 40))
+def test_faces_near_changed_ones_hold_every_box_that_meets_a_changed_box(seed, target):
+    """Brute force over random boxes as above, some changed: every box that meets a changed
+    box (touching counts) is kept, and so is every changed box."""
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 120))
+    lo = rng.uniform(-5, 5, (m, 3)) * rng.choice([1.0, 1e-3, 1e3])
+    scale = float(np.abs(lo).max()) + 1.0
+    hi = lo + rng.uniform(0, 1, (m, 3)) ** 3 * scale / 3
+    flat = rng.random(m) < 0.2
+    lo[flat, 2] = hi[flat, 2] = lo[0, 2]
+    changed = rng.random(m) < rng.uniform(0, 0.3)
+    near = M._near_changed(lo, hi, changed, target)
+    meet = np.all((lo[:, None, :] <= hi[None, :, :]) & (hi[:, None, :] >= lo[None, :, :]), axis=2)
+    assert near[changed].all()
+    assert near[meet[:, changed].any(axis=1)].all()
+
+
+def test_faces_near_changed_ones_hold_a_long_box_met_at_its_far_end():
+    """Small boxes along a line and one long box over them all: a changed small box at the
+    far end keeps the long one (met there, many blocks from where it starts), not the
+    small boxes far away."""
+    x = np.arange(200, dtype=float)
+    lo = np.column_stack([x, np.zeros(200), np.zeros(200)])
+    hi = lo + 0.5
+    lo = np.vstack([lo, [[0.0, 0.2, 0.2]]])
+    hi = np.vstack([hi, [[199.5, 0.3, 0.3]]])
+    changed = np.zeros(201, dtype=bool)
+    changed[199] = True
+    near = M._near_changed(lo, hi, changed, 4)
+    assert near[199] and near[200] and not near[:150].any()
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     """A mesh cut into boxes of a few dozen faces selects exactly the faces that one
