@@ -777,7 +777,23 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
     for ids in parts:
         used, sub = np.unique(F[ids], return_inverse=True)
         boxes.append((ids, V[used], sub.reshape(-1, 3)))
-    if pool is None or len(boxes) < 2:
+    threads = 1
+    if pool is None and len(boxes) > 2:
+        from .workers import thread_count
+
+        threads = min(thread_count(), len(boxes) - 1)
+    if threads > 1:
+        # pymeshlab's test runs outside Python's lock: the boxes in threads, the first in
+        # this one (pymeshlab loads its plugins once, on first use)
+        ids, Vb, Fb = boxes[0]
+        hit[ids[_self_intersecting(Vb, Fb)]] = True
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads) as ex:
+            sels = list(ex.map(lambda box: _self_intersecting(box[1], box[2]), boxes[1:]))
+        for (ids, _, _), sel in zip(boxes[1:], sels):
+            hit[ids[sel]] = True
+    elif pool is None or len(boxes) < 2:
         for ids, Vb, Fb in boxes:
             hit[ids[_self_intersecting(Vb, Fb)]] = True
     else:

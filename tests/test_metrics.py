@@ -1220,6 +1220,40 @@ def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     np.testing.assert_array_equal(M.self_intersecting_faces(Vs, Fs), whole)
 
 
+@pytest.mark.parametrize("threads", ["1", "2", "5"])
+def test_self_intersections_in_threads_equal_one_call(threads, monkeypatch):
+    """The boxes of a large mesh tested in 1, 2 or 5 threads (pymeshlab runs outside
+    Python's lock): the faces that one call on the whole mesh selects, and so do the
+    pairs with a changed face."""
+    A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.3, 0.2, 0))
+    V, F = merge(A, B, icosphere(0.7, 3, (0.5, 1.0, 0.3)))
+    whole = M._self_intersecting(*M.as_mesh(V, F))
+    assert whole.size > 100
+    monkeypatch.setattr(M, "_SI_CHUNK", 60)
+    monkeypatch.setenv("SLICERECON_THREADS", threads)
+    np.testing.assert_array_equal(M.self_intersecting_faces(V, F), whole)
+    changed = np.zeros(len(F), dtype=bool)
+    changed[len(A[1]):] = True  # the first sphere crosses only changed ones
+    np.testing.assert_array_equal(M._self_intersecting_in_boxes(V, F, changed=changed), whole)
+
+
+def test_thread_count_follows_the_environment_and_is_one_in_a_worker(monkeypatch):
+    from slicerecon import workers
+    from slicerecon.errors import SliceReconError
+
+    monkeypatch.delenv("SLICERECON_THREADS", raising=False)
+    assert workers.thread_count() == workers.check_count(0) >= 1
+    monkeypatch.setenv("SLICERECON_THREADS", "3")
+    assert workers.thread_count() == 3
+    for bad in ("0", "-2", "two", "1.5"):
+        monkeypatch.setenv("SLICERECON_THREADS", bad)
+        with pytest.raises(SliceReconError, match="SLICERECON_THREADS must be a whole number"):
+            workers.thread_count()
+    monkeypatch.delenv("SLICERECON_THREADS")
+    monkeypatch.setattr(workers, "_IN_WORKER", True)  # as ignore_interrupts marks a worker
+    assert workers.thread_count() == 1
+
+
 def _fans_by_the_graph_of_all_corners(F, eid, edges):
     """Reference: a node per (edge, endpoint), each corner joining its two edges' nodes at its
     vertex; a vertex with more than one component among its nodes has more than one fan."""
