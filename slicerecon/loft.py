@@ -1001,8 +1001,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         lacing), then shape-based; a baseline slab goes shape-based; a shape-based slab
         takes its first and last levels near the contours, then moves one rung down its
         grid ladder; a smooth cap becomes eroded, then moves one rung down its grid ladder,
-        then becomes flat; a piece at the end of its ladder
-        hands its slice gap to one shape-based slab of every loop on both slices.
+        then becomes flat; a piece at the end of its ladder hands its slice gap to one
+        shape-based slab of every loop on both slices.
         ``summary.repairs`` counts what was changed and ``summary.problems`` lists what is
         left (empty when the surface passes).
     max_rounds : int

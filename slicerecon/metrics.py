@@ -852,6 +852,8 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     >>> problem_faces(V, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 3, 2]]).tolist()
     [True, True, True, True]
     """
+    if candidates is not None and changed is not None:
+        raise ValueError("problem_faces: give candidates or changed, not both")
     V, F = as_mesh(V, F)
     n = V.shape[0]
     if moved is None:
@@ -879,8 +881,6 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     else:
         bad = degenerate
         bad[star[bad_s]] = True
-    if candidates is not None and changed is not None:
-        raise ValueError("problem_faces: give candidates or changed, not both")
     if changed is not None:
         bad[_self_intersecting_in_boxes(V, F, pool=pool, changed=changed)] = True
     elif candidates is None:
