@@ -399,6 +399,22 @@ def _interp_cyclic(s, s_vertices, values, period):
     return np.interp(s, s_vertices, values, period=period)
 
 
+#: Two pairs of a slab closer than this many float32 steps (at the slab's largest
+#: coordinate) at both ends are one: written to PLY or STL, which hold float32, their rows'
+#: vertices would round onto each other (on the frog's skeleton upsampled 2x in-plane, the
+#: one-way maps' pairs 1e-5 mm apart made needles whose repairs took three more rounds).
+_SAME_PAIR_STEPS = 16.0
+
+
+def _same_pair_tol(P, Q, z0, z1) -> float:
+    """The distance (mm) at or under which two pairs of a slab between ``P`` at ``z0`` and
+    ``Q`` at ``z1`` count as one: ``_SAME_PAIR_STEPS`` float32 steps at the largest
+    coordinate, or a relative 1e-9 of ``P``'s extent if that is larger."""
+    scale = max(float(np.ptp(P, axis=0).max()), 1e-12)
+    big = max(float(np.abs(P).max()), float(np.abs(Q).max()), abs(float(z0)), abs(float(z1)))
+    return max(1e-9 * scale, _SAME_PAIR_STEPS * float(np.spacing(np.float32(big))))
+
+
 def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames):
     bm, tr = slab.bm, slab.traj
     dz = z1 - z0
@@ -411,10 +427,11 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     frac = np.divide(s, tr.length[:, None], out=np.zeros_like(s), where=tr.length[:, None] > 0)
     xy = tr.at(frac)  # (M, frames-1, 2)
     # pairs that repeat their neighbour (both curves' points the same, as where the one-way
-    # maps meet at a crossing) would give zero-area triangles: keep one of each run
-    scale = max(float(np.ptp(bm.P, axis=0).max()), 1e-12)
-    same = (np.linalg.norm(bm.p - np.roll(bm.p, 1, axis=0), axis=1) <= 1e-9 * scale) & \
-           (np.linalg.norm(bm.q - np.roll(bm.q, 1, axis=0), axis=1) <= 1e-9 * scale)
+    # maps meet at a crossing, or as good as the same once written) would give zero-area
+    # triangles: keep one of each run
+    tol = _same_pair_tol(bm.P, bm.Q, z0, z1)
+    same = (np.linalg.norm(bm.p - np.roll(bm.p, 1, axis=0), axis=1) <= tol) & \
+           (np.linalg.norm(bm.q - np.roll(bm.q, 1, axis=0), axis=1) <= tol)
     keep = ~same
     if not keep.any():
         keep[0] = True
@@ -471,8 +488,8 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
     if np.sign(signed_area(mo.P)) != np.sign(signed_area(P)):
         xy, pts_p, pts_q = xy[:, ::-1], pts_p[::-1], pts_q[::-1]
     # pairs that repeat their neighbour at both ends give zero-area triangles: keep one
-    scale = max(float(np.ptp(P, axis=0).max()), 1e-12)
-    same = np.all(np.linalg.norm(xy - np.roll(xy, 1, axis=1), axis=2) <= 1e-9 * scale, axis=0)
+    tol = _same_pair_tol(P, Q, z0, z1)
+    same = np.all(np.linalg.norm(xy - np.roll(xy, 1, axis=1), axis=2) <= tol, axis=0)
     keep = ~same
     if not keep.any():
         keep[0] = True

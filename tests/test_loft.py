@@ -323,3 +323,49 @@ def test_random_blob_stacks_loft_to_valid_surfaces(seed, noise_stack):
         assert mesh.volume > 0
         d = points_on_mesh(contour_points(stack), mesh.vertices, mesh.faces)
         assert d.max() <= 1e-9, (seed, method, d.max())
+
+
+@pytest.mark.parametrize("steps", [None, 0.0])
+def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
+    """A slab between circles of radius 10 and 12, 400 mm from the origin (float32 steps
+    of 3e-5 mm there), laced radially with one pair repeated 2e-5 mm along both circles, as
+    where the two one-way maps land next to each other's vertices.  By default the two
+    pairs are one: no edge of the slab is shorter than 16 float32 steps.  With a relative
+    1e-9 alone (``steps=0``) the rows hold both pairs: edges 2e-5 mm long, which rounding
+    to float32 collapses."""
+    from types import SimpleNamespace
+
+    from slicerecon import loft
+    from slicerecon.curves import cumulative_length
+    from slicerecon.lofting import MeshBuilder
+
+    if steps is not None:
+        monkeypatch.setattr(loft, "_SAME_PAIR_STEPS", steps)
+    n, centre = 120, np.array([400.0, 400.0])
+    t = 2 * np.pi * np.arange(n) / n
+    ring = np.column_stack([np.cos(t), np.sin(t)])
+    P, Q = centre + 10 * ring, centre + 12 * ring
+    # the pairs: every vertex radially, and vertex 5 again 2e-5 mm further along both
+    tp = np.insert(t, 6, t[5] + 2e-5 / 10)
+    tq = np.insert(t, 6, t[5] + 2e-5 / 12)
+    p = centre + 10 * np.column_stack([np.cos(tp), np.sin(tp)])
+    q = centre + 12 * np.column_stack([np.cos(tq), np.sin(tq)])
+    sP, sQ = cumulative_length(P, closed=True), cumulative_length(Q, closed=True)
+    s_p = np.interp(tp, np.append(t, 2 * np.pi), sP)
+    s_q = np.interp(tq, np.append(t, 2 * np.pi), sQ)
+    bm = SimpleNamespace(P=P, Q=Q, p=p, q=q, s_p=s_p, s_q=s_q)
+    traj = SimpleNamespace(length=np.linalg.norm(q - p, axis=1),
+                           at=lambda f: p[:, None] + f[..., None] * (q - p)[:, None])
+    b = MeshBuilder()
+    lo = b.add(np.column_stack([P, np.zeros(n)]))
+    up = b.add(np.column_stack([Q, np.full(n, 4.0)]))
+    loft._bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
+                           np.zeros(n), np.zeros(n), 8)
+    V, F = np.vstack(b._V), np.vstack(b._F)
+    e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
+    tol = loft._same_pair_tol(P, Q, 0.0, 4.0)
+    if steps is None:
+        assert tol == pytest.approx(16 * 2.0**-15)  # 16 steps of float32 at 256-512 mm
+        assert e.min() > 0.1 and len(F) == 2 * n * 8
+    else:
+        assert e.min() < 3e-5 and len(F) == 2 * (n + 1) * 8 - 2
