@@ -435,9 +435,37 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, xy[keep].transpose(1, 0, 2), z0 + u * dz,
+    _rows_mesh(builder, _part_close(xy[keep].transpose(1, 0, 2), tol), z0 + u * dz,
                ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
                ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep])
+
+
+def _part_close(xy, tol):
+    """The rows ``xy (R, k, 2)`` with each two neighbours of a row closer than ``tol`` moved
+    apart along the row, each by half the shortfall, to ``tol`` (two trajectories that pass
+    that close at one row, their ends further apart: written as float32 they would meet).
+    A copy when anything moves."""
+    if xy.shape[1] < 3:
+        return xy
+    nxt = np.roll(xy, -1, axis=1)
+    d = np.linalg.norm(nxt - xy, axis=2)
+    close = d < tol
+    if not close.any():
+        return xy
+    xy = xy.copy()
+    # apart along the pair's own direction, or where the two coincide, along the row there
+    # (from the vertex before the pair to the one after it)
+    r, i = np.nonzero(close)
+    k = xy.shape[1]
+    t = nxt[r, i] - xy[r, i]
+    row = xy[r, (i + 2) % k] - xy[r, (i - 1) % k]
+    flat = d[r, i] <= 1e-3 * tol
+    t[flat] = row[flat]
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    push = 0.5 * (tol - d[r, i])[:, None] * t
+    xy[r, i] -= push
+    xy[r, (i + 1) % k] += push
+    return xy
 
 
 def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q):
@@ -493,7 +521,7 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, xy[:, keep], z0 + u * (z1 - z0),
+    _rows_mesh(builder, _part_close(xy[:, keep], tol), z0 + u * (z1 - z0),
                ids_lo, loop_params(P), project_params(pts_p[keep], P),
                ids_up, loop_params(Q), project_params(pts_q[keep], Q))
 

@@ -369,3 +369,29 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
         assert e.min() > 0.1 and len(F) == 2 * n * 8
     else:
         assert e.min() < 3e-5 and len(F) == 2 * (n + 1) * 8 - 2
+
+
+def test_row_vertices_closer_than_the_tolerance_move_apart_along_the_row():
+    """Two trajectories that pass 1e-5 mm apart at one row (their ends further apart): the
+    two vertices of that row move apart along the row, each by half the shortfall, to the
+    tolerance; every other vertex stays, and rows without such a pair are the same array."""
+    from slicerecon.loft import _part_close
+
+    k = 40
+    t = 2 * np.pi * np.arange(k) / k
+    row = 400.0 + 10 * np.column_stack([np.cos(t), np.sin(t)])
+    xy = np.stack([row, row * 1.0])
+    xy[1, 8] = xy[1, 7] + 1e-5 * (xy[1, 9] - xy[1, 7]) / np.linalg.norm(xy[1, 9] - xy[1, 7])
+    tol = 4.9e-4
+    out = _part_close(xy, tol)
+    d = np.linalg.norm(np.roll(out, -1, axis=1) - out, axis=2)
+    assert d.min() == pytest.approx(tol, rel=1e-6)
+    moved = np.linalg.norm(out - xy, axis=2)
+    assert set(zip(*np.nonzero(moved))) == {(1, 7), (1, 8)}
+    assert moved.max() == pytest.approx(0.5 * (tol - 1e-5), rel=1e-6)
+    # two vertices on top of each other move apart along the row
+    xy[1, 8] = xy[1, 7]
+    out = _part_close(xy, tol)
+    assert np.linalg.norm(out[1, 8] - out[1, 7]) == pytest.approx(tol, rel=1e-6)
+    same = xy[:1].copy()
+    assert _part_close(same, tol) is same
