@@ -435,9 +435,9 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, _part_close(xy[keep].transpose(1, 0, 2), tol), z0 + u * dz,
+    _rows_mesh(builder, xy[keep].transpose(1, 0, 2), z0 + u * dz,
                ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
-               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep])
+               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep], tol=tol)
 
 
 def _part_close(xy, tol):
@@ -468,13 +468,15 @@ def _part_close(xy, tol):
     return xy
 
 
-def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q):
+def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, tol):
     """The mesh of one slab from its rows: ``xy (R, k, 2)`` at ``heights (R,)``, quad strips
     between the rows and zipper strips to the contours below and above.
 
     ``t_lo``/``t_up`` are the contours' vertices' arc-length fractions, ``t_p``/``t_q`` the
-    rows' pairs' positions on the lower and the upper contour.
+    rows' pairs' positions on the lower and the upper contour.  Two neighbours of a row
+    closer than ``tol`` (:func:`_same_pair_tol`) move apart to it (:func:`_part_close`).
     """
+    xy = _part_close(xy, tol)
     rows, pts = [], []
     for r in range(len(heights)):
         pts.append(np.column_stack([xy[r], np.full(xy.shape[1], heights[r])]))
@@ -521,9 +523,9 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, _part_close(xy[:, keep], tol), z0 + u * (z1 - z0),
+    _rows_mesh(builder, xy[:, keep], z0 + u * (z1 - z0),
                ids_lo, loop_params(P), project_params(pts_p[keep], P),
-               ids_up, loop_params(Q), project_params(pts_q[keep], Q))
+               ids_up, loop_params(Q), project_params(pts_q[keep], Q), tol=tol)
 
 
 # ------------------------------------------------------------------------------ caps
@@ -1372,19 +1374,15 @@ def _risky_in_float32(V, F) -> np.ndarray:
     longest edge) is under ``_FLOAT32_RISK_STEPS`` float32 steps, the only faces whose
     verdicts rounding to float32 can change (a face that thin can flip or flatten, and
     then cross or coincide with its neighbours)."""
+    from .metrics import _cross_rows, _row_norm
+
     V = np.asarray(V, dtype=np.float64)
     step = float(np.spacing(np.float32(np.abs(V).max())))
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    u, v, w = b - a, c - b, c - a
-
-    def sq(d):
-        return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
-
-    longest = np.sqrt(np.maximum(np.maximum(sq(u), sq(v)), sq(w)))
-    cross = np.column_stack([u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1],
-                             u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
-                             u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]])
-    thin = np.sqrt(sq(cross)) <= _FLOAT32_RISK_STEPS * step * longest  # twice the area
+    u, w = b - a, c - a
+    longest = np.maximum(np.maximum(_row_norm(u), _row_norm(c - b)), _row_norm(w))
+    # twice the area against the longest edge times the steps
+    thin = _row_norm(_cross_rows(u, w)) <= _FLOAT32_RISK_STEPS * step * longest
     if not thin.any():
         return thin
     at = np.zeros(len(V), dtype=bool)

@@ -558,16 +558,20 @@ def _row_norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2).ravel()
 
 
+def _cross_rows(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``np.cross(u, w)`` of two ``(m, 3)`` arrays, by components (``np.cross`` copies its
+    operands, which costs more than the products on a mesh of millions of faces)."""
+    return np.column_stack([u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1],
+                            u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
+                            u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]])
+
+
 def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m,)`` bool: faces of area at most ``DEGENERATE_AREA_REL`` times the squared mean
     edge length of ``F`` (each face's three edges counted)."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     u, w = b - a, c - a
-    # (b - a) x (c - a) as _face_cross, by components (np.cross copies its operands)
-    cx = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
-    cy = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
-    cz = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-    fa = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz)
+    fa = 0.5 * _row_norm(_cross_rows(u, w))  # (b - a) x (c - a), as _face_cross
     # the three edges of every face, each edge's length summed once per face side
     total = float(_row_norm(u).sum() + _row_norm(c - b).sum() + _row_norm(w).sum())
     mean_edge = total / (3 * len(F)) if len(F) else 0.0

@@ -1137,6 +1137,18 @@ def test_edge_table_matches_a_row_unique_reference(seed):
 
 # ---------------------------------------------------------------- self-intersections in boxes
 
+def _random_boxes(rng):
+    """``(lo, hi)`` of 1 to 119 random boxes: sizes from points to a third of the scene, at
+    one of three scales, about a fifth of them flat on a common plane."""
+    m = int(rng.integers(1, 120))
+    lo = rng.uniform(-5, 5, (m, 3)) * rng.choice([1.0, 1e-3, 1e3])
+    scale = float(np.abs(lo).max()) + 1.0
+    hi = lo + rng.uniform(0, 1, (m, 3)) ** 3 * scale / 3
+    flat = rng.random(m) < 0.2
+    lo[flat, 2] = hi[flat, 2] = lo[0, 2]
+    return lo, hi
+
+
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), target=st.integers(1, 40))
 def test_box_chunks_put_every_pair_of_meeting_boxes_together(seed, target):
@@ -1144,12 +1156,8 @@ def test_box_chunks_put_every_pair_of_meeting_boxes_together(seed, target):
     scene, some on a common plane): two boxes that meet (strictly, as pymeshlab's grid
     tests them) share a set; every box is in a set; each set is increasing."""
     rng = np.random.default_rng(seed)
-    m = int(rng.integers(1, 120))
-    lo = rng.uniform(-5, 5, (m, 3)) * rng.choice([1.0, 1e-3, 1e3])
-    scale = float(np.abs(lo).max()) + 1.0
-    hi = lo + rng.uniform(0, 1, (m, 3)) ** 3 * scale / 3
-    flat = rng.random(m) < 0.2
-    lo[flat, 2] = hi[flat, 2] = lo[0, 2]
+    lo, hi = _random_boxes(rng)
+    m = len(lo)
     parts = M._box_chunks(lo, hi, target)
     assert all(np.all(np.diff(p) > 0) for p in parts)
     where = np.zeros((m, len(parts)), dtype=bool)
@@ -1167,12 +1175,8 @@ def test_faces_near_changed_ones_hold_every_box_that_meets_a_changed_box(seed, t
     """Brute force over random boxes as above, some changed: every box that meets a changed
     box (touching counts) is kept, and so is every changed box."""
     rng = np.random.default_rng(seed)
-    m = int(rng.integers(1, 120))
-    lo = rng.uniform(-5, 5, (m, 3)) * rng.choice([1.0, 1e-3, 1e3])
-    scale = float(np.abs(lo).max()) + 1.0
-    hi = lo + rng.uniform(0, 1, (m, 3)) ** 3 * scale / 3
-    flat = rng.random(m) < 0.2
-    lo[flat, 2] = hi[flat, 2] = lo[0, 2]
+    lo, hi = _random_boxes(rng)
+    m = len(lo)
     changed = rng.random(m) < rng.uniform(0, 0.3)
     near = M._near_changed(lo, hi, changed, target)
     meet = np.all((lo[:, None, :] <= hi[None, :, :]) & (hi[:, None, :] >= lo[None, :, :]), axis=2)
