@@ -29,7 +29,7 @@ method and the shape do.
     python pipelines/bench_crease.py            # writes docs/crease.md
 
 This is a benchmark, not a test: nothing here asserts (``tests/test_loft.py`` holds the
-target as a strict expected failure while it is not met).
+target on the sphere and the tilted ellipsoid, and the per-slice bound on both).
 """
 
 from __future__ import annotations

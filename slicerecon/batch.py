@@ -232,8 +232,14 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
             vol = read_volume(file, spacing=spacing)
             mesh = reconstruct(vol, label=int(label), method=method, **options)
         write_mesh(mesh.vertices, mesh.faces, output)
+        # the volume of the file as written (PLY and STL hold float32), as a rerun that
+        # skips the task reads it back: the two summaries agree to the last decimal
+        from .mesh import signed_volume
+        from .meshio import read_mesh
+
         row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,
-                   volume=mesh.volume, name=mesh.info.get("label_name", ""), error="")
+                   volume=signed_volume(*read_mesh(output)),
+                   name=mesh.info.get("label_name", ""), error="")
     except Exception as exc:  # recorded in the summary; the other tasks go on
         row.update(status="failed", error=_one_line(exc))
     row["seconds"] = time.perf_counter() - t0

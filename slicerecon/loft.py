@@ -47,8 +47,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import cumulative_length, signed_area
-from .lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength, loop_params,
-                      outward_normals, project_params, quad_strip, shrink_balls, zipper_strip)
+from .lofting import (MeshBuilder, cap_profile, cap_travel_at_rise, combine_speeds,
+                      hermite_arclength, loop_params, outward_normals, project_params,
+                      quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
 from .pairing import pair_stack
 from .volumetric import push_off_zero
@@ -590,17 +591,45 @@ def _dome_rows(loops, *, height, v_loops, spacing, medial=None):
     tau_max = 0.92
     tau = tau_max * np.arange(1, rows_n + 1) / rows_n
     out = []
-    for lp, (target, inward), v in zip(loops, med, v_loops):
-        reach = np.linalg.norm(target - lp, axis=1)
-        travel, rise = cap_profile(tau, reach, height, np.abs(v) * height)
+    reaches = [np.linalg.norm(target - lp, axis=1) for lp, (target, _) in zip(loops, med)]
+    # one set of heights for every loop of the region: its rows and its lid are level
+    sizes = np.cumsum([len(lp) for lp in loops])[:-1]
+    travels, rise = _level_rows(tau, np.concatenate(reaches), height,
+                                np.concatenate([np.abs(v) for v in v_loops]) * height)
+    for lp, (target, inward), reach, travel in zip(loops, med, reaches,
+                                                   np.split(travels, sizes)):
         # in the plane: the quadratic Bezier that leaves the vertex along its own normal
         # and ends at its target, at parameter travel / reach
         ctrl = lp + inward * (0.5 * reach)[:, None]
         w = np.divide(travel, reach[:, None], out=np.zeros_like(travel), where=reach[:, None] > 0)
         xys = [(1 - w[:, r:r + 1]) ** 2 * lp + 2 * w[:, r:r + 1] * (1 - w[:, r:r + 1]) * ctrl
                + w[:, r:r + 1] ** 2 * target for r in range(rows_n)]
-        out.append((xys, rise[0]))
+        out.append((xys, rise))
     return out
+
+
+def _level_rows(tau, reach, height, lead):
+    """Travel ``(k, r)`` and common heights ``(r,)`` of a dome's horizontal rows.
+
+    Row ``r`` lies at the least of the vertices' :func:`cap_profile` rises at ``tau[r]``, and
+    each vertex's point on it is where its own profile reaches that height
+    (:func:`cap_travel_at_rise`), so every vertex leaves its contour at its own slab's
+    speed.  (With one vertex's heights for all, the others' first rows left at the wrong
+    slope: on the tilted ellipsoid at 4 mm the bottom slice bent 2.7 times its
+    neighbouring rows.)  Being the least, that height is one each profile reaches by
+    ``tau[r]``, so a vertex's points move inward row by row and never pass its own point at
+    ``tau[r]``; rows where every profile has levelled off lie at ``height``, each vertex at
+    its own ``tau[r]`` on its flat run.  A flat run that no row reaches is under the lid.
+    """
+    travel, rise = cap_profile(tau, reach, height, lead)
+    heights = rise.min(axis=0)
+    flat = heights >= height * (1.0 - 1e-12)
+    heights[flat] = height
+    out = travel.copy()
+    climbing = np.flatnonzero(~flat)
+    if len(climbing):
+        out[:, climbing] = cap_travel_at_rise(heights[climbing], reach, height, lead)
+    return out, heights
 
 
 def _rows_nested(loops, rows) -> bool:

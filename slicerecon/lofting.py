@@ -26,6 +26,7 @@ __all__ = [
     "medial_balls",
     "outward_normals",
     "cap_profile",
+    "cap_travel_at_rise",
     "triangulate_lid",
 ]
 
@@ -369,6 +370,65 @@ def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndar
         ``v * height``, clipped to ``[0, reach]``.
     """
     t = np.asarray(tau, dtype=float)[None, :]
+    R, c, H, gx, gy, S, ext, fillet = _fillet_tables(reach, height, lead)
+    total = S + np.maximum(R - ext, 0.0)
+    sarc = t * total
+    # the fillet's tabulated positions at arc-length fraction min(sarc / S, 1)
+    q = np.clip(sarc / S, 0.0, 1.0) * (_FILLET_NODES - 1)
+    travel_f, rise_f = _tabulated(gx, gy, S, q)
+    travel_f = travel_f + np.maximum(sarc - S, 0.0)
+    # where the fillet does not fit: the cubic Bezier through (0, 0), (lead, height) twice
+    # and (reach, height), whose curvature is zero at both ends too
+    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
+    rise_q = H * (1 - (1 - t) ** 3) + 0.0 * R
+    travel = np.where(fillet, travel_f, travel_q)
+    rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
+    return travel, rise
+
+
+def cap_travel_at_rise(rise, reach: np.ndarray, height: float, lead: np.ndarray) -> np.ndarray:
+    """In-plane travel of the :func:`cap_profile` curves where they reach heights ``rise``.
+
+    The inverse that horizontal rows need: a row at one height crosses each vertex's
+    profile where that profile has risen so far, so each vertex keeps its own start
+    direction (the slab's) however its fillet differs from its neighbours'.
+
+    Parameters
+    ----------
+    rise : (r,) float in [0, height)
+        Heights of the rows above the contour (mm).
+    reach, height, lead
+        As :func:`cap_profile`.
+
+    Returns
+    -------
+    (k, r) float
+        The travel of each vertex's profile at each height: on the fillet, or on the cubic
+        Bezier where the fillet does not fit; the profile rises strictly until ``height``,
+        so the travel is unique.
+    """
+    y = np.clip(np.asarray(rise, dtype=float)[None, :], 0.0, None)
+    R, c, H, gx, gy, S, ext, fillet = _fillet_tables(reach, height, lead)
+    yy = np.minimum(y, H)
+    # fillet: the node interval of each vertex's tabulated rise S gy that holds the height
+    target = yy / S                                                  # (k, r) per unit length
+    j = np.empty(target.shape, dtype=np.intp)
+    for r in range(target.shape[1]):  # rows are few; vertices vectorised
+        j[:, r] = (gy < target[:, r:r + 1]).sum(axis=1)
+    j = np.clip(j, 1, _FILLET_NODES - 1)
+    g0, g1 = np.take_along_axis(gy, j - 1, 1), np.take_along_axis(gy, j, 1)
+    w = np.clip(np.divide(target - g0, g1 - g0, out=np.zeros_like(target), where=g1 > g0), 0, 1)
+    travel_f = S * ((1 - w) * np.take_along_axis(gx, j - 1, 1) + w * np.take_along_axis(gx, j, 1))
+    # Bezier: rise = H (1 - (1 - t)^3) inverted
+    t = 1.0 - np.cbrt(np.clip(1.0 - yy / H, 0.0, 1.0))
+    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
+    return np.where(fillet, travel_f, travel_q)
+
+
+def _fillet_tables(reach, height, lead):
+    """The cap profile's fillet per vertex: ``(R, c, H, gx, gy, S, ext, fillet)``: reach and
+    lead as columns, the height, the fillet's tabulated travel and rise per unit length
+    ``(k, _FILLET_NODES)``, its length and travel ``(k, 1)``, and where it fits."""
     R = np.asarray(reach, dtype=float)[:, None]
     c = np.clip(np.asarray(lead, dtype=float)[:, None], 0.0, R)
     H = float(height)
@@ -382,22 +442,15 @@ def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndar
               for g in (np.cos(theta), np.sin(theta)))
     S = H / np.maximum(gy[:, -1:], 1e-300)                      # fillet length
     ext = S * gx[:, -1:]                                       # its travel
-    fillet = ext <= R
-    total = S + np.maximum(R - ext, 0.0)
-    sarc = t * total
-    # the fillet's tabulated positions at arc-length fraction min(sarc / S, 1)
-    q = np.clip(sarc / S, 0.0, 1.0) * (_FILLET_NODES - 1)
+    return R, c, H, gx, gy, S, ext, ext <= R
+
+
+def _tabulated(gx, gy, S, q):
+    """Travel and rise of the tabulated fillets at fractional node positions ``q``."""
     j = np.minimum(np.floor(q).astype(np.intp), _FILLET_NODES - 2)
     w = q - j
-    travel_f = S * ((1 - w) * np.take_along_axis(gx, j, 1) + w * np.take_along_axis(gx, j + 1, 1))
-    rise_f = S * ((1 - w) * np.take_along_axis(gy, j, 1) + w * np.take_along_axis(gy, j + 1, 1))
-    travel_f = travel_f + np.maximum(sarc - S, 0.0)
-    # where the fillet does not fit: the cubic Bezier through (0, 0), (lead, height) twice
-    # and (reach, height), whose curvature is zero at both ends too
-    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
-    rise_q = H * (1 - (1 - t) ** 3) + 0.0 * R
-    travel = np.where(fillet, travel_f, travel_q)
-    rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
+    travel = S * ((1 - w) * np.take_along_axis(gx, j, 1) + w * np.take_along_axis(gx, j + 1, 1))
+    rise = S * ((1 - w) * np.take_along_axis(gy, j, 1) + w * np.take_along_axis(gy, j + 1, 1))
     return travel, rise
 
 

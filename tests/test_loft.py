@@ -100,15 +100,7 @@ def test_cone_is_reproduced_exactly_between_its_slices():
     assert check.ok, check.problems()
 
 
-@pytest.mark.parametrize("name", [
-    "sphere_dz4.tif",
-    pytest.param("ellipsoid_dz4.tif", marks=pytest.mark.xfail(
-        strict=True, reason="target of issue 4 not met on the tilted ellipsoid: measured 1.72, "
-        "and 1.73 lofted from the exact sections of its true surface, so it is not the pixels': "
-        "each slice bends within 1.3x of its neighbouring rows (test below), the excess is the "
-        "steep slabs and the caps at its ends, whose edges all bend more than the mean "
-        "(docs/crease.md)")),
-])
+@pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
 def test_no_crease_at_the_slices(volumes, name):
     vol = volumes[name]
     stack = stack_contours(vol, 1)

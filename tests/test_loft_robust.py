@@ -585,7 +585,9 @@ def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
     t = 2 * np.pi * np.arange(120) / 120
     lp = np.column_stack([10 * np.cos(t), 4 * np.sin(t)]) * (1 + 0.15 * np.sin(2 * t))[:, None]
     reach = np.linalg.norm(_region_medial([lp])[0][0] - lp, axis=1)
-    v = -(reach / 2.0) * (0.5 + 0.5 * np.sin(4 * t))  # inward, up to the reach over the height
+    # inward, 3/4 to all of the reach over the height (the dome's rows at their own heights
+    # per vertex nest at 0 to all of it)
+    v = -(reach / 2.0) * (0.75 + 0.25 * np.sin(4 * t))
     assert not _rows_nested([lp], _dome_rows([lp], height=2.0, v_loops=[v], spacing=1.0))
     made = {}
     for leads in (loft._DOME_LEADS, ()):

@@ -177,6 +177,56 @@ def test_cap_profile_ends_and_tangents():
     assert turn[:5].max() < 0.05 * turn.max() and turn[-5:].max() < 0.05 * turn.max()
 
 
+def test_cap_travel_at_rise_inverts_the_profile():
+    """Where each profile has risen to a height, the inverse gives the travel the profile
+    has there: on fillets, on a flat run, and on the cubic where the fillet does not fit."""
+    from slicerecon.lofting import cap_travel_at_rise
+
+    tau = np.linspace(0, 1, 4001)
+    reach = np.array([2.0, 4.0, 0.3, 6.0])
+    lead = np.array([0.0, 0.5, 0.2, 3.5])
+    travel, rise = cap_profile(tau, reach, 1.5, lead)
+    for i in range(len(reach)):
+        climbing = rise[i] < 1.5 * (1 - 1e-6)  # before the flat run
+        got = cap_travel_at_rise(rise[i, climbing], reach, 1.5, lead)[i]
+        # exact on the cubic; on the fillet, linear between its tabulated nodes
+        np.testing.assert_allclose(got, travel[i, climbing], rtol=0, atol=2e-5 * reach[i])
+    # at the height itself, the end of the climb: the fillet's travel, or the reach
+    end = cap_travel_at_rise(np.array([1.5]), reach, 1.5, lead)[:, 0]
+    first_flat = [int(np.argmax(r >= 1.5 * (1 - 1e-9))) for r in rise]
+    for i in range(len(reach)):
+        assert end[i] == pytest.approx(travel[i, first_flat[i]], abs=2e-3 * reach[i])
+    # the first two level off on a fillet short of their reach; the cubics (too little room
+    # for a fillet, or too fast a start) climb all the way to it
+    assert end[0] < reach[0] and end[1] < reach[1]
+    np.testing.assert_allclose(end[2:], reach[2:])
+
+
+def test_dome_rows_leave_each_vertex_at_its_own_slab_speed():
+    """A dome's rows are horizontal, one height each; every vertex's first row is where its
+    own profile reaches that height, so each leaves its contour at the in-plane speed of
+    the slab on its other side (here ranging 0.2 to 2 per unit rise around the loop).  With
+    one vertex's heights for all, the first row's slope was off by up to 60 % (the crease
+    at the tilted ellipsoid's bottom slice)."""
+    from slicerecon.loft import _dome_rows, _region_medial
+
+    lp = circle(120, 8.0)
+    v = 1.1 + 0.9 * np.cos(np.linspace(0, 2 * np.pi, 120, endpoint=False))
+    height = 2.0
+    (xys, rises), = _dome_rows([lp], height=height, v_loops=[v], spacing=0.25)
+    rises = np.asarray(rises)
+    # rising rows; the last near the height, the lid over what is left of the flat runs
+    assert np.all(np.diff(rises) > 0) and 0.99 * height < rises[-1] <= height
+    # the first row: secant slope in-plane travel / rise, against v (the fillet has no
+    # curvature where it leaves, so the secant over a short first row is the tangent)
+    travel1 = np.linalg.norm(xys[0] - lp, axis=1)
+    np.testing.assert_allclose(travel1 / rises[0], v, rtol=0.03)
+    # rows nest: each row's travel beyond the one before, towards the medial target
+    reach = np.linalg.norm(_region_medial([lp])[0][0] - lp, axis=1)
+    trav = np.stack([np.linalg.norm(xy - lp, axis=1) for xy in xys])
+    assert np.all(np.diff(trav, axis=0) > 0) and np.all(trav[-1] < reach)
+
+
 @pytest.mark.parametrize("facing_up", [True, False])
 @pytest.mark.parametrize("ccw", [True, False])
 def test_lid_orientation_and_area(facing_up, ccw):
