@@ -412,9 +412,11 @@ def cap_travel_at_rise(rise, reach: np.ndarray, height: float, lead: np.ndarray)
     yy = np.minimum(y, H)
     # fillet: the node interval of each vertex's tabulated rise S gy that holds the height
     target = yy / S                                                  # (k, r) per unit length
-    j = np.empty(target.shape, dtype=np.intp)
-    for r in range(target.shape[1]):  # rows are few; vertices vectorised
-        j[:, r] = (gy < target[:, r:r + 1]).sum(axis=1)
+    # one sorted search for all vertices: each vertex's table shifted by its own offset
+    # (its rises per unit length lie in [0, 1], so an offset of 2 per vertex keeps them apart)
+    offset = 2.0 * np.arange(len(gy))[:, None]
+    j = np.searchsorted((gy + offset).ravel(), (target + offset).ravel(), side="left")
+    j = j.reshape(target.shape) - _FILLET_NODES * np.arange(len(gy))[:, None]
     j = np.clip(j, 1, _FILLET_NODES - 1)
     g0, g1 = np.take_along_axis(gy, j - 1, 1), np.take_along_axis(gy, j, 1)
     w = np.clip(np.divide(target - g0, g1 - g0, out=np.zeros_like(target), where=g1 > g0), 0, 1)
