@@ -611,25 +611,26 @@ def _dome_rows(loops, *, height, v_loops, spacing, medial=None):
 def _level_rows(tau, reach, height, lead):
     """Travel ``(k, r)`` and common heights ``(r,)`` of a dome's horizontal rows.
 
-    Row ``r`` lies at the least of the vertices' :func:`cap_profile` rises at ``tau[r]``, and
-    each vertex's point on it is where its own profile reaches that height
+    Row ``r`` lies at the least of the vertices' :func:`cap_profile` rises at ``tau[r]``.  On
+    the first row each vertex's point is where its own profile reaches that height
     (:func:`cap_travel_at_rise`), so every vertex leaves its contour at its own slab's
-    speed.  (With one vertex's heights for all, the others' first rows left at the wrong
-    slope: on the tilted ellipsoid at 4 mm the bottom slice bent 2.7 times its
-    neighbouring rows.)  Being the least, that height is one each profile reaches by
-    ``tau[r]``, so a vertex's points move inward row by row and never pass its own point at
-    ``tau[r]``; rows where every profile has levelled off lie at ``height``, each vertex at
-    its own ``tau[r]`` on its flat run.  A flat run that no row reaches is under the lid.
+    speed; towards the top the point moves, by a smoothstep in the row's parameter, to the
+    vertex's own point at ``tau[r]``, which the last row takes.  (With one vertex's heights
+    for all rows, the others' first rows left at the wrong slope: on the tilted ellipsoid at
+    4 mm the bottom slice bent 2.7 times its neighbouring rows.  With the heights' own
+    points on every row, the rows nearly level under the top jumped to the vertices' flat
+    runs in one nearly flat strip, which folded on the talus at 8 mm.)  Both points move
+    inward row by row, and the height is one each profile reaches by ``tau[r]``, so the
+    rows never pass a vertex's own point at ``tau[r]``.
     """
     travel, rise = cap_profile(tau, reach, height, lead)
     heights = rise.min(axis=0)
     flat = heights >= height * (1.0 - 1e-12)
     heights[flat] = height
-    out = travel.copy()
-    climbing = np.flatnonzero(~flat)
-    if len(climbing):
-        out[:, climbing] = cap_travel_at_rise(heights[climbing], reach, height, lead)
-    return out, heights
+    at_height = cap_travel_at_rise(heights, reach, height, lead)
+    x = (tau - tau[0]) / max(tau[-1] - tau[0], 1e-300)
+    blend = x * x * (3.0 - 2.0 * x)
+    return at_height + (travel - at_height) * blend[None, :], heights
 
 
 def _rows_nested(loops, rows) -> bool:
