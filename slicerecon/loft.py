@@ -603,34 +603,34 @@ def _dome_rows(loops, *, height, v_loops, spacing, medial=None):
         ctrl = lp + inward * (0.5 * reach)[:, None]
         w = np.divide(travel, reach[:, None], out=np.zeros_like(travel), where=reach[:, None] > 0)
         xys = [(1 - w[:, r:r + 1]) ** 2 * lp + 2 * w[:, r:r + 1] * (1 - w[:, r:r + 1]) * ctrl
-               + w[:, r:r + 1] ** 2 * target for r in range(rows_n)]
+               + w[:, r:r + 1] ** 2 * target for r in range(travel.shape[1])]
         out.append((xys, rise))
     return out
 
 
 def _level_rows(tau, reach, height, lead):
-    """Travel ``(k, r)`` and common heights ``(r,)`` of a dome's horizontal rows.
+    """Travel ``(k, r')`` and common heights ``(r',)`` of a dome's horizontal rows, ``r' <= r``.
 
-    Row ``r`` lies at the least of the vertices' :func:`cap_profile` rises at ``tau[r]``.  On
-    the first row each vertex's point is where its own profile reaches that height
+    Row ``r`` lies at the least of the vertices' :func:`cap_profile` rises at ``tau[r]``, and
+    each vertex's point on it is where its own profile reaches that height
     (:func:`cap_travel_at_rise`), so every vertex leaves its contour at its own slab's
-    speed; towards the top the point moves, by a smoothstep in the row's parameter, to the
-    vertex's own point at ``tau[r]``, which the last row takes.  (With one vertex's heights
-    for all rows, the others' first rows left at the wrong slope: on the tilted ellipsoid at
-    4 mm the bottom slice bent 2.7 times its neighbouring rows.  With the heights' own
-    points on every row, the rows nearly level under the top jumped to the vertices' flat
-    runs in one nearly flat strip, which folded on the talus at 8 mm.)  Both points move
-    inward row by row, and the height is one each profile reaches by ``tau[r]``, so the
-    rows never pass a vertex's own point at ``tau[r]``.
+    speed.  (With one vertex's heights for all, the others' first rows left at the wrong
+    slope: on the tilted ellipsoid at 4 mm the bottom slice bent 2.7 times its
+    neighbouring rows.)  Being the least, that height is one each profile reaches by
+    ``tau[r]``, so a vertex's points move inward row by row and never pass its own point at
+    ``tau[r]``, short of the medial axis where rows pinch.  The rows end with the first one
+    at ``height``, through the ends of the fillets; the lid closes the flat runs inside it.
+    (Rows on the flat runs, each vertex at its own ``tau[r]``, jumped there from the rows
+    just below in one nearly flat strip, which folded on the talus at 8 mm.)
     """
     travel, rise = cap_profile(tau, reach, height, lead)
     heights = rise.min(axis=0)
     flat = heights >= height * (1.0 - 1e-12)
-    heights[flat] = height
+    keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
+    heights = heights[:keep]
+    heights[flat[:keep]] = height
     at_height = cap_travel_at_rise(heights, reach, height, lead)
-    x = (tau - tau[0]) / max(tau[-1] - tau[0], 1e-300)
-    blend = x * x * (3.0 - 2.0 * x)
-    return at_height + (travel - at_height) * blend[None, :], heights
+    return np.minimum(at_height, travel[:, :keep]), heights
 
 
 def _rows_nested(loops, rows) -> bool:
@@ -664,6 +664,28 @@ def _rows_nested(loops, rows) -> bool:
         if not prev.buffer(1e-9 * max(1.0, np.sqrt(prev.area))).contains(cur):
             return False
         prev = cur
+    return _strips_unfolded(loops, rows)
+
+
+def _strips_unfolded(loops, rows) -> bool:
+    """Whether every triangle of a dome's strips, as :func:`quad_strip` will split them, turns
+    the loop's way seen from above.  Rows that nest can still have a vertex's path cross its
+    neighbour's between them; where the rows are nearly level (under the top) that strip
+    folds onto itself with no region test seeing it (5 faces on an irregular contour)."""
+    for lp, (xys, rises) in zip(loops, rows):
+        n = len(lp)
+        ids = np.arange(n)
+        lo, z_lo = np.asarray(lp, float), 0.0
+        for xy, z in zip(xys, rises):
+            T = quad_strip(ids, ids + n, np.column_stack([lo, np.full(n, z_lo)]),
+                           np.column_stack([xy, np.full(n, z)]))
+            P = np.vstack([lo, xy])
+            a, b, c = P[T[:, 0]], P[T[:, 1]], P[T[:, 2]]
+            area2 = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                     - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+            if not np.all(area2 > 0):
+                return False
+            lo, z_lo = xy, z
     return True
 
 

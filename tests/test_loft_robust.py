@@ -627,3 +627,37 @@ def test_slivers_that_float32_files_would_break_are_flagged_for_the_check():
     risky = _risky_in_float32(V, F)
     sliver = np.flatnonzero(np.isin(F, [6]).any(axis=1))
     assert risky[sliver].all() and risky.sum() < len(F)
+
+
+def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
+    """An irregular contour left at speeds that vary fivefold around it: the dome's rows nest,
+    but between two rows nearly level under its top one vertex's path crosses its
+    neighbour's, and that strip folds onto itself.  The dome is refused for it (each strip
+    triangle must turn the loop's way seen from above), and the cap it makes instead does
+    not cross itself."""
+    import slicerecon.loft as loft
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.metrics import self_intersecting_faces
+
+    t = 2 * np.pi * np.arange(160) / 160
+    amps = [0.0771, -0.0121, 0.0758, 0.0406, -0.0038]
+    phases = [5.0627, 5.8781, 3.0221, 5.483, 5.1827]
+    r = 10 * (1 + sum(a * np.cos(k * t + p) for k, a, p in zip(range(2, 7), amps, phases)))
+    lp = np.column_stack([r * np.cos(t), 0.6 * r * np.sin(t)])
+    v = -1.112 * (1 + 0.8 * np.sin(5 * t + 4.6059))
+
+    def cap(unfolded_check: bool):
+        if not unfolded_check:
+            monkeypatch.setattr(loft, "_strips_unfolded", lambda loops, rows: True)
+        b = MeshBuilder()
+        ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
+        kind = loft._cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
+                              mode="smooth", spacing=0.5, frames=3)
+        monkeypatch.undo()
+        V, F = b.result()
+        return kind, self_intersecting_faces(V, F).size
+
+    kind, n_si = cap(unfolded_check=False)
+    assert kind == "smooth" and n_si > 0  # the region test alone takes the folded dome
+    kind, n_si = cap(unfolded_check=True)
+    assert n_si == 0

@@ -215,8 +215,11 @@ def test_dome_rows_leave_each_vertex_at_its_own_slab_speed():
     height = 2.0
     (xys, rises), = _dome_rows([lp], height=height, v_loops=[v], spacing=0.25)
     rises = np.asarray(rises)
-    # rising rows; the last near the height, the lid over what is left of the flat runs
+    # rising rows; the last near the height, the lid over what is left of the flat runs:
+    # no rows out on the flat runs, which the rows below would reach in one nearly flat
+    # strip (it folded on the talus at 8 mm)
     assert np.all(np.diff(rises) > 0) and 0.99 * height < rises[-1] <= height
+    assert (rises >= height).sum() <= 1
     # the first row: secant slope in-plane travel / rise, against v (the fillet has no
     # curvature where it leaves, so the secant over a short first row is the tangent)
     travel1 = np.linalg.norm(xys[0] - lp, axis=1)
