@@ -671,7 +671,10 @@ def _strips_unfolded(loops, rows) -> bool:
     """Whether every triangle of a dome's strips, as :func:`quad_strip` will split them, turns
     the loop's way seen from above.  Rows that nest can still have a vertex's path cross its
     neighbour's between them; where the rows are nearly level (under the top) that strip
-    folds onto itself with no region test seeing it (5 faces on an irregular contour)."""
+    folds onto itself with no region test seeing it (5 faces on an irregular contour).
+    The region lies left of its loops where the outer one runs counter-clockwise (an
+    object's end), right of them where it runs clockwise (a hole's end)."""
+    way = 1.0 if signed_area(loops[0]) > 0 else -1.0
     for lp, (xys, rises) in zip(loops, rows):
         n = len(lp)
         ids = np.arange(n)
@@ -683,7 +686,7 @@ def _strips_unfolded(loops, rows) -> bool:
             a, b, c = P[T[:, 0]], P[T[:, 1]], P[T[:, 2]]
             area2 = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
                      - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-            if not np.all(area2 > 0):
+            if not np.all(way * area2 > 0):
                 return False
             lo, z_lo = xy, z
     return True

@@ -661,3 +661,33 @@ def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
     assert kind == "smooth" and n_si > 0  # the region test alone takes the folded dome
     kind, n_si = cap(unfolded_check=True)
     assert n_si == 0
+
+
+@pytest.mark.parametrize("hole", [False, True])
+def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
+    """An object's end (counter-clockwise loop, the region on its left) and a hole's end (the
+    loop clockwise, the region on its right) both close as a smooth dome over a circle: the
+    strip test turns with the loop.  (Taken one way only, it refused the hollow shell's
+    cavity ends, which closed eroded: HD95 at 2 mm 1.05 -> 1.17 times mc-smooth's.)"""
+    import slicerecon.loft as loft
+    from slicerecon.curves import signed_area
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.metrics import self_intersecting_faces
+
+    t = 2 * np.pi * np.arange(80) / 80
+    lp = np.column_stack([6 * np.cos(t), 6 * np.sin(t)])
+    if hole:
+        lp = lp[::-1]
+    assert (signed_area(lp) < 0) == hole
+    v = np.full(len(lp), -0.6)
+    rows = loft._dome_rows([lp], height=2.0, v_loops=[v], spacing=0.5)
+    assert loft._strips_unfolded([lp], rows)
+    # rows moving out of the region instead turn against the loop everywhere
+    outward = [([2 * lp - xy for xy in rows[0][0]], rows[0][1])]
+    assert not loft._strips_unfolded([lp], outward)
+    b = MeshBuilder()
+    ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
+    kind = loft._cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
+                          mode="smooth", spacing=0.5, frames=3)
+    V, F = b.result()
+    assert kind == "smooth" and self_intersecting_faces(V, F).size == 0
