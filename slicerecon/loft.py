@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import cumulative_length, signed_area
-from .lofting import (MeshBuilder, cap_profile, cap_travel_at_rise, combine_speeds,
+from .lofting import (MeshBuilder, cap_profile_and_inverse, combine_speeds,
                       hermite_arclength, loop_params, outward_normals, project_params,
                       quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
@@ -623,14 +623,17 @@ def _level_rows(tau, reach, height, lead):
     (Rows on the flat runs, each vertex at its own ``tau[r]``, jumped there from the rows
     just below in one nearly flat strip, which folded on the talus at 8 mm.)
     """
-    travel, rise = cap_profile(tau, reach, height, lead)
-    heights = rise.min(axis=0)
-    flat = heights >= height * (1.0 - 1e-12)
-    keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
-    heights = heights[:keep]
-    heights[flat[:keep]] = height
-    at_height = cap_travel_at_rise(heights, reach, height, lead)
-    return np.minimum(at_height, travel[:, :keep]), heights
+    def level_heights(rise):
+        heights = rise.min(axis=0)
+        flat = heights >= height * (1.0 - 1e-12)
+        keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
+        heights = heights[:keep]
+        heights[flat[:keep]] = height
+        return heights
+
+    travel, _, heights, at_height = cap_profile_and_inverse(tau, level_heights, reach, height,
+                                                            lead)
+    return np.minimum(at_height, travel[:, :len(heights)]), heights
 
 
 def _rows_nested(loops, rows) -> bool:

@@ -27,6 +27,7 @@ __all__ = [
     "outward_normals",
     "cap_profile",
     "cap_travel_at_rise",
+    "cap_profile_and_inverse",
     "triangulate_lid",
 ]
 
@@ -369,21 +370,7 @@ def cap_profile(tau: np.ndarray, reach: np.ndarray, height: float, lead: np.ndar
     lead : (k,) float
         ``v * height``, clipped to ``[0, reach]``.
     """
-    t = np.asarray(tau, dtype=float)[None, :]
-    R, c, H, gx, gy, S, ext, fillet = _fillet_tables(reach, height, lead)
-    total = S + np.maximum(R - ext, 0.0)
-    sarc = t * total
-    # the fillet's tabulated positions at arc-length fraction min(sarc / S, 1)
-    q = np.clip(sarc / S, 0.0, 1.0) * (_FILLET_NODES - 1)
-    travel_f, rise_f = _tabulated(gx, gy, S, q)
-    travel_f = travel_f + np.maximum(sarc - S, 0.0)
-    # where the fillet does not fit: the cubic Bezier through (0, 0), (lead, height) twice
-    # and (reach, height), whose curvature is zero at both ends too
-    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
-    rise_q = H * (1 - (1 - t) ** 3) + 0.0 * R
-    travel = np.where(fillet, travel_f, travel_q)
-    rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
-    return travel, rise
+    return _profile_at(_fillet_tables(reach, height, lead), tau)
 
 
 def cap_travel_at_rise(rise, reach: np.ndarray, height: float, lead: np.ndarray) -> np.ndarray:
@@ -407,8 +394,40 @@ def cap_travel_at_rise(rise, reach: np.ndarray, height: float, lead: np.ndarray)
         Bezier where the fillet does not fit; the profile rises strictly until ``height``,
         so the travel is unique.
     """
+    return _travel_at_rise(_fillet_tables(reach, height, lead), rise)
+
+
+def cap_profile_and_inverse(tau, rise_of, reach, height, lead):
+    """:func:`cap_profile` at ``tau``, then :func:`cap_travel_at_rise` at the heights
+    ``rise_of(rise)`` picks from its rises: ``(travel, rise, heights, travel_at_heights)``,
+    with the fillets tabulated once for both."""
+    tables = _fillet_tables(reach, height, lead)
+    travel, rise = _profile_at(tables, tau)
+    heights = rise_of(rise)
+    return travel, rise, heights, _travel_at_rise(tables, heights)
+
+
+def _profile_at(tables, tau):
+    t = np.asarray(tau, dtype=float)[None, :]
+    R, c, H, gx, gy, S, ext, fillet = tables
+    total = S + np.maximum(R - ext, 0.0)
+    sarc = t * total
+    # the fillet's tabulated positions at arc-length fraction min(sarc / S, 1)
+    q = np.clip(sarc / S, 0.0, 1.0) * (_FILLET_NODES - 1)
+    travel_f, rise_f = _tabulated(gx, gy, S, q)
+    travel_f = travel_f + np.maximum(sarc - S, 0.0)
+    # where the fillet does not fit: the cubic Bezier through (0, 0), (lead, height) twice
+    # and (reach, height), whose curvature is zero at both ends too
+    travel_q = 3 * t * (1 - t) * c + t ** 3 * R
+    rise_q = H * (1 - (1 - t) ** 3) + 0.0 * R
+    travel = np.where(fillet, travel_f, travel_q)
+    rise = np.where(fillet, np.minimum(rise_f, H), rise_q)
+    return travel, rise
+
+
+def _travel_at_rise(tables, rise):
     y = np.clip(np.asarray(rise, dtype=float)[None, :], 0.0, None)
-    R, c, H, gx, gy, S, ext, fillet = _fillet_tables(reach, height, lead)
+    R, c, H, gx, gy, S, ext, fillet = tables
     yy = np.minimum(y, H)
     # fillet: the node interval of each vertex's tabulated rise S gy that holds the height
     target = yy / S                                                  # (k, r) per unit length
