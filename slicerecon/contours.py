@@ -33,6 +33,11 @@ SMOOTH_STEP_PX = 0.5
 SMOOTH_PASS_PX = 12.0
 #: Smoothing: Fourier modes of wavelength at most this are removed; in between, raised cosine.
 SMOOTH_STOP_PX = 6.0
+#: Default sampling: each loop at the chord that strays this far (pixels) from a circle of
+#: the loop's mean radius, and no finer or coarser than the next two (pixels).
+SAMPLE_CHORD_PX = 0.02
+SAMPLE_MIN_PX = 1.0
+SAMPLE_MAX_PX = 2.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -330,6 +335,19 @@ def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
     return bad
 
 
+def _loop_spacings(loops: list[np.ndarray], pixel: float) -> np.ndarray:
+    """Sample spacing (mm) of each loop: the chord that strays ``SAMPLE_CHORD_PX`` pixels
+    from a circle of the loop's mean radius ``2 area / perimeter``, between
+    ``SAMPLE_MIN_PX`` and ``SAMPLE_MAX_PX`` pixels of size ``pixel``."""
+    if not loops:
+        return np.zeros(0)
+    area = np.abs(_signed_areas(loops))
+    perim = np.array([np.linalg.norm(np.roll(l, -1, axis=0) - l, axis=1).sum() for l in loops])
+    radius = 2.0 * area / np.maximum(perim, 1e-300)
+    chord = np.sqrt(8.0 * radius * SAMPLE_CHORD_PX * pixel)
+    return np.clip(chord, SAMPLE_MIN_PX * pixel, SAMPLE_MAX_PX * pixel)
+
+
 def _to_mm(loop_px: np.ndarray, dx: float, dy: float, x0: float, y0: float) -> np.ndarray:
     return loop_px * np.array([dx, dy]) + np.array([x0, y0])
 
@@ -363,9 +381,17 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         Resample each loop uniformly in arc length (default).  Without it a loop keeps the
         marching-squares vertices (``smooth=False``) or the smoothing samples.
     sample_spacing : float, optional
-        Target arc-length spacing of the resampled loops in mm; default ``min(dx, dy)``.
-        The count is ``max(3, round(perimeter / sample_spacing))``
-        (:func:`slicerecon.curves.resample`).
+        Target arc-length spacing of the resampled loops in mm.  The count is
+        ``max(3, round(perimeter / sample_spacing))`` (:func:`slicerecon.curves.resample`).
+        Default: per loop, the chord that strays ``SAMPLE_CHORD_PX`` = 0.02 px from a circle
+        of the loop's mean radius ``2 area / perimeter``, clipped to ``SAMPLE_MIN_PX`` = 1 to
+        ``SAMPLE_MAX_PX`` = 2 pixels of size ``min(dx, dy)``: a pixel on loops of radius 6 px
+        and less, two pixels from 25 px up.  The smoothed loops hold no detail finer than
+        6 px, so the coarser samples cost little: on the accuracy benchmark's 33 cases the
+        mean distance of the circular loft changed by +0.2 % on average (at most +5 %, the
+        talus at 4 mm), its HD95 by -0.1 %, with 0.54 times the faces (0.25 on the bones)
+        and 0.43 times the time; two pixels everywhere cost +2.7 % on the mean distance
+        (+15 % on the Y-tube at 2 mm, whose loops have a radius of 6 px).
 
     Returns
     -------
@@ -425,7 +451,8 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
        ringing next to sharp corners, below 0.1 px along the sides of a square.  On
        boundaries that wind at the pixel scale (dense noise) the clamp rules and the loop
        is only as smooth as half a pixel allows.
-    5. **Resampling** (``resample=True``) in mm at ``sample_spacing``.
+    5. **Resampling** (``resample=True``) in mm at ``sample_spacing`` (by default each
+       loop's own, from its size; see above).
     6. **Safety**: if smoothing or resampling makes a loop touch or cross itself or
        another loop of the slice (not seen on noise or real label maps, but guarded
        against: loops of one slice can pass within 0.7 px at saddles), that loop falls
@@ -451,7 +478,8 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
                                        allow_zero=False)
     if min_area is None:
         min_area = SPECK_PIXELS * dx * dy
-    if sample_spacing is None:
+    adaptive = sample_spacing is None
+    if adaptive:
         sample_spacing = min(dx, dy)
     if mask.size == 0 or not mask.any():
         return []
@@ -485,8 +513,10 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         first = [_to_mm(l, dx, dy, x0, y0) for l in _lowpass(raw)]
     else:
         first = list(raw_mm)
+    spacings = (_loop_spacings(first, min(dx, dy)) if adaptive
+                else np.full(len(first), sample_spacing))
     if resample:
-        first = [_resample(c, spacing=sample_spacing) for c in first]
+        first = [_resample(c, spacing=sp) for c, sp in zip(first, spacings)]
     # fallback levels: 0 as asked, 1 unsmoothed but resampled, 2 marching-squares vertices
     lowest = 0 if (smooth or not resample) else 1
     level = np.full(len(raw), lowest)
@@ -497,7 +527,7 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
             break
         for i in np.flatnonzero(bad):
             level[i] = 1 if (level[i] == 0 and smooth and resample) else 2
-            final[i] = _resample(raw_mm[i], spacing=sample_spacing) if level[i] == 1 else raw_mm[i]
+            final[i] = _resample(raw_mm[i], spacing=spacings[i]) if level[i] == 1 else raw_mm[i]
 
     areas = _signed_areas(final)
     out = []

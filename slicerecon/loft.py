@@ -532,7 +532,7 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
 # ------------------------------------------------------------------------------ caps
 
 def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
-              fine_first=False, skip=0, medial=None):
+              fine_first=False, skip=0, medial=None, grid=None):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
@@ -556,7 +556,8 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
                 rows = tried
                 break
     if rows is None:
-        _eroded_cap(builder, loops, loop_ids, z, top=top, height=height, h=spacing,
+        _eroded_cap(builder, loops, loop_ids, z, top=top, height=height,
+                    h=spacing if grid is None else grid,
                     fine_first=fine_first, frames=frames, skip=skip)
         return "eroded"
     sgn = 1.0 if top else -1.0
@@ -1355,6 +1356,7 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
             start += len(lp)
         ids.append(row)
     h = _sample_spacing(stack)
+    grid = _grid_spacing(stack, h)
     nf = _default_frames(float(stack.spacing[0]), h) if frames is None else int(frames)
     if "groups" not in cache:
         cache["groups"] = pair_stack(stack)
@@ -1365,7 +1367,7 @@ def _prefetch(stack, pool, cache, *, frames, cap, fine_grids, local_repair, prog
         f = pool.submit(_level_set_job, start, [loops[k][i] for i in g.lower],
                         [ids[k][i] for i in g.lower], [loops[k + 1][j] for j in g.upper],
                         [ids[k + 1][j] for j in g.upper], z[k], z[k + 1],
-                        dict(is_hole=g.is_hole, h=h, frames=nf, fine_first=fine_grids,
+                        dict(is_hole=g.is_hole, h=grid, frames=nf, fine_first=fine_grids,
                              skip=0, near=False))
         tasks[f] = ("level set", k, g)
         return f
@@ -1632,6 +1634,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                         "slice_contours)")
     dz = float(stack.spacing[0])
     h = _sample_spacing(stack)
+    grid = _grid_spacing(stack, h)
     adapt = frames is None
     if frames is None:
         frames = _default_frames(dz, h)
@@ -1816,7 +1819,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
             _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
                 builder, [loops[k][i] for i in lower], [ids[k][i] for i in lower],
                 [loops[k + 1][j] for j in upper], [ids[k + 1][j] for j in upper],
-                z[k], z[k + 1], is_hole=is_hole, h=h, frames=frames, fine_first=fine_grids,
+                z[k], z[k + 1], is_hole=is_hole, h=grid, frames=frames, fine_first=fine_grids,
                 skip=skip, near=near))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slices {k}-{k + 1}: {what}: {exc}") from None
@@ -1832,7 +1835,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
                              lambda: _cap_mesh(builder, [loops[k][i] for i in region],
                                                [ids[k][i] for i in region], z[k], top=top,
                                                height=H, v_loops=v_loops, mode=mode, spacing=h,
-                                               frames=max(2, frames // 2),
+                                               grid=grid, frames=max(2, frames // 2),
                                                fine_first=fine_grids, skip=skip,
                                                medial=medial))
         except _FallbackError as exc:
@@ -1840,6 +1843,14 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         summary.count(f"{made} cap", 1)
     V, F = builder.result()
     return V, F, summary, keys, builder.face_owner()
+
+
+def _grid_spacing(stack, h: float) -> float:
+    """Grid of the level-set pieces (shape-based slabs, eroded caps): the sample spacing
+    ``h``, but no coarser than a pixel, since the contours' smallest loops and narrowest
+    gaps are a pixel's size whatever the spacing of their samples (the frog kidney's
+    holes of 2 to 5 px^2 needed one more round on a grid at two pixels)."""
+    return float(min(h, min(stack.spacing[1:])))
 
 
 def _sample_spacing(stack) -> float:

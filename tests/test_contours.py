@@ -25,6 +25,13 @@ def disk_mask(r, centre, shape):
     return (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= r * r
 
 
+def default_spacing(loop, pixel):
+    """The documented default sample spacing of a loop (mm): the chord that strays 0.02 px
+    from a circle of the loop's mean radius 2 area / perimeter, clipped to 1 to 2 pixels."""
+    radius = 2 * abs(signed_area(loop)) / curve_length(loop)
+    return float(np.clip(np.sqrt(8 * radius * 0.02 * pixel), pixel, 2 * pixel))
+
+
 def total_turning(loop):
     """Sum of absolute turning angles of a loop, in turns (1.0 for a convex loop)."""
     e = np.roll(loop, -1, axis=0) - loop
@@ -196,10 +203,13 @@ def test_disk_radius_area_and_fidelity(r):
         # mean radius and area-equivalent radius: within 0.1 px (measured: 0.08 px worst, r=5)
         assert radius.mean() == pytest.approx(r, abs=0.1)
         assert np.sqrt(c.area / np.pi) == pytest.approx(r, abs=0.1)
-        # area against the pixel count: raw polygon is N - 1/2 exactly, smoothing and
-        # resampling change it by less than one more pixel (measured 0.7 to 1.2 px^2)
+        # area against the pixel count: raw polygon is N - 1/2 exactly; the samples, s px
+        # apart on the smoothed circle, make an inscribed polygon, short of it by
+        # (2/3)(s^2 / 8r)(2 pi r) = pi s^2 / 6, and the smoothing changes it by less than
+        # one more pixel (measured 0.5 to 0.7 px^2 beyond that deficit)
         assert raw.area == pytest.approx(m.sum() - 0.5, abs=1e-9)
-        assert c.area == pytest.approx(m.sum(), abs=1.5)
+        s = float(np.median(np.linalg.norm(np.roll(c.points, -1, axis=0) - c.points, axis=1)))
+        assert c.area == pytest.approx(m.sum() - np.pi * s * s / 6, abs=1.0)
         # true to the pixels: no output point more than half a pixel off the raw polyline
         assert closest_points(c.points, raw.points)[1].max() <= 0.5
 
@@ -208,7 +218,7 @@ def test_disk_radius_20_within_0_3_px_and_staircase_removed():
     centre = (31.37, 30.81)
     m = disk_mask(20, centre, (63, 63))
     (c,) = slice_contours(m)
-    (raw,) = slice_contours(m, smooth=False, resample=True)
+    (raw,) = slice_contours(m, smooth=False, resample=True, sample_spacing=1.0)  # a pixel
     radius = np.linalg.norm(c.points - centre, axis=1)
     assert abs(radius.mean() - 20) <= 0.3
     assert abs(np.sqrt(c.area / np.pi) - 20) <= 0.3
@@ -242,8 +252,11 @@ def test_square_keeps_its_area(side):
     m = np.zeros((side + 6, side + 6), bool)
     m[3:3 + side, 3:3 + side] = True
     (c,) = slice_contours(m)
-    # four rounded corners, each losing at most half a pixel area (measured 1.5-2.0 total)
-    assert c.area == pytest.approx(side * side, abs=2.5)
+    # four rounded corners, each losing at most half a pixel area (measured 1.5-2.0 total),
+    # and the samples s px apart cut the corners' arcs, which turn once in all, by
+    # pi s^2 / 6 at most (measured: 2.6 px^2 in all at side 40, s = 1.8 px)
+    s = float(np.median(np.linalg.norm(np.roll(c.points, -1, axis=0) - c.points, axis=1)))
+    assert c.area == pytest.approx(side * side, abs=2.0 + np.pi * s * s / 6)
     assert c.area < side * side
     (raw,) = slice_contours(m, smooth=False, resample=False)
     assert closest_points(c.points, raw.points)[1].max() <= 0.5
@@ -279,10 +292,10 @@ def test_anisotropic_ellipse_in_mm():
     # every point within half a pixel (in y, the coarser axis) of the ellipse
     f = np.sqrt(((p[:, 0] - cx) / a) ** 2 + ((p[:, 1] - cy) / b) ** 2)
     assert np.abs(f - 1).max() * b < 0.5 * dy
-    # resampled at the default spacing min(dx, dy) = 0.5 mm
+    # resampled at the default spacing, in units of the smaller pixel size dx = 0.5 mm
+    dense = slice_contours(m, spacing=(dy, dx), offset=(x0, y0), resample=False)[0].points
     n = len(p)
-    assert n == round(curve_length(slice_contours(m, spacing=(dy, dx), offset=(x0, y0),
-                                                  resample=False)[0].points) / dx)
+    assert n == round(curve_length(dense) / default_spacing(dense, dx))
 
 
 @pytest.mark.parametrize("smooth, sample_spacing", [(True, None), (True, 0.37), (False, 1.3)])
@@ -294,9 +307,9 @@ def test_resampled_spacing_is_uniform_in_arc_length(smooth, sample_spacing):
     kw = dict(spacing=(dy, dx), offset=(2.0, 3.0), smooth=smooth)
     dense = slice_contours(m, resample=False, **kw)
     sampled = slice_contours(m, sample_spacing=sample_spacing, **kw)
-    h = min(dx, dy) if sample_spacing is None else sample_spacing
     assert len(dense) == len(sampled) == 2
     for d, s in zip(dense, sampled):
+        h = default_spacing(d.points, min(dx, dy)) if sample_spacing is None else sample_spacing
         # the samples lie on the dense polyline, at arc lengths k * L / n from its first point
         foot, dist, seg, u = closest_points(s.points, d.points)
         assert dist.max() < 1e-9

@@ -437,8 +437,9 @@ def test_near_rings_join_the_contours_within_a_twentieth_of_a_step():
 
 
 def test_straightened_slabs_pass_on_the_talus(real_data):
-    """The talus at 4 mm: four re-laced slabs cross their own straight stretches; made
-    straight they pass, and none of its slabs needs to go shape-based for it."""
+    """The talus at 4 mm: re-laced slabs cross their own straight stretches (two, with the
+    contours sampled at 1 to 2 pixels; four at one pixel); made straight they pass, and none
+    of its slabs needs to go shape-based for it."""
     import sys
     from pathlib import Path
 
@@ -451,7 +452,7 @@ def test_straightened_slabs_pass_on_the_talus(real_data):
     vol, _, _, _ = load_case("talus", 4.0)
     V, F, summary = loft_stack(stack_contours(vol, 1))
     assert summary.problems == [] and check_mesh(V, F).ok
-    assert summary.repairs.get("b-morph slab made straight", 0) >= 3
+    assert summary.repairs.get("b-morph slab made straight", 0) >= 2
     assert "slab to shape-based" not in summary.repairs
 
 
