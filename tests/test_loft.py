@@ -115,7 +115,7 @@ def test_no_crease_at_the_slices(volumes, name):
 def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
     """The local form of the crease target: at every slice (the end contours, where the caps
     join, included) the edges on the slice plane bend at most 1.35 times as much as the
-    rows just below and above it (measured: at most 1.06 on the sphere, 1.14 on the tilted
+    rows just below and above it (measured: at most 1.07 on the sphere, 1.05 on the tilted
     ellipsoid; where the cap's fillet did not fit, a quadratic Bezier with a bend at the
     contour gave 2.15 at the ellipsoid's bottom slice, and dome rows at the first vertex's
     heights, 2.7 there with a stronger contour smoothing)."""
