@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .curves import point_in_polygon
+from .curves import curve_length, point_in_polygon
 from .curves import resample as _resample
 from .errors import SliceReconError, SpacingError, VolumeError
 from .tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
@@ -341,9 +341,8 @@ def _loop_spacings(loops: list[np.ndarray], pixel: float) -> np.ndarray:
     ``SAMPLE_MIN_PX`` and ``SAMPLE_MAX_PX`` pixels of size ``pixel``."""
     if not loops:
         return np.zeros(0)
-    area = np.abs(_signed_areas(loops))
-    perim = np.array([np.linalg.norm(np.roll(l, -1, axis=0) - l, axis=1).sum() for l in loops])
-    radius = 2.0 * area / np.maximum(perim, 1e-300)
+    perim = np.array([curve_length(l) for l in loops])
+    radius = 2.0 * np.abs(_signed_areas(loops)) / np.maximum(perim, 1e-300)
     chord = np.sqrt(8.0 * radius * SAMPLE_CHORD_PX * pixel)
     return np.clip(chord, SAMPLE_MIN_PX * pixel, SAMPLE_MAX_PX * pixel)
 
@@ -478,9 +477,6 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
                                        allow_zero=False)
     if min_area is None:
         min_area = SPECK_PIXELS * dx * dy
-    adaptive = sample_spacing is None
-    if adaptive:
-        sample_spacing = min(dx, dy)
     if mask.size == 0 or not mask.any():
         return []
 
@@ -513,9 +509,9 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         first = [_to_mm(l, dx, dy, x0, y0) for l in _lowpass(raw)]
     else:
         first = list(raw_mm)
-    spacings = (_loop_spacings(first, min(dx, dy)) if adaptive
-                else np.full(len(first), sample_spacing))
     if resample:
+        spacings = (_loop_spacings(first, min(dx, dy)) if sample_spacing is None
+                    else np.full(len(first), sample_spacing))
         first = [_resample(c, spacing=sp) for c, sp in zip(first, spacings)]
     # fallback levels: 0 as asked, 1 unsmoothed but resampled, 2 marching-squares vertices
     lowest = 0 if (smooth or not resample) else 1

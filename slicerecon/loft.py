@@ -552,7 +552,7 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         for lead in (1.0, *_DOME_LEADS) if moving else (1.0,):
             tried = _dome_rows(loops, height=height, v_loops=[lead * v for v in v_loops],
                                spacing=spacing, medial=medial)
-            if _rows_nested(loops, tried):
+            if _rows_nested(loops, tried) and _strips_unfolded(loops, tried):
                 rows = tried
                 break
     if rows is None:
@@ -668,7 +668,7 @@ def _rows_nested(loops, rows) -> bool:
         if not prev.buffer(1e-9 * max(1.0, np.sqrt(prev.area))).contains(cur):
             return False
         prev = cur
-    return _strips_unfolded(loops, rows)
+    return True
 
 
 def _strips_unfolded(loops, rows) -> bool:
