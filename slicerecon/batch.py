@@ -397,15 +397,9 @@ class _Cluster:
             return
         from distributed import LocalCluster
 
-        from .workers import thread_count
-
         n = int(workers) if workers is not None else max(1, min(os.cpu_count() or 1, 8))
-        # the cores shared out: each worker's self-intersection boxes get its share of
-        # threads, unless SLICERECON_THREADS says (the workers inherit it)
-        env = {} if os.environ.get("SLICERECON_THREADS", "").strip() else \
-            {"SLICERECON_THREADS": str(max(1, thread_count() // n))}
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR, env=env)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         self.client = Client(cluster)
         self._own = [self.client, cluster]
 

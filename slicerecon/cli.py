@@ -18,7 +18,6 @@ from . import __version__
 from .errors import SliceReconError, SpacingError
 from .meshio import label_output_path
 from .workers import check_count as check_workers
-from .workers import thread_count
 from .workers import shared as worker_shared
 
 __all__ = ["main", "label_output_path", "add_stack_arguments", "parse_spacing", "loft_options",
@@ -562,7 +561,6 @@ def main(argv=None) -> int:
     old = warnings.showwarning
     warnings.showwarning = _show_warning
     try:
-        thread_count()  # a bad SLICERECON_THREADS is an error before any work
         cmds = _subcommands()
         if argv and argv[0] in cmds:
             return cmds[argv[0]](argv[1:])

@@ -10,8 +10,8 @@ The module has four parts.
 
 * **Invariant checks** (:func:`check_mesh`, :func:`points_on_mesh`,
   :func:`self_intersecting_faces`): watertight, edge- and vertex-manifold, consistently and
-  outward oriented, free of self-intersections and of degenerate, duplicate or unreferenced
-  elements; Euler characteristic, components, genus.
+  outward oriented, free of self-intersections (libigl's exact test) and of degenerate,
+  duplicate or unreferenced elements; Euler characteristic, components, genus.
 * **Area, volume, curvature**, each with libigl and with pymeshlab, which must agree
   (:func:`area`, :func:`area_meshlab`, :func:`volume`, :func:`volume_meshlab`,
   :func:`mean_curvature_igl`, :func:`mean_curvature_meshlab`, :func:`gaussian_curvature_igl`,
@@ -315,8 +315,8 @@ class MeshCheck:
     signed_volume : float
         Volume by the divergence theorem, mm^3 (positive for outward faces).
     n_self_intersecting_faces : int or None
-        Faces that cross another face, as :func:`self_intersecting_faces` counts them
-        (pymeshlab); ``None`` when the check was skipped.
+        Faces that cross or touch another face, as :func:`self_intersecting_faces`
+        counts them (libigl's exact test); ``None`` when the check was skipped.
     n_degenerate_faces : int
         Faces of area below ``DEGENERATE_AREA_REL`` times the squared mean edge length
         (this includes faces that repeat a vertex index).
@@ -602,9 +602,8 @@ def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None)
                     degenerate, repeated, int(same.sum()))
 
 
-#: Faces per pymeshlab call in :func:`self_intersecting_faces`; larger meshes are cut into
-#: boxes of about this many faces (pymeshlab's uniform grid gets slower per face as the mesh
-#: grows, and more so for a sparse subset of a large mesh).
+#: Faces per box of :func:`self_intersecting_faces` when a large mesh's test is shared out
+#: among worker processes, or limited to the pairs with a changed face.
 _SI_CHUNK = 6000
 
 
@@ -680,13 +679,20 @@ def _near_changed(lo: np.ndarray, hi: np.ndarray, changed: np.ndarray,
 
 
 def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    ms = _meshset(V, F)
-    ms.compute_selection_by_self_intersections_per_face()
-    return np.flatnonzero(ms.current_mesh().face_selection_array())
+    """Sorted faces of the pairs that libigl's exact (CGAL) test finds meeting."""
+    from igl.copyleft.cgal import remesh_self_intersections
+
+    if len(F) < 2:
+        return np.zeros(0, dtype=np.int64)
+    pairs = remesh_self_intersections(np.ascontiguousarray(V, dtype=np.float64),
+                                      np.ascontiguousarray(F, dtype=np.int64),
+                                      detect_only=True)[2]
+    return np.unique(pairs).astype(np.int64)
 
 
 def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
-    """Indices of the faces that cross another face of the same mesh, by pymeshlab.
+    """Indices of the faces that meet another face of the same mesh anywhere but where
+    they share vertices, by libigl's exact test (CGAL's predicates).
 
     Parameters
     ----------
@@ -700,22 +706,23 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     Returns
     -------
     (k,) int64 ndarray
-        Sorted indices into ``F`` of the faces pymeshlab's
-        ``compute_selection_by_self_intersections_per_face`` selects: pairs of faces that
-        share no vertex and intersect, and pairs that share one vertex and also cross
-        elsewhere.  Not reported: two faces sharing an edge, even when folded flat onto
-        each other, and exact duplicates (:func:`check_mesh` counts those separately).
+        Sorted indices into ``F`` of the faces of every pair that
+        ``igl.copyleft.cgal.remesh_self_intersections(..., detect_only=True)`` finds:
+        two faces that share no vertex and cross, touch (a vertex or an edge of one on
+        the other) or overlap in one plane; two that share one vertex and meet elsewhere
+        too; two that share an edge and lie folded onto each other.  Not reported:
+        exact duplicates (:func:`check_mesh` counts those separately).  The test is
+        exact, so a gap of ``1e-9`` mm is a gap and a contact is a contact, and the
+        answer is the same on every call and in every process.
 
     Notes
     -----
-    pymeshlab tests every pair of faces whose bounding boxes meet, each pair on its own
-    (the verdict depends on the two triangles and on which vertices they share, with the
-    face that comes first in ``F`` first).  A mesh of more than 6000 faces is therefore cut
-    into blocks of a grid such that every such pair lies together in at least one block;
-    each block is tested as a mesh of its own faces in their order in ``F`` (and their
-    vertices, unmoved), and the selections are merged: the same faces as one call on the
-    whole mesh, and faster, most of all on a sparse subset of a large mesh (pymeshlab's
-    uniform grid then holds fewer faces per cell).
+    The test looks at every pair of faces whose bounding boxes meet, each pair on its
+    own.  Given a pool, a mesh of more than 6000 faces is cut into blocks of a grid such
+    that every such pair lies together in at least one block, each block is tested as a
+    mesh of its own faces (with their vertices, unmoved) in a worker, and the selections
+    are merged: the same faces as one call on the whole mesh.  (libigl holds Python's
+    lock, so threads would not run the boxes at once.)
 
     Examples
     --------
@@ -724,8 +731,8 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     [0, 1]
     """
     V, F = as_mesh(V, F)
-    if len(F) <= _SI_CHUNK:
-        return _self_intersecting(V, F).astype(np.int64)
+    if pool is None or len(F) <= _SI_CHUNK:
+        return _self_intersecting(V, F)
     return _self_intersecting_in_boxes(V, F, pool=pool)
 
 
@@ -781,23 +788,7 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
     for ids in parts:
         used, sub = np.unique(F[ids], return_inverse=True)
         boxes.append((ids, V[used], sub.reshape(-1, 3)))
-    threads = 1
-    if pool is None and len(boxes) > 2:
-        from .workers import thread_count
-
-        threads = min(thread_count(), len(boxes) - 1)
-    if threads > 1:
-        # pymeshlab's test runs outside Python's lock: the boxes in threads, the first in
-        # this one (pymeshlab loads its plugins once, on first use)
-        ids, Vb, Fb = boxes[0]
-        hit[ids[_self_intersecting(Vb, Fb)]] = True
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as ex:
-            sels = list(ex.map(lambda box: _self_intersecting(box[1], box[2]), boxes[1:]))
-        for (ids, _, _), sel in zip(boxes[1:], sels):
-            hit[ids[sel]] = True
-    elif pool is None or len(boxes) < 2:
+    if pool is None or len(boxes) < 2:
         for ids, Vb, Fb in boxes:
             hit[ids[_self_intersecting(Vb, Fb)]] = True
     else:
@@ -906,8 +897,8 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     F : (m, 3) int
         Triangles, counter-clockwise seen from outside.
     self_intersections : bool
-        Run the self-intersection test (pymeshlab; by far the most expensive part).  When
-        ``False``, :attr:`MeshCheck.n_self_intersecting_faces` is ``None``.
+        Run the self-intersection test (libigl's exact test; by far the most expensive
+        part).  When ``False``, :attr:`MeshCheck.n_self_intersecting_faces` is ``None``.
 
     Returns
     -------

@@ -11,8 +11,8 @@ import os
 
 from .errors import SliceReconError
 
-__all__ = ["check_count", "thread_count", "spawn_pool", "stop", "ignore_interrupts",
-           "run_in_workers", "shared"]
+__all__ = ["check_count", "spawn_pool", "stop", "ignore_interrupts", "run_in_workers",
+           "shared"]
 
 
 def check_count(n: int) -> int:
@@ -33,42 +33,11 @@ def check_count(n: int) -> int:
     return n
 
 
-#: Set in a worker process of :func:`spawn_pool` (by :func:`ignore_interrupts`, which every
-#: worker's initializer calls): its siblings take the other cores.
-_IN_WORKER = False
-
-
-def thread_count() -> int:
-    """Threads for the work that runs outside Python's lock (pymeshlab's self-intersection
-    test of a large mesh, box by box): the ``SLICERECON_THREADS`` environment variable if
-    set, else one per usable core; one in a worker process of :func:`spawn_pool`.
-
-    Raises
-    ------
-    SliceReconError
-        ``SLICERECON_THREADS`` that is not a whole number of at least 1.
-    """
-    value = os.environ.get("SLICERECON_THREADS", "").strip()
-    if value:
-        try:
-            n = int(value)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise SliceReconError(f"SLICERECON_THREADS must be a whole number of at least 1; "
-                                  f"got {value!r}")
-        return n
-    return 1 if _IN_WORKER else check_count(0)
-
-
 def ignore_interrupts() -> None:
     """In a worker process: leave Ctrl-C to the main process, which stops the workers
-    (each would otherwise print its own traceback and go on to its next task); and mark
-    the process a worker (:func:`thread_count` is one there)."""
+    (each would otherwise print its own traceback and go on to its next task)."""
     import signal
 
-    global _IN_WORKER
-    _IN_WORKER = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 

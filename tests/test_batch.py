@@ -196,26 +196,6 @@ def test_default_local_cluster_and_other_format(tmp_path, stacks):
     assert signed_volume(V, F) == pytest.approx(4 / 3 * np.pi * 9.0 ** 3, rel=0.1)
 
 
-def test_local_cluster_shares_the_cores_out_as_threads(monkeypatch):
-    """Each worker of the default cluster gets its share of the cores for the threads of
-    the self-intersection test (two workers on N cores: N // 2, at least one); a
-    SLICERECON_THREADS of the caller's is what they inherit."""
-    from slicerecon.batch import _Cluster
-    from slicerecon.workers import thread_count
-
-    monkeypatch.delenv("SLICERECON_THREADS", raising=False)
-    want = str(max(1, thread_count() // 2))
-    for env, expect in ((None, want), ("3", "3")):
-        if env is not None:
-            monkeypatch.setenv("SLICERECON_THREADS", env)
-        c = _Cluster(workers=2)
-        try:
-            seen = c.client.run(lambda: __import__("os").environ.get("SLICERECON_THREADS"))
-        finally:
-            c.close()
-        assert sorted(seen.values()) == [expect, expect]
-
-
 def test_run_task_in_process_matches_its_row(tmp_path, stacks):
     row = run_task(str(stacks / "ball.nrrd"), 1, str(tmp_path / "b.stl"), "mc", {})
     V, F = read_mesh(tmp_path / "b.stl")

@@ -206,17 +206,6 @@ def test_every_bad_input_one_line_exit_2_no_output(tmp_path, capsys, monkeypatch
         assert set(os.listdir(tmp_path)) == before, (args, "no output file")
 
 
-def test_a_bad_thread_count_is_one_line_exit_2_no_output(tmp_path, npy, capsys, monkeypatch):
-    monkeypatch.setenv("SLICERECON_THREADS", "zero")
-    code, _, err = run(capsys, npy, "-o", tmp_path / "t.ply", "--spacing", "3", "1", "1")
-    assert code == 2 and err.count("\n") == 1
-    assert err.startswith("slicerecon: error: SLICERECON_THREADS must be a whole number")
-    assert not (tmp_path / "t.ply").exists()
-    monkeypatch.setenv("SLICERECON_THREADS", "1")
-    code, _, err = run(capsys, npy, "-o", tmp_path / "t.ply", "--spacing", "3", "1", "1", "-q")
-    assert code == 0 and (tmp_path / "t.ply").exists()
-
-
 def test_missing_spacing_warns_in_one_line(tmp_path, npy, capsys):
     code, _, err = run(capsys, npy, "-o", tmp_path / "w.ply", "-q")
     assert code == 0

@@ -436,16 +436,34 @@ def test_self_intersection_of_a_pierced_tetrahedron():
 
 def test_self_intersection_rules_for_faces_that_share_vertices():
     """Sharing one vertex and crossing elsewhere counts; only touching at the shared vertex
-    does not; a fold across a shared edge and an exact duplicate are not reported (a
-    documented limit of the pymeshlab test; duplicates are counted by check_mesh)."""
+    does not; a fold flat across a shared edge counts, a flat hinge does not; an exact
+    duplicate is not reported here (check_mesh counts duplicates on their own)."""
     V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 0.5, -1], [0.5, 1, 1]])
     assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).tolist() == [0, 1]
     V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 1, 1], [-1, -1, 1]])
     assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).size == 0
-    V = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.5, 0]])
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 3]]).size == 0
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.5, 0], [0.5, -1, 0]])
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 3]]).tolist() == [0, 1]  # folded
+    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 4]]).size == 0  # flat hinge
     assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 1, 2]]).size == 0
     assert M.check_mesh(V, [[0, 1, 2], [0, 1, 2]]).n_duplicate_faces == 1
+
+
+@pytest.mark.parametrize("other, meets", [
+    ([[0.5, 0.5, 0], [0.5, 0.5, 1], [1, 0.5, 1]], True),      # a vertex on the face
+    ([[0.5, 0.5, 0], [1.5, 0.2, 0], [1, 0.5, 1]], True),      # an edge lying in it
+    ([[0.5, 0.5, 0], [1.2, 0.2, 0], [0.8, 0.5, 0]], True),    # coplanar, inside it
+    ([[0.5, 0.5, 1e-9], [1.2, 0.2, 1e-9], [1, 0.5, 1]], False),  # an edge just above it
+    ([[3.0, 3, 0], [4, 3, 0], [3, 4, 0]], False),             # coplanar, apart
+])
+def test_self_intersection_counts_contact_exactly(other, meets):
+    """The test is exact: faces that share no vertex and only touch, or overlap in one
+    plane, meet (the surface is not embedded there), and a gap of 1e-9 is a gap.  Two
+    pieces of a loft that touch on a slice plane are found so (a hole's flat lid on the
+    plane where its shell's wall ends)."""
+    V = np.vstack([[[0.0, 0, 0], [2, 0, 0], [0, 2, 0]], other])
+    got = M.self_intersecting_faces(V, [[0, 1, 2], [3, 4, 5]]).tolist()
+    assert got == ([0, 1] if meets else [])
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -1202,8 +1220,9 @@ def test_faces_near_changed_ones_hold_a_long_box_met_at_its_far_end():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     """A mesh cut into boxes of a few dozen faces selects exactly the faces that one
-    pymeshlab call on the whole mesh selects: crossing spheres, a sphere pierced by a
-    soup of random triangles, some of which share a vertex with the sphere."""
+    call on the whole mesh selects: crossing spheres, a sphere pierced by a soup of random
+    triangles, some of which share a vertex with the sphere.  pymeshlab's test, an
+    independent one that misses contacts, selects no face that libigl's does not."""
     rng = np.random.default_rng(seed)
     A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.1 + 0.2 * seed, 0.3, 0))
     V, F = merge(A, B)
@@ -1221,41 +1240,32 @@ def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     monkeypatch.setattr(M, "_SI_CHUNK", 40)
     corners = Vs[Fs]
     assert len(M._box_chunks(corners.min(axis=1), corners.max(axis=1), 40)) > 8
-    np.testing.assert_array_equal(M.self_intersecting_faces(Vs, Fs), whole)
+    np.testing.assert_array_equal(M._self_intersecting_in_boxes(*M.as_mesh(Vs, Fs)), whole)
+    ms = M._meshset(*M.as_mesh(Vs, Fs))
+    ms.compute_selection_by_self_intersections_per_face()
+    by_meshlab = np.flatnonzero(ms.current_mesh().face_selection_array())
+    assert by_meshlab.size > 300 and np.isin(by_meshlab, whole).all()
 
 
-@pytest.mark.parametrize("threads", ["1", "2", "5"])
-def test_self_intersections_in_threads_equal_one_call(threads, monkeypatch):
-    """The boxes of a large mesh tested in 1, 2 or 5 threads (pymeshlab runs outside
-    Python's lock): the faces that one call on the whole mesh selects, and so do the
-    pairs with a changed face."""
+def test_self_intersections_in_worker_processes_equal_one_call(monkeypatch):
+    """The boxes of a large mesh tested in two worker processes: the faces that one call
+    on the whole mesh selects, and so do the pairs with a changed face."""
+    from slicerecon.workers import spawn_pool, stop
+
     A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.3, 0.2, 0))
     V, F = merge(A, B, icosphere(0.7, 3, (0.5, 1.0, 0.3)))
     whole = M._self_intersecting(*M.as_mesh(V, F))
     assert whole.size > 100
-    monkeypatch.setattr(M, "_SI_CHUNK", 60)
-    monkeypatch.setenv("SLICERECON_THREADS", threads)
-    np.testing.assert_array_equal(M.self_intersecting_faces(V, F), whole)
-    changed = np.zeros(len(F), dtype=bool)
-    changed[len(A[1]):] = True  # the first sphere crosses only changed ones
-    np.testing.assert_array_equal(M._self_intersecting_in_boxes(V, F, changed=changed), whole)
-
-
-def test_thread_count_follows_the_environment_and_is_one_in_a_worker(monkeypatch):
-    from slicerecon import workers
-    from slicerecon.errors import SliceReconError
-
-    monkeypatch.delenv("SLICERECON_THREADS", raising=False)
-    assert workers.thread_count() == workers.check_count(0) >= 1
-    monkeypatch.setenv("SLICERECON_THREADS", "3")
-    assert workers.thread_count() == 3
-    for bad in ("0", "-2", "two", "1.5"):
-        monkeypatch.setenv("SLICERECON_THREADS", bad)
-        with pytest.raises(SliceReconError, match="SLICERECON_THREADS must be a whole number"):
-            workers.thread_count()
-    monkeypatch.delenv("SLICERECON_THREADS")
-    monkeypatch.setattr(workers, "_IN_WORKER", True)  # as ignore_interrupts marks a worker
-    assert workers.thread_count() == 1
+    monkeypatch.setattr(M, "_SI_CHUNK", 60)  # the workers keep the default: only ours cuts
+    pool = spawn_pool(2)
+    try:
+        np.testing.assert_array_equal(M.self_intersecting_faces(V, F, pool=pool), whole)
+        changed = np.zeros(len(F), dtype=bool)
+        changed[len(A[1]):] = True  # the first sphere crosses only changed ones
+        got = M._self_intersecting_in_boxes(V, F, changed=changed, pool=pool)
+        np.testing.assert_array_equal(got, whole)
+    finally:
+        stop(pool)
 
 
 def _fans_by_the_graph_of_all_corners(F, eid, edges):
