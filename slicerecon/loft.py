@@ -934,13 +934,19 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
 
 
 def _grid_ladder(loops, h, fine_first=False, skip=0):
-    """Grid spacings to try for a level-set piece, coarse to fine: the sample spacing, then
-    fine enough to resolve the smallest loop (half its equivalent radius) and the narrowest
-    gap between two loops, never finer than a quarter of the sample spacing.  ``skip``
-    drops that many rungs from the front (the repair of a piece that met its neighbours
-    badly), keeping at least the last; a skipped ladder ends with a grid twice as fine."""
+    """Grid spacings to try for a level-set piece, coarse to fine: the piece's own sample
+    spacing (the finest of its loops', each loop's median; at most ``h``), then fine enough
+    to resolve the smallest loop (half its equivalent radius) and the narrowest gap between
+    two loops, never finer than a quarter of that spacing.  ``skip`` drops that many rungs
+    from the front (the repair of a piece that met its neighbours badly), keeping at least
+    the last; a skipped ladder ends with a grid twice as fine."""
     from scipy.spatial import cKDTree
 
+    from .curves import segment_lengths
+
+    # loops are sampled by their size (contours._loop_spacings: a pixel on small loops),
+    # so a piece of large loops only takes a coarse grid, one with a small loop a fine one
+    h = min(float(h), min(float(np.median(segment_lengths(lp, closed=True))) for lp in loops))
     need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
     if len(loops) > 1:
         pts = np.vstack(loops)
@@ -1846,11 +1852,15 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
 
 
 def _grid_spacing(stack, h: float) -> float:
-    """Grid of the level-set pieces (shape-based slabs, eroded caps): the sample spacing
-    ``h``, but no coarser than a pixel, since the contours' smallest loops and narrowest
-    gaps are a pixel's size whatever the spacing of their samples (the frog kidney's
-    holes of 2 to 5 px^2 needed one more round on a grid at two pixels)."""
-    return float(min(h, min(stack.spacing[1:])))
+    """The coarsest grid of the level-set pieces (shape-based slabs, eroded caps): the
+    coarsest default sample spacing, ``SAMPLE_MAX_PX`` pixels.  Each piece starts at the
+    finest sample spacing of its own loops (:func:`_grid_ladder`), a pixel where it holds
+    a loop of radius 6 px or less (one grid of the stack's finest spacing for every piece
+    made the frog upsampled 2x in-plane grow with the pixels; one of two pixels for every
+    piece left the frog kidney's holes of 2 to 5 px^2 unresolved, a sixth repair round)."""
+    from .contours import SAMPLE_MAX_PX
+
+    return float(SAMPLE_MAX_PX * min(stack.spacing[1:]))
 
 
 def _sample_spacing(stack) -> float:
