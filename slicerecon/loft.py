@@ -934,19 +934,21 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
 
 
 def _grid_ladder(loops, h, fine_first=False, skip=0):
-    """Grid spacings to try for a level-set piece, coarse to fine: the piece's own sample
-    spacing (the finest of its loops', each loop's median; at most ``h``), then fine enough
-    to resolve the smallest loop (half its equivalent radius) and the narrowest gap between
-    two loops, never finer than a quarter of that spacing.  ``skip`` drops that many rungs
-    from the front (the repair of a piece that met its neighbours badly), keeping at least
-    the last; a skipped ladder ends with a grid twice as fine."""
+    """Grid spacings to try for a level-set piece, coarse to fine: the stack's grid ``h``,
+    then fine enough to resolve the smallest loop (half its equivalent radius) and the
+    narrowest gap between two loops, never finer than a quarter of ``h``.  A piece whose
+    loops are all sampled coarser than ``h`` tries first a grid of its own sample spacing
+    (the finest of its loops', each loop's median), up to ``2 h``.  ``skip`` drops that many
+    rungs from the front of the ladder without it (the repair of a piece that met its
+    neighbours badly), keeping at least the last; a skipped ladder ends with a grid twice
+    as fine."""
     from scipy.spatial import cKDTree
 
     from .curves import segment_lengths
 
-    # loops are sampled by their size (contours._loop_spacings: a pixel on small loops),
-    # so a piece of large loops only takes a coarse grid, one with a small loop a fine one
-    h = min(float(h), min(float(np.median(segment_lengths(lp, closed=True))) for lp in loops))
+    # loops are sampled by their size (contours._loop_spacings: one to two pixels), so a
+    # piece whose loops are all large starts on a grid of up to two pixels
+    seg = min(float(np.median(segment_lengths(lp, closed=True))) for lp in loops)
     need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
     if len(loops) > 1:
         pts = np.vstack(loops)
@@ -967,6 +969,10 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
     if skip:
         finest = min(ladder)
         ladder = (ladder + [max(finest / 2.0, h / 8.0)])[min(int(skip), len(ladder)):]
+    elif not fine_first and seg > h * 1.001:
+        # the piece's own coarser grid first; where it fails, the ladder as above (tried
+        # in its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
+        ladder = [min(seg, 2.0 * h)] + ladder
     return ladder
 
 
@@ -1852,15 +1858,12 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
 
 
 def _grid_spacing(stack, h: float) -> float:
-    """The coarsest grid of the level-set pieces (shape-based slabs, eroded caps): the
-    coarsest default sample spacing, ``SAMPLE_MAX_PX`` pixels.  Each piece starts at the
-    finest sample spacing of its own loops (:func:`_grid_ladder`), a pixel where it holds
-    a loop of radius 6 px or less (one grid of the stack's finest spacing for every piece
-    made the frog upsampled 2x in-plane grow with the pixels; one of two pixels for every
-    piece left the frog kidney's holes of 2 to 5 px^2 unresolved, a sixth repair round)."""
-    from .contours import SAMPLE_MAX_PX
-
-    return float(SAMPLE_MAX_PX * min(stack.spacing[1:]))
+    """Grid of the level-set pieces (shape-based slabs, eroded caps): the sample spacing
+    ``h``, but no coarser than a pixel, since the contours' smallest loops and narrowest
+    gaps are a pixel's size whatever the spacing of their samples (the frog kidney's
+    holes of 2 to 5 px^2 needed one more round on a grid at two pixels).  A piece whose
+    loops are all sampled coarser starts on a grid of up to twice it (:func:`_grid_ladder`)."""
+    return float(min(h, min(stack.spacing[1:])))
 
 
 def _sample_spacing(stack) -> float:

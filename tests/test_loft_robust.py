@@ -90,9 +90,9 @@ def test_shape_based_slab_has_no_zero_area_faces(frames):
 
 
 def test_grid_ladder_orders_and_fine_grids_option():
-    """The level-set grids: the piece's own sample spacing first by default (the finest of
-    its loops', at most the stack's ceiling), the finest first on request; a branching
-    shape lofts validly either way."""
+    """The level-set grids: the stack's grid, then finer; first the piece's own sample
+    spacing (the finest of its loops', up to twice the stack's grid) where that is
+    coarser; the finest first on request; a branching shape lofts validly either way."""
     from pathlib import Path
 
     from slicerecon.contours import stack_contours
@@ -101,17 +101,20 @@ def test_grid_ladder_orders_and_fine_grids_option():
 
     t = 2 * np.pi * np.arange(60) / 60
     circle = np.column_stack([np.cos(t), np.sin(t)])
-    a = circle * 10.0  # samples 2 pi 10 / 60 = 1.047 mm apart
+    a = circle * 10.0  # samples 20 sin(pi / 60) = 1.047 mm apart
     b = a + [20.3, 0.0]  # 0.3 mm apart: the gap asks for a finer grid
+    chord = 20 * np.sin(np.pi / 60)
     coarse = _grid_ladder([a, b], 1.0)
-    assert coarse[0] == 1.0 and all(x < y for x, y in zip(coarse[1:], coarse))
-    assert min(coarse) >= 0.25
-    assert _grid_ladder([a, b], 2.0)[0] == pytest.approx(20 * np.sin(np.pi / 60))  # a chord
-    # a small loop's piece takes its finer samples, 0.31 mm, which resolve it
-    small = _grid_ladder([a, circle * 3.0 + [0.0, 30.0]], 2.0)
-    assert small[0] == pytest.approx(6 * np.sin(np.pi / 60)) and min(small) >= small[0] / 4
+    assert coarse[0] == pytest.approx(chord) and coarse[1] == 1.0
+    assert all(x < y for x, y in zip(coarse[1:], coarse)) and min(coarse) >= 0.25
+    assert _grid_ladder([a, b], 0.5)[:2] == [1.0, 0.5]   # at most twice the stack's grid
+    assert _grid_ladder([a, b], 2.0)[0] == 2.0           # never finer than it
+    # a piece with a small loop, sampled finer, starts on the stack's grid
+    assert _grid_ladder([a, circle * 3.0 + [0.0, 30.0]], 1.0)[0] == 1.0
+    # a repair's skipped rungs count on the ladder without the piece's own grid
+    assert _grid_ladder([a, b], 1.0, skip=1)[0] == coarse[2]
     fine = _grid_ladder([a, b], 1.0, fine_first=True)
-    assert sorted(fine) == sorted(coarse) and fine[-1] == 1.0 and fine[0] < 1.0
+    assert sorted(fine) == sorted(coarse[1:]) and fine[-1] == 1.0 and fine[0] < 1.0
     vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "y_tube_dz4.tif")
     for flag in (False, True):
         V, F, summary = loft_stack(stack_contours(vol, 1), fine_grids=flag)
@@ -463,12 +466,11 @@ def test_straightened_slabs_pass_on_the_talus(real_data):
 
 
 def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
-    """Loops smaller than the grid step leave the blended field one sign everywhere;
-    marching cubes raised ValueError there (a traceback out of the loft), and the grid
-    must instead report that it made nothing.  The ladder itself no longer starts coarser
-    than the loops' samples, so the same piece is made on their own grid."""
+    """Loops smaller than every grid step of the ladder leave the blended field one sign
+    everywhere; marching cubes raised ValueError there (a traceback out of the loft), and
+    the piece must instead report that it cannot be meshed, for the repair to take over."""
     from slicerecon.lofting import MeshBuilder
-    from slicerecon.loft import _shape_based_slab, _shape_based_slab_on_grid
+    from slicerecon.loft import _FallbackError, _shape_based_slab
 
     t = 2 * np.pi * np.arange(12) / 12
     lo = np.column_stack([0.3 * np.cos(t), 0.3 * np.sin(t)])
@@ -476,13 +478,9 @@ def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
     b = MeshBuilder()
     ids_lo = b.add(np.column_stack([lo, np.zeros(12)]))
     ids_up = b.add(np.column_stack([up, np.full(12, 4.0)]))
-    assert not _shape_based_slab_on_grid(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0,
-                                         is_hole=False, h=5.0, frames=3)
-    n_faces = len(b.result()[1])
-    _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=5.0,
-                      frames=3)
-    V, F = b.result()
-    assert len(F) > n_faces and check_mesh(V, F, self_intersections=False).n_degenerate_faces == 0
+    with pytest.raises(_FallbackError, match="level set does not match"):
+        _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=5.0,
+                          frames=3)
 
 
 def _circle(r, n=200, *, ccw=True):
