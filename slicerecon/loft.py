@@ -1246,7 +1246,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
 
 
 #: A stack of fewer contour vertices is lofted in this process whatever ``workers`` says:
-#: starting the worker processes (each imports numpy, scipy, scikit-image and pymeshlab,
+#: starting the worker processes (each imports numpy, scipy, scikit-image and libigl,
 #: about two seconds) costs more than they save below it.
 _POOL_MIN_VERTICES = 20000
 
@@ -1282,7 +1282,7 @@ def _pool_broke(exc):
 def _warm_worker() -> None:
     """Import in each worker, as it starts, what its first piece would wait for; leave
     Ctrl-C to the main process (which stops the workers)."""
-    import pymeshlab  # noqa: F401
+    import igl.copyleft.cgal  # noqa: F401  (the self-intersection test)
     import skimage.measure  # noqa: F401
 
     from . import ballmap, metrics  # noqa: F401
