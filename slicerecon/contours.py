@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .curves import curve_length, point_in_polygon
+from .curves import curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
 from .errors import SliceReconError, SpacingError, VolumeError
 from .tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
@@ -314,13 +314,10 @@ def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
     adjacent = (nxt[i] == j) | (nxt[j] == i)
     i, j = i[~adjacent], j[~adjacent]
 
-    def orient(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    o1 = orient(a[i], b[i], a[j])
-    o2 = orient(a[i], b[i], b[j])
-    o3 = orient(a[j], b[j], a[i])
-    o4 = orient(a[j], b[j], b[i])
+    o1 = orientation(a[i], b[i], a[j])
+    o2 = orientation(a[i], b[i], b[j])
+    o3 = orientation(a[j], b[j], a[i])
+    o4 = orientation(a[j], b[j], b[i])
     hit = (o1 * o2 <= 0) & (o3 * o4 <= 0)
     collinear = (o1 == 0) & (o2 == 0)
     if np.any(hit & collinear):

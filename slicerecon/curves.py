@@ -23,6 +23,7 @@ __all__ = [
     "curve_length",
     "resample",
     "signed_area",
+    "orientation",
     "tangents",
     "normals",
     "point_in_polygon",
@@ -163,6 +164,16 @@ def signed_area(curve: np.ndarray) -> float:
     """
     x, y = curve[:, 0], curve[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def orientation(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Twice the signed area of each triangle ``p q r`` of ``(k, 2)`` corner arrays: positive
+    where it turns counter-clockwise, zero where the three are collinear.
+
+    >>> orientation(np.array([[0., 0.]]), np.array([[2., 0.]]), np.array([[0., 1.]]))
+    array([2.])
+    """
+    return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
 
 
 def tangents(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:

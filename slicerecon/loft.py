@@ -46,8 +46,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import cumulative_length, signed_area
-from .lofting import (MeshBuilder, cap_profile_and_inverse, combine_speeds,
+from .curves import cumulative_length, orientation, signed_area
+from .lofting import (CapProfile, MeshBuilder, combine_speeds,
                       hermite_arclength, loop_params, outward_normals, project_params,
                       quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
@@ -624,17 +624,14 @@ def _level_rows(tau, reach, height, lead):
     (Rows on the flat runs, each vertex at its own ``tau[r]``, jumped there from the rows
     just below in one nearly flat strip, which folded on the talus at 8 mm.)
     """
-    def level_heights(rise):
-        heights = rise.min(axis=0)
-        flat = heights >= height * (1.0 - 1e-12)
-        keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
-        heights = heights[:keep]
-        heights[flat[:keep]] = height
-        return heights
-
-    travel, _, heights, at_height = cap_profile_and_inverse(tau, level_heights, reach, height,
-                                                            lead)
-    return np.minimum(at_height, travel[:, :len(heights)]), heights
+    profile = CapProfile(reach, height, lead)
+    travel, rise = profile.at(tau)
+    heights = rise.min(axis=0)
+    flat = heights >= height * (1.0 - 1e-12)
+    keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
+    heights = heights[:keep]
+    heights[flat[:keep]] = height
+    return np.minimum(profile.travel_at_rise(heights), travel[:, :keep]), heights
 
 
 def _rows_nested(loops, rows) -> bool:
@@ -687,10 +684,7 @@ def _strips_unfolded(loops, rows) -> bool:
             T = quad_strip(ids, ids + n, np.column_stack([lo, np.full(n, z_lo)]),
                            np.column_stack([xy, np.full(n, z)]))
             P = np.vstack([lo, xy])
-            a, b, c = P[T[:, 0]], P[T[:, 1]], P[T[:, 2]]
-            area2 = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                     - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-            if not np.all(way * area2 > 0):
+            if not np.all(way * orientation(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]]) > 0):
                 return False
             lo, z_lo = xy, z
     return True

@@ -27,7 +27,7 @@ __all__ = [
     "outward_normals",
     "cap_profile",
     "cap_travel_at_rise",
-    "cap_profile_and_inverse",
+    "CapProfile",
     "triangulate_lid",
 ]
 
@@ -397,14 +397,21 @@ def cap_travel_at_rise(rise, reach: np.ndarray, height: float, lead: np.ndarray)
     return _travel_at_rise(_fillet_tables(reach, height, lead), rise)
 
 
-def cap_profile_and_inverse(tau, rise_of, reach, height, lead):
-    """:func:`cap_profile` at ``tau``, then :func:`cap_travel_at_rise` at the heights
-    ``rise_of(rise)`` picks from its rises: ``(travel, rise, heights, travel_at_heights)``,
-    with the fillets tabulated once for both."""
-    tables = _fillet_tables(reach, height, lead)
-    travel, rise = _profile_at(tables, tau)
-    heights = rise_of(rise)
-    return travel, rise, heights, _travel_at_rise(tables, heights)
+class CapProfile:
+    """The :func:`cap_profile` curves of ``k`` vertices with their fillets tabulated once:
+    :meth:`at` is :func:`cap_profile`, :meth:`travel_at_rise` is :func:`cap_travel_at_rise`
+    (a dome's rows need both, the second at heights the first gives)."""
+
+    def __init__(self, reach: np.ndarray, height: float, lead: np.ndarray):
+        self._tables = _fillet_tables(reach, height, lead)
+
+    def at(self, tau):
+        """Travel and rise ``(k, r)`` at the profile parameters ``tau``."""
+        return _profile_at(self._tables, tau)
+
+    def travel_at_rise(self, rise):
+        """Travel ``(k, r)`` where the profiles reach the heights ``rise``."""
+        return _travel_at_rise(self._tables, rise)
 
 
 def _profile_at(tables, tau):

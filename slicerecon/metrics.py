@@ -602,8 +602,9 @@ def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None)
                     degenerate, repeated, int(same.sum()))
 
 
-#: Faces per box of :func:`self_intersecting_faces` when a large mesh's test is shared out
-#: among worker processes, or limited to the pairs with a changed face.
+#: Faces per box of :func:`self_intersecting_faces`: a larger mesh is tested box by box (a
+#: third of the memory of one call; the boxes go to a pool's workers when one is given), and
+#: so are the pairs with a changed face.
 _SI_CHUNK = 6000
 
 

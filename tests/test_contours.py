@@ -10,7 +10,8 @@ from shapely.geometry import LinearRing, Polygon
 
 import slicerecon.contours as contours_mod
 from slicerecon.contours import Contour, StackContours, slice_contours, stack_contours
-from slicerecon.curves import closest_points, cumulative_length, curve_length, signed_area
+from slicerecon.curves import (closest_points, cumulative_length, curve_length, segment_lengths,
+                               signed_area)
 from slicerecon.errors import LabelError, SliceReconError, SpacingError, VolumeError
 from slicerecon.volume import Volume
 
@@ -208,7 +209,7 @@ def test_disk_radius_area_and_fidelity(r):
         # (2/3)(s^2 / 8r)(2 pi r) = pi s^2 / 6, and the smoothing changes it by less than
         # one more pixel (measured 0.5 to 0.7 px^2 beyond that deficit)
         assert raw.area == pytest.approx(m.sum() - 0.5, abs=1e-9)
-        s = float(np.median(np.linalg.norm(np.roll(c.points, -1, axis=0) - c.points, axis=1)))
+        s = float(np.median(segment_lengths(c.points)))
         assert c.area == pytest.approx(m.sum() - np.pi * s * s / 6, abs=1.0)
         # true to the pixels: no output point more than half a pixel off the raw polyline
         assert closest_points(c.points, raw.points)[1].max() <= 0.5
@@ -255,7 +256,7 @@ def test_square_keeps_its_area(side):
     # four rounded corners, each losing at most half a pixel area (measured 1.5-2.0 total),
     # and the samples s px apart cut the corners' arcs, which turn once in all, by
     # pi s^2 / 6 at most (measured: 2.6 px^2 in all at side 40, s = 1.8 px)
-    s = float(np.median(np.linalg.norm(np.roll(c.points, -1, axis=0) - c.points, axis=1)))
+    s = float(np.median(segment_lengths(c.points)))
     assert c.area == pytest.approx(side * side, abs=2.0 + np.pi * s * s / 6)
     assert c.area < side * side
     (raw,) = slice_contours(m, smooth=False, resample=False)

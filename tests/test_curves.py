@@ -66,3 +66,16 @@ def test_distance_to_loops_closed_form_and_empty():
     d = curves.distance_to_loops([[0.5, 0.4], [2.5, 0.5], [-1.0, -1.0]], [sq, sq + [3.0, 0.0]])
     np.testing.assert_allclose(d, [0.4, 0.5, np.sqrt(2.0)], rtol=0, atol=1e-15)
     assert np.isinf(curves.distance_to_loops([[0.0, 0.0]], [])).all()
+
+
+def test_orientation_is_twice_the_signed_triangle_area():
+    """Counter-clockwise positive, clockwise negative, collinear zero; equal to twice the
+    shoelace area of the same triangles."""
+    rng = np.random.default_rng(5)
+    P, Q, R = (rng.normal(size=(50, 2)) for _ in range(3))
+    got = curves.orientation(P, Q, R)
+    want = [2 * curves.signed_area(np.array([p, q, r])) for p, q, r in zip(P, Q, R)]
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(curves.orientation(P, R, Q), -got)
+    assert curves.orientation(np.array([[1.0, 1.0]]), np.array([[2.0, 3.0]]),
+                              np.array([[3.0, 5.0]]))[0] == 0.0

@@ -200,14 +200,16 @@ def test_cap_travel_at_rise_inverts_the_profile():
     # for a fillet, or too fast a start) climb all the way to it
     assert end[0] < reach[0] and end[1] < reach[1]
     np.testing.assert_allclose(end[2:], reach[2:])
-    # both at once, the fillets tabulated once: the same figures
-    from slicerecon.lofting import cap_profile_and_inverse
+    # both from one tabulation of the fillets: the same figures
+    from slicerecon.lofting import CapProfile
 
     heights = np.array([0.3, 0.9, 1.4])
-    tr2, ri2, h2, inv2 = cap_profile_and_inverse(tau, lambda r: heights, reach, 1.5, lead)
+    profile = CapProfile(reach, 1.5, lead)
+    tr2, ri2 = profile.at(tau)
     np.testing.assert_array_equal(tr2, travel)
     np.testing.assert_array_equal(ri2, rise)
-    np.testing.assert_array_equal(inv2, cap_travel_at_rise(heights, reach, 1.5, lead))
+    np.testing.assert_array_equal(profile.travel_at_rise(heights),
+                                  cap_travel_at_rise(heights, reach, 1.5, lead))
 
 
 def test_dome_rows_leave_each_vertex_at_its_own_slab_speed():
