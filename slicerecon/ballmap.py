@@ -317,6 +317,12 @@ def _segments(Q: np.ndarray, closed: bool):
 #: Densely sampled curves are first mapped at every COARSE-th sample, to guess the rest.
 _COARSE = 8
 
+#: Samples times segments up to which :func:`one_way` tests every sample against every
+#: segment (:func:`_one_way_all`) instead of using the trees: on small curves the trees'
+#: many small steps cost more than the whole table (two loops of 40 vertices: 0.6 ms
+#: against 2.1 ms per map; of 80, 1.5 against 2.1; of 160, 6.1 against 2.8).
+_ALL_PAIRS = 6400
+
 
 def _first_radius(p, N, Q, tree, diam, r_of_all, idx):
     """Upper bounds r(x) for samples without a guess: the nearest vertices, a far probe along
@@ -533,6 +539,8 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
     N = np.asarray(normal, float)
     Q = np.asarray(Q, float)
     nq = len(Q)
+    if len(p) * nq <= _ALL_PAIRS:
+        return _one_way_all(p, N, Q, closed, ctree)
     if tree is None:
         tree = cKDTree(Q, balanced_tree=False, compact_nodes=False)
     k = len(p)
@@ -589,6 +597,28 @@ def one_way(p, normal, Q, *, closed=True, tree: cKDTree | None = None,
     q = np.where(np.isfinite(best_r)[:, None], best_x, np.nan)
     return OneWay(p=p, normal=N, r=best_r, m=m, q=q, seg=best_s, u=best_u, iterations=it,
                   ctree=ctree)
+
+
+def _one_way_all(p, N, Q, closed, ctree=None) -> OneWay:
+    """:func:`one_way` by the closed form of every sample against every segment of ``Q``
+    (the same minimum, exact on the segments; of equal radii the first segment)."""
+    a, b = _segments(Q, closed)
+    k = len(p)
+    if not len(a):
+        r = np.full(k, np.inf)
+        return OneWay(p=p, normal=N, r=r, m=p.copy(), q=np.full((k, 2), np.nan),
+                      seg=np.full(k, -1, dtype=np.intp), u=np.zeros(k), iterations=0, ctree=ctree)
+    rr, xx, uu = disk_radius_to_segments(p[:, None, :], N[:, None, :], a[None], b[None])
+    j = np.argmin(rr, axis=1)
+    i = np.arange(k)
+    r = rr[i, j]
+    found = np.isfinite(r)
+    r = np.where(r <= 0.0, 0.0, r)
+    m = p + np.where(found, r, 0.0)[:, None] * N
+    q = np.where(found[:, None], xx[i, j], np.nan)
+    seg = np.where(found, j, -1).astype(np.intp)
+    u = np.where(found, uu[i, j], 0.0)
+    return OneWay(p=p, normal=N, r=r, m=m, q=q, seg=seg, u=u, iterations=0, ctree=ctree)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1012,18 +1042,26 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
             continue
         # vertices of the own curve inside the disk: end points of the segments that reach
         # into the slightly shrunk disk (found with the capsule hierarchy of the own curve,
-        # the one the map the other way was found with)
+        # the one the map the other way was found with), or on small curves every vertex
+        # tested against every disk
         shrunk = np.where(fin, ow.r * (1.0 - BALL_EMPTY_REL) - ABS_ZERO, 0.0)
-        tree = other.ctree
-        if tree is None or tree.closed != bm.closed or not np.array_equal(tree.curve, own):
-            tree = CapsuleTree(own, closed=bm.closed)
-        samp, seg = tree.segments_reaching(ow.m, shrunk, np.flatnonzero(fin))
         nown = len(own)
         bad = np.zeros(nown, dtype=bool)
-        for v in (seg, (seg + 1) % nown if bm.closed else seg + 1):
-            d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
-            inside = d < shrunk[samp]
-            bad[samp[inside]] = True
+        fi = np.flatnonzero(fin)
+        if len(fi) * nown <= _ALL_PAIRS:
+            # every vertex against every disk (the vertices the capsules would find)
+            d = own[None, :, :] - ow.m[fi, None, :]
+            inside = np.sqrt(np.einsum("kij,kij->ki", d, d)) < shrunk[fi, None]
+            bad[fi[inside.any(axis=1)]] = True
+        else:
+            tree = other.ctree
+            if tree is None or tree.closed != bm.closed or not np.array_equal(tree.curve, own):
+                tree = CapsuleTree(own, closed=bm.closed)
+            samp, seg = tree.segments_reaching(ow.m, shrunk, fi)
+            for v in (seg, (seg + 1) % nown if bm.closed else seg + 1):
+                d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
+                inside = d < shrunk[samp]
+                bad[samp[inside]] = True
         cum = cum_of[cname]
         for a, b in _runs(bad, bm.closed):
             fails.append(Failure(cname, float(cum[a]), float(cum[b]), "disk not empty"))

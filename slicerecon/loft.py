@@ -963,10 +963,22 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
     if skip:
         finest = min(ladder)
         ladder = (ladder + [max(finest / 2.0, h / 8.0)])[min(int(skip), len(ladder)):]
-    elif not fine_first and seg > h * 1.001:
-        # the piece's own coarser grid first; where it fails, the ladder as above (tried
-        # in its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
-        ladder = [min(seg, 2.0 * h)] + ladder
+    elif not fine_first:
+        # between the stack's grid and the fine one, grids halving towards it (each at
+        # least 1.5 times it): a piece that fails on the stack's grid only where two loops
+        # nearly touch mostly meshes at half of it (the frog skeleton's groups: 63 of 69
+        # such pieces, 0.52 M faces where the fine grid gave 1.21 M); a repair's skipped
+        # rungs count on the ladder without them
+        halves = []
+        g = h / 2.0
+        while len(ladder) > 1 and g >= ladder[1] * 1.5:
+            halves.append(g)
+            g /= 2.0
+        ladder = ladder[:1] + halves + ladder[1:]
+        if seg > h * 1.001:
+            # the piece's own coarser grid first; where it fails, the ladder as above (tried
+            # in its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
+            ladder = [min(seg, 2.0 * h)] + ladder
     return ladder
 
 

@@ -643,7 +643,11 @@ def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, 
 def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict(seed, closed):
     """Every capsule of every level holds all the points of the segments below it (sampled
     densely), and :func:`check_compatibility` with the capsule trees the ball-map was found
-    with gives exactly the verdict it gives when it builds new trees."""
+    with (or, on curves small enough, its every-vertex test) gives exactly the verdict it
+    gives when it builds new trees."""
+    from unittest import mock
+
+    from slicerecon import ballmap as ballmap_module
     from slicerecon.ballmap import CapsuleTree
 
     rng = np.random.default_rng(seed)
@@ -659,7 +663,10 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     except (CurveError, CompatibilityError):
         return
     tree = bm.backward.ctree
-    assert isinstance(tree, CapsuleTree) and np.array_equal(tree.curve, bm.P)
+    if len(bm.P) * len(bm.Q) > ballmap_module._ALL_PAIRS:  # mapped with the trees
+        assert isinstance(tree, CapsuleTree) and np.array_equal(tree.curve, bm.P)
+    else:
+        tree = CapsuleTree(bm.P, closed=closed)
     t = np.linspace(0, 1, 9)
     pts = (tree.a[:, None, :] + t[None, :, None] * (tree.b - tree.a)[:, None, :])  # (s, 9, 2)
     for level, (ax, ay, ex, ey, inv, rad) in enumerate(tree.levels[::-1]):
@@ -672,7 +679,9 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
         assert np.all(d <= rad[node][:, None] * (1 + 1e-9) + 1e-12)
     fresh = dataclasses.replace(bm, forward=dataclasses.replace(bm.forward, ctree=None),
                                 backward=dataclasses.replace(bm.backward, ctree=None))
-    a, b = check_compatibility(P, Q, ball=bm, closed=closed), check_compatibility(P, Q, ball=fresh, closed=closed)
+    a = check_compatibility(P, Q, ball=bm, closed=closed)
+    with mock.patch.object(ballmap_module, "_ALL_PAIRS", 0):  # the capsules, always
+        b = check_compatibility(P, Q, ball=fresh, closed=closed)
     assert a.ok == b.ok
     assert [(f.curve, f.start, f.end, f.reason) for f in a.failures] == \
         [(f.curve, f.start, f.end, f.reason) for f in b.failures]
@@ -698,3 +707,44 @@ def test_curves_that_coincide_to_round_off_give_finite_disks_and_no_overflow(amp
     r = np.concatenate([bm.forward.r, bm.backward.r])
     assert np.all(np.isfinite(bm.p)) and np.all(np.isfinite(bm.q))
     assert np.isfinite(r).any() and np.all(r[np.isfinite(r)] <= DISK_RADIUS_CAP)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), closed=st.booleans())
+def test_one_way_by_the_table_equals_one_way_by_the_trees(seed, closed):
+    """Small curves are mapped by the closed form of every sample against every segment
+    (``_one_way_all``); the trees (capsules, KD-tree, shrinking balls) find the same disks:
+    the same radii to 1e-12 relative, the same touching points and the same arc-length
+    positions on the other curve (two segments that share the touching vertex are one)."""
+    from unittest import mock
+
+    from slicerecon import ballmap as ballmap_module
+    from slicerecon.ballmap import _arc_param, _one_way_all
+    from slicerecon.curves import cumulative_length
+
+    rng = np.random.default_rng(seed)
+    amps = ((int(rng.integers(2, 7)), rng.uniform(0, 0.3), rng.uniform(0, 6)),)
+    P = star(int(rng.integers(5, 120)), 1.0, amps)
+    Q = star(int(rng.integers(5, 120)), rng.uniform(0.5, 1.5), amps, centre=rng.normal(0, 0.2, 2))
+    if not closed:
+        P, Q = P[: len(P) // 2 + 2], Q[: len(Q) // 2 + 2]
+        Q[0], Q[-1] = P[0], P[-1]
+    try:
+        P, Q, closed_, _ = prepare_pair(P, Q, closed=closed)
+    except (CurveError, CompatibilityError):
+        return
+    N = gap_normals(P, Q, closed=closed_)
+    table = _one_way_all(P, N, Q, closed_)
+    with mock.patch.object(ballmap_module, "_ALL_PAIRS", 0):
+        trees = one_way(P, N, Q, closed=closed_)
+    assert np.array_equal(np.isfinite(table.r), np.isfinite(trees.r))
+    ok = np.isfinite(table.r)
+    np.testing.assert_allclose(table.r[ok], trees.r[ok], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(table.q[ok], trees.q[ok], rtol=0, atol=1e-9)
+    cum = cumulative_length(Q, closed=closed_)
+    s_table, v_table = _arc_param(Q, closed_, table.seg[ok], table.u[ok], cum)
+    s_trees, v_trees = _arc_param(Q, closed_, trees.seg[ok], trees.u[ok], cum)
+    gap = np.abs(s_table - s_trees)
+    if closed_:
+        gap = np.minimum(gap, cum[-1] - gap)
+    assert np.all(gap <= 1e-9) and np.array_equal(v_table, v_trees)

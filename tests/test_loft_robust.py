@@ -90,9 +90,11 @@ def test_shape_based_slab_has_no_zero_area_faces(frames):
 
 
 def test_grid_ladder_orders_and_fine_grids_option():
-    """The level-set grids: the stack's grid, then finer; first the piece's own sample
-    spacing (the finest of its loops', up to twice the stack's grid) where that is
-    coarser; the finest first on request; a branching shape lofts validly either way."""
+    """The level-set grids: the stack's grid, then halving down to the fine grid the
+    loops' gap asks for; first the piece's own sample spacing (the finest of its loops',
+    up to twice the stack's grid) where that is coarser; a repair's skipped rungs on the
+    ladder of the stack's grid and the fine one alone; the finest first on request; a
+    branching shape lofts validly either way."""
     from pathlib import Path
 
     from slicerecon.contours import stack_contours
@@ -105,16 +107,16 @@ def test_grid_ladder_orders_and_fine_grids_option():
     b = a + [20.3, 0.0]  # 0.3 mm apart: the gap asks for a finer grid
     chord = 20 * np.sin(np.pi / 60)
     coarse = _grid_ladder([a, b], 1.0)
-    assert coarse[0] == pytest.approx(chord) and coarse[1] == 1.0
-    assert all(x < y for x, y in zip(coarse[1:], coarse)) and min(coarse) >= 0.25
+    assert coarse[0] == pytest.approx(chord) and coarse[1:] == [1.0, 0.5, 0.25]
     assert _grid_ladder([a, b], 0.5)[:2] == [1.0, 0.5]   # at most twice the stack's grid
     assert _grid_ladder([a, b], 2.0)[0] == 2.0           # never finer than it
     # a piece with a small loop, sampled finer, starts on the stack's grid
     assert _grid_ladder([a, circle * 3.0 + [0.0, 30.0]], 1.0)[0] == 1.0
-    # a repair's skipped rungs count on the ladder without the piece's own grid
-    assert _grid_ladder([a, b], 1.0, skip=1)[0] == coarse[2]
-    fine = _grid_ladder([a, b], 1.0, fine_first=True)
-    assert sorted(fine) == sorted(coarse[1:]) and fine[-1] == 1.0 and fine[0] < 1.0
+    # a halving rung only where it is at least 1.5 times the fine grid
+    assert _grid_ladder([a, a + [20.8, 0.0]], 1.0)[1:] == pytest.approx([1.0, 0.4, 0.25])
+    # a repair's skipped rungs count on the ladder of [1.0, 0.25] (no own grid, no halves)
+    assert _grid_ladder([a, b], 1.0, skip=1) == [0.25, 0.125]
+    assert _grid_ladder([a, b], 1.0, fine_first=True) == [0.25, 1.0]
     vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "y_tube_dz4.tif")
     for flag in (False, True):
         V, F, summary = loft_stack(stack_contours(vol, 1), fine_grids=flag)
