@@ -1188,11 +1188,12 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
     round_ = tries = 0
     while round_ < rounds:
         tries += 1
+        made_by: dict = {}
         try:
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
                 progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
-                cache=cache, local_repair=relace)
+                cache=cache, local_repair=relace, made_by=made_by)
         except _PieceFailed as exc:
             # a piece that cannot be meshed its way at all: the next treatment on its ladder,
             # without spending a round of checking (bounded: each piece's ladder is short)
@@ -1209,7 +1210,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         if not repair:
             return V, F, summary
         # after the first round only the pieces that moved can cross anything new
-        signature = _piece_signatures(V, F, owner, keys)
+        signature = _piece_signatures(V, F, owner, keys, made_by)
         moved_faces = None
         if previous is not None:
             # the pieces that moved, and those that held a problem last round (one that could
@@ -1569,12 +1570,20 @@ def _escalate(pieces, overrides, *, cap, n_slices, curved=False, timed=frozenset
     return changed
 
 
-def _piece_signatures(V, F, owner, keys) -> dict:
-    """A hash of each piece's triangles (their corner positions), by piece key."""
-    order = np.argsort(owner, kind="stable")
-    bounds = np.searchsorted(owner[order], np.arange(len(keys) + 1))
-    corners = V[F[order]]
-    return {key: hash(corners[bounds[i]:bounds[i + 1]].tobytes()) for i, key in enumerate(keys)}
+def _piece_signatures(V, F, owner, keys, made_by=None) -> dict:
+    """What each piece's triangles are, by piece key: the cache key it was made or replayed
+    under where ``made_by`` (piece key -> cache key) has one (the same cache key gives the
+    same triangles), else a hash of its triangles' corner positions."""
+    made_by = made_by or {}
+    out = {key: made_by[key] for key in keys if key in made_by}
+    rest = [i for i, key in enumerate(keys) if key not in out]
+    if rest:
+        sel = np.flatnonzero(np.isin(owner, rest))
+        order = sel[np.argsort(owner[sel], kind="stable")]
+        bounds = np.searchsorted(owner[order], np.arange(len(keys) + 1))
+        corners = V[F[order]]
+        out.update({keys[i]: hash(corners[bounds[i]:bounds[i + 1]].tobytes()) for i in rest})
+    return out
 
 
 def _escalate_failed(key, overrides, *, cap, n_slices) -> bool:
@@ -1629,7 +1638,7 @@ def _replayed(builder, cache, key, make):
 
 
 def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides,
-               cache, local_repair=True):
+               cache, local_repair=True, made_by=None):
     """One loft with the treatments of ``overrides``; see :func:`loft_stack`.
 
     Returns ``V, F, summary, keys, owner``: ``owner[f]`` indexes ``keys``, the pieces
@@ -1664,9 +1673,16 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     builder = MeshBuilder()
     keys: list = []
 
+    made_by = {} if made_by is None else made_by
+
     def own(key):
         keys.append(key)
         builder.owner = len(keys) - 1
+
+    def replayed(cache_key, make):
+        # the piece being made is the last one owned; its cache key says what it is
+        made_by[keys[-1]] = cache_key
+        return _replayed(builder, cache, cache_key, make)
     Z = len(stack)
     z = np.asarray(stack.z, dtype=float)
     loops = [[c.points for c in stack[k]] for k in range(Z)]
@@ -1806,12 +1822,11 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         straight = (k, slab.lo, slab.up) in overrides.straight
         # a slab's mesh depends on its lacing and paths (fixed per pair and straightness)
         # and the speeds at both contours
-        _replayed(builder, cache, (("slab", k, slab.lo, slab.up), straight, v_lo.tobytes(),
-                                   v_up.tobytes()),
-                  lambda: _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up],
-                                            z[k], z[k + 1], v_lo, v_up,
-                                            _slab_frames(slab, z[k + 1] - z[k], h) if adapt
-                                            else frames))
+        replayed((("slab", k, slab.lo, slab.up), straight, v_lo.tobytes(), v_up.tobytes()),
+                 lambda: _bmorph_slab_mesh(builder, slab, ids[k][slab.lo], ids[k + 1][slab.up],
+                                           z[k], z[k + 1], v_lo, v_up,
+                                           _slab_frames(slab, z[k + 1] - z[k], h) if adapt
+                                           else frames))
     n_plain = len(slabs) - summary.treatments.get("b-morph, re-laced locally", 0)
     if n_plain:
         summary.count("b-morph", n_plain)
@@ -1834,7 +1849,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         own(key)
         skip, near = overrides.skip.get(key, 0), key in overrides.near
         try:
-            _replayed(builder, cache, (key, skip, near), lambda: _shape_based_slab(
+            replayed((key, skip, near), lambda: _shape_based_slab(
                 builder, [loops[k][i] for i in lower], [ids[k][i] for i in lower],
                 [loops[k + 1][j] for j in upper], [ids[k + 1][j] for j in upper],
                 z[k], z[k + 1], is_hole=is_hole, h=grid, frames=frames, fine_first=fine_grids,
@@ -1849,13 +1864,13 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
         v_loops = [speeds[k][i] for i in region]
         try:
             # a cap depends on its loops, its mode and rung, and the speeds it leaves with
-            made = _replayed(builder, cache, (key, mode, skip, *(v.tobytes() for v in v_loops)),
-                             lambda: _cap_mesh(builder, [loops[k][i] for i in region],
-                                               [ids[k][i] for i in region], z[k], top=top,
-                                               height=H, v_loops=v_loops, mode=mode, spacing=h,
-                                               grid=grid, frames=max(2, frames // 2),
-                                               fine_first=fine_grids, skip=skip,
-                                               medial=medial))
+            made = replayed((key, mode, skip, *(v.tobytes() for v in v_loops)),
+                            lambda: _cap_mesh(builder, [loops[k][i] for i in region],
+                                              [ids[k][i] for i in region], z[k], top=top,
+                                              height=H, v_loops=v_loops, mode=mode, spacing=h,
+                                              grid=grid, frames=max(2, frames // 2),
+                                              fine_first=fine_grids, skip=skip,
+                                              medial=medial))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         summary.count(f"{made} cap", 1)

@@ -271,6 +271,36 @@ def test_prefetch_fills_what_the_first_round_uses(volumes, name):
         assert _same(ahead[k], made[k]), k
 
 
+def test_piece_signatures_name_the_cache_key_and_hash_the_rest(volumes):
+    """Every b-morph piece is made or replayed under a cache key, which is its signature;
+    a replayed round gives the same signatures, and a piece without one gets the hash of
+    its triangles' corners (as every piece did before), which moves when they move."""
+    import slicerecon.loft as loft
+
+    stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
+    cache = {}
+    opts = dict(method="circular", frames=None, cap="smooth", cap_height=None, progress=False,
+                fine_grids=False, overrides=loft._Overrides(), cache=cache)
+    rounds = []
+    for _ in range(2):  # the second round replays every piece from the cache
+        made_by = {}
+        V, F, _, keys, owner = loft._loft_once(stack, made_by=made_by, **opts)
+        rounds.append((loft._piece_signatures(V, F, owner, keys, made_by), keys, made_by))
+    (sig1, keys, made_by), (sig2, _, _) = rounds
+    assert set(made_by) == set(keys) and sig1 == sig2
+    assert all(sig1[k] == made_by[k] and made_by[k] in cache for k in keys)
+    assert {k[0] for k in keys} >= {"slab", "cap", "group"}
+    # without cache keys: the corner hash of each piece, its own faces alone
+    hashed = loft._piece_signatures(V, F, owner, keys)
+    i = keys.index(next(k for k in keys if k[0] == "group"))
+    assert hashed[keys[i]] == hash(V[F[owner == i]].tobytes())
+    W = V.copy()
+    W[F[owner == i][0, 0]] += 1e-3
+    moved = loft._piece_signatures(W, F, owner, keys)
+    changed = {k for k in keys if moved[k] != hashed[k]}
+    assert keys[i] in changed and len(changed) < len(keys)
+
+
 class _Broken(_InProcess):
     """An executor whose processes have died: every task fails as a broken pool."""
 
