@@ -700,11 +700,17 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_fir
     cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
     above the contour is joined to the contour's own vertices.
     """
+    passed = 0
     for g in _grid_ladder(loops, h, fine_first, skip=skip):
         for nf in (max(4, frames), max(16, 4 * frames)):
+            mark = builder.mark()
             if _eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height, h=g,
                                    nf=nf):
-                return
+                if passed == skip:
+                    return
+                builder.rollback(mark)  # a repair: a grid finer than the one that worked
+                passed += 1
+                break
     raise _FallbackError("eroded cap: the level sets do not match the contours")
 
 
@@ -919,23 +925,28 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
     two thin slits that slide along each other).
     """
     deltas = _NEAR_RING_DELTAS if near else _RING_DELTAS
+    passed = 0
     for g in _grid_ladder(lo_loops + up_loops, h, fine_first, skip=skip):
+        mark = builder.mark()
         made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
                                          is_hole=is_hole, h=g, frames=frames, deltas=deltas)
         if made:
-            return made
+            if passed == skip:
+                return made
+            builder.rollback(mark)  # a repair: a grid finer than the one that worked
+            passed += 1
     raise _FallbackError("shape-based slab: the level set does not match the contours")
 
 
 def _grid_ladder(loops, h, fine_first=False, skip=0):
     """Grid spacings to try for a level-set piece, coarse to fine: the stack's grid ``h``,
-    then fine enough to resolve the smallest loop (half its equivalent radius) and the
-    narrowest gap between two loops, never finer than a quarter of ``h``.  A piece whose
-    loops are all sampled coarser than ``h`` tries first a grid of its own sample spacing
-    (the finest of its loops', each loop's median), up to ``2 h``.  ``skip`` drops that many
-    rungs from the front of the ladder without it (the repair of a piece that met its
-    neighbours badly), keeping at least the last; a skipped ladder ends with a grid twice
-    as fine."""
+    then grids halving towards the one fine enough to resolve the smallest loop (half its
+    equivalent radius) and the narrowest gap between two loops, then that one and half of
+    it, never finer than a quarter of ``h``.  A piece whose loops are all sampled coarser
+    than ``h`` tries first a grid of its own sample spacing (the finest of its loops', each
+    loop's median), up to ``2 h``.  With ``skip`` (the repair of a piece that met its
+    neighbours badly) the piece passes over the first ``skip`` grids that mesh it and takes
+    the next (its callers count them), so the ladder ends with a grid twice as fine again."""
     from scipy.spatial import cKDTree
 
     from .curves import segment_lengths
@@ -959,16 +970,13 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
         g = max(g, h / 4.0)
         if g < ladder[-1] * 0.999:
             ladder.append(g)
-    ladder = ladder[1:] + ladder[:1] if fine_first and len(ladder) > 1 else ladder
-    if skip:
-        finest = min(ladder)
-        ladder = (ladder + [max(finest / 2.0, h / 8.0)])[min(int(skip), len(ladder)):]
-    elif not fine_first:
+    if fine_first:
+        ladder = ladder[1:] + ladder[:1]
+    else:
         # between the stack's grid and the fine one, grids halving towards it (each at
         # least 1.5 times it): a piece that fails on the stack's grid only where two loops
         # nearly touch mostly meshes at half of it (the frog skeleton's groups: 63 of 69
-        # such pieces, 0.52 M faces where the fine grid gave 1.21 M); a repair's skipped
-        # rungs count on the ladder without them
+        # such pieces, 0.52 M faces where the fine grid gave 1.21 M)
         halves = []
         g = h / 2.0
         while len(ladder) > 1 and g >= ladder[1] * 1.5:
@@ -976,9 +984,11 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
             g /= 2.0
         ladder = ladder[:1] + halves + ladder[1:]
         if seg > h * 1.001:
-            # the piece's own coarser grid first; where it fails, the ladder as above (tried
-            # in its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
+            # the piece's own coarser grid first; where it fails, the ladder as above (in
+            # its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
             ladder = [min(seg, 2.0 * h)] + ladder
+    if skip:
+        ladder.append(max(min(ladder) / 2.0, h / 8.0))
     return ladder
 
 

@@ -60,6 +60,12 @@ class MeshBuilder:
         """A point in the building, for :meth:`since`."""
         return self.n, len(self._V), len(self._F)
 
+    def rollback(self, mark) -> None:
+        """Drop everything added after ``mark`` (a piece made and then not wanted)."""
+        n0, v0, f0 = mark
+        del self._V[v0:], self._F[f0:], self._own[f0:]
+        self.n = n0
+
     def since(self, mark):
         """What was added after ``mark``: ``(V, F)`` with the new vertices numbered from 0
         and the vertices from before ``mark`` as ``-(id + 1)``, for :meth:`replay`."""

@@ -89,12 +89,64 @@ def test_shape_based_slab_has_no_zero_area_faces(frames):
     assert (c == 1).sum() == 160 and c.max() == 2  # an open tube between the two contours
 
 
+@pytest.mark.parametrize("piece", ["shape-based", "eroded cap"])
+def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece):
+    """A level-set piece re-made on a finer grid (``skip``) passes over the grids that
+    meshed it and is made on the next rung: one step finer, not the finest (half the grid
+    that worked here, where the old repair jumped to the quarter grid, 16 times the faces).
+    What the passed-over grids made is rolled back: the builder holds exactly the piece
+    of the rung taken, as made on that grid directly."""
+    import slicerecon.loft as loft
+    from slicerecon.lofting import MeshBuilder
+
+    t = 2 * np.pi * np.arange(80) / 80
+    circle = np.column_stack([np.cos(t), np.sin(t)])
+    lo = [14 * circle]
+    up = [4 * circle + [-4.25, 0.0], 4 * circle + [4.25, 0.0]]  # 0.5 mm apart
+    on_grid = loft._shape_based_slab_on_grid if piece == "shape-based" else loft._eroded_cap_on_grid
+    name = on_grid.__name__
+    made = []
+
+    def recording(builder, *args, **kw):
+        mark = builder.mark()
+        ok = on_grid(builder, *args, **kw)
+        if ok:
+            made.append((kw["h"], builder.since(mark)))
+        return ok
+
+    monkeypatch.setattr(loft, name, recording)
+
+    def build(skip):
+        made.clear()
+        b = MeshBuilder()
+        ids_lo = [b.add(np.column_stack([lp, np.zeros(len(lp))])) for lp in lo]
+        ids_up = [b.add(np.column_stack([lp, np.full(len(lp), 4.0)])) for lp in up]
+        mark = b.mark()
+        if piece == "shape-based":
+            loft._shape_based_slab(b, lo, ids_lo, up, ids_up, 0.0, 4.0, is_hole=False, h=1.0,
+                                   frames=3, skip=skip)
+        else:
+            loft._eroded_cap(b, up, ids_up, 4.0, top=True, height=2.0, h=1.0, frames=3,
+                             skip=skip)
+        return b.since(mark)
+
+    ladder = loft._grid_ladder(lo + up if piece == "shape-based" else up, 1.0)
+    assert ladder == [1.0, 0.5, 0.25]  # the stack's grid, half of it, the gap's
+    first = build(0)
+    assert len(made) == 1 and made[0][0] in ladder[:2]
+    i = ladder.index(made[0][0])
+    assert all(np.array_equal(x, y) for x, y in zip(first, made[0][1]))
+    again = build(1)
+    assert [g for g, _ in made] == ladder[i:i + 2]  # the next rung: half the grid used
+    assert all(np.array_equal(x, y) for x, y in zip(again, made[1][1]))
+    assert len(again[1]) > 2 * len(first[1])
+
+
 def test_grid_ladder_orders_and_fine_grids_option():
     """The level-set grids: the stack's grid, then halving down to the fine grid the
     loops' gap asks for; first the piece's own sample spacing (the finest of its loops',
-    up to twice the stack's grid) where that is coarser; a repair's skipped rungs on the
-    ladder of the stack's grid and the fine one alone; the finest first on request; a
-    branching shape lofts validly either way."""
+    up to twice the stack's grid) where that is coarser; one more, twice as fine, for a
+    repair; the finest first on request; a branching shape lofts validly either way."""
     from pathlib import Path
 
     from slicerecon.contours import stack_contours
@@ -114,8 +166,9 @@ def test_grid_ladder_orders_and_fine_grids_option():
     assert _grid_ladder([a, circle * 3.0 + [0.0, 30.0]], 1.0)[0] == 1.0
     # a halving rung only where it is at least 1.5 times the fine grid
     assert _grid_ladder([a, a + [20.8, 0.0]], 1.0)[1:] == pytest.approx([1.0, 0.4, 0.25])
-    # a repair's skipped rungs count on the ladder of [1.0, 0.25] (no own grid, no halves)
-    assert _grid_ladder([a, b], 1.0, skip=1) == [0.25, 0.125]
+    # a repair's ladder ends with a grid twice as fine (the piece passes over the grids
+    # that meshed it: test_repair_meshes_on_the_grid_after_the_one_that_worked)
+    assert _grid_ladder([a, b], 1.0, skip=1) == coarse + [0.125]
     assert _grid_ladder([a, b], 1.0, fine_first=True) == [0.25, 1.0]
     vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "y_tube_dz4.tif")
     for flag in (False, True):
