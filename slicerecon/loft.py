@@ -945,8 +945,8 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
     it, never finer than a quarter of ``h``.  A piece whose loops are all sampled coarser
     than ``h`` tries first a grid of its own sample spacing (the finest of its loops', each
     loop's median), up to ``2 h``.  With ``skip`` (the repair of a piece that met its
-    neighbours badly) the piece passes over the first ``skip`` grids that mesh it and takes
-    the next (its callers count them), so the ladder ends with a grid twice as fine again."""
+    neighbours badly) the ladder gets one more grid, half its finest: the callers pass over
+    the first ``skip`` grids that mesh the piece and take the next one."""
     from scipy.spatial import cKDTree
 
     from .curves import segment_lengths
