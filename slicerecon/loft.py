@@ -1264,8 +1264,11 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
 
 #: A stack of fewer contour vertices is lofted in this process whatever ``workers`` says:
 #: starting the worker processes (each imports numpy, scipy, scikit-image and libigl,
-#: about two seconds) costs more than they save below it.
-_POOL_MIN_VERTICES = 20000
+#: about two seconds) costs more than they save below it.  With two workers on the frog:
+#: the blood (22 000 vertices) 8.2 s in one process against 9.0 s, twice each; the stomach
+#: (27 000) and the stomach upsampled 2x in-plane (48 000) no faster either way; the
+#: skeleton (116 000) 40 s against 32 s.
+_POOL_MIN_VERTICES = 50000
 
 
 def _piece_pool(stack, workers: int):
