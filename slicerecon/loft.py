@@ -700,18 +700,12 @@ def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_fir
     cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
     above the contour is joined to the contour's own vertices.
     """
-    passed = 0
-    for g in _grid_ladder(loops, h, fine_first, skip=skip):
-        for nf in (max(4, frames), max(16, 4 * frames)):
-            mark = builder.mark()
-            if _eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height, h=g,
-                                   nf=nf):
-                if passed == skip:
-                    return
-                builder.rollback(mark)  # a repair: a grid finer than the one that worked
-                passed += 1
-                break
-    raise _FallbackError("eroded cap: the level sets do not match the contours")
+    def on_grid(g):
+        return any(_eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height,
+                                       h=g, nf=nf) for nf in (max(4, frames), max(16, 4 * frames)))
+
+    if not _on_ladder(builder, _grid_ladder(loops, h, fine_first, skip=skip), skip, on_grid):
+        raise _FallbackError("eroded cap: the level sets do not match the contours")
 
 
 def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
@@ -925,17 +919,30 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
     two thin slits that slide along each other).
     """
     deltas = _NEAR_RING_DELTAS if near else _RING_DELTAS
+    made = _on_ladder(builder, _grid_ladder(lo_loops + up_loops, h, fine_first, skip=skip), skip,
+                      lambda g: _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops,
+                                                          up_ids, z0, z1, is_hole=is_hole, h=g,
+                                                          frames=frames, deltas=deltas))
+    if not made:
+        raise _FallbackError("shape-based slab: the level set does not match the contours")
+    return made
+
+
+def _on_ladder(builder, ladder, skip, make):
+    """Make a level-set piece on the grids of ``ladder`` in turn (``make(g)`` adds it to
+    ``builder`` and returns something true, or adds nothing and returns something false):
+    what the first grid that meshes it returns, or, for a repair (``skip``), the grid after
+    the first ``skip`` that mesh it, whose pieces are rolled back; false when none does."""
     passed = 0
-    for g in _grid_ladder(lo_loops + up_loops, h, fine_first, skip=skip):
+    for g in ladder:
         mark = builder.mark()
-        made = _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1,
-                                         is_hole=is_hole, h=g, frames=frames, deltas=deltas)
+        made = make(g)
         if made:
             if passed == skip:
                 return made
             builder.rollback(mark)  # a repair: a grid finer than the one that worked
             passed += 1
-    raise _FallbackError("shape-based slab: the level set does not match the contours")
+    return 0
 
 
 def _grid_ladder(loops, h, fine_first=False, skip=0):
@@ -951,9 +958,6 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
 
     from .curves import segment_lengths
 
-    # loops are sampled by their size (contours._loop_spacings: one to two pixels), so a
-    # piece whose loops are all large starts on a grid of up to two pixels
-    seg = min(float(np.median(segment_lengths(lp, closed=True))) for lp in loops)
     need = min(np.sqrt(abs(signed_area(lp)) / np.pi) for lp in loops) * 0.5
     if len(loops) > 1:
         pts = np.vstack(loops)
@@ -983,6 +987,9 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
             halves.append(g)
             g /= 2.0
         ladder = ladder[:1] + halves + ladder[1:]
+        # loops are sampled by their size (contours._loop_spacings: one to two pixels), so
+        # a piece whose loops are all large starts on a grid of up to two pixels
+        seg = min(float(np.median(segment_lengths(lp, closed=True))) for lp in loops)
         if seg > h * 1.001:
             # the piece's own coarser grid first; where it fails, the ladder as above (in
             # its place, the finer rungs gave the frog skeleton's groups up to 10x the faces)
