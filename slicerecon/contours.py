@@ -30,9 +30,14 @@ __all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
 #: Smoothing: the raw polyline is first sampled uniformly at this step, in pixels.
 SMOOTH_STEP_PX = 0.5
 #: Smoothing: Fourier modes of wavelength at least this (pixels of arc length) pass untouched.
-SMOOTH_PASS_PX = 12.0
+SMOOTH_PASS_PX = 16.0
 #: Smoothing: Fourier modes of wavelength at most this are removed; in between, raised cosine.
-SMOOTH_STOP_PX = 6.0
+SMOOTH_STOP_PX = 8.0
+#: Smoothing: no two facing samples (of two loops, or of one loop's two sides of a slit or a
+#: neck) are brought closer than this, in pixels.
+SMOOTH_CLEARANCE_PX = 0.5
+#: Smoothing: samples of one loop face each other when more than this much arc apart (pixels).
+SMOOTH_FACING_ARC_PX = 4.0
 #: Default sampling: each loop at the chord that strays this far (pixels) from a circle of
 #: the loop's mean radius, and no finer or coarser than the next two (pixels).
 SAMPLE_CHORD_PX = 0.02
@@ -277,8 +282,40 @@ def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
     z = np.concatenate([np.fft.ifft(np.fft.fft(zi) * gi) for zi, gi in zip(parts, gains)])
     shift = np.column_stack([z.real, z.imag]) - u
     length = np.linalg.norm(shift, axis=1)
-    scale = np.minimum(1.0, CONTOUR_MAX_SHIFT_PX / np.maximum(length, 1e-300))
+    reach = np.minimum(CONTOUR_MAX_SHIFT_PX, _clearance_reach(u, owner, q, n))
+    scale = np.minimum(1.0, reach / np.maximum(length, 1e-300))
     return np.split(u + shift * scale[:, None], first[1:])
+
+
+def _clearance_reach(u: np.ndarray, owner: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """``(k,)`` how far (pixels) each smoothing sample may move and keep
+    ``SMOOTH_CLEARANCE_PX`` from every sample it faces: one of another loop, or of its own
+    loop more than ``SMOOTH_FACING_ARC_PX`` of arc away (the far side of a slit or a neck).
+
+    Two facing samples ``d`` apart may each move ``(d - SMOOTH_CLEARANCE_PX) / 2``, so no
+    two end closer than the clearance (and none that started closer moves at all); every
+    other sample gets ``inf``.  ``owner``, ``q``: each sample's loop and its index on it,
+    ``n`` the samples per loop (:func:`_lowpass`'s uniform samples, ``SMOOTH_STEP_PX``
+    apart).
+    """
+    from scipy.spatial import cKDTree
+
+    reach = np.full(len(u), np.inf)
+    r = 2.0 * CONTOUR_MAX_SHIFT_PX + SMOOTH_CLEARANCE_PX  # farther apart, no clamp needed
+    pairs = cKDTree(u).query_pairs(r=r, output_type="ndarray")
+    if not len(pairs):
+        return reach
+    i, j = pairs[:, 0], pairs[:, 1]
+    same = owner[i] == owner[j]
+    gap = np.abs(q[i] - q[j])
+    arc = np.minimum(gap, n[owner[i]] - gap) * SMOOTH_STEP_PX
+    facing = ~same | (arc > SMOOTH_FACING_ARC_PX)
+    i, j = i[facing], j[facing]
+    d = np.linalg.norm(u[i] - u[j], axis=1)
+    allowed = np.maximum(0.0, 0.5 * (d - SMOOTH_CLEARANCE_PX))
+    np.minimum.at(reach, i, allowed)
+    np.minimum.at(reach, j, allowed)
+    return reach
 
 
 def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
@@ -432,21 +469,31 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
        (point in polygon); its parent is the container one level up.
     4. **Smoothing** (``smooth=True``), in pixel units: each loop is sampled every
        ``SMOOTH_STEP_PX`` = 0.5 px of arc length and low-passed in arc length by its
-       Fourier series: modes of wavelength >= ``SMOOTH_PASS_PX`` = 12 px pass with gain
+       Fourier series: modes of wavelength >= ``SMOOTH_PASS_PX`` = 16 px pass with gain
        exactly 1 (so no shrinking, unlike Gaussian or Laplacian smoothing, and area and
-       large features are kept), modes <= ``SMOOTH_STOP_PX`` = 6 px are removed, with a
+       large features are kept), modes <= ``SMOOTH_STOP_PX`` = 8 px are removed, with a
        raised-cosine roll-off in between to avoid ringing at corners.  The mean and the
        first harmonics (the best-fit ellipse) always pass, so a small loop never
        vanishes.  No sample is moved more than ``CONTOUR_MAX_SHIFT_PX`` = 0.5 px from the
        raw sample it came from, so the result stays within half a pixel of the
-       marching-squares polyline: true to the pixel data.  Measured on rasterised
-       disks of radius 5 to 50 px: mean and area-equivalent radii within 0.1 px of the
-       true radius; total absolute turning (1 for a convex loop) down from 5.8 to 1.0 at
-       r = 20 px and from 14 to about 1.4 at r = 50 px, where flat runs longer than the
-       pass band stay as a faint undulation.  The price of the flat pass band is a slight
-       ringing next to sharp corners, below 0.1 px along the sides of a square.  On
-       boundaries that wind at the pixel scale (dense noise) the clamp rules and the loop
-       is only as smooth as half a pixel allows.
+       marching-squares polyline: true to the pixel data.  Nor does a sample move closer
+       than ``SMOOTH_CLEARANCE_PX`` = 0.5 px to a sample it faces, of another loop or of
+       its own loop's other side (a slit, a neck): two facing samples ``d`` apart move at
+       most ``(d - 0.5) / 2`` each (:func:`_clearance_reach`).  The raw loops pass at
+       1/sqrt(2) px at saddles; without the clearance the smoothing brought loops of the
+       frog skeleton within 0.18 px, closer than the loft's level-set pieces resolve.
+       Measured on rasterised disks of radius 5 to 50 px: mean and area-equivalent radii
+       within 0.02 px of the true radius, every point within 0.17 px of the circle at
+       r = 5 px, 0.24 px at r = 20 px, 0.37 px at r = 50 px; total absolute turning (1 for
+       a convex loop) down from 7.2 to 1.00 at r = 20 px and from 18 to 1.03 at r = 50 px,
+       where flat runs longer than the pass band stay as a faint undulation.  (A 12 px
+       pass band left 0.32 px, 0.44 px and a turning of 1.30 at r = 50 px; on the accuracy
+       benchmark it gave 24 of 33 pairs where 16 px gives 26, ``docs/accuracy.md``; 20 px
+       rounded the twisted ellipsoid's thin ends and lost its 2 mm case.)  The price of
+       the longer pass band is ringing next to sharp corners: along the sides of a square,
+       0.07-0.08 px from sides of 30 px up, 0.18 px on a 20 px square.  On boundaries that
+       wind at the pixel scale (dense noise) the clamp rules and the loop is only as
+       smooth as half a pixel allows.
     5. **Resampling** (``resample=True``) in mm at ``sample_spacing`` (by default each
        loop's own, from its size; see above).
     6. **Safety**: if smoothing or resampling makes a loop touch or cross itself or

@@ -248,6 +248,102 @@ def test_smoothing_samples_stay_within_half_a_pixel():
         assert len(s.points) >= len(r.points)  # sampled every half pixel
 
 
+#: Two loops of a frog skeleton slice (label 13, slice 133) that the smoothing would bring
+#: within 0.19 px of each other without its clearance: a region cut by a diagonal of
+#: background pixels.
+FACING_LOOPS = np.array([[c == "#" for c in row] for row in """
+.............
+.............
+......###.#..
+.....########
+.....########
+#####.#######
+######.######
+#######.####.
+########.##..
+########.....
+########.....
+########.....
+#######......""".split()])
+
+
+def _facing_gap(cs, arc=contours_mod.SMOOTH_FACING_ARC_PX):
+    """The least distance between samples of two loops, or of one loop more than ``arc``
+    of arc apart (arc length measured along the loop, both ways)."""
+    best = np.inf
+    for a, ca in enumerate(cs):
+        for b, cb in enumerate(cs[a:], start=a):
+            d = np.linalg.norm(ca.points[:, None] - cb.points[None], axis=-1)
+            if a == b:
+                s = cumulative_length(ca.points, closed=True)
+                sep = np.abs(s[:-1, None] - s[None, :-1])
+                d = d[np.minimum(sep, s[-1] - sep) > arc]
+            if d.size:
+                best = min(best, float(d.min()))
+    return best
+
+
+def test_smoothing_keeps_facing_loops_apart(monkeypatch):
+    """No two facing smoothing samples end closer than SMOOTH_CLEARANCE_PX (0.5 px): the
+    raw loops pass at 1/sqrt(2) px, the smoothing alone would bring them to 0.19 px, a gap
+    the level-set pieces of the loft cannot resolve."""
+    c = contours_mod.SMOOTH_CLEARANCE_PX
+    assert c == 0.5
+    raw = slice_contours(FACING_LOOPS, smooth=False, resample=False)
+    assert len(raw) == 2
+    assert LinearRing(raw[0].points).distance(LinearRing(raw[1].points)) == pytest.approx(
+        np.sqrt(0.5), abs=1e-9)
+    kept = slice_contours(FACING_LOOPS, resample=False)
+    assert _facing_gap(kept) >= c - 1e-9
+    # resampled, a chord may cut a few hundredths of a pixel closer
+    assert LinearRing(slice_contours(FACING_LOOPS)[0].points).distance(
+        LinearRing(slice_contours(FACING_LOOPS)[1].points)) > c - 0.05
+    monkeypatch.setattr(contours_mod, "SMOOTH_CLEARANCE_PX", 0.0)
+    assert _facing_gap(slice_contours(FACING_LOOPS, resample=False)) < 0.25  # what it prevents
+
+
+@pytest.mark.parametrize("kind", ["noise", "checkerboard", "slits"])
+def test_smoothing_clearance_on_crowded_masks(kind):
+    """Every pair of facing smoothing samples ends at least the clearance apart (their raw
+    loops pass at 1/sqrt(2) px and more), on masks full of saddles and slits."""
+    rng = np.random.default_rng(3)
+    if kind == "noise":
+        m = rng.random((30, 30)) < 0.55
+    elif kind == "checkerboard":
+        m = (np.indices((20, 20)) // 2).sum(axis=0) % 2 == 0
+    else:  # one-pixel slits into a block, and one across its middle
+        m = np.zeros((30, 30), bool)
+        m[3:27, 3:27] = True
+        m[3:20, 8:24:4] = False
+        m[14, 3:27] = False
+    cs = slice_contours(m, resample=False, min_area=0)
+    assert _facing_gap(cs) >= contours_mod.SMOOTH_CLEARANCE_PX - 1e-9
+
+
+def test_clearance_reach_matches_every_pair():
+    """The KD-tree's reach of each sample equals the one from every pair of samples."""
+    rng = np.random.default_rng(8)
+    n = np.array([40, 25, 60])
+    owner = np.repeat(np.arange(3), n)
+    q = np.concatenate([np.arange(k) for k in n])
+    u = rng.random((n.sum(), 2)) * 6.0
+    got = contours_mod._clearance_reach(u, owner, q, n)
+    c = contours_mod.SMOOTH_CLEARANCE_PX
+    want = np.full(len(u), np.inf)
+    for i in range(len(u)):
+        for j in range(len(u)):
+            if i == j:
+                continue
+            d = float(np.linalg.norm(u[i] - u[j]))
+            gap = abs(q[i] - q[j])
+            arc = min(gap, n[owner[i]] - gap) * contours_mod.SMOOTH_STEP_PX
+            facing = owner[i] != owner[j] or arc > contours_mod.SMOOTH_FACING_ARC_PX
+            if facing and d <= 2 * contours_mod.CONTOUR_MAX_SHIFT_PX + c:
+                want[i] = min(want[i], max(0.0, (d - c) / 2))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert np.isfinite(got).sum() > 50 and (got == 0).any()  # the test has pairs of both kinds
+
+
 @pytest.mark.parametrize("side", [10, 20, 40])
 def test_square_keeps_its_area(side):
     m = np.zeros((side + 6, side + 6), bool)
@@ -258,16 +354,23 @@ def test_square_keeps_its_area(side):
     # pi s^2 / 6 at most (measured: 2.6 px^2 in all at side 40, s = 1.8 px)
     s = float(np.median(segment_lengths(c.points)))
     assert c.area == pytest.approx(side * side, abs=2.0 + np.pi * s * s / 6)
-    assert c.area < side * side
+    # the corners lose area; on a square whose side is under the pass band (16 px) the
+    # low-pass rings along the sides by about as much (measured +0.10 px^2 at side 10)
+    assert c.area < side * side + (0.15 if side < contours_mod.SMOOTH_PASS_PX else 0.0)
     (raw,) = slice_contours(m, smooth=False, resample=False)
-    assert closest_points(c.points, raw.points)[1].max() <= 0.5
+    (kept,) = slice_contours(m, resample=False)
+    assert closest_points(kept.points, raw.points)[1].max() <= 0.5 + 1e-9  # the clamp
+    # the resampled points lie on chords between those samples, which at a rounded corner
+    # pass a little farther out (measured 0.508 px at side 20)
+    assert closest_points(c.points, raw.points)[1].max() <= 0.52
     # sides stay straight: points more than 7 px from a corner lie on the raw edges to
-    # 0.1 px (the low-pass rings a little next to a sharp corner: measured 0.06 px)
+    # 0.1 px on sides of 30 px and more (the low-pass rings next to a sharp corner: measured
+    # 0.07-0.08 px at sides 30-60), 0.2 px on sides of 20 px (0.18 px: both corners' rings)
     p = c.points
     far = (np.minimum(np.abs(p - 2.5), np.abs(p - (2.5 + side))).max(axis=1) > 7)
     edge = np.minimum(np.abs(p - 2.5), np.abs(p - (2.5 + side))).min(axis=1)
     if side >= 20:
-        assert far.sum() > 10 and edge[far].max() < 0.1
+        assert far.sum() > 10 and edge[far].max() < (0.1 if side >= 30 else 0.2)
 
 
 # --------------------------------------------------------------------------------------
