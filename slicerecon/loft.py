@@ -1067,21 +1067,28 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
 def _match_rings(V, rings, loops, *, tol=np.inf):
     """Assign each ring to the loop it runs along (a bijection), or None.
 
-    None also when a ring lies further than ``tol`` (mean distance of its vertices) from
-    its loop: a ring that belongs to another part of the level set, as where one loop has
-    already closed at this level and another has split, would be zipped across the region.
+    None also when a ring lies further than ``tol`` (mean distance of its vertices to the
+    loop's polyline) from its loop: a ring that belongs to another part of the level set, as
+    where one loop has already closed at this level and another has split, would be zipped
+    across the region.  The rings are assigned by their mean distance to the loops'
+    vertices (a KD-tree each), which is never less; on loops sampled two pixels apart it is
+    up to a pixel more, so it would turn away a ring that runs along its loop on a grid of
+    a quarter pixel (tol half a pixel).
     """
+    from scipy.optimize import linear_sum_assignment
     from scipy.spatial import cKDTree
+
+    from .curves import closest_points
 
     if len(rings) != len(loops):
         return None
     trees = [cKDTree(lp) for lp in loops]
     cost = np.array([[trees[c].query(V[ring, :2])[0].mean() for c in range(len(loops))]
                      for ring in rings])
-    from scipy.optimize import linear_sum_assignment
-
     r, c = linear_sum_assignment(cost)
-    if np.any(cost[r, c] > tol):
+    far = cost[r, c] > tol  # to the vertices: the polyline may still be near enough
+    if any(closest_points(V[rings[i], :2], loops[j])[1].mean() > tol
+           for i, j in zip(r[far], c[far])):
         return None
     out = np.empty(len(rings), dtype=int)
     out[r] = c

@@ -142,6 +142,26 @@ def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece)
     assert len(again[1]) > 2 * len(first[1])
 
 
+def test_rings_match_their_loops_by_the_polyline_not_its_vertices():
+    """A ring that runs along its loop matches it on a fine grid even where the loop's
+    vertices are two pixels apart; a ring off its loop by more than the tolerance does not,
+    nor do rings and loops of different counts."""
+    from slicerecon.loft import _match_rings
+
+    t = 2 * np.pi * np.arange(63) / 63
+    loop = 20.0 * np.column_stack([np.cos(t), np.sin(t)])  # vertices 2.0 mm apart
+    mid = 0.5 * (loop + np.roll(loop, -1, axis=0))         # on the polyline, 1 mm off a vertex
+    other = loop + [60.0, 0.0]
+    V = np.column_stack([np.vstack([np.roll(mid, 5, axis=0), other[::-1] * 1.0]), np.zeros(126)])
+    rings = [np.arange(63), np.arange(63, 126)]
+    # grid 0.25 mm: tolerance 0.5 mm; the ring's vertices lie 1.0 mm from the loop's
+    np.testing.assert_array_equal(_match_rings(V, rings, [other, loop], tol=0.5), [1, 0])
+    off = V.copy()
+    off[:63, :2] *= 1.04  # 0.8 mm outside the loop
+    assert _match_rings(off, rings, [other, loop], tol=0.5) is None
+    assert _match_rings(V, rings[:1], [other, loop], tol=0.5) is None
+
+
 def test_grid_ladder_orders_and_fine_grids_option():
     """The level-set grids: the stack's grid, then halving down to the fine grid the
     loops' gap asks for; first the piece's own sample spacing (the finest of its loops',
