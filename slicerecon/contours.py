@@ -482,8 +482,8 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
        most ``(d - 0.5) / 2`` each (:func:`_clearance_reach`).  The raw loops pass at
        1/sqrt(2) px at saddles; without the clearance the smoothing brought loops of the
        frog skeleton within 0.18 px, closer than the loft's level-set pieces resolve.
-       Measured on rasterised disks of radius 5 to 50 px: mean and area-equivalent radii
-       within 0.02 px of the true radius, every point within 0.17 px of the circle at
+       Measured on rasterised disks of radius 5, 20 and 50 px (centred off the pixel
+       grid): mean and area-equivalent radii within 0.02 px of the true radius, every point within 0.17 px of the circle at
        r = 5 px, 0.24 px at r = 20 px, 0.37 px at r = 50 px; total absolute turning (1 for
        a convex loop) down from 7.2 to 1.00 at r = 20 px and from 18 to 1.03 at r = 50 px,
        where flat runs longer than the pass band stay as a faint undulation.  (A 12 px
