@@ -47,7 +47,8 @@ def test_the_comparison_sees_a_stale_line():
 #: repository's data and ../shared/data_real (CI has both).
 CLI_PAGES = ("docs/index.md", "docs/cli.md")
 CLI_CHECKED = ("-o two.ply", "brain1.vtk", "gtv.vtp", "liver.stl", "-o scene.vtm",
-               "-o surface.ply", "mcs.vtk", "li.ply", "torus.obj", "scene.vtp")
+               "-o surface.ply", "mcs.vtk", "li.ply", "torus.obj", "scene.vtp",
+               "measure surface.ply")
 
 
 def _examples(page):
@@ -82,9 +83,15 @@ def test_cli_examples_print_what_the_pages_say(page, tmp_path, monkeypatch, caps
 
     from slicerecon.cli import main
 
+    from slicerecon.meshio import write_mesh
+    from slicerecon.synthetic import make_shape
+
     examples = [(c, p) for c, p in _examples(page) if p and any(k in c for k in CLI_CHECKED)]
-    assert len(examples) >= 4
+    assert len(examples) >= 5
     monkeypatch.chdir(tmp_path)
+    # the truth the measure example scores against, made as cli.md says
+    write_mesh(*make_shape("sphere", radius=20.0, center=[20.0, 20.0, 20.0]).truth_mesh(),
+               tmp_path / "sphere_truth.ply")
     for command, printed in examples:
         argv = [a.replace("data_synthetic/", f"{ROOT}/data_synthetic/")
                  .replace("../shared/", f"{ROOT.parent}/shared/") for a in shlex.split(command)[1:]]
