@@ -156,7 +156,6 @@ def _parse_path_d(d: str, name: str):
     closed = False
     cmd = None
     i = 0
-    nums: list = []
 
     def take(k):
         nonlocal i

@@ -12,8 +12,6 @@ in the same mm frame.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .errors import SliceReconError, SpacingError

@@ -271,7 +271,6 @@ def test_verdict_flags_disks_that_the_own_curve_enters():
     bad = [f for f in v.failures if f.reason == "disk not empty" and f.curve == "Q"]
     assert len(bad) == 8
     # each failing interval of Q holds a valley (sin(8 t) = -1)
-    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     s = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(np.vstack([Q, Q[:1]]), axis=0), axis=1))])
     tv = (1.5 * np.pi + 2 * np.pi * np.arange(8)) / 8
     valleys = s[np.round(tv / (2 * np.pi) * 400).astype(int) % 400]

@@ -9,7 +9,7 @@ from slicerecon.contours import stack_contours
 from slicerecon.loft import loft_stack
 from slicerecon.metrics import check_mesh, crease_figures, points_on_mesh
 from slicerecon.reconstruct import METHODS, reconstruct
-from slicerecon.volume import Volume, read_volume
+from slicerecon.volume import read_volume
 
 from pathlib import Path
 

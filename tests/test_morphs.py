@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import shapely
 
-from slicerecon.ballmap import gap_normals, one_way
+from slicerecon.ballmap import one_way
 from slicerecon.errors import CompatibilityError, CurveError, MethodError
 from slicerecon.morphs import MORPHS, MorphSpec, correspond, infer_closed, morph, register
 from slicerecon.paths import make_path

@@ -1,7 +1,6 @@
 """Pairing contours across slices: events by region overlap, nesting-aware."""
 
 import numpy as np
-import pytest
 
 from slicerecon.contours import Contour, slice_contours
 from slicerecon.curves import signed_area
