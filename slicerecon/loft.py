@@ -1082,9 +1082,14 @@ def _match_rings(V, rings, loops, *, tol=np.inf):
 
     if len(rings) != len(loops):
         return None
-    trees = [cKDTree(lp) for lp in loops]
-    cost = np.array([[trees[c].query(V[ring, :2])[0].mean() for c in range(len(loops))]
-                     for ring in rings])
+    # every ring's vertices against each loop's tree in one query (the same distances as
+    # ring by ring, and the same means: each ring's own slice); a whole slice gap with
+    # tens of loops took thousands of small queries
+    pts = V[np.concatenate(rings), :2]
+    cuts = np.cumsum([len(ring) for ring in rings])[:-1]
+    cost = np.empty((len(rings), len(loops)))
+    for c, lp in enumerate(loops):
+        cost[:, c] = [d.mean() for d in np.split(cKDTree(lp).query(pts)[0], cuts)]
     r, c = linear_sum_assignment(cost)
     far = cost[r, c] > tol  # to the vertices: the polyline may still be near enough
     if any(closest_points(V[rings[i], :2], loops[j])[1].mean() > tol

@@ -160,6 +160,18 @@ def test_rings_match_their_loops_by_the_polyline_not_its_vertices():
     off[:63, :2] *= 1.04  # 0.8 mm outside the loop
     assert _match_rings(off, rings, [other, loop], tol=0.5) is None
     assert _match_rings(V, rings[:1], [other, loop], tol=0.5) is None
+    # many rings of different sizes against many loops, in shuffled order: each finds its own
+    rng = np.random.default_rng(4)
+    loops = [loop * (0.2 + 0.1 * k) + [50.0 * k, 0.0] for k in range(7)]
+    order = rng.permutation(7)
+    rings, pts, start = [], [], 0
+    for k in order:
+        ring = np.repeat(loops[k], 1 + k % 3, axis=0) + rng.normal(0.0, 0.05, (63 * (1 + k % 3), 2))
+        rings.append(np.arange(start, start + len(ring)))
+        pts.append(ring)
+        start += len(ring)
+    V = np.column_stack([np.vstack(pts), np.zeros(start)])
+    np.testing.assert_array_equal(_match_rings(V, rings, loops, tol=0.5), order)
 
 
 def test_grid_ladder_orders_and_fine_grids_option():
