@@ -542,7 +542,7 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
     outer_is_hole = signed_area(loops[0]) < 0
     facing_up = top != outer_is_hole
     if mode == "flat":
-        _lid(builder, loops, loop_ids, facing_up=facing_up)
+        _lid(builder, loops, loop_ids, facing_up=facing_up, z=z)
         return "flat"
     rows = None
     if mode != "eroded":
@@ -574,7 +574,8 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
             prev, prev_pts = row, pts
         last_ids.append(prev)
         last_xy.append(prev_pts[:, :2])
-    _lid(builder, last_xy, last_ids, facing_up=facing_up)
+        last_z = float(prev_pts[0, 2])  # the rows are level: one height for every loop
+    _lid(builder, last_xy, last_ids, facing_up=facing_up, z=last_z)
     return "smooth"
 
 
@@ -745,8 +746,18 @@ def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     return True
 
 
-def _lid(builder, loops_xy, loop_ids, *, facing_up):
-    """Flat triangulation of a region bounded by an outer loop and loops inside it."""
+def _lid(builder, loops_xy, loop_ids, *, facing_up, z):
+    """Flat triangulation, at height ``z``, of a region bounded by an outer loop and loops
+    inside it.
+
+    Ear clipping (``manifold3d.triangulate``) on the loops' own corners; a region of one
+    loop that is star-shaped from its centroid is instead fanned from a new vertex there
+    when that gives the smaller largest angle.  Any triangulation of a ring's corners alone
+    has at least two ears (three consecutive corners), and where a dome's last row bunches
+    its corners (rows pinch towards the medial axis) an ear is a sliver: the lids of the
+    synthetic shapes at 4 mm had 8 to 82 faces with an angle over 170 degrees each, at
+    which vertex pymeshlab's mixed area (so its curvature) parted from libigl's.
+    """
     import manifold3d
 
     polys, ids = [], []
@@ -760,7 +771,41 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up):
         ids.append(np.asarray(lid))
     tri = np.asarray(manifold3d.triangulate(polys), dtype=np.intp)
     allids = np.concatenate(ids)[tri]  # counter-clockwise from +z: normal up
+    if len(polys) == 1:
+        fan, centre = _fan(polys[0])
+        pts = np.vstack([polys[0], centre[None]])
+        if fan is not None and _largest_angle(pts, fan) < _largest_angle(polys[0], tri):
+            c = builder.add(np.array([[centre[0], centre[1], z]]))
+            allids = np.concatenate([ids[0], c])[fan]
     builder.faces(allids if facing_up else allids[:, ::-1])
+
+
+def _fan(poly):
+    """``(triangles, centre)``: the fan of a counter-clockwise loop from its area centroid
+    (index ``len(poly)``), or ``(None, centre)`` where a triangle of it would not be
+    counter-clockwise (the loop is not star-shaped from there)."""
+    p, q = poly, np.roll(poly, -1, axis=0)
+    w = p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]
+    centre = np.array([np.sum((p[:, 0] + q[:, 0]) * w), np.sum((p[:, 1] + q[:, 1]) * w)]) / (
+        3.0 * np.sum(w))
+    a, b = p - centre, q - centre
+    if not np.all(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0.0):
+        return None, centre
+    n = len(poly)
+    i = np.arange(n)
+    return np.column_stack([i, (i + 1) % n, np.full(n, n)]), centre
+
+
+def _largest_angle(pts, tri) -> float:
+    """The largest corner angle (radians) of the 2D triangles ``tri`` of ``pts``."""
+    a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
+    worst = 0.0
+    for u, v, w in ((a, b, c), (b, c, a), (c, a, b)):
+        e, f = v - u, w - u
+        cos = np.einsum("ij,ij->i", e, f) / np.maximum(
+            np.hypot(e[:, 0], e[:, 1]) * np.hypot(f[:, 0], f[:, 1]), 1e-300)
+        worst = max(worst, float(np.arccos(np.clip(cos, -1.0, 1.0)).max()))
+    return worst
 
 
 # ------------------------------------------------------------------------------ fallback slab

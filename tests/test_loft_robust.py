@@ -788,3 +788,61 @@ def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
                           mode="smooth", spacing=0.5, frames=3)
     V, F = b.result()
     assert kind == "smooth" and self_intersecting_faces(V, F).size == 0
+
+
+def _face_angles(P, F):
+    """Corner angles (degrees) of the triangles ``F`` of the points ``P`` (2D or 3D)."""
+    out = []
+    for k in range(3):
+        u = P[F[:, (k + 1) % 3]] - P[F[:, k]]
+        w = P[F[:, (k + 2) % 3]] - P[F[:, k]]
+        cos = np.einsum("ij,ij->i", u, w) / np.linalg.norm(u, axis=1) / np.linalg.norm(w, axis=1)
+        out.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return np.column_stack(out)
+
+
+def test_a_lid_of_bunched_corners_is_fanned_from_its_centroid():
+    """Ear clipping a ring whose corners bunch leaves slivers of nearly 180 degrees; the lid
+    is then a fan from a new vertex at the centroid (at the lid's height), which fills the
+    same region with counter-clockwise faces and no angle near 180; a ring that is not
+    star-shaped from its centroid, and a region with a hole, keep ear clipping."""
+    import manifold3d
+
+    from slicerecon.curves import signed_area
+    from slicerecon.lofting import MeshBuilder
+    from slicerecon.loft import _lid
+
+    t = np.linspace(0.0, 2 * np.pi, 80, endpoint=False)
+    t = t - 0.35 * np.sin(4 * t) / 4  # corners bunched at four places
+    ring = np.column_stack([3.0 * np.cos(t) + 10.0, 2.5 * np.sin(t) - 4.0])
+    ear = np.asarray(manifold3d.triangulate([ring]), dtype=np.intp)
+    assert _face_angles(ring, ear).max() > 175.0
+
+    def lid(loops, facing_up=True):
+        b = MeshBuilder()
+        ids = [b.add(np.column_stack([lp, np.full(len(lp), 7.0)])) for lp in loops]
+        _lid(b, loops, ids, facing_up=facing_up, z=7.0)
+        return b.result()
+
+    V, F = lid([ring])
+    assert len(V) == len(ring) + 1 and len(F) == len(ring)  # one new vertex, a fan
+    np.testing.assert_allclose(V[-1], [*np.mean(ring, axis=0), 7.0], atol=0.05)
+    assert _face_angles(V, F).max() < 120.0
+    u, w = V[F[:, 1], :2] - V[F[:, 0], :2], V[F[:, 2], :2] - V[F[:, 0], :2]
+    area = 0.5 * (u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])
+    assert np.all(area > 0) and area.sum() == pytest.approx(signed_area(ring), rel=1e-12)
+    Vd, Fd = lid([ring], facing_up=False)  # facing down: the same faces, reversed
+    np.testing.assert_array_equal(Fd, F[:, ::-1])
+    # boundary: every edge of the ring once, the fan's spokes twice
+    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(e, axis=0, return_counts=True)
+    ring_edges = np.sort(np.column_stack([np.arange(80), (np.arange(80) + 1) % 80]), axis=1)
+    assert {tuple(x) for x in edges[count == 1]} == {tuple(x) for x in ring_edges}
+    # a C shape is not star-shaped from its centroid; an annulus has a hole: ear clipping
+    s = np.linspace(0.25 * np.pi, 1.75 * np.pi, 40)
+    c_shape = np.vstack([np.column_stack([np.cos(s), np.sin(s)]) * 5.0,
+                         (np.column_stack([np.cos(s), np.sin(s)]) * 4.0)[::-1]])
+    V, F = lid([c_shape])
+    assert len(V) == len(c_shape) and len(F) == len(c_shape) - 2
+    V, F = lid([ring, 0.3 * (ring - [10.0, -4.0])[::-1] + [10.0, -4.0]])
+    assert len(V) == 2 * len(ring) and len(F) == 2 * len(ring)
