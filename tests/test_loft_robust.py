@@ -846,3 +846,19 @@ def test_a_lid_of_bunched_corners_is_fanned_from_its_centroid():
     assert len(V) == len(c_shape) and len(F) == len(c_shape) - 2
     V, F = lid([ring, 0.3 * (ring - [10.0, -4.0])[::-1] + [10.0, -4.0]])
     assert len(V) == 2 * len(ring) and len(F) == 2 * len(ring)
+
+
+def test_sphere_lids_have_no_slivers():
+    """The README's sphere at 4 mm: no face has an angle over 170 degrees (its two lids,
+    ear-clipped, had 42), and pymeshlab's curvature maximum is libigl's."""
+    from pathlib import Path
+
+    from slicerecon.metrics import max_sq_mean_curvature
+    from slicerecon.reconstruct import reconstruct
+    from slicerecon.volume import read_volume
+
+    vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "sphere_dz4.tif")
+    m = reconstruct(vol, label=1)
+    assert _face_angles(m.vertices, m.faces).max() < 170.0
+    assert max_sq_mean_curvature(m.vertices, m.faces, backend="meshlab") == pytest.approx(
+        max_sq_mean_curvature(m.vertices, m.faces, backend="igl"), rel=1e-3)
