@@ -574,8 +574,8 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
             prev, prev_pts = row, pts
         last_ids.append(prev)
         last_xy.append(prev_pts[:, :2])
-        last_z = float(prev_pts[0, 2])  # the rows are level: one height for every loop
-    _lid(builder, last_xy, last_ids, facing_up=facing_up, z=last_z)
+    # the rows are level, one height for every loop: the last row's is the lid's
+    _lid(builder, last_xy, last_ids, facing_up=facing_up, z=float(prev_pts[0, 2]))
     return "smooth"
 
 
