@@ -862,3 +862,108 @@ def test_sphere_lids_have_no_slivers():
     assert _face_angles(m.vertices, m.faces).max() < 170.0
     assert max_sq_mean_curvature(m.vertices, m.faces, backend="meshlab") == pytest.approx(
         max_sq_mean_curvature(m.vertices, m.faces, backend="igl"), rel=1e-3)
+
+
+def _incircle(P, a, b, c, d):
+    """The incircle determinant of ``d`` against the counter-clockwise ``a b c`` (index
+    arrays into ``P``): positive where ``d`` lies inside their circle."""
+    A, B, C = P[a] - P[d], P[b] - P[d], P[c] - P[d]
+    return ((A * A).sum(1) * (B[:, 0] * C[:, 1] - C[:, 0] * B[:, 1])
+            - (B * B).sum(1) * (A[:, 0] * C[:, 1] - C[:, 0] * A[:, 1])
+            + (C * C).sum(1) * (A[:, 0] * B[:, 1] - B[:, 0] * A[:, 1]))
+
+
+def _tiles(P, F, loops):
+    """Assert that the counter-clockwise triangles ``F`` of ``P`` tile the region of
+    ``loops`` (index arrays, outer counter-clockwise then holes clockwise): every loop edge
+    once, every other edge twice and the other way round, and the region's area."""
+    u, w = P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]]
+    area = 0.5 * (u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])
+    assert np.all(area > 0)
+    directed = {(int(p), int(q)) for f in F for p, q in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+    assert len(directed) == 3 * len(F)
+    boundary = {(int(p), int(q)) for lp in loops for p, q in zip(lp, np.roll(lp, -1))}
+    assert {e for e in directed if e[::-1] not in directed} == boundary
+    from slicerecon.curves import signed_area
+
+    assert area.sum() == pytest.approx(sum(signed_area(P[lp]) for lp in loops), rel=1e-12)
+
+
+def _inner_edges_delaunay(P, F, rel=1e-9):
+    """Assert that across every edge of two triangles, each opposite corner lies on or
+    outside the other triangle's circle (within ``rel`` of the determinant's scale)."""
+    opp = {}
+    for f in F:
+        for k in range(3):
+            opp[int(f[k]), int(f[(k + 1) % 3])] = int(f[(k + 2) % 3])
+    inner = [(a, b, c, opp[b, a]) for (a, b), c in opp.items() if (b, a) in opp]
+    a, b, c, d = (np.array(x) for x in zip(*inner))
+    span = float(np.ptp(P, axis=0).max())
+    assert _incircle(P, a, b, c, d).max() <= rel * span**4
+
+
+def test_delaunay_flips_of_a_convex_polygon_give_its_delaunay_triangulation():
+    """Corners in convex position (on an ellipse, at seeded random angles): the flips from
+    a fan out of corner 0 end at scipy's (Qhull's) Delaunay triangulation of the corners,
+    triangle for triangle, on each of 200 polygons."""
+    from scipy.spatial import Delaunay
+
+    from slicerecon.loft import _delaunay_flips
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n = int(rng.integers(4, 40))
+        t = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+        P = np.column_stack([rng.uniform(1, 30) * np.cos(t), rng.uniform(1, 30) * np.sin(t)])
+        P = P @ np.array([[np.cos(1.0), -np.sin(1.0)], [np.sin(1.0), np.cos(1.0)]]) + [5.0, -2.0]
+        fan = np.column_stack([np.zeros(n - 2, int), np.arange(1, n - 1), np.arange(2, n)])
+        got = _delaunay_flips(P, fan)
+        _tiles(P, got, [np.arange(n)])
+        want = Delaunay(P).simplices
+        assert {tuple(sorted(f)) for f in got} == {tuple(sorted(f)) for f in want}
+
+
+def test_delaunay_flips_of_a_region_with_a_hole():
+    """A wavy annulus, ear-clipped: after the flips the triangles still tile it (each loop
+    edge once, area kept), every inner edge is locally Delaunay, and the least angle has
+    not fallen (it rises: the ear clipping's slivers are gone)."""
+    import manifold3d
+
+    from slicerecon.loft import _delaunay_flips
+
+    t = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
+    t = t - 0.3 * np.sin(6 * t) / 6  # corners bunched at six places
+    outer = np.column_stack([(20 + 2 * np.sin(5 * t)) * np.cos(t), (18 + np.cos(3 * t)) * np.sin(t)])
+    s = np.linspace(0.0, 2 * np.pi, 60, endpoint=False)
+    hole = np.column_stack([12 * np.cos(s), 10 * np.sin(s)])[::-1]
+    P = np.vstack([outer, hole])
+    loops = [np.arange(120), np.arange(120, 180)]
+    ear = np.asarray(manifold3d.triangulate([outer, hole]), dtype=np.intp)
+    got = _delaunay_flips(P, ear)
+    _tiles(P, ear, loops)
+    _tiles(P, got, loops)
+    _inner_edges_delaunay(P, got)
+    with pytest.raises(AssertionError):
+        _inner_edges_delaunay(P, ear)  # so the check can fail
+    before, after = _face_angles(P, ear), _face_angles(P, got)
+    assert after.min() > before.min() and after.max() < 170.0 < before.max()
+
+
+@pytest.mark.parametrize("name", ["ellipsoid", "torus_standing", "hollow_shell",
+                                  "twisted_ellipsoid"])
+def test_dome_lids_have_no_slivers(name):
+    """The lids of the synthetic shapes at 4 mm (each face in a plane of its own height,
+    off the slices): no angle over 170 degrees, where ear clipping alone left 31, 82, 20
+    and 15 such faces (the standing torus's annuli up to 179.3 degrees)."""
+    from slicerecon.reconstruct import reconstruct
+    from slicerecon.synthetic import make_stack
+    from slicerecon.volume import Volume
+
+    lab = make_stack(name, spacing=(4.0, 1.0, 1.0))[0]
+    m = reconstruct(Volume.from_array(lab, spacing=(4.0, 1.0, 1.0)), label=1)
+    V, F = np.asarray(m.vertices), np.asarray(m.faces)
+    z = V[F][:, :, 2]
+    lid = np.ptp(z, axis=1) == 0.0
+    lid &= ~np.isin(z[:, 0], 4.0 * np.arange(-40, 41))  # not on a slice plane
+    assert lid.sum() > 40
+    assert _face_angles(V, F[lid]).max() < 170.0
