@@ -1106,6 +1106,15 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
 _RING_DELTAS = (1.0, 0.25, 0.05, 0.01)
 _NEAR_RING_DELTAS = (0.05, 0.01)
 
+#: A level-set piece's first and last levels stand at least this fraction of a step off
+#: the slices, whatever delta (:data:`_RING_DELTAS`) gave their shapes.  The marching-cubes
+#: mesh is mapped to z level by level, affinely between two levels (each face lies between
+#: two), so it stays embedded, and a ring a hundredth of a step above its contour, nearly
+#: on it, made the strip that joins them of slivers: its triangles' third corners lay
+#: almost on their contour edges (on the frog, 15 199 of the stomach's 15 662 faces with an
+#: angle over 170 degrees, and 6029 of the duodenum's 6096).
+_RING_LIFT = 0.5
+
 
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
                               is_hole, h, frames, deltas=_RING_DELTAS):
@@ -1136,7 +1145,11 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
             continue  # loops too small for this grid: no level set at all
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),
                                             allow_degenerate=False)
-        zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), u)
+        # the end levels have the shapes of the blend at u[0] and u[-1] but stand at least
+        # _RING_LIFT of a step off the slices (see there)
+        w = u.copy()
+        w[0], w[-1] = max(u[0], _RING_LIFT / nf), min(u[-1], 1.0 - _RING_LIFT / nf)
+        zv = z0 + dz * np.interp(verts[:, 0], np.arange(len(u)), w)
         V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0], zv])
         # with the vertices' axes reversed to (x, y, z), scikit-image's winding faces towards
         # lower field: out of the loops' interiors (tests check the winding of every piece)
@@ -1145,7 +1158,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
             loops = _boundary_loops(F)
         except _FallbackError:
             continue
-        zb, zt = z0 + dz * u[0], z0 + dz * u[-1]
+        zb, zt = z0 + dz * w[0], z0 + dz * w[-1]
         bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < 1e-9 * max(dz, 1)]
         top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-9 * max(dz, 1)]
         if len(bot) + len(top) != len(loops):

@@ -505,9 +505,13 @@ def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_go
     assert not _escalate([gap], ov, cap="smooth", n_slices=40)
 
 
-def test_near_rings_join_the_contours_within_a_twentieth_of_a_step():
-    """With ``near`` the level-set piece's first and last levels sit 5 % of a step from the
-    slices (one step without), so the strips that join it to the contours are that thin."""
+def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_step_up():
+    """With ``near`` the level-set piece's first and last levels have the shapes of the
+    blend at 5 % of a step from the slices (one step without), so its rings run along the
+    contours, 20 times closer to them in the plane; but they stand half a step off the
+    slices (a whole step without), so the strips that join them to the contours are not
+    slivers: at 5 % of a step every strip had faces of nearly 180 degrees."""
+    from slicerecon.curves import closest_points
     from slicerecon.lofting import MeshBuilder
     from slicerecon.loft import _shape_based_slab
 
@@ -516,20 +520,28 @@ def test_near_rings_join_the_contours_within_a_twentieth_of_a_step():
         return np.column_stack([cx + a * np.cos(t), b * np.sin(t)])
 
     lo, up = [ellipse(0.0, 6.0, 3.0)], [ellipse(2.0, 4.0, 4.0)]
-    heights = {}
+    out = {}
     for near in (False, True):
         b = MeshBuilder()
         ids_lo = b.add(np.column_stack([lo[0], np.zeros(80)]))
         ids_up = b.add(np.column_stack([up[0], np.full(80, 3.0)]))
         nf = _shape_based_slab(b, lo, [ids_lo], up, [ids_up], 0.0, 3.0, is_hole=False, h=0.5,
                                frames=6, near=near)
-        V, _ = b.result()
+        V, F = b.result()
         z = np.unique(np.round(V[:, 2], 9))
-        heights[near] = (z[1] - z[0], z[-1] - z[-2], 3.0 / nf)
-    lo_gap, up_gap, step = heights[True]
-    assert lo_gap == pytest.approx(0.05 * step) and up_gap == pytest.approx(0.05 * step)
-    lo_gap, up_gap, step = heights[False]
-    assert lo_gap == pytest.approx(step) and up_gap == pytest.approx(step)
+        ring_lo = V[np.isclose(V[:, 2], z[1]), :2]
+        ring_up = V[np.isclose(V[:, 2], z[-2]), :2]
+        strips = np.isin(F, np.arange(160)).any(axis=1)  # faces at a contour vertex
+        out[near] = dict(gaps=(z[1] - z[0], z[-1] - z[-2]), step=3.0 / nf,
+                         off=(closest_points(ring_lo, lo[0])[1].max(),
+                              closest_points(ring_up, up[0])[1].max()),
+                         worst=_face_angles(V, F[strips]).max())
+    near, far = out[True], out[False]
+    assert near["gaps"] == pytest.approx((0.5 * near["step"],) * 2)
+    assert far["gaps"] == pytest.approx((far["step"],) * 2)
+    assert far["off"][0] > 0.2 and far["off"][1] > 0.2
+    assert near["off"][0] < 0.1 * far["off"][0] and near["off"][1] < 0.1 * far["off"][1]
+    assert near["worst"] < 160.0 and far["worst"] < 160.0
 
 
 def test_straightened_slabs_pass_on_the_talus(real_data):
