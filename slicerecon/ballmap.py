@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .curves import as_curve, cumulative_length, normals, point_in_polygon, segment_lengths, signed_area
+from .curves import (as_curve, cumulative_length, normals, point_in_polygon, roll_rows,
+                     segment_lengths, signed_area)
 from .errors import CompatibilityError, CurveError
 from .tolerances import (ABS_ZERO, BALL_EMPTY_REL, BALL_REACH_REL, BALL_SHRINK_REL, BALL_SNAP_U,
                          DISK_RADIUS_CAP, GAP_PROBE_REL, MONOTONE_REL, OVERLAP_REL, REL_LENGTH)
@@ -310,7 +311,7 @@ class OneWay:
 
 def _segments(Q: np.ndarray, closed: bool):
     a = Q if closed else Q[:-1]
-    b = np.roll(Q, -1, axis=0) if closed else Q[1:]
+    b = roll_rows(Q, -1) if closed else Q[1:]
     return a, b
 
 
@@ -1344,12 +1345,12 @@ def repair_lacing(bm: BallMap, verdict: "Compatibility", *, max_fraction: float 
     if not bad.any():
         return None
     for _ in range(int(margin)):
-        bad = bad | np.roll(bad, 1) | np.roll(bad, -1)
+        bad = bad | roll_rows(bad, 1) | roll_rows(bad, -1)
     if bad.all():
         return None
     # start the cyclic walk at a good pair
     start = int(np.flatnonzero(~bad)[0])
-    order = np.roll(np.arange(k), -start)
+    order = roll_rows(np.arange(k), -start)
     good = order[~bad[order]]
     # the good pairs must be in order along both curves (one turn each)
     for s, L in ((bm.s_p, Lp), (bm.s_q, Lq)):

@@ -26,6 +26,7 @@ __all__ = [
     "orientation",
     "tangents",
     "normals",
+    "roll_rows",
     "point_in_polygon",
     "closest_points",
     "distance_to_loops",
@@ -69,8 +70,26 @@ def as_curve(curve, *, name: str = "curve", closed: bool | None = None) -> np.nd
     return np.ascontiguousarray(arr)
 
 
+def roll_rows(a: np.ndarray, shift: int) -> np.ndarray:
+    """``np.roll(a, shift, axis=0)``, element for element, by one concatenation.
+
+    The loft rolls hundreds of thousands of short rows (a loop's vertices, a strip's ids);
+    ``np.roll``'s general path (axis normalisation, slice tuples, ``empty_like`` and two
+    copies) costs several times the copy itself there.
+
+    >>> roll_rows(np.arange(5), -1).tolist()
+    [1, 2, 3, 4, 0]
+    """
+    a = np.asarray(a)
+    n = len(a)
+    s = int(shift) % n if n else 0
+    if s == 0:
+        return a.copy()
+    return np.concatenate((a[n - s:], a[:n - s]))
+
+
 def _edges(curve: np.ndarray, closed: bool) -> np.ndarray:
-    nxt = np.roll(curve, -1, axis=0) if closed else curve[1:]
+    nxt = roll_rows(curve, -1) if closed else curve[1:]
     return nxt - (curve if closed else curve[:-1])
 
 
@@ -163,7 +182,7 @@ def signed_area(curve: np.ndarray) -> float:
     2.0
     """
     x, y = curve[:, 0], curve[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(np.dot(x, roll_rows(y, -1)) - np.dot(roll_rows(x, -1), y))
 
 
 def orientation(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -184,7 +203,7 @@ def tangents(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
     the zero vector there, so callers see degenerate input rather than a made-up direction.
     """
     if closed:
-        d = np.roll(curve, -1, axis=0) - np.roll(curve, 1, axis=0)
+        d = roll_rows(curve, -1) - roll_rows(curve, 1)
     else:
         d = np.empty_like(curve)
         d[1:-1] = curve[2:] - curve[:-2]

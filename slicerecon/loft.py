@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curves import cumulative_length, orientation, signed_area
+from .curves import cumulative_length, orientation, roll_rows, signed_area
 from .lofting import (CapProfile, MeshBuilder, combine_speeds,
                       hermite_arclength, loop_params, outward_normals, project_params,
                       quad_strip, shrink_balls, zipper_strip)
@@ -431,8 +431,8 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     # maps meet at a crossing, or as good as the same once written) would give zero-area
     # triangles: keep one of each run
     tol = _same_pair_tol(bm.P, bm.Q, z0, z1)
-    same = (np.linalg.norm(bm.p - np.roll(bm.p, 1, axis=0), axis=1) <= tol) & \
-           (np.linalg.norm(bm.q - np.roll(bm.q, 1, axis=0), axis=1) <= tol)
+    same = (np.linalg.norm(bm.p - roll_rows(bm.p, 1), axis=1) <= tol) & \
+           (np.linalg.norm(bm.q - roll_rows(bm.q, 1), axis=1) <= tol)
     keep = ~same
     if not keep.any():
         keep[0] = True
@@ -841,7 +841,7 @@ def _fan(poly):
     """``(triangles, centre)``: the fan of a counter-clockwise loop from its area centroid
     (index ``len(poly)``), or ``(None, centre)`` where a triangle of it would not be
     counter-clockwise (the loop is not star-shaped from there)."""
-    p, q = poly, np.roll(poly, -1, axis=0)
+    p, q = poly, roll_rows(poly, -1)
     w = p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]
     centre = np.array([np.sum((p[:, 0] + q[:, 0]) * w), np.sum((p[:, 1] + q[:, 1]) * w)]) / (
         3.0 * np.sum(w))
@@ -952,7 +952,7 @@ def _inside_even_odd(loops, xs, ys) -> np.ndarray:
     xs = np.asarray(xs, dtype=float)
     ys = np.asarray(ys, dtype=float)
     A = np.vstack(loops)
-    B = np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
+    B = np.vstack([roll_rows(lp, -1) for lp in loops])
     ylo, yhi = np.minimum(A[:, 1], B[:, 1]), np.maximum(A[:, 1], B[:, 1])
     # rows j with ylo <= ys[j] < yhi: a contiguous run per edge (ys is increasing)
     j0 = np.searchsorted(ys, ylo, side="left")

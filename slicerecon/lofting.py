@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .curves import cumulative_length, normals, signed_area
+from .curves import cumulative_length, normals, roll_rows, signed_area
 
 __all__ = [
     "MeshBuilder",
@@ -221,8 +221,8 @@ def zipper_strip(lo_ids, lo_t, up_ids, up_t) -> np.ndarray:
     up_t = np.asarray(up_t, dtype=float) % 1.0
     # rotate the upper row to start at the vertex nearest (cyclically) to the lower start
     j0 = int(np.argmin(np.abs((up_t - lo_t[0] + 0.5) % 1.0 - 0.5)))
-    up_ids = np.roll(up_ids, -j0)
-    up_t = np.roll(up_t, -j0)
+    up_ids = roll_rows(up_ids, -j0)
+    up_t = roll_rows(up_t, -j0)
     lo_u = _unwrap(lo_t, lo_t[0])
     up_u = _unwrap(up_t, lo_t[0] + ((up_t[0] - lo_t[0] + 0.5) % 1.0 - 0.5))
     lo_next = np.append(lo_u[1:], lo_u[0] + 1.0)
@@ -252,9 +252,9 @@ def quad_strip(lo_ids, up_ids, lo_pts: np.ndarray, up_pts: np.ndarray) -> np.nda
     """
     lo = np.asarray(lo_ids)
     up = np.asarray(up_ids)
-    lo1, up1 = np.roll(lo, -1), np.roll(up, -1)
-    d1 = np.linalg.norm(np.roll(lo_pts, -1, axis=0) - up_pts, axis=1)  # lo_j+1 -- up_j
-    d2 = np.linalg.norm(lo_pts - np.roll(up_pts, -1, axis=0), axis=1)  # lo_j -- up_j+1
+    lo1, up1 = roll_rows(lo, -1), roll_rows(up, -1)
+    d1 = np.linalg.norm(roll_rows(lo_pts, -1) - up_pts, axis=1)  # lo_j+1 -- up_j
+    d2 = np.linalg.norm(lo_pts - roll_rows(up_pts, -1), axis=1)  # lo_j -- up_j+1
     a = d1 <= d2
     t1 = np.where(a[:, None], np.column_stack([lo, lo1, up]), np.column_stack([lo, lo1, up1]))
     t2 = np.where(a[:, None], np.column_stack([lo1, up1, up]), np.column_stack([lo, up1, up]))

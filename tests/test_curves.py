@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import slicerecon.curves as curves
 
@@ -79,3 +81,17 @@ def test_orientation_is_twice_the_signed_triangle_area():
     np.testing.assert_array_equal(curves.orientation(P, R, Q), -got)
     assert curves.orientation(np.array([[1.0, 1.0]]), np.array([[2.0, 3.0]]),
                               np.array([[3.0, 5.0]]))[0] == 0.0
+
+
+@given(n=st.integers(0, 12), width=st.sampled_from([None, 1, 2, 3]),
+       shift=st.integers(-30, 30))
+def test_roll_rows_is_np_roll_on_the_first_axis(n, width, shift):
+    """``roll_rows`` gives ``np.roll(a, shift, axis=0)`` exactly, a new array each time,
+    for 1-D and 2-D arrays, empty ones and shifts of any size and sign."""
+    from slicerecon.curves import roll_rows
+
+    shape = (n,) if width is None else (n, width)
+    a = np.arange(int(np.prod(shape)), dtype=float).reshape(shape) * 0.5 - 3.0
+    got = roll_rows(a, shift)
+    np.testing.assert_array_equal(got, np.roll(a, shift, axis=0))
+    assert got.dtype == a.dtype and got.shape == a.shape and not np.shares_memory(got, a)
