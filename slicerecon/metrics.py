@@ -19,7 +19,8 @@ The module has four parts.
   section 5.3 (:func:`surface_area`, :func:`mean_sq_mean_curvature`,
   :func:`max_sq_mean_curvature`).
 * **Accuracy against a ground-truth surface** (:func:`surface_distance`).
-* **Helpers** (:func:`dihedral_angles`, :func:`vertex_areas`, :func:`mesh_report`).
+* **Helpers** (:func:`dihedral_angles`, :func:`corner_angles`, :func:`vertex_areas`,
+  :func:`mesh_report`).
 
 pymeshlab is imported only inside the functions that call it.
 """
@@ -60,6 +61,7 @@ __all__ = [
     "surface_distance",
     "band_floor",
     "dihedral_angles",
+    "corner_angles",
     "crease_figures",
     "mesh_report",
 ]
@@ -1557,6 +1559,27 @@ def dihedral_angles(V, F, *, signed: bool = False) -> tuple[np.ndarray, np.ndarr
     return edges[interior], ang
 
 
+#: A triangle with a corner over this many degrees is counted as a sliver by
+#: :func:`mesh_report` (its third corner lies nearly on the opposite edge).
+SLIVER_DEG = 170.0
+
+
+def corner_angles(V, F) -> np.ndarray:
+    """The three corner angles of each triangle, degrees, ``(m, 3)``: column ``k`` at
+    corner ``F[:, k]``; libigl's ``internal_angles``.  Each row sums to 180; a face with a
+    repeated or coincident corner gives NaN.
+
+    >>> corner_angles([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]]).round(6).tolist()
+    [[90.0, 45.0, 45.0]]
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.degrees(igl.internal_angles(np.ascontiguousarray(V, dtype=np.float64),
+                                              np.ascontiguousarray(F, dtype=np.int64)))
+
+
 def crease_figures(V, F, z_slices, *, tol: float = 1e-9) -> dict:
     """How much a lofted surface bends at its slices, from its dihedral angles.
 
@@ -1648,6 +1671,9 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
         the mesh is not watertight); ``"mean_sq_mean_curvature"`` and
         ``"max_sq_mean_curvature"`` (1/mm^2) with libigl and with pymeshlab
         (``"..._meshlab"``); ``"dihedral_max"`` (radians, largest bending angle);
+        ``"angle_min"`` and ``"angle_max"`` (degrees, the least and largest corner angle
+        of the faces, :func:`corner_angles`, faces with coincident corners left out) and
+        ``"n_sliver_faces"`` (faces with a corner over ``SLIVER_DEG`` = 170 degrees);
         ``"accuracy"`` when ``truth`` is given.  Values are plain Python ``float``, ``int``,
         ``bool``, ``str``, ``list`` or ``None``.
 
@@ -1674,6 +1700,11 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
         out["max_sq_mean_curvature" + suffix] = max_sq_mean_curvature(V, F, backend=b)
     _, ang = dihedral_angles(V, F)
     out["dihedral_max"] = float(ang.max()) if ang.size else None
+    corners = corner_angles(V, F)
+    sound = ~np.isnan(corners).any(axis=1)
+    out["angle_min"] = float(corners[sound].min()) if sound.any() else None
+    out["angle_max"] = float(corners[sound].max()) if sound.any() else None
+    out["n_sliver_faces"] = int(np.sum(corners[sound].max(axis=1) > SLIVER_DEG))
     if truth is not None:
         try:
             V_true, F_true = truth

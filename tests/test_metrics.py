@@ -952,6 +952,9 @@ def test_mesh_report_is_json_ready_and_consistent():
     assert rep["max_sq_mean_curvature_meshlab"] == pytest.approx(rep["max_sq_mean_curvature"], rel=1e-5)
     assert rep["dihedral_max"] == pytest.approx(M.dihedral_angles(V, F)[1].max())
     assert rep["accuracy"] == M.surface_distance(V, F, *icosphere(3.5, 3))
+    corners = M.corner_angles(V, F)
+    assert rep["angle_min"] == corners.min() and rep["angle_max"] == corners.max()
+    assert rep["n_sliver_faces"] == 0 and rep["angle_max"] < 170.0
 
     def plain(x):
         if isinstance(x, dict):
@@ -1373,3 +1376,31 @@ def test_crease_figures_of_a_cylinder_and_of_a_sphere():
     d = crease_figures(sph.vertices, sph.faces, [z0])
     assert d["per_slice"].shape == (1,)
     assert abs(d["per_slice"][0] - 1.0) < 0.05
+
+
+def test_corner_angles_by_the_law_of_cosines_and_the_slivers_counted():
+    """libigl's corner angles equal the law of cosines on the edge lengths (an independent
+    computation) on a seeded random mesh, each row sums to 180 degrees; a face whose third
+    corner is pushed towards its opposite edge is counted as a sliver by mesh_report once
+    its angle there passes 170 degrees, and a face with two coincident corners is left out."""
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(60, 3)) * [5.0, 2.0, 1.0]
+    F = np.array([rng.choice(60, 3, replace=False) for _ in range(200)])
+    got = M.corner_angles(V, F)
+    a, b, c = (np.linalg.norm(V[F[:, (k + 1) % 3]] - V[F[:, (k + 2) % 3]], axis=1) for k in range(3))
+    want = np.degrees(np.column_stack([
+        np.arccos(np.clip((b**2 + c**2 - a**2) / (2 * b * c), -1, 1)),
+        np.arccos(np.clip((c**2 + a**2 - b**2) / (2 * c * a), -1, 1)),
+        np.arccos(np.clip((a**2 + b**2 - c**2) / (2 * a * b), -1, 1))]))
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    np.testing.assert_allclose(got.sum(axis=1), 180.0, atol=1e-9)
+    # a tetrahedron with one face's apex flattened towards its opposite edge
+    for h, slivers in ((0.2, 0), (0.05, 1)):
+        V = np.array([[0, 0, 0], [2, 0, 0], [1, h, 0], [1, 0.3, 1.5]], float)
+        F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]])
+        rep = M.mesh_report(V, F, self_intersections=False)
+        assert rep["n_sliver_faces"] == slivers
+        assert rep["angle_max"] == pytest.approx(np.degrees(np.pi - 2 * np.arctan(h)))
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    ang = M.corner_angles(V, [[0, 1, 2], [0, 1, 3]])
+    assert np.isnan(ang[0]).any() and not np.isnan(ang[1]).any()
