@@ -48,7 +48,8 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slicerecon import synthetic as syn  # noqa: E402
-from slicerecon.metrics import band_floor, check_mesh, surface_distance  # noqa: E402
+from slicerecon.metrics import (SLIVER_DEG, band_floor, check_mesh, corner_angles,  # noqa: E402
+                                surface_distance)
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
 from slicerecon.volume import Volume  # noqa: E402
 from slicerecon.voxelize import mesh_to_stack  # noqa: E402
@@ -177,6 +178,8 @@ def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float, band=None):
     rec.update(n_vertices=int(len(V)), n_faces=int(len(F)))
     if band is not None:
         rec["beyond_band"] = beyond_band(V, band)
+    worst = np.nanmax(corner_angles(V, F), axis=1)  # NaN only at coincident corners
+    rec.update(angle_max=float(np.nanmax(worst)), n_sliver_faces=int(np.sum(worst > SLIVER_DEG)))
     try:
         c = check_mesh(V, F)
         rec["check"] = c.as_dict()
@@ -269,8 +272,8 @@ def _f(v, fmt=".3f"):
 
 def result_table(records: list[dict]) -> list[str]:
     lines = ["| case | dz mm | method | status | mean mm | HD95 mm | Hausdorff mm | volume error % "
-             "| beyond band mm | time s | faces |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| beyond band mm | time s | faces | largest angle deg | faces over 170 deg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         status = r["status"]
         if r.get("error"):
@@ -281,7 +284,24 @@ def result_table(records: list[dict]) -> list[str]:
                      f"{_f(r.get('mean'))} | {_f(r.get('hd95'))} | {_f(r.get('hausdorff'))} | "
                      f"{_f(r.get('volume_error_pct'), '+.2f')} | {_f(r.get('beyond_band'), '.2f')} | "
                      f"{_f(r.get('seconds'), '.2f')} | "
-                     f"{r.get('n_faces', '-')} |")
+                     f"{r.get('n_faces', '-')} | {_f(r.get('angle_max'), '.1f')} | "
+                     f"{r.get('n_sliver_faces', '-')} |")
+    return lines
+
+
+def quality_table(records: list[dict], methods: list[str]) -> list[str]:
+    """Per method over every case and spacing: faces, faces with a corner over
+    ``SLIVER_DEG`` and the largest corner angle."""
+    lines = ["| method | meshes | faces | faces over 170 deg | share | largest angle deg |",
+             "|---|---|---|---|---|---|"]
+    for m in methods:
+        rs = [r for r in records if r["method"] == m and "angle_max" in r]
+        if not rs:
+            continue
+        n = sum(r["n_faces"] for r in rs)
+        bad = sum(r["n_sliver_faces"] for r in rs)
+        lines.append(f"| {m} | {len(rs)} | {n} | {bad} | {100.0 * bad / max(n, 1):.3f} % | "
+                     f"{max(r['angle_max'] for r in rs):.1f} |")
     return lines
 
 
@@ -495,6 +515,14 @@ def main(argv=None) -> int:
         "## Ratio of the circular b-morph to the best other method",
         "",
         *ratio_table(comparison),
+        "",
+        "## Triangle quality",
+        "",
+        "Corner angles by `slicerecon.metrics.corner_angles` (libigl's `internal_angles`); a "
+        f"face with a corner over {SLIVER_DEG:g} degrees is a sliver (its third corner lies "
+        "nearly on the opposite edge), where curvature estimates and finite elements suffer.",
+        "",
+        *quality_table(records, methods),
         "",
         "## All results",
         "",
