@@ -840,11 +840,15 @@ def _delaunay_flips(pts, tri) -> np.ndarray:
 def _fan(poly):
     """``(triangles, centre)``: the fan of a counter-clockwise loop from its area centroid
     (index ``len(poly)``), or ``(None, centre)`` where a triangle of it would not be
-    counter-clockwise (the loop is not star-shaped from there)."""
+    counter-clockwise (the loop is not star-shaped from there), as for a loop of no area
+    (whose centroid is undefined: ``centre`` is then its vertices' mean)."""
     p, q = poly, roll_rows(poly, -1)
     w = p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]
+    twice_area = np.sum(w)
+    if not twice_area > 0.0:
+        return None, np.mean(poly, axis=0)
     centre = np.array([np.sum((p[:, 0] + q[:, 0]) * w), np.sum((p[:, 1] + q[:, 1]) * w)]) / (
-        3.0 * np.sum(w))
+        3.0 * twice_area)
     a, b = p - centre, q - centre
     if not np.all(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0.0):
         return None, centre

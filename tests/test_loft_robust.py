@@ -979,3 +979,22 @@ def test_dome_lids_have_no_slivers(name):
     lid &= ~np.isin(z[:, 0], 4.0 * np.arange(-40, 41))  # not on a slice plane
     assert lid.sum() > 40
     assert _face_angles(V, F[lid]).max() < 170.0
+
+
+def test_the_fan_of_a_loop_of_no_area_is_refused_without_a_warning():
+    """A loop whose corners are collinear has no centroid (0 / 0): no fan, its vertices'
+    mean as the centre, and no RuntimeWarning (it divided by zero before)."""
+    import warnings
+
+    from slicerecon.loft import _fan
+
+    flat = np.column_stack([np.arange(6.0), 2.0 * np.arange(6.0)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fan, centre = _fan(np.vstack([flat, flat[-2:0:-1]]))
+    assert fan is None
+    np.testing.assert_allclose(centre, [2.5, 5.0])
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    fan, centre = _fan(square)
+    np.testing.assert_allclose(centre, [1.0, 1.0])
+    assert fan.tolist() == [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
