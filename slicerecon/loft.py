@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import cumulative_length, orientation, roll_rows, signed_area
-from .lofting import (CapProfile, MeshBuilder, combine_speeds,
+from .lofting import (CapProfile, MeshBuilder, combine_speeds, delaunay_flips,
                       hermite_arclength, loop_params, outward_normals, project_params,
                       quad_strip, shrink_balls, zipper_strip)
 from .errors import SliceReconError
@@ -751,7 +751,7 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up, z):
     inside it.
 
     Ear clipping (``manifold3d.triangulate``) on the loops' own corners, then Lawson's
-    flips to the region's constrained Delaunay triangulation (:func:`_delaunay_flips`); a
+    flips to the region's constrained Delaunay triangulation (:func:`.lofting.delaunay_flips`); a
     region of one loop that is star-shaped from its centroid is instead fanned from a new
     vertex there when that gives the smaller largest angle.  Ear clipping alone left
     slivers wherever the loop runs nearly straight through close corners (an ear of three
@@ -773,7 +773,7 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up, z):
         polys.append(xy)
         ids.append(np.asarray(lid))
     corners = np.vstack(polys)
-    tri = _delaunay_flips(corners, np.asarray(manifold3d.triangulate(polys), dtype=np.intp))
+    tri = delaunay_flips(corners, np.asarray(manifold3d.triangulate(polys), dtype=np.intp))
     allids = np.concatenate(ids)[tri]  # counter-clockwise from +z: normal up
     if len(polys) == 1:
         fan, centre = _fan(polys[0])
@@ -782,59 +782,6 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up, z):
             c = builder.add(np.array([[centre[0], centre[1], z]]))
             allids = np.concatenate([ids[0], c])[fan]
     builder.faces(allids if facing_up else allids[:, ::-1])
-
-
-def _delaunay_flips(pts, tri) -> np.ndarray:
-    """The constrained Delaunay triangulation of a triangulated planar region, by Lawson's
-    flips.
-
-    ``pts`` ``(n, 2)``; ``tri`` ``(m, 3)`` counter-clockwise triangles of them that tile a
-    region (a polygon, with holes or not).  An edge of two triangles ``(a, b, c)`` and
-    ``(b, a, d)`` is flipped to ``(c, d)`` while ``d`` lies inside the circle through ``a, b,
-    c`` (by more than a relative ``1e-12`` of the incircle determinant's scale) and both
-    new triangles turn counter-clockwise; edges of one triangle (the region's boundary)
-    stay.  Each flip raises the sorted list of angles, so the flips end, at the
-    triangulation of the same corners and boundary in which every inner edge is locally
-    Delaunay: the constrained Delaunay triangulation, which has the largest least angle of
-    all (for corners in convex position, the Delaunay triangulation of the corners).
-    Returns the new ``(m, 3)`` triangles, counter-clockwise, in no set order.
-    """
-    T = [[int(i) for i in t] for t in tri]
-    if len(T) < 2:
-        return np.asarray(tri, dtype=np.intp).reshape(-1, 3)
-    X, Y = (np.asarray(pts, dtype=float)[:, k].tolist() for k in (0, 1))
-    span = max(max(X) - min(X), max(Y) - min(Y), 1e-300)
-    tol = 1e-12 * span**4
-    E = {}  # directed edge -> the triangle that runs it
-    for t, (a, b, c) in enumerate(T):
-        E[a, b] = E[b, c] = E[c, a] = t
-    stack = [e for e in E if e[0] < e[1] and (e[1], e[0]) in E]
-    budget = 4 * len(T) ** 2 + 16  # more than any sequence of flips can take
-    while stack and budget:
-        a, b = stack.pop()
-        t1, t2 = E.get((a, b)), E.get((b, a))
-        if t1 is None or t2 is None:
-            continue  # a boundary edge, or one flipped away since it was stacked
-        c = sum(T[t1]) - a - b
-        d = sum(T[t2]) - a - b
-        ax, ay, bx, by = X[a] - X[d], Y[a] - Y[d], X[b] - X[d], Y[b] - Y[d]
-        cx, cy = X[c] - X[d], Y[c] - Y[d]
-        incircle = ((ax * ax + ay * ay) * (bx * cy - cx * by)
-                    - (bx * bx + by * by) * (ax * cy - cx * ay)
-                    + (cx * cx + cy * cy) * (ax * by - bx * ay))
-        if incircle <= tol:
-            continue
-        if ((X[d] - X[a]) * (Y[c] - Y[a]) - (Y[d] - Y[a]) * (X[c] - X[a]) <= 0.0
-                or (X[b] - X[d]) * (Y[c] - Y[d]) - (Y[b] - Y[d]) * (X[c] - X[d]) <= 0.0):
-            continue
-        for e in ((a, b), (b, c), (c, a), (b, a), (a, d), (d, b)):
-            del E[e]
-        T[t1], T[t2] = [a, d, c], [d, b, c]
-        E[a, d] = E[d, c] = E[c, a] = t1
-        E[d, b] = E[b, c] = E[c, d] = t2
-        stack.extend(((a, d), (d, b), (b, c), (c, a)))
-        budget -= 1
-    return np.asarray(T, dtype=np.intp)
 
 
 def _fan(poly):

@@ -29,6 +29,7 @@ __all__ = [
     "cap_travel_at_rise",
     "CapProfile",
     "triangulate_lid",
+    "delaunay_flips",
 ]
 
 
@@ -489,7 +490,8 @@ def _tabulated(gx, gy, S, q):
 
 
 def triangulate_lid(ids: np.ndarray, points2d: np.ndarray, *, facing_up: bool) -> np.ndarray:
-    """Triangles filling a planar loop of vertices, facing +z or -z.
+    """Triangles filling a planar loop of vertices, facing +z or -z: ear clipping
+    (``manifold3d.triangulate``), then :func:`delaunay_flips`.
 
     Parameters
     ----------
@@ -505,6 +507,67 @@ def triangulate_lid(ids: np.ndarray, points2d: np.ndarray, *, facing_up: bool) -
     pts = np.asarray(points2d, dtype=float)
     ccw = signed_area(pts) > 0
     order = np.arange(len(pts)) if ccw else np.arange(len(pts))[::-1]
-    tri = np.asarray(manifold3d.triangulate([pts[order]]), dtype=np.intp)
+    ear = np.asarray(manifold3d.triangulate([pts[order]]), dtype=np.intp)
+    tri = delaunay_flips(pts[order], ear)
     tri = np.asarray(ids)[order][tri]  # counter-clockwise seen from +z: normal up
     return tri if facing_up else tri[:, ::-1]
+
+
+def delaunay_flips(pts, tri) -> np.ndarray:
+    """The constrained Delaunay triangulation of a triangulated planar region, by Lawson's
+    flips.
+
+    ``pts`` ``(n, 2)``; ``tri`` ``(m, 3)`` counter-clockwise triangles of them that tile a
+    region (a polygon, with holes or not).  An edge of two triangles ``(a, b, c)`` and
+    ``(b, a, d)`` is flipped to ``(c, d)`` while ``d`` lies inside the circle through ``a, b,
+    c`` (by more than a relative ``1e-12`` of the incircle determinant's scale) and both
+    new triangles turn counter-clockwise; edges of one triangle (the region's boundary)
+    stay.  Each flip raises the sorted list of angles, so the flips end, at the
+    triangulation of the same corners and boundary in which every inner edge is locally
+    Delaunay: the constrained Delaunay triangulation, which has the largest least angle of
+    all (for corners in convex position, the Delaunay triangulation of the corners).
+    Returns the new ``(m, 3)`` triangles, counter-clockwise, in no set order.
+
+    >>> square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    >>> sorted(sorted(t) for t in delaunay_flips(square, [[0, 1, 2], [0, 2, 3]]).tolist())
+    [[0, 1, 2], [0, 2, 3]]
+    >>> kite = np.array([[0.0, 0.0], [1.0, -0.2], [2.0, 0.0], [1.0, 3.0]])
+    >>> sorted(sorted(t) for t in delaunay_flips(kite, [[0, 1, 2], [0, 2, 3]]).tolist())
+    [[0, 1, 3], [1, 2, 3]]
+    """
+    T = [[int(i) for i in t] for t in tri]
+    if len(T) < 2:
+        return np.asarray(tri, dtype=np.intp).reshape(-1, 3)
+    X, Y = (np.asarray(pts, dtype=float)[:, k].tolist() for k in (0, 1))
+    span = max(max(X) - min(X), max(Y) - min(Y), 1e-300)
+    tol = 1e-12 * span**4
+    E = {}  # directed edge -> the triangle that runs it
+    for t, (a, b, c) in enumerate(T):
+        E[a, b] = E[b, c] = E[c, a] = t
+    stack = [e for e in E if e[0] < e[1] and (e[1], e[0]) in E]
+    budget = 4 * len(T) ** 2 + 16  # more than any sequence of flips can take
+    while stack and budget:
+        a, b = stack.pop()
+        t1, t2 = E.get((a, b)), E.get((b, a))
+        if t1 is None or t2 is None:
+            continue  # a boundary edge, or one flipped away since it was stacked
+        c = sum(T[t1]) - a - b
+        d = sum(T[t2]) - a - b
+        ax, ay, bx, by = X[a] - X[d], Y[a] - Y[d], X[b] - X[d], Y[b] - Y[d]
+        cx, cy = X[c] - X[d], Y[c] - Y[d]
+        incircle = ((ax * ax + ay * ay) * (bx * cy - cx * by)
+                    - (bx * bx + by * by) * (ax * cy - cx * ay)
+                    + (cx * cx + cy * cy) * (ax * by - bx * ay))
+        if incircle <= tol:
+            continue
+        if ((X[d] - X[a]) * (Y[c] - Y[a]) - (Y[d] - Y[a]) * (X[c] - X[a]) <= 0.0
+                or (X[b] - X[d]) * (Y[c] - Y[d]) - (Y[b] - Y[d]) * (X[c] - X[d]) <= 0.0):
+            continue
+        for e in ((a, b), (b, c), (c, a), (b, a), (a, d), (d, b)):
+            del E[e]
+        T[t1], T[t2] = [a, d, c], [d, b, c]
+        E[a, d] = E[d, c] = E[c, a] = t1
+        E[d, b] = E[b, c] = E[c, d] = t2
+        stack.extend(((a, d), (d, b), (b, c), (c, a)))
+        budget -= 1
+    return np.asarray(T, dtype=np.intp)

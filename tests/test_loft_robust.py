@@ -920,7 +920,7 @@ def test_delaunay_flips_of_a_convex_polygon_give_its_delaunay_triangulation():
     triangle for triangle, on each of 200 polygons."""
     from scipy.spatial import Delaunay
 
-    from slicerecon.loft import _delaunay_flips
+    from slicerecon.lofting import delaunay_flips
 
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -929,7 +929,7 @@ def test_delaunay_flips_of_a_convex_polygon_give_its_delaunay_triangulation():
         P = np.column_stack([rng.uniform(1, 30) * np.cos(t), rng.uniform(1, 30) * np.sin(t)])
         P = P @ np.array([[np.cos(1.0), -np.sin(1.0)], [np.sin(1.0), np.cos(1.0)]]) + [5.0, -2.0]
         fan = np.column_stack([np.zeros(n - 2, int), np.arange(1, n - 1), np.arange(2, n)])
-        got = _delaunay_flips(P, fan)
+        got = delaunay_flips(P, fan)
         _tiles(P, got, [np.arange(n)])
         want = Delaunay(P).simplices
         assert {tuple(sorted(f)) for f in got} == {tuple(sorted(f)) for f in want}
@@ -941,7 +941,7 @@ def test_delaunay_flips_of_a_region_with_a_hole():
     not fallen (it rises: the ear clipping's slivers are gone)."""
     import manifold3d
 
-    from slicerecon.loft import _delaunay_flips
+    from slicerecon.lofting import delaunay_flips
 
     t = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
     t = t - 0.3 * np.sin(6 * t) / 6  # corners bunched at six places
@@ -951,7 +951,7 @@ def test_delaunay_flips_of_a_region_with_a_hole():
     P = np.vstack([outer, hole])
     loops = [np.arange(120), np.arange(120, 180)]
     ear = np.asarray(manifold3d.triangulate([outer, hole]), dtype=np.intp)
-    got = _delaunay_flips(P, ear)
+    got = delaunay_flips(P, ear)
     _tiles(P, ear, loops)
     _tiles(P, got, loops)
     _inner_edges_delaunay(P, got)
