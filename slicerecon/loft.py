@@ -416,6 +416,21 @@ def _same_pair_tol(P, Q, z0, z1) -> float:
     return max(1e-9 * scale, _SAME_PAIR_STEPS * float(np.spacing(np.float32(big))))
 
 
+def _vertex_pairs(vertex, keep):
+    """``(k,)`` bool: of the kept pairs whose end on one contour is a vertex of it
+    (``vertex >= 0``), one per vertex: the middle of the run of pairs that fan out from it."""
+    v = np.where(keep, np.asarray(vertex), -1)
+    idx = np.flatnonzero(v >= 0)
+    out = np.zeros(len(v), dtype=bool)
+    if not idx.size:
+        return out
+    vals = v[idx]
+    start = np.flatnonzero(np.concatenate([[True], vals[1:] != vals[:-1]]))
+    end = np.concatenate([start[1:], [len(vals)]])
+    out[idx[(start + end - 1) // 2]] = True
+    return out
+
+
 def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames):
     bm, tr = slab.bm, slab.traj
     dz = z1 - z0
@@ -436,9 +451,22 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, xy[keep].transpose(1, 0, 2), z0 + u * dz,
-               ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
-               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep], tol=tol)
+    heights = z0 + u * dz
+    lower, upper = _vertex_pairs(bm.vertex_p, keep), _vertex_pairs(bm.vertex_q, keep)
+    half = len(u) // 2
+    if half == 0 or min(lower.sum(), upper.sum()) < 3:
+        _rows_mesh(builder, xy[keep].transpose(1, 0, 2), heights,
+                   ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
+                   ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep], tol=tol)
+        return
+    # the lower rows follow the trajectories of the lower contour's vertices, the upper
+    # rows those of the upper contour's, zipped together at mid-slab (by their positions
+    # along P, which both sets keep in order)
+    t_p = bm.s_p / sP[-1]
+    _rows_mesh(builder, xy[lower, :half].transpose(1, 0, 2), heights[:half],
+               ids_lo, sP[:-1] / sP[-1], t_p[lower],
+               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[upper], tol=tol,
+               upper=(xy[upper, half:].transpose(1, 0, 2), heights[half:], t_p[lower], t_p[upper]))
 
 
 def _part_close(xy, tol):
@@ -469,7 +497,8 @@ def _part_close(xy, tol):
     return xy
 
 
-def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, tol):
+def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, tol,
+               upper=None):
     """The mesh of one slab from its rows: ``xy (R, k, 2)`` at ``heights (R,)``, quad strips
     between the rows and zipper strips to the contours below and above.
 
@@ -477,14 +506,23 @@ def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, to
     rows' pairs' positions on the lower and the upper contour.  Two neighbours of a row
     closer than ``tol`` (:func:`_same_pair_tol`) move apart to it (:func:`_part_close`).
     """
-    xy = _part_close(xy, tol)
-    rows, pts = [], []
-    for r in range(len(heights)):
-        pts.append(np.column_stack([xy[r], np.full(xy.shape[1], heights[r])]))
-        rows.append(builder.add(pts[-1]))
+    def add_rows(xy, heights):
+        xy = _part_close(xy, tol)
+        rows, pts = [], []
+        for r in range(len(heights)):
+            pts.append(np.column_stack([xy[r], np.full(xy.shape[1], heights[r])]))
+            rows.append(builder.add(pts[-1]))
+        for r in range(len(heights) - 1):
+            builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
+        return rows
+
+    rows = add_rows(xy, heights)
     builder.faces(zipper_strip(ids_lo, t_lo, rows[0], t_p))
-    for r in range(len(heights) - 1):
-        builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
+    if upper is not None:
+        xy_u, heights_u, t_mid_lo, t_mid_up = upper
+        rows_u = add_rows(xy_u, heights_u)
+        builder.faces(zipper_strip(rows[-1], t_mid_lo, rows_u[0], t_mid_up))
+        rows = rows_u
     builder.faces(zipper_strip(rows[-1], t_q, ids_up, t_up))
 
 

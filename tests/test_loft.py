@@ -352,10 +352,12 @@ def test_random_blob_stacks_loft_to_valid_surfaces(seed, noise_stack):
 def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
     """A slab between circles of radius 10 and 12, 400 mm from the origin (float32 steps
     of 3e-5 mm there), laced radially with one pair repeated 2e-5 mm along both circles, as
-    where the two one-way maps land next to each other's vertices.  By default the two
-    pairs are one: no edge of the slab is shorter than 16 float32 steps.  With a relative
-    1e-9 alone (``steps=0``) the rows hold both pairs: edges 2e-5 mm long, which rounding
-    to float32 collapses."""
+    where the two one-way maps land next to each other's vertices.  With one row (two
+    frames: every pair in it), by default the two pairs are one: no edge of the slab is
+    shorter than 16 float32 steps; with a relative 1e-9 alone (``steps=0``) the row holds
+    both pairs: edges 2e-5 mm long, which rounding to float32 collapses.  With more rows
+    the lower half follows the lower circle's vertices and the upper half the upper
+    circle's, and the repeated pair, a vertex of neither, is in no row either way."""
     from types import SimpleNamespace
 
     from slicerecon import loft
@@ -376,22 +378,26 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
     sP, sQ = cumulative_length(P, closed=True), cumulative_length(Q, closed=True)
     s_p = np.interp(tp, np.append(t, 2 * np.pi), sP)
     s_q = np.interp(tq, np.append(t, 2 * np.pi), sQ)
-    bm = SimpleNamespace(P=P, Q=Q, p=p, q=q, s_p=s_p, s_q=s_q)
+    vertex = np.insert(np.arange(n), 6, -1)
+    bm = SimpleNamespace(P=P, Q=Q, p=p, q=q, s_p=s_p, s_q=s_q, vertex_p=vertex, vertex_q=vertex)
     traj = SimpleNamespace(length=np.linalg.norm(q - p, axis=1),
                            at=lambda f: p[:, None] + f[..., None] * (q - p)[:, None])
-    b = MeshBuilder()
-    lo = b.add(np.column_stack([P, np.zeros(n)]))
-    up = b.add(np.column_stack([Q, np.full(n, 4.0)]))
-    loft._bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
-                           np.zeros(n), np.zeros(n), 8)
-    V, F = np.vstack(b._V), np.vstack(b._F)
-    e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
     tol = loft._same_pair_tol(P, Q, 0.0, 4.0)
     if steps is None:
         assert tol == pytest.approx(16 * 2.0**-15)  # 16 steps of float32 at 256-512 mm
-        assert e.min() > 0.1 and len(F) == 2 * n * 8
-    else:
-        assert e.min() < 3e-5 and len(F) == 2 * (n + 1) * 8 - 2
+    for frames in (2, 8):
+        b = MeshBuilder()
+        lo = b.add(np.column_stack([P, np.zeros(n)]))
+        up = b.add(np.column_stack([Q, np.full(n, 4.0)]))
+        loft._bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
+                               np.zeros(n), np.zeros(n), frames)
+        V, F = np.vstack(b._V), np.vstack(b._F)
+        e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
+        rows = len(V) - 2 * n
+        if frames == 2 and steps is not None:
+            assert e.min() < 3e-5 and rows == n + 1 and len(F) == 2 * (2 * n + 1)
+        else:
+            assert e.min() > 0.1 and rows == n * (frames - 1) and len(F) == 2 * n * frames
 
 
 def test_row_vertices_closer_than_the_tolerance_move_apart_along_the_row():
@@ -418,3 +424,34 @@ def test_row_vertices_closer_than_the_tolerance_move_apart_along_the_row():
     assert np.linalg.norm(out[1, 8] - out[1, 7]) == pytest.approx(tol, rel=1e-6)
     same = xy[:1].copy()
     assert _part_close(same, tol) is same
+
+
+def test_each_half_of_a_slab_follows_one_contours_vertices():
+    """Two offset circles of different size (60 and 84 samples): every row in the lower
+    half of the slab has one vertex per lower-contour vertex, every row in the upper half
+    one per upper-contour vertex (the ball-map's 144 pairs are in no row), the first row
+    stands over the lower contour's vertices in order and the last under the upper's; so
+    no row packs two trajectories side by side, and the slab's shortest edge is more than
+    a third of its median (the rows of every pair had needles of a tenth)."""
+    from slicerecon.loft import loft_stack
+
+    lo = _circle_stack([5.0, 7.0], [0.0, 4.0], h=0.5)
+    lo.slices[1][0].points[:] += [1.0, 0.5]  # offset the upper circle
+    P, Q = lo.slices[0][0].points, lo.slices[1][0].points
+    V, F, summary = loft_stack(lo, cap="none")
+    assert summary.treatments == {"b-morph": 1}
+    z = np.round(V[:, 2], 9)
+    heights = np.unique(z[(z > 0) & (z < 4)])
+    counts = [int(np.sum(z == h)) for h in heights]
+    half = len(heights) // 2
+    assert counts[:half] == [len(P)] * half and counts[half:] == [len(Q)] * (len(heights) - half)
+    from scipy.spatial.distance import cdist
+
+    first, last = V[z == heights[0], :2], V[z == heights[-1], :2]
+    # each vertex of the first row is nearest to its own vertex of the lower contour, in
+    # the contour's order (from wherever the lacing starts), and the last row's to the upper
+    for row, C in ((first, P), (last, Q)):
+        near = cdist(row, C).argmin(axis=1)
+        assert np.array_equal((near - near[0]) % len(C), np.arange(len(C)))
+    e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
+    assert e.min() > e.mean() / 3.0

@@ -545,9 +545,10 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
 
 
 def test_straightened_slabs_pass_on_the_talus(real_data):
-    """The talus at 4 mm: re-laced slabs cross their own straight stretches (two, with the
-    contours sampled at 1 to 2 pixels; four at one pixel); made straight they pass, and none
-    of its slabs needs to go shape-based for it."""
+    """The talus at 4 mm: re-laced slabs cross their own straight stretches (one, with the
+    contours sampled at 1 to 2 pixels and each half slab following one contour's
+    vertices; two with every pair in every row, four at one pixel); made straight they
+    pass, and none of its slabs needs to go shape-based for it."""
     import sys
     from pathlib import Path
 
@@ -560,7 +561,7 @@ def test_straightened_slabs_pass_on_the_talus(real_data):
     vol, _, _, _ = load_case("talus", 4.0)
     V, F, summary = loft_stack(stack_contours(vol, 1))
     assert summary.problems == [] and check_mesh(V, F).ok
-    assert summary.repairs.get("b-morph slab made straight", 0) >= 2
+    assert summary.repairs.get("b-morph slab made straight", 0) >= 1
     assert "slab to shape-based" not in summary.repairs
 
 
