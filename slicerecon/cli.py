@@ -107,8 +107,8 @@ def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
     p.add_argument("--spacing", nargs=spacing_nargs, default=None,
                    metavar=("DZ", "DY", "DX") if spacing_nargs == 3 else "D", help=spacing_help)
     p.add_argument("--frames", type=int, default=None, metavar="N",
-                   help="loft methods: in-between steps per slab (default: triangles about as "
-                        "tall as wide)")
+                   help="loft methods: in-between steps per slab (default: rows half a contour "
+                        "sample apart along the trajectories)")
     p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
                    help="loft methods: how objects and holes close where they start or end "
                         "(default: smooth, within half a slice spacing)")

@@ -376,9 +376,11 @@ _MAX_FRAMES_GROWTH = 4
 
 
 def _default_frames(length, h) -> int:
-    """Steps of a piece ``length`` mm long: rows half a sample spacing ``h`` apart (the
-    merged ball-map pairs of a slab are about two per contour sample, so the triangles are
-    about as tall as they are wide), at least two."""
+    """Steps of a piece ``length`` mm long: rows half a sample spacing ``h`` apart, at least
+    two.  A b-morph slab's rows hold one vertex per sample of one of its contours, so its
+    triangles are about twice as wide as they are tall; with rows a whole sample apart
+    (a third of the faces fewer) the slices bent more than the target allows (crease 1.53
+    on the tilted ellipsoid at 4 mm, 1.40 on the sphere; ``pipelines/bench_crease.py``)."""
     return max(2, int(round(2.0 * length / h)))
 
 
@@ -1239,7 +1241,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         By default each b-morph slab takes rows half a sample spacing ``h`` apart along its
         trajectories (``round(2 sqrt(dz^2 + L^2) / h)`` for their mean in-plane length
         ``L``, between ``round(2 dz / h)`` and four times that) and every other piece
-        ``max(2, round(2 dz / h))``, so triangles are about as tall as they are wide.
+        ``max(2, round(2 dz / h))``.  A slab's rows hold one vertex per sample of one of
+        its contours, so its triangles are about twice as wide as they are tall (rows a
+        whole sample apart bent the slices past the crease target).
     cap : {"smooth", "flat", "none"}
         How regions close where an object or a hole starts or ends.
     cap_height : float, optional
