@@ -759,7 +759,7 @@ def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
     d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
     field = f0[None] - d[:, None, None]
     field[-1] = np.minimum(field[-1], -h)  # closed at the top
-    push_off_zero(field, 1e-4 * h)
+    push_off_zero(field, _LEVEL_SET_PUSH * h)
     if not (field[0] > 0).any():
         return False
     verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
@@ -1092,6 +1092,17 @@ def _grid_ladder(loops, h, fine_first=False, skip=0):
     return ladder
 
 
+#: A level-set piece's field (and an eroded cap's) is kept this fraction of a grid step off
+#: zero at every node before marching cubes (:func:`.volumetric.push_off_zero`), which
+#: moves its surface by at most that much in the plane.  A crossing nearly on a node puts
+#: several marching-cubes vertices next to it, and their triangles are needles and
+#: slivers: at 1e-4 of a step, on the frog's stomach, duodenum and nerve, 30 796 faces had
+#: an angle under 5 degrees and 1 103 one over 170; at 0.15, 3 034 and 173.  Over the
+#: accuracy cases the circular loft's faces over 170 degrees went from 101 to 6, its mean
+#: distance moved by less than 0.002 mm and its HD95 by -0.019 to +0.003 mm.
+_LEVEL_SET_PUSH = 0.15
+
+
 #: Heights (in steps of the slab) of a level-set piece's first and last levels, tried in
 #: turn until its rings match the contours: one step, then closer and closer.
 _RING_DELTAS = (1.0, 0.25, 0.05, 0.01)
@@ -1131,7 +1142,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         # (nf - 1)/nf): two levels an ulp apart give coincident vertices
         u = u[np.concatenate([[True], np.diff(u) > 1e-9])]
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
-        push_off_zero(field, 1e-4 * h)
+        push_off_zero(field, _LEVEL_SET_PUSH * h)
         if not field.min() < 0.0 < field.max():
             continue  # loops too small for this grid: no level set at all
         verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(1.0, h, h),

@@ -508,9 +508,10 @@ def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_go
 def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_step_up():
     """With ``near`` the level-set piece's first and last levels have the shapes of the
     blend at 5 % of a step from the slices (one step without), so its rings run along the
-    contours, 20 times closer to them in the plane; but they stand half a step off the
-    slices (a whole step without), so the strips that join them to the contours are not
-    slivers: at 5 % of a step every strip had faces of nearly 180 degrees."""
+    contours, about ten times closer to them in the plane (within the field's nudge off
+    zero, ``_LEVEL_SET_PUSH`` of a grid step); but they stand half a step off the slices
+    (a whole step without), so the strips that join them to the contours are not slivers:
+    at 5 % of a step every strip had faces of nearly 180 degrees."""
     from slicerecon.curves import closest_points
     from slicerecon.lofting import MeshBuilder
     from slicerecon.loft import _shape_based_slab
@@ -540,7 +541,10 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     assert near["gaps"] == pytest.approx((0.5 * near["step"],) * 2)
     assert far["gaps"] == pytest.approx((far["step"],) * 2)
     assert far["off"][0] > 0.2 and far["off"][1] > 0.2
-    assert near["off"][0] < 0.1 * far["off"][0] and near["off"][1] < 0.1 * far["off"][1]
+    from slicerecon.loft import _LEVEL_SET_PUSH
+
+    assert max(near["off"]) <= 0.05 * max(far["off"]) + _LEVEL_SET_PUSH * 0.5
+    assert near["off"][0] < 0.15 * far["off"][0] and near["off"][1] < 0.15 * far["off"][1]
     assert near["worst"] < 160.0 and far["worst"] < 160.0
 
 
@@ -650,8 +654,12 @@ def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
     r = np.hypot(V[:, 0], V[:, 1])
     mid = (r > 7.5) & (r < 10.5)
     assert mid.sum() > 50
-    # to marching cubes' float32 and the 1e-4-step nudge of exact zeros (push_off_zero)
-    np.testing.assert_allclose(V[mid, 2], 1.0, atol=1e-4)
+    # to marching cubes' float32 and the nudge of the field off zero at the nodes
+    # (push_off_zero, _LEVEL_SET_PUSH of a 0.5 mm step), which moves the flat stretch by
+    # that over the field's rise in z, 8 mm of distance over 2 mm
+    from slicerecon.loft import _LEVEL_SET_PUSH
+
+    np.testing.assert_allclose(V[mid, 2], 1.0, atol=_LEVEL_SET_PUSH * 0.5 / 4.0 + 1e-4)
     assert np.all(V[r < 6.5, 2] < 1.0 - 1e-3)
     assert np.all(V[(r > 11.5) & (V[:, 2] < 2.0), 2] > 1.0 + 1e-3)
 
@@ -999,3 +1007,38 @@ def test_the_fan_of_a_loop_of_no_area_is_refused_without_a_warning():
     fan, centre = _fan(square)
     np.testing.assert_allclose(centre, [1.0, 1.0])
     assert fan.tolist() == [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
+
+
+@pytest.mark.parametrize("push, worst, needles", [(None, 160.0, 0), (1e-4, 170.0, 50)])
+def test_level_set_pieces_keep_their_field_off_zero_at_the_nodes(monkeypatch, push, worst,
+                                                                 needles):
+    """A shape-based slab between two tilted ellipses on a 0.37 mm grid: with the field kept
+    ``_LEVEL_SET_PUSH`` (0.15) of a step off zero at the nodes, no face has an angle over
+    160 degrees or under 5; with the old 1e-4 of a step, crossings nearly on nodes made
+    needles (100 faces under 5 degrees, down to 0.27) and faces over 170 (the same faces,
+    1736, either way)."""
+    from slicerecon import loft
+    from slicerecon.lofting import MeshBuilder
+
+    if push is not None:
+        monkeypatch.setattr(loft, "_LEVEL_SET_PUSH", push)
+
+    def ellipse(cx, cy, a, b, th, n=90):
+        t = 2 * np.pi * np.arange(n) / n
+        x, y = a * np.cos(t), b * np.sin(t)
+        return np.column_stack([cx + x * np.cos(th) - y * np.sin(th),
+                                cy + x * np.sin(th) + y * np.cos(th)])
+
+    lo, up = [ellipse(0.3, 0.1, 6.2, 3.1, 0.3)], [ellipse(1.7, 0.6, 4.3, 4.9, -0.4)]
+    b = MeshBuilder()
+    ids_lo = b.add(np.column_stack([lo[0], np.zeros(90)]))
+    ids_up = b.add(np.column_stack([up[0], np.full(90, 3.0)]))
+    loft._shape_based_slab(b, lo, [ids_lo], up, [ids_up], 0.0, 3.0, is_hole=False, h=0.37,
+                           frames=7)
+    V, F = b.result()
+    A = _face_angles(V, F)
+    assert len(F) == 1736
+    if push is None:
+        assert A.max() < worst and (A.min(axis=1) < 5.0).sum() == needles
+    else:
+        assert A.max() > worst and (A.min(axis=1) < 5.0).sum() > needles
