@@ -507,6 +507,11 @@ def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, to
     ``t_lo``/``t_up`` are the contours' vertices' arc-length fractions, ``t_p``/``t_q`` the
     rows' pairs' positions on the lower and the upper contour.  Two neighbours of a row
     closer than ``tol`` (:func:`_same_pair_tol`) move apart to it (:func:`_part_close`).
+
+    ``upper``, when given, is ``(xy_u (R', k', 2), heights_u (R',), t_mid_lo, t_mid_up)``:
+    rows of other trajectories above these, joined to the last of them by a zipper strip
+    on the cyclic positions ``t_mid_lo`` and ``t_mid_up`` (one parameter along both rows);
+    ``t_q`` is then the upper rows' pairs' positions on the upper contour.
     """
     def add_rows(xy, heights):
         xy = _part_close(xy, tol)
