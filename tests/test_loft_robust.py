@@ -1042,3 +1042,30 @@ def test_level_set_pieces_keep_their_field_off_zero_at_the_nodes(monkeypatch, pu
         assert A.max() < worst and (A.min(axis=1) < 5.0).sum() == needles
     else:
         assert A.max() > worst and (A.min(axis=1) < 5.0).sum() > needles
+
+
+def test_the_frog_duodenum_has_few_slivers_and_needles(real_data):
+    """The frog's duodenum (label 3, 30 shape-based slabs among 124 groups), cut to its
+    box: a valid surface with at most 10 faces over 170 degrees and under 1 % of its faces
+    under 5 degrees (3 and 0.49 % measured).  Before the level-set pieces' end levels stood
+    half a step off the slices it had 6 096 faces over 170; before their fields were kept
+    0.15 of a step off zero at the nodes, 89 over 170 and 4.5 % under 5."""
+    from scipy import ndimage
+
+    from slicerecon.metrics import corner_angles
+    from slicerecon.reconstruct import reconstruct
+    from slicerecon.volume import Volume, read_volume
+
+    vol = read_volume(real_data / "frogtissue" / "frogtissue.mhd")
+    box = ndimage.find_objects((vol.labels == 3).astype(np.uint8))[0]
+    sl = tuple(slice(max(s.start - 1, 0), s.stop + 1) for s in box)
+    dz, dy, dx = vol.spacing
+    origin = np.asarray(vol.origin, float) + np.asarray(vol.direction, float) @ np.array(
+        [sl[2].start * dx, sl[1].start * dy, sl[0].start * dz])
+    sub = Volume.from_array(vol.labels[sl], spacing=vol.spacing, origin=tuple(origin),
+                            direction=vol.direction)
+    mesh = reconstruct(sub, label=3)
+    assert "loft_failed" not in mesh.info and check_mesh(mesh.vertices, mesh.faces).ok
+    ang = corner_angles(mesh.vertices, mesh.faces)
+    assert np.sum(ang.max(axis=1) > 170.0) <= 10
+    assert np.mean(ang.min(axis=1) < 5.0) < 0.01
