@@ -454,21 +454,19 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     if not keep.any():
         keep[0] = True
     heights = z0 + u * dz
-    lower, upper = _vertex_pairs(bm.vertex_p, keep), _vertex_pairs(bm.vertex_q, keep)
+    t_lo, t_up = sP[:-1] / sP[-1], sQ[:-1] / sQ[-1]
+    t_p, t_q = bm.s_p / sP[-1], bm.s_q / sQ[-1]
     half = len(u) // 2
+    lower, upper = _vertex_pairs(bm.vertex_p, keep), _vertex_pairs(bm.vertex_q, keep)
     if half == 0 or min(lower.sum(), upper.sum()) < 3:
-        _rows_mesh(builder, xy[keep].transpose(1, 0, 2), heights,
-                   ids_lo, sP[:-1] / sP[-1], (bm.s_p / sP[-1])[keep],
-                   ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[keep], tol=tol)
-        return
-    # the lower rows follow the trajectories of the lower contour's vertices, the upper
-    # rows those of the upper contour's, zipped together at mid-slab (by their positions
-    # along P, which both sets keep in order)
-    t_p = bm.s_p / sP[-1]
-    _rows_mesh(builder, xy[lower, :half].transpose(1, 0, 2), heights[:half],
-               ids_lo, sP[:-1] / sP[-1], t_p[lower],
-               ids_up, sQ[:-1] / sQ[-1], (bm.s_q / sQ[-1])[upper], tol=tol,
-               upper=(xy[upper, half:].transpose(1, 0, 2), heights[half:], t_p[lower], t_p[upper]))
+        parts = [(xy[keep].transpose(1, 0, 2), heights, t_p[keep], t_q[keep])]
+    else:
+        # the lower rows follow the trajectories of the lower contour's vertices, the upper
+        # rows those of the upper contour's, zipped together at mid-slab (by their positions
+        # along P, which both sets keep in order)
+        parts = [(xy[lower, :half].transpose(1, 0, 2), heights[:half], t_p[lower], t_p[lower]),
+                 (xy[upper, half:].transpose(1, 0, 2), heights[half:], t_p[upper], t_q[upper])]
+    _rows_mesh(builder, parts, ids_lo, t_lo, ids_up, t_up, tol=tol)
 
 
 def _part_close(xy, tol):
@@ -499,21 +497,22 @@ def _part_close(xy, tol):
     return xy
 
 
-def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, tol,
-               upper=None):
-    """The mesh of one slab from its rows: ``xy (R, k, 2)`` at ``heights (R,)``, quad strips
-    between the rows and zipper strips to the contours below and above.
+def _rows_mesh(builder, parts, ids_lo, t_lo, ids_up, t_up, *, tol):
+    """The mesh of one slab from its rows, bottom to top, in ``parts``: each
+    ``(xy (R, k, 2), heights (R,), t_below, t_above)``, rows of the same ``k`` trajectories
+    joined by quad strips; a zipper strip joins the lower contour to the first part's first
+    row, each part's last row to the next part's first, and the last row to the upper
+    contour.
 
-    ``t_lo``/``t_up`` are the contours' vertices' arc-length fractions, ``t_p``/``t_q`` the
-    rows' pairs' positions on the lower and the upper contour.  Two neighbours of a row
-    closer than ``tol`` (:func:`_same_pair_tol`) move apart to it (:func:`_part_close`).
-
-    ``upper``, when given, is ``(xy_u (R', k', 2), heights_u (R',), t_mid_lo, t_mid_up)``:
-    rows of other trajectories above these, joined to the last of them by a zipper strip
-    on the cyclic positions ``t_mid_lo`` and ``t_mid_up`` (one parameter along both rows);
-    ``t_q`` is then the upper rows' pairs' positions on the upper contour.
+    ``t_lo``/``t_up`` are the contours' vertices' arc-length fractions; ``t_below`` and
+    ``t_above`` the part's trajectories' cyclic positions for the zipper strips below and
+    above it: the first part's ``t_below`` on the lower contour, the last part's
+    ``t_above`` on the upper, and between two parts one parameter along both rows.  Two
+    neighbours of a row closer than ``tol`` (:func:`_same_pair_tol`) move apart to it
+    (:func:`_part_close`).
     """
-    def add_rows(xy, heights):
+    below_ids, below_t = ids_lo, t_lo
+    for xy, heights, t_below, t_above in parts:
         xy = _part_close(xy, tol)
         rows, pts = [], []
         for r in range(len(heights)):
@@ -521,16 +520,9 @@ def _rows_mesh(builder, xy, heights, ids_lo, t_lo, t_p, ids_up, t_up, t_q, *, to
             rows.append(builder.add(pts[-1]))
         for r in range(len(heights) - 1):
             builder.faces(quad_strip(rows[r], rows[r + 1], pts[r], pts[r + 1]))
-        return rows
-
-    rows = add_rows(xy, heights)
-    builder.faces(zipper_strip(ids_lo, t_lo, rows[0], t_p))
-    if upper is not None:
-        xy_u, heights_u, t_mid_lo, t_mid_up = upper
-        rows_u = add_rows(xy_u, heights_u)
-        builder.faces(zipper_strip(rows[-1], t_mid_lo, rows_u[0], t_mid_up))
-        rows = rows_u
-    builder.faces(zipper_strip(rows[-1], t_q, ids_up, t_up))
+        builder.faces(zipper_strip(below_ids, below_t, rows[0], t_below))
+        below_ids, below_t = rows[-1], t_above
+    builder.faces(zipper_strip(below_ids, below_t, ids_up, t_up))
 
 
 def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
@@ -569,9 +561,9 @@ def _baseline_slab_mesh(builder, method, P, Q, ids_lo, ids_up, z0, z1, frames):
     keep = ~same
     if not keep.any():
         keep[0] = True
-    _rows_mesh(builder, xy[:, keep], z0 + u * (z1 - z0),
-               ids_lo, loop_params(P), project_params(pts_p[keep], P),
-               ids_up, loop_params(Q), project_params(pts_q[keep], Q), tol=tol)
+    _rows_mesh(builder, [(xy[:, keep], z0 + u * (z1 - z0), project_params(pts_p[keep], P),
+                          project_params(pts_q[keep], Q))],
+               ids_lo, loop_params(P), ids_up, loop_params(Q), tol=tol)
 
 
 # ------------------------------------------------------------------------------ caps
@@ -850,15 +842,11 @@ def _fan(poly):
 
 
 def _largest_angle(pts, tri) -> float:
-    """The largest corner angle (radians) of the 2D triangles ``tri`` of ``pts``."""
-    a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
-    worst = 0.0
-    for u, v, w in ((a, b, c), (b, c, a), (c, a, b)):
-        e, f = v - u, w - u
-        cos = np.einsum("ij,ij->i", e, f) / np.maximum(
-            np.hypot(e[:, 0], e[:, 1]) * np.hypot(f[:, 0], f[:, 1]), 1e-300)
-        worst = max(worst, float(np.arccos(np.clip(cos, -1.0, 1.0)).max()))
-    return worst
+    """The largest corner angle (degrees) of the 2D triangles ``tri`` of ``pts``
+    (:func:`.metrics.corner_angles`, faces with coincident corners left out)."""
+    from .metrics import corner_angles
+
+    return float(np.nanmax(corner_angles(np.column_stack([pts, np.zeros(len(pts))]), tri)))
 
 
 # ------------------------------------------------------------------------------ fallback slab
