@@ -48,7 +48,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slicerecon import synthetic as syn  # noqa: E402
-from slicerecon.metrics import (SLIVER_DEG, band_floor, check_mesh, corner_angles,  # noqa: E402
+from slicerecon.metrics import (SLIVER_DEG, angle_figures, band_floor, check_mesh,  # noqa: E402
                                 surface_distance)
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
 from slicerecon.volume import Volume  # noqa: E402
@@ -178,8 +178,8 @@ def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float, band=None):
     rec.update(n_vertices=int(len(V)), n_faces=int(len(F)))
     if band is not None:
         rec["beyond_band"] = beyond_band(V, band)
-    worst = np.nanmax(corner_angles(V, F), axis=1)  # NaN only at coincident corners
-    rec.update(angle_max=float(np.nanmax(worst)), n_sliver_faces=int(np.sum(worst > SLIVER_DEG)))
+    angles = angle_figures(V, F)
+    rec.update(angle_max=angles["angle_max"], n_sliver_faces=angles["n_sliver_faces"])
     try:
         c = check_mesh(V, F)
         rec["check"] = c.as_dict()
@@ -295,7 +295,7 @@ def quality_table(records: list[dict], methods: list[str]) -> list[str]:
     lines = ["| method | meshes | faces | faces over 170 deg | share | largest angle deg |",
              "|---|---|---|---|---|---|"]
     for m in methods:
-        rs = [r for r in records if r["method"] == m and "angle_max" in r]
+        rs = [r for r in records if r["method"] == m and r.get("angle_max") is not None]
         if not rs:
             continue
         n = sum(r["n_faces"] for r in rs)

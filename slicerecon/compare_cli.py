@@ -603,8 +603,9 @@ def add_measure_parser(subparsers) -> argparse.ArgumentParser:
         "measure", prog="slicerecon measure", help="checks and measures of one mesh",
         description="Print the checks (watertight, manifold, oriented, self-intersections, "
                     "Euler number) and measures (area, volume, mean and max squared mean "
-                    "curvature with libigl and pymeshlab, triangle corner angles) of a mesh, and with --truth its "
-                    "accuracy (mean symmetric distance, HD95, Hausdorff, volume error).")
+                    "curvature with libigl and pymeshlab, triangle corner angles) of a mesh, "
+                    "and with --truth its accuracy (mean symmetric distance, HD95, Hausdorff, "
+                    "volume error).")
     p.add_argument("mesh", metavar="MESH", help="mesh file (.ply .stl .obj .off .vtp .vtk)")
     p.add_argument("--truth", default=None, metavar="MESH", help="ground-truth mesh, same frame")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -658,8 +659,9 @@ def _measure_text(rep: dict) -> str:
         f"{c['n_unreferenced_vertices']} unreferenced vertex(es)",
     ]
     if rep.get("angle_max") is not None:
-        lines.append(f"  triangles       corner angles {rep['angle_min']:.1f} to {rep['angle_max']:.1f} deg, "
-                     f"{rep['n_sliver_faces']} face(s) with one over 170 deg")
+        lines.append(f"  triangles       corner angles {rep['angle_min']:.1f} to "
+                     f"{rep['angle_max']:.1f} deg, {rep['n_sliver_faces']} face(s) with one "
+                     f"over 170 deg")
     lines.append("  verdict         " + ("passes every check" if c["ok"] else "; ".join(rep["problems"])))
     if "accuracy" in rep:
         a = rep["accuracy"]

@@ -62,6 +62,7 @@ __all__ = [
     "band_floor",
     "dihedral_angles",
     "corner_angles",
+    "angle_figures",
     "crease_figures",
     "mesh_report",
 ]
@@ -1580,6 +1581,21 @@ def corner_angles(V, F) -> np.ndarray:
                                               np.ascontiguousarray(F, dtype=np.int64)))
 
 
+def angle_figures(V, F) -> dict:
+    """``{"angle_min", "angle_max", "n_sliver_faces"}``: the least and largest corner angle
+    (degrees, :func:`corner_angles`) and the faces with a corner over :data:`SLIVER_DEG`,
+    faces with coincident corners left out (the angles ``None`` when no face is left).
+
+    >>> angle_figures([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    {'angle_min': 45.0, 'angle_max': 90.0, 'n_sliver_faces': 0}
+    """
+    corners = corner_angles(V, F)
+    sound = corners[~np.isnan(corners).any(axis=1)]
+    return {"angle_min": float(sound.min()) if len(sound) else None,
+            "angle_max": float(sound.max()) if len(sound) else None,
+            "n_sliver_faces": int(np.sum(sound.max(axis=1) > SLIVER_DEG)) if len(sound) else 0}
+
+
 def crease_figures(V, F, z_slices, *, tol: float = 1e-9) -> dict:
     """How much a lofted surface bends at its slices, from its dihedral angles.
 
@@ -1673,7 +1689,8 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
         (``"..._meshlab"``); ``"dihedral_max"`` (radians, largest bending angle);
         ``"angle_min"`` and ``"angle_max"`` (degrees, the least and largest corner angle
         of the faces, :func:`corner_angles`, faces with coincident corners left out) and
-        ``"n_sliver_faces"`` (faces with a corner over ``SLIVER_DEG`` = 170 degrees);
+        ``"n_sliver_faces"`` (faces with a corner over ``SLIVER_DEG`` = 170 degrees), as
+        :func:`angle_figures`;
         ``"accuracy"`` when ``truth`` is given.  Values are plain Python ``float``, ``int``,
         ``bool``, ``str``, ``list`` or ``None``.
 
@@ -1700,11 +1717,7 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
         out["max_sq_mean_curvature" + suffix] = max_sq_mean_curvature(V, F, backend=b)
     _, ang = dihedral_angles(V, F)
     out["dihedral_max"] = float(ang.max()) if ang.size else None
-    corners = corner_angles(V, F)
-    sound = ~np.isnan(corners).any(axis=1)
-    out["angle_min"] = float(corners[sound].min()) if sound.any() else None
-    out["angle_max"] = float(corners[sound].max()) if sound.any() else None
-    out["n_sliver_faces"] = int(np.sum(corners[sound].max(axis=1) > SLIVER_DEG))
+    out.update(angle_figures(V, F))
     if truth is not None:
         try:
             V_true, F_true = truth
