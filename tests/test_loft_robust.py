@@ -516,11 +516,7 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     from slicerecon.lofting import MeshBuilder
     from slicerecon.loft import _shape_based_slab
 
-    def ellipse(cx, a, b, n=80):
-        t = 2 * np.pi * np.arange(n) / n
-        return np.column_stack([cx + a * np.cos(t), b * np.sin(t)])
-
-    lo, up = [ellipse(0.0, 6.0, 3.0)], [ellipse(2.0, 4.0, 4.0)]
+    lo, up = [_ellipse(0.0, 0.0, 6.0, 3.0)], [_ellipse(2.0, 0.0, 4.0, 4.0)]
     out = {}
     for near in (False, True):
         b = MeshBuilder()
@@ -585,6 +581,15 @@ def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
     with pytest.raises(_FallbackError, match="level set does not match"):
         _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=5.0,
                           frames=3)
+
+
+def _ellipse(cx, cy, a, b, th=0.0, *, n=80):
+    """``n`` points of the ellipse of semi-axes ``a``, ``b`` turned by ``th`` radians about
+    its centre ``(cx, cy)``, counter-clockwise."""
+    t = 2 * np.pi * np.arange(n) / n
+    x, y = a * np.cos(t), b * np.sin(t)
+    return np.column_stack([cx + x * np.cos(th) - y * np.sin(th),
+                            cy + x * np.sin(th) + y * np.cos(th)])
 
 
 def _circle(r, n=200, *, ccw=True):
@@ -1023,13 +1028,8 @@ def test_level_set_pieces_keep_their_field_off_zero_at_the_nodes(monkeypatch, pu
     if push is not None:
         monkeypatch.setattr(loft, "_LEVEL_SET_PUSH", push)
 
-    def ellipse(cx, cy, a, b, th, n=90):
-        t = 2 * np.pi * np.arange(n) / n
-        x, y = a * np.cos(t), b * np.sin(t)
-        return np.column_stack([cx + x * np.cos(th) - y * np.sin(th),
-                                cy + x * np.sin(th) + y * np.cos(th)])
-
-    lo, up = [ellipse(0.3, 0.1, 6.2, 3.1, 0.3)], [ellipse(1.7, 0.6, 4.3, 4.9, -0.4)]
+    lo = [_ellipse(0.3, 0.1, 6.2, 3.1, 0.3, n=90)]
+    up = [_ellipse(1.7, 0.6, 4.3, 4.9, -0.4, n=90)]
     b = MeshBuilder()
     ids_lo = b.add(np.column_stack([lo[0], np.zeros(90)]))
     ids_up = b.add(np.column_stack([up[0], np.full(90, 3.0)]))
