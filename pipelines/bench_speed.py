@@ -11,7 +11,10 @@ same run, each method in a fresh subprocess so that its peak resident memory
 allocations, unlike tracemalloc) is its own.  Then the stack is upsampled 2x in-plane
 (``np.repeat`` on the row and column axes, in-plane spacing halved, origin moved so that the
 new pixels tile the old ones) and the whole is measured again: the time ratio shows how the
-cost grows with in-plane resolution (target: at most 2.3x for 4x the pixels).
+cost grows with in-plane resolution (target: at most 2.3x for 4x the pixels).  Last, on the
+original stack, each method's outputs are read back and tested once by the exact
+self-intersection test the loft keeps its contract with (outside the timings and the memory
+figures): the loft cannot be faster than that test of a mesh of its output's size.
 
 Run from the repository root::
 
@@ -98,7 +101,8 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
     """One method over all labels in this process; returns times (s) and peak memory (MiB)."""
     from scipy import ndimage
 
-    from slicerecon.meshio import write_mesh
+    from slicerecon.meshio import read_mesh, write_mesh
+    from slicerecon.metrics import self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
     from slicerecon.volume import read_volume
 
@@ -112,6 +116,7 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
         m = reconstruct(Volume.from_array(warm, spacing=(2.0, 1.0, 1.0)), label=1, method=method)
         with tempfile.TemporaryDirectory(prefix="slicerecon_warm_") as tmp:
             write_mesh(m.vertices, m.faces, Path(tmp) / f"warm.{fmt}")  # loads the writer too
+        self_intersecting_faces(m.vertices, m.faces)  # and libigl's exact test
     except Exception:  # the timed run records the failure
         pass
     t_warm = time.perf_counter() - t0
@@ -155,13 +160,24 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
                        reconstruct_s=t2 - t1, write_s=t3 - t2, seconds=t3 - t0,
                        n_faces=int(len(mesh.faces)))
             rows.append(row)
+        rss_peak = _maxrss_mib()
+        if factor == 1:
+            # not in the method's time nor its memory: what one exact self-intersection test
+            # of each output, as written, costs (the loft runs it on a mesh of about this
+            # size to keep its contract; the viewers' mc-smooth does not)
+            for row in rows:
+                if row["status"] == "ok":
+                    V, F = read_mesh(Path(tmp) / f"label{row['label']}.{fmt}")
+                    t0 = time.perf_counter()
+                    self_intersecting_faces(V, F)
+                    row["check_s"] = time.perf_counter() - t0
     total_labels = sum(r["seconds"] for r in rows if r["status"] == "ok")
     return {"method": method, "factor": factor, "shape": list(vol.labels.shape),
             "spacing": list(vol.spacing), "warmup_s": t_warm, "read_s": t_read, "upsample_s": t_up,
             "boxes_s": t_boxes, "labels_s": total_labels,
             "end_to_end_s": t_read + t_boxes + total_labels,
             "rss_import_mib": rss_import, "rss_ready_mib": rss_ready,
-            "rss_peak_mib": _maxrss_mib(), "rows": rows}
+            "rss_peak_mib": rss_peak, "rows": rows}
 
 
 def run_worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) -> dict:
@@ -203,6 +219,8 @@ def merge_repeats(runs: list[dict]) -> dict:
         else:
             best = dict(min(alts, key=lambda a: a["seconds"]))
             best["seconds_all"] = [a["seconds"] for a in alts]
+            checks = [a["check_s"] for a in alts if a.get("check_s") is not None]
+            best["check_s"] = min(checks) if checks else None
             rows.append(best)
     out["rows"] = rows
     out["labels_s"] = sum(r["seconds"] for r in rows if r.get("status") == "ok")
@@ -286,6 +304,32 @@ def report(results: dict, methods: list[str], labels: list[int], factor: int) ->
         lines += [f"**Ratio {first} / {ref} on the original stack: end to end "
                   f"{_f(summary['ratio_end_to_end'])}x, common labels only "
                   f"{_f(summary['ratio_labels'])}x.**", ""]
+    checks = {m: [next((x.get("check_s") for x in results[(m, 1)].get("rows", [])
+                        if x.get("label") == lab), None) for lab in common] for m in methods}
+    if len(methods) == 2 and common and (ref, 1) in tot and all(
+            c is not None for c in checks[first]):
+        chk = {m: sum(checks[m]) if all(c is not None for c in checks[m]) else None
+               for m in methods}
+        floor = _ratio(chk[first], tot[(ref, 1)]["end_to_end_s"])
+        summary["exact_check_s"] = chk
+        summary["ratio_floor_of_the_check"] = floor
+        lines += ["## What the exact self-intersection test costs", "",
+                  "After every label is written and the memory read, each output, read back "
+                  "from its file, is tested by "
+                  "`slicerecon.metrics.self_intersecting_faces` (libigl's exact test, in boxes); "
+                  "this time is not in the figures above. The loft runs this test on its own "
+                  "first mesh, of about the output's size, and on the pieces each repair round "
+                  "changes, to keep the contract of DESIGN.md (no self-intersection); the "
+                  f"viewers' {ref} does not test its output.", "",
+                  "| method | exact test of the common labels' outputs s | faces |",
+                  "|---|---|---|"]
+        for m in methods:
+            nf = sum(x.get("n_faces", 0) for x in results[(m, 1)].get("rows", [])
+                     if x.get("label") in common)
+            lines.append(f"| {m} | {_f(chk[m])} | {nf} |")
+        lines += ["", f"**The test of the {first} outputs alone takes {_f(floor)}x the "
+                  f"{ref} run end to end: a loft that verifies its output with it cannot "
+                  f"reach a ratio below that, whatever the rest costs.**", ""]
     if factor > 1:
         lines += [f"## Growth with {factor}x in-plane upsampling ({factor**2}x the pixels)", "",
                   f"Target: at most {GROWTH_TARGET:g}x the time (common labels).", "",
