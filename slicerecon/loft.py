@@ -47,9 +47,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import cumulative_length, orientation, roll_rows, signed_area
-from .lofting import (CapProfile, MeshBuilder, combine_speeds, delaunay_flips,
-                      hermite_arclength, loop_params, outward_normals, project_params,
-                      quad_strip, shrink_balls, zipper_strip)
+from .lofting import (CapProfile, MeshBuilder, combine_speeds, hermite_arclength,
+                      loop_params, outward_normals, project_params, quad_strip,
+                      region_triangles, shrink_balls, zipper_strip)
 from .errors import SliceReconError
 from .pairing import pair_stack
 from .volumetric import push_off_zero
@@ -798,19 +798,8 @@ def _lid(builder, loops_xy, loop_ids, *, facing_up, z):
     curvature) parted from libigl's.  The flips leave none over 170 in those lids, at
     2, 4 and 8 mm; a fan still does better on a disk of bunched corners (the sphere's).
     """
-    import manifold3d
-
-    polys, ids = [], []
-    for i, (xy, lid) in enumerate(zip(loops_xy, loop_ids)):
-        xy = np.asarray(xy, dtype=float)
-        ccw = signed_area(xy) > 0
-        want_ccw = i == 0  # manifold3d: outer CCW, holes CW
-        if ccw != want_ccw:
-            xy, lid = xy[::-1], np.asarray(lid)[::-1]
-        polys.append(xy)
-        ids.append(np.asarray(lid))
+    polys, ids, tri = region_triangles(loops_xy, loop_ids)
     corners = np.vstack(polys)
-    tri = delaunay_flips(corners, np.asarray(manifold3d.triangulate(polys), dtype=np.intp))
     allids = np.concatenate(ids)[tri]  # counter-clockwise from +z: normal up
     if len(polys) == 1:
         fan, centre = _fan(polys[0])

@@ -29,6 +29,7 @@ __all__ = [
     "cap_travel_at_rise",
     "CapProfile",
     "triangulate_lid",
+    "region_triangles",
     "delaunay_flips",
 ]
 
@@ -502,15 +503,48 @@ def triangulate_lid(ids: np.ndarray, points2d: np.ndarray, *, facing_up: bool) -
     facing_up : bool
         Whether the lid's normal should point to +z.
     """
+    _, loop_ids, tri = region_triangles([points2d], [ids])
+    tri = loop_ids[0][tri]  # counter-clockwise seen from +z: normal up
+    return tri if facing_up else tri[:, ::-1]
+
+
+def region_triangles(loops_xy, loop_ids):
+    """The constrained Delaunay triangulation of a planar region: ear clipping
+    (``manifold3d.triangulate``), then :func:`delaunay_flips`.
+
+    ``loops_xy``: the region's outer loop first, then the loops of its holes, each
+    ``(n_i, 2)``, either way round; ``loop_ids`` their vertex ids.  Returns ``(polys, ids,
+    tri)``: the loops turned outer counter-clockwise and holes clockwise, their ids in the
+    same order, and ``(m, 3)`` counter-clockwise triangles indexing the loops' corners
+    stacked in that order (``np.vstack(polys)``).
+
+    Examples
+    --------
+    A square of side 4 with a square hole of side 2 (given counter-clockwise, turned):
+    eight triangles, of the annulus' area.
+
+    >>> outer = [[0, 0], [4, 0], [4, 4], [0, 4]]
+    >>> hole = [[1, 1], [3, 1], [3, 3], [1, 3]]
+    >>> polys, ids, tri = region_triangles([outer, hole], [[0, 1, 2, 3], [4, 5, 6, 7]])
+    >>> ids[1].tolist(), len(tri)
+    ([7, 6, 5, 4], 8)
+    >>> t = np.vstack(polys)[tri]  # (8, 3, 2): each triangle's corners
+    >>> u, w = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    >>> twice = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    >>> bool(np.all(twice > 0)), float(twice.sum() / 2)
+    (True, 12.0)
+    """
     import manifold3d
 
-    pts = np.asarray(points2d, dtype=float)
-    ccw = signed_area(pts) > 0
-    order = np.arange(len(pts)) if ccw else np.arange(len(pts))[::-1]
-    ear = np.asarray(manifold3d.triangulate([pts[order]]), dtype=np.intp)
-    tri = delaunay_flips(pts[order], ear)
-    tri = np.asarray(ids)[order][tri]  # counter-clockwise seen from +z: normal up
-    return tri if facing_up else tri[:, ::-1]
+    polys, ids = [], []
+    for i, (xy, lid) in enumerate(zip(loops_xy, loop_ids)):
+        xy, lid = np.asarray(xy, dtype=float), np.asarray(lid)
+        if (signed_area(xy) > 0) != (i == 0):  # manifold3d: outer CCW, holes CW
+            xy, lid = xy[::-1], lid[::-1]
+        polys.append(xy)
+        ids.append(lid)
+    ear = np.asarray(manifold3d.triangulate(polys), dtype=np.intp)
+    return polys, ids, delaunay_flips(np.vstack(polys), ear)
 
 
 def delaunay_flips(pts, tri) -> np.ndarray:
