@@ -272,7 +272,8 @@ def _f(v, fmt=".3f"):
 
 def result_table(records: list[dict]) -> list[str]:
     lines = ["| case | dz mm | method | status | mean mm | HD95 mm | Hausdorff mm | volume error % "
-             "| beyond band mm | time s | faces | largest angle deg | faces over 170 deg |",
+             "| beyond band mm | time s | faces | largest angle deg | "
+             f"faces over {SLIVER_DEG:g} deg |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         status = r["status"]
@@ -292,7 +293,8 @@ def result_table(records: list[dict]) -> list[str]:
 def quality_table(records: list[dict], methods: list[str]) -> list[str]:
     """Per method over every case and spacing: faces, faces with a corner over
     ``SLIVER_DEG`` and the largest corner angle."""
-    lines = ["| method | meshes | faces | faces over 170 deg | share | largest angle deg |",
+    lines = [f"| method | meshes | faces | faces over {SLIVER_DEG:g} deg | share | "
+             "largest angle deg |",
              "|---|---|---|---|---|---|"]
     for m in methods:
         rs = [r for r in records if r["method"] == m and r.get("angle_max") is not None]

@@ -304,8 +304,7 @@ def report(results: dict, methods: list[str], labels: list[int], factor: int) ->
         lines += [f"**Ratio {first} / {ref} on the original stack: end to end "
                   f"{_f(summary['ratio_end_to_end'])}x, common labels only "
                   f"{_f(summary['ratio_labels'])}x.**", ""]
-    checks = {m: [next((x.get("check_s") for x in results[(m, 1)].get("rows", [])
-                        if x.get("label") == lab), None) for lab in common] for m in methods}
+    checks = {m: [byl[m][lab].get("check_s") for lab in common] for m in methods}
     if len(methods) == 2 and common and (ref, 1) in tot and all(
             c is not None for c in checks[first]):
         chk = {m: sum(checks[m]) if all(c is not None for c in checks[m]) else None
@@ -324,8 +323,7 @@ def report(results: dict, methods: list[str], labels: list[int], factor: int) ->
                   "| method | exact test of the common labels' outputs s | faces |",
                   "|---|---|---|"]
         for m in methods:
-            nf = sum(x.get("n_faces", 0) for x in results[(m, 1)].get("rows", [])
-                     if x.get("label") in common)
+            nf = sum(byl[m][lab]["n_faces"] for lab in common)
             lines.append(f"| {m} | {_f(chk[m])} | {nf} |")
         lines += ["", f"**The test of the {first} outputs alone takes {_f(floor)}x the "
                   f"{ref} run end to end: a loft that verifies its output with it cannot "

@@ -659,9 +659,11 @@ def _measure_text(rep: dict) -> str:
         f"{c['n_unreferenced_vertices']} unreferenced vertex(es)",
     ]
     if rep.get("angle_max") is not None:
+        from .metrics import SLIVER_DEG
+
         lines.append(f"  triangles       corner angles {rep['angle_min']:.1f} to "
                      f"{rep['angle_max']:.1f} deg, {rep['n_sliver_faces']} face(s) with one "
-                     f"over 170 deg")
+                     f"over {SLIVER_DEG:g} deg")
     lines.append("  verdict         " + ("passes every check" if c["ok"] else "; ".join(rep["problems"])))
     if "accuracy" in rep:
         a = rep["accuracy"]

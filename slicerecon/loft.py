@@ -822,8 +822,7 @@ def _fan(poly):
         return None, np.mean(poly, axis=0)
     centre = np.array([np.sum((p[:, 0] + q[:, 0]) * w), np.sum((p[:, 1] + q[:, 1]) * w)]) / (
         3.0 * twice_area)
-    a, b = p - centre, q - centre
-    if not np.all(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0.0):
+    if not np.all(orientation(centre[None], p, q) > 0.0):
         return None, centre
     n = len(poly)
     i = np.arange(n)
