@@ -4,21 +4,21 @@ Each case is a closed surface whose truth is known exactly, sliced into a mask s
 each slice spacing, reconstructed by each method and scored against the truth surface:
 
 * the shipped synthetic shapes (``data_synthetic/truth.json``), re-made with
-  :func:`slicerecon.synthetic.make_stack` at 1 mm pixels and each slice spacing, scored
+  :func:`slicerecon.data.synthetic.make_stack` at 1 mm pixels and each slice spacing, scored
   against ``make_shape(shape, **params).truth_mesh()``;
 * three bones of the Visible Human Female (``../shared/data_real/vhf_meshes/``: talus,
   patella, fibula; CC BY 4.0, Andreassen et al., Sci Data 2022), sliced with
-  :func:`slicerecon.voxelize.mesh_to_stack` at 0.5 mm pixels, scored against the STL.
+  :func:`slicerecon.data.voxelize.mesh_to_stack` at 0.5 mm pixels, scored against the STL.
 
 For each (case, spacing, method) it records the mesh invariants (failures are recorded, the
 run goes on), the mean symmetric surface distance, HD95, Hausdorff distance, volume error and
-the reconstruction's wall time (:func:`slicerecon.metrics.surface_distance`, seeded), then
+the reconstruction's wall time (:func:`slicerecon.measure.metrics.surface_distance`, seeded), then
 the ratio of the circular b-morph's mean distance and HD95 to the best other method's, and
 whether the target holds: at 4 and 8 mm the circular b-morph has the lowest mean distance
 and HD95 of all methods on every case; at 2 mm it is within 10 % of the best.  It also
 prints the HD95 floor of each (case, spacing): the least HD95 any surface inside the band
 half a slice spacing beyond the first and last slices can have
-(:func:`slicerecon.metrics.band_floor`), and how far each mesh leaves that band.
+(:func:`slicerecon.measure.metrics.band_floor`), and how far each mesh leaves that band.
 
 Run from the repository root (a full run takes some minutes on 2 cores)::
 
@@ -47,12 +47,12 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slicerecon import synthetic as syn  # noqa: E402
-from slicerecon.metrics import (SLIVER_DEG, angle_figures, band_floor, check_mesh,  # noqa: E402
+from slicerecon.data import synthetic as syn  # noqa: E402
+from slicerecon.measure.metrics import (SLIVER_DEG, angle_figures, band_floor, check_mesh,  # noqa: E402
                                 surface_distance)
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
-from slicerecon.volume import Volume  # noqa: E402
-from slicerecon.voxelize import mesh_to_stack  # noqa: E402
+from slicerecon.io.volume import Volume  # noqa: E402
+from slicerecon.data.voxelize import mesh_to_stack  # noqa: E402
 
 from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
 
@@ -486,9 +486,9 @@ def main(argv=None) -> int:
         "Cases: the shipped synthetic shapes (`data_synthetic/truth.json`) re-made with "
         f"`make_stack` at {PIXEL_SYNTHETIC:g} mm pixels and scored against `shape.truth_mesh()`; "
         "the Visible Human Female left talus, patella and fibula (`../shared/data_real/vhf_meshes/`, "
-        "CC BY 4.0, Andreassen et al., Sci Data 2022) sliced with `slicerecon.voxelize.mesh_to_stack` "
+        "CC BY 4.0, Andreassen et al., Sci Data 2022) sliced with `slicerecon.data.voxelize.mesh_to_stack` "
         f"at {PIXEL_BONE:g} mm pixels and scored against the STL. A voxel is inside iff its centre is. "
-        f"Distances by `slicerecon.metrics.surface_distance` ({density:g} samples per mm^2 on each "
+        f"Distances by `slicerecon.measure.metrics.surface_distance` ({density:g} samples per mm^2 on each "
         f"surface, seed {args.seed}): mean = mean symmetric surface distance, HD95 = the larger "
         "directed 95th percentile, Hausdorff over samples and vertices; volume error = "
         "(V - V_true) / V_true. Time is the wall time of `reconstruct` alone. Status `ok` means "
@@ -509,7 +509,7 @@ def main(argv=None) -> int:
         "does; *beyond band* in the results says how far each mesh leaves it). A true sample "
         "outside the band is at least its distance to the band from any surface inside it, so "
         "the 95th percentile of those distances over the truth's samples "
-        "(`slicerecon.metrics.band_floor`, the same samples as the distances) is a lower bound "
+        "(`slicerecon.measure.metrics.band_floor`, the same samples as the distances) is a lower bound "
         "of the HD95 of every surface in the band. Where the b-morph's HD95 equals it and no "
         "other method is lower, the pair is marked *a tie at the floor*: the strict target "
         "(lowest) is missed, and no surface in the band could meet it.",
@@ -520,7 +520,7 @@ def main(argv=None) -> int:
         "",
         "## Triangle quality",
         "",
-        "Corner angles by `slicerecon.metrics.corner_angles` (libigl's `internal_angles`); a "
+        "Corner angles by `slicerecon.measure.metrics.corner_angles` (libigl's `internal_angles`); a "
         f"face with a corner over {SLIVER_DEG:g} degrees is a sliver (its third corner lies "
         "nearly on the opposite edge), where curvature estimates and finite elements suffer.",
         "",

@@ -4,10 +4,10 @@ A seeded test mesh of about ``--faces`` triangles is made: two crossing tori of 
 triangles (like the lofted slabs) with some faces flipped and some removed.  On it, in the
 same run:
 
-* the local invariants of :func:`slicerecon.metrics.problem_faces` (``_defects``: the edge
+* the local invariants of :func:`slicerecon.measure.metrics.problem_faces` (``_defects``: the edge
   table, orientation, fans, degenerate and repeated faces) against a plain numpy reference,
   the edge count by ``np.unique`` over sorted rows (``return_inverse``, ``return_counts``);
-* :func:`slicerecon.metrics.self_intersecting_faces` (the mesh cut into boxes, one pymeshlab
+* :func:`slicerecon.measure.metrics.self_intersecting_faces` (the mesh cut into boxes, one pymeshlab
   call per box) against one pymeshlab call on the whole mesh, and the two selections
   compared;
 * the same with the test limited to ``candidates`` (the faces of one torus and the faces
@@ -34,7 +34,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
 
 from _bench import git_revision, machine_line  # noqa: E402
 
-from slicerecon import metrics as M  # noqa: E402
+from slicerecon.measure import metrics as M  # noqa: E402
 
 
 def torus(R, r, nu, nv, centre):

@@ -1,8 +1,8 @@
 """Crease benchmark: how much the lofted surfaces bend at the slices, on every shipped shape.
 
 For each shipped synthetic stack (``data_synthetic/truth.json``) and each loft method, the
-surface is lofted (:func:`slicerecon.loft.loft_stack`, default options) and its dihedral
-angles measured (:func:`slicerecon.metrics.crease_figures`).  Three figures per surface:
+surface is lofted (:func:`slicerecon.surface.loft.loft_stack`, default options) and its dihedral
+angles measured (:func:`slicerecon.measure.metrics.crease_figures`).  Three figures per surface:
 
 ``crease``
     The mean dihedral angle across the edges that lie on a slice plane (the contours' own
@@ -48,11 +48,11 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slicerecon.contours import Contour, StackContours, stack_contours  # noqa: E402
-from slicerecon.curves import signed_area  # noqa: E402
-from slicerecon.loft import _sample_spacing, loft_stack  # noqa: E402
-from slicerecon.metrics import check_mesh, crease_figures  # noqa: E402
-from slicerecon.volume import read_volume  # noqa: E402
+from slicerecon.contours.slices import Contour, StackContours, stack_contours  # noqa: E402
+from slicerecon.contours.curves import signed_area  # noqa: E402
+from slicerecon.surface.loft import _sample_spacing, loft_stack  # noqa: E402
+from slicerecon.measure.metrics import check_mesh, crease_figures  # noqa: E402
+from slicerecon.io.volume import read_volume  # noqa: E402
 
 from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
 
@@ -80,8 +80,8 @@ def ellipsoid_sections(file="ellipsoid_dz4.tif") -> StackContours:
     pixel contours' sample spacing: one exact contour per slice (outer loops only)."""
     import trimesh
 
-    from slicerecon.curves import resample
-    from slicerecon.synthetic import make_shape
+    from slicerecon.contours.curves import resample
+    from slicerecon.data.synthetic import make_shape
 
     entry = next(e for e in json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
                  if e["file"] == file)

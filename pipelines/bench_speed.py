@@ -70,7 +70,7 @@ def upsample_inplane(vol, factor: int):
     ``-(factor - 1) / (2 factor)`` of an old pixel along rows and columns (in the volume's
     direction), so the new pixel centres tile the old pixels.
     """
-    from slicerecon.volume import Volume
+    from slicerecon.io.volume import Volume
 
     if factor == 1:
         return vol
@@ -85,7 +85,7 @@ def upsample_inplane(vol, factor: int):
 
 def crop(vol, box, margin: int = 1):
     """The sub-volume of the index box ``box`` (three slices) grown by ``margin`` voxels."""
-    from slicerecon.volume import Volume
+    from slicerecon.io.volume import Volume
 
     sl = tuple(slice(max(s.start - margin, 0), min(s.stop + margin, n))
                for s, n in zip(box, vol.labels.shape))
@@ -101,12 +101,12 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
     """One method over all labels in this process; returns times (s) and peak memory (MiB)."""
     from scipy import ndimage
 
-    from slicerecon.meshio import read_mesh, write_mesh
-    from slicerecon.metrics import self_intersecting_faces
+    from slicerecon.io.meshes import read_mesh, write_mesh
+    from slicerecon.measure.metrics import self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
-    from slicerecon.volume import Volume
+    from slicerecon.io.volume import Volume
 
     # warm-up: the first call loads the method's and the writer's libraries (vtk, trimesh, ...)
     t0 = time.perf_counter()
@@ -315,7 +315,7 @@ def report(results: dict, methods: list[str], labels: list[int], factor: int) ->
         lines += ["## What the exact self-intersection test costs", "",
                   "After every label is written and the memory read, each output, read back "
                   "from its file, is tested by "
-                  "`slicerecon.metrics.self_intersecting_faces` (libigl's exact test, in boxes); "
+                  "`slicerecon.measure.metrics.self_intersecting_faces` (libigl's exact test, in boxes); "
                   "this time is not in the figures above. The loft runs this test on its own "
                   "first mesh, of about the output's size, and on the pieces each repair round "
                   "changes, to keep the contract of DESIGN.md (no self-intersection); the "

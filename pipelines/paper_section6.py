@@ -1,9 +1,9 @@
 """Reproduce section 6 of the b-morph paper: figures 11-13 and their measure tables.
 
-Runs every registered 2D morph (:data:`slicerecon.morphs.MORPHS`: the b-morphs and the
+Runs every registered 2D morph (:data:`slicerecon.morph.morphs.MORPHS`: the b-morphs and the
 baselines) on the paper's three test cases, the offset circles (figure 11), the S-shaped
 strokes (figure 12) and the apple and pear (figure 13), with the seven measures of section 5
-(:mod:`slicerecon.measures`) at one sampling for every method, and writes
+(:mod:`slicerecon.measure.measures`) at one sampling for every method, and writes
 
 * ``docs/img/fig11.png``, ``fig12.png``, ``fig13.png``: per method the morph curves (top),
   the trajectories (middle) and the stacked surface (bottom), and the measures as bars, each
@@ -33,12 +33,12 @@ sys.path.insert(0, str(ROOT))
 
 from _bench import git_revision  # noqa: E402  (pipelines/ is on sys.path: see _bench.py)
 
-from slicerecon import synthetic  # noqa: E402
-from slicerecon.compare_cli import _jsonable, compare_pair  # noqa: E402
-from slicerecon.measures import (DEFAULT_SAMPLES, DEFAULT_STEPS, DEFAULT_SURFACE_FRAMES,  # noqa: E402
+from slicerecon.data import synthetic  # noqa: E402
+from slicerecon.cli.compare import _jsonable, compare_pair  # noqa: E402
+from slicerecon.measure.measures import (DEFAULT_SAMPLES, DEFAULT_STEPS, DEFAULT_SURFACE_FRAMES,  # noqa: E402
                                  DEFAULT_SURFACE_SAMPLES, MEASURES)
-from slicerecon.morphs import MORPHS  # noqa: E402
-from slicerecon.report import COLUMNS, format_value, normalised_table, values_table  # noqa: E402
+from slicerecon.morph.morphs import MORPHS  # noqa: E402
+from slicerecon.cli.report import COLUMNS, format_value, normalised_table, values_table  # noqa: E402
 
 CASES = (
     ("fig11", "offset_circles", "Figure 11: offset circles (radius 10 mm, centres 6 mm apart)"),
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
     lines = ["# Section 6 of the b-morph paper, reproduced", "",
              f"Made by `python pipelines/paper_section6.py` at revision {revision}, {started}.",
              f"Methods: every registered 2D morph ({', '.join(methods)}).", "",
-             "All seven measures are computed by `slicerecon.measures` with the two-way sampling of "
+             "All seven measures are computed by `slicerecon.measure.measures` with the two-way sampling of "
              "section 5.1 (uniform samples of P and of Q at the same geodesic spacing "
              f"u = min(L_P, L_Q) / {DEFAULT_SAMPLES}, correspondence interpolated along each curve "
              f"by arc length between the morph's pairs, weights w_i, mean of both ways), "
@@ -185,7 +185,7 @@ def main(argv=None) -> int:
               "the paper reports for the uniform-parameterisation morphs on its (not exactly "
               "mirrored) S-curves does not appear.",
               "- The acceleration measure is a first difference across neighbouring samples "
-              "(see `slicerecon.measures.acceleration`): it depends on the sampling, which is the "
+              "(see `slicerecon.measure.measures.acceleration`): it depends on the sampling, which is the "
               "same for every method here, and steps next to a crossing of P and Q are skipped.",
               "- Maximal squared mean curvature is a per-vertex extreme of a discrete surface; "
               "treat differences below about 20 % as noise.",

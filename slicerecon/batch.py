@@ -8,7 +8,7 @@ one row per task.  Each mesh is made exactly as ``slicerecon FILE -o OUT --label
 
 A DICOM RTSTRUCT input gives one task per ROI instead: the ROI Number is the label, the ROI
 Name the name, and the surface is lofted straight from the contours by
-:func:`slicerecon.cli.loft_roi`, as ``slicerecon FILE -o OUT --roi NAME`` lofts it.  Masks and
+:func:`slicerecon.surface.methods.loft_roi`, as ``slicerecon FILE -o OUT --roi NAME`` lofts it.  Masks and
 RTSTRUCTs can be mixed in one run.
 
 Resuming: every mesh is written to a temporary name and renamed, so an output that exists is
@@ -28,10 +28,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .cli import loft_options  # noqa: F401  (the CLI's options; re-exported for batch users)
+from .surface.methods import loft_options  # noqa: F401  (the CLI's options too)
 from .errors import InputFileError, SliceReconError
 from .errors import one_line as _one_line
-from .dicom import one_plane_left_out
+from .io.dicom import one_plane_left_out
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
            "is_rtstruct", "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
@@ -147,12 +147,12 @@ def _stem(path: Path) -> str:
 
 
 def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
-    """``DIR/<file stem>_<label>[_<name>].<fmt>`` (the name as :func:`slicerecon.meshio.label_output_path` cleans it).
+    """``DIR/<file stem>_<label>[_<name>].<fmt>`` (the name as :func:`slicerecon.io.meshes.label_output_path` cleans it).
 
     >>> output_path("out", "scans/case1.nii.gz", 6, "left kidney", "ply").as_posix()
     'out/case1_6_left_kidney.ply'
     """
-    from .meshio import label_output_path
+    from .io.meshes import label_output_path
 
     return label_output_path(Path(out_dir) / f"{_stem(Path(file))}.{fmt.lstrip('.')}",
                              int(label), name)
@@ -162,8 +162,8 @@ def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
 
 
 def is_rtstruct(file) -> bool:
-    """Whether ``file`` is a DICOM RTSTRUCT (:func:`slicerecon.dicom.is_rtstruct`)."""
-    from .dicom import is_rtstruct as _is_rtstruct
+    """Whether ``file`` is a DICOM RTSTRUCT (:func:`slicerecon.io.dicom.is_rtstruct`)."""
+    from .io.dicom import is_rtstruct as _is_rtstruct
 
     return _is_rtstruct(file)
 
@@ -180,7 +180,7 @@ def probe_file(file: str, spacing=None) -> dict:
     to an RTSTRUCT, whose contours are in patient mm.
     """
     try:
-        from .dicom import rtstruct_of
+        from .io.dicom import rtstruct_of
 
         rt = rtstruct_of(file)
         if rt is not None:
@@ -189,7 +189,7 @@ def probe_file(file: str, spacing=None) -> dict:
                     "names": {int(r.number): str(r.name) for r in rt.rois},
                     "empty": [int(r.number) for r in rt.rois if r.n_planes == 0],
                     "flat": [int(r.number) for r in rt.rois if r.n_planes == 1]}
-        from .volume import read_volume
+        from .io.volume import read_volume
 
         vol = read_volume(file, spacing=spacing)
     except Exception as exc:  # recorded in the summary as a failed row
@@ -206,36 +206,36 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
     Exactly what ``slicerecon FILE -o OUTPUT --label LABEL`` does: :func:`read_volume`,
     :func:`reconstruct` with ``options``, :func:`write_mesh` (atomic).  For an RTSTRUCT,
     what ``slicerecon FILE -o OUTPUT --roi LABEL`` does: :func:`read_rtstruct`, the ROI
-    with ROI Number ``LABEL``, :func:`slicerecon.cli.loft_roi` with ``options`` (less
+    with ROI Number ``LABEL``, :func:`slicerecon.surface.methods.loft_roi` with ``options`` (less
     ``progress``), :func:`write_mesh`.  Any exception is caught and returned as a row with
     status ``failed`` and a one-line error.
     """
     t0 = time.perf_counter()
     row = {"file": str(file), "label": int(label), "output": str(output)}
     try:
-        from .meshio import write_mesh
+        from .io.meshes import write_mesh
 
-        from .dicom import rtstruct_of
+        from .io.dicom import rtstruct_of
 
         rt = rtstruct_of(file)  # the file read once: what it is and what it holds
         if rt is not None:
-            from .cli import loft_roi
-            from .dicom import select_roi
+            from .surface.methods import loft_roi
+            from .io.dicom import select_roi
 
             roi = select_roi(rt, int(label))
             opts = {k: v for k, v in options.items() if k != "progress"}
             mesh = loft_roi(roi, method=method, **opts)
         else:
             from .reconstruct import reconstruct
-            from .volume import read_volume
+            from .io.volume import read_volume
 
             vol = read_volume(file, spacing=spacing)
             mesh = reconstruct(vol, label=int(label), method=method, **options)
         write_mesh(mesh.vertices, mesh.faces, output)
         # the volume of the file as written (PLY and STL hold float32), as a rerun that
         # skips the task reads it back: the two summaries agree to the last decimal
-        from .mesh import signed_volume
-        from .meshio import read_mesh
+        from .mesh.base import signed_volume
+        from .io.meshes import read_mesh
 
         row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,
                    volume=signed_volume(*read_mesh(output)),
@@ -268,7 +268,7 @@ def write_summary(rows, path) -> Path:
             if out[k] not in ("", None):
                 out[k] = f"{float(out[k]):.3f}"
         w.writerow({k: ("" if v is None else v) for k, v in out.items()})
-    from .meshio import atomic_path
+    from .io.meshes import atomic_path
 
     p = Path(path)
     with atomic_path(p) as tmp:
@@ -277,8 +277,8 @@ def write_summary(rows, path) -> Path:
 
 
 def _skipped_row(task: Task) -> dict:
-    from .mesh import signed_volume
-    from .meshio import read_mesh
+    from .mesh.base import signed_volume
+    from .io.meshes import read_mesh
 
     V, F = read_mesh(task.output)
     return {"file": task.file, "label": task.label, "name": task.name or "",
@@ -417,7 +417,7 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     ----------
     inputs : str, Path or list of them
         Glob pattern(s) or paths of segmented stacks (anything
-        :func:`~slicerecon.volume.read_volume` reads) and DICOM RTSTRUCT files (one task
+        :func:`~slicerecon.io.volume.read_volume` reads) and DICOM RTSTRUCT files (one task
         per ROI, lofted from its contours), mixed as they come.
     out_dir : str or Path
         Output folder (made if missing): ``<file stem>_<label>[_<name>].<fmt>`` per task and
@@ -470,7 +470,7 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     RTSTRUCT ``--roi N``) with the same method and options: each task runs the same code
     on one label, and the writers put nothing that varies (no time stamp) in the files.
     """
-    from .meshio import MESH_FORMATS
+    from .io.meshes import MESH_FORMATS
     from .reconstruct import DEFAULT_METHOD, check_method
 
     method = DEFAULT_METHOD if method is None else method

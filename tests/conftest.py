@@ -28,7 +28,7 @@ def noise_stack():
     import numpy as np
     from scipy import ndimage
 
-    from slicerecon.volume import Volume
+    from slicerecon.io.volume import Volume
 
     def make(seed, *, slices=(2, 12), side=(15, 110), sigma=(0.8, 5.0), pixel=(0.4, 1.2)):
         rng = np.random.default_rng(seed)

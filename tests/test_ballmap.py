@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from slicerecon.ballmap import (
+from slicerecon.morph.ballmap import (
     ball_map, check_compatibility, disk_radius_to_segments, gap_normals, one_way, prepare_pair,
     split_at_overlaps,
 )
@@ -380,7 +380,7 @@ def test_property_monotone_onto_symmetric(pair):
     # the lacing is the skeleton of an isotopy: circular b-morph frames are simple loops
     import shapely
 
-    from slicerecon.paths import make_path
+    from slicerecon.morph.paths import make_path
 
     path = make_path("circular", a.p, a.m, a.q, normal=a.normal_p)
     for t in (0.25, 0.5, 0.75):
@@ -505,7 +505,7 @@ def test_split_strokes_sharing_their_first_stretch():
 
 @pytest.mark.parametrize("closed", [True, False])
 def test_capsule_tree_finds_exactly_the_segments_within_reach(closed):
-    from slicerecon.ballmap import CapsuleTree
+    from slicerecon.morph.ballmap import CapsuleTree
 
     rng = np.random.default_rng(5)
     Q = star(333, 1.0, ((3, 0.1, 0.0), (7, 0.03, 1.0)))
@@ -556,7 +556,7 @@ def _one_turn(s, L):
 
 
 def test_repair_lacing_relaces_only_the_failing_stretch():
-    from slicerecon.ballmap import repair_lacing
+    from slicerecon.morph.ballmap import repair_lacing
 
     P, Q = _notched_pair()
     bm = ball_map(P, Q)
@@ -571,7 +571,7 @@ def test_repair_lacing_relaces_only_the_failing_stretch():
     assert set(range(len(P))) <= set(new.vertex_p[new.vertex_p >= 0].tolist())
     assert set(range(len(Q))) <= set(new.vertex_q[new.vertex_q >= 0].tolist())
     # the new pairs lie on the curves, at the notch (angle 1 rad), and nowhere else
-    from slicerecon.curves import closest_points
+    from slicerecon.contours.curves import closest_points
 
     rep = fixed.repaired
     assert closest_points(new.p[rep], P, closed=True)[1].max() < 1e-9
@@ -588,7 +588,7 @@ def test_repair_lacing_relaces_only_the_failing_stretch():
 
 
 def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
-    from slicerecon.ballmap import repair_lacing
+    from slicerecon.morph.ballmap import repair_lacing
 
     t = 2 * np.pi * np.arange(150) / 150
     E = np.column_stack([12 * np.cos(t), 4 * np.sin(t)])
@@ -612,7 +612,7 @@ def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
 def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, shift):
     """Whatever the notch (depth, angular width, a shift of the centre), a lacing that
     repair_lacing returns keeps the order along both curves and pairs every vertex."""
-    from slicerecon.ballmap import repair_lacing
+    from slicerecon.morph.ballmap import repair_lacing
 
     rng = np.random.default_rng(seed)
     t = 2 * np.pi * np.arange(120) / 120
@@ -646,8 +646,8 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     gives when it builds new trees."""
     from unittest import mock
 
-    from slicerecon import ballmap as ballmap_module
-    from slicerecon.ballmap import CapsuleTree
+    from slicerecon.morph import ballmap as ballmap_module
+    from slicerecon.morph.ballmap import CapsuleTree
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 200))
@@ -693,7 +693,7 @@ def test_curves_that_coincide_to_round_off_give_finite_disks_and_no_overflow(amp
     capped at DISK_RADIUS_CAP, where a disk is a half-plane, and the map is still made."""
     import warnings
 
-    from slicerecon.ballmap import ball_map, check_compatibility
+    from slicerecon.morph.ballmap import ball_map, check_compatibility
     from slicerecon.tolerances import DISK_RADIUS_CAP
 
     x1, x2 = np.linspace(0, 1, 60), np.linspace(0, 1, 61)
@@ -717,9 +717,9 @@ def test_one_way_by_the_table_equals_one_way_by_the_trees(seed, closed):
     positions on the other curve (two segments that share the touching vertex are one)."""
     from unittest import mock
 
-    from slicerecon import ballmap as ballmap_module
-    from slicerecon.ballmap import _arc_param, _one_way_all
-    from slicerecon.curves import cumulative_length
+    from slicerecon.morph import ballmap as ballmap_module
+    from slicerecon.morph.ballmap import _arc_param, _one_way_all
+    from slicerecon.contours.curves import cumulative_length
 
     rng = np.random.default_rng(seed)
     amps = ((int(rng.integers(2, 7)), rng.uniform(0, 0.3), rng.uniform(0, 6)),)

@@ -5,12 +5,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slicerecon import synthetic as syn
-from slicerecon.baselines import (FramePaths, best_cyclic_shift, ci_frames, heat_propagation,
+from slicerecon.data import synthetic as syn
+from slicerecon.morph.baselines import (FramePaths, best_cyclic_shift, ci_frames, heat_propagation,
                                   lb_frames, split_at_crossings)
-from slicerecon.curves import closest_points, cumulative_length
+from slicerecon.contours.curves import closest_points, cumulative_length
 from slicerecon.errors import CompatibilityError, CurveError, MethodError
-from slicerecon.morphs import MORPHS, correspond, morph
+from slicerecon.morph.morphs import MORPHS, correspond, morph
 
 BASELINES = ("li", "cp", "ci", "lb", "hp")
 
@@ -76,8 +76,8 @@ def test_default_sampling_is_the_b_morphs():
     baselines (cp, hp) at the b-morphs' spacing (the finer input spacing, at least
     ``DEFAULT_MIN_SAMPLES`` per curve), the count-based ones (li, ci, lb) with the larger of
     the two counts that spacing gives; ``samples=n`` puts n samples on each."""
-    from slicerecon.curves import curve_length
-    from slicerecon.morphs import DEFAULT_MIN_SAMPLES
+    from slicerecon.contours.curves import curve_length
+    from slicerecon.morph.morphs import DEFAULT_MIN_SAMPLES
 
     P, Q = circle(40, 3.0), circle(300, 5.0, (0.4, 0.1))  # Q spaced 0.105, P 0.47 mm
     h = min(curve_length(P, closed=True) / max(40, DEFAULT_MIN_SAMPLES),

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon import cli
+from slicerecon.cli import app as cli
 from slicerecon.batch import (SUMMARY_FIELDS, expand_inputs, output_path, parse_labels,
                               plan_tasks, probe_file, run_batch, run_task)
 from slicerecon.errors import InputFileError, SliceReconError
-from slicerecon.mesh import signed_volume
-from slicerecon.meshio import read_mesh
-from slicerecon.synthetic import make_stack, sphere, two_objects, write_stack
+from slicerecon.mesh.base import signed_volume
+from slicerecon.io.meshes import read_mesh
+from slicerecon.data.synthetic import make_stack, sphere, two_objects, write_stack
 
 distributed = pytest.importorskip("distributed")
 
@@ -66,7 +66,7 @@ def by_key(rows):
 @pytest.fixture
 def main(monkeypatch, capsys):
     """The CLI with ``batch`` wired in, as the lead's ``_OPTIONAL_SUBCOMMANDS`` will do."""
-    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "batch", "batch_cli")
+    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "batch", "cli.batch")
 
     def call(*args):
         code = cli.main([str(a) for a in args])
@@ -234,9 +234,11 @@ def test_batch_and_main_command_share_the_loft_options():
     its progress bar on top), and batch's three spacing numbers may precede the inputs."""
     import argparse
 
-    from slicerecon import batch, batch_cli
+    from slicerecon import batch
+    from slicerecon.cli import batch as batch_cli
+    from slicerecon.surface import methods
 
-    assert batch.loft_options is cli.loft_options
+    assert batch.loft_options is cli.loft_options is methods.loft_options
     words = ["--frames", "5", "--cap", "flat", "--no-smooth", "--method", "linear"]
     sub = argparse.ArgumentParser().add_subparsers(dest="command")
     batch_cli.add_parser(sub)
@@ -397,8 +399,8 @@ def test_rtstruct_probe_and_task_errors_in_process(real_data, tmp_path):
     assert row["status"] == "failed" and row["error"].startswith("rtstruct.dcm: no ROI number 7")
     assert not (tmp_path / "x.ply").exists()
     # --roi of the main command: a name (any case), else digits as the ROI Number
-    from slicerecon.cli import pick_roi
-    from slicerecon.dicom import read_rtstruct
+    from slicerecon.cli.app import pick_roi
+    from slicerecon.io.dicom import read_rtstruct
     from slicerecon.errors import LabelError
 
     rs = read_rtstruct(rt)

@@ -9,7 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "pipelines"))
 import bench_accuracy as ba  # noqa: E402
 
-from slicerecon.volume import Volume  # noqa: E402
+from slicerecon.io.volume import Volume  # noqa: E402
 
 
 def _records(dz, circular, others, floor):

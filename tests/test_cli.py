@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from slicerecon.cli import label_output_path, main
-from slicerecon.mesh import signed_volume
-from slicerecon.meshio import read_mesh
+from slicerecon.cli.app import label_output_path, main
+from slicerecon.mesh.base import signed_volume
+from slicerecon.io.meshes import read_mesh
 
 
 def ball(shape=(9, 24, 24), r=8.0, spacing=(3.0, 1.0, 1.0), centre=(12, 12, 12)):
@@ -109,7 +109,7 @@ def test_workers_give_the_same_files(tmp_path, capsys):
 def test_workers_with_one_label_share_its_pieces(tmp_path, npy, capsys, monkeypatch):
     """With one label, --workers goes to the loft, whose pieces the workers make (the
     threshold lowered so that this small ball uses them): the same file."""
-    import slicerecon.loft as loft
+    import slicerecon.surface.loft as loft
 
     monkeypatch.setattr(loft, "_POOL_MIN_VERTICES", 0)
     calls, prefetch = [], loft._prefetch
@@ -123,9 +123,9 @@ def test_workers_with_one_label_share_its_pieces(tmp_path, npy, capsys, monkeypa
 
 
 def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
-    from slicerecon.cli import _reconstruct_label, run_in_workers
+    from slicerecon.cli.app import _reconstruct_label, run_in_workers
     from slicerecon.errors import LabelError
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
     code, _, err = run(capsys, npy, "-o", tmp_path / "x.ply", "--workers", -1)
     assert code == 2 and err.count("\n") == 1 and "--workers" in err

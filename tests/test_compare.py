@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from slicerecon import compare_cli as C
-from slicerecon.measures import MEASURES
-from slicerecon.morphs import MORPHS, MorphSpec
+from slicerecon.cli import compare as C
+from slicerecon.measure.measures import MEASURES
+from slicerecon.morph.morphs import MORPHS, MorphSpec
 
 
 def _parser():
@@ -46,7 +46,7 @@ def test_normalise_divides_by_the_best_and_bars_by_the_largest():
 # ---------------------------------------------------------------- a pair of curves
 
 def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
-    from slicerecon.synthetic import s_strokes
+    from slicerecon.data.synthetic import s_strokes
 
     P, Q = s_strokes()
     rep = C.compare_pair(P, Q, ["linear", "circular"], out=tmp_path, label="S")
@@ -61,8 +61,8 @@ def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
         for f in r["files"]:
             assert _is_png(tmp_path / f.split("/")[-1])
     # strokes: every morph measured at u = min(L_P, L_Q) / DEFAULT_SAMPLES of the open curves
-    from slicerecon.curves import curve_length
-    from slicerecon.measures import DEFAULT_SAMPLES
+    from slicerecon.contours.curves import curve_length
+    from slicerecon.measure.measures import DEFAULT_SAMPLES
 
     u = min(curve_length(P, closed=False), curve_length(Q, closed=False)) / DEFAULT_SAMPLES
     assert saved["sampling"]["spacing"] == pytest.approx(u, rel=1e-12)
@@ -82,8 +82,8 @@ def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
 
 def test_the_drawn_surface_is_made_only_for_figures(tmp_path, monkeypatch):
     """The 96-column surface a panel shows is made when the figures are drawn, not without."""
-    from slicerecon import measures
-    from slicerecon.synthetic import offset_circles
+    from slicerecon.measure import measures
+    from slicerecon.data.synthetic import offset_circles
 
     drawn = []
     real = measures.stacked_surface
@@ -105,7 +105,7 @@ def test_a_failing_method_is_recorded_and_the_others_go_on(tmp_path, monkeypatch
         raise RuntimeError("solver diverged\nsecond line")
 
     monkeypatch.setitem(MORPHS, "broken", MorphSpec("broken", broken, "baseline", "test"))
-    from slicerecon.synthetic import offset_circles
+    from slicerecon.data.synthetic import offset_circles
 
     P, Q = offset_circles(n=64)
     rep = C.compare_pair(P, Q, ["broken", "linear"], out=tmp_path, figures=False)
@@ -162,8 +162,8 @@ def test_compare_errors_are_one_line_with_exit_2(tmp_path, capsys, argv, match):
 
 @pytest.fixture(scope="module")
 def sphere_stack(tmp_path_factory):
-    from slicerecon.meshio import write_mesh
-    from slicerecon.synthetic import make_stack, sphere, write_stack
+    from slicerecon.io.meshes import write_mesh
+    from slicerecon.data.synthetic import make_stack, sphere, write_stack
 
     d = tmp_path_factory.mktemp("stack")
     shape = sphere(radius=7.0, center=(8.0, 8.0, 8.0))
@@ -213,8 +213,8 @@ def test_measure_prints_checks_and_measures(tmp_path, capsys):
         assert word in text
     assert run(["measure", tmp_path / "s.ply", "--truth", tmp_path / "s.ply", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    from slicerecon.meshio import read_mesh
-    from slicerecon.metrics import area
+    from slicerecon.io.meshes import read_mesh
+    from slicerecon.measure.metrics import area
 
     V, F = read_mesh(tmp_path / "s.ply")                  # as stored (single precision)
     assert rep["area"] == pytest.approx(area(V, F), rel=1e-12)
@@ -232,7 +232,7 @@ def test_measure_bad_file_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_wired_into_the_main_cli(tmp_path):
-    from slicerecon import cli
+    from slicerecon.cli import app as cli
 
     if "compare" not in cli._subcommands():
         pytest.skip("compare is not wired into slicerecon.cli yet")

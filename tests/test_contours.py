@@ -1,4 +1,4 @@
-"""Tests of slicerecon.contours: slice contours and stacks of them."""
+"""Tests of slicerecon.contours.slices: slice contours and stacks of them."""
 
 import dataclasses
 
@@ -8,12 +8,12 @@ import shapely
 from hypothesis import given, settings, strategies as st
 from shapely.geometry import LinearRing, Polygon
 
-import slicerecon.contours as contours_mod
-from slicerecon.contours import Contour, StackContours, slice_contours, stack_contours
-from slicerecon.curves import (closest_points, cumulative_length, curve_length, segment_lengths,
+import slicerecon.contours.slices as contours_mod
+from slicerecon.contours.slices import Contour, StackContours, slice_contours, stack_contours
+from slicerecon.contours.curves import (closest_points, cumulative_length, curve_length, segment_lengths,
                                signed_area)
 from slicerecon.errors import LabelError, SliceReconError, SpacingError, VolumeError
-from slicerecon.volume import Volume
+from slicerecon.io.volume import Volume
 
 
 # --------------------------------------------------------------------------------------
@@ -75,7 +75,7 @@ def test_annulus_orientation_and_areas():
     assert np.sqrt(-hole.area / np.pi) == pytest.approx(9, abs=0.15)
     # left normals point into the label everywhere: towards the centre on the CCW outer
     # loop, away from it on the CW hole
-    from slicerecon.curves import normals
+    from slicerecon.contours.curves import normals
 
     centre = np.array([30.3, 29.6])
     assert np.all(np.einsum("ij,ij->i", normals(outer.points), centre - outer.points) > 0)
@@ -227,7 +227,7 @@ def test_disk_radius_20_within_0_3_px_and_staircase_removed():
     assert total_turning(raw.points) > 4.0
     assert total_turning(c.points) < 1.15
     # normals agree with the radial direction to within 10 degrees everywhere
-    from slicerecon.curves import normals
+    from slicerecon.contours.curves import normals
 
     n = normals(c.points)
     radial = (c.points - centre) / radius[:, None]

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-import slicerecon.curves as curves
+import slicerecon.contours.curves as curves
 
 
 @pytest.mark.parametrize("closed", [True, False])
@@ -88,7 +88,7 @@ def test_orientation_is_twice_the_signed_triangle_area():
 def test_roll_rows_is_np_roll_on_the_first_axis(n, width, shift):
     """``roll_rows`` gives ``np.roll(a, shift, axis=0)`` exactly, a new array each time,
     for 1-D and 2-D arrays, empty ones and shifts of any size and sign."""
-    from slicerecon.curves import roll_rows
+    from slicerecon.contours.curves import roll_rows
 
     shape = (n,) if width is None else (n, width)
     a = np.arange(int(np.prod(shape)), dtype=float).reshape(shape) * 0.5 - 3.0

@@ -14,9 +14,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slicerecon.contours import _nesting, contours_from_loops, slice_contours
-from slicerecon.curves import curve_length, point_in_polygon, signed_area
-from slicerecon.dicom import (
+from slicerecon.contours.slices import _nesting, contours_from_loops, slice_contours
+from slicerecon.contours.curves import curve_length, point_in_polygon, signed_area
+from slicerecon.contours.slices import roi_contours
+from slicerecon.io.dicom import (
     DicomWarning,
     default_sample_spacing,
     dicom_modality,
@@ -34,7 +35,7 @@ from slicerecon.errors import (
     SpacingError,
     VolumeError,
 )
-from slicerecon.volume import SpacingWarning, read_volume
+from slicerecon.io.volume import SpacingWarning, read_volume
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data_real"
 STS = REAL / "ibsi_sts001"
@@ -242,7 +243,7 @@ def test_order_and_nesting_as_slice_contours():
 
 
 def test_nesting_by_cover_agrees_with_point_in_polygon_nesting():
-    from slicerecon.contours import _nesting_by_cover
+    from slicerecon.contours.slices import _nesting_by_cover
 
     m = _blob_mask()
     loops = [c.points for c in slice_contours(m, smooth=False, resample=False)]
@@ -316,7 +317,7 @@ def test_smooth_matches_slice_contours_in_mm():
     assert len(got) == len(ref) == 1
     np.testing.assert_allclose(got[0].points, ref[0].points, atol=1e-9)
     # and the smoothing moved no point more than half the resolution from the polygon
-    from slicerecon.curves import closest_points
+    from slicerecon.contours.curves import closest_points
 
     _, dist, _, _ = closest_points(got[0].points, raw[0].points)
     assert dist.max() <= 0.5 * dx + 1e-9
@@ -328,7 +329,7 @@ def test_smooth_matches_slice_contours_in_mm():
 def test_coarse_resampling_that_would_cross_falls_back():
     """A hole 0.1 mm inside its outer loop: at a 5 mm step the two resampled polygons cross,
     so both keep their given points; a lone loop is resampled as asked."""
-    from slicerecon.contours import _crossing_loops
+    from slicerecon.contours.slices import _crossing_loops
 
     outer, hole = circle(10.0, 400), circle(9.9, 400)
     cs = contours_from_loops([outer, hole], sample_spacing=5.0)
@@ -396,7 +397,7 @@ def test_rtstruct_planes_holes_and_uneven_gaps(body_rtstruct):
     assert body.skipped == {"POINT": 1} and marker.skipped == {"POINT": 2}
     assert marker.n_planes == 0
 
-    sc = body.stack_contours(sample_spacing=0.2)
+    sc = roi_contours(body, sample_spacing=0.2)
     assert sc.label == 4
     np.testing.assert_allclose(sc.z, body.z)
     assert sc.spacing == (pytest.approx(3.5, abs=1e-3), 0.2, 0.2)
@@ -420,7 +421,7 @@ def test_rtstruct_default_sample_spacing(body_rtstruct):
     # 200 points per circle: perimeter / n = 2 pi r / 200 for r = 4, 10, 3, 3, 6
     want = np.median(2 * np.pi * np.array([4, 10, 3, 3, 6]) / 200) * np.sin(np.pi / 200) / (np.pi / 200)
     assert body.default_sample_spacing() == pytest.approx(max(want, 0.25), rel=1e-9)
-    sc = body.stack_contours()
+    sc = roi_contours(body)
     assert sc.spacing[1] == sc.spacing[2] == 0.25  # clipped from below
     assert default_sample_spacing([square(50.0)]) == 2.0  # clipped from above
     assert default_sample_spacing([square(0.1)]) == 0.25
@@ -451,9 +452,9 @@ def test_rtstruct_of_reads_the_file_once(body_rtstruct, tmp_path, monkeypatch):
     None for a SEG, a NIfTI or a folder; the CLI, view and batch go through it."""
     import pydicom
 
-    from slicerecon import cli
+    from slicerecon.cli import app as cli
     from slicerecon.batch import probe_file
-    from slicerecon.dicom import rtstruct_of
+    from slicerecon.io.dicom import rtstruct_of
 
     reads = []
     real = pydicom.dcmread
@@ -487,7 +488,7 @@ def test_rtstruct_of_reads_the_file_once(body_rtstruct, tmp_path, monkeypatch):
     out = tmp_path / "s.vtp"
     assert cli.main([str(tall), "-o", str(out), "--scene", "--method", "linear", "-q"]) == 0
     assert len(reads) == 1
-    from slicerecon.scene import read_scene
+    from slicerecon.io.scene import read_scene
 
     (m,) = read_scene(out)
     assert (m.info["label"], m.info["label_name"], m.info["color"]) == (2, "Tall", (9, 99, 199))
@@ -562,7 +563,7 @@ def test_rtstruct_single_plane_cannot_be_stacked(tmp_path):
         {"number": 3, "name": "Flat", "contours": [("CLOSED_PLANAR", circle(2.0, z=4.0))]}])
     roi = read_rtstruct(p).roi("Flat")
     with pytest.raises(VolumeError, match="one.dcm: ROI 'Flat': closed planar contours on 1 plane"):
-        roi.stack_contours()
+        roi_contours(roi)
 
 
 def test_not_an_rtstruct_and_not_dicom(tmp_path):
@@ -792,7 +793,7 @@ def test_sts001_contours_agree_with_mask():
     _need(STS / "rtstruct.dcm")
     roi = read_rtstruct(STS / "rtstruct.dcm").roi("GTV_Mass_CT")
     vol = read_volume(STS / "CT_mask.nii.gz")
-    sc = roi.stack_contours()
+    sc = roi_contours(roi)
     dz, dy, dx = vol.spacing
     np.testing.assert_allclose(vol.direction, np.eye(3))  # so frame = physical (LPS) for both
     kk = (sc.z - vol.frame_origin[2]) / dz
@@ -1019,7 +1020,7 @@ def test_oblique_contour_message_gives_one_normal_whatever_the_point_order(tmp_p
 def test_rtstruct_rois_in_workers_same_files(tmp_path):
     """``--all-labels --workers 2`` lofts the ROIs in two processes: the same files, byte for
     byte, as one process."""
-    from slicerecon import cli
+    from slicerecon.cli import app as cli
 
     src = make_rtstruct(tmp_path / "two.dcm", [
         {"number": 1, "name": "Big", "contours": [("CLOSED_PLANAR", circle(6.0, n=64, z=z))

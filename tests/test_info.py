@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon import cli
-from slicerecon.info_cli import describe, format_info
-from slicerecon.volume import read_volume
+from slicerecon.cli import app as cli
+from slicerecon.cli.info import describe, format_info
+from slicerecon.io.volume import read_volume
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_dicom import circle, make_rtstruct, make_seg  # noqa: E402
@@ -27,7 +27,7 @@ def info_main(argv) -> int:
     if "info" in cli._subcommands():
         return cli.main(["info", *map(str, argv)])
     try:
-        return cli._subcommand_from_module("info_cli", "slicerecon info")([str(a) for a in argv])
+        return cli._subcommand_from_module("cli.info", "slicerecon info")([str(a) for a in argv])
     except cli.SliceReconError as exc:  # argparse errors, as main prints them
         print(f"slicerecon: error: {exc}", file=sys.stderr)
         return cli.EXIT_USAGE

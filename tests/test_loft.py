@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from slicerecon.contours import stack_contours
-from slicerecon.loft import loft_stack
-from slicerecon.metrics import check_mesh, crease_figures, points_on_mesh
+from slicerecon.contours.slices import stack_contours
+from slicerecon.surface.loft import loft_stack
+from slicerecon.measure.metrics import check_mesh, crease_figures, points_on_mesh
 from slicerecon.reconstruct import METHODS, reconstruct
-from slicerecon.volume import read_volume
+from slicerecon.io.volume import read_volume
 
 from pathlib import Path
 
@@ -52,8 +52,8 @@ def test_invariants_every_shape_every_loft(volumes, entry, method):
 
 
 def _circle_stack(radii, zs, *, h=0.5, centre=(0.0, 0.0)):
-    from slicerecon.contours import Contour, StackContours
-    from slicerecon.curves import signed_area
+    from slicerecon.contours.slices import Contour, StackContours
+    from slicerecon.contours.curves import signed_area
 
     slices = []
     for r in radii:
@@ -129,9 +129,9 @@ def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
 
 @pytest.mark.parametrize("entry", STACKS, ids=[s["file"] for s in STACKS])
 def test_circular_is_closer_to_the_truth_than_marching_cubes(volumes, entry):
-    from slicerecon.mesh import merge_meshes
-    from slicerecon.metrics import surface_distance
-    from slicerecon.synthetic import make_shape
+    from slicerecon.mesh.base import merge_meshes
+    from slicerecon.measure.metrics import surface_distance
+    from slicerecon.data.synthetic import make_shape
 
     vol = volumes[entry["file"]]
     Vt, Ft = make_shape(entry["shape"], **entry["params"]).truth_mesh()
@@ -152,7 +152,7 @@ BASELINES = [name for name in LOFTS if name not in ("circular", "linear", "parab
 
 
 def test_every_baseline_morph_drives_the_loft():
-    from slicerecon.morphs import MORPHS
+    from slicerecon.morph.morphs import MORPHS
 
     assert sorted(BASELINES) == sorted(n for n, m in MORPHS.items() if m.family == "baseline")
     assert sorted(BASELINES) == ["ci", "cp", "hp", "lb", "li"]
@@ -180,7 +180,7 @@ def test_baseline_loft_of_a_cone_lies_on_the_cone(method):
 
 
 def test_a_pair_the_baseline_cannot_morph_goes_shape_based(monkeypatch):
-    from slicerecon import morphs
+    from slicerecon.morph import morphs
     from slicerecon.errors import CurveError
 
     real = morphs.correspond
@@ -214,7 +214,7 @@ def test_workers_make_the_same_surface(volumes, name, monkeypatch):
     speeds, medial targets) and the self-intersection test in two spawned processes: the
     surface is the same, bit for bit, and so is the summary (these shapes hold branches,
     shape-based pairs and holes)."""
-    import slicerecon.loft as loft
+    import slicerecon.surface.loft as loft
 
     stack = stack_contours(volumes[name], 1)
     V1, F1, s1 = loft_stack(stack)
@@ -255,7 +255,7 @@ def test_prefetch_fills_what_the_first_round_uses(volumes, name):
     """The pieces made ahead (in workers) are, key for key and bit for bit, the ones the
     first round of the loft makes itself: the ball-maps, re-lacings, shape-based pieces,
     level-set speeds and medial targets, and nothing the round would not use."""
-    import slicerecon.loft as loft
+    import slicerecon.surface.loft as loft
 
     stack = stack_contours(volumes[name], 1)
     ahead = {}
@@ -275,7 +275,7 @@ def test_piece_signatures_name_the_cache_key_and_hash_the_rest(volumes):
     """Every b-morph piece is made or replayed under a cache key, which is its signature;
     a replayed round gives the same signatures, and a piece without one gets the hash of
     its triangles' corners (as every piece did before), which moves when they move."""
-    import slicerecon.loft as loft
+    import slicerecon.surface.loft as loft
 
     stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
     cache = {}
@@ -317,7 +317,7 @@ def test_a_broken_pool_warns_and_the_loft_goes_on(volumes):
     """Worker processes that die (as in a script without the ``__main__`` guard, whose
     spawned children fail to start) cost a warning, not the surface: the loft goes on in
     this process and makes the same one."""
-    import slicerecon.loft as loft
+    import slicerecon.surface.loft as loft
 
     stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
     V1, F1, _ = loft_stack(stack)
@@ -360,9 +360,9 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
     circle's, and the repeated pair, a vertex of neither, is in no row either way."""
     from types import SimpleNamespace
 
-    from slicerecon import loft
-    from slicerecon.curves import cumulative_length
-    from slicerecon.lofting import MeshBuilder
+    from slicerecon.surface import loft
+    from slicerecon.contours.curves import cumulative_length
+    from slicerecon.surface.lofting import MeshBuilder
 
     if steps is not None:
         monkeypatch.setattr(loft, "_SAME_PAIR_STEPS", steps)
@@ -404,7 +404,7 @@ def test_row_vertices_closer_than_the_tolerance_move_apart_along_the_row():
     """Two trajectories that pass 1e-5 mm apart at one row (their ends further apart): the
     two vertices of that row move apart along the row, each by half the shortfall, to the
     tolerance; every other vertex stays, and rows without such a pair are the same array."""
-    from slicerecon.loft import _part_close
+    from slicerecon.surface.loft import _part_close
 
     k = 40
     t = 2 * np.pi * np.arange(k) / k
@@ -433,7 +433,7 @@ def test_each_half_of_a_slab_follows_one_contours_vertices():
     stands over the lower contour's vertices in order and the last under the upper's; so
     no row packs two trajectories side by side, and the slab's shortest edge is more than
     a third of its median (the rows of every pair had needles of a tenth)."""
-    from slicerecon.loft import loft_stack
+    from slicerecon.surface.loft import loft_stack
 
     lo = _circle_stack([5.0, 7.0], [0.0, 4.0], h=0.5)
     lo.slices[1][0].points[:] += [1.0, 0.5]  # offset the upper circle

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from slicerecon.metrics import check_mesh
+from slicerecon.measure.metrics import check_mesh
 from slicerecon.reconstruct import LoftFallbackWarning, reconstruct
-from slicerecon.volume import Volume
+from slicerecon.io.volume import Volume
 
 
 def disk(shape, cx, cy, r):
@@ -67,9 +67,9 @@ def test_specks_only_fall_back_to_voxels_with_a_warning():
 def test_shape_based_slab_has_no_zero_area_faces(frames):
     """Levels 1 - 1/nf and (nf - 1)/nf differ by one ulp for some nf; kept both, they gave
     coincident vertices and zero-area faces (found on the STS_001 RTSTRUCT)."""
-    from slicerecon.loft import _shape_based_slab
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.metrics import face_areas
+    from slicerecon.surface.loft import _shape_based_slab
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.measure.metrics import face_areas
 
     t = 2 * np.pi * np.arange(80) / 80
     lo = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
@@ -96,8 +96,8 @@ def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece)
     that worked here, where the old repair jumped to the quarter grid, 16 times the faces).
     What the passed-over grids made is rolled back: the builder holds exactly the piece
     of the rung taken, as made on that grid directly."""
-    import slicerecon.loft as loft
-    from slicerecon.lofting import MeshBuilder
+    import slicerecon.surface.loft as loft
+    from slicerecon.surface.lofting import MeshBuilder
 
     t = 2 * np.pi * np.arange(80) / 80
     circle = np.column_stack([np.cos(t), np.sin(t)])
@@ -146,7 +146,7 @@ def test_rings_match_their_loops_by_the_polyline_not_its_vertices():
     """A ring that runs along its loop matches it on a fine grid even where the loop's
     vertices are two pixels apart; a ring off its loop by more than the tolerance does not,
     nor do rings and loops of different counts."""
-    from slicerecon.loft import _match_rings
+    from slicerecon.surface.loft import _match_rings
 
     t = 2 * np.pi * np.arange(63) / 63
     loop = 20.0 * np.column_stack([np.cos(t), np.sin(t)])  # vertices 2.0 mm apart
@@ -181,9 +181,9 @@ def test_grid_ladder_orders_and_fine_grids_option():
     repair; the finest first on request; a branching shape lofts validly either way."""
     from pathlib import Path
 
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import _grid_ladder, loft_stack
-    from slicerecon.volume import read_volume
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import _grid_ladder, loft_stack
+    from slicerecon.io.volume import read_volume
 
     t = 2 * np.pi * np.arange(60) / 60
     circle = np.column_stack([np.cos(t), np.sin(t)])
@@ -212,7 +212,7 @@ def test_grid_ladder_orders_and_fine_grids_option():
 # ---------------------------------------------------------------- check and repair
 
 def test_escalation_ladder_of_each_piece():
-    from slicerecon.loft import _Overrides, _escalate
+    from slicerecon.surface.loft import _Overrides, _escalate
 
     ov = _Overrides()
     slab, group, cap, gap = ("slab", 3, 0, 1), ("group", 4, (0,), (0, 1)), ("cap", 6, 2, True), ("gap", 1)
@@ -247,7 +247,7 @@ def _frog_crop(real_data, out, label, k0, k1):
     code = f"""
 import numpy as np
 from scipy import ndimage
-from slicerecon.volume import read_volume
+from slicerecon.io.volume import read_volume
 vol = read_volume({str(real_data / "frogtissue" / "frogtissue.mhd")!r})
 box = ndimage.find_objects((vol.labels == {label}).astype(np.uint8))[0]
 m = vol.labels[box[0].start - 1 + {k0}: box[0].start - 1 + {k1}] == {label}
@@ -275,10 +275,10 @@ def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
     first level a ring of one branch lay nearest (in the assignment) to another branch's
     contour, and the zipper strip fanned across the region through the rest of the slab.
     Rings are now matched only within two grid spacings of their contour."""
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import _sample_spacing, _shape_based_slab
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.metrics import self_intersecting_faces
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import _sample_spacing, _shape_based_slab
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.measure.metrics import self_intersecting_faces
 
     stack = stack_contours(_frog_crop(real_data, tmp_path / "d.npy", 3, 14, 16), 1)
     assert [len(stack[k]) for k in range(len(stack))] == [2, 3]
@@ -298,9 +298,9 @@ def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
 
 @pytest.mark.realdata
 def test_repair_remakes_the_pieces_that_fail(frog_liver_crop):
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import loft_stack
-    from slicerecon.metrics import points_on_mesh
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import loft_stack
+    from slicerecon.measure.metrics import points_on_mesh
 
     stack = stack_contours(frog_liver_crop, 1)
     V, F, raw = loft_stack(stack, repair=False)
@@ -320,8 +320,8 @@ def test_repair_remakes_the_pieces_that_fail(frog_liver_crop):
 
 @pytest.mark.realdata
 def test_repair_rounds_are_bounded(frog_liver_crop):
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import loft_stack
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import loft_stack
 
     stack = stack_contours(frog_liver_crop, 1)
     V, F, summary = loft_stack(stack, max_rounds=1)  # one check, no second chance
@@ -330,8 +330,8 @@ def test_repair_rounds_are_bounded(frog_liver_crop):
 
 
 def _notched_stack():
-    from slicerecon.contours import Contour, StackContours
-    from slicerecon.curves import signed_area
+    from slicerecon.contours.slices import Contour, StackContours
+    from slicerecon.contours.curves import signed_area
 
     t = 2 * np.pi * np.arange(126) / 126
     P = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
@@ -343,8 +343,8 @@ def _notched_stack():
 
 
 def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
-    from slicerecon.loft import loft_stack
-    from slicerecon.metrics import points_on_mesh
+    from slicerecon.surface.loft import loft_stack
+    from slicerecon.measure.metrics import points_on_mesh
 
     stack = _notched_stack()
     V, F, summary = loft_stack(stack, cap="flat")
@@ -361,7 +361,7 @@ def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
 
 
 def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
-    from slicerecon.loft import _Overrides, _escalate, _escalate_failed
+    from slicerecon.surface.loft import _Overrides, _escalate, _escalate_failed
 
     ov = _Overrides()
     group, cap = ("group", 2, (0,), (0, 1)), ("cap", 5, 0, True)
@@ -380,8 +380,8 @@ def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
 def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monkeypatch):
     """A round that changes only other pieces must still see the problem it left alone
     (the later rounds test only what moved, plus what was bad before)."""
-    from slicerecon import loft
-    from slicerecon.contours import stack_contours
+    from slicerecon.surface import loft
+    from slicerecon.contours.slices import stack_contours
 
     calls = []
 
@@ -419,8 +419,8 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
     every grid point not within 1e-9 of an edge."""
     from matplotlib.path import Path
 
-    from slicerecon.curves import closest_points
-    from slicerecon.loft import _grid_around, _inside_even_odd
+    from slicerecon.contours.curves import closest_points
+    from slicerecon.surface.loft import _grid_around, _inside_even_odd
 
     rng = np.random.default_rng(seed)
     star = _star_maker(rng)
@@ -446,7 +446,7 @@ def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
     as from the distances on the whole grid, at every level of the blend."""
     from skimage.measure import marching_cubes
 
-    from slicerecon.loft import _band, _grid_around, _inside_even_odd, _sdf
+    from slicerecon.surface.loft import _band, _grid_around, _inside_even_odd, _sdf
 
     rng = np.random.default_rng(seed)
     star = _star_maker(rng)
@@ -474,7 +474,7 @@ def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
 
 
 def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
-    from slicerecon.loft import _Overrides, _escalate
+    from slicerecon.surface.loft import _Overrides, _escalate
 
     slab = ("slab", 3, 0, 1)
     ov = _Overrides()
@@ -487,7 +487,7 @@ def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
 
 
 def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_goes_whole():
-    from slicerecon.loft import _Overrides, _escalate
+    from slicerecon.surface.loft import _Overrides, _escalate
 
     group = ("group", 20, (1,), (1,))
     ov = _Overrides()
@@ -512,9 +512,9 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     zero, ``_LEVEL_SET_PUSH`` of a grid step); but they stand half a step off the slices
     (a whole step without), so the strips that join them to the contours are not slivers:
     at 5 % of a step every strip had faces of nearly 180 degrees."""
-    from slicerecon.curves import closest_points
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.loft import _shape_based_slab
+    from slicerecon.contours.curves import closest_points
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import _shape_based_slab
 
     lo, up = [_ellipse(0.0, 0.0, 6.0, 3.0)], [_ellipse(2.0, 0.0, 4.0, 4.0)]
     out = {}
@@ -537,7 +537,7 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     assert near["gaps"] == pytest.approx((0.5 * near["step"],) * 2)
     assert far["gaps"] == pytest.approx((far["step"],) * 2)
     assert far["off"][0] > 0.2 and far["off"][1] > 0.2
-    from slicerecon.loft import _LEVEL_SET_PUSH
+    from slicerecon.surface.loft import _LEVEL_SET_PUSH
 
     assert max(near["off"]) <= 0.05 * max(far["off"]) + _LEVEL_SET_PUSH * 0.5
     assert near["off"][0] < 0.15 * far["off"][0] and near["off"][1] < 0.15 * far["off"][1]
@@ -555,8 +555,8 @@ def test_straightened_slabs_pass_on_the_talus(real_data):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "pipelines"))
     from bench_accuracy import load_case
 
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import loft_stack
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import loft_stack
 
     vol, _, _, _ = load_case("talus", 4.0)
     V, F, summary = loft_stack(stack_contours(vol, 1))
@@ -569,8 +569,8 @@ def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
     """Loops smaller than every grid step of the ladder leave the blended field one sign
     everywhere; marching cubes raised ValueError there (a traceback out of the loft), and
     the piece must instead report that it cannot be meshed, for the repair to take over."""
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.loft import _FallbackError, _shape_based_slab
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import _FallbackError, _shape_based_slab
 
     t = 2 * np.pi * np.arange(12) / 12
     lo = np.column_stack([0.3 * np.cos(t), 0.3 * np.sin(t)])
@@ -603,9 +603,9 @@ def test_level_set_speeds_agree_with_the_b_morph_secants_on_concentric_circles()
     vertex 2 mm along its normal: secant speed -0.5 (inward as z grows) at both contours,
     what the b-morph slab of the same pair gives; +0.5 for the same loops as holes (a hole
     that narrows as z grows is solid that grows)."""
-    from slicerecon.ballmap import ball_map
-    from slicerecon.lofting import outward_normals
-    from slicerecon.loft import _Slab, _bmorph_speeds, _level_set_speeds, _paths
+    from slicerecon.morph.ballmap import ball_map
+    from slicerecon.surface.lofting import outward_normals
+    from slicerecon.surface.loft import _Slab, _bmorph_speeds, _level_set_speeds, _paths
 
     lo, up = _circle(10.0), _circle(8.0)
     sag = 10.0 * (1 - np.cos(np.pi / 200))  # the polygons' own error, mm
@@ -628,7 +628,7 @@ def test_level_set_speeds_are_clipped_to_two_slice_spacings():
     two slice spacings (loft.LEVEL_SET_CLIP), so the level set leaves each contour at
     8 / 4 = 2 mm per mm (out of the small circle as z grows, into the large one as z falls),
     not 3."""
-    from slicerecon.loft import LEVEL_SET_CLIP, _level_set_speeds
+    from slicerecon.surface.loft import LEVEL_SET_CLIP, _level_set_speeds
 
     assert LEVEL_SET_CLIP == 2.0
     lo, up = _circle(3.0), _circle(15.0)
@@ -646,8 +646,8 @@ def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
     large one (radius 7 to 11), so the surface there is flat at mid-slab, exactly; with the
     distances unclipped it would climb from u = 1/3 to 2/3 over that stretch.  Nearer the
     contours it ramps."""
-    from slicerecon.loft import _shape_based_slab
-    from slicerecon.lofting import MeshBuilder
+    from slicerecon.surface.loft import _shape_based_slab
+    from slicerecon.surface.lofting import MeshBuilder
 
     lo, up = _circle(3.0), _circle(15.0)
     b = MeshBuilder()
@@ -662,7 +662,7 @@ def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
     # to marching cubes' float32 and the nudge of the field off zero at the nodes
     # (push_off_zero, _LEVEL_SET_PUSH of a 0.5 mm step), which moves the flat stretch by
     # that over the field's rise in z, 8 mm of distance over 2 mm
-    from slicerecon.loft import _LEVEL_SET_PUSH
+    from slicerecon.surface.loft import _LEVEL_SET_PUSH
 
     np.testing.assert_allclose(V[mid, 2], 1.0, atol=_LEVEL_SET_PUSH * 0.5 / 4.0 + 1e-4)
     assert np.all(V[r < 6.5, 2] < 1.0 - 1e-3)
@@ -680,10 +680,10 @@ def test_b_morph_slabs_meet_level_set_pieces_tangent_to_them(name, worst, crease
     figures were 0.99 and 2.94; now at most 1.78 and 4.92, and 0.81 and 1.94."""
     from pathlib import Path
 
-    from slicerecon.contours import stack_contours
-    from slicerecon.loft import loft_stack
-    from slicerecon.metrics import crease_figures
-    from slicerecon.volume import read_volume
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.surface.loft import loft_stack
+    from slicerecon.measure.metrics import crease_figures
+    from slicerecon.io.volume import read_volume
 
     stack = stack_contours(read_volume(Path(__file__).resolve().parents[1] / "data_synthetic"
                                        / name), 1)
@@ -700,10 +700,10 @@ def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
     of vertical) instead of the eroded cap, which meets the contour with no tangent
     matching at all (on the talus at 8 mm: mean distance 0.785 -> 0.773 mm, HD95 1.001 ->
     0.927 times the best other method's)."""
-    import slicerecon.loft as loft
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.loft import _cap_mesh, _dome_rows, _region_medial, _rows_nested
-    from slicerecon.metrics import self_intersecting_faces
+    import slicerecon.surface.loft as loft
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import _cap_mesh, _dome_rows, _region_medial, _rows_nested
+    from slicerecon.measure.metrics import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(120) / 120
     lp = np.column_stack([10 * np.cos(t), 4 * np.sin(t)]) * (1 + 0.15 * np.sin(2 * t))[:, None]
@@ -737,7 +737,7 @@ def test_slivers_that_float32_files_would_break_are_flagged_for_the_check():
     rounds onto the edge (a float32 step there is 3e-5 mm) and a face degenerates: the frog's
     ileum passed the loft's own check and failed it read back from its PLY.  The faces at
     such a sliver are the ones the loft checks again as written."""
-    from slicerecon.loft import _as_written, _risky_in_float32
+    from slicerecon.surface.loft import _as_written, _risky_in_float32
 
     V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
     F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
@@ -758,9 +758,9 @@ def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
     neighbour's, and that strip folds onto itself.  The dome is refused for it (each strip
     triangle must turn the loop's way seen from above), and the cap it makes instead does
     not cross itself."""
-    import slicerecon.loft as loft
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.metrics import self_intersecting_faces
+    import slicerecon.surface.loft as loft
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.measure.metrics import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(160) / 160
     amps = [0.0771, -0.0121, 0.0758, 0.0406, -0.0038]
@@ -792,10 +792,10 @@ def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
     loop clockwise, the region on its right) both close as a smooth dome over a circle: the
     strip test turns with the loop.  (Taken one way only, it refused the hollow shell's
     cavity ends, which closed eroded: HD95 at 2 mm 1.05 -> 1.17 times mc-smooth's.)"""
-    import slicerecon.loft as loft
-    from slicerecon.curves import signed_area
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.metrics import self_intersecting_faces
+    import slicerecon.surface.loft as loft
+    from slicerecon.contours.curves import signed_area
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.measure.metrics import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(80) / 80
     lp = np.column_stack([6 * np.cos(t), 6 * np.sin(t)])
@@ -834,9 +834,9 @@ def test_a_lid_of_bunched_corners_is_fanned_from_its_centroid():
     star-shaped from its centroid, and a region with a hole, keep ear clipping."""
     import manifold3d
 
-    from slicerecon.curves import signed_area
-    from slicerecon.lofting import MeshBuilder
-    from slicerecon.loft import _lid
+    from slicerecon.contours.curves import signed_area
+    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import _lid
 
     t = np.linspace(0.0, 2 * np.pi, 80, endpoint=False)
     t = t - 0.35 * np.sin(4 * t) / 4  # corners bunched at four places
@@ -879,9 +879,9 @@ def test_sphere_lids_have_no_slivers():
     ear-clipped, had 42), and pymeshlab's curvature maximum is libigl's."""
     from pathlib import Path
 
-    from slicerecon.metrics import max_sq_mean_curvature
+    from slicerecon.measure.metrics import max_sq_mean_curvature
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
     vol = read_volume(Path(__file__).resolve().parents[1] / "data_synthetic" / "sphere_dz4.tif")
     m = reconstruct(vol, label=1)
@@ -910,7 +910,7 @@ def _tiles(P, F, loops):
     assert len(directed) == 3 * len(F)
     boundary = {(int(p), int(q)) for lp in loops for p, q in zip(lp, np.roll(lp, -1))}
     assert {e for e in directed if e[::-1] not in directed} == boundary
-    from slicerecon.curves import signed_area
+    from slicerecon.contours.curves import signed_area
 
     assert area.sum() == pytest.approx(sum(signed_area(P[lp]) for lp in loops), rel=1e-12)
 
@@ -934,7 +934,7 @@ def test_delaunay_flips_of_a_convex_polygon_give_its_delaunay_triangulation():
     triangle for triangle, on each of 200 polygons."""
     from scipy.spatial import Delaunay
 
-    from slicerecon.lofting import delaunay_flips
+    from slicerecon.surface.lofting import delaunay_flips
 
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -955,7 +955,7 @@ def test_delaunay_flips_of_a_region_with_a_hole():
     not fallen (it rises: the ear clipping's slivers are gone)."""
     import manifold3d
 
-    from slicerecon.lofting import delaunay_flips
+    from slicerecon.surface.lofting import delaunay_flips
 
     t = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
     t = t - 0.3 * np.sin(6 * t) / 6  # corners bunched at six places
@@ -982,8 +982,8 @@ def test_dome_lids_have_no_slivers(name):
     off the slices): no angle over 170 degrees, where ear clipping alone left 31, 82, 20
     and 15 such faces (the standing torus's annuli up to 179.3 degrees)."""
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.synthetic import make_stack
-    from slicerecon.volume import Volume
+    from slicerecon.data.synthetic import make_stack
+    from slicerecon.io.volume import Volume
 
     lab = make_stack(name, spacing=(4.0, 1.0, 1.0))[0]
     m = reconstruct(Volume.from_array(lab, spacing=(4.0, 1.0, 1.0)), label=1)
@@ -1000,7 +1000,7 @@ def test_the_fan_of_a_loop_of_no_area_is_refused_without_a_warning():
     mean as the centre, and no RuntimeWarning (it divided by zero before)."""
     import warnings
 
-    from slicerecon.loft import _fan
+    from slicerecon.surface.loft import _fan
 
     flat = np.column_stack([np.arange(6.0), 2.0 * np.arange(6.0)])
     with warnings.catch_warnings():
@@ -1022,8 +1022,8 @@ def test_level_set_pieces_keep_their_field_off_zero_at_the_nodes(monkeypatch, pu
     160 degrees or under 5; with the old 1e-4 of a step, crossings nearly on nodes made
     needles (100 faces under 5 degrees, down to 0.27) and faces over 170 (the same faces,
     1736, either way)."""
-    from slicerecon import loft
-    from slicerecon.lofting import MeshBuilder
+    from slicerecon.surface import loft
+    from slicerecon.surface.lofting import MeshBuilder
 
     if push is not None:
         monkeypatch.setattr(loft, "_LEVEL_SET_PUSH", push)
@@ -1052,9 +1052,9 @@ def test_the_frog_duodenum_has_few_slivers_and_needles(real_data):
     0.15 of a step off zero at the nodes, 89 over 170 and 4.5 % under 5."""
     from scipy import ndimage
 
-    from slicerecon.metrics import corner_angles
+    from slicerecon.measure.metrics import corner_angles
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.volume import Volume, read_volume
+    from slicerecon.io.volume import Volume, read_volume
 
     vol = read_volume(real_data / "frogtissue" / "frogtissue.mhd")
     box = ndimage.find_objects((vol.labels == 3).astype(np.uint8))[0]

@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from slicerecon import mci
+from slicerecon.surface import mci
 from slicerecon.errors import SpacingError, VolumeError
-from slicerecon.metrics import check_mesh
+from slicerecon.measure.metrics import check_mesh
 from slicerecon.reconstruct import METHODS, reconstruct
-from slicerecon.volume import Volume, read_volume
-from slicerecon.volumetric import marching_cubes_mesh
+from slicerecon.io.volume import Volume, read_volume
+from slicerecon.surface.volumetric import marching_cubes_mesh
 
 from conftest import ROOT, SYNTHETIC
 
@@ -222,32 +222,34 @@ def test_registered_exactly_when_installed():
 
 
 def test_absent_package_leaves_the_registry_without_mci(monkeypatch):
+    from slicerecon.surface import methods
+
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name.split(".")[0] == "itk" else real(name, *a))
     before = dict(METHODS)
     METHODS.pop("mci", None)
     try:
-        mod = importlib.reload(mci)
-        assert not mod.available()
+        assert not mci.available()
+        methods._register_mci()
         assert "mci" not in METHODS
         m = np.zeros((3, 6, 6), bool)
         m[:, 1:5, 1:5] = True
         with pytest.raises(ModuleNotFoundError, match="itk-morphologicalcontourinterpolation"):
-            mod.fill_between_slices(m, (2.0, 1.0, 1.0))
+            mci.fill_between_slices(m, (2.0, 1.0, 1.0))
         # nothing to fill needs no ITK: one fine step per slice gap
-        fine, dz_fine = mod.fill_between_slices(m, (2.0, 1.0, 1.0), fine_dz=2.0)
+        fine, dz_fine = mci.fill_between_slices(m, (2.0, 1.0, 1.0), fine_dz=2.0)
         np.testing.assert_array_equal(fine, m)
     finally:
         monkeypatch.undo()
-        importlib.reload(mci)
+        methods._register_mci()
         assert ("mci" in METHODS) == ("mci" in before)
         METHODS.clear()
         METHODS.update(before)  # the registry as it was, in its order
 
 
 def test_import_does_not_load_itk():
-    code = "import sys, slicerecon.mci, slicerecon.reconstruct; print('itk' in sys.modules)"
+    code = "import sys, slicerecon.surface.mci, slicerecon.reconstruct; print('itk' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr

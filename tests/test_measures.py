@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from slicerecon import measures as M
-from slicerecon.curves import closest_points, curve_length
+from slicerecon.measure import measures as M
+from slicerecon.contours.curves import closest_points, curve_length
 from slicerecon.errors import MethodError, SliceReconError
-from slicerecon.morphs import MORPHS, Morph, correspond
-from slicerecon.paths import make_path
+from slicerecon.morph.morphs import MORPHS, Morph, correspond
+from slicerecon.morph.paths import make_path
 
 
 def circle(n, r=1.0, c=(0.0, 0.0)):
@@ -29,7 +29,7 @@ def hand_morph(p, q, *, closed, kind="linear", m=None):
 # ---------------------------------------------------------------- sampling (section 5.1)
 
 def test_samples_lie_on_both_curves_and_weights_sum_to_mean_perimeter():
-    from slicerecon.synthetic import apple_pear
+    from slicerecon.data.synthetic import apple_pear
 
     P, Q = apple_pear()
     mo = correspond(P, Q, method="circular")
@@ -45,7 +45,7 @@ def test_samples_lie_on_both_curves_and_weights_sum_to_mean_perimeter():
 
 
 def test_stroke_samples_keep_both_end_points():
-    from slicerecon.synthetic import s_strokes
+    from slicerecon.data.synthetic import s_strokes
 
     P, Q = s_strokes()
     mo = correspond(P, Q, method="linear")
@@ -211,7 +211,7 @@ def test_stacked_surface_of_concentric_circles_is_the_frustum():
     assert exact == pytest.approx(np.pi * 3 * math.sqrt(10), rel=2e-5)   # the frustum's
     assert interior.sum() == 3 * 720
     # faces point away from the axis
-    from slicerecon.metrics import _face_cross
+    from slicerecon.measure.metrics import _face_cross
 
     cen = V[F].mean(axis=1)
     assert np.all(np.einsum("ij,ij->i", _face_cross(V, F)[:, :2], cen[:, :2]) > 0)
@@ -244,7 +244,7 @@ def test_curve_diameter():
 # ---------------------------------------------------------------- all seven, two ways
 
 def test_morph_measures_are_the_means_of_both_ways_and_match_the_single_functions():
-    from slicerecon.synthetic import offset_circles
+    from slicerecon.data.synthetic import offset_circles
 
     P, Q = offset_circles()
     r = M.measure_pair(P, Q, method="circular")
@@ -262,7 +262,7 @@ def test_morph_measures_are_the_means_of_both_ways_and_match_the_single_function
 
 
 def test_symmetric_b_morph_measures_the_same_from_either_curve():
-    from slicerecon.synthetic import offset_circles
+    from slicerecon.data.synthetic import offset_circles
 
     P, Q = offset_circles()
     a = M.measure_pair(P, Q, method="linear")

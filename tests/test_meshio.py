@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from slicerecon.errors import InputFileError, SliceReconError
-from slicerecon.mesh import Mesh, as_mesh_arrays, signed_volume, flip_faces, merge_meshes
-from slicerecon.meshio import MESH_FORMATS, read_mesh, write_mesh
-from slicerecon.volumetric import marching_cubes_mesh
+from slicerecon.mesh.base import Mesh, as_mesh_arrays, signed_volume, flip_faces, merge_meshes
+from slicerecon.io.meshes import MESH_FORMATS, read_mesh, write_mesh
+from slicerecon.surface.volumetric import marching_cubes_mesh
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_missing_directory(tmp_path, blob):
 
 
 def test_check_output_path(tmp_path, monkeypatch):
-    from slicerecon.meshio import check_output_path
+    from slicerecon.io.meshes import check_output_path
 
     monkeypatch.chdir(tmp_path)
     assert check_output_path("bare.PNG", suffixes=(".png",)) == tmp_path.joinpath("bare.PNG") \
@@ -87,7 +87,7 @@ def test_check_output_path(tmp_path, monkeypatch):
 
 def test_polydata_round_trip(blob):
     """``polydata`` and ``polydata_arrays`` are inverse: same points, faces, order, winding."""
-    from slicerecon.mesh import polydata, polydata_arrays
+    from slicerecon.mesh.base import polydata, polydata_arrays
 
     V, F = blob
     poly = polydata(V, F.astype(np.int32))

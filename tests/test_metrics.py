@@ -12,9 +12,9 @@ import trimesh
 from hypothesis import example, given, settings, HealthCheck
 from hypothesis import strategies as st
 
-from slicerecon import metrics as M
+from slicerecon.measure import metrics as M
 from slicerecon.errors import MethodError, SliceReconError
-from slicerecon.metrics import MeshError
+from slicerecon.measure.metrics import MeshError
 
 # --------------------------------------------------------------------------------------
 # shapes with closed forms
@@ -985,7 +985,7 @@ def _read_labels(path):
 def test_ibsi_digital_phantom_mesh_volume_and_area(real_data):
     """IBSI-1 consensus: Volume (mesh) 556 +- 4 mm^3, Surface area (mesh) 388 +- 3 mm^2;
     plain marching cubes at 0.5 on the zero-padded mask gives 556.3 and 388.1."""
-    from slicerecon.volumetric import marching_cubes_mesh
+    from slicerecon.surface.volumetric import marching_cubes_mesh
 
     labels, spacing = _read_labels(real_data / "ibsi_digital_phantom" / "mask.nii.gz")
     V, F = marching_cubes_mesh(labels > 0, spacing, level=0.5, pad=True)
@@ -1006,7 +1006,7 @@ def test_pyradiomics_baseline_mesh_volume_and_area(real_data, case):
     4e-12)."""
     import csv
 
-    from slicerecon.volumetric import marching_cubes_mesh
+    from slicerecon.surface.volumetric import marching_cubes_mesh
 
     base = real_data / "pyradiomics_labels"
     with open(base / "baseline_shape.csv", newline="") as fh:
@@ -1329,7 +1329,7 @@ def test_problem_faces_on_the_moved_star_agree_with_the_whole_mesh(seed, kind, k
     exactly those of the whole-mesh test, with other faces marked moved at random too."""
     import trimesh
 
-    from slicerecon.metrics import problem_faces
+    from slicerecon.measure.metrics import problem_faces
 
     rng = np.random.default_rng(seed)
     ico = trimesh.creation.icosphere(3)
@@ -1365,7 +1365,7 @@ def test_crease_figures_of_a_cylinder_and_of_a_sphere():
     ring bends like the rings next to it, to within 5 %."""
     import trimesh
 
-    from slicerecon.metrics import crease_figures
+    from slicerecon.measure.metrics import crease_figures
 
     cyl = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=32)
     d = crease_figures(cyl.vertices, cyl.faces, [-1.0, 1.0])

@@ -8,9 +8,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from slicerecon import morph_cli
+from slicerecon.cli import morph as morph_cli
 from slicerecon.errors import InputFileError
-from slicerecon.morphio import read_curve, svg_document, write_frames
+from slicerecon.io.curve_files import read_curve, svg_document, write_frames
 
 
 def circle(n, radius=1.0, centre=(0.0, 0.0)):
@@ -223,7 +223,7 @@ def test_cli_bad_options(tmp_path, curves, capsys):
 def test_cli_as_a_subprocess(tmp_path, curves):
     a, b = curves
     out = tmp_path / "o.csv"
-    code = ("import argparse, sys; from slicerecon import morph_cli; ap = argparse.ArgumentParser(); "
+    code = ("import argparse, sys; from slicerecon.cli import morph as morph_cli; ap = argparse.ArgumentParser(); "
             "s = ap.add_subparsers(); morph_cli.add_parser(s); a = ap.parse_args(sys.argv[1:]); "
             "sys.exit(a.func(a))")
     res = subprocess.run([sys.executable, "-c", code, "morph", str(a), str(b), "--frames", "3", "-o", str(out)],

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import shapely
 
-from slicerecon.ballmap import one_way
+from slicerecon.morph.ballmap import one_way
 from slicerecon.errors import CompatibilityError, CurveError, MethodError
-from slicerecon.morphs import MORPHS, MorphSpec, correspond, infer_closed, morph, register
-from slicerecon.paths import make_path
+from slicerecon.morph.morphs import MORPHS, MorphSpec, correspond, infer_closed, morph, register
+from slicerecon.morph.paths import make_path
 
 
 def circle(n, radius=1.0, centre=(0.0, 0.0), phase=0.0):
@@ -209,7 +209,7 @@ def test_property_a_b_compatible_verdict_means_simple_frames(c, n1, n2):
 
 
 def test_sampled_paths_match_a_path_and_validate():
-    from slicerecon.morphs import SampledPaths
+    from slicerecon.morph.morphs import SampledPaths
 
     p = np.array([[1.0, 0.0], [2.0, 0.0]])
     m = np.array([[1.0, 1.0], [2.0, 2.0]])

@@ -20,16 +20,16 @@ import numpy as np
 import pytest
 
 from slicerecon.errors import InputFileError
-from slicerecon.synthetic import write_stack
-from slicerecon.volume import read_volume
+from slicerecon.data.synthetic import write_stack
+from slicerecon.io.volume import read_volume
 
 THREAD_SCRIPT = """
 import threading
 
 def work():
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.synthetic import make_stack, sphere
-    from slicerecon.volume import Volume
+    from slicerecon.data.synthetic import make_stack, sphere
+    from slicerecon.io.volume import Volume
 
     labels, geo = make_stack(sphere(radius=12.0), spacing=(3.0, 1.0, 1.0))
     vol = Volume.from_array(labels, spacing=geo.spacing, origin=geo.origin)
@@ -110,7 +110,7 @@ def test_frog_reads_its_whole_compressed_stream_after_vtk_writes(real_data, tmp_
     """The frog MetaImage, read after VTK scene writes in the same process, equals the
     zlib inflation of its whole data file, every time."""
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.scene import write_scene
+    from slicerecon.io.scene import write_scene
 
     src = real_data / "frogtissue" / "frogtissue.mhd"
     raw = (real_data / "frogtissue" / "frogtissue.zraw").read_bytes()

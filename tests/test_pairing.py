@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from slicerecon.contours import Contour, slice_contours
-from slicerecon.curves import signed_area
-from slicerecon.pairing import event_counts, pair_slices
+from slicerecon.contours.slices import Contour, slice_contours
+from slicerecon.contours.curves import signed_area
+from slicerecon.surface.pairing import event_counts, pair_slices
 
 T = np.linspace(0, 2 * np.pi, 96, endpoint=False)
 

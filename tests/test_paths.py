@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from slicerecon.errors import CurveError, MethodError
-from slicerecon.paths import PATH_KINDS, average_curve, make_path
+from slicerecon.morph.paths import PATH_KINDS, average_curve, make_path
 
 
 def triangles(k=50, seed=0):

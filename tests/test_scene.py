@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from slicerecon.errors import InputFileError, SliceReconError
-from slicerecon.mesh import Mesh, signed_volume
+from slicerecon.mesh.base import Mesh, signed_volume
 from slicerecon.reconstruct import reconstruct
-from slicerecon.scene import (PALETTE, colors_from_file, label_color, read_names_file,
+from slicerecon.io.scene import (PALETTE, colors_from_file, label_color, read_names_file,
                               read_scene, scene_parts, write_scene)
-from slicerecon.synthetic import make_stack, two_objects
-from slicerecon.volume import Volume
+from slicerecon.data.synthetic import make_stack, two_objects
+from slicerecon.io.volume import Volume
 
 FROG_TISSUES = {1: "blood", 2: "brain", 3: "duodenum", 4: "eye_retina", 5: "eye_white",
                 6: "heart", 7: "ileum", 8: "kidney", 9: "l_intestine", 10: "liver",
@@ -134,7 +134,7 @@ def test_colors_from_slicer_segmentation_header(tmp_path):
 
 @pytest.mark.realdata
 def test_colors_from_rtstruct(real_data):
-    from slicerecon.dicom import read_rtstruct
+    from slicerecon.io.dicom import read_rtstruct
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     rois = {r.number: r.color for r in read_rtstruct(p).rois if r.color is not None}
@@ -343,7 +343,7 @@ def test_legacy_vtk_mesh_reads_with_vtk_polydata_reader(tmp_path, two_meshes, bi
     import vtk
     from vtk.util.numpy_support import vtk_to_numpy
 
-    from slicerecon.meshio import write_mesh
+    from slicerecon.io.meshes import write_mesh
 
     m = two_meshes[0]
     out = write_mesh(m.vertices, m.faces, tmp_path / "m.vtk", binary=binary)
@@ -383,7 +383,7 @@ def test_failed_vtm_save_leaves_nothing(tmp_path, two_meshes, monkeypatch):
 
 
 def test_failed_final_rename_restores_previous_scene(tmp_path, two_meshes, monkeypatch):
-    import slicerecon.scene as scene
+    import slicerecon.io.scene as scene
 
     out = write_scene(two_meshes, tmp_path / "scene.vtm", names=["a", "b"])
     before = {f: (tmp_path / f).read_bytes() for f in listing(tmp_path)
@@ -433,9 +433,9 @@ def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
     # in a fresh process, as the CLI runs (see test_realdata_cli._cli for the history)
     script = (
         "import json, sys\n"
-        "from slicerecon.volume import read_volume\n"
+        "from slicerecon.io.volume import read_volume\n"
         "from slicerecon.reconstruct import reconstruct\n"
-        "from slicerecon.scene import write_scene\n"
+        "from slicerecon.io.scene import write_scene\n"
         "vol = read_volume(sys.argv[1])\n"
         "meshes = [reconstruct(vol, label=l, method='mc') for l in range(1, 16)]\n"
         "names = {int(k): v for k, v in json.loads(sys.argv[3]).items()}\n"

@@ -1,4 +1,4 @@
-"""Tests of slicerecon.synthetic: exact measures, truth meshes, stacks, files, 2D pairs."""
+"""Tests of slicerecon.data.synthetic: exact measures, truth meshes, stacks, files, 2D pairs."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import scipy.ndimage as ndi
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from slicerecon import synthetic as syn
-from slicerecon.curves import signed_area
+from slicerecon.data import synthetic as syn
+from slicerecon.contours.curves import signed_area
 from slicerecon.errors import (
     CurveError,
     InputFileError,
@@ -496,7 +496,7 @@ def test_truth_json_matches_the_shipped_files():
 
 def test_shipped_files_read_back_through_slicerecon_volume():
     """The project's reader sees the spacing and origin that truth.json states."""
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
     truth = json.loads((SYNTHETIC / "truth.json").read_text())
     for e in truth["stacks"]:
@@ -509,7 +509,7 @@ def test_shipped_files_read_back_through_slicerecon_volume():
 
 
 def test_odd_spacing_reads_back_through_slicerecon_volume(tmp_path):
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
     lab, geo = syn.make_stack("y_tube", spacing=(2.5, 0.7, 0.48828125))
     v = read_volume(syn.write_stack(tmp_path / "y.tif", lab, geo.spacing))

@@ -6,14 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon import cli
+from slicerecon.cli import app as cli
 from slicerecon.errors import InputFileError, LabelError, SliceReconError
-from slicerecon.meshio import write_mesh
+from slicerecon.io.meshes import write_mesh
 from slicerecon.reconstruct import METHODS, MethodSpec, reconstruct
-from slicerecon.scene import label_color, write_scene
-from slicerecon.synthetic import make_stack, two_objects, write_stack
-from slicerecon.view_cli import BACKGROUND, camera_for, load_parts, render
-from slicerecon.volume import Volume
+from slicerecon.io.scene import label_color, write_scene
+from slicerecon.data.synthetic import make_stack, two_objects, write_stack
+from slicerecon.cli.view import BACKGROUND, camera_for, load_parts, render
+from slicerecon.io.volume import Volume
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_dicom import circle, make_rtstruct  # noqa: E402
@@ -36,7 +36,7 @@ def meshes():
 @pytest.fixture
 def main(monkeypatch, capsys):
     """The CLI with ``view`` wired in, as the lead's ``_OPTIONAL_SUBCOMMANDS`` will do."""
-    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "view", "view_cli")
+    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "view", "cli.view")
 
     def call(*args):
         code = cli.main(["view", *map(str, args)])
@@ -133,7 +133,7 @@ def test_load_parts_of_a_stack_reconstructs_each_label(stack_file):
     parts = load_parts(stack_file, method="mc")
     assert [p["label"] for p in parts] == [1, 2]
     # the surfaces are those reconstruct makes, one per label
-    from slicerecon.volume import read_volume
+    from slicerecon.io.volume import read_volume
 
     vol = read_volume(stack_file)
     for p in parts:
@@ -162,7 +162,7 @@ def test_a_label_the_method_fails_on_is_skipped_with_a_warning(stack_file, monke
 
 @pytest.mark.realdata
 def test_rtstruct_rois_are_lofted_with_their_colours(real_data):
-    from slicerecon.dicom import read_rtstruct
+    from slicerecon.io.dicom import read_rtstruct
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     rois = {r.number: r for r in read_rtstruct(p).rois if r.n_planes >= 2}
@@ -181,7 +181,7 @@ def test_rtstruct_view_and_cli_loft_the_same_mesh(real_data, tmp_path, capsys):
     """``view`` lofts an RTSTRUCT ROI with the CLI's own function: the same vertices and
     faces, to the bit, as ``slicerecon FILE -o OUT --roi NAME`` writes (``.vtp`` keeps the
     float64 vertices)."""
-    from slicerecon.meshio import read_mesh
+    from slicerecon.io.meshes import read_mesh
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     out = tmp_path / "gtv.vtp"
@@ -215,7 +215,7 @@ def test_rtstruct_rois_with_one_plane_are_left_out_alike(flat_and_tall, tmp_path
     written = sorted(x.name for x in tmp_path.glob("s_*.ply"))
     assert written == ["s_3_Tall.ply"]
     assert cli.main([str(flat_and_tall), "-o", str(out), "-q", "--method", "linear"]) == 0
-    from slicerecon.meshio import read_mesh
+    from slicerecon.io.meshes import read_mesh
 
     V, F = read_mesh(out)
     with pytest.warns(UserWarning, match="'Flat'"):
@@ -239,8 +239,8 @@ def test_rtstruct_bad_roi_choices(flat_and_tall, tmp_path, capsys):
 
 
 def test_rtstruct_rois_choice_rules(tmp_path):
-    from slicerecon.cli import rtstruct_rois
-    from slicerecon.dicom import read_rtstruct
+    from slicerecon.cli.app import rtstruct_rois
+    from slicerecon.io.dicom import read_rtstruct
 
     flat = read_rtstruct(make_rtstruct(tmp_path / "flat.dcm", [
         {"number": 1, "name": "F", "contours": [("CLOSED_PLANAR", circle(2.0, n=32, z=0.0))]}]))

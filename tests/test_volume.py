@@ -1,4 +1,4 @@
-"""Tests of slicerecon.volume: the Volume type, its validation and every reader."""
+"""Tests of slicerecon.io.volume: the Volume type, its validation and every reader."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from hypothesis.extra.numpy import arrays
 from PIL import Image
 
 from slicerecon.errors import InputFileError, LabelError, SliceReconError, SpacingError, VolumeError
-from slicerecon.volume import SpacingWarning, Volume, read_volume, validate_spacing
+from slicerecon.io.volume import SpacingWarning, Volume, read_volume, validate_spacing
 
 DATA_REAL = Path(__file__).resolve().parents[2] / "shared" / "data_real"
 
@@ -716,7 +716,7 @@ def frog():
     import sys
 
     script = ("import json, sys\n"
-              "from slicerecon.volume import read_volume\n"
+              "from slicerecon.io.volume import read_volume\n"
               "v = read_volume(sys.argv[1])\n"
               "print(json.dumps({'shape': list(v.shape), 'dtype': str(v.labels.dtype),"
               " 'spacing': list(v.spacing), 'counts': {str(k): int(c) for k, c in"

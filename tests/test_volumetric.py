@@ -5,8 +5,8 @@ import pytest
 import trimesh
 
 from slicerecon.errors import VolumeError
-from slicerecon.mesh import signed_volume
-from slicerecon.volumetric import (label_bbox, marching_cubes_mesh, shape_based_interpolation,
+from slicerecon.mesh.base import signed_volume
+from slicerecon.surface.volumetric import (label_bbox, marching_cubes_mesh, shape_based_interpolation,
                                    smooth_windowed_sinc)
 
 
@@ -95,8 +95,8 @@ def test_sbi_fine_grid_holds_every_original_slice():
     ``ceil(13 * 5 / 0.78) = 84`` steps over the 13 gaps had only the end slices on it.)
     Widths that change from slice to slice (a cone): on each slice plane, the surface's
     vertices lie on that slice's circle, within a pixel."""
-    from slicerecon.mci import fine_steps as mci_fine_steps
-    from slicerecon.volumetric import fine_steps
+    from slicerecon.surface.mci import fine_steps as mci_fine_steps
+    from slicerecon.surface.volumetric import fine_steps
 
     assert mci_fine_steps is fine_steps
     dz, d = 5.0, 0.78
@@ -134,7 +134,7 @@ def test_cancelling_fins_are_removed():
     two opposite faces on the same vertices; the mesh must come out manifold."""
     from skimage.measure import marching_cubes
 
-    from slicerecon.metrics import check_mesh
+    from slicerecon.measure.metrics import check_mesh
 
     m = np.zeros((3, 3, 3), bool)
     for k, j, i in [(0, 1, 2), (1, 0, 1), (1, 0, 2), (1, 1, 1), (1, 2, 2), (2, 0, 1), (2, 0, 2),
@@ -155,7 +155,7 @@ def test_sbi_stays_closed_where_the_blend_is_exactly_zero_on_grid_nodes():
     22 of this seed: 3 boundary edges and a non-manifold vertex)."""
     from scipy import ndimage
 
-    from slicerecon.metrics import check_mesh
+    from slicerecon.measure.metrics import check_mesh
 
     rng = np.random.default_rng(0)
     for trial in range(30):
@@ -171,7 +171,7 @@ def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(see
     and 8 crossing faces); mc-smooth then moves the vertices around the crossing faces
     back to their marching-cubes places, and only those: a valid surface, smoothed
     everywhere else."""
-    from slicerecon.metrics import check_mesh, self_intersecting_faces
+    from slicerecon.measure.metrics import check_mesh, self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
 
     vol = noise_stack(seed)  # as in the loft's robustness sweep (docs/methods.md)
@@ -187,7 +187,7 @@ def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(see
 
 
 def test_unfold_smoothing_leaves_a_clean_mesh_alone():
-    from slicerecon.volumetric import unfold_smoothing
+    from slicerecon.surface.volumetric import unfold_smoothing
 
     m = _sphere_mask(10, (1.0, 1.0, 1.0), (26, 26, 26), (12.5, 12.5, 12.5))
     V, F = marching_cubes_mesh(m, (1.0, 1.0, 1.0))

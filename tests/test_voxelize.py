@@ -1,4 +1,4 @@
-"""Tests of slicerecon.voxelize: closed meshes sliced into label stacks, against closed forms."""
+"""Tests of slicerecon.data.voxelize: closed meshes sliced into label stacks, against closed forms."""
 
 import numpy as np
 import pytest
@@ -7,11 +7,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from slicerecon import synthetic as syn
+from slicerecon.data import synthetic as syn
 from slicerecon.errors import SliceReconError, SpacingError
-from slicerecon.metrics import MeshError
-from slicerecon.volume import Volume
-from slicerecon.voxelize import mesh_to_stack, winding_inside
+from slicerecon.measure.metrics import MeshError
+from slicerecon.io.volume import Volume
+from slicerecon.data.voxelize import mesh_to_stack, winding_inside
 
 
 def _centres(labels, origin, spacing):
@@ -218,7 +218,7 @@ def test_torus_standing_slice_topology_and_area():
 
 
 # --------------------------------------------------------------------------------------
-# agreement with the analytic stacks of slicerecon.synthetic
+# agreement with the analytic stacks of slicerecon.data.synthetic
 # --------------------------------------------------------------------------------------
 
 

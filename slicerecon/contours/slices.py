@@ -1,0 +1,940 @@
+"""Closed, oriented, nested slice contours in frame millimetres.
+
+One slice of one label is a 2D bool mask; its boundary is a list of :class:`Contour` loops
+found by marching squares on the zero-padded mask (so every loop closes, also where the
+mask touches the image border), smoothed below the pixel scale, oriented (outer boundaries
+counter-clockwise, holes clockwise, seen from +z), nested (depth and parent), cleaned of
+specks and resampled uniformly in arc length.  :func:`stack_contours` does this for every
+slice of a :class:`~slicerecon.io.volume.Volume`.
+
+The b-morph construction (paper, section 3) works on smooth curves: the ball-map fans out at
+the convex vertices of a polygon and collapses at its reflex ones, so the staircase of a
+pixel boundary has to go before any correspondence is sought.  The smoothing here removes
+that staircase and nothing that the pixel data resolve.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .curves import curve_length, orientation, point_in_polygon
+from .curves import resample as _resample
+from ..errors import SliceReconError, SpacingError, VolumeError
+from ..tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
+
+__all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
+
+#: Smoothing: the raw polyline is first sampled uniformly at this step, in pixels.
+SMOOTH_STEP_PX = 0.5
+#: Smoothing: Fourier modes of wavelength at least this (pixels of arc length) pass untouched.
+SMOOTH_PASS_PX = 16.0
+#: Smoothing: Fourier modes of wavelength at most this are removed; in between, raised cosine.
+SMOOTH_STOP_PX = 8.0
+#: Smoothing: no two facing samples (of two loops, or of one loop's two sides of a slit or a
+#: neck) are brought closer than this, in pixels.
+SMOOTH_CLEARANCE_PX = 0.5
+#: Smoothing: samples of one loop face each other when more than this much arc apart (pixels).
+SMOOTH_FACING_ARC_PX = 4.0
+#: Default sampling: each loop at the chord that strays this far (pixels) from a circle of
+#: the loop's mean radius, and no finer or coarser than the next two (pixels).
+SAMPLE_CHORD_PX = 0.02
+SAMPLE_MIN_PX = 1.0
+SAMPLE_MAX_PX = 2.0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Contour:
+    """One closed boundary loop of one label on one slice.
+
+    Attributes
+    ----------
+    points : (n, 2) float ndarray, read-only
+        ``(x, y)`` in frame mm; a loop, first point not repeated.  Counter-clockwise seen
+        from +z for an outer boundary (even depth), clockwise for a hole (odd depth).
+    depth : int
+        Nesting depth: 0 for an outer boundary, 1 for a hole in it, 2 for an island inside
+        that hole, ...; the number of loops of the same slice that enclose this one.
+    parent : int
+        Index, in the same slice's list, of the loop that directly encloses this one
+        (depth one less); -1 for depth 0.
+    area : float
+        Signed area of ``points`` in mm^2 (shoelace): positive for outer boundaries,
+        negative for holes.
+    """
+
+    points: np.ndarray
+    depth: int
+    parent: int
+    area: float
+
+    @property
+    def is_hole(self) -> bool:
+        """Whether the loop bounds a hole (odd depth: clockwise, negative area)."""
+        return self.depth % 2 == 1
+
+    def __repr__(self) -> str:
+        return (f"Contour(n={len(self.points)}, depth={self.depth}, parent={self.parent}, "
+                f"area={self.area:.6g})")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StackContours:
+    """The contours of one label on every slice of a volume.
+
+    Attributes
+    ----------
+    label : int
+        The label whose boundary this is.
+    z : (Z,) float ndarray
+        Frame z in mm of each slice: ``frame_origin[2] + k * dz``.
+    slices : list of Z lists of Contour
+        ``slices[k]`` is the output of :func:`slice_contours` for slice ``k``; an empty
+        list where the label is absent.
+    spacing : tuple of 3 float
+        ``(dz, dy, dx)`` in mm, as the volume's.
+    """
+
+    label: int
+    z: np.ndarray
+    slices: list
+    spacing: tuple
+
+    def __len__(self) -> int:
+        return len(self.slices)
+
+    def __getitem__(self, k) -> list:
+        return self.slices[k]
+
+    def nonempty(self) -> np.ndarray:
+        """``(m,)`` int: indices of the slices that hold at least one contour, ascending."""
+        return np.array([k for k, s in enumerate(self.slices) if s], dtype=np.intp)
+
+    @property
+    def n_contours(self) -> int:
+        """Total number of contours over all slices."""
+        return sum(len(s) for s in self.slices)
+
+    def __repr__(self) -> str:
+        return (f"StackContours(label={self.label}, slices={len(self.slices)}, "
+                f"nonempty={len(self.nonempty())}, contours={self.n_contours})")
+
+
+# --------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------
+
+
+def _as_mask(mask) -> np.ndarray:
+    arr = np.asarray(mask)
+    if arr.ndim != 2:
+        raise VolumeError(f"mask must be a 2D (rows, cols) bool array; got {arr.ndim} dimension(s)")
+    if arr.dtype == bool:
+        return arr
+    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise VolumeError(f"mask must be a 2D bool array; got dtype {arr.dtype}")
+    if not np.all((arr == 0) | (arr == 1)):
+        raise VolumeError("mask must be a 2D bool array (or hold only 0 and 1); got other values")
+    return arr.astype(bool)
+
+
+def _two_floats(value, name: str, error, *, positive: bool) -> tuple[float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be two numbers; got {value!r}") from None
+    if arr.shape != (2,):
+        raise error(f"{name} must be two numbers; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{name} must be finite; got {tuple(arr.tolist())}")
+    if positive and not np.all(arr > 0):
+        raise error(f"{name} must be > 0; got {tuple(arr.tolist())}")
+    return float(arr[0]), float(arr[1])
+
+
+def _positive_or_none(value, name: str, error, *, allow_zero: bool):
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a number; got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise error(f"{name} must be a finite number {bound}; got {value!r}")
+    return v
+
+
+# --------------------------------------------------------------------------------------
+# the steps: marching squares, nesting, smoothing, crossings
+# --------------------------------------------------------------------------------------
+
+
+def _raw_loops(mask: np.ndarray) -> list[np.ndarray]:
+    """Marching-squares loops of a bool mask in pixel ``(x, y) = (col, row)``, unpadded."""
+    from skimage.measure import find_contours
+
+    padded = np.pad(mask, 1).astype(np.float64)
+    loops = []
+    for c in find_contours(padded, 0.5):
+        # (row, col) -> (x, y) = (col, row), undo the one-pixel pad, drop the closing point
+        loops.append(np.ascontiguousarray(c[:-1, ::-1] - 1.0))
+    return loops
+
+
+def _reverse(loop: np.ndarray) -> np.ndarray:
+    """The same loop traversed the other way, starting at the same point."""
+    return np.concatenate([loop[:1], loop[:0:-1]])
+
+
+def _nesting(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and direct parent of each loop, from point-in-polygon of one vertex.
+
+    Loops from marching squares never touch, so any vertex of a loop is strictly inside or
+    strictly outside any other loop, and a loop can only enclose loops of smaller area.
+    """
+    n = len(loops)
+    inside = np.zeros((n, n), dtype=bool)  # inside[i, j]: loop i lies inside loop j
+    if n > 1:
+        lo = np.array([l.min(axis=0) for l in loops])
+        hi = np.array([l.max(axis=0) for l in loops])
+        first = np.array([l[0] for l in loops])
+        for j in range(n):
+            cand = ((abs_area < abs_area[j]) & np.all(lo > lo[j], axis=1)
+                    & np.all(hi < hi[j], axis=1))
+            idx = np.flatnonzero(cand)
+            if idx.size:
+                inside[idx, j] = point_in_polygon(first[idx], loops[j])
+    depth = inside.sum(axis=1)
+    direct = inside & (depth[None, :] == depth[:, None] - 1)
+    parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
+    return depth, parent
+
+
+class _Packed:
+    """Loops of one slice packed into one array, for vectorised work across loops."""
+
+    def __init__(self, loops: list[np.ndarray]):
+        self.sizes = np.array([len(l) for l in loops], dtype=np.intp)
+        self.start = np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.intp)
+        self.pts = np.concatenate(loops) if loops else np.empty((0, 2))
+        self.owner = np.repeat(np.arange(len(loops)), self.sizes)
+        idx = np.arange(len(self.pts))
+        last = idx - self.start[self.owner] + 1 == self.sizes[self.owner]
+        self.nxt = np.where(last, self.start[self.owner], idx + 1)
+
+    def signed_areas(self) -> np.ndarray:
+        """``(L,)`` shoelace area of each loop."""
+        p, q = self.pts, self.pts[self.nxt]
+        return 0.5 * np.add.reduceat(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1], self.start)
+
+    def split(self, arr: np.ndarray) -> list[np.ndarray]:
+        return np.split(arr, self.start[1:])
+
+
+def _signed_areas(loops: list[np.ndarray]) -> np.ndarray:
+    return _Packed(loops).signed_areas() if loops else np.empty(0)
+
+
+def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
+    """Smooth pixel loops: uniform samples, Fourier low-pass in arc length, shift clamp.
+
+    All loops of a slice at once: the uniform sampling and the gains are vectorised across
+    loops by laying the loops end to end on one arc-length axis; only the FFTs go loop by
+    loop.
+    """
+    pk = _Packed(loops_px)
+    n_loops = len(loops_px)
+    seg = np.linalg.norm(pk.pts[pk.nxt] - pk.pts, axis=1)
+    perimeter = np.add.reduceat(seg, pk.start)
+    s_vertex = np.cumsum(seg) - seg
+    s_local = s_vertex - s_vertex[pk.start][pk.owner]
+    base = np.concatenate([[0.0], np.cumsum(perimeter + 1.0)[:-1]])  # a gap of 1 between loops
+    # each loop closed by repeating its first point at arc length = perimeter
+    n_closed = len(pk.pts) + n_loops
+    at_vertex = np.arange(len(pk.pts)) + pk.owner
+    at_close = pk.start + pk.sizes + np.arange(n_loops)
+    xp = np.empty(n_closed)
+    fp = np.empty((n_closed, 2))
+    xp[at_vertex] = s_local + base[pk.owner]
+    xp[at_close] = perimeter + base
+    fp[at_vertex] = pk.pts
+    fp[at_close] = pk.pts[pk.start]
+
+    n = np.maximum(3, np.rint(perimeter / SMOOTH_STEP_PX).astype(np.intp))
+    owner = np.repeat(np.arange(n_loops), n)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    q = np.arange(owner.size) - first[owner]
+    t = base[owner] + perimeter[owner] * q / n[owner]
+    u = np.column_stack([np.interp(t, xp, fp[:, 0]), np.interp(t, xp, fp[:, 1])])
+
+    k = np.minimum(q, n[owner] - q)  # |mode number| of each FFT bin
+    wavelength = np.divide(perimeter[owner], k, out=np.full(k.shape, np.inf), where=k > 0)
+    ramp = np.clip((wavelength - SMOOTH_STOP_PX) / (SMOOTH_PASS_PX - SMOOTH_STOP_PX), 0.0, 1.0)
+    gain = 0.5 - 0.5 * np.cos(np.pi * ramp)
+    gain[k <= 1] = 1.0  # centroid and best-fit ellipse always kept: a loop never vanishes
+
+    z = u[:, 0] + 1j * u[:, 1]
+    parts = np.split(z, first[1:])
+    gains = np.split(gain, first[1:])
+    z = np.concatenate([np.fft.ifft(np.fft.fft(zi) * gi) for zi, gi in zip(parts, gains)])
+    shift = np.column_stack([z.real, z.imag]) - u
+    length = np.linalg.norm(shift, axis=1)
+    reach = np.minimum(CONTOUR_MAX_SHIFT_PX, _clearance_reach(u, owner, q, n))
+    scale = np.minimum(1.0, reach / np.maximum(length, 1e-300))
+    return np.split(u + shift * scale[:, None], first[1:])
+
+
+def _clearance_reach(u: np.ndarray, owner: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """``(k,)`` how far (pixels) each smoothing sample may move and keep
+    ``SMOOTH_CLEARANCE_PX`` from every sample it faces: one of another loop, or of its own
+    loop more than ``SMOOTH_FACING_ARC_PX`` of arc away (the far side of a slit or a neck).
+
+    Two facing samples ``d`` apart may each move ``(d - SMOOTH_CLEARANCE_PX) / 2``, so no
+    two end closer than the clearance (and none that started closer moves at all); every
+    other sample gets ``inf``.  ``owner``, ``q``: each sample's loop and its index on it,
+    ``n`` the samples per loop (:func:`_lowpass`'s uniform samples, ``SMOOTH_STEP_PX``
+    apart).
+    """
+    from scipy.spatial import cKDTree
+
+    reach = np.full(len(u), np.inf)
+    r = 2.0 * CONTOUR_MAX_SHIFT_PX + SMOOTH_CLEARANCE_PX  # farther apart, no clamp needed
+    pairs = cKDTree(u).query_pairs(r=r, output_type="ndarray")
+    if not len(pairs):
+        return reach
+    i, j = pairs[:, 0], pairs[:, 1]
+    same = owner[i] == owner[j]
+    gap = np.abs(q[i] - q[j])
+    arc = np.minimum(gap, n[owner[i]] - gap) * SMOOTH_STEP_PX
+    facing = ~same | (arc > SMOOTH_FACING_ARC_PX)
+    i, j = i[facing], j[facing]
+    d = np.linalg.norm(u[i] - u[j], axis=1)
+    allowed = np.maximum(0.0, 0.5 * (d - SMOOTH_CLEARANCE_PX))
+    np.minimum.at(reach, i, allowed)
+    np.minimum.at(reach, j, allowed)
+    return reach
+
+
+def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
+    """``(n,)`` bool: loops that touch or cross themselves or another loop of the list.
+
+    Segment pairs near enough to meet are found with a KD-tree on segment midpoints, then
+    tested with orientation predicates (touching counts as crossing), all vectorised.
+    """
+    from scipy.spatial import cKDTree
+
+    n_loops = len(loops)
+    bad = np.zeros(n_loops, dtype=bool)
+    if n_loops == 0:
+        return bad
+    pk = _Packed(loops)
+    pts, nxt, owner = pk.pts, pk.nxt, pk.owner
+    a, b = pts, pts[nxt]
+    e = b - a
+    seg_len = np.linalg.norm(e, axis=1)
+
+    # consecutive segments that fold back on each other (a spike) touch along a piece
+    e_next = e[nxt]
+    cross_adj = e[:, 0] * e_next[:, 1] - e[:, 1] * e_next[:, 0]
+    dot_adj = np.einsum("ij,ij->i", e, e_next)
+    spike = (np.abs(cross_adj) <= 1e-12 * seg_len * seg_len[nxt]) & (dot_adj < 0)
+    bad[owner[spike]] = True
+
+    mid = 0.5 * (a + b)
+    pairs = cKDTree(mid).query_pairs(r=float(seg_len.max()) * (1 + 1e-9), output_type="ndarray")
+    if len(pairs) == 0:
+        return bad
+    i, j = pairs[:, 0], pairs[:, 1]
+    adjacent = (nxt[i] == j) | (nxt[j] == i)
+    i, j = i[~adjacent], j[~adjacent]
+
+    o1 = orientation(a[i], b[i], a[j])
+    o2 = orientation(a[i], b[i], b[j])
+    o3 = orientation(a[j], b[j], a[i])
+    o4 = orientation(a[j], b[j], b[i])
+    hit = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    collinear = (o1 == 0) & (o2 == 0)
+    if np.any(hit & collinear):
+        # collinear pairs meet only if their projections on the line overlap
+        d = e[i] / np.maximum(seg_len[i], 1e-300)[:, None]
+        s0 = np.einsum("ij,ij->i", a[j] - a[i], d)
+        s1 = np.einsum("ij,ij->i", b[j] - a[i], d)
+        overlap = (np.maximum(s0, s1) >= 0) & (np.minimum(s0, s1) <= seg_len[i])
+        hit &= ~collinear | overlap
+    bad[owner[i[hit]]] = True
+    bad[owner[j[hit]]] = True
+    return bad
+
+
+def _loop_spacings(loops: list[np.ndarray], pixel: float) -> np.ndarray:
+    """Sample spacing (mm) of each loop: the chord that strays ``SAMPLE_CHORD_PX`` pixels
+    from a circle of the loop's mean radius ``2 area / perimeter``, between
+    ``SAMPLE_MIN_PX`` and ``SAMPLE_MAX_PX`` pixels of size ``pixel``."""
+    if not loops:
+        return np.zeros(0)
+    perim = np.array([curve_length(l) for l in loops])
+    radius = 2.0 * np.abs(_signed_areas(loops)) / np.maximum(perim, 1e-300)
+    chord = np.sqrt(8.0 * radius * SAMPLE_CHORD_PX * pixel)
+    return np.clip(chord, SAMPLE_MIN_PX * pixel, SAMPLE_MAX_PX * pixel)
+
+
+def _to_mm(loop_px: np.ndarray, dx: float, dy: float, x0: float, y0: float) -> np.ndarray:
+    return loop_px * np.array([dx, dy]) + np.array([x0, y0])
+
+
+# --------------------------------------------------------------------------------------
+# public functions
+# --------------------------------------------------------------------------------------
+
+
+def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool = True,
+                   min_area: float | None = None, resample: bool = True,
+                   sample_spacing: float | None = None) -> list[Contour]:
+    """Closed, oriented, nested boundary loops of a 2D mask, in mm.
+
+    Parameters
+    ----------
+    mask : (rows, cols) bool array_like
+        The slice; rows run along y, columns along x.  Integer or float arrays holding only
+        0 and 1 are accepted.
+    spacing : (2,) float
+        ``(dy, dx)`` in mm: distance between row centres and between column centres.
+    offset : (2,) float
+        ``(x0, y0)`` in mm: position of the centre of pixel ``(0, 0)``.
+    smooth : bool
+        Remove the marching-squares staircase (default); see Notes.
+    min_area : float, optional
+        Loops whose marching-squares polygon encloses less than this, in mm^2, are dropped
+        as specks, together with every loop inside them.  Default ``2 * dx * dy`` (see
+        Notes); 0 keeps every loop.
+    resample : bool
+        Resample each loop uniformly in arc length (default).  Without it a loop keeps the
+        marching-squares vertices (``smooth=False``) or the smoothing samples.
+    sample_spacing : float, optional
+        Target arc-length spacing of the resampled loops in mm.  The count is
+        ``max(3, round(perimeter / sample_spacing))`` (:func:`slicerecon.contours.curves.resample`).
+        Default: per loop, the chord that strays ``SAMPLE_CHORD_PX`` = 0.02 px from a circle
+        of the loop's mean radius ``2 area / perimeter``, clipped to ``SAMPLE_MIN_PX`` = 1 to
+        ``SAMPLE_MAX_PX`` = 2 pixels of size ``min(dx, dy)``: a pixel on loops of radius 6 px
+        and less, two pixels from 25 px up.  The smoothed loops hold no detail finer than
+        6 px, so the coarser samples cost little: on the accuracy benchmark's 33 cases the
+        mean distance of the circular loft changed by +0.2 % on average (at most +5 %, the
+        talus at 4 mm), its HD95 by -0.1 %, with 0.54 times the faces (0.25 on the bones)
+        and 0.43 times the time; two pixels everywhere cost +2.7 % on the mean distance
+        (+15 % on the Y-tube at 2 mm, whose loops have a radius of 6 px).
+
+    Returns
+    -------
+    list of Contour
+        In depth-first order: outer loops by decreasing area, each followed by its holes
+        (by decreasing area), each hole followed by its islands, and so on.  Equal areas
+        keep the order of :func:`skimage.measure.find_contours` (lexicographic smallest
+        ``(row, col)``), so the order is deterministic and unchanged by cropping.  A parent
+        always comes before its children.
+
+    Raises
+    ------
+    VolumeError
+        If ``mask`` is not 2D or holds values other than 0 and 1, or ``offset`` is not two
+        finite numbers.
+    SpacingError
+        If ``spacing`` is not two finite numbers > 0, or ``sample_spacing`` is not > 0.
+    SliceReconError
+        If ``min_area`` is negative or not finite.
+
+    Notes
+    -----
+    Coordinates are frame mm, ``x = x0 + col * dx``, ``y = y0 + row * dy``; loops are
+    counter-clockwise seen from +z around the label (positive area) and clockwise around
+    holes.  The steps:
+
+    1. **Marching squares** (:func:`skimage.measure.find_contours` at level 0.5) on the
+       mask padded with one background pixel, so every loop is closed; a loop along the
+       image border runs half a pixel outside it (x = x0 - dx/2, ...).  The vertices are
+       pixel-edge midpoints.  At a saddle (two pixels touching only at a corner) the
+       background is taken as 8-connected and the label as 4-connected: diagonal
+       neighbours are separate loops, which pass each other at 1/sqrt(2) pixel.  Loops
+       never touch or cross.
+    2. **Specks.**  The marching-squares polygon of a 4-connected blob of ``m`` pixels
+       without holes encloses ``m - 1/2`` pixel areas (each convex corner cuts 1/8, each
+       reflex corner adds 1/8, and there are four more convex than reflex corners), so
+       the default ``min_area = 2 dx dy`` drops single pixels and two-pixel dominoes
+       (0.5 and 1.5 pixel areas) and their like among holes (pinholes), and keeps every
+       blob of three pixels or more (2.5 and up).  A loop inside a dropped loop has a
+       smaller area and goes too, so depths and parents of the loops kept are unchanged.
+    3. **Nesting**: a loop's depth is the number of loops that contain one of its vertices
+       (point in polygon); its parent is the container one level up.
+    4. **Smoothing** (``smooth=True``), in pixel units: each loop is sampled every
+       ``SMOOTH_STEP_PX`` = 0.5 px of arc length and low-passed in arc length by its
+       Fourier series: modes of wavelength >= ``SMOOTH_PASS_PX`` = 16 px pass with gain
+       exactly 1 (so no shrinking, unlike Gaussian or Laplacian smoothing, and area and
+       large features are kept), modes <= ``SMOOTH_STOP_PX`` = 8 px are removed, with a
+       raised-cosine roll-off in between to avoid ringing at corners.  The mean and the
+       first harmonics (the best-fit ellipse) always pass, so a small loop never
+       vanishes.  No sample is moved more than ``CONTOUR_MAX_SHIFT_PX`` = 0.5 px from the
+       raw sample it came from, so the result stays within half a pixel of the
+       marching-squares polyline: true to the pixel data.  Nor does a sample move closer
+       than ``SMOOTH_CLEARANCE_PX`` = 0.5 px to a sample it faces, of another loop or of
+       its own loop's other side (a slit, a neck): two facing samples ``d`` apart move at
+       most ``(d - 0.5) / 2`` each (:func:`_clearance_reach`).  The raw loops pass at
+       1/sqrt(2) px at saddles; without the clearance the smoothing brought loops of the
+       frog skeleton within 0.18 px, closer than the loft's level-set pieces resolve.
+       Measured on rasterised disks of radius 5, 20 and 50 px (centred off the pixel
+       grid): mean and area-equivalent radii within 0.02 px of the true radius, every point within 0.17 px of the circle at
+       r = 5 px, 0.24 px at r = 20 px, 0.37 px at r = 50 px; total absolute turning (1 for
+       a convex loop) down from 7.2 to 1.00 at r = 20 px and from 18 to 1.03 at r = 50 px,
+       where flat runs longer than the pass band stay as a faint undulation.  (A 12 px
+       pass band left 0.32 px, 0.44 px and a turning of 1.30 at r = 50 px; on the accuracy
+       benchmark it gave 24 of 33 pairs where 16 px gives 26, ``docs/accuracy.md``; 20 px
+       rounded the twisted ellipsoid's thin ends and lost its 2 mm case.)  The price of
+       the longer pass band is ringing next to sharp corners: along the sides of a square,
+       0.07-0.08 px from sides of 30 px up, 0.18 px on a 20 px square.  On boundaries that
+       wind at the pixel scale (dense noise) the clamp rules and the loop is only as
+       smooth as half a pixel allows.
+    5. **Resampling** (``resample=True``) in mm at ``sample_spacing`` (by default each
+       loop's own, from its size; see above).
+    6. **Safety**: if smoothing or resampling makes a loop touch or cross itself or
+       another loop of the slice (not seen on noise or real label maps, but guarded
+       against: loops of one slice can pass within 0.7 px at saddles), that loop falls
+       back to the resampled unsmoothed polyline, and if that still crosses, to the
+       marching-squares vertices themselves, which never cross.
+
+    The area of a contour is that of its final points.  Smoothing is done in pixel units
+    and everything else in mm, so anisotropic pixels (dy != dx) are handled.  The paper's
+    b-morphs (section 3) need smooth curves; this is where they get them.
+
+    Examples
+    --------
+    >>> m = np.zeros((8, 8), bool); m[2:6, 2:6] = True; m[3:5, 3:5] = False
+    >>> cs = slice_contours(m, smooth=False, resample=False)
+    >>> [(c.depth, c.parent, c.area) for c in cs]
+    [(0, -1, 15.5), (1, 0, -3.5)]
+    """
+    mask = _as_mask(mask)
+    dy, dx = _two_floats(spacing, "spacing", SpacingError, positive=True)
+    x0, y0 = _two_floats(offset, "offset", VolumeError, positive=False)
+    min_area = _positive_or_none(min_area, "min_area", SliceReconError, allow_zero=True)
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if min_area is None:
+        min_area = SPECK_PIXELS * dx * dy
+    if mask.size == 0 or not mask.any():
+        return []
+
+    raw = _raw_loops(mask)
+    raw_area = _signed_areas(raw) * (dx * dy)
+    keep = np.abs(raw_area) >= min_area
+    raw = [l for l, k in zip(raw, keep) if k]
+    raw_area = raw_area[keep]
+    if not raw:
+        return []
+    abs_area = np.abs(raw_area)
+    depth, parent = _nesting(raw, abs_area)
+
+    # orientation by depth parity: even depth CCW (positive area), odd depth CW
+    want_positive = depth % 2 == 0
+    for i in np.flatnonzero((raw_area > 0) != want_positive):
+        raw[i] = _reverse(raw[i])
+
+    # depth-first order: siblings by decreasing area, ties by find_contours order
+    order = _depth_first(abs_area, parent)
+    new_index = np.empty(len(raw), dtype=np.intp)
+    new_index[order] = np.arange(len(order))
+
+    raw = [raw[i] for i in order]
+    depth = depth[order]
+    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
+
+    raw_mm = [_to_mm(l, dx, dy, x0, y0) for l in raw]
+    if smooth:
+        first = [_to_mm(l, dx, dy, x0, y0) for l in _lowpass(raw)]
+    else:
+        first = list(raw_mm)
+    if resample:
+        spacings = (_loop_spacings(first, min(dx, dy)) if sample_spacing is None
+                    else np.full(len(first), sample_spacing))
+        first = [_resample(c, spacing=sp) for c, sp in zip(first, spacings)]
+    # fallback levels: 0 as asked, 1 unsmoothed but resampled, 2 marching-squares vertices
+    lowest = 0 if (smooth or not resample) else 1
+    level = np.full(len(raw), lowest)
+    final = list(first)
+    while True:
+        bad = _crossing_loops(final) & (level < 2)
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            level[i] = 1 if (level[i] == 0 and smooth and resample) else 2
+            final[i] = _resample(raw_mm[i], spacing=spacings[i]) if level[i] == 1 else raw_mm[i]
+
+    areas = _signed_areas(final)
+    out = []
+    for pts, d, p, a in zip(final, depth, parent, areas):
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        pts.setflags(write=False)
+        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    return out
+
+
+def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,
+                   sample_spacing: float | None = None, progress: bool = False) -> StackContours:
+    """The contours of one label on every slice of a volume.
+
+    Parameters
+    ----------
+    volume : slicerecon.io.volume.Volume
+        Labels ``(Z, Y, X)``, spacing ``(dz, dy, dx)`` mm, ``frame_origin`` ``(x, y, z)``.
+    label : int
+        The label to contour; must be present in the volume.
+    smooth, min_area, sample_spacing
+        As for :func:`slice_contours`, applied to every slice (loops are always resampled).
+    progress : bool
+        Show a progress bar (tqdm) over the slices.
+
+    Returns
+    -------
+    StackContours
+        ``slices[k]`` holds the contours of slice ``k`` at ``z[k] = frame_origin[2] + k dz``,
+        in frame mm ``x = frame_origin[0] + col dx``, ``y = frame_origin[1] + row dy``.
+
+    Raises
+    ------
+    LabelError
+        If the volume does not hold ``label``.
+
+    Notes
+    -----
+    Each slice is cropped to the label's bounding box in that slice plus one pixel before
+    marching squares, and the offset moved to match; the result is the same as contouring
+    the whole slice (the order of loops, their start points and the smoothing do not depend
+    on the crop).
+
+    Examples
+    --------
+    >>> from slicerecon.io.volume import Volume
+    >>> lab = np.zeros((3, 6, 6), np.uint8); lab[1, 1:5, 1:5] = 2
+    >>> sc = stack_contours(Volume.from_array(lab, spacing=(2.0, 1.0, 1.0)), 2)
+    >>> len(sc), sc.nonempty().tolist(), sc.z.tolist()
+    (3, [1], [0.0, 2.0, 4.0])
+    """
+    mask = volume.mask(label)  # raises LabelError naming the file if the label is absent
+    dz, dy, dx = (float(s) for s in volume.spacing)
+    fx, fy, fz = (float(v) for v in volume.frame_origin)
+    n_slices = mask.shape[0]
+    rows_any = mask.any(axis=2)  # (Z, Y)
+    cols_any = mask.any(axis=1)  # (Z, X)
+    n_rows, n_cols = mask.shape[1:]
+
+    ks = range(n_slices)
+    if progress:
+        from tqdm import tqdm
+
+        ks = tqdm(ks, desc=f"contours of label {label}", unit="slice")
+    slices = []
+    for k in ks:
+        r = np.flatnonzero(rows_any[k])
+        if r.size == 0:
+            slices.append([])
+            continue
+        c = np.flatnonzero(cols_any[k])
+        r0, r1 = max(r[0] - 1, 0), min(r[-1] + 2, n_rows)
+        c0, c1 = max(c[0] - 1, 0), min(c[-1] + 2, n_cols)
+        slices.append(slice_contours(mask[k, r0:r1, c0:c1], spacing=(dy, dx),
+                                     offset=(fx + c0 * dx, fy + r0 * dy), smooth=smooth,
+                                     min_area=min_area, sample_spacing=sample_spacing))
+    z = fz + dz * np.arange(n_slices, dtype=np.float64)
+    z.setflags(write=False)
+    return StackContours(label=int(label), z=z, slices=slices, spacing=(dz, dy, dx))
+
+
+# --------------------------------------------------------------------------------------
+# contours from given loops (planar contours of RTSTRUCT and the like)
+# --------------------------------------------------------------------------------------
+
+from ..errors import CurveError  # noqa: E402
+from ..tolerances import REL_LENGTH  # noqa: E402
+
+__all__ += ["contours_from_loops"]
+
+
+def _clean_loop(loop) -> np.ndarray | None:
+    """``(n, 2)`` float loop without the repeated closing point and without consecutive
+    duplicates; None when fewer than 3 distinct points remain or all lie on one line."""
+    pts = np.asarray(loop, dtype=np.float64)
+    if len(pts) == 0:
+        return None
+    step = np.abs(np.diff(pts, axis=0, append=pts[:1])).max(axis=1)
+    scale = max(float(np.abs(pts).max()), 1.0)
+    pts = pts[step > REL_LENGTH * scale]  # drops p[i] when p[i+1] repeats it (cyclically)
+    if len(pts) < 3 or len(np.unique(pts, axis=0)) < 3:
+        return None
+    # zero area: all points on one line (a figure-eight's zero signed area does not count)
+    sv = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    if sv[1] <= REL_LENGTH * sv[0]:
+        return None
+    return np.ascontiguousarray(pts)
+
+
+def _ring_arrays(geom) -> list[np.ndarray]:
+    """Every ring (exteriors and interiors) of the polygons in a shapely geometry, as
+    ``(n, 2)`` loops without the closing point; lines and points are left out."""
+    out = []
+    for g in getattr(geom, "geoms", [geom]):
+        if g.geom_type in ("MultiPolygon", "GeometryCollection"):
+            out.extend(_ring_arrays(g))
+        elif g.geom_type == "Polygon" and not g.is_empty:
+            for ring in (g.exterior, *g.interiors):
+                out.append(np.asarray(ring.coords, dtype=np.float64)[:-1, :2])
+    return out
+
+
+def _even_odd_rings(loops: list[np.ndarray]) -> list[np.ndarray]:
+    """The rings of the region enclosed by an odd number of ``loops`` (even-odd rule).
+
+    Each loop is first made a valid polygon (:func:`shapely.make_valid`, ``structure``
+    method, collapsed parts dropped): a keyhole (a loop that runs in along a channel of
+    zero width, round a hole and back) becomes an outer ring and a hole, a figure-eight
+    becomes its two lobes.  The loops are then combined by symmetric difference.
+    """
+    import shapely
+    from shapely.geometry import Polygon
+
+    region = None
+    for loop in loops:
+        poly = shapely.make_valid(Polygon(loop), method="structure", keep_collapsed=False)
+        region = poly if region is None else shapely.symmetric_difference(region, poly)
+    rings = [_clean_loop(r) for r in _ring_arrays(region)] if region is not None else []
+    return [r for r in rings if r is not None]
+
+
+def _loops_need_repair(loops: list[np.ndarray]) -> bool:
+    """Whether any loop touches or crosses itself or another loop of the list."""
+    import shapely
+
+    rings = np.array([shapely.LinearRing(l) for l in loops], dtype=object)
+    if not np.all(shapely.is_simple(rings)):
+        return True
+    if len(rings) > 1:
+        meet = shapely.intersects(rings[:, None], rings[None, :])
+        np.fill_diagonal(meet, False)
+        return bool(meet.any())
+    return False
+
+
+def _nesting_by_cover(loops: list[np.ndarray],
+                      abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and direct parent of each loop: loop ``i`` lies inside loop ``j`` when ``j``'s
+    filled polygon covers ``i``'s and is larger; loops may touch at points."""
+    import shapely
+
+    n = len(loops)
+    if n < 2:
+        return np.zeros(n, dtype=np.intp), np.full(n, -1, dtype=np.intp)
+    polys = np.array([shapely.Polygon(l) for l in loops], dtype=object)
+    larger = abs_area[None, :] > abs_area[:, None]
+    inside = shapely.covers(polys[None, :], polys[:, None]) & larger
+    depth = inside.sum(axis=1)
+    direct = inside & (depth[None, :] == depth[:, None] - 1)
+    parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
+    return depth, parent
+
+
+def _depth_first(abs_area: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Order of :func:`slice_contours`: outer loops by decreasing area, each followed by its
+    children (by decreasing area), recursively; ties keep the input order."""
+    children: dict[int, list[int]] = {}
+    for i in np.lexsort((np.arange(len(abs_area)), -abs_area)):
+        children.setdefault(int(parent[i]), []).append(int(i))
+    order: list[int] = []
+    stack = list(reversed(children.get(-1, [])))
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children.get(i, [])))
+    return np.array(order, dtype=np.intp)
+
+
+def contours_from_loops(loops, *, sample_spacing: float, smooth: bool = False,
+                        resolution: float | None = None) -> list[Contour]:
+    """Closed, oriented, nested, resampled contours from given loops of one plane.
+
+    Parameters
+    ----------
+    loops : sequence of (n, 2) float array_like
+        Closed planar loops ``(x, y)`` in mm, all on one plane, in any orientation; the
+        first point may be repeated at the end.  Loops enclosed by an odd number of others
+        are holes (even-odd rule).
+    sample_spacing : float
+        Target arc-length spacing in mm of the resampled loops; the count is
+        ``max(3, round(perimeter / sample_spacing))`` (:func:`slicerecon.contours.curves.resample`).
+    smooth : bool
+        Low-pass each loop as :func:`slice_contours` does (Notes, step 4 there), with
+        ``resolution`` mm in place of the pixel: modes of wavelength ``<= 6 resolution``
+        are removed, ``>= 12 resolution`` kept, and no point moves more than
+        ``resolution / 2``.  Off by default: the loops are kept as drawn.
+    resolution : float, optional
+        The length scale of ``smooth`` in mm (the pixel size of the image the loops were
+        drawn on); default ``sample_spacing``.
+
+    Returns
+    -------
+    list of Contour
+        In the order of :func:`slice_contours`: outer loops by decreasing area, each
+        followed by its holes, each hole by its islands; equal areas keep the input order.
+        Even depths counter-clockwise seen from +z, odd depths clockwise.
+
+    Raises
+    ------
+    SpacingError
+        If ``sample_spacing`` or ``resolution`` is not a finite number > 0.
+    CurveError
+        If a loop is not an ``(n, 2)`` array of finite numbers.
+
+    Notes
+    -----
+    1. **Cleaning.**  The closing point and consecutive repeated points are dropped; a loop
+       left with fewer than 3 distinct points, or with zero area, is dropped.
+    2. **Repair.**  If no loop touches or crosses itself or another loop, the loops are
+       kept as they are.  Otherwise the plane's region is rebuilt by the even-odd rule
+       with shapely: each loop is made valid (a *keyhole*, a loop that runs in to a hole
+       along a zero-width channel and back, becomes an outer loop and a hole; a
+       figure-eight becomes two loops), and the loops are combined by symmetric
+       difference, so overlapping loops leave their overlap out.  The rings of that region
+       are the loops from then on.
+    3. **Nesting**: loop ``i`` is inside loop ``j`` when ``j``'s filled polygon covers
+       ``i``'s and is larger (shapely ``covers``, so loops that touch at a point nest
+       correctly); depth is the number of loops around a loop, the parent the one a level
+       up.
+    4. **Orientation** by depth parity, **smoothing** (if asked), **resampling**, and the
+       same safety as :func:`slice_contours`: a loop that then touches or crosses itself
+       or another loop falls back to its resampled unsmoothed form, then to its cleaned
+       points.
+
+    Coordinates are kept as given (frame mm); nothing is rasterised.
+
+    Examples
+    --------
+    >>> sq = lambda h: np.array([[-h, -h], [-h, h], [h, h], [h, -h]], float)  # clockwise
+    >>> cs = contours_from_loops([sq(1.0), sq(3.0)], sample_spacing=0.5)
+    >>> [(c.depth, c.parent, round(c.area, 6), len(c.points)) for c in cs]
+    [(0, -1, 36.0, 48), (1, 0, -4.0, 16)]
+    """
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if sample_spacing is None:
+        raise SpacingError("sample_spacing must be a finite number > 0; got None")
+    resolution = _positive_or_none(resolution, "resolution", SpacingError, allow_zero=False)
+    if resolution is None:
+        resolution = sample_spacing
+    raw = []
+    for i, loop in enumerate(loops):
+        try:
+            arr = np.asarray(loop, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CurveError(f"loops[{i}] must be (n, 2) float; "
+                             f"got {type(loop).__name__}") from None
+        if arr.size == 0:
+            continue
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise CurveError(f"loops[{i}] must be (n, 2) float; got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise CurveError(f"loops[{i}] holds NaN or infinite values")
+        cleaned = _clean_loop(arr)
+        if cleaned is not None:
+            raw.append(cleaned)
+    if not raw:
+        return []
+    if _loops_need_repair(raw):
+        raw = _even_odd_rings(raw)
+        if not raw:
+            return []
+    raw_area = _signed_areas(raw)
+    abs_area = np.abs(raw_area)
+    depth, parent = _nesting_by_cover(raw, abs_area)
+    want_positive = depth % 2 == 0
+    for i in np.flatnonzero((raw_area > 0) != want_positive):
+        raw[i] = _reverse(raw[i])
+
+    order = _depth_first(abs_area, parent)
+    new_index = np.empty(len(raw), dtype=np.intp)
+    new_index[order] = np.arange(len(order))
+    raw = [raw[i] for i in order]
+    depth = depth[order]
+    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
+
+    if smooth:
+        scaled = _lowpass([l / resolution for l in raw])
+        first = [_resample(l * resolution, spacing=sample_spacing) for l in scaled]
+    else:
+        first = [_resample(l, spacing=sample_spacing) for l in raw]
+    level = np.zeros(len(raw), dtype=np.intp) if smooth else np.ones(len(raw), dtype=np.intp)
+    final = list(first)
+    while True:
+        bad = _crossing_loops(final) & (level < 2)
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            level[i] += 1
+            final[i] = _resample(raw[i], spacing=sample_spacing) if level[i] == 1 else raw[i]
+
+    areas = _signed_areas(final)
+    out = []
+    for pts, d, p, a in zip(final, depth, parent, areas):
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        pts.setflags(write=False)
+        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    return out
+
+
+__all__ += ["roi_contours"]
+
+
+def roi_contours(roi, *, sample_spacing: float | None = None, smooth: bool = False,
+                 resolution: float | None = None) -> StackContours:
+    """An RTSTRUCT ROI's planar contours, resampled, as a :class:`StackContours`.
+
+    Parameters
+    ----------
+    roi : slicerecon.io.dicom.Roi
+        Its ``loops`` per plane and plane heights ``z``, patient LPS mm.
+    sample_spacing : float, optional
+        Arc-length step in mm; default ``roi.default_sample_spacing()``.
+    smooth, resolution
+        As for :func:`contours_from_loops` (off by default; for
+        contours traced on pixel edges, ``smooth=True`` with ``resolution`` the image's
+        pixel size removes the staircase that the b-morph's ball-map dislikes).
+
+    Returns
+    -------
+    StackContours
+        ``label`` the ROI number; ``z`` the plane positions (ascending, possibly
+        uneven); ``slices[k]`` the output of
+        :func:`contours_from_loops` for plane ``k`` (one entry per
+        plane, none empty unless all its loops were degenerate); ``spacing``
+        ``(median plane gap, sample_spacing, sample_spacing)`` mm.  All in patient LPS
+        mm, which is the frame (identity direction).
+
+    Raises
+    ------
+    VolumeError
+        If the ROI has contours on fewer than two planes: no surface spans one plane.
+    SpacingError
+        If ``sample_spacing`` or ``resolution`` is not a finite number > 0.
+    """
+    where = f"{Path(roi.path).name}: ROI {roi.name!r}" if roi.path else f"ROI {roi.name!r}"
+    if roi.n_planes < 2:
+        raise VolumeError(f"{where}: closed planar contours on {roi.n_planes} plane(s); "
+                          "a surface needs contours on two planes or more")
+    if sample_spacing is None:
+        sample_spacing = roi.default_sample_spacing()
+    slices = [contours_from_loops(plane, sample_spacing=sample_spacing, smooth=smooth,
+                                  resolution=resolution) for plane in roi.loops]
+    ss = float(sample_spacing)
+    z = np.array(roi.z, dtype=np.float64)
+    z.setflags(write=False)
+    return StackContours(label=int(roi.number), z=z, slices=slices,
+                         spacing=(float(np.median(roi.gaps)), ss, ss))
+

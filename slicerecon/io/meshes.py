@@ -1,0 +1,207 @@
+"""Mesh output (and input) by file extension, written atomically.
+
+Supported: ``.ply``, ``.stl``, ``.obj`` (through trimesh) and ``.vtp``, ``.vtk`` (VTK XML
+PolyData and legacy VTK, through pyvista) for ParaView and 3D Slicer.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputFileError, SliceReconError
+from ..mesh.base import as_mesh_arrays, polydata, polydata_arrays
+
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
+           "check_mesh_path", "label_output_path"]
+
+#: Extensions write_mesh understands, with the library that writes them.
+MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
+                ".vtp": "pyvista", ".vtk": "pyvista"}
+
+
+def _ext(path) -> str:
+    return Path(path).suffix.lower()
+
+
+def check_output_path(path, *, suffixes=None, what: str = "output") -> Path:
+    """Check an output file's extension (when ``suffixes`` is given) and directory; return it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to be written.
+    suffixes : sequence of str, optional
+        Extensions allowed (lower case, with the dot), compared case-insensitively.
+    what : str
+        What the file is, for the message (``"mesh"``, ``"scene"``, ...).
+
+    Raises
+    ------
+    InputFileError
+        Naming the path: an extension not among ``suffixes`` (listing them), or a
+        directory that does not exist.
+
+    Examples
+    --------
+    >>> check_output_path("surface.PLY", suffixes=(".ply",)).name
+    'surface.PLY'
+    """
+    p = Path(path)
+    if suffixes is not None and _ext(p) not in suffixes:
+        raise InputFileError(f"{p}: unknown {what} format {p.suffix or '(no extension)'!r}; "
+                             f"use one of {', '.join(suffixes)}")
+    if not p.parent.is_dir():  # Path("x").parent is Path("."), never empty
+        raise InputFileError(f"{p}: directory {p.parent} does not exist")
+    return p
+
+
+def check_mesh_path(path) -> Path:
+    """Check that ``path`` has a mesh extension and a directory that exists; return it.
+
+    Raises
+    ------
+    InputFileError
+        Naming the path and the supported extensions, or the missing directory.
+    """
+    return check_output_path(path, suffixes=tuple(MESH_FORMATS), what="mesh")
+
+
+def label_output_path(output, label: int, name: str | None = None) -> Path:
+    """File name for one label of ``--all-labels``: ``surface.ply`` -> ``surface_6_heart.ply``.
+
+    The label number comes first, then the label's name where the input carries one
+    (characters other than letters, digits, ``-`` and ``_`` become ``_``).
+
+    >>> label_output_path("out/surface.ply", 6, "heart").as_posix()
+    'out/surface_6_heart.ply'
+    >>> label_output_path("surface.vtp", 12).as_posix()
+    'surface_12.vtp'
+    """
+    p = Path(output)
+    tag = f"{label}"
+    if name:
+        safe = "".join(c if (c.isalnum() or c in "-_") else "_" for c in name).strip("_")
+        if safe:
+            tag += f"_{safe}"
+    return p.with_name(f"{p.stem}_{tag}{p.suffix}")
+
+
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path`` (same extension); rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is left as it was.
+    """
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=f".partial{p.suffix}",
+                               dir=p.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
+               binary: bool = True) -> Path:
+    """Write a triangle mesh; the format follows the extension of ``path``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Positions in mm.
+    faces : (m, 3) int
+        Triangles, counter-clockwise seen from outside.
+    path : str or Path
+        Output file: ``.ply``, ``.stl``, ``.obj``, ``.vtp`` or ``.vtk``.
+    cell_data, point_data : dict of str -> array, optional
+        Arrays attached to faces / vertices (written to ``.vtp``/``.vtk`` and, for
+        integer or float arrays of faces, to ``.ply`` as face properties by trimesh).
+    binary : bool
+        Binary encoding where the format has one.
+
+    Returns
+    -------
+    Path
+        The written path.
+
+    Notes
+    -----
+    The mesh is written to a temporary file in the same directory and renamed onto ``path``
+    at the end, so a failed write never leaves a half-written file.  Coordinates are written
+    as given (slicerecon passes physical millimetres).
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    >>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    >>> d = tempfile.mkdtemp()
+    >>> write_mesh(V, F, os.path.join(d, "t.stl")).name
+    't.stl'
+    """
+    V, F = as_mesh_arrays(vertices, faces)
+    p = check_mesh_path(path)
+    lib = MESH_FORMATS[_ext(p)]
+    with atomic_path(p) as tmp:
+        if lib == "trimesh":
+            import trimesh
+
+            mesh = trimesh.Trimesh(V, F, process=False, validate=False)
+            if _ext(p) == ".ply" and cell_data:
+                for k, v in cell_data.items():
+                    mesh.face_attributes[k] = np.asarray(v)
+            if _ext(p) == ".stl":
+                data = mesh.export(file_type="stl" if binary else "stl_ascii")
+            elif _ext(p) == ".ply":
+                data = mesh.export(file_type="ply", encoding="binary" if binary else "ascii")
+            else:
+                data = mesh.export(file_type="obj", include_normals=False, include_texture=False)
+            mode = "wb" if isinstance(data, bytes) else "w"
+            with open(tmp, mode) as fh:
+                fh.write(data)
+        else:
+            poly = polydata(V, F)
+            for k, v in (cell_data or {}).items():
+                poly.cell_data[k] = np.asarray(v)
+            for k, v in (point_data or {}).items():
+                poly.point_data[k] = np.asarray(v)
+            poly.save(str(tmp), binary=binary)
+    return p
+
+
+def read_mesh(path):
+    """Read a triangle mesh; returns ``(V, F)`` as float ``(n, 3)`` and int ``(m, 3)``.
+
+    Any format trimesh reads (``.ply``, ``.stl``, ``.obj``, ``.off``) or pyvista reads
+    (``.vtp``, ``.vtk``).  STL files are welded (their vertices are stored per face).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(f"{p}: no such file or directory")
+    try:
+        if _ext(p) in (".vtp", ".vtk"):
+            import pyvista as pv
+
+            V, F = polydata_arrays(pv.read(str(p)).extract_surface(algorithm=None)
+                                   .triangulate())
+        else:
+            import trimesh
+
+            m = trimesh.load(str(p), force="mesh", process=_ext(p) == ".stl")
+            V, F = np.asarray(m.vertices, dtype=float), np.asarray(m.faces)
+    except SliceReconError:
+        raise
+    except Exception as exc:  # the libraries raise many types for a corrupt file
+        raise InputFileError(f"{p}: not a readable mesh ({type(exc).__name__})") from None
+    if len(F) == 0:
+        raise InputFileError(f"{p}: holds no triangles")
+    return as_mesh_arrays(V, F, name=str(p))

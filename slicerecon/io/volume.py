@@ -1,0 +1,946 @@
+"""Reading segmented slice stacks into one :class:`Volume`.
+
+A volume is a label map ``(Z, Y, X)`` (0 is background, a binary mask is label 1) with its
+geometry: spacing ``(dz, dy, dx)`` in mm, origin ``(x, y, z)`` in mm and a ``(3, 3)``
+direction matrix, as SimpleITK reports them (see ``docs/conventions.md``).  Every reader
+hands its array to the same validation, so a volume from a TIFF, a folder of PNGs, a NIfTI,
+NRRD or MetaImage file, a ``.npy`` array or :meth:`Volume.from_array` obeys the same rules:
+
+* the labels are 3D (a 2D image is an error: one slice cannot be lofted);
+* they hold at least one non-zero voxel, no NaN or infinity, and whole numbers ``>= 0``
+  (floats with whole values are cast to the smallest unsigned integer type, bool becomes
+  label 1);
+* a ``uint8`` array whose only values are 0 and 255 (the usual PNG/TIFF mask convention) is
+  a binary mask and becomes label 1; every other label map keeps its labels;
+* colour (RGB, RGBA) and multichannel images are errors.
+
+Errors are :class:`~slicerecon.errors.InputFileError` (missing, unreadable or unsupported
+file), :class:`~slicerecon.errors.VolumeError` (content) and
+:class:`~slicerecon.errors.SpacingError` (spacing); each message is one line that starts
+with the file name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import logging
+import os
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputFileError, LabelError, SpacingError, VolumeError
+from ..tolerances import DIRECTION_ORTHO
+
+__all__ = [
+    "Volume",
+    "SpacingWarning",
+    "read_volume",
+    "validate_spacing",
+    "SUPPORTED_EXTENSIONS",
+]
+
+#: File extensions :func:`read_volume` reads, and the reader each goes to.  A folder of
+#: ``.tif``/``.tiff``/``.png`` slices is read too.
+SUPPORTED_EXTENSIONS = {
+    ".tif": "tiff",
+    ".tiff": "tiff",
+    ".png": "png",
+    ".nii": "itk",
+    ".nii.gz": "itk",
+    ".nrrd": "itk",
+    ".nhdr": "itk",
+    ".mha": "itk",
+    ".mhd": "itk",
+    ".npy": "npy",
+}
+
+_SLICE_EXTENSIONS = (".tif", ".tiff", ".png")
+
+#: Millimetres per unit, for the length units found in TIFF and ImageJ metadata.
+_UNIT_MM = {
+    "nm": 1e-6,
+    "nanometer": 1e-6,
+    "nanometre": 1e-6,
+    "um": 1e-3,
+    "micron": 1e-3,
+    "microns": 1e-3,
+    "micrometer": 1e-3,
+    "micrometre": 1e-3,
+    "mm": 1.0,
+    "millimeter": 1.0,
+    "millimetre": 1.0,
+    "cm": 10.0,
+    "centimeter": 10.0,
+    "centimetre": 10.0,
+    "m": 1000.0,
+    "meter": 1000.0,
+    "metre": 1000.0,
+    "inch": 25.4,
+    "in": 25.4,
+}
+
+#: ImageJ's words for "no calibration".
+_UNCALIBRATED_UNITS = {"", "pixel", "pixels", "px"}
+
+#: Resolutions in dots per inch that image editors write as a placeholder, not a
+#: measurement.
+_PLACEHOLDER_DPI = (72.0, 96.0)
+
+_SPACING_HINT = "set it with --spacing DZ DY DX (or read_volume(..., spacing=(dz, dy, dx)))"
+
+
+class SpacingWarning(UserWarning):
+    """The voxel spacing was not in the file and had to be assumed."""
+
+
+# --------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------
+
+
+def _display_name(path) -> str:
+    """Name used at the start of messages: the basename of ``path``, or ``labels``."""
+    if path is None:
+        return "labels"
+    name = Path(os.fspath(path)).name
+    return name or os.fspath(path)
+
+
+def validate_spacing(spacing, *, name: str = "spacing") -> tuple[float, float, float]:
+    """Check a voxel spacing and return it as a tuple of three floats.
+
+    Parameters
+    ----------
+    spacing : (3,) array_like of float
+        ``(dz, dy, dx)`` in mm: distance between slice centres, rows and columns.
+    name : str
+        How the value is called in the error message (``"--spacing"`` in the CLI).
+
+    Returns
+    -------
+    tuple of 3 float
+        ``(dz, dy, dx)`` in mm.
+
+    Raises
+    ------
+    SpacingError
+        If ``spacing`` is not 3 numbers, or any of them is zero, negative or not finite.
+
+    Examples
+    --------
+    >>> validate_spacing([6.5, 0.78, 0.78])
+    (6.5, 0.78, 0.78)
+    """
+    want = f"{name} must be 3 numbers (dz, dy, dx) in mm, each > 0"
+    if isinstance(spacing, (str, bytes)):
+        raise SpacingError(f"{want}; got the string {spacing!r}")
+    try:
+        arr = np.asarray(spacing, dtype=float)
+    except (TypeError, ValueError):
+        raise SpacingError(f"{want}; got {spacing!r}") from None
+    if arr.ndim != 1 or arr.shape[0] != 3:
+        count = arr.size if arr.ndim <= 1 else f"an array of shape {arr.shape}"
+        raise SpacingError(f"{want}; got {count} value(s): {spacing!r}")
+    if not np.all(np.isfinite(arr)):
+        raise SpacingError(f"{want}; got a NaN or infinite value: {tuple(arr.tolist())}")
+    if np.any(arr <= 0):
+        raise SpacingError(f"{want}; got {tuple(arr.tolist())}")
+    return tuple(float(v) for v in arr)
+
+
+def _validate_origin(origin, name: str) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(origin, dtype=float)
+    except (TypeError, ValueError):
+        raise VolumeError(f"{name}: origin must be 3 numbers (x, y, z) in mm; got {origin!r}") from None
+    if arr.shape != (3,):
+        raise VolumeError(f"{name}: origin must be 3 numbers (x, y, z) in mm; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise VolumeError(f"{name}: origin holds NaN or infinite values: {tuple(arr.tolist())}")
+    return tuple(float(v) for v in arr)
+
+
+def _validate_direction(direction, name: str) -> np.ndarray:
+    if direction is None:
+        arr = np.eye(3)
+    else:
+        try:
+            arr = np.array(direction, dtype=float)
+        except (TypeError, ValueError):
+            raise VolumeError(f"{name}: direction must be a (3, 3) float matrix; got {direction!r}") from None
+        if arr.shape == (9,):
+            arr = arr.reshape(3, 3)
+        if arr.shape != (3, 3):
+            raise VolumeError(f"{name}: direction must be a (3, 3) float matrix; got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise VolumeError(f"{name}: direction holds NaN or infinite values")
+        err = float(np.abs(arr.T @ arr - np.eye(3)).max())
+        if err > DIRECTION_ORTHO:
+            raise VolumeError(
+                f"{name}: direction must be orthonormal (a rotation, possibly with a flip); "
+                f"|D^T D - I| is {err:.3g}"
+            )
+        # snap to the nearest orthonormal matrix (headers store it in single precision),
+        # so that frame = D^T physical inverts physical = D frame exactly
+        if err > 0:
+            u, _, vt = np.linalg.svd(arr)
+            arr = u @ vt
+    arr = np.ascontiguousarray(arr)
+    arr.flags.writeable = False
+    return arr
+
+
+def _squeeze_extra_axes(arr: np.ndarray) -> np.ndarray:
+    """Drop leading and trailing axes of length 1 beyond the third."""
+    while arr.ndim > 3 and arr.shape[0] == 1:
+        arr = arr[0]
+    while arr.ndim > 3 and arr.shape[-1] == 1:
+        arr = arr[..., 0]
+    return arr
+
+
+def _validate_labels(labels, name: str) -> tuple[np.ndarray, bool]:
+    """Validate a label array; return it as a read-only integer array.
+
+    The second value tells whether the ``{0, 255}`` rule turned 255 into label 1.
+    """
+    arr = np.asarray(labels)
+    if arr.dtype == object or arr.dtype.kind in "USVMmc":
+        raise VolumeError(f"{name}: labels must be numbers; got an array of dtype {arr.dtype}")
+    arr = _squeeze_extra_axes(arr)
+    if arr.ndim == 2:
+        raise VolumeError(
+            f"{name}: a single 2D image of shape {arr.shape}; "
+            "slicerecon needs a stack of slices (Z, Y, X)"
+        )
+    if arr.ndim == 4 and arr.shape[-1] in (3, 4):
+        raise VolumeError(
+            f"{name}: colour (RGB/RGBA) slices of shape {arr.shape}; "
+            "slicerecon needs one label per voxel (Z, Y, X)"
+        )
+    if arr.ndim != 3:
+        raise VolumeError(
+            f"{name}: a {arr.ndim}D array of shape {arr.shape}; "
+            "slicerecon needs a stack of slices (Z, Y, X)"
+        )
+    if arr.size == 0:
+        raise VolumeError(f"{name}: the stack is empty, shape {arr.shape}")
+    binary255 = False
+    if arr.dtype == bool:
+        arr = arr.astype(np.uint8)
+    elif arr.dtype.kind == "f":
+        finite = np.isfinite(arr)
+        if not finite.all():
+            bad = int(arr.size - np.count_nonzero(finite))
+            raise VolumeError(f"{name}: {bad} voxel(s) hold NaN or infinite values; labels must be whole numbers >= 0")
+        frac = arr != np.round(arr)
+        if frac.any():
+            bad = int(np.count_nonzero(frac))
+            example = float(arr[frac].flat[0])
+            raise VolumeError(
+                f"{name}: {bad} voxel(s) hold fractional values (e.g. {example:g}); "
+                "labels must be whole numbers >= 0"
+            )
+    lo = arr.min()
+    if lo < 0:
+        bad = int(np.count_nonzero(arr < 0))
+        raise VolumeError(f"{name}: {bad} voxel(s) hold negative labels (min {lo:g}); labels must be >= 0")
+    hi = arr.max()
+    if hi == 0:
+        raise VolumeError(f"{name}: no foreground: every voxel is 0 (background)")
+    if arr.dtype.kind == "f":
+        if hi >= 2.0**63:
+            raise VolumeError(f"{name}: label {hi:g} is too large for an integer label map")
+        arr = arr.astype(np.min_scalar_type(int(hi)))
+    elif arr.dtype == np.uint8 and hi == 255 and not np.any((arr != 0) & (arr != 255)):
+        arr = (arr == 255).view(np.uint8)
+        binary255 = True
+    arr = np.ascontiguousarray(arr)
+    if arr.flags.writeable:
+        arr = arr.view()
+        arr.flags.writeable = False
+    return arr, binary255
+
+
+def _label_counts(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Non-zero labels, sorted, and how many voxels hold each."""
+    hi = int(labels.max())
+    if hi <= 1 << 16:
+        # one bincount per slice: fast, and never a full-volume int64 copy
+        counts = np.zeros(hi + 1, dtype=np.int64)
+        for plane in labels:
+            counts += np.bincount(plane.ravel(), minlength=hi + 1)
+        values = np.flatnonzero(counts)
+        values = values[values > 0]
+        return values.astype(np.int64), counts[values]
+    values, counts = np.unique(labels, return_counts=True)
+    keep = values > 0
+    return values[keep].astype(np.int64), counts[keep].astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------
+# the volume
+# --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Volume:
+    """A label map with its geometry, in the frame of the file it came from.
+
+    Attributes
+    ----------
+    labels : (Z, Y, X) integer ndarray, read-only
+        0 is background; a binary mask is label 1.
+    spacing : tuple of 3 float
+        ``(dz, dy, dx)`` in mm: distance between slice centres, rows and columns.
+    origin : tuple of 3 float
+        ``(x, y, z)`` in mm: physical position of the centre of voxel ``(0, 0, 0)``, as
+        SimpleITK's ``GetOrigin``.
+    direction : (3, 3) float ndarray, read-only
+        Column ``c`` is the physical direction of index axis ``c`` in ``(i, j, k)`` =
+        (column, row, slice) order, as ``np.reshape(img.GetDirection(), (3, 3))``.
+        Orthonormal: a direction within ``tolerances.DIRECTION_ORTHO`` of orthonormal (a
+        NIfTI header's single-precision rotation) is replaced by the nearest orthonormal
+        matrix, so :meth:`to_physical` and :meth:`to_frame` invert each other exactly.
+    label_names : dict of int to str
+        Names of labels where the file carries them, else empty.
+    path : str or None
+        The file it came from, for messages.
+
+    Notes
+    -----
+    Voxel ``(k, j, i)`` sits at ``origin + direction @ (i*dx, j*dy, k*dz)`` in physical mm
+    and at ``frame_origin + (i*dx, j*dy, k*dz)`` in the image-aligned frame
+    ``frame = direction.T @ physical`` in which all slicerecon geometry is computed.
+
+    Construction validates and normalises the labels (see the module docstring), the
+    spacing, the origin and the direction; build one with :meth:`from_array` or
+    :func:`read_volume`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> vol = Volume.from_array(np.pad(np.ones((2, 3, 3), bool), 1), spacing=(5, 1, 1))
+    >>> vol.shape, vol.labels_present().tolist(), vol.voxel_counts()
+    ((4, 5, 5), [1], {1: 18})
+    """
+
+    labels: np.ndarray
+    spacing: tuple = (1.0, 1.0, 1.0)
+    origin: tuple = (0.0, 0.0, 0.0)
+    direction: np.ndarray = None
+    label_names: dict = dataclasses.field(default_factory=dict)
+    path: str | None = None
+
+    def __post_init__(self):
+        name = _display_name(self.path)
+        labels, binary255 = _validate_labels(self.labels, name)
+        try:
+            spacing = validate_spacing(self.spacing, name=f"{name}: spacing")
+        except SpacingError as exc:
+            raise SpacingError(f"{exc}; {_SPACING_HINT}") from None
+        origin = _validate_origin(self.origin, name)
+        direction = _validate_direction(self.direction, name)
+        names = {}
+        for key, value in dict(self.label_names or {}).items():
+            try:
+                ikey = int(key)
+            except (TypeError, ValueError):
+                raise VolumeError(f"{name}: label_names keys must be integer labels; got {key!r}") from None
+            if binary255 and ikey == 255:
+                ikey = 1
+            names[ikey] = str(value)
+        path = None if self.path is None else os.fspath(self.path)
+        for field, value in (
+            ("labels", labels),
+            ("spacing", spacing),
+            ("origin", origin),
+            ("direction", direction),
+            ("label_names", names),
+            ("path", path),
+        ):
+            object.__setattr__(self, field, value)
+
+    @classmethod
+    def from_array(
+        cls,
+        labels,
+        *,
+        spacing=(1.0, 1.0, 1.0),
+        origin=(0.0, 0.0, 0.0),
+        direction=None,
+        label_names=None,
+        path=None,
+    ) -> "Volume":
+        """Build a volume from an array, validated as the file readers do.
+
+        Parameters
+        ----------
+        labels : (Z, Y, X) array_like of int, bool or whole-valued float
+            The label map; see the module docstring for the rules.
+        spacing : (3,) float
+            ``(dz, dy, dx)`` in mm.
+        origin : (3,) float
+            ``(x, y, z)`` in mm of the centre of voxel ``(0, 0, 0)``.
+        direction : (3, 3) float, optional
+            Orthonormal; column ``c`` is index axis ``c`` in ``(i, j, k)`` order. Identity
+            by default.
+        label_names : dict of int to str, optional
+        path : str, optional
+            Where the array came from, used in messages.
+
+        Raises
+        ------
+        VolumeError, SpacingError
+            For labels, origin or direction, or spacing, that break the rules.
+        """
+        return cls(
+            labels=labels,
+            spacing=spacing,
+            origin=origin,
+            direction=direction,
+            label_names={} if label_names is None else label_names,
+            path=path,
+        )
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(Z, Y, X)``: slices, rows, columns."""
+        return tuple(int(n) for n in self.labels.shape)
+
+    @property
+    def frame_origin(self) -> np.ndarray:
+        """``(3,)`` float: ``direction.T @ origin``, voxel ``(0, 0, 0)`` in the frame, mm."""
+        return self.direction.T @ np.asarray(self.origin)
+
+    def to_physical(self, points) -> np.ndarray:
+        """Map ``(n, 3)`` frame points ``(x, y, z)`` in mm to the file's physical frame.
+
+        Parameters
+        ----------
+        points : (n, 3) array_like of float
+            Points in the image-aligned frame (``frame = direction.T @ physical``).
+
+        Returns
+        -------
+        (n, 3) float ndarray
+            ``points @ direction.T``, physical mm.
+        """
+        return _as_points(points) @ self.direction.T
+
+    def to_frame(self, points) -> np.ndarray:
+        """Map ``(n, 3)`` physical points to the image-aligned frame: the inverse of
+        :meth:`to_physical`, ``points @ direction``."""
+        return _as_points(points) @ self.direction
+
+    def labels_present(self) -> np.ndarray:
+        """``(L,)`` int64: the non-zero labels in the volume, sorted ascending."""
+        return self._counts[0].copy()
+
+    def voxel_counts(self) -> dict[int, int]:
+        """Number of voxels of each non-zero label, ``{label: count}``."""
+        values, counts = self._counts
+        return {int(v): int(c) for v, c in zip(values, counts)}
+
+    def mask(self, label: int = 1) -> np.ndarray:
+        """``(Z, Y, X)`` bool: where the volume holds ``label``.
+
+        Raises
+        ------
+        LabelError
+            If ``label`` is not one of :meth:`labels_present`.
+        """
+        present = self._counts[0]
+        if isinstance(label, (bool, np.bool_)) or not isinstance(label, (int, np.integer)) or label not in present:
+            shown = ", ".join(str(v) for v in present[:20]) + (", ..." if present.size > 20 else "")
+            raise LabelError(
+                f"{_display_name(self.path)}: label {label!r} is not in the volume; labels present: {shown}"
+            )
+        return self.labels == label
+
+    def with_spacing(self, spacing) -> "Volume":
+        """A copy of the volume with ``spacing`` ``(dz, dy, dx)`` mm in place of its own.
+
+        Raises
+        ------
+        SpacingError
+            If ``spacing`` is not 3 finite numbers > 0.
+        """
+        spacing = validate_spacing(spacing)
+        return dataclasses.replace(self, spacing=spacing)
+
+    @functools.cached_property
+    def _counts(self) -> tuple[np.ndarray, np.ndarray]:
+        return _label_counts(self.labels)
+
+    def __repr__(self) -> str:
+        return (
+            f"Volume(shape={self.shape}, dtype={self.labels.dtype}, spacing={self.spacing}, "
+            f"origin={self.origin}, labels={len(self._counts[0])}, path={self.path!r})"
+        )
+
+
+def _as_points(points) -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise VolumeError(f"points must be (n, 3) float; got shape {arr.shape}")
+    return arr
+
+
+# --------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------
+
+
+def _extension(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith(".nii.gz"):
+        return ".nii.gz"
+    return path.suffix.lower()
+
+
+def _supported_list() -> str:
+    return (", ".join(SUPPORTED_EXTENSIONS) + ", .dcm (DICOM SEG), "
+            "or a folder of .tif/.tiff/.png slices")
+
+
+def _looks_like_dicom(path: Path) -> bool:
+    from .dicom import is_dicom_file
+
+    return is_dicom_file(path)
+
+
+def read_volume(path, *, spacing=None) -> Volume:
+    """Read a segmented slice stack into a :class:`Volume`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A multi-page TIFF (``.tif``, ``.tiff``), a folder of 2D ``.tif``/``.tiff``/``.png``
+        slices (sorted naturally: ``slice2`` before ``slice10``), NIfTI (``.nii``,
+        ``.nii.gz``), NRRD (``.nrrd``, ``.nhdr``), MetaImage (``.mha``, ``.mhd``) or a
+        ``.npy`` array ``(Z, Y, X)``.
+    spacing : (3,) float, optional
+        ``(dz, dy, dx)`` in mm, replacing whatever the file says.
+
+    Returns
+    -------
+    Volume
+
+    Raises
+    ------
+    InputFileError
+        If the file is missing, of an unsupported type, or cannot be read.
+    VolumeError
+        If its content is not a usable label map (2D, empty, colour, fractional, ...).
+    SpacingError
+        If ``spacing`` (or the file's own spacing, when no override is given) is not 3
+        finite numbers > 0.
+
+    Warns
+    -----
+    SpacingWarning
+        When the file carries no spacing and none is given: 1 mm is assumed.
+
+    Notes
+    -----
+    Spacing, origin and direction:
+
+    * NIfTI, NRRD, MetaImage: as SimpleITK reads them (``GetSpacing`` is ``(x, y, z)`` and
+      is reversed to ``(dz, dy, dx)``). NRRD label names come from Slicer's
+      ``SegmentN_Name`` / ``SegmentN_LabelValue`` header keys.
+    * TIFF: ImageJ metadata (``spacing`` is dz, ``unit``, and X/YResolution in pixels per
+      unit, so ``dx = 1 / XResolution``; a calibrated ImageJ stack without ``spacing`` has
+      ImageJ's default depth of 1 unit), else X/YResolution with ResolutionUnit inch or
+      cm, with dz assumed equal to dx (and a warning). Units nm, um/micron/µm, mm, cm, m
+      and inch are converted to mm. 72 and 96 dpi are treated as placeholders, not a
+      calibration. The origin is ``(0, 0, 0)`` and the direction the identity.
+    * folder of slices: as a TIFF for the first slice when it is a TIFF, else 1 mm.
+    * ``.npy``: 1 mm, origin 0, identity direction.
+
+    Examples
+    --------
+    >>> vol = read_volume("brain1_label.nrrd")            # doctest: +SKIP
+    >>> vol.spacing                                        # doctest: +SKIP
+    (6.499999999999998, 0.7812499999999999, 0.7812499999999999)
+    """
+    override = None if spacing is None else validate_spacing(spacing)
+    p = Path(os.fspath(path))
+    name = _display_name(p)
+    if not p.exists():
+        raise InputFileError(f"{name}: no such file or directory")
+    if p.is_dir():
+        fields = _read_folder(p, name)
+    else:
+        ext = _extension(p)
+        if ext == ".dcm" or (ext not in SUPPORTED_EXTENSIONS and _looks_like_dicom(p)):
+            from .dicom import read_dicom_volume  # DICOM SEG; an RTSTRUCT gets a clear error
+
+            return read_dicom_volume(p, spacing=spacing)
+        kind = SUPPORTED_EXTENSIONS.get(ext)
+        if kind is None:
+            shown = f"extension {ext!r}" if ext else "no extension"
+            raise InputFileError(f"{name}: unsupported file type ({shown}); slicerecon reads {_supported_list()}")
+        reader = {"tiff": _read_tiff, "png": _read_png, "itk": _read_itk, "npy": _read_npy}[kind]
+        fields = reader(p, name)
+    if override is not None:
+        fields["spacing"] = override
+        fields.pop("assumed", None)
+    assumed = fields.pop("assumed", None)
+    volume = Volume(path=os.fspath(p), **fields)
+    if assumed:
+        warnings.warn(f"{name}: {assumed}; {_SPACING_HINT}", SpacingWarning, stacklevel=2)
+    return volume
+
+
+def _brief(exc: BaseException) -> str:
+    """A few words from a library's exception: its meaningful lines, without source
+    locations, object addresses or the exception machinery's own words."""
+    parts = []
+    for line in str(exc).splitlines():
+        text = line.strip()
+        text = re.sub(r"^Exception thrown in SimpleITK \w+:", "", text)
+        text = re.sub(r"\S+\.(cxx|cpp|hxx|h|txx|py):\d+:?", "", text).strip()
+        text = re.sub(r"^(sitk::ERROR|ITK ERROR|ERROR)\s*:\s*", "", text)
+        text = re.sub(r"^\w+\(0x[0-9a-fA-F]+\)\s*:\s*", "", text)
+        text = re.sub(r"^Reason\s*:\s*", "", text)
+        text = re.sub(r"<[^>]*>", "", text).strip(" :.")
+        if "Unable to determine ImageIO reader" in text:
+            text = "its content is not in a format SimpleITK recognises"
+        if text and text not in parts:
+            parts.append(" ".join(text.split()))
+    text = "; ".join(parts[:2]) or type(exc).__name__
+    return (text[:157] + "...") if len(text) > 160 else text
+
+
+# ---- TIFF ----------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _quiet_tifffile():
+    """tifffile logs every malformed tag; the reader reports one line instead."""
+    logger = logging.getLogger("tifffile")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def _normalise_unit(unit) -> str:
+    text = str(unit).strip().lower()
+    for micro in ("\\u00b5", "\u00b5", "\u03bc"):
+        text = text.replace(micro, "u")
+    return text
+
+
+def _tiff_spacing(tif, page) -> tuple[tuple[float, float, float], str | None]:
+    """Spacing ``(dz, dy, dx)`` mm from a TIFF's ImageJ metadata or resolution tags, and a
+    note of what had to be assumed (None when nothing was)."""
+    xres, yres = (float(v) for v in page.resolution)
+    ij = tif.imagej_metadata if tif.is_imagej else None
+    if ij is not None:
+        unit = _normalise_unit(ij.get("unit", ""))
+        if unit not in _UNCALIBRATED_UNITS:
+            scale = _UNIT_MM.get(unit)
+            if scale is None:
+                return (1.0, 1.0, 1.0), f"unknown length unit {ij.get('unit')!r}; assumed 1 mm voxels"
+            if xres > 0 and yres > 0:
+                # ImageJ writes `spacing` only when the voxel depth is not 1 unit
+                dz = float(ij.get("spacing", 1.0))
+                return (dz * scale, scale / yres, scale / xres), None
+    unit = int(page.resolutionunit)  # 1 none, 2 inch, 3 centimetre
+    if unit in (2, 3) and xres > 0 and yres > 0:
+        if unit == 2 and xres == yres and xres in _PLACEHOLDER_DPI:
+            return (1.0, 1.0, 1.0), (
+                f"{xres:g} dpi resolution tags look like a placeholder; assumed 1 mm voxels"
+            )
+        scale = 25.4 if unit == 2 else 10.0
+        dy, dx = scale / yres, scale / xres
+        return (dx, dy, dx), f"no slice spacing in the file; assumed dz = dx = {dx:g} mm"
+    return (1.0, 1.0, 1.0), "no voxel spacing in the file; assumed 1 mm voxels"
+
+
+def _tiff_stack(tif, name: str) -> np.ndarray:
+    """The image data of a TIFF as ``(Z, Y, X)`` (or ``(Y, X)`` for one page)."""
+    series = tif.series
+    if not series:
+        raise InputFileError(f"{name}: the TIFF holds no image")
+    first = series[0]
+    axes = first.axes
+    shape = first.shape
+    for ax, n in zip(axes, shape):
+        if ax == "S" and n > 1:
+            raise VolumeError(
+                f"{name}: colour or multi-sample pages ({n} samples per pixel, shape {tuple(shape)}); "
+                "slicerecon needs one label per voxel"
+            )
+    stack_axes = [(ax, n) for ax, n in zip(axes, shape) if ax not in "YXS" and n > 1]
+    if len(stack_axes) > 1:
+        desc = " x ".join(f"{n} {ax}" for ax, n in stack_axes)
+        raise VolumeError(
+            f"{name}: a multichannel or time-series TIFF ({desc}, axes {axes}); "
+            "slicerecon needs one stack of label slices (Z, Y, X)"
+        )
+    if len(series) > 1 and all(s.ndim == 2 and s.shape == shape for s in series) and first.ndim == 2:
+        # pages written one by one, each its own series
+        return np.stack([s.asarray() for s in series])
+    data = first.asarray()
+    keep = [n for ax, n in zip(axes, shape) if ax in "YX" or n > 1]
+    return data.reshape(keep) if len(keep) >= 2 else data
+
+
+def _read_tiff(p: Path, name: str) -> dict:
+    import tifffile
+
+    try:
+        with _quiet_tifffile(), tifffile.TiffFile(p) as tif:
+            data = _tiff_stack(tif, name)
+            spacing, assumed = _tiff_spacing(tif, tif.pages.first)
+    except (VolumeError, InputFileError):
+        raise
+    except Exception as exc:  # tifffile raises many kinds on corrupt files
+        raise InputFileError(f"{name}: cannot read this TIFF ({_brief(exc)})") from None
+    if data.ndim == 2:
+        raise VolumeError(
+            f"{name}: a single 2D image of shape {data.shape}; slicerecon needs a stack of slices (Z, Y, X)"
+        )
+    return {"labels": data, "spacing": spacing, "assumed": assumed}
+
+
+# ---- PNG and folders -----------------------------------------------------------------
+
+
+def _read_png_array(p: Path, name: str) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(p) as im:
+            mode = im.mode
+            if mode in ("RGB", "RGBA", "LA", "CMYK", "YCbCr", "RGBX", "HSV", "LAB"):
+                raise VolumeError(
+                    f"{name}: a colour or multichannel image (mode {mode}); "
+                    "slicerecon needs one label per pixel (grey, palette or 1-bit PNG)"
+                )
+            arr = np.asarray(im)
+    except VolumeError:
+        raise
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise InputFileError(f"{name}: cannot read this PNG ({_brief(exc)})") from None
+    return arr
+
+
+def _read_png(p: Path, name: str) -> dict:
+    # a lone PNG is one slice; the validation turns it down with the 2D message
+    return {"labels": _read_png_array(p, name), "spacing": (1.0, 1.0, 1.0)}
+
+
+def _read_slice(p: Path, folder: str) -> tuple[np.ndarray, tuple | None]:
+    """One 2D slice of a folder, and the TIFF's spacing note (None for a PNG)."""
+    name = f"{folder}: {p.name}"
+    if p.suffix.lower() == ".png":
+        return _read_png_array(p, name), None
+    import tifffile
+
+    try:
+        with _quiet_tifffile(), tifffile.TiffFile(p) as tif:
+            data = _tiff_stack(tif, name)
+            note = _tiff_spacing(tif, tif.pages.first)
+    except (VolumeError, InputFileError):
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{name}: cannot read this TIFF ({_brief(exc)})") from None
+    if data.ndim != 2:
+        raise VolumeError(
+            f"{name}: holds {data.shape[0]} pages; a folder must hold one 2D slice per file"
+        )
+    return data, note
+
+
+def _read_folder(p: Path, name: str) -> dict:
+    from natsort import natsorted
+
+    files = [f for f in p.iterdir() if f.is_file() and not f.name.startswith(".")
+             and f.suffix.lower() in _SLICE_EXTENSIONS]
+    if not files:
+        raise InputFileError(f"{name}: the folder holds no .tif, .tiff or .png slices")
+    files = natsorted(files, key=lambda f: f.name)
+    slices = []
+    first_shape = None
+    note = None
+    for k, f in enumerate(files):
+        arr, tiff_note = _read_slice(f, name)
+        if k == 0:
+            note = tiff_note
+            first_shape = arr.shape
+        if arr.ndim != 2:
+            raise VolumeError(
+                f"{name}: {f.name} is not a 2D grey or label image (shape {arr.shape})"
+            )
+        if arr.shape != first_shape:
+            raise VolumeError(
+                f"{name}: {f.name} has shape {arr.shape}, but {files[0].name} has {first_shape}; "
+                "every slice must be the same size"
+            )
+        slices.append(arr)
+    dtype = np.result_type(*{s.dtype for s in slices})
+    labels = np.stack([s.astype(dtype, copy=False) for s in slices])
+    if note is None:
+        spacing, assumed = (1.0, 1.0, 1.0), "no voxel spacing in PNG slices; assumed 1 mm voxels"
+    else:
+        spacing, assumed = note
+    return {"labels": labels, "spacing": spacing, "assumed": assumed}
+
+
+# ---- SimpleITK formats ---------------------------------------------------------------
+
+
+def _segment_names(img) -> dict[int, str]:
+    """Slicer segmentation header keys ``SegmentN_Name`` and ``SegmentN_LabelValue``."""
+    keys = set(img.GetMetaDataKeys())
+    names = {}
+    for key in keys:
+        m = re.fullmatch(r"Segment(\d+)_Name", key)
+        if not m:
+            continue
+        value_key = f"Segment{m.group(1)}_LabelValue"
+        if value_key not in keys:
+            continue
+        try:
+            label = int(float(img.GetMetaData(value_key)))
+        except ValueError:
+            continue
+        if label > 0:
+            names[label] = img.GetMetaData(key)
+    return names
+
+
+_META_DATA_FILE = re.compile(rb"^[ \t]*ElementDataFile[ \t]*=[ \t]*(.*?)[ \t]*\r?$", re.M)
+_META_COMPRESSED = re.compile(rb"^[ \t]*CompressedData[ \t]*=[ \t]*(\w+)", re.M)
+_META_SIZE = re.compile(rb"^[ \t]*CompressedDataSize[ \t]*=[ \t]*(\d+)[ \t]*\r?$", re.M)
+
+
+def _metaimage_repair(p: Path, name: str, stack) -> Path:
+    """The MetaImage to read: ``p``, or a copy whose ``CompressedDataSize`` is right.
+
+    The copy goes in a temporary folder that ``stack`` (a :class:`contextlib.ExitStack`)
+    removes when it closes; no folder is made when the header is right.
+
+    SimpleITK inflates exactly the ``CompressedDataSize`` bytes the header declares and
+    leaves the rest of the image as it found the memory.  A header that understates the
+    size (the frog tissue file declares 260020 bytes of its 262087) gives an image whose
+    last voxels are whatever the heap held: zeros in a fresh process, other labels later.
+    Such a header is read through a copy that declares the data's true size; a data file
+    shorter than its header says is an error.
+
+    Raises
+    ------
+    InputFileError
+        The compressed data is shorter than ``CompressedDataSize``.
+    """
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    where = _META_DATA_FILE.search(head)
+    fields = head[:where.start()] if where else b""
+    flag, size = _META_COMPRESSED.search(fields), _META_SIZE.search(fields)
+    if not (flag and size and flag.group(1).lower() == b"true"):
+        return p
+    declared, target = int(size.group(1)), where.group(1).decode("utf-8", "replace")
+    end = where.end() + (1 if head[where.end():where.end() + 1] == b"\n" else 0)
+    if target == "LOCAL":
+        actual = p.stat().st_size - end
+    elif target and " " not in target and target != "LIST":
+        data = p.parent / target
+        if not data.is_file():
+            return p  # SimpleITK names the missing file
+        actual = data.stat().st_size
+    else:
+        return p  # a list of slice files: sizes per file, left to SimpleITK
+    if actual == declared:
+        return p
+    if actual < declared:
+        raise InputFileError(f"{name}: the header declares CompressedDataSize = {declared} "
+                             f"bytes but the compressed data holds {actual}: the file is "
+                             "truncated")
+    header = head[:size.start(1)] + str(actual).encode() + head[size.end(1):where.start(1)]
+    import tempfile
+
+    tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slicerecon-")))
+    if target == "LOCAL":
+        out = tmp / "image.mha"
+        with open(p, "rb") as src, open(out, "wb") as dst:
+            src.seek(end)
+            dst.write(header + b"LOCAL\n")
+            dst.write(src.read())
+    else:
+        out = tmp / "image.mhd"
+        os.symlink(os.path.abspath(p.parent / target), tmp / "image.data")
+        out.write_bytes(header + b"image.data\n")
+    return out
+
+
+def _read_itk(p: Path, name: str) -> dict:
+    from contextlib import ExitStack
+
+    import SimpleITK as sitk
+
+    with ExitStack() as stack:  # a temporary folder only for a MetaImage that needs repair
+        src = _metaimage_repair(p, name, stack) \
+            if p.suffix.lower() in (".mha", ".mhd") else p
+        try:
+            img = sitk.ReadImage(os.fspath(src))
+        except RuntimeError as exc:
+            raise InputFileError(f"{name}: cannot read this file ({_brief(exc)})") from None
+    ncomp = img.GetNumberOfComponentsPerPixel()
+    if ncomp > 1:
+        raise VolumeError(
+            f"{name}: {ncomp} values per voxel (colour, vector or overlapping segment layers); "
+            "slicerecon needs one label per voxel"
+        )
+    dim = img.GetDimension()
+    if dim == 4 and img.GetSize()[3] == 1:
+        img = img[:, :, :, 0]
+        dim = 3
+    if dim == 2:
+        raise VolumeError(
+            f"{name}: a single 2D image of shape {img.GetSize()[::-1]}; "
+            "slicerecon needs a stack of slices (Z, Y, X)"
+        )
+    if dim != 3:
+        raise VolumeError(
+            f"{name}: a {dim}D image of size {img.GetSize()} (x, y, z, ...); "
+            "slicerecon needs a stack of slices (Z, Y, X)"
+        )
+    labels = sitk.GetArrayFromImage(img)
+    return {
+        "labels": labels,
+        "spacing": tuple(float(v) for v in img.GetSpacing()[::-1]),
+        "origin": tuple(float(v) for v in img.GetOrigin()),
+        "direction": np.array(img.GetDirection(), dtype=float).reshape(3, 3),
+        "label_names": _segment_names(img),
+    }
+
+
+# ---- numpy ---------------------------------------------------------------------------
+
+
+def _read_npy(p: Path, name: str) -> dict:
+    try:
+        with open(p, "rb") as fh:
+            magic = fh.read(6)
+        if magic != b"\x93NUMPY":
+            raise InputFileError(f"{name}: not a .npy file (no NumPy header)")
+        labels = np.load(p, allow_pickle=False)
+    except InputFileError:
+        raise
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputFileError(f"{name}: cannot read this .npy file ({_brief(exc)})") from None
+    if not isinstance(labels, np.ndarray):
+        raise InputFileError(f"{name}: does not hold one array")
+    return {"labels": labels, "spacing": (1.0, 1.0, 1.0), "assumed": "no voxel spacing in a .npy file; assumed 1 mm voxels"}
