@@ -12,13 +12,13 @@ each slice spacing, reconstructed by each method and scored against the truth su
 
 For each (case, spacing, method) it records the mesh invariants (failures are recorded, the
 run goes on), the mean symmetric surface distance, HD95, Hausdorff distance, volume error and
-the reconstruction's wall time (:func:`slicerecon.measure.metrics.surface_distance`, seeded), then
+the reconstruction's wall time (:func:`slicerecon.measure.accuracy.surface_distance`, seeded), then
 the ratio of the circular b-morph's mean distance and HD95 to the best other method's, and
 whether the target holds: at 4 and 8 mm the circular b-morph has the lowest mean distance
 and HD95 of all methods on every case; at 2 mm it is within 10 % of the best.  It also
 prints the HD95 floor of each (case, spacing): the least HD95 any surface inside the band
 half a slice spacing beyond the first and last slices can have
-(:func:`slicerecon.measure.metrics.band_floor`), and how far each mesh leaves that band.
+(:func:`slicerecon.measure.accuracy.band_floor`), and how far each mesh leaves that band.
 
 Run from the repository root (a full run takes some minutes on 2 cores)::
 
@@ -48,8 +48,10 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slicerecon.data import synthetic as syn  # noqa: E402
-from slicerecon.measure.metrics import (SLIVER_DEG, angle_figures, band_floor, check_mesh,  # noqa: E402
-                                surface_distance)
+from slicerecon.mesh.geometry import SLIVER_DEG  # noqa: E402
+from slicerecon.measure.angles import angle_figures  # noqa: E402
+from slicerecon.measure.accuracy import band_floor, surface_distance  # noqa: E402
+from slicerecon.mesh.checks import check_mesh  # noqa: E402
 from slicerecon.reconstruct import METHODS, reconstruct  # noqa: E402
 from slicerecon.io.volume import Volume  # noqa: E402
 from slicerecon.data.voxelize import mesh_to_stack  # noqa: E402
@@ -488,7 +490,7 @@ def main(argv=None) -> int:
         "the Visible Human Female left talus, patella and fibula (`../shared/data_real/vhf_meshes/`, "
         "CC BY 4.0, Andreassen et al., Sci Data 2022) sliced with `slicerecon.data.voxelize.mesh_to_stack` "
         f"at {PIXEL_BONE:g} mm pixels and scored against the STL. A voxel is inside iff its centre is. "
-        f"Distances by `slicerecon.measure.metrics.surface_distance` ({density:g} samples per mm^2 on each "
+        f"Distances by `slicerecon.measure.accuracy.surface_distance` ({density:g} samples per mm^2 on each "
         f"surface, seed {args.seed}): mean = mean symmetric surface distance, HD95 = the larger "
         "directed 95th percentile, Hausdorff over samples and vertices; volume error = "
         "(V - V_true) / V_true. Time is the wall time of `reconstruct` alone. Status `ok` means "
@@ -509,7 +511,7 @@ def main(argv=None) -> int:
         "does; *beyond band* in the results says how far each mesh leaves it). A true sample "
         "outside the band is at least its distance to the band from any surface inside it, so "
         "the 95th percentile of those distances over the truth's samples "
-        "(`slicerecon.measure.metrics.band_floor`, the same samples as the distances) is a lower bound "
+        "(`slicerecon.measure.accuracy.band_floor`, the same samples as the distances) is a lower bound "
         "of the HD95 of every surface in the band. Where the b-morph's HD95 equals it and no "
         "other method is lower, the pair is marked *a tie at the floor*: the strict target "
         "(lowest) is missed, and no surface in the band could meet it.",
@@ -520,7 +522,7 @@ def main(argv=None) -> int:
         "",
         "## Triangle quality",
         "",
-        "Corner angles by `slicerecon.measure.metrics.corner_angles` (libigl's `internal_angles`); a "
+        "Corner angles by `slicerecon.mesh.geometry.corner_angles` (libigl's `internal_angles`); a "
         f"face with a corner over {SLIVER_DEG:g} degrees is a sliver (its third corner lies "
         "nearly on the opposite edge), where curvature estimates and finite elements suffer.",
         "",

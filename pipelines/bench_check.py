@@ -4,10 +4,10 @@ A seeded test mesh of about ``--faces`` triangles is made: two crossing tori of 
 triangles (like the lofted slabs) with some faces flipped and some removed.  On it, in the
 same run:
 
-* the local invariants of :func:`slicerecon.measure.metrics.problem_faces` (``_defects``: the edge
+* the local invariants of :func:`slicerecon.mesh.checks.problem_faces` (``_defects``: the edge
   table, orientation, fans, degenerate and repeated faces) against a plain numpy reference,
   the edge count by ``np.unique`` over sorted rows (``return_inverse``, ``return_counts``);
-* :func:`slicerecon.measure.metrics.self_intersecting_faces` (the mesh cut into boxes, one pymeshlab
+* :func:`slicerecon.mesh.checks.self_intersecting_faces` (the mesh cut into boxes, one pymeshlab
   call per box) against one pymeshlab call on the whole mesh, and the two selections
   compared;
 * the same with the test limited to ``candidates`` (the faces of one torus and the faces
@@ -34,7 +34,8 @@ except ModuleNotFoundError:  # run from a checkout without installing
 
 from _bench import git_revision, machine_line  # noqa: E402
 
-from slicerecon.measure import metrics as M  # noqa: E402
+from slicerecon.mesh import geometry as M_mgeom
+from slicerecon.mesh import checks as M_checks
 
 
 def torus(R, r, nu, nv, centre):
@@ -85,7 +86,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     V, F, owner = test_mesh(args.faces, args.seed)
-    V, F = M.as_mesh(V, F)
+    V, F = M_mgeom.as_mesh(V, F)
     print(f"slicerecon {git_revision()}; {machine_line()}; seed {args.seed}; "
           f"{len(F)} faces, {len(V)} vertices; best of {args.repeat}")
 
@@ -94,17 +95,17 @@ def main(argv=None):
         return np.unique(np.sort(he, axis=1), axis=0, return_inverse=True, return_counts=True)
 
     t_ref, ref = best_of(reference_edges, args.repeat)
-    t_def, d = best_of(lambda: M._defects(V, F), args.repeat)
+    t_def, d = best_of(lambda: M_checks._defects(V, F), args.repeat)
     assert np.array_equal(d.count, ref[2])
     print(f"local invariants (_defects): {t_def:8.3f} s   np.unique edge count over rows: "
           f"{t_ref:8.3f} s   ratio {t_def / t_ref:5.2f}")
 
     def one_call(faces):
         used, sub = np.unique(faces, return_inverse=True)
-        return M._self_intersecting(V[used], sub.reshape(-1, 3))
+        return M_checks._self_intersecting(V[used], sub.reshape(-1, 3))
 
     t_one, whole = best_of(lambda: one_call(F), args.repeat)
-    t_box, boxes = best_of(lambda: M.self_intersecting_faces(V, F), args.repeat)
+    t_box, boxes = best_of(lambda: M_checks.self_intersecting_faces(V, F), args.repeat)
     print(f"self-intersections, boxes:   {t_box:8.3f} s   one pymeshlab call:            "
           f"{t_one:8.3f} s   ratio {t_box / t_one:5.2f}   same faces: "
           f"{np.array_equal(boxes, whole)} ({len(whole)})")
@@ -117,11 +118,11 @@ def main(argv=None):
     cand = mine | np.all((hi >= a) & (lo <= b), axis=1)
     idx = np.flatnonzero(cand)
     t_one_c, whole_c = best_of(lambda: one_call(F[idx]), args.repeat)
-    t_box_c, boxes_c = best_of(lambda: M._self_intersecting_in_boxes(V, F[idx]), args.repeat)
+    t_box_c, boxes_c = best_of(lambda: M_checks._self_intersecting_in_boxes(V, F[idx]), args.repeat)
     print(f"  on {len(idx)} candidates:    {t_box_c:8.3f} s   one pymeshlab call:            "
           f"{t_one_c:8.3f} s   ratio {t_box_c / t_one_c:5.2f}   same faces: "
           f"{np.array_equal(boxes_c, whole_c)} ({len(whole_c)})")
-    t_pf, bad = best_of(lambda: M.problem_faces(V, F), args.repeat)
+    t_pf, bad = best_of(lambda: M_checks.problem_faces(V, F), args.repeat)
     print(f"problem_faces (whole):       {t_pf:8.3f} s   {int(bad.sum())} faces flagged")
 
 

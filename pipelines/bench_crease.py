@@ -2,7 +2,7 @@
 
 For each shipped synthetic stack (``data_synthetic/truth.json``) and each loft method, the
 surface is lofted (:func:`slicerecon.surface.loft.loft_stack`, default options) and its dihedral
-angles measured (:func:`slicerecon.measure.metrics.crease_figures`).  Three figures per surface:
+angles measured (:func:`slicerecon.measure.angles.crease_figures`).  Three figures per surface:
 
 ``crease``
     The mean dihedral angle across the edges that lie on a slice plane (the contours' own
@@ -51,7 +51,8 @@ except ModuleNotFoundError:  # run from a checkout without installing
 from slicerecon.contours.slices import Contour, StackContours, stack_contours  # noqa: E402
 from slicerecon.contours.curves import signed_area  # noqa: E402
 from slicerecon.surface.loft import _sample_spacing, loft_stack  # noqa: E402
-from slicerecon.measure.metrics import check_mesh, crease_figures  # noqa: E402
+from slicerecon.mesh.checks import check_mesh
+from slicerecon.measure.angles import crease_figures  # noqa: E402
 from slicerecon.io.volume import read_volume  # noqa: E402
 
 from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)

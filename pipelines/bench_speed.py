@@ -102,7 +102,7 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
     from scipy import ndimage
 
     from slicerecon.io.meshes import read_mesh, write_mesh
-    from slicerecon.measure.metrics import self_intersecting_faces
+    from slicerecon.mesh.checks import self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
     from slicerecon.io.volume import read_volume
 
@@ -315,7 +315,7 @@ def report(results: dict, methods: list[str], labels: list[int], factor: int) ->
         lines += ["## What the exact self-intersection test costs", "",
                   "After every label is written and the memory read, each output, read back "
                   "from its file, is tested by "
-                  "`slicerecon.measure.metrics.self_intersecting_faces` (libigl's exact test, in boxes); "
+                  "`slicerecon.mesh.checks.self_intersecting_faces` (libigl's exact test, in boxes); "
                   "this time is not in the figures above. The loft runs this test on its own "
                   "first mesh, of about the output's size, and on the pieces each repair round "
                   "changes, to keep the contract of DESIGN.md (no self-intersection); the "

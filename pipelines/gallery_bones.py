@@ -19,7 +19,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_accuracy import BONES, load_case  # noqa: E402
 
-from slicerecon.measure.metrics import check_mesh, surface_distance  # noqa: E402
+from slicerecon.mesh.checks import check_mesh
+from slicerecon.measure.accuracy import surface_distance  # noqa: E402
 from slicerecon.reconstruct import reconstruct  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

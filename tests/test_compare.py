@@ -214,7 +214,7 @@ def test_measure_prints_checks_and_measures(tmp_path, capsys):
     assert run(["measure", tmp_path / "s.ply", "--truth", tmp_path / "s.ply", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     from slicerecon.io.meshes import read_mesh
-    from slicerecon.measure.metrics import area
+    from slicerecon.mesh.geometry import area
 
     V, F = read_mesh(tmp_path / "s.ply")                  # as stored (single precision)
     assert rep["area"] == pytest.approx(area(V, F), rel=1e-12)

@@ -7,7 +7,8 @@ import pytest
 
 from slicerecon.contours.slices import stack_contours
 from slicerecon.surface.loft import loft_stack
-from slicerecon.measure.metrics import check_mesh, crease_figures, points_on_mesh
+from slicerecon.mesh.checks import check_mesh, points_on_mesh
+from slicerecon.measure.angles import crease_figures
 from slicerecon.reconstruct import METHODS, reconstruct
 from slicerecon.io.volume import read_volume
 
@@ -130,7 +131,7 @@ def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
 @pytest.mark.parametrize("entry", STACKS, ids=[s["file"] for s in STACKS])
 def test_circular_is_closer_to_the_truth_than_marching_cubes(volumes, entry):
     from slicerecon.mesh.base import merge_meshes
-    from slicerecon.measure.metrics import surface_distance
+    from slicerecon.measure.accuracy import surface_distance
     from slicerecon.data.synthetic import make_shape
 
     vol = volumes[entry["file"]]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from slicerecon.measure.metrics import check_mesh
+from slicerecon.mesh.checks import check_mesh
 from slicerecon.reconstruct import LoftFallbackWarning, reconstruct
 from slicerecon.io.volume import Volume
 
@@ -69,7 +69,7 @@ def test_shape_based_slab_has_no_zero_area_faces(frames):
     coincident vertices and zero-area faces (found on the STS_001 RTSTRUCT)."""
     from slicerecon.surface.loft import _shape_based_slab
     from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.measure.metrics import face_areas
+    from slicerecon.mesh.geometry import face_areas
 
     t = 2 * np.pi * np.arange(80) / 80
     lo = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])
@@ -278,7 +278,7 @@ def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
     from slicerecon.contours.slices import stack_contours
     from slicerecon.surface.loft import _sample_spacing, _shape_based_slab
     from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.measure.metrics import self_intersecting_faces
+    from slicerecon.mesh.checks import self_intersecting_faces
 
     stack = stack_contours(_frog_crop(real_data, tmp_path / "d.npy", 3, 14, 16), 1)
     assert [len(stack[k]) for k in range(len(stack))] == [2, 3]
@@ -300,7 +300,7 @@ def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
 def test_repair_remakes_the_pieces_that_fail(frog_liver_crop):
     from slicerecon.contours.slices import stack_contours
     from slicerecon.surface.loft import loft_stack
-    from slicerecon.measure.metrics import points_on_mesh
+    from slicerecon.mesh.checks import points_on_mesh
 
     stack = stack_contours(frog_liver_crop, 1)
     V, F, raw = loft_stack(stack, repair=False)
@@ -344,7 +344,7 @@ def _notched_stack():
 
 def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
     from slicerecon.surface.loft import loft_stack
-    from slicerecon.measure.metrics import points_on_mesh
+    from slicerecon.mesh.checks import points_on_mesh
 
     stack = _notched_stack()
     V, F, summary = loft_stack(stack, cap="flat")
@@ -682,7 +682,7 @@ def test_b_morph_slabs_meet_level_set_pieces_tangent_to_them(name, worst, crease
 
     from slicerecon.contours.slices import stack_contours
     from slicerecon.surface.loft import loft_stack
-    from slicerecon.measure.metrics import crease_figures
+    from slicerecon.measure.angles import crease_figures
     from slicerecon.io.volume import read_volume
 
     stack = stack_contours(read_volume(Path(__file__).resolve().parents[1] / "data_synthetic"
@@ -703,7 +703,7 @@ def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
     import slicerecon.surface.loft as loft
     from slicerecon.surface.lofting import MeshBuilder
     from slicerecon.surface.loft import _cap_mesh, _dome_rows, _region_medial, _rows_nested
-    from slicerecon.measure.metrics import self_intersecting_faces
+    from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(120) / 120
     lp = np.column_stack([10 * np.cos(t), 4 * np.sin(t)]) * (1 + 0.15 * np.sin(2 * t))[:, None]
@@ -760,7 +760,7 @@ def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
     not cross itself."""
     import slicerecon.surface.loft as loft
     from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.measure.metrics import self_intersecting_faces
+    from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(160) / 160
     amps = [0.0771, -0.0121, 0.0758, 0.0406, -0.0038]
@@ -795,7 +795,7 @@ def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
     import slicerecon.surface.loft as loft
     from slicerecon.contours.curves import signed_area
     from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.measure.metrics import self_intersecting_faces
+    from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(80) / 80
     lp = np.column_stack([6 * np.cos(t), 6 * np.sin(t)])
@@ -879,7 +879,7 @@ def test_sphere_lids_have_no_slivers():
     ear-clipped, had 42), and pymeshlab's curvature maximum is libigl's."""
     from pathlib import Path
 
-    from slicerecon.measure.metrics import max_sq_mean_curvature
+    from slicerecon.measure.geometry import max_sq_mean_curvature
     from slicerecon.reconstruct import reconstruct
     from slicerecon.io.volume import read_volume
 
@@ -1052,7 +1052,7 @@ def test_the_frog_duodenum_has_few_slivers_and_needles(real_data):
     0.15 of a step off zero at the nodes, 89 over 170 and 4.5 % under 5."""
     from scipy import ndimage
 
-    from slicerecon.measure.metrics import corner_angles
+    from slicerecon.mesh.geometry import corner_angles
     from slicerecon.reconstruct import reconstruct
     from slicerecon.io.volume import Volume, read_volume
 

@@ -11,7 +11,7 @@ import pytest
 
 from slicerecon.surface import mci
 from slicerecon.errors import SpacingError, VolumeError
-from slicerecon.measure.metrics import check_mesh
+from slicerecon.mesh.checks import check_mesh
 from slicerecon.reconstruct import METHODS, reconstruct
 from slicerecon.io.volume import Volume, read_volume
 from slicerecon.surface.volumetric import marching_cubes_mesh

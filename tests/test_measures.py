@@ -211,7 +211,7 @@ def test_stacked_surface_of_concentric_circles_is_the_frustum():
     assert exact == pytest.approx(np.pi * 3 * math.sqrt(10), rel=2e-5)   # the frustum's
     assert interior.sum() == 3 * 720
     # faces point away from the axis
-    from slicerecon.measure.metrics import _face_cross
+    from slicerecon.mesh.geometry import _face_cross
 
     cen = V[F].mean(axis=1)
     assert np.all(np.einsum("ij,ij->i", _face_cross(V, F)[:, :2], cen[:, :2]) > 0)

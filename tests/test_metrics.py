@@ -12,9 +12,15 @@ import trimesh
 from hypothesis import example, given, settings, HealthCheck
 from hypothesis import strategies as st
 
-from slicerecon.measure import metrics as M
+from slicerecon.mesh import geometry as M_mgeom
+from slicerecon.mesh import meshlab as M_mlab
+from slicerecon.mesh import checks as M_checks
+from slicerecon.measure import geometry as M_geom
+from slicerecon.measure import accuracy as M_acc
+from slicerecon.measure import angles as M_ang
+from slicerecon.measure import report as M_rep
 from slicerecon.errors import MethodError, SliceReconError
-from slicerecon.measure.metrics import MeshError
+from slicerecon.errors import MeshError
 
 # --------------------------------------------------------------------------------------
 # shapes with closed forms
@@ -116,7 +122,7 @@ def sdf_sphere_mc(radius=9.7, offset=0.31):
     v, f, _, _ = marching_cubes(np.sqrt(X**2 + Y**2 + Z**2) - radius, 0.0)
     V = np.ascontiguousarray(v[:, ::-1] + g[0])
     F = np.ascontiguousarray(f[:, ::-1]).astype(np.int64)  # axis reversal is odd: flip faces
-    assert M.volume(V, F) > 0
+    assert M_mgeom.volume(V, F) > 0
     return V, F
 
 
@@ -159,13 +165,13 @@ def inradius_defect(V, F):
 )
 def test_as_mesh_rejects_bad_input(V, F, match):
     with pytest.raises(MeshError, match=match):
-        M.as_mesh(V, F)
+        M_mgeom.as_mesh(V, F)
     with pytest.raises(SliceReconError):  # every public function validates the same way
-        M.check_mesh(V, F)
+        M_checks.check_mesh(V, F)
 
 
 def test_as_mesh_accepts_integral_floats_and_lists():
-    V, F = M.as_mesh(TET_V.tolist(), TET_F.astype(float))
+    V, F = M_mgeom.as_mesh(TET_V.tolist(), TET_F.astype(float))
     assert F.dtype == np.int64 and np.array_equal(F, TET_F)
     assert issubclass(MeshError, ValueError)
 
@@ -176,11 +182,11 @@ def test_as_mesh_accepts_integral_floats_and_lists():
 ])
 def test_points_on_mesh_rejects_bad_points(points, match):
     with pytest.raises(MeshError, match=match):
-        M.points_on_mesh(points, TET_V, TET_F)
+        M_checks.points_on_mesh(points, TET_V, TET_F)
 
 
 def test_unknown_backend_lists_the_valid_names():
-    for f in (M.surface_area, M.mean_sq_mean_curvature, M.max_sq_mean_curvature):
+    for f in (M_geom.surface_area, M_geom.mean_sq_mean_curvature, M_geom.max_sq_mean_curvature):
         with pytest.raises(MethodError, match="backend must be one of igl, meshlab; got 'vtk'"):
             f(TET_V, TET_F, backend="vtk")
 
@@ -188,26 +194,26 @@ def test_unknown_backend_lists_the_valid_names():
 def test_surface_distance_rejects_bad_options():
     V, F = octahedron()
     with pytest.raises(SliceReconError, match="density must be a positive"):
-        M.surface_distance(V, F, V, F, density=0.0)
+        M_acc.surface_distance(V, F, V, F, density=0.0)
     with pytest.raises(SliceReconError, match="density must be a positive"):
-        M.surface_distance(V, F, V, F, density=float("nan"))
+        M_acc.surface_distance(V, F, V, F, density=float("nan"))
     with pytest.raises(SliceReconError, match="max_samples must be >= 1"):
-        M.surface_distance(V, F, V, F, max_samples=0)
+        M_acc.surface_distance(V, F, V, F, max_samples=0)
     flat = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
     with pytest.raises(MeshError, match="true mesh has zero area"):
-        M.surface_distance(V, F, flat, [[0, 1, 2]])
+        M_acc.surface_distance(V, F, flat, [[0, 1, 2]])
     with pytest.raises(MeshError, match=r"true mesh V must be \(n, 3\)"):
-        M.surface_distance(V, F, flat[:, :2], [[0, 1, 2]])
+        M_acc.surface_distance(V, F, flat[:, :2], [[0, 1, 2]])
 
 
 def test_volume_meshlab_refuses_an_open_mesh():
     with pytest.raises(MeshError, match="not watertight"):
-        M.volume_meshlab(TET_V, TET_F[:3])
+        M_geom.volume_meshlab(TET_V, TET_F[:3])
 
 
 def test_mesh_report_rejects_a_bad_truth():
     with pytest.raises(MeshError, match=r"truth must be a pair \(V_true, F_true\)"):
-        M.mesh_report(TET_V, TET_F, truth=TET_V, self_intersections=False)
+        M_rep.mesh_report(TET_V, TET_F, truth=TET_V, self_intersections=False)
 
 
 # --------------------------------------------------------------------------------------
@@ -228,7 +234,7 @@ def test_mesh_report_rejects_a_bad_truth():
 ])
 def test_closed_meshes_pass_with_their_euler_number(name, mesh, chi, genus, comps):
     V, F = mesh
-    c = M.check_mesh(V, F)
+    c = M_checks.check_mesh(V, F)
     assert c.ok, (name, c.problems())
     assert c.problems() == []
     assert (c.euler_characteristic, c.genus, c.n_components) == (chi, genus, comps)
@@ -238,7 +244,7 @@ def test_closed_meshes_pass_with_their_euler_number(name, mesh, chi, genus, comp
 
 
 def test_open_mesh_has_boundary_and_no_genus():
-    c = M.check_mesh(TET_V, TET_F[:3])
+    c = M_checks.check_mesh(TET_V, TET_F[:3])
     assert c.n_boundary_edges == 3 and not c.watertight
     assert c.genus is None and c.euler_characteristic == 1  # a disk
     assert c.problems() == ["not watertight: 3 boundary edge(s)"]
@@ -248,7 +254,7 @@ def test_one_flipped_face_breaks_orientation_on_its_three_edges():
     V, F = icosphere(1.0, 2)
     F = F.copy()
     F[7] = F[7, ::-1]
-    c = M.check_mesh(V, F, self_intersections=False)
+    c = M_checks.check_mesh(V, F, self_intersections=False)
     assert c.n_misoriented_edges == 3 and not c.oriented and c.watertight and c.manifold
     assert c.genus is None
     assert any("not consistently oriented: 3 edge(s)" in p for p in c.problems())
@@ -256,16 +262,16 @@ def test_one_flipped_face_breaks_orientation_on_its_three_edges():
 
 def test_inward_mesh_is_oriented_but_not_outward():
     V, F = icosphere(2.0, 2)
-    c = M.check_mesh(V, F[:, ::-1], self_intersections=False)
+    c = M_checks.check_mesh(V, F[:, ::-1], self_intersections=False)
     assert c.oriented and not c.outward
-    assert c.signed_volume == pytest.approx(-M.volume(V, F), rel=1e-12)
+    assert c.signed_volume == pytest.approx(-M_mgeom.volume(V, F), rel=1e-12)
     assert c.problems() == [f"not outward: signed volume {c.signed_volume:.6g} mm^3 is not positive"]
 
 
 def test_three_faces_on_one_edge_is_not_edge_manifold():
     V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]])
     F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
-    c = M.check_mesh(V, F, self_intersections=False)
+    c = M_checks.check_mesh(V, F, self_intersections=False)
     assert c.n_nonmanifold_edges == 1 and not c.edge_manifold and not c.watertight
     assert c.n_boundary_edges == 6
 
@@ -275,7 +281,7 @@ def test_bowtie_vertex_is_not_vertex_manifold():
     V = np.vstack([TET_V, -TET_V[1:]])  # the mirror image shares vertex 0 (the origin)
     F2 = np.where(TET_F == 0, 0, TET_F + 3)[:, ::-1]  # a reflection: flip to stay outward
     F = np.vstack([TET_F, F2])
-    c = M.check_mesh(V, F, self_intersections=False)
+    c = M_checks.check_mesh(V, F, self_intersections=False)
     assert c.watertight and c.edge_manifold and c.oriented
     assert c.n_nonmanifold_vertices == 1 and not c.vertex_manifold and not c.ok
     assert c.genus is None and c.n_components == 1
@@ -314,7 +320,7 @@ def test_check_agrees_with_libigl_and_trimesh(name):
     import igl
 
     V, F = _variants()[name]
-    c = M.check_mesh(V, F, self_intersections=False)
+    c = M_checks.check_mesh(V, F, self_intersections=False)
     used = np.zeros(len(V), bool)
     used[F.ravel()] = True
     assert c.n_nonmanifold_vertices == int(np.count_nonzero(~_igl_vertex_manifold(F, len(V)) & used))
@@ -341,7 +347,7 @@ def test_check_agrees_with_libigl_and_trimesh_on_damaged_spheres(seed):
     G = np.vstack([G, extra[:, ::-1] if rng.random() < 0.5 else extra])
     if len(G) == 0:
         return
-    c = M.check_mesh(V, G, self_intersections=False)
+    c = M_checks.check_mesh(V, G, self_intersections=False)
     used = np.zeros(len(V), bool)
     used[G.ravel()] = True
     assert c.n_nonmanifold_vertices == int(np.count_nonzero(~_igl_vertex_manifold(G, len(used)) & used))
@@ -357,13 +363,13 @@ def test_degenerate_duplicate_and_unreferenced_are_counted():
     # still closed and manifold, but (1, 2, p) has zero area
     V = np.vstack([TET_V, [[0.5, 0.5, 0.0]]])
     F = np.vstack([TET_F[:3], [[1, 4, 3], [4, 2, 3], [1, 2, 4]]])
-    c = M.check_mesh(V, F, self_intersections=False)
+    c = M_checks.check_mesh(V, F, self_intersections=False)
     assert c.watertight and c.manifold and c.oriented
     assert c.n_degenerate_faces == 1
     assert "1 degenerate face(s) of (near) zero area" in c.problems()
 
     Vc, Fc = cube()
-    c = M.check_mesh(np.vstack([Vc, [[9.0, 9, 9]]]), np.vstack([Fc, Fc[4:5, ::-1]]),
+    c = M_checks.check_mesh(np.vstack([Vc, [[9.0, 9, 9]]]), np.vstack([Fc, Fc[4:5, ::-1]]),
                      self_intersections=False)
     assert c.n_duplicate_faces == 1 and c.n_unreferenced_vertices == 1
     assert c.euler_characteristic == 8 - 18 + 13  # the extra face adds no vertex or edge
@@ -406,7 +412,7 @@ def _self_intersecting_reference(V, F):
 def test_self_intersections_of_two_overlapping_spheres():
     """Two unit spheres 1.2 apart cross on a circle of radius 0.8 in the plane x = 0.6."""
     V, F = merge(icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0)))
-    faces = M.self_intersecting_faces(V, F)
+    faces = M_checks.self_intersecting_faces(V, F)
     ref = _self_intersecting_reference(V, F)
     assert faces.size > 0 and np.array_equal(faces, ref)
     # every reported face straddles the circle: within one edge length of it
@@ -414,24 +420,24 @@ def test_self_intersections_of_two_overlapping_spheres():
     P = V[F[faces]].reshape(-1, 3)
     d_circle = np.hypot(P[:, 0] - 0.6, np.hypot(P[:, 1], P[:, 2]) - 0.8)
     assert d_circle.max() <= edge
-    c = M.check_mesh(V, F)
+    c = M_checks.check_mesh(V, F)
     assert c.n_self_intersecting_faces == faces.size
     assert c.watertight and c.manifold and not c.ok
     assert f"self-intersecting: {faces.size} face(s)" in c.problems()
     # apart, no face crosses
     Va, Fa = merge(icosphere(1.0, 3), icosphere(1.0, 3, (2.2, 0, 0)))
-    assert M.self_intersecting_faces(Va, Fa).size == 0 and _self_intersecting_reference(Va, Fa).size == 0
+    assert M_checks.self_intersecting_faces(Va, Fa).size == 0 and _self_intersecting_reference(Va, Fa).size == 0
 
 
 def test_self_intersection_of_a_pierced_tetrahedron():
     """A long thin triangle through the tetrahedron pierces exactly two of its faces."""
     V = np.vstack([TET_V, [[0.2, 0.2, -1.0], [0.2, 0.25, 2.0], [0.25, 0.2, 2.0]]])
     F = np.vstack([TET_F, [[4, 5, 6]]])
-    faces = M.self_intersecting_faces(V, F)
+    faces = M_checks.self_intersecting_faces(V, F)
     # the spike enters through the base z = 0 (face 0) and leaves through x + y + z = 1 (face 3)
     assert faces.tolist() == [0, 3, 4]
     assert np.array_equal(faces, _self_intersecting_reference(V, F))
-    assert M.check_mesh(V, F, self_intersections=False).n_self_intersecting_faces is None
+    assert M_checks.check_mesh(V, F, self_intersections=False).n_self_intersecting_faces is None
 
 
 def test_self_intersection_rules_for_faces_that_share_vertices():
@@ -439,14 +445,14 @@ def test_self_intersection_rules_for_faces_that_share_vertices():
     does not; a fold flat across a shared edge counts, a flat hinge does not; an exact
     duplicate is not reported here (check_mesh counts duplicates on their own)."""
     V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 0.5, -1], [0.5, 1, 1]])
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).tolist() == [0, 1]
+    assert M_checks.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).tolist() == [0, 1]
     V = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [1, 1, 1], [-1, -1, 1]])
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).size == 0
+    assert M_checks.self_intersecting_faces(V, [[0, 1, 2], [0, 3, 4]]).size == 0
     V = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.5, 0], [0.5, -1, 0]])
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 3]]).tolist() == [0, 1]  # folded
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 4]]).size == 0  # flat hinge
-    assert M.self_intersecting_faces(V, [[0, 1, 2], [0, 1, 2]]).size == 0
-    assert M.check_mesh(V, [[0, 1, 2], [0, 1, 2]]).n_duplicate_faces == 1
+    assert M_checks.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 3]]).tolist() == [0, 1]  # folded
+    assert M_checks.self_intersecting_faces(V, [[0, 1, 2], [1, 0, 4]]).size == 0  # flat hinge
+    assert M_checks.self_intersecting_faces(V, [[0, 1, 2], [0, 1, 2]]).size == 0
+    assert M_checks.check_mesh(V, [[0, 1, 2], [0, 1, 2]]).n_duplicate_faces == 1
 
 
 @pytest.mark.parametrize("other, meets", [
@@ -462,7 +468,7 @@ def test_self_intersection_counts_contact_exactly(other, meets):
     pieces of a loft that touch on a slice plane are found so (a hole's flat lid on the
     plane where its shell's wall ends)."""
     V = np.vstack([[[0.0, 0, 0], [2, 0, 0], [0, 2, 0]], other])
-    got = M.self_intersecting_faces(V, [[0, 1, 2], [3, 4, 5]]).tolist()
+    got = M_checks.self_intersecting_faces(V, [[0, 1, 2], [3, 4, 5]]).tolist()
     assert got == ([0, 1] if meets else [])
 
 
@@ -477,8 +483,8 @@ def test_check_is_invariant_under_relabelling_and_rigid_motion(seed):
     Q *= np.sign(np.linalg.det(Q))  # a rotation, not a reflection
     V2 = (V[pv] @ Q.T) + rng.normal(size=3) * 10
     F2 = np.roll(inv[F][rng.permutation(len(F))], rng.integers(3), axis=1)
-    a = M.check_mesh(V, F, self_intersections=False).as_dict()
-    b = M.check_mesh(V2, F2, self_intersections=False).as_dict()
+    a = M_checks.check_mesh(V, F, self_intersections=False).as_dict()
+    b = M_checks.check_mesh(V2, F2, self_intersections=False).as_dict()
     assert b.pop("signed_volume") == pytest.approx(a.pop("signed_volume"), rel=1e-9)
     assert a == b
 
@@ -488,11 +494,11 @@ def test_points_on_mesh_exact_distances():
     P = np.array([[1.0, 1.0, 2.0], [1.0, 1.0, 5.0], [3.0, 3.0, 1.0], [4.0, 5.0, 2.0 + 12.0],
                   [1.0, 1.0, 1.0]])
     expect = [0.0, 3.0, np.sqrt(2.0), np.sqrt(4 + 9 + 144), 1.0]
-    np.testing.assert_allclose(M.points_on_mesh(P, V, F), expect, atol=1e-12)
-    assert M.points_on_mesh(np.zeros((0, 3)), V, F).shape == (0,)
+    np.testing.assert_allclose(M_checks.points_on_mesh(P, V, F), expect, atol=1e-12)
+    assert M_checks.points_on_mesh(np.zeros((0, 3)), V, F).shape == (0,)
     # vertices lie on their own mesh
     Vs, Fs = icosphere(5.0, 3)
-    assert M.points_on_mesh(Vs, Vs, Fs).max() < 1e-12
+    assert M_checks.points_on_mesh(Vs, Vs, Fs).max() < 1e-12
 
 
 # --------------------------------------------------------------------------------------
@@ -501,16 +507,16 @@ def test_points_on_mesh_exact_distances():
 
 
 def test_area_and_volume_of_polyhedra():
-    assert M.area(TET_V, TET_F) == pytest.approx(1.5 + np.sqrt(3) / 2, rel=1e-15)
-    assert M.volume(TET_V, TET_F) == pytest.approx(1 / 6, rel=1e-14)
+    assert M_mgeom.area(TET_V, TET_F) == pytest.approx(1.5 + np.sqrt(3) / 2, rel=1e-15)
+    assert M_mgeom.volume(TET_V, TET_F) == pytest.approx(1 / 6, rel=1e-14)
     V, F = cube(2.0)
-    assert M.area(V, F) == pytest.approx(24.0, rel=1e-15)
-    assert M.volume(V, F) == pytest.approx(8.0, rel=1e-14)
-    assert M.volume(V + 1e3, F) == pytest.approx(8.0, rel=1e-12)  # closed: origin-free
-    assert M.volume(V, F[:, ::-1]) == pytest.approx(-8.0, rel=1e-14)
+    assert M_mgeom.area(V, F) == pytest.approx(24.0, rel=1e-15)
+    assert M_mgeom.volume(V, F) == pytest.approx(8.0, rel=1e-14)
+    assert M_mgeom.volume(V + 1e3, F) == pytest.approx(8.0, rel=1e-12)  # closed: origin-free
+    assert M_mgeom.volume(V, F[:, ::-1]) == pytest.approx(-8.0, rel=1e-14)
     Vo, Fo = octahedron(3.0)
-    assert M.volume(Vo, Fo) == pytest.approx(4 / 3 * 27, rel=1e-14)
-    assert M.area(Vo, Fo) == pytest.approx(4 * np.sqrt(3) * 9, rel=1e-14)  # 8 faces of side 3 sqrt 2
+    assert M_mgeom.volume(Vo, Fo) == pytest.approx(4 / 3 * 27, rel=1e-14)
+    assert M_mgeom.area(Vo, Fo) == pytest.approx(4 * np.sqrt(3) * 9, rel=1e-14)  # 8 faces of side 3 sqrt 2
 
 
 @settings(max_examples=20, deadline=None)
@@ -519,18 +525,18 @@ def test_area_igl_and_meshlab_agree_on_any_triangle_soup(seed, n, m):
     rng = np.random.default_rng(seed)
     V = rng.normal(size=(n, 3)) * rng.uniform(0.1, 100)
     F = rng.integers(0, n, size=(m, 3))
-    a, b = M.area(V, F), M.area_meshlab(V, F)
+    a, b = M_mgeom.area(V, F), M_geom.area_meshlab(V, F)
     assert a == pytest.approx(b, rel=1e-9, abs=1e-12 * max(1.0, a))
-    assert M.surface_area(V, F, backend="meshlab") == b and M.surface_area(V, F) == a
+    assert M_geom.surface_area(V, F, backend="meshlab") == b and M_geom.surface_area(V, F) == a
 
 
 @pytest.mark.parametrize("mesh", [cube(2.0), icosphere(3.0, 3), torus(3.0, 1.0, 60, 30)[:2],
                                   sdf_sphere_mc()], ids=["cube", "icosphere", "torus", "mc"])
 def test_volume_and_area_igl_and_meshlab_agree(mesh):
     V, F = mesh
-    assert M.volume(V, F) == pytest.approx(M.volume_meshlab(V, F), rel=1e-9)
-    assert M.area(V, F) == pytest.approx(M.area_meshlab(V, F), rel=1e-9)
-    assert M.vertex_areas(V, F).sum() == pytest.approx(M.area(V, F), rel=1e-12)
+    assert M_mgeom.volume(V, F) == pytest.approx(M_geom.volume_meshlab(V, F), rel=1e-9)
+    assert M_mgeom.area(V, F) == pytest.approx(M_geom.area_meshlab(V, F), rel=1e-9)
+    assert M_geom.vertex_areas(V, F).sum() == pytest.approx(M_mgeom.area(V, F), rel=1e-12)
 
 
 @pytest.mark.parametrize("sphere", [icosphere(10.0, 5), uv_sphere(10.0, 90, 180)], ids=["ico", "uv"])
@@ -541,8 +547,8 @@ def test_sphere_area_and_volume_within_the_inscribed_shell(sphere):
     V, F = sphere
     R, s = inradius_defect(V, F)
     assert R == pytest.approx(10.0, rel=1e-12) and 0 < s < 0.01
-    assert 4 * np.pi * (R - s) ** 2 <= M.area(V, F) <= 4 * np.pi * R**2
-    assert 4 / 3 * np.pi * (R - s) ** 3 <= M.volume(V, F) <= 4 / 3 * np.pi * R**3
+    assert 4 * np.pi * (R - s) ** 2 <= M_mgeom.area(V, F) <= 4 * np.pi * R**2
+    assert 4 / 3 * np.pi * (R - s) ** 3 <= M_mgeom.volume(V, F) <= 4 / 3 * np.pi * R**3
 
 
 @pytest.mark.parametrize("nu, nv", [(120, 60), (240, 120)])
@@ -554,8 +560,8 @@ def test_torus_area_and_volume_to_second_order(nu, nv):
     V, F, _ = torus(R, r, nu, nv)
     ea = np.pi**2 / 6 * (1 / nu**2 + 1 / nv**2)
     ev = np.pi**2 / 6 / nu**2 + 2 * np.pi**2 / 3 / nv**2
-    assert -2 * ea < M.area(V, F) / (4 * np.pi**2 * R * r) - 1 < 0
-    assert -2 * ev < M.volume(V, F) / (2 * np.pi**2 * R * r**2) - 1 < 0
+    assert -2 * ea < M_mgeom.area(V, F) / (4 * np.pi**2 * R * r) - 1 < 0
+    assert -2 * ev < M_mgeom.volume(V, F) / (2 * np.pi**2 * R * r**2) - 1 < 0
 
 
 # --------------------------------------------------------------------------------------
@@ -571,8 +577,8 @@ def test_sphere_curvature_per_vertex_both_libraries():
     precision) and to 1e-3 on K."""
     R = 2.0
     V, F = icosphere(R, 4)
-    Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
-    Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+    Hi, Hm = M_geom.mean_curvature_igl(V, F), M_geom.mean_curvature_meshlab(V, F)
+    Ki, Km = M_geom.gaussian_curvature_igl(V, F), M_geom.gaussian_curvature_meshlab(V, F)
     np.testing.assert_allclose(Hi, 1 / R, rtol=1e-5)
     np.testing.assert_allclose(Hm, 1 / R, rtol=1e-5)
     np.testing.assert_allclose(Hi, Hm, rtol=1e-6)
@@ -580,13 +586,13 @@ def test_sphere_curvature_per_vertex_both_libraries():
     np.testing.assert_allclose(Km, 1 / R**2, rtol=2e-3)
     np.testing.assert_allclose(Ki, Km, rtol=1e-3)
     # the measures of section 5.3
-    assert M.mean_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
-    assert M.mean_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
-    assert M.max_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
-    assert M.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
+    assert M_geom.mean_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
+    assert M_geom.mean_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
+    assert M_geom.max_sq_mean_curvature(V, F) == pytest.approx(1 / R**2, rel=2e-5)
+    assert M_geom.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(1 / R**2, rel=2e-5)
     # sign convention: positive with outward faces, negative when turned inward
-    np.testing.assert_allclose(M.mean_curvature_igl(V, F[:, ::-1]), -Hi, rtol=1e-12)
-    np.testing.assert_allclose(M.mean_curvature_meshlab(V, F[:, ::-1]), -Hm, rtol=1e-6)
+    np.testing.assert_allclose(M_geom.mean_curvature_igl(V, F[:, ::-1]), -Hi, rtol=1e-12)
+    np.testing.assert_allclose(M_geom.mean_curvature_meshlab(V, F[:, ::-1]), -Hm, rtol=1e-6)
 
 
 @pytest.mark.parametrize("R, r", [(3.0, 1.0), (1.5, 1.0)])
@@ -601,8 +607,8 @@ def test_torus_curvature_per_vertex_both_libraries(R, r):
     for nu, nv in ((100, 50), (200, 100)):
         V, F, th = torus(R, r, nu, nv)
         h = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).max()
-        Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
-        Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+        Hi, Hm = M_geom.mean_curvature_igl(V, F), M_geom.mean_curvature_meshlab(V, F)
+        Ki, Km = M_geom.gaussian_curvature_igl(V, F), M_geom.gaussian_curvature_meshlab(V, F)
         H, K = torus_H(R, r, th), torus_K(R, r, th)
         for got in (Hi, Hm):
             assert np.abs(got - H).max() <= 2 * h**2 / r**3
@@ -627,8 +633,8 @@ def test_torus_mean_and_max_squared_mean_curvature():
     mean_sq = 1 / (4 * r**2 * np.sqrt(1 - r**2 / R**2))
     max_sq = ((R + 2 * r) / (2 * r * (R + r))) ** 2
     for b in ("igl", "meshlab"):
-        assert M.mean_sq_mean_curvature(V, F, backend=b) == pytest.approx(mean_sq, rel=1e-4)
-        assert M.max_sq_mean_curvature(V, F, backend=b) == pytest.approx(max_sq, rel=1e-3)
+        assert M_geom.mean_sq_mean_curvature(V, F, backend=b) == pytest.approx(mean_sq, rel=1e-4)
+        assert M_geom.max_sq_mean_curvature(V, F, backend=b) == pytest.approx(max_sq, rel=1e-3)
 
 
 def test_gauss_bonnet_is_exact():
@@ -639,12 +645,12 @@ def test_gauss_bonnet_is_exact():
              (torus(3.0, 1.0, 50, 25)[:2], 0),
              (merge(torus(3.0, 1.0, 20, 10)[:2], (V + [9, 0, 0], F)), 2)]
     for (Vc, Fc), chi in cases:
-        assert M.check_mesh(Vc, Fc, self_intersections=False).euler_characteristic == chi
-        total = M.gaussian_curvature_igl(Vc, Fc, integrated=True).sum()
+        assert M_checks.check_mesh(Vc, Fc, self_intersections=False).euler_characteristic == chi
+        total = M_geom.gaussian_curvature_igl(Vc, Fc, integrated=True).sum()
         assert abs(total - 2 * np.pi * chi) < 1e-9
         # pointwise curvature times the mixed area gives back the defects
-        A = M.vertex_areas(Vc, Fc)
-        assert np.sum(M.gaussian_curvature_igl(Vc, Fc) * A) == pytest.approx(2 * np.pi * chi, abs=1e-9)
+        A = M_geom.vertex_areas(Vc, Fc)
+        assert np.sum(M_geom.gaussian_curvature_igl(Vc, Fc) * A) == pytest.approx(2 * np.pi * chi, abs=1e-9)
 
 
 def test_marching_cubes_sphere_curvature_in_area_weighted_mean():
@@ -654,40 +660,40 @@ def test_marching_cubes_sphere_curvature_in_area_weighted_mean():
     agree on both means to 1e-6 relative."""
     R = 9.7
     V, F = sdf_sphere_mc(R)
-    assert M.check_mesh(V, F).ok
-    A = M.vertex_areas(V, F)
-    Hi, Hm = M.mean_curvature_igl(V, F), M.mean_curvature_meshlab(V, F)
+    assert M_checks.check_mesh(V, F).ok
+    A = M_geom.vertex_areas(V, F)
+    Hi, Hm = M_geom.mean_curvature_igl(V, F), M_geom.mean_curvature_meshlab(V, F)
     mi, mm = np.sum(A * Hi) / A.sum(), np.sum(A * Hm) / A.sum()
     assert mi == pytest.approx(1 / R, rel=5e-3) and mm == pytest.approx(mi, rel=1e-6)
-    qi = M.mean_sq_mean_curvature(V, F)
-    qm = M.mean_sq_mean_curvature(V, F, backend="meshlab")
+    qi = M_geom.mean_sq_mean_curvature(V, F)
+    qm = M_geom.mean_sq_mean_curvature(V, F, backend="meshlab")
     assert qi == pytest.approx(1 / R**2, rel=5e-2) and qm == pytest.approx(qi, rel=1e-6)
-    Ki, Km = M.gaussian_curvature_igl(V, F), M.gaussian_curvature_meshlab(V, F)
+    Ki, Km = M_geom.gaussian_curvature_igl(V, F), M_geom.gaussian_curvature_meshlab(V, F)
     assert np.sum(A * Ki) / A.sum() == pytest.approx(1 / R**2, rel=1e-2)
     assert np.sum(A * Km) / A.sum() == pytest.approx(np.sum(A * Ki) / A.sum(), rel=1e-3)
     # the maximum of H^2 is a per-vertex extreme: the libraries agree on it too
-    assert M.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(
-        M.max_sq_mean_curvature(V, F), rel=1e-5)
+    assert M_geom.max_sq_mean_curvature(V, F, backend="meshlab") == pytest.approx(
+        M_geom.max_sq_mean_curvature(V, F), rel=1e-5)
 
 
 def test_curvature_measures_scale_as_inverse_square_length():
     V, F = torus(3.0, 1.0, 40, 20)[:2]
-    for f in (M.mean_sq_mean_curvature, M.max_sq_mean_curvature):
+    for f in (M_geom.mean_sq_mean_curvature, M_geom.max_sq_mean_curvature):
         assert f(V * 2.5, F) == pytest.approx(f(V, F) / 2.5**2, rel=1e-12)
-    assert M.surface_area(V * 2.5, F) == pytest.approx(M.surface_area(V, F) * 2.5**2, rel=1e-12)
+    assert M_geom.surface_area(V * 2.5, F) == pytest.approx(M_geom.surface_area(V, F) * 2.5**2, rel=1e-12)
 
 
 def test_unreferenced_vertices_get_nan_curvature_and_leave_measures_alone():
     V, F = icosphere(2.0, 3)
     V2 = np.vstack([V, [[50.0, 0, 0]]])
-    for f in (M.mean_curvature_igl, M.mean_curvature_meshlab, M.gaussian_curvature_igl,
-              M.gaussian_curvature_meshlab):
+    for f in (M_geom.mean_curvature_igl, M_geom.mean_curvature_meshlab, M_geom.gaussian_curvature_igl,
+              M_geom.gaussian_curvature_meshlab):
         out = f(V2, F)
         assert np.isnan(out[-1]) and np.all(np.isfinite(out[:-1]))
-    assert M.gaussian_curvature_igl(V2, F, integrated=True)[-1] == 0.0
+    assert M_geom.gaussian_curvature_igl(V2, F, integrated=True)[-1] == 0.0
     for b in ("igl", "meshlab"):
-        assert M.mean_sq_mean_curvature(V2, F, backend=b) == M.mean_sq_mean_curvature(V, F, backend=b)
-        assert M.max_sq_mean_curvature(V2, F, backend=b) == M.max_sq_mean_curvature(V, F, backend=b)
+        assert M_geom.mean_sq_mean_curvature(V2, F, backend=b) == M_geom.mean_sq_mean_curvature(V, F, backend=b)
+        assert M_geom.max_sq_mean_curvature(V2, F, backend=b) == M_geom.max_sq_mean_curvature(V, F, backend=b)
 
 
 # --------------------------------------------------------------------------------------
@@ -703,15 +709,15 @@ def test_concentric_spheres_are_half_a_millimetre_apart():
     Vb, Fb = icosphere(10.5, 5)
     _, sa = inradius_defect(Va, Fa)
     _, sb = inradius_defect(Vb, Fb)
-    d = M.surface_distance(Va, Fa, Vb, Fb, density=2.0)
+    d = M_acc.surface_distance(Va, Fa, Vb, Fb, density=2.0)
     lo, hi = 0.5 - sb, 0.5 + sa
     for k in ("mean", "rms", "hd95", "hausdorff", "mean_to_true", "mean_from_true",
               "hd95_to_true", "hd95_from_true"):
         assert lo <= d[k] <= hi, (k, d[k], lo, hi)
     assert hi - lo < 0.01
-    assert d["volume_error"] == pytest.approx(M.volume(Va, Fa) - M.volume(Vb, Fb), rel=1e-12)
+    assert d["volume_error"] == pytest.approx(M_mgeom.volume(Va, Fa) - M_mgeom.volume(Vb, Fb), rel=1e-12)
     assert d["rel_volume_error"] == pytest.approx(10**3 / 10.5**3 - 1, abs=3 * max(sa, sb) / 10)
-    assert d["n_samples"] == int(np.ceil(2.0 * M.area(Va, Fa)))
+    assert d["n_samples"] == int(np.ceil(2.0 * M_mgeom.area(Va, Fa)))
 
 
 def test_hd95_is_the_larger_directed_percentile_not_the_pooled_one():
@@ -722,7 +728,7 @@ def test_hd95_is_the_larger_directed_percentile_not_the_pooled_one():
     Va, Fa = icosphere(10.0, 4)
     Vt, Ft = merge((Va, Fa), icosphere(3.0, 3, (30.0, 0, 0)))
     _, s = inradius_defect(Va, Fa)
-    d = M.surface_distance(Va, Fa, Vt, Ft, density=2.0)
+    d = M_acc.surface_distance(Va, Fa, Vt, Ft, density=2.0)
     assert d["mean_to_true"] < 1e-9 and d["hd95_to_true"] < 1e-9
     assert 17.0 <= d["hd95_from_true"] <= 23.0 + s
     assert d["hd95"] == d["hd95_from_true"]
@@ -740,7 +746,7 @@ def test_hd95_is_the_larger_directed_percentile_not_the_pooled_one():
 
 def test_a_mesh_is_at_distance_zero_from_itself():
     V, F = torus(3.0, 1.0, 60, 30)[:2]
-    d = M.surface_distance(V, F, V, F, density=20.0)
+    d = M_acc.surface_distance(V, F, V, F, density=20.0)
     for k in ("mean", "rms", "hd95", "hausdorff"):
         assert d[k] < 1e-9
     assert d["volume_error"] == 0.0 and d["rel_volume_error"] == 0.0
@@ -755,7 +761,7 @@ def test_translated_patch_closed_form():
     [h, sqrt(t^2 + h^2)]) and of the sample quantile."""
     L, t, h, dens = 10.0, 2.0, 1.0, 400.0
     V, F = grid_patch(L, 10)
-    d = M.surface_distance(V, F, V + [t, 0, h], F, density=dens)
+    d = M_acc.surface_distance(V, F, V + [t, 0, h], F, density=dens)
     n = L * L * dens
     u = np.linspace(0, t, 200001)
     integral = np.trapezoid(np.sqrt(u**2 + h**2), u)
@@ -770,7 +776,7 @@ def test_translated_patch_closed_form():
     assert d["hd95"] == pytest.approx(q, abs=5 * q_se)
     assert d["hausdorff"] == pytest.approx(np.sqrt(t**2 + h**2), rel=1e-12)
     # without the vertices the maximum is over the samples: below the corner value, not far
-    d2 = M.surface_distance(V, F, V + [t, 0, h], F, density=dens, include_vertices=False)
+    d2 = M_acc.surface_distance(V, F, V + [t, 0, h], F, density=dens, include_vertices=False)
     assert np.sqrt(t**2 + h**2) - 0.05 < d2["hausdorff"] < np.sqrt(t**2 + h**2)
     assert {k: v for k, v in d2.items() if k != "hausdorff"} == {
         k: v for k, v in d.items() if k != "hausdorff"}
@@ -781,23 +787,23 @@ def test_translated_patch_closed_form():
 def test_surface_distance_is_symmetric_and_deterministic():
     Va, Fa = icosphere(5.0, 3)
     Vb, Fb = torus(4.0, 1.5, 40, 20)[:2]
-    ab = M.surface_distance(Va, Fa, Vb, Fb, seed=7)
-    ba = M.surface_distance(Vb, Fb, Va, Fa, seed=7)
+    ab = M_acc.surface_distance(Va, Fa, Vb, Fb, seed=7)
+    ba = M_acc.surface_distance(Vb, Fb, Va, Fa, seed=7)
     for k in ("mean", "rms", "hd95", "hausdorff"):
         assert ab[k] == pytest.approx(ba[k], rel=1e-12)
     assert ab["mean_to_true"] == ba["mean_from_true"] and ab["hd95_to_true"] == ba["hd95_from_true"]
     assert ab["volume_error"] == -ba["volume_error"]
-    assert M.surface_distance(Va, Fa, Vb, Fb, seed=7) == ab
-    other = M.surface_distance(Va, Fa, Vb, Fb, seed=8)
+    assert M_acc.surface_distance(Va, Fa, Vb, Fb, seed=7) == ab
+    other = M_acc.surface_distance(Va, Fa, Vb, Fb, seed=8)
     assert other["mean"] != ab["mean"] and other["mean"] == pytest.approx(ab["mean"], rel=0.05)
 
 
 def test_sample_cap_lowers_the_density_and_says_so():
     V, F = icosphere(10.0, 3)
-    d = M.surface_distance(V, F, V * 1.1, F, density=10.0, max_samples=1000)
+    d = M_acc.surface_distance(V, F, V * 1.1, F, density=10.0, max_samples=1000)
     assert d["n_samples"] == d["n_samples_true"] == 1000
-    assert d["density_used"] == pytest.approx(1000 / M.area(V, F), rel=1e-12)
-    assert d["density_used_true"] == pytest.approx(1000 / M.area(V * 1.1, F), rel=1e-12)
+    assert d["density_used"] == pytest.approx(1000 / M_mgeom.area(V, F), rel=1e-12)
+    assert d["density_used_true"] == pytest.approx(1000 / M_mgeom.area(V * 1.1, F), rel=1e-12)
 
 
 def _unit(v):
@@ -815,7 +821,7 @@ def test_band_floor_closed_form_on_a_sphere(lo, hi, p95, outside):
     axis = _unit([1.0, -2.0, 2.0])
     R = trimesh.transformations.rotation_matrix(0.7, [0.3, 0.4, -1.0])[:3, :3]
     for V, n in ((m.vertices, (0.0, 0.0, 1.0)), (m.vertices @ R.T, R @ axis)):
-        f = M.band_floor(V, m.faces, lo, hi, normal=n, density=8.0)
+        f = M_acc.band_floor(V, m.faces, lo, hi, normal=n, density=8.0)
         assert f["hd95_floor"] == pytest.approx(p95, abs=0.08)
         assert f["outside"] == pytest.approx(outside, abs=0.02)
         assert max(10.0 - hi, lo + 10.0) - 0.1 < f["max_floor"] <= max(10.0 - hi, lo + 10.0)
@@ -834,18 +840,18 @@ def test_band_floor_bounds_surfaces_in_the_band_and_a_clipped_truth_reaches_it()
         m = trimesh.intersections.slice_mesh_plane(m, [0, 0, 1], [0, 0, lo + margin], cap=True)
         return trimesh.intersections.slice_mesh_plane(m, [0, 0, -1], [0, 0, hi - margin], cap=True)
 
-    floor = M.band_floor(truth.vertices, truth.faces, lo, hi, seed=3)["hd95_floor"]
+    floor = M_acc.band_floor(truth.vertices, truth.faces, lo, hi, seed=3)["hd95_floor"]
     cut = clipped(truth)
-    d = M.surface_distance(cut.vertices, cut.faces, truth.vertices, truth.faces, seed=3)
+    d = M_acc.surface_distance(cut.vertices, cut.faces, truth.vertices, truth.faces, seed=3)
     assert d["hd95_from_true"] == pytest.approx(floor, abs=1e-9)
     assert d["hd95"] >= floor - 1e-9
     for scale, shift in ((0.9, 0.0), (1.0, 1.5), (0.8, -1.0)):
         other = clipped(trimesh.Trimesh(truth.vertices * scale + [0, 0, shift], truth.faces))
         assert np.ptp(other.vertices[:, 2]) <= hi - lo + 1e-9
-        e = M.surface_distance(other.vertices, other.faces, truth.vertices, truth.faces, seed=3)
+        e = M_acc.surface_distance(other.vertices, other.faces, truth.vertices, truth.faces, seed=3)
         assert e["hd95_from_true"] >= floor - 1e-9
     short = clipped(truth, margin=1.0)
-    e = M.surface_distance(short.vertices, short.faces, truth.vertices, truth.faces, seed=3)
+    e = M_acc.surface_distance(short.vertices, short.faces, truth.vertices, truth.faces, seed=3)
     assert e["hd95_from_true"] == pytest.approx(floor + 1.0, abs=0.02)
 
 
@@ -857,7 +863,7 @@ def test_band_floor_rejects_bad_options(kw):
     args = {"lo": -1.0, "hi": 1.0, **kw}
     lo, hi = args.pop("lo"), args.pop("hi")
     with pytest.raises(SliceReconError):
-        M.band_floor(m.vertices, m.faces, lo, hi, **args)
+        M_acc.band_floor(m.vertices, m.faces, lo, hi, **args)
 
 
 @settings(max_examples=10, deadline=None)
@@ -867,7 +873,7 @@ def test_translation_bounds_every_distance(dx, dy, dz, seed):
     and 0 <= mean <= rms <= hausdorff, hd95 <= hausdorff."""
     V, F = icosphere(4.0, 2)
     dvec = np.array([dx, dy, dz])
-    d = M.surface_distance(V, F, V + dvec, F, density=1.0, seed=seed)
+    d = M_acc.surface_distance(V, F, V + dvec, F, density=1.0, seed=seed)
     assert d["hausdorff"] <= np.linalg.norm(dvec) + 1e-9
     assert 0 <= d["mean"] <= d["rms"] + 1e-12 <= d["hausdorff"] + 2e-12
     assert d["hd95"] <= d["hausdorff"] + 1e-12
@@ -881,20 +887,20 @@ def test_translation_bounds_every_distance(dx, dy, dz, seed):
 
 def test_dihedral_angles_of_platonic_solids():
     V, F = cube()
-    e, a = M.dihedral_angles(V, F)
+    e, a = M_ang.dihedral_angles(V, F)
     assert e.shape == (18, 2) and np.all(e[:, 0] < e[:, 1])
     assert np.sum(np.isclose(a, 0.0, atol=1e-12)) == 6  # face diagonals
     assert np.sum(np.isclose(a, np.pi / 2, atol=1e-12)) == 12  # cube edges
     Vt = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])  # regular tetrahedron
-    Ft = TET_F if M.volume(Vt, TET_F) > 0 else TET_F[:, ::-1]
-    assert M.check_mesh(Vt, Ft).ok
-    _, a = M.dihedral_angles(Vt, Ft)
+    Ft = TET_F if M_mgeom.volume(Vt, TET_F) > 0 else TET_F[:, ::-1]
+    assert M_checks.check_mesh(Vt, Ft).ok
+    _, a = M_ang.dihedral_angles(Vt, Ft)
     np.testing.assert_allclose(a, np.arccos(-1 / 3), atol=1e-12)  # pi - interior arccos(1/3)
     Vo, Fo = octahedron()
-    e, a = M.dihedral_angles(Vo, Fo)
+    e, a = M_ang.dihedral_angles(Vo, Fo)
     assert len(e) == 12
     np.testing.assert_allclose(a, np.arccos(1 / 3), atol=1e-12)
-    _, s = M.dihedral_angles(Vo, Fo, signed=True)
+    _, s = M_ang.dihedral_angles(Vo, Fo, signed=True)
     np.testing.assert_allclose(s, a, atol=1e-15)  # convex: all positive
 
 
@@ -911,9 +917,9 @@ def test_dihedral_angles_of_a_dent_are_negative_when_signed():
     ring = sorted(corners, key=lambda i: np.arctan2(V[i, 1] - 0.5, V[i, 0] - 0.5))  # CCW from +z
     fan = [[ring[k], ring[(k + 1) % 4], c] for k in range(4)]
     F = np.vstack([np.delete(F, top, 0), fan])
-    assert M.check_mesh(V, F).ok
-    e, a = M.dihedral_angles(V, F)
-    _, s = M.dihedral_angles(V, F, signed=True)
+    assert M_checks.check_mesh(V, F).ok
+    e, a = M_ang.dihedral_angles(V, F)
+    _, s = M_ang.dihedral_angles(V, F, signed=True)
     np.testing.assert_allclose(np.abs(s), a, atol=1e-15)
     spokes = np.any(e == c, axis=1)
     assert spokes.sum() == 4 and np.all(s[spokes] < 0) and np.all(s[~spokes] >= 0)
@@ -925,14 +931,14 @@ def test_dihedral_angles_agree_with_trimesh_and_skip_boundary_edges():
     V, F = icosphere(1.0, 2)
     V = V + rng.normal(scale=0.05, size=V.shape)
     F = F[5:]  # open: the boundary edges have one face and no angle
-    e, a = M.dihedral_angles(V, F)
+    e, a = M_ang.dihedral_angles(V, F)
     t = trimesh.Trimesh(V, F, process=False)
     te = np.sort(t.face_adjacency_edges, axis=1)
     order = np.lexsort(te.T[::-1])
     assert np.array_equal(e, te[order])
     np.testing.assert_allclose(a, t.face_adjacency_angles[order], atol=1e-7)
     Vp, Fp = grid_patch(3.0, 4)
-    assert np.abs(M.dihedral_angles(Vp, Fp)[1]).max() < 1e-12
+    assert np.abs(M_ang.dihedral_angles(Vp, Fp)[1]).max() < 1e-12
 
 
 # --------------------------------------------------------------------------------------
@@ -942,17 +948,17 @@ def test_dihedral_angles_agree_with_trimesh_and_skip_boundary_edges():
 
 def test_mesh_report_is_json_ready_and_consistent():
     V, F = torus(3.0, 1.0, 40, 20)[:2]
-    rep = M.mesh_report(V, F, truth=icosphere(3.5, 3))
+    rep = M_rep.mesh_report(V, F, truth=icosphere(3.5, 3))
     json.dumps(rep, allow_nan=False)
     assert rep["check"]["ok"] and rep["problems"] == [] and rep["check"]["genus"] == 1
-    assert rep["area"] == M.area(V, F) and rep["volume"] == M.volume(V, F)
+    assert rep["area"] == M_mgeom.area(V, F) and rep["volume"] == M_mgeom.volume(V, F)
     assert rep["area_meshlab"] == pytest.approx(rep["area"], rel=1e-9)
     assert rep["volume_meshlab"] == pytest.approx(rep["volume"], rel=1e-9)
-    assert rep["mean_sq_mean_curvature"] == M.mean_sq_mean_curvature(V, F)
+    assert rep["mean_sq_mean_curvature"] == M_geom.mean_sq_mean_curvature(V, F)
     assert rep["max_sq_mean_curvature_meshlab"] == pytest.approx(rep["max_sq_mean_curvature"], rel=1e-5)
-    assert rep["dihedral_max"] == pytest.approx(M.dihedral_angles(V, F)[1].max())
-    assert rep["accuracy"] == M.surface_distance(V, F, *icosphere(3.5, 3))
-    corners = M.corner_angles(V, F)
+    assert rep["dihedral_max"] == pytest.approx(M_ang.dihedral_angles(V, F)[1].max())
+    assert rep["accuracy"] == M_acc.surface_distance(V, F, *icosphere(3.5, 3))
+    corners = M_mgeom.corner_angles(V, F)
     assert rep["angle_min"] == corners.min() and rep["angle_max"] == corners.max()
     assert rep["n_sliver_faces"] == 0 and rep["angle_max"] < 170.0
 
@@ -964,7 +970,7 @@ def test_mesh_report_is_json_ready_and_consistent():
         return x is None or type(x) in (int, float, bool, str)
 
     assert plain(rep)
-    open_rep = M.mesh_report(V, F[10:], self_intersections=False)
+    open_rep = M_rep.mesh_report(V, F[10:], self_intersections=False)
     assert open_rep["volume_meshlab"] is None and open_rep["check"]["n_self_intersecting_faces"] is None
     json.dumps(open_rep, allow_nan=False)
 
@@ -989,12 +995,12 @@ def test_ibsi_digital_phantom_mesh_volume_and_area(real_data):
 
     labels, spacing = _read_labels(real_data / "ibsi_digital_phantom" / "mask.nii.gz")
     V, F = marching_cubes_mesh(labels > 0, spacing, level=0.5, pad=True)
-    assert M.check_mesh(V, F).ok
-    vol, ar = M.volume(V, F), M.area(V, F)
+    assert M_checks.check_mesh(V, F).ok
+    vol, ar = M_mgeom.volume(V, F), M_mgeom.area(V, F)
     assert abs(vol - 556) <= 4 and abs(ar - 388) <= 3
     assert vol == pytest.approx(556.3, abs=0.05) and ar == pytest.approx(388.1, abs=0.05)
-    assert M.volume_meshlab(V, F) == pytest.approx(vol, rel=1e-9)
-    assert M.area_meshlab(V, F) == pytest.approx(ar, rel=1e-9)
+    assert M_geom.volume_meshlab(V, F) == pytest.approx(vol, rel=1e-9)
+    assert M_geom.area_meshlab(V, F) == pytest.approx(ar, rel=1e-9)
 
 
 @pytest.mark.realdata
@@ -1013,9 +1019,9 @@ def test_pyradiomics_baseline_mesh_volume_and_area(real_data, case):
         rows = {r["featureName"]: r for r in csv.DictReader(fh)}
     labels, spacing = _read_labels(base / f"{case}_label.nrrd")
     V, F = marching_cubes_mesh(labels == 1, spacing, level=0.5, pad=True)
-    assert M.check_mesh(V, F).ok
-    assert M.volume(V, F) == pytest.approx(float(rows["original_shape_MeshVolume"][case]), rel=1e-7)
-    assert M.area(V, F) == pytest.approx(float(rows["original_shape_SurfaceArea"][case]), rel=1e-7)
+    assert M_checks.check_mesh(V, F).ok
+    assert M_mgeom.volume(V, F) == pytest.approx(float(rows["original_shape_MeshVolume"][case]), rel=1e-7)
+    assert M_mgeom.area(V, F) == pytest.approx(float(rows["original_shape_SurfaceArea"][case]), rel=1e-7)
 
 
 # ---------------------------------------------------------------- problem_faces
@@ -1029,36 +1035,36 @@ def _neighbours_of(F, f):
 @pytest.mark.parametrize("name", ["closed", "open", "bowtie", "fin"])
 def test_problem_faces_flag_a_mesh_exactly_when_the_check_fails(name):
     V, F = _variants()[name]
-    bad = M.problem_faces(V, F)
+    bad = M_checks.problem_faces(V, F)
     assert bad.shape == (len(F),)
-    assert bad.any() == (not M.check_mesh(V, F).ok)
+    assert bad.any() == (not M_checks.check_mesh(V, F).ok)
 
 
 def test_problem_faces_locate_each_defect():
     V, F = icosphere(1.0, 2)
-    assert not M.problem_faces(V, F).any()
+    assert not M_checks.problem_faces(V, F).any()
     # a flipped face: it and its three neighbours (each shares one misoriented edge)
     Ff = F.copy()
     Ff[7] = Ff[7, ::-1]
-    assert set(np.flatnonzero(M.problem_faces(V, Ff))) == {7} | _neighbours_of(F, 7)
+    assert set(np.flatnonzero(M_checks.problem_faces(V, Ff))) == {7} | _neighbours_of(F, 7)
     # a removed face: the three faces around the hole, and an open mesh is fine without boundary
     Fo = np.delete(F, 11, axis=0)
-    assert set(np.flatnonzero(M.problem_faces(V, Fo))) == {g - (g > 11) for g in _neighbours_of(F, 11)}
-    assert not M.problem_faces(V, Fo, boundary=False).any()
+    assert set(np.flatnonzero(M_checks.problem_faces(V, Fo))) == {g - (g > 11) for g in _neighbours_of(F, 11)}
+    assert not M_checks.problem_faces(V, Fo, boundary=False).any()
     # two spheres that cross: exactly the self-intersecting faces
     Vs, Fs = merge(icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0)))
-    np.testing.assert_array_equal(np.flatnonzero(M.problem_faces(Vs, Fs)),
-                                  M.self_intersecting_faces(Vs, Fs))
+    np.testing.assert_array_equal(np.flatnonzero(M_checks.problem_faces(Vs, Fs)),
+                                  M_checks.self_intersecting_faces(Vs, Fs))
     # a repeated face: both copies (and the faces whose edges they overload)
     Fd = np.vstack([F, F[:1]])
-    bad = M.problem_faces(V, Fd)
+    bad = M_checks.problem_faces(V, Fd)
     assert bad[0] and bad[-1]
     # a degenerate face (a zero-area sliver) is flagged
     Vz = np.vstack([V, (V[F[3, 0]] + V[F[3, 1]]) / 2])
     Fz = np.vstack([np.delete(F, 3, axis=0),
                     [[F[3, 0], len(V), F[3, 2]], [len(V), F[3, 1], F[3, 2]]]])
     sliver = np.vstack([Fz, [[F[3, 0], F[3, 1], len(V)]]])
-    assert M.problem_faces(Vz, sliver)[-1]
+    assert M_checks.problem_faces(Vz, sliver)[-1]
 
 
 def test_problem_faces_on_candidates_agree_with_the_full_test():
@@ -1067,21 +1073,21 @@ def test_problem_faces_on_candidates_agree_with_the_full_test():
     A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.2, 0, 0))
     C = icosphere(1.0, 3, (6.0, 0, 0))
     V, F = merge(merge(A, B), C)
-    full = M.problem_faces(V, F)
+    full = M_checks.problem_faces(V, F)
     nA, nB = len(A[1]), len(B[1])
     owner = np.repeat([0, 1, 2], [nA, nB, len(C[1])])
     near = owner < 2  # every face whose box meets the second sphere's
-    np.testing.assert_array_equal(M.problem_faces(V, F, candidates=near), full)
+    np.testing.assert_array_equal(M_checks.problem_faces(V, F, candidates=near), full)
     # the test is limited to the candidates: leave out the first sphere and nothing crosses
     only_b = owner == 1
-    got = M.problem_faces(V, F, candidates=only_b)
+    got = M_checks.problem_faces(V, F, candidates=only_b)
     assert not got.any() and full.any()
     # changed faces: the pairs with a face of the second sphere, the same faces
-    np.testing.assert_array_equal(M.problem_faces(V, F, changed=only_b, moved=only_b), full)
+    np.testing.assert_array_equal(M_checks.problem_faces(V, F, changed=only_b, moved=only_b), full)
     # a change far from the crossing: the crossing of two unchanged spheres is not sought
-    assert not M.problem_faces(V, F, changed=owner == 2, moved=owner == 2).any()
+    assert not M_checks.problem_faces(V, F, changed=owner == 2, moved=owner == 2).any()
     with pytest.raises(ValueError, match="not both"):
-        M.problem_faces(V, F, candidates=near, changed=only_b)
+        M_checks.problem_faces(V, F, candidates=near, changed=only_b)
 
 
 @pytest.mark.parametrize("chunk", [40, 300, 100000])
@@ -1092,7 +1098,7 @@ def test_changed_faces_find_every_crossing_of_a_changed_face(seed, chunk, monkey
     test of the pairs with a changed face finds exactly the faces the full test finds, cut
     into boxes of 40 or 300 faces or in one piece, and a changed sphere far from the rest
     adds nothing."""
-    monkeypatch.setattr(M, "_SI_CHUNK", chunk)
+    monkeypatch.setattr(M_checks, "_SI_CHUNK", chunk)
     rng = np.random.default_rng(seed)
     parts = [icosphere(1.0, 2, (3.0 * i, 0.0, 0.0)) for i in range(4)]  # 1 mm apart
     changed = [False] * 4
@@ -1105,12 +1111,12 @@ def test_changed_faces_find_every_crossing_of_a_changed_face(seed, chunk, monkey
     V, F = merge(*parts)
     owner = np.repeat(np.arange(len(parts)), [len(q[1]) for q in parts])
     mask = np.asarray(changed)[owner]
-    full = M._self_intersecting(V, F)
+    full = M_checks._self_intersecting(V, F)
     assert full.size and np.isin(np.flatnonzero(~mask), full).any()  # unchanged faces cross
-    got = M._self_intersecting_in_boxes(V, F, changed=mask)
+    got = M_checks._self_intersecting_in_boxes(V, F, changed=mask)
     np.testing.assert_array_equal(got, full)
     assert not np.isin(np.flatnonzero(owner == len(parts) - 1), got).any()
-    assert M._self_intersecting_in_boxes(V, F, changed=np.zeros(len(F), bool)).size == 0
+    assert M_checks._self_intersecting_in_boxes(V, F, changed=np.zeros(len(F), bool)).size == 0
 
 
 # ---------------------------------------------------------------- the edge table
@@ -1139,7 +1145,7 @@ def test_edge_table_matches_a_row_unique_reference(seed):
     V, F = _damaged_mesh(seed)
     if len(F) == 0:
         return
-    he, eid, edges, count = M._edge_table(F, len(V))
+    he, eid, edges, count = M_checks._edge_table(F, len(V))
     np.testing.assert_array_equal(he.reshape(-1, 3, 2)[:, :, 0], F)
     np.testing.assert_array_equal(he.reshape(-1, 3, 2)[:, :, 1], np.roll(F, -1, axis=1))
     ref_edges, ref_eid, ref_count = np.unique(np.sort(he, axis=1), axis=0, return_inverse=True,
@@ -1147,7 +1153,7 @@ def test_edge_table_matches_a_row_unique_reference(seed):
     np.testing.assert_array_equal(edges, ref_edges)
     np.testing.assert_array_equal(eid, ref_eid.ravel())
     np.testing.assert_array_equal(count, ref_count)
-    d = M._defects(V, F)
+    d = M_checks._defects(V, F)
     triples = [tuple(sorted(f)) for f in F.tolist()]
     seen = {}
     for t in triples:
@@ -1179,7 +1185,7 @@ def test_box_chunks_put_every_pair_of_meeting_boxes_together(seed, target):
     rng = np.random.default_rng(seed)
     lo, hi = _random_boxes(rng)
     m = len(lo)
-    parts = M._box_chunks(lo, hi, target)
+    parts = M_checks._box_chunks(lo, hi, target)
     assert all(np.all(np.diff(p) > 0) for p in parts)
     where = np.zeros((m, len(parts)), dtype=bool)
     for i, p in enumerate(parts):
@@ -1199,7 +1205,7 @@ def test_faces_near_changed_ones_hold_every_box_that_meets_a_changed_box(seed, t
     lo, hi = _random_boxes(rng)
     m = len(lo)
     changed = rng.random(m) < rng.uniform(0, 0.3)
-    near = M._near_changed(lo, hi, changed, target)
+    near = M_checks._near_changed(lo, hi, changed, target)
     meet = np.all((lo[:, None, :] <= hi[None, :, :]) & (hi[:, None, :] >= lo[None, :, :]), axis=2)
     assert near[changed].all()
     assert near[meet[:, changed].any(axis=1)].all()
@@ -1216,7 +1222,7 @@ def test_faces_near_changed_ones_hold_a_long_box_met_at_its_far_end():
     hi = np.vstack([hi, [[199.5, 0.3, 0.3]]])
     changed = np.zeros(201, dtype=bool)
     changed[199] = True
-    near = M._near_changed(lo, hi, changed, 4)
+    near = M_checks._near_changed(lo, hi, changed, 4)
     assert near[199] and near[200] and not near[:150].any()
 
 
@@ -1238,13 +1244,13 @@ def test_self_intersections_in_boxes_equal_one_call(seed, monkeypatch):
     share = rng.random(k) < 0.3  # some triangles of the soup use a vertex of the spheres
     Fs[len(F):][share, 0] = rng.integers(0, len(V), share.sum())
     Fs = Fs[rng.permutation(len(Fs))]
-    whole = M._self_intersecting(*M.as_mesh(Vs, Fs))
+    whole = M_checks._self_intersecting(*M_mgeom.as_mesh(Vs, Fs))
     assert whole.size > 300
-    monkeypatch.setattr(M, "_SI_CHUNK", 40)
+    monkeypatch.setattr(M_checks, "_SI_CHUNK", 40)
     corners = Vs[Fs]
-    assert len(M._box_chunks(corners.min(axis=1), corners.max(axis=1), 40)) > 8
-    np.testing.assert_array_equal(M._self_intersecting_in_boxes(*M.as_mesh(Vs, Fs)), whole)
-    ms = M._meshset(*M.as_mesh(Vs, Fs))
+    assert len(M_checks._box_chunks(corners.min(axis=1), corners.max(axis=1), 40)) > 8
+    np.testing.assert_array_equal(M_checks._self_intersecting_in_boxes(*M_mgeom.as_mesh(Vs, Fs)), whole)
+    ms = M_mlab._meshset(*M_mgeom.as_mesh(Vs, Fs))
     ms.compute_selection_by_self_intersections_per_face()
     by_meshlab = np.flatnonzero(ms.current_mesh().face_selection_array())
     assert by_meshlab.size > 300 and np.isin(by_meshlab, whole).all()
@@ -1257,15 +1263,15 @@ def test_self_intersections_in_worker_processes_equal_one_call(monkeypatch):
 
     A, B = icosphere(1.0, 3), icosphere(1.0, 3, (1.3, 0.2, 0))
     V, F = merge(A, B, icosphere(0.7, 3, (0.5, 1.0, 0.3)))
-    whole = M._self_intersecting(*M.as_mesh(V, F))
+    whole = M_checks._self_intersecting(*M_mgeom.as_mesh(V, F))
     assert whole.size > 100
-    monkeypatch.setattr(M, "_SI_CHUNK", 60)  # the workers keep the default: only ours cuts
+    monkeypatch.setattr(M_checks, "_SI_CHUNK", 60)  # the workers keep the default: only ours cuts
     pool = spawn_pool(2)
     try:
-        np.testing.assert_array_equal(M.self_intersecting_faces(V, F, pool=pool), whole)
+        np.testing.assert_array_equal(M_checks.self_intersecting_faces(V, F, pool=pool), whole)
         changed = np.zeros(len(F), dtype=bool)
         changed[len(A[1]):] = True  # the first sphere crosses only changed ones
-        got = M._self_intersecting_in_boxes(V, F, changed=changed, pool=pool)
+        got = M_checks._self_intersecting_in_boxes(V, F, changed=changed, pool=pool)
         np.testing.assert_array_equal(got, whole)
     finally:
         stop(pool)
@@ -1306,7 +1312,7 @@ def test_fans_by_walks_match_the_graph_of_all_corners(seed):
         V, F = np.vstack([V, V + 3.0]), np.vstack([F, G])
     if len(F) == 0:
         return
-    d = M._defects(V, F)
+    d = M_checks._defects(V, F)
     np.testing.assert_array_equal(d.bad_vertices, _fans_by_the_graph_of_all_corners(F, d.eid, d.edges))
 
 
@@ -1315,9 +1321,9 @@ def test_fans_by_walks_match_the_graph_of_all_corners(seed):
 def test_row_norm_is_numpy_norm_bit_for_bit(seed):
     rng = np.random.default_rng(seed)
     x = rng.normal(size=(int(rng.integers(1, 500)), 3)) * rng.lognormal(0, 4, (1, 1))
-    np.testing.assert_array_equal(M._row_norm(x), np.linalg.norm(x, axis=1))
+    np.testing.assert_array_equal(M_mgeom._row_norm(x), np.linalg.norm(x, axis=1))
     y = x[: len(x) // 3 * 3].reshape(-1, 3, 3)
-    np.testing.assert_array_equal(M._row_norm(y), np.linalg.norm(y.reshape(-1, 3), axis=1))
+    np.testing.assert_array_equal(M_mgeom._row_norm(y), np.linalg.norm(y.reshape(-1, 3), axis=1))
 
 
 @settings(max_examples=60, deadline=None)
@@ -1329,7 +1335,7 @@ def test_problem_faces_on_the_moved_star_agree_with_the_whole_mesh(seed, kind, k
     exactly those of the whole-mesh test, with other faces marked moved at random too."""
     import trimesh
 
-    from slicerecon.measure.metrics import problem_faces
+    from slicerecon.mesh.checks import problem_faces
 
     rng = np.random.default_rng(seed)
     ico = trimesh.creation.icosphere(3)
@@ -1365,7 +1371,7 @@ def test_crease_figures_of_a_cylinder_and_of_a_sphere():
     ring bends like the rings next to it, to within 5 %."""
     import trimesh
 
-    from slicerecon.measure.metrics import crease_figures
+    from slicerecon.measure.angles import crease_figures
 
     cyl = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=32)
     d = crease_figures(cyl.vertices, cyl.faces, [-1.0, 1.0])
@@ -1386,7 +1392,7 @@ def test_corner_angles_by_the_law_of_cosines_and_the_slivers_counted():
     rng = np.random.default_rng(3)
     V = rng.normal(size=(60, 3)) * [5.0, 2.0, 1.0]
     F = np.array([rng.choice(60, 3, replace=False) for _ in range(200)])
-    got = M.corner_angles(V, F)
+    got = M_mgeom.corner_angles(V, F)
     a, b, c = (np.linalg.norm(V[F[:, (k + 1) % 3]] - V[F[:, (k + 2) % 3]], axis=1) for k in range(3))
     want = np.degrees(np.column_stack([
         np.arccos(np.clip((b**2 + c**2 - a**2) / (2 * b * c), -1, 1)),
@@ -1398,9 +1404,9 @@ def test_corner_angles_by_the_law_of_cosines_and_the_slivers_counted():
     for h, slivers in ((0.2, 0), (0.05, 1)):
         V = np.array([[0, 0, 0], [2, 0, 0], [1, h, 0], [1, 0.3, 1.5]], float)
         F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]])
-        rep = M.mesh_report(V, F, self_intersections=False)
+        rep = M_rep.mesh_report(V, F, self_intersections=False)
         assert rep["n_sliver_faces"] == slivers
         assert rep["angle_max"] == pytest.approx(np.degrees(np.pi - 2 * np.arctan(h)))
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 1, 0]], float)
-    ang = M.corner_angles(V, [[0, 1, 2], [0, 1, 3]])
+    ang = M_mgeom.corner_angles(V, [[0, 1, 2], [0, 1, 3]])
     assert np.isnan(ang[0]).any() and not np.isnan(ang[1]).any()

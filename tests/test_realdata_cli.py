@@ -5,7 +5,7 @@ import pytest
 
 from slicerecon.cli import main
 from slicerecon.io.meshes import read_mesh
-from slicerecon.measure.metrics import check_mesh
+from slicerecon.mesh.checks import check_mesh
 from slicerecon.io.volume import read_volume
 
 pytestmark = pytest.mark.realdata
@@ -60,7 +60,7 @@ def test_pyradiomics_thick_slices(real_data, tmp_path, case):
 def test_rtstruct_loft_agrees_with_the_mask_loft(real_data, tmp_path, capsys):
     """STS_001: the surface lofted straight from the RTSTRUCT's planar contours and the one
     reconstructed from the same case's mask agree to well under a pixel (0.977 mm)."""
-    from slicerecon.measure.metrics import surface_distance
+    from slicerecon.measure.accuracy import surface_distance
 
     case = real_data / "ibsi_sts001"
     rt, mk = tmp_path / "rt.ply", tmp_path / "mask.ply"

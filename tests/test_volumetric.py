@@ -134,7 +134,7 @@ def test_cancelling_fins_are_removed():
     two opposite faces on the same vertices; the mesh must come out manifold."""
     from skimage.measure import marching_cubes
 
-    from slicerecon.measure.metrics import check_mesh
+    from slicerecon.mesh.checks import check_mesh
 
     m = np.zeros((3, 3, 3), bool)
     for k, j, i in [(0, 1, 2), (1, 0, 1), (1, 0, 2), (1, 1, 1), (1, 2, 2), (2, 0, 1), (2, 0, 2),
@@ -155,7 +155,7 @@ def test_sbi_stays_closed_where_the_blend_is_exactly_zero_on_grid_nodes():
     22 of this seed: 3 boundary edges and a non-manifold vertex)."""
     from scipy import ndimage
 
-    from slicerecon.measure.metrics import check_mesh
+    from slicerecon.mesh.checks import check_mesh
 
     rng = np.random.default_rng(0)
     for trial in range(30):
@@ -171,7 +171,7 @@ def test_mc_smooth_puts_back_the_vertices_where_smoothing_folded_the_surface(see
     and 8 crossing faces); mc-smooth then moves the vertices around the crossing faces
     back to their marching-cubes places, and only those: a valid surface, smoothed
     everywhere else."""
-    from slicerecon.measure.metrics import check_mesh, self_intersecting_faces
+    from slicerecon.mesh.checks import check_mesh, self_intersecting_faces
     from slicerecon.reconstruct import reconstruct
 
     vol = noise_stack(seed)  # as in the loft's robustness sweep (docs/methods.md)

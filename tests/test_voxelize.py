@@ -9,7 +9,7 @@ from scipy import ndimage
 
 from slicerecon.data import synthetic as syn
 from slicerecon.errors import SliceReconError, SpacingError
-from slicerecon.measure.metrics import MeshError
+from slicerecon.errors import MeshError
 from slicerecon.io.volume import Volume
 from slicerecon.data.voxelize import mesh_to_stack, winding_inside
 

@@ -14,7 +14,7 @@ paper's figures 11-13) the methods are 2D morphs on that pair.  A method that fa
 recorded with its one-line error and the others go on.
 
 ``slicerecon measure MESH [--truth MESH] [--json]`` prints the checks and measures of one mesh
-(:func:`slicerecon.measure.metrics.mesh_report`).
+(:func:`slicerecon.measure.report.mesh_report`).
 
 Units: mm, mm^2, mm^3, 1/mm^2, seconds.  All measures are "quality deficiencies": lower is
 better, and the normalised value of a method is its value over the best (lowest) one.
@@ -318,7 +318,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
     """
     from ..contours.slices import stack_contours
     from ..measure.measures import MEASURES
-    from ..measure.metrics import mesh_report
+    from ..measure.report import mesh_report
     from ..morph.morphs import MORPHS
     from ..surface.pairing import pair_stack
     from ..surface.loft import BMORPHS
@@ -419,7 +419,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
                      f"consecutive slices (at most {max_pairs}), stacked-surface height dz = {dz:g} mm")
     if truth is not None:
         notes.append("accuracy against the --truth mesh: mean symmetric surface distance, 95 % "
-                     "Hausdorff, Hausdorff, |volume error| (slicerecon.measure.metrics.surface_distance, "
+                     "Hausdorff, Hausdorff, |volume error| (slicerecon.measure.accuracy.surface_distance, "
                      "4 samples per mm^2 on each surface, both directions)")
     notes.append("normalised: value / best method's value (lower is better); volume and time "
                  "are not normalised")
@@ -618,7 +618,7 @@ def run_measure(args) -> int:
     import json
 
     from ..io.meshes import read_mesh
-    from ..measure.metrics import mesh_report
+    from ..measure.report import mesh_report
 
     try:
         V, F = read_mesh(args.mesh)
@@ -659,7 +659,7 @@ def _measure_text(rep: dict) -> str:
         f"{c['n_unreferenced_vertices']} unreferenced vertex(es)",
     ]
     if rep.get("angle_max") is not None:
-        from ..measure.metrics import SLIVER_DEG
+        from ..mesh.geometry import SLIVER_DEG
 
         lines.append(f"  triangles       corner angles {rep['angle_min']:.1f} to "
                      f"{rep['angle_max']:.1f} deg, {rep['n_sliver_faces']} face(s) with one "

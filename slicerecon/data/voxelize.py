@@ -26,7 +26,9 @@ _CHUNK = 1 << 21
 
 def _closed_mesh(V, F) -> tuple[np.ndarray, np.ndarray]:
     """Validate ``(V, F)`` and require it closed (watertight, consistently oriented)."""
-    from ..measure.metrics import MeshError, as_mesh, check_mesh
+    from ..errors import MeshError
+    from ..mesh.geometry import as_mesh
+    from ..mesh.checks import check_mesh
 
     V, F = as_mesh(V, F)
     c = check_mesh(V, F, self_intersections=False)

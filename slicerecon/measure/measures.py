@@ -693,14 +693,14 @@ def stacked_surface(morph, *, side: str = "P", columns: int = DEFAULT_SURFACE_SA
 
 
 def _surface_measures(morph, side, columns, frames, height, backend) -> dict:
-    from . import metrics
+    from . import geometry
 
     V, F, interior = stacked_surface(morph, side=side, columns=columns, frames=frames, height=height)
-    H = metrics._mean_curvature(V, F, backend)
-    A = metrics.vertex_areas(V, F)
+    H = geometry._mean_curvature(V, F, backend)
+    A = geometry.vertex_areas(V, F)
     ok = interior & (A > 0) & np.isfinite(H)
     H2 = H[ok] ** 2
-    return {"area": metrics.surface_area(V, F, backend=backend),
+    return {"area": geometry.surface_area(V, F, backend=backend),
             "mean_sq_curvature": float(np.dot(A[ok], H2) / A[ok].sum()) if ok.any() else float("nan"),
             "max_sq_curvature": float(H2.max()) if ok.any() else float("nan"),
             "n_skipped": int(np.count_nonzero(interior & ~ok))}
@@ -720,7 +720,7 @@ _MESH_DOC = """
     columns, frames, height
         As for :func:`stacked_surface`.
     backend : {{"igl", "meshlab"}}
-        Which library computes the area and mean curvature (:mod:`slicerecon.measure.metrics`).
+        Which library computes the area and mean curvature (:mod:`slicerecon.measure.geometry`).
 
     Returns
     -------

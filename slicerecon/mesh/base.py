@@ -17,7 +17,7 @@ __all__ = ["Mesh", "as_mesh_arrays", "signed_volume", "flip_faces", "merge_meshe
 
 
 #: The two wordings of the validation messages of :func:`as_mesh_arrays`: ``"vertices, faces"``
-#: (mesh files and scenes) and ``"V, F"`` (the measures of :mod:`slicerecon.measure.metrics`).
+#: (mesh files and scenes) and ``"V, F"`` (the measures of :mod:`slicerecon.measure`).
 _MESSAGES = {
     "vertices, faces": {
         "v_ndim": "{name} vertices must be (n, 3) float; got {shape}",
@@ -48,7 +48,7 @@ def as_mesh_arrays(vertices, faces, *, name: str = "mesh", min_faces: int = 0,
                    float_faces: bool = False, wording: str = "vertices, faces"):
     """Validate a mesh and return it as C-contiguous ``float64`` / ``int64`` arrays.
 
-    The one validation of a ``(V, F)`` pair in slicerecon; :func:`slicerecon.measure.metrics.as_mesh`
+    The one validation of a ``(V, F)`` pair in slicerecon; :func:`slicerecon.mesh.geometry.as_mesh`
     is this function with ``min_faces=1, float_faces=True, wording="V, F"``.
 
     Parameters

@@ -831,8 +831,8 @@ def _fan(poly):
 
 def _largest_angle(pts, tri) -> float:
     """The largest corner angle (degrees) of the 2D triangles ``tri`` of ``pts``
-    (:func:`.metrics.corner_angles`, faces with coincident corners left out)."""
-    from ..measure.metrics import corner_angles
+    (:func:`slicerecon.mesh.geometry.corner_angles`, faces with coincident corners left out)."""
+    from ..mesh.geometry import corner_angles
 
     return float(np.nanmax(corner_angles(np.column_stack([pts, np.zeros(len(pts))]), tri)))
 
@@ -950,7 +950,7 @@ def _inside_even_odd(loops, xs, ys) -> np.ndarray:
 
 def _boundary_loops(F):
     """Directed boundary loops of an oriented mesh with manifold boundary: list of vertex-id arrays."""
-    from ..measure.metrics import _edge_table
+    from ..mesh.checks import _edge_table
 
     F = np.asarray(F)
     m = len(F)
@@ -1247,7 +1247,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         first rather than on the sample spacing first: more faces, and a second chance
         where the coarse pieces meet their neighbours badly.
     repair : bool
-        Check the surface (:func:`slicerecon.measure.metrics.problem_faces`: open, non-manifold,
+        Check the surface (:func:`slicerecon.mesh.checks.problem_faces`: open, non-manifold,
         misoriented, degenerate or self-intersecting faces) and re-make each piece that
         holds a problem another way, then check again, for up to ``max_rounds`` rounds: a
         circular or parabolic b-morph slab is made straight (the linear b-morph of the same
@@ -1300,7 +1300,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
 def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids, repair,
                  max_rounds, relace, pool):
     """:func:`loft_stack`'s rounds of lofting and checking; ``pool`` an executor or None."""
-    from ..measure.metrics import check_mesh, problem_faces
+    from ..mesh.checks import check_mesh, problem_faces
 
     overrides = _Overrides()
     cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
@@ -1424,8 +1424,8 @@ def _warm_worker() -> None:
     import igl.copyleft.cgal  # noqa: F401  (the self-intersection test)
     import skimage.measure  # noqa: F401
 
-    from ..morph import ballmap
-    from ..measure import metrics  # noqa: F401
+    from ..mesh import checks  # noqa: F401
+    from ..morph import ballmap  # noqa: F401
     from ..workers import ignore_interrupts
 
     ignore_interrupts()
@@ -1586,7 +1586,7 @@ def _risky_in_float32(V, F) -> np.ndarray:
     longest edge) is under ``_FLOAT32_RISK_STEPS`` float32 steps, the only faces whose
     verdicts rounding to float32 can change (a face that thin can flip or flatten, and
     then cross or coincide with its neighbours)."""
-    from ..measure.metrics import _cross_rows, _row_norm
+    from ..mesh.geometry import _cross_rows, _row_norm
 
     V = np.asarray(V, dtype=np.float64)
     step = float(np.spacing(np.float32(np.abs(V).max())))

@@ -161,7 +161,7 @@ def _volumetric_fallback(volume, label, *, check):
     interpolation, or the voxels themselves (marching cubes) where that is too small for a
     level set or fails its checks.  With ``check``, the marching cubes surface is checked
     like any other output; one that fails raises :class:`MeshError`."""
-    from ..measure.metrics import check_mesh
+    from ..mesh.checks import check_mesh
 
     try:
         V, F = _sbi(volume, label)

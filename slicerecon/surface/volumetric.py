@@ -230,7 +230,7 @@ def unfold_smoothing(V_raw: np.ndarray, V_smooth: np.ndarray, F: np.ndarray):
     Windowed-sinc smoothing moves each vertex by a filter of its neighbourhood and checks
     nothing; on noisy masks (thin walls, pinched necks) it can push one sheet of the
     surface through another.  The vertices of the faces that cross another face
-    (:func:`slicerecon.measure.metrics.self_intersecting_faces`) and their neighbours within
+    (:func:`slicerecon.mesh.checks.self_intersecting_faces`) and their neighbours within
     ``_UNFOLD_RINGS`` rings go back to their places in ``V_raw`` (same connectivity), the
     ring widened until no face crosses another; the rest of the mesh keeps its smoothing.
     ``V_raw`` itself is the last resort.
@@ -244,7 +244,7 @@ def unfold_smoothing(V_raw: np.ndarray, V_smooth: np.ndarray, F: np.ndarray):
     """
     from scipy import sparse
 
-    from ..measure.metrics import self_intersecting_faces
+    from ..mesh.checks import self_intersecting_faces
 
     bad = self_intersecting_faces(V_smooth, F)
     if bad.size == 0:
