@@ -37,7 +37,7 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
-FROG = ROOT.parent / "shared" / "data_real" / "frogtissue" / "frogtissue.mhd"
+FROG = ROOT.parent / "shared" / "data_real" / "frogtissue" / "frogtissue.mhd"  # beside the checkout
 FROG_LABELS = (2, 3, 6, 15)
 SLICE_SPACINGS = (2.0, 4.0, 8.0)
 FORMATS = (".ply", ".stl", ".obj", ".vtp", ".vtk")
@@ -147,6 +147,8 @@ def main(argv=None) -> int:
         return None if row is None else {k: v for k, v in row.items() if k != "method"}
 
     keys = sorted(set(before) | set(now))
+    if args.no_frog:  # what was not run is not compared
+        keys = [k for k in keys if not k.startswith("frog_")]
     changed = [k for k in keys if surface(before.get(k)) != surface(now.get(k))]
     renamed = [k for k in keys if k not in changed
                and (before.get(k) or {}).get("method") != (now.get(k) or {}).get("method")]
