@@ -6,6 +6,7 @@ repository root (Python puts the script's folder, ``pipelines/``, first on ``sys
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import subprocess
@@ -16,10 +17,14 @@ ROOT = Path(__file__).resolve().parents[1]
 __all__ = ["git_revision", "machine_line"]
 
 
+@functools.cache
 def git_revision() -> str:
     """``git describe --always --dirty`` of the checkout (``-dirty``: uncommitted changes ran).
 
-    ``"unknown"`` if git is missing, fails, or takes over 10 s.
+    Asked once per run, at the first call, and remembered: each benchmark calls it before it
+    writes anything, since its own outputs (tables, figures in ``docs/``) would otherwise
+    mark the tree dirty by the time it writes its header.  ``"unknown"`` if git is missing,
+    fails, or takes over 10 s.
     """
     try:
         out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,

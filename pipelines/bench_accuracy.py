@@ -165,6 +165,18 @@ def beyond_band(V, band) -> float:
     return float(max(0.0, lo - h.min(), h.max() - hi))
 
 
+def made_by_method(info: dict) -> dict:
+    """What made a surface, from its ``Mesh.info``: ``made_by`` (the method whose surface it
+    is: a loft's fallback ``sbi`` or ``mc`` where the loft failed), ``loft_failed`` (why,
+    when it did), and for a loft its ``treatments`` (slabs and caps by treatment)."""
+    out = {"made_by": info["method"]}
+    if "loft_failed" in info:
+        out["loft_failed"] = info["loft_failed"]
+    if "loft" in info:
+        out["treatments"] = dict(info["loft"]["treatments"])
+    return out
+
+
 def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float, band=None):
     """Reconstruct, check and score one (stack, method); returns ``(record, mesh or None)``.
     ``band``: :func:`data_band` of ``vol``, to record how far the mesh leaves it."""
@@ -176,6 +188,7 @@ def run_one(vol, Vt, Ft, method: str, *, seed: int, density: float, band=None):
         rec.update(status="failed", error=_first_line(exc), seconds=time.perf_counter() - t0)
         return rec, None
     rec["seconds"] = time.perf_counter() - t0
+    rec.update(made_by_method(mesh.info))
     V, F = mesh.vertices, mesh.faces
     rec.update(n_vertices=int(len(V)), n_faces=int(len(F)))
     if band is not None:
@@ -283,6 +296,8 @@ def result_table(records: list[dict]) -> list[str]:
             status += f": {r['error']}"
         elif r.get("problems"):
             status += ": " + "; ".join(r["problems"])
+        if r.get("made_by", r["method"]) != r["method"]:
+            status += f" (made by {r['made_by']}: {r.get('loft_failed', 'the loft failed')})"
         lines.append(f"| {r['case']} | {r['dz']:g} | {r['method']} | {status.replace('|', '/')} | "
                      f"{_f(r.get('mean'))} | {_f(r.get('hd95'))} | {_f(r.get('hausdorff'))} | "
                      f"{_f(r.get('volume_error_pct'), '+.2f')} | {_f(r.get('beyond_band'), '.2f')} | "
@@ -401,6 +416,7 @@ def main(argv=None) -> int:
                     help="surface samples per mm^2 for the distances (default 4; 1 with --quick)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the surface sampling")
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
 
     known = all_case_names()
     cases = args.cases or (list(QUICK_CASES) if args.quick else known)

@@ -85,6 +85,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
     V, F, owner = test_mesh(args.faces, args.seed)
     V, F = M_mgeom.as_mesh(V, F)
     print(f"slicerecon {git_revision()}; {machine_line()}; seed {args.seed}; "

@@ -105,6 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=list(LOFTS))
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "crease.md")
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
     truth = json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
     cases = [("exact circles of a sphere, r 20, dz 4 (reference)", "circles", 1),
              ("exact sections of the tilted ellipsoid, dz 4 (reference)", "sections", 1)]

@@ -378,6 +378,7 @@ def main(argv=None) -> int:
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--factor", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
 
     if args.worker:
         res = worker(args.input, args.worker, args.labels, args.factor, args.format)

@@ -71,6 +71,7 @@ def main(argv=None) -> int:
                     help="labels also run alone (--label L), whose pieces the workers share")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "workers.md")
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
     counts = [1, args.workers]
     runs = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -96,6 +96,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs"), help="docs directory (default: docs/)")
     args = ap.parse_args(argv)
+    git_revision()  # the code that runs, before this run writes anything
     docs = Path(args.out)
     img = docs / "img"
     img.mkdir(parents=True, exist_ok=True)

@@ -53,3 +53,43 @@ def test_band_is_half_a_slice_beyond_the_label_slices():
     assert ba.beyond_band(V, (lo, hi, n)) == 0.0
     assert ba.beyond_band(V + [0.0, 0.0, 0.6], (lo, hi, n)) == pytest.approx(0.5)
     assert ba.beyond_band(V - [0.0, 0.0, 0.3], (lo, hi, n)) == pytest.approx(0.2)
+
+
+def test_records_name_the_method_that_made_the_surface():
+    """A loft that fell back is recorded as made by its fallback, with the reason; a loft
+    that lofted, with its treatments."""
+    fell = ba.made_by_method({"method": "sbi", "method_requested": "circular",
+                              "loft_failed": "the lofted surface fails its checks"})
+    assert fell == {"made_by": "sbi", "loft_failed": "the lofted surface fails its checks"}
+    lofted = ba.made_by_method({"method": "circular", "loft": {"treatments": {"b-morph": 8}}})
+    assert lofted == {"made_by": "circular", "treatments": {"b-morph": 8}}
+    row = {"case": "c", "dz": 4.0, "method": "circular", "status": "ok", **fell}
+    assert "(made by sbi: the lofted surface fails its checks)" in ba.result_table([row])[2]
+
+
+def test_revision_is_the_code_that_ran(tmp_path, monkeypatch):
+    """The header's revision is asked before the run writes anything and remembered: the
+    run's own outputs do not mark it dirty (they did: every table said ``-dirty``), while a
+    tree that was dirty when the run started still says so."""
+    import subprocess
+
+    import _bench
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "table.md").write_text("old\n")
+    git("add", "table.md")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    monkeypatch.setattr(_bench, "ROOT", tmp_path)
+    _bench.git_revision.cache_clear()
+    try:
+        clean = _bench.git_revision()
+        assert clean and not clean.endswith("-dirty")
+        (tmp_path / "table.md").write_text("the run's new table\n")  # what a benchmark writes
+        assert _bench.git_revision() == clean
+        _bench.git_revision.cache_clear()  # a new run, started on a dirty tree
+        assert _bench.git_revision() == clean + "-dirty"
+    finally:
+        _bench.git_revision.cache_clear()
