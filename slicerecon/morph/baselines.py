@@ -51,8 +51,8 @@ from .ballmap import Compatibility, Failure, _runs, prepare_pair
 from ..contours.curves import (as_curve, closest_points, cumulative_length, curve_length, normals,
                      point_in_polygon, resample)
 from ..errors import CompatibilityError, CurveError
-from .morphs import (Morph, MorphSpec, SampledPaths, _check_closed, _prepare, _resample_pair,
-                     _sample_count, register)
+from .base import (Morph, MorphSpec, SampledPaths, _check_closed, _prepare, _resample_pair,
+                     _sample_count)
 from .paths import make_path
 from ..tolerances import (ABS_ZERO, CP_JUMP_RATIO, HP_MIN_LINK, MONOTONE_REL, OVERLAP_REL)
 
@@ -161,7 +161,7 @@ def _inputs(P, Q, closed, samples, names, *, equal):
     """Validated, resampled, commonly oriented curves.
 
     ``equal``: the same number of uniform arc-length samples on both curves (LI, CI, LB);
-    otherwise a common spacing (CP, HP), as for the b-morphs (:func:`morphs._resample_pair`).
+    otherwise a common spacing (CP, HP), as for the b-morphs (:func:`slicerecon.morph.base._resample_pair`).
     """
     P, Q, closed = _prepare(P, Q, closed, False, names)
     _check_closed(P, Q, closed, names)
@@ -1050,7 +1050,8 @@ def heat_propagation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Mo
 # --------------------------------------------------------------------------------------------
 # registry
 
-for _name, _fn, _desc in (
+#: The baselines of section 2, in the order the paper gives them.
+BASELINES = [MorphSpec(_name, _fn, "baseline", _desc) for _name, _fn, _desc in (
         ("li", linear_interpolation,
          "Linear Interpolation: uniform arc-length pairs, best cyclic start, straight paths (section 2)"),
         ("cp", closest_projection,
@@ -1061,5 +1062,4 @@ for _name, _fn, _desc in (
         ("lb", laplace_blending,
          "Laplace Blending: neighbour-relative coordinates blended, least-squares curve (section 2)"),
         ("hp", heat_propagation,
-         "Heat Propagation: gradient of steady heat in the gap, level sets as frames (section 2)")):
-    register(MorphSpec(_name, _fn, "baseline", _desc))
+         "Heat Propagation: gradient of steady heat in the gap, level sets as frames (section 2)"))]
