@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from slicerecon._moved import MOVED
+
 PACKAGE = Path(__file__).resolve().parents[1] / "slicerecon"
 
 #: The stages in the order data flows through them (docs/layout.md); a module may import
@@ -155,3 +157,46 @@ def test_every_module_imports(module):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         importlib.import_module(module)
+
+
+def test_public_names_load_on_first_use():
+    import slicerecon
+    from slicerecon.contours.slices import stack_contours
+    from slicerecon.mesh.checks import check_mesh
+
+    assert slicerecon.stack_contours is stack_contours
+    assert slicerecon.check_mesh is check_mesh
+    for name in slicerecon._LAZY:
+        assert getattr(slicerecon, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        slicerecon.nothing  # noqa: B018
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_old_flat_paths_import_with_a_deprecation_warning(old):
+    """A script written for the flat layout still runs, and is told where things went."""
+    import sys
+
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match="has moved to"):
+        stand_in = importlib.import_module(old)
+    homes = [importlib.import_module(h) for h in MOVED[old]]
+    names = [n for h in homes for n in getattr(h, "__all__", ())]
+    assert names, f"{old}'s new homes list no public names"
+    for n in names:
+        assert getattr(stand_in, n) is next(getattr(h, n) for h in homes if hasattr(h, n))
+    with pytest.raises(AttributeError, match="moved to"):
+        stand_in.no_such_name  # noqa: B018
+    sys.modules.pop(old, None)
+
+
+def test_an_old_path_gives_the_new_objects():
+    import warnings
+
+    from slicerecon.mesh.checks import check_mesh
+    from slicerecon.measure.accuracy import surface_distance
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from slicerecon.metrics import check_mesh as old_check, surface_distance as old_sd
+    assert old_check is check_mesh and old_sd is surface_distance
