@@ -50,7 +50,8 @@ except ModuleNotFoundError:  # run from a checkout without installing
 
 from slicerecon.contours.slices import Contour, StackContours, stack_contours  # noqa: E402
 from slicerecon.contours.curves import signed_area  # noqa: E402
-from slicerecon.surface.loft import _sample_spacing, loft_stack  # noqa: E402
+from slicerecon.surface.loft import loft_stack  # noqa: E402
+from slicerecon.surface.loft.sampling import _sample_spacing  # noqa: E402
 from slicerecon.mesh.checks import check_mesh
 from slicerecon.measure.angles import crease_figures  # noqa: E402
 from slicerecon.io.volume import read_volume  # noqa: E402

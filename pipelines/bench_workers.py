@@ -90,7 +90,7 @@ def main(argv=None) -> int:
              f"{datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M')} UTC. {machine_line()}; "
              "times are one run each on a shared machine, the ratios within a row are the "
              "figures to read.", "",
-             f"Input: `frogtissue.mhd` (500 x 470 x 136 voxels, 25 labels: the 15 organs and "
+             "Input: `frogtissue.mhd` (500 x 470 x 136 voxels, 25 labels: the 15 organs and "
              "the stray labels of a few voxels), `slicerecon frogtissue.mhd --all-labels -q "
              "--method M --workers W -o frog.ply`, end to end (start, read, every label, write "
              "one PLY per label). Peak memory: the largest resident set of any one process of "

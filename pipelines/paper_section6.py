@@ -34,7 +34,8 @@ sys.path.insert(0, str(ROOT))
 from _bench import git_revision  # noqa: E402  (pipelines/ is on sys.path: see _bench.py)
 
 from slicerecon.data import synthetic  # noqa: E402
-from slicerecon.cli.compare import _jsonable, compare_pair  # noqa: E402
+from slicerecon.cli.compare import compare_pair  # noqa: E402
+from slicerecon.cli.report import jsonable  # noqa: E402
 from slicerecon.measure.measures import (DEFAULT_SAMPLES, DEFAULT_STEPS, DEFAULT_SURFACE_FRAMES,  # noqa: E402
                                  DEFAULT_SURFACE_SAMPLES, MEASURES)
 from slicerecon.morph.morphs import MORPHS  # noqa: E402
@@ -192,7 +193,7 @@ def main(argv=None) -> int:
               "treat differences below about 20 % as noise.",
               ""]
     (docs / "paper_section6.md").write_text("\n".join(lines))
-    (docs / "paper_section6.json").write_text(json.dumps(_jsonable(
+    (docs / "paper_section6.json").write_text(json.dumps(jsonable(
         {"revision": revision, "made": started, "methods": methods, "cases": results}), indent=1) + "\n")
     print(f"wrote {docs / 'paper_section6.md'}")
     return 0

@@ -31,15 +31,18 @@ from pathlib import Path
 from .surface.methods import loft_options  # noqa: F401  (the CLI's options too)
 from .errors import InputFileError, SliceReconError
 from .errors import one_line as _one_line
-from .io.dicom import one_plane_left_out
+from .io.rtstruct import one_plane_left_out
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
-           "is_rtstruct", "probe_file", "run_task", "plan_tasks", "run_batch", "write_summary",
-           "loft_options"]
+           "is_rtstruct", "probe_file", "run_task", "made_by", "plan_tasks", "run_batch",
+           "write_summary", "loft_options"]
 
-#: Columns of ``summary.csv``, in order.
-SUMMARY_FIELDS = ("file", "label", "name", "status", "seconds", "vertices", "faces",
-                  "volume", "output", "error")
+#: Columns of ``summary.csv``, in order.  ``method`` is the method that made the surface
+#: (``mesh.info["method"]``); where a loft could not loft the label and a volumetric method
+#: made it, ``method_requested`` is the loft asked for and ``loft_failed`` why.  A skipped
+#: row (an output made by an earlier run) leaves them empty.
+SUMMARY_FIELDS = ("file", "label", "name", "status", "method", "method_requested", "seconds",
+                  "vertices", "faces", "volume", "output", "loft_failed", "error")
 
 #: Seconds to wait for a scheduler given by address before giving up.
 SCHEDULER_TIMEOUT = 10.0
@@ -162,8 +165,8 @@ def output_path(out_dir, file, label: int, name: str | None, fmt: str) -> Path:
 
 
 def is_rtstruct(file) -> bool:
-    """Whether ``file`` is a DICOM RTSTRUCT (:func:`slicerecon.io.dicom.is_rtstruct`)."""
-    from .io.dicom import is_rtstruct as _is_rtstruct
+    """Whether ``file`` is a DICOM RTSTRUCT (:func:`slicerecon.io.rtstruct.is_rtstruct`)."""
+    from .io.rtstruct import is_rtstruct as _is_rtstruct
 
     return _is_rtstruct(file)
 
@@ -180,7 +183,7 @@ def probe_file(file: str, spacing=None) -> dict:
     to an RTSTRUCT, whose contours are in patient mm.
     """
     try:
-        from .io.dicom import rtstruct_of
+        from .io.rtstruct import rtstruct_of
 
         rt = rtstruct_of(file)
         if rt is not None:
@@ -213,37 +216,53 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
     t0 = time.perf_counter()
     row = {"file": str(file), "label": int(label), "output": str(output)}
     try:
-        from .io.meshes import write_mesh
+        from .io.meshes import read_mesh, write_mesh
+        from .mesh.base import signed_volume
 
-        from .io.dicom import rtstruct_of
-
-        rt = rtstruct_of(file)  # the file read once: what it is and what it holds
-        if rt is not None:
-            from .surface.methods import loft_roi
-            from .io.dicom import select_roi
-
-            roi = select_roi(rt, int(label))
-            opts = {k: v for k, v in options.items() if k != "progress"}
-            mesh = loft_roi(roi, method=method, **opts)
-        else:
-            from .reconstruct import reconstruct
-            from .io.volume import read_volume
-
-            vol = read_volume(file, spacing=spacing)
-            mesh = reconstruct(vol, label=int(label), method=method, **options)
+        mesh = _make_mesh(file, int(label), method, options, spacing)
         write_mesh(mesh.vertices, mesh.faces, output)
         # the volume of the file as written (PLY and STL hold float32), as a rerun that
         # skips the task reads it back: the two summaries agree to the last decimal
-        from .mesh.base import signed_volume
-        from .io.meshes import read_mesh
-
         row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,
                    volume=signed_volume(*read_mesh(output)),
-                   name=mesh.info.get("label_name", ""), error="")
+                   name=mesh.info.get("label_name", ""), error="", **made_by(mesh.info))
     except Exception as exc:  # recorded in the summary; the other tasks go on
         row.update(status="failed", error=_one_line(exc))
     row["seconds"] = time.perf_counter() - t0
     return row
+
+
+def _make_mesh(file: str, label: int, method: str, options: dict, spacing):
+    """The surface of one label of an image, or of the ROI numbered ``label`` of an
+    RTSTRUCT (the file read once: what it is and what it holds)."""
+    from .io.rtstruct import rtstruct_of
+
+    rt = rtstruct_of(file)
+    if rt is not None:
+        from .io.rtstruct import select_roi
+        from .surface.methods import loft_roi
+
+        opts = {k: v for k, v in options.items() if k != "progress"}
+        return loft_roi(select_roi(rt, label), method=method, **opts)
+    from .io.volume import read_volume
+    from .reconstruct import reconstruct
+
+    return reconstruct(read_volume(file, spacing=spacing), label=label, method=method,
+                       **options)
+
+
+def made_by(info: dict) -> dict:
+    """A summary row's ``method``, ``method_requested`` and ``loft_failed`` from a mesh's
+    ``info``: the method that made the surface and, where a loft fell back to another, the
+    loft asked for and why (else empty).
+
+    >>> made_by({"method": "sbi", "method_requested": "circular", "loft_failed": "no contour"})
+    {'method': 'sbi', 'method_requested': 'circular', 'loft_failed': 'no contour'}
+    >>> made_by({"method": "circular"})
+    {'method': 'circular', 'method_requested': '', 'loft_failed': ''}
+    """
+    return {"method": info["method"], "method_requested": info.get("method_requested", ""),
+            "loft_failed": info.get("loft_failed", "")}
 
 
 # ---------------------------------------------------------------- the client side
@@ -254,15 +273,11 @@ def write_summary(rows, path) -> Path:
 
     Rows are sorted by file and label; seconds and volume are written with 3 decimals.
     """
-    def key(r):
-        lab = r.get("label")
-        return (str(r.get("file", "")), -1 if lab in (None, "") else int(lab))
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS, extrasaction="ignore",
                        lineterminator="\n")
     w.writeheader()
-    for r in sorted(rows, key=key):
+    for r in sorted(rows, key=_row_key):
         out = {k: r.get(k, "") for k in SUMMARY_FIELDS}
         for k in ("seconds", "volume"):
             if out[k] not in ("", None):
@@ -274,6 +289,12 @@ def write_summary(rows, path) -> Path:
     with atomic_path(p) as tmp:
         tmp.write_text(buf.getvalue(), encoding="utf-8")
     return p
+
+
+def _row_key(row: dict):
+    """Rows in order of file, then label (a row of a whole file first)."""
+    lab = row.get("label")
+    return (str(row.get("file", "")), -1 if lab in (None, "") else int(lab))
 
 
 def _skipped_row(task: Task) -> dict:
@@ -470,6 +491,35 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     RTSTRUCT ``--roi N``) with the same method and options: each task runs the same code
     on one label, and the writers put nothing that varies (no time stamp) in the files.
     """
+    method, ext = _check_method_and_format(method, fmt)
+    opts = loft_options(method) if options is None else dict(options)
+    files = _unique_stems(expand_inputs(inputs))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cluster = _Cluster(client=client, scheduler=scheduler, workers=workers)
+    rows: list[dict] = []
+    pending: dict = {}  # future -> Task, emptied as the tasks finish
+    try:
+        probes = _probe_files(cluster.client, files, spacing)
+        tasks, rows = plan_tasks(files, probes, out, labels=labels, fmt=ext.lstrip("."))
+        for t in _not_done(tasks, rows):
+            pending[cluster.client.submit(run_task, t.file, t.label, t.output, method, opts,
+                                          spacing, pure=False)] = t
+        _gather(pending, rows, progress=progress)
+    except KeyboardInterrupt:
+        # what finished is on disk and in the summary; a rerun makes the rest
+        _cancel(cluster.client, pending, rows)
+        write_summary(rows, out / "summary.csv")
+        raise
+    finally:
+        cluster.close()
+    write_summary(rows, out / "summary.csv")
+    return sorted(rows, key=_row_key)
+
+
+def _check_method_and_format(method, fmt):
+    """``(method, ".ext")``: the method (default :data:`~slicerecon.reconstruct.DEFAULT_METHOD`)
+    and the mesh format as an extension, both checked."""
     from .io.meshes import MESH_FORMATS
     from .reconstruct import DEFAULT_METHOD, check_method
 
@@ -479,67 +529,72 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     if ext not in MESH_FORMATS:
         raise SliceReconError(f"--format must be one of "
                               f"{', '.join(e.lstrip('.') for e in MESH_FORMATS)}; got {fmt!r}")
-    opts = loft_options(method) if options is None else dict(options)
-    files = expand_inputs(inputs)
+    return method, ext
+
+
+def _unique_stems(files) -> list[Path]:
+    """``files``, checked that no two share a stem (their outputs would collide)."""
     stems: dict[str, Path] = {}
     for f in files:
         other = stems.setdefault(_stem(f), f)
         if other is not f:
             raise InputFileError(f"{other} and {f} have the same stem {_stem(f)!r}; their "
                                  "outputs would collide (batch them separately)")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    return files
 
+
+def _probe_files(client, files, spacing) -> list:
+    """:func:`probe_file` of each file, on the cluster: its result, or the error its task
+    raised."""
+    probes = []
+    for fut in client.map(probe_file, [str(f) for f in files], spacing=spacing, pure=False):
+        try:
+            probes.append(fut.result())
+        except Exception as exc:
+            probes.append(exc)
+    return probes
+
+
+def _not_done(tasks, rows: list) -> list:
+    """The tasks whose output is not there yet; for each of the others a ``skipped`` row is
+    added to ``rows`` (an output that is not a readable mesh is made again)."""
+    todo = []
+    for t in tasks:
+        if os.path.exists(t.output):
+            try:
+                rows.append(_skipped_row(t))
+                continue
+            except SliceReconError:
+                pass  # not a readable mesh after all: make it again
+        todo.append(t)
+    return todo
+
+
+def _gather(pending: dict, rows: list, *, progress: bool) -> None:
+    """Add the row of each submitted task (``pending``: future -> Task) to ``rows`` as it
+    finishes, popping it from ``pending``, with a progress bar; a task that could not run
+    is a failed row."""
     from distributed import as_completed
     from tqdm import tqdm
 
-    cluster = _Cluster(client=client, scheduler=scheduler, workers=workers)
-    rows: list[dict] = []
-    pending: dict = {}
-    try:
-        c = cluster.client
-        pf = c.map(probe_file, [str(f) for f in files], spacing=spacing, pure=False)
-        probes = []
-        for fut in pf:
+    with tqdm(total=len(pending), desc="tasks", unit="task", disable=not progress) as bar:
+        for fut in as_completed(list(pending)):
+            t = pending.pop(fut)
             try:
-                probes.append(fut.result())
-            except Exception as exc:
-                probes.append(exc)
-        tasks, rows = plan_tasks(files, probes, out, labels=labels, fmt=ext.lstrip("."))
-        todo = []
-        for t in tasks:
-            if os.path.exists(t.output):
-                try:
-                    rows.append(_skipped_row(t))
-                    continue
-                except SliceReconError:
-                    pass  # not a readable mesh after all: make it again
-            todo.append(t)
-        pending = {c.submit(run_task, t.file, t.label, t.output, method, opts, spacing,
-                            pure=False): t for t in todo}
-        with tqdm(total=len(pending), desc="tasks", unit="task", disable=not progress) as bar:
-            for fut in as_completed(list(pending)):
-                t = pending.pop(fut)
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the worker died, or the task could not run
-                    row = {"file": t.file, "label": t.label, "status": "failed",
-                           "output": t.output, "error": _one_line(exc)}
-                row["name"] = row.get("name") or t.name or ""
-                rows.append(row)
-                bar.update(1)
-    except KeyboardInterrupt:
-        # what finished is on disk and in the summary; a rerun makes the rest
-        if pending:
-            cluster.client.cancel(list(pending))
-        for t in pending.values():
-            rows.append({"file": t.file, "label": t.label, "name": t.name or "",
-                         "status": "failed", "output": t.output,
-                         "error": "interrupted before it finished (rerun to resume)"})
-        write_summary(rows, out / "summary.csv")
-        raise
-    finally:
-        cluster.close()
-    write_summary(rows, out / "summary.csv")
-    return sorted(rows, key=lambda r: (str(r["file"]),
-                                       -1 if r.get("label") in (None, "") else int(r["label"])))
+                row = fut.result()
+            except Exception as exc:  # the worker died, or the task could not run
+                row = {"file": t.file, "label": t.label, "status": "failed",
+                       "output": t.output, "error": _one_line(exc)}
+            row["name"] = row.get("name") or t.name or ""
+            rows.append(row)
+            bar.update(1)
+
+
+def _cancel(client, pending: dict, rows: list) -> None:
+    """Cancel the tasks still pending, each a failed row in ``rows``."""
+    if pending:
+        client.cancel(list(pending))
+    for t in pending.values():
+        rows.append({"file": t.file, "label": t.label, "name": t.name or "",
+                     "status": "failed", "output": t.output,
+                     "error": "interrupted before it finished (rerun to resume)"})

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon.cli import app as cli
+from slicerecon.cli import common, main as cli_main
+from slicerecon.cli import reconstruct as cli_reconstruct
 from slicerecon.batch import (SUMMARY_FIELDS, expand_inputs, output_path, parse_labels,
                               plan_tasks, probe_file, run_batch, run_task)
 from slicerecon.errors import InputFileError, SliceReconError
@@ -64,12 +65,11 @@ def by_key(rows):
 
 
 @pytest.fixture
-def main(monkeypatch, capsys):
-    """The CLI with ``batch`` wired in, as the lead's ``_OPTIONAL_SUBCOMMANDS`` will do."""
-    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "batch", "cli.batch")
+def main(capsys):
+    """The command line's ``main`` on ARGS: (code, stdout, stderr)."""
 
     def call(*args):
-        code = cli.main([str(a) for a in args])
+        code = cli_main([str(a) for a in args])
         out, err = capsys.readouterr()
         return code, out, err
     return call
@@ -238,28 +238,61 @@ def test_batch_and_main_command_share_the_loft_options():
     from slicerecon.cli import batch as batch_cli
     from slicerecon.surface import methods
 
-    assert batch.loft_options is cli.loft_options is methods.loft_options
+    assert batch.loft_options is common.loft_options is methods.loft_options
     words = ["--frames", "5", "--cap", "flat", "--no-smooth", "--method", "linear"]
     sub = argparse.ArgumentParser().add_subparsers(dest="command")
     batch_cli.add_parser(sub)
     b = sub.choices["batch"].parse_args(["--spacing", "3", "1", "1", "in/*.nii", "--out", "o",
                                          *words])
-    m = cli._reconstruct_parser().parse_args(["x.nii", "-o", "x.ply", "--spacing", "3", "1",
+    m = cli_reconstruct.parser().parse_args(["x.nii", "-o", "x.ply", "--spacing", "3", "1",
                                               "1", *words])
     assert b.inputs == ["in/*.nii"]
-    assert cli.stack_options(b) == cli.stack_options(m, source="x.nii") == (
+    assert common.stack_options(b) == common.stack_options(m, source="x.nii") == (
         (3.0, 1.0, 1.0), {"frames": 5, "cap": "flat", "smooth": False, "progress": False})
     # --smooth is the default, said out loud; the last of the pair wins
     for tail, smooth in (([], True), (["--smooth"], True), (["--no-smooth", "--smooth"], True),
                          (["--smooth", "--no-smooth"], False)):
-        m = cli._reconstruct_parser().parse_args(["x.nii", "-o", "x.ply", *tail])
-        assert cli.stack_options(m)[1]["smooth"] is smooth
+        m = cli_reconstruct.parser().parse_args(["x.nii", "-o", "x.ply", *tail])
+        assert common.stack_options(m)[1]["smooth"] is smooth
     m.method = b.method = "mc"
-    assert cli.stack_options(b)[1] == cli.stack_options(m)[1] == {}
+    assert common.stack_options(b)[1] == common.stack_options(m)[1] == {}
     with pytest.raises(SliceReconError, match="--frames must be at least 2; got 1"):
-        cli.loft_options("mc", frames=1)
+        common.loft_options("mc", frames=1)
     with pytest.raises(SliceReconError, match="x.nii: --spacing takes three numbers"):
-        cli.parse_spacing(["a"], "x.nii")
+        common.parse_spacing(["a"], "x.nii")
+
+
+def test_a_loft_that_falls_back_is_named_in_the_summary(tmp_path, cluster, main):
+    """summary.csv names the method that made each surface (info["method"]): where the loft
+    asked for could not loft a label (one-pixel specks, tests/test_loft_robust.py), sbi or
+    mc, with the loft asked for and why; a line printed says it too."""
+    lc, _ = cluster
+    d = tmp_path / "in"
+    d.mkdir()
+    specks = np.zeros((4, 20, 20), np.uint8)
+    specks[1, 5, 5] = specks[2, 12, 7] = 1
+    write_stack(d / "specks.nii.gz", specks, (3.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+    labels, geo = make_stack(sphere(radius=7.0), spacing=(2.0, 1.0, 1.0))
+    write_stack(d / "ball.nrrd", labels, geo.spacing, geo.origin)
+    out = tmp_path / "out"
+    code, stdout, err = main("batch", str(d / "*"), "--out", out, "--method", "linear",
+                             "--scheduler", lc.scheduler_address)
+    assert code == 0, err
+    rows = by_key(read_summary(out))
+    sp, ball = rows[("specks.nii.gz", "1")], rows[("ball.nrrd", "1")]
+    assert sp["status"] == "ok" and sp["method"] in ("sbi", "mc")
+    assert sp["method_requested"] == "linear"
+    assert sp["loft_failed"].startswith("no contour to loft")
+    assert (ball["method"], ball["method_requested"], ball["loft_failed"]) == ("linear", "", "")
+    assert f"  {d / 'specks.nii.gz'} label 1: made by {sp['method']}, not linear: no contour " \
+        "to loft" in stdout
+    assert stdout.count("made by") == 1
+    # the task itself, in this process: the row names both, and the warning says it
+    from slicerecon.reconstruct import LoftFallbackWarning
+
+    with pytest.warns(LoftFallbackWarning, match=f"reconstructed by {sp['method']} instead"):
+        row = run_task(str(d / "specks.nii.gz"), 1, str(tmp_path / "s.ply"), "circular", {})
+    assert (row["method"], row["method_requested"]) == (sp["method"], "circular")
 
 
 def test_glob_matching_nothing_is_one_line_exit_2(tmp_path, main):
@@ -399,8 +432,8 @@ def test_rtstruct_probe_and_task_errors_in_process(real_data, tmp_path):
     assert row["status"] == "failed" and row["error"].startswith("rtstruct.dcm: no ROI number 7")
     assert not (tmp_path / "x.ply").exists()
     # --roi of the main command: a name (any case), else digits as the ROI Number
-    from slicerecon.cli.app import pick_roi
-    from slicerecon.io.dicom import read_rtstruct
+    from slicerecon.cli.reconstruct import pick_roi
+    from slicerecon.io.rtstruct import read_rtstruct
     from slicerecon.errors import LabelError
 
     rs = read_rtstruct(rt)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from slicerecon.cli.app import label_output_path, main
+from slicerecon.cli import main
 from slicerecon.mesh.base import signed_volume
-from slicerecon.io.meshes import read_mesh
+from slicerecon.io.meshes import label_output_path, read_mesh
 
 
 def ball(shape=(9, 24, 24), r=8.0, spacing=(3.0, 1.0, 1.0), centre=(12, 12, 12)):
@@ -109,11 +109,11 @@ def test_workers_give_the_same_files(tmp_path, capsys):
 def test_workers_with_one_label_share_its_pieces(tmp_path, npy, capsys, monkeypatch):
     """With one label, --workers goes to the loft, whose pieces the workers make (the
     threshold lowered so that this small ball uses them): the same file."""
-    import slicerecon.surface.loft as loft
+    from slicerecon.surface.loft import pool, rounds
 
-    monkeypatch.setattr(loft, "_POOL_MIN_VERTICES", 0)
-    calls, prefetch = [], loft._prefetch
-    monkeypatch.setattr(loft, "_prefetch", lambda *a, **k: calls.append(1) or prefetch(*a, **k))
+    monkeypatch.setattr(pool, "_POOL_MIN_VERTICES", 0)
+    calls, prefetch = [], rounds._prefetch  # the rounds start the prefetch
+    monkeypatch.setattr(rounds, "_prefetch", lambda *a, **k: calls.append(1) or prefetch(*a, **k))
     for n in (1, 2):
         code, _, err = run(capsys, npy, "-o", tmp_path / f"w{n}.ply", "--spacing", 3, 1, 1,
                            "--workers", n, "-q")
@@ -123,7 +123,8 @@ def test_workers_with_one_label_share_its_pieces(tmp_path, npy, capsys, monkeypa
 
 
 def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
-    from slicerecon.cli.app import _reconstruct_label, run_in_workers
+    from slicerecon.cli.common import run_in_workers
+    from slicerecon.cli.reconstruct import _reconstruct_label
     from slicerecon.errors import LabelError
     from slicerecon.io.volume import read_volume
 
@@ -134,6 +135,75 @@ def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
     volume = read_volume(npy, spacing=(3.0, 1.0, 1.0))
     with pytest.raises(LabelError, match="7"):
         run_in_workers(_reconstruct_label, [1, 7], workers=2, shared=(volume, "mc", {}))
+
+
+def specks():
+    """Two one-pixel specks on two slices: no contour to loft, so the loft falls back to a
+    volumetric method (tests/test_loft_robust.py)."""
+    labels = np.zeros((4, 20, 20), np.uint8)
+    labels[1, 5, 5] = labels[2, 12, 7] = 1
+    return labels
+
+
+def test_a_loft_that_falls_back_is_named_by_the_method_that_made_it(tmp_path, capsys):
+    """The line of each file names the method that made the surface (info["method"]),
+    and the loft asked for and why, not the --method given."""
+    src = tmp_path / "specks.npy"
+    np.save(src, specks())
+    out = tmp_path / "s.ply"
+    code, stdout, err = run(capsys, src, "-o", out, "--spacing", 3, 1, 1, "--method", "linear")
+    assert code == 0, err
+    first, second = stdout.splitlines()
+    made = first.split(", ")[-1].split(" in ")[0]
+    assert made in ("sbi", "mc") and "linear" not in first.split(": ", 1)[1]
+    assert second == f"  made by {made}, not linear: no contour to loft (every loop is below " \
+                     "the speck size of slice_contours)"
+    assert "groups:" not in stdout
+    # the warning says it too, in one line
+    assert err.startswith("slicerecon: warning: specks.npy: label 1: no contour to loft")
+    assert f"reconstructed by {made} instead" in err and err.count("\n") == 1
+    assert signed_volume(*read_mesh(out)) > 0
+
+
+def test_label_lines_name_the_method_that_made_each_surface():
+    from slicerecon.cli.reconstruct import label_lines
+    from slicerecon.mesh.base import Mesh
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    lofted = Mesh(V, F, {"method": "circular", "label": 2, "seconds": 0.5,
+                         "loft_line": "2 b-morph, 2 smooth cap", "not_b_compatible": [[0, 1]]})
+    assert label_lines(lofted, "o.ply") == [
+        "o.ply: label 2, 4 vertices, 4 faces, volume 0.2 mm^3, circular in 0.50 s",
+        "  groups: 2 b-morph, 2 smooth cap; 1 1-1 pair(s) not b-compatible"]
+    fell = Mesh(V, F, {"method": "mc", "method_requested": "li", "loft_failed": "why",
+                       "label": 2, "label_name": "x", "seconds": 0.5,
+                       "loft_line": "mc for the whole label (why)", "not_b_compatible": []})
+    assert label_lines(fell, "o.ply") == [
+        "o.ply: label 2 (x), 4 vertices, 4 faces, volume 0.2 mm^3, mc in 0.50 s",
+        "  made by mc, not li: why"]
+    assert label_lines(Mesh(V, F, {"method": "mc", "label": 2, "seconds": 0.5}), "o.ply") == [
+        "o.ply: label 2, 4 vertices, 4 faces, volume 0.2 mm^3, mc in 0.50 s"]
+
+
+def test_every_subcommand_is_registered_and_runs_in_process_and_as_a_subprocess():
+    """The registry is the whole list (no optional commands): each one's --help, through
+    main and through ``python -m slicerecon``, prints its own usage."""
+    from slicerecon.cli.app import SUBCOMMANDS
+
+    assert sorted(SUBCOMMANDS) == ["batch", "compare", "info", "measure", "methods", "morph",
+                                   "view"]
+    for name in SUBCOMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+    r = subprocess.run([sys.executable, "-m", "slicerecon", "measure", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("usage: slicerecon measure")
+    r = subprocess.run([sys.executable, "-m", "slicerecon", "info"], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert r.stderr.startswith("slicerecon: error: ") and "slicerecon info --help" in r.stderr
 
 
 def test_label_choice(tmp_path, capsys):

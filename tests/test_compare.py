@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from slicerecon.cli import compare as C
+from slicerecon.cli import measure as measure_cli
 from slicerecon.measure.measures import MEASURES
 from slicerecon.morph.morphs import MORPHS, MorphSpec
 
@@ -15,8 +16,8 @@ from slicerecon.morph.morphs import MORPHS, MorphSpec
 def _parser():
     p = argparse.ArgumentParser(prog="slicerecon")
     sub = p.add_subparsers(dest="command", required=True)
-    C.add_compare_parser(sub)
-    C.add_measure_parser(sub)
+    C.add_parser(sub)
+    measure_cli.add_parser(sub)
     return p
 
 
@@ -199,6 +200,37 @@ def test_compare_stack_meshes_checks_accuracy_and_slice_pair_measures(sphere_sta
     assert "accuracy against the --truth mesh" in (out / "report.md").read_text()
 
 
+def test_a_loft_that_falls_back_is_named_in_the_reports(tmp_path, capsys):
+    """report.json and report.md name the method that made each surface (info["method"]):
+    where the loft asked for could not loft the label (one-pixel specks,
+    tests/test_loft_robust.py), sbi or mc, with the loft asked for and why."""
+    from slicerecon.data.synthetic import write_stack
+
+    specks = np.zeros((4, 20, 20), np.uint8)
+    specks[1, 5, 5] = specks[2, 12, 7] = 1
+    src = write_stack(tmp_path / "specks.nii.gz", specks, (3.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+    out = tmp_path / "r"
+    with pytest.warns(UserWarning, match="reconstructed by"):
+        assert run(["compare", src, "--methods", "circular,mc", "--out", out,
+                    "--no-figures"]) == 0
+    recs = {r["method"]: r for r in json.loads((out / "report.json").read_text())["records"]}
+    cir, mc = recs["circular"], recs["mc"]
+    made = cir["made_by"]
+    assert made in ("sbi", "mc") and cir["method_requested"] == "circular"
+    assert cir["loft_failed"].startswith("no contour to loft")
+    assert cir["compatibility"].startswith(f"made by {made}, not circular: no contour to loft")
+    assert mc["made_by"] == "mc" and "method_requested" not in mc and "loft_failed" not in mc
+    # the loft's surface was measured; its morph measures have no slice pair to run on
+    assert cir["ok"] and cir["mesh_ok"] and "no 1-1 contour pair" in cir["error"]
+    md = (out / "report.md").read_text()
+    assert f"| circular (made by {made}) |" in md and "| mc |" in md
+    assert f"- **circular**: made by {made}, not circular: no contour to loft" in md
+    printed = capsys.readouterr().out
+    assert "circular: failed: no 1-1 contour pair" in printed
+    assert f"(made by {made}, not circular: no contour to loft" in printed
+    assert "mc: ok\n" in printed
+
+
 # ---------------------------------------------------------------- measure
 
 def test_measure_prints_checks_and_measures(tmp_path, capsys):
@@ -232,11 +264,9 @@ def test_measure_bad_file_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_wired_into_the_main_cli(tmp_path):
-    from slicerecon.cli import app as cli
+    from slicerecon.cli import main
 
-    if "compare" not in cli._subcommands():
-        pytest.skip("compare is not wired into slicerecon.cli yet")
-    assert cli.main(["compare", "--pair", "offset_circles", "--methods", "linear",
+    assert main(["compare", "--pair", "offset_circles", "--methods", "linear",
                      "--out", tmp_path / "r", "--no-figures", "-q"]) == 0
     assert (tmp_path / "r" / "report.json").is_file()
-    assert cli.main(["compare", "--pair", "nope", "--out", tmp_path / "r"]) == 2
+    assert main(["compare", "--pair", "nope", "--out", tmp_path / "r"]) == 2

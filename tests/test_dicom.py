@@ -17,16 +17,9 @@ from hypothesis import strategies as st
 from slicerecon.contours.slices import _nesting, contours_from_loops, slice_contours
 from slicerecon.contours.curves import curve_length, point_in_polygon, signed_area
 from slicerecon.contours.slices import roi_contours
-from slicerecon.io.dicom import (
-    DicomWarning,
-    default_sample_spacing,
-    dicom_modality,
-    is_dicom_file,
-    read_dicom_seg,
-    read_dicom_volume,
-    read_rtstruct,
-    select_roi,
-)
+from slicerecon.io.dicom import DicomWarning, dicom_modality, is_dicom_file
+from slicerecon.io.rtstruct import default_sample_spacing, read_rtstruct, select_roi
+from slicerecon.io.seg import read_dicom_seg, read_dicom_volume
 from slicerecon.errors import (
     CurveError,
     InputFileError,
@@ -454,7 +447,7 @@ def test_rtstruct_of_reads_the_file_once(body_rtstruct, tmp_path, monkeypatch):
 
     from slicerecon.cli import app as cli
     from slicerecon.batch import probe_file
-    from slicerecon.io.dicom import rtstruct_of
+    from slicerecon.io.rtstruct import rtstruct_of
 
     reads = []
     real = pydicom.dcmread
@@ -759,6 +752,123 @@ def test_read_dicom_volume_dispatch(tmp_path):
         read_dicom_volume(other)
     for err in (InputFileError, LabelError, SpacingError, VolumeError):
         assert issubclass(err, SliceReconError)
+
+
+# --------------------------------------------------------------------------------------
+# the SEG reader's steps, one by one
+# --------------------------------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_frames=st.integers(1, 8))
+def test_seg_segment_labels_higher_number_wins(seed, n_frames):
+    """Whatever the order of the frames, a voxel takes the highest segment that covers it,
+    and the overlap count is, summed over voxels, the distinct segments covering it less 1."""
+    from slicerecon.io.seg import _segment_labels
+
+    rng = np.random.default_rng(seed)
+    masks = rng.random((n_frames, 3, 4)) < 0.5
+    segs = rng.integers(1, 5, n_frames).tolist()
+    k_of_frame = rng.integers(0, 2, n_frames)
+    labels, overlap = _segment_labels(masks, segs, k_of_frame, 3, "s.dcm")
+    assert labels.shape == (3, 3, 4) and labels.dtype == np.uint8
+    want = np.zeros((3, 3, 4), int)
+    distinct = np.zeros((3, 3, 4), int)
+    for seg in set(segs):
+        covered = np.zeros((3, 3, 4), bool)
+        for f in np.flatnonzero(np.array(segs) == seg):
+            covered[k_of_frame[f]] |= masks[f]
+        want[covered] = np.maximum(want[covered], seg)
+        distinct += covered
+    np.testing.assert_array_equal(labels, want)
+    assert overlap == int(np.maximum(distinct - 1, 0).sum())
+
+
+def test_seg_segment_labels_numbers_and_dtype():
+    from slicerecon.io.seg import _segment_labels
+
+    masks = np.ones((2, 1, 1), bool)
+    labels, overlap = _segment_labels(masks, [300, 2], np.array([0, 1]), 2, "s.dcm")
+    assert labels.dtype == np.uint16 and labels.ravel().tolist() == [300, 2] and overlap == 0
+    with pytest.raises(InputFileError, match=r"^s.dcm: Referenced Segment Number must be >= 1; "
+                       "got 0$"):
+        _segment_labels(masks, [0, 2], np.array([0, 1]), 2, "s.dcm")
+
+
+def test_seg_slice_spacing_returns_its_warning_to_the_caller():
+    """The grid of slice positions; the step gives back the warning it would issue."""
+    from slicerecon.io.seg import _slice_spacing
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the step itself issues nothing
+        dz, k, w = _slice_spacing(np.array([5.0]), None, None, "s.dcm")
+        assert (dz, k.tolist()) == (1.0, [0]) and type(w) is SpacingWarning
+        assert str(w) == ("s.dcm: all frames lie on one plane and the file gives no slice "
+                          "spacing; assumed dz = 1 mm")
+        dz, k, w = _slice_spacing(np.array([5.0]), ("SliceThickness", 3.0), None, "s.dcm")
+        assert dz == 3.0 and str(w) == "s.dcm: all frames lie on one plane; dz = 3 mm from SliceThickness"
+        dz, k, w = _slice_spacing(np.array([5.0]), ("SliceThickness", 3.0), (4.0, 1.0, 1.0), "s.dcm")
+        assert dz == 4.0 and w is None
+        s = np.array([-3.0, -1.0, 5.0])
+        dz, k, w = _slice_spacing(s, ("SpacingBetweenSlices", 1.0), None, "s.dcm")
+        assert dz == 2.0 and k.tolist() == [0, 1, 4] and type(w) is DicomWarning
+        assert str(w) == ("s.dcm: Spacing Between Slices is 1 mm but the frames are 2 mm "
+                          "apart; used 2 mm")
+        for declared in (("SpacingBetweenSlices", 2.01), ("SliceThickness", 1.0), None):
+            assert _slice_spacing(s, declared, None, "s.dcm")[2] is None
+        with pytest.raises(SpacingError, match=r"^s.dcm: slices at -1 and 5.1 mm along the "
+                           r"normal are 6.1 mm apart, not a multiple of the slice spacing 2 mm"):
+            _slice_spacing(np.array([-3.0, -1.0, 5.1]), None, None, "s.dcm")
+
+
+def test_seg_frame_geometry_normalises_and_checks():
+    from slicerecon.io.seg import _frame_geometry
+
+    c, s = np.cos(0.3), np.sin(0.3)
+    o = np.array([[2 * c, 2 * s, 0.0, 0.0, 0.0, -3.0]] * 3)        # not unit: normalised
+    normal = np.cross([c, s, 0.0], [0.0, 0.0, -1.0])
+    pos = np.array([1.0, 2.0, 3.0]) + np.outer([0.0, 2.5, 5.0], normal)
+    sp = np.array([[0.5, 0.25]] * 3)
+    row_dir, col_dir, n, (dy, dx), along = _frame_geometry(o, pos, sp, "g.dcm")
+    np.testing.assert_allclose(row_dir, [c, s, 0.0])
+    np.testing.assert_allclose(col_dir, [0.0, 0.0, -1.0])
+    np.testing.assert_allclose(n, normal)
+    np.testing.assert_allclose(np.diff(along), [2.5, 2.5])
+    assert (dy, dx) == (0.5, 0.25)
+    bad_o = o.copy()
+    bad_o[1, 1] += 1e-3
+    with pytest.raises(InputFileError, match="^g.dcm: frames have different Image Orientation"):
+        _frame_geometry(bad_o, pos, sp, "g.dcm")
+    bad_sp = sp.copy()
+    bad_sp[2, 0] = 0.6
+    with pytest.raises(InputFileError, match="^g.dcm: frames have different Pixel Spacing$"):
+        _frame_geometry(o, pos, bad_sp, "g.dcm")
+    with pytest.raises(InputFileError, match="^g.dcm: frames are shifted in their plane by up "
+                       "to 0.1 mm"):
+        _frame_geometry(o, pos + [[0.0] * 3, [0.0] * 3, [0.0, 0.0, 0.1]], sp, "g.dcm")
+
+
+def test_seg_fractional_threshold_default_is_half_the_pixel_type():
+    from slicerecon.io.seg import _binary_masks
+
+    pix = np.array([[[0, 127, 128, 255]]], dtype=np.uint8)
+    masks, w = _binary_masks(pix, {}, "FRACTIONAL", "f.dcm")
+    assert masks.tolist() == [[[False, False, True, True]]] and type(w) is DicomWarning
+    assert "value >= 127.5 (half the maximum 255)" in str(w)
+    same, w = _binary_masks(pix, {}, "BINARY", "f.dcm")
+    assert same is pix and w is None
+
+
+def test_seg_warnings_name_the_caller(tmp_path):
+    """Split into steps, the reader still issues its warnings at the line that called it."""
+    a, b = _seg_masks()
+    p = make_seg(tmp_path / "two.dcm", [(1, (0, 0, 0.0), 200 * a), (2, (0, 0, 0.0), 200 * b)],
+                 seg_type="FRACTIONAL")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        read_dicom_seg(p)
+    assert [type(w.message) for w in caught] == [SpacingWarning, DicomWarning, DicomWarning]
+    assert {Path(w.filename).name for w in caught} == {Path(__file__).name}
 
 
 # --------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon.cli import app as cli
+from slicerecon.cli import main
 from slicerecon.cli.info import describe, format_info
 from slicerecon.io.volume import read_volume
 
@@ -22,15 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def info_main(argv) -> int:
-    """``slicerecon info ARGV`` in-process: through ``cli.main`` once the command is wired
-    there, else through the same subcommand runner with main's error handling."""
-    if "info" in cli._subcommands():
-        return cli.main(["info", *map(str, argv)])
-    try:
-        return cli._subcommand_from_module("cli.info", "slicerecon info")([str(a) for a in argv])
-    except cli.SliceReconError as exc:  # argparse errors, as main prints them
-        print(f"slicerecon: error: {exc}", file=sys.stderr)
-        return cli.EXIT_USAGE
+    """``slicerecon info ARGV`` in-process, through the command line's ``main``."""
+    return main(["info", *map(str, argv)])
 
 
 def _nifti(path, labels, *, spacing=(2.0, 0.5, 0.25), origin=(1.0, 2.0, 3.0), direction=None):
@@ -172,8 +165,6 @@ def test_info_real_files(capsys):
 
 
 def test_info_as_a_subprocess(two_label_nifti):
-    if "info" not in cli._subcommands():
-        pytest.skip("the info command is not wired into slicerecon.cli yet")
     path, _, _ = two_label_nifti
     res = subprocess.run([sys.executable, "-m", "slicerecon", "info", str(path), "--json"],
                          capture_output=True, text=True, cwd=ROOT, timeout=60)

@@ -152,8 +152,9 @@ def test_the_top_level_imports_nothing_heavy():
     assert GRAPH["slicerecon"] <= {"slicerecon.errors", "slicerecon._moved"}
 
 
-@pytest.mark.parametrize("module", sorted(MODULES))
+@pytest.mark.parametrize("module", sorted(set(MODULES) - {"slicerecon.__main__"}))
 def test_every_module_imports(module):
+    """(``slicerecon.__main__`` runs the command line when imported: ``python -m slicerecon``.)"""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         importlib.import_module(module)

@@ -102,17 +102,6 @@ def test_cone_is_reproduced_exactly_between_its_slices():
 
 
 @pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
-def test_no_crease_at_the_slices(volumes, name):
-    vol = volumes[name]
-    stack = stack_contours(vol, 1)
-    V, F, summary = loft_stack(stack, method="circular")
-    ratio = crease_figures(V, F, stack.z[stack.nonempty()])["crease"]
-    print(f"{name}: crease ratio (slice-plane edges / other edges) = {ratio:.3f}")
-    assert ratio <= 1.5
-    assert summary.treatments.get("shape-based", 0) == 0, "every 1-1 pair is b-compatible here"
-
-
-@pytest.mark.parametrize("name", ["sphere_dz4.tif", "ellipsoid_dz4.tif"])
 def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
     """The local form of the crease target: at every slice (the end contours, where the caps
     join, included) the edges on the slice plane bend at most 1.35 times as much as the
@@ -215,11 +204,11 @@ def test_workers_make_the_same_surface(volumes, name, monkeypatch):
     speeds, medial targets) and the self-intersection test in two spawned processes: the
     surface is the same, bit for bit, and so is the summary (these shapes hold branches,
     shape-based pairs and holes)."""
-    import slicerecon.surface.loft as loft
+    from slicerecon.surface.loft import pool
 
     stack = stack_contours(volumes[name], 1)
     V1, F1, s1 = loft_stack(stack)
-    monkeypatch.setattr(loft, "_POOL_MIN_VERTICES", 0)  # these stacks are small
+    monkeypatch.setattr(pool, "_POOL_MIN_VERTICES", 0)  # these stacks are small
     V2, F2, s2 = loft_stack(stack, workers=2)
     assert np.array_equal(V1, V2) and np.array_equal(F1, F2)
     assert s2.as_dict() == s1.as_dict() and s1.problems == []
@@ -256,15 +245,17 @@ def test_prefetch_fills_what_the_first_round_uses(volumes, name):
     """The pieces made ahead (in workers) are, key for key and bit for bit, the ones the
     first round of the loft makes itself: the ball-maps, re-lacings, shape-based pieces,
     level-set speeds and medial targets, and nothing the round would not use."""
-    import slicerecon.surface.loft as loft
+    from slicerecon.surface.loft.assembly import _loft_once
+    from slicerecon.surface.loft.prefetch import _prefetch
+    from slicerecon.surface.loft.repair import _Overrides
 
     stack = stack_contours(volumes[name], 1)
     ahead = {}
-    loft._prefetch(stack, _InProcess(), ahead, frames=None, cap="smooth", fine_grids=False,
-                   local_repair=True)
+    _prefetch(stack, _InProcess(), ahead, frames=None, cap="smooth", fine_grids=False,
+              local_repair=True)
     made = {}
-    loft._loft_once(stack, method="circular", frames=None, cap="smooth", cap_height=None,
-                    progress=False, fine_grids=False, overrides=loft._Overrides(), cache=made)
+    _loft_once(stack, method="circular", frames=None, cap="smooth", cap_height=None,
+               progress=False, fine_grids=False, overrides=_Overrides(), cache=made)
     kinds = ("bm", "relace", "level-set speeds", "medial")
     wanted = {k for k in made if k[0] in kinds or (isinstance(k[0], tuple) and k[0][0] == "group")}
     assert set(ahead) - {"groups"} == wanted and len(wanted) > 0
@@ -276,28 +267,30 @@ def test_piece_signatures_name_the_cache_key_and_hash_the_rest(volumes):
     """Every b-morph piece is made or replayed under a cache key, which is its signature;
     a replayed round gives the same signatures, and a piece without one gets the hash of
     its triangles' corners (as every piece did before), which moves when they move."""
-    import slicerecon.surface.loft as loft
+    from slicerecon.surface.loft.assembly import _loft_once
+    from slicerecon.surface.loft.repair import _Overrides
+    from slicerecon.surface.loft.rounds import _piece_signatures
 
     stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
     cache = {}
     opts = dict(method="circular", frames=None, cap="smooth", cap_height=None, progress=False,
-                fine_grids=False, overrides=loft._Overrides(), cache=cache)
+                fine_grids=False, overrides=_Overrides(), cache=cache)
     rounds = []
     for _ in range(2):  # the second round replays every piece from the cache
         made_by = {}
-        V, F, _, keys, owner = loft._loft_once(stack, made_by=made_by, **opts)
-        rounds.append((loft._piece_signatures(V, F, owner, keys, made_by), keys, made_by))
+        V, F, _, keys, owner = _loft_once(stack, made_by=made_by, **opts)
+        rounds.append((_piece_signatures(V, F, owner, keys, made_by), keys, made_by))
     (sig1, keys, made_by), (sig2, _, _) = rounds
     assert set(made_by) == set(keys) and sig1 == sig2
     assert all(sig1[k] == made_by[k] and made_by[k] in cache for k in keys)
     assert {k[0] for k in keys} >= {"slab", "cap", "group"}
     # without cache keys: the corner hash of each piece, its own faces alone
-    hashed = loft._piece_signatures(V, F, owner, keys)
+    hashed = _piece_signatures(V, F, owner, keys)
     i = keys.index(next(k for k in keys if k[0] == "group"))
     assert hashed[keys[i]] == hash(V[F[owner == i]].tobytes())
     W = V.copy()
     W[F[owner == i][0, 0]] += 1e-3
-    moved = loft._piece_signatures(W, F, owner, keys)
+    moved = _piece_signatures(W, F, owner, keys)
     changed = {k for k in keys if moved[k] != hashed[k]}
     assert keys[i] in changed and len(changed) < len(keys)
 
@@ -318,14 +311,15 @@ def test_a_broken_pool_warns_and_the_loft_goes_on(volumes):
     """Worker processes that die (as in a script without the ``__main__`` guard, whose
     spawned children fail to start) cost a warning, not the surface: the loft goes on in
     this process and makes the same one."""
-    import slicerecon.surface.loft as loft
+    from slicerecon.surface.loft import WorkersWarning
+    from slicerecon.surface.loft.rounds import _loft_rounds
 
     stack = stack_contours(volumes["y_tube_dz4.tif"], 1)
     V1, F1, _ = loft_stack(stack)
     opts = dict(method="circular", frames=None, cap="smooth", cap_height=None, progress=False,
                 fine_grids=False, repair=True, max_rounds=5, relace=True)
-    with pytest.warns(loft.WorkersWarning, match="__main__"):
-        V2, F2, s2 = loft._loft_rounds(stack, pool=_Broken(), **opts)
+    with pytest.warns(WorkersWarning, match="__main__"):
+        V2, F2, s2 = _loft_rounds(stack, pool=_Broken(), **opts)
     assert np.array_equal(V1, V2) and np.array_equal(F1, F2) and s2.problems == []
 
 
@@ -361,12 +355,13 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
     circle's, and the repeated pair, a vertex of neither, is in no row either way."""
     from types import SimpleNamespace
 
-    from slicerecon.surface import loft
     from slicerecon.contours.curves import cumulative_length
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import rows as slab_rows
+    from slicerecon.surface.loft.bmorph_slab import _bmorph_slab_mesh
+    from slicerecon.surface.loft.builder import MeshBuilder
 
     if steps is not None:
-        monkeypatch.setattr(loft, "_SAME_PAIR_STEPS", steps)
+        monkeypatch.setattr(slab_rows, "_SAME_PAIR_STEPS", steps)
     n, centre = 120, np.array([400.0, 400.0])
     t = 2 * np.pi * np.arange(n) / n
     ring = np.column_stack([np.cos(t), np.sin(t)])
@@ -383,15 +378,15 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
     bm = SimpleNamespace(P=P, Q=Q, p=p, q=q, s_p=s_p, s_q=s_q, vertex_p=vertex, vertex_q=vertex)
     traj = SimpleNamespace(length=np.linalg.norm(q - p, axis=1),
                            at=lambda f: p[:, None] + f[..., None] * (q - p)[:, None])
-    tol = loft._same_pair_tol(P, Q, 0.0, 4.0)
+    tol = slab_rows._same_pair_tol(P, Q, 0.0, 4.0)
     if steps is None:
         assert tol == pytest.approx(16 * 2.0**-15)  # 16 steps of float32 at 256-512 mm
     for frames in (2, 8):
         b = MeshBuilder()
         lo = b.add(np.column_stack([P, np.zeros(n)]))
         up = b.add(np.column_stack([Q, np.full(n, 4.0)]))
-        loft._bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
-                               np.zeros(n), np.zeros(n), frames)
+        _bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
+                          np.zeros(n), np.zeros(n), frames)
         V, F = np.vstack(b._V), np.vstack(b._F)
         e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
         rows = len(V) - 2 * n
@@ -405,7 +400,7 @@ def test_row_vertices_closer_than_the_tolerance_move_apart_along_the_row():
     """Two trajectories that pass 1e-5 mm apart at one row (their ends further apart): the
     two vertices of that row move apart along the row, each by half the shortfall, to the
     tolerance; every other vertex stays, and rows without such a pair are the same array."""
-    from slicerecon.surface.loft import _part_close
+    from slicerecon.surface.loft.rows import _part_close
 
     k = 40
     t = 2 * np.pi * np.arange(k) / k

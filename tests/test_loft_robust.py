@@ -67,8 +67,8 @@ def test_specks_only_fall_back_to_voxels_with_a_warning():
 def test_shape_based_slab_has_no_zero_area_faces(frames):
     """Levels 1 - 1/nf and (nf - 1)/nf differ by one ulp for some nf; kept both, they gave
     coincident vertices and zero-area faces (found on the STS_001 RTSTRUCT)."""
-    from slicerecon.surface.loft import _shape_based_slab
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
+    from slicerecon.surface.loft.builder import MeshBuilder
     from slicerecon.mesh.geometry import face_areas
 
     t = 2 * np.pi * np.arange(80) / 80
@@ -96,14 +96,18 @@ def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece)
     that worked here, where the old repair jumped to the quarter grid, 16 times the faces).
     What the passed-over grids made is rolled back: the builder holds exactly the piece
     of the rung taken, as made on that grid directly."""
-    import slicerecon.surface.loft as loft
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import caps, shape_based
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.ladder import _grid_ladder
 
     t = 2 * np.pi * np.arange(80) / 80
     circle = np.column_stack([np.cos(t), np.sin(t)])
     lo = [14 * circle]
     up = [4 * circle + [-4.25, 0.0], 4 * circle + [4.25, 0.0]]  # 0.5 mm apart
-    on_grid = loft._shape_based_slab_on_grid if piece == "shape-based" else loft._eroded_cap_on_grid
+    # the grid maker, patched in the module where the piece's maker looks it up
+    maker = shape_based if piece == "shape-based" else caps
+    on_grid = (shape_based._shape_based_slab_on_grid if piece == "shape-based"
+               else caps._eroded_cap_on_grid)
     name = on_grid.__name__
     made = []
 
@@ -114,7 +118,7 @@ def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece)
             made.append((kw["h"], builder.since(mark)))
         return ok
 
-    monkeypatch.setattr(loft, name, recording)
+    monkeypatch.setattr(maker, name, recording)
 
     def build(skip):
         made.clear()
@@ -123,14 +127,14 @@ def test_repair_meshes_on_the_grid_after_the_one_that_worked(monkeypatch, piece)
         ids_up = [b.add(np.column_stack([lp, np.full(len(lp), 4.0)])) for lp in up]
         mark = b.mark()
         if piece == "shape-based":
-            loft._shape_based_slab(b, lo, ids_lo, up, ids_up, 0.0, 4.0, is_hole=False, h=1.0,
-                                   frames=3, skip=skip)
+            shape_based._shape_based_slab(b, lo, ids_lo, up, ids_up, 0.0, 4.0, is_hole=False,
+                                          h=1.0, frames=3, skip=skip)
         else:
-            loft._eroded_cap(b, up, ids_up, 4.0, top=True, height=2.0, h=1.0, frames=3,
+            caps._eroded_cap(b, up, ids_up, 4.0, top=True, height=2.0, h=1.0, frames=3,
                              skip=skip)
         return b.since(mark)
 
-    ladder = loft._grid_ladder(lo + up if piece == "shape-based" else up, 1.0)
+    ladder = _grid_ladder(lo + up if piece == "shape-based" else up, 1.0)
     assert ladder == [1.0, 0.5, 0.25]  # the stack's grid, half of it, the gap's
     first = build(0)
     assert len(made) == 1 and made[0][0] in ladder[:2]
@@ -146,7 +150,7 @@ def test_rings_match_their_loops_by_the_polyline_not_its_vertices():
     """A ring that runs along its loop matches it on a fine grid even where the loop's
     vertices are two pixels apart; a ring off its loop by more than the tolerance does not,
     nor do rings and loops of different counts."""
-    from slicerecon.surface.loft import _match_rings
+    from slicerecon.surface.loft.rings import _match_rings
 
     t = 2 * np.pi * np.arange(63) / 63
     loop = 20.0 * np.column_stack([np.cos(t), np.sin(t)])  # vertices 2.0 mm apart
@@ -182,7 +186,8 @@ def test_grid_ladder_orders_and_fine_grids_option():
     from pathlib import Path
 
     from slicerecon.contours.slices import stack_contours
-    from slicerecon.surface.loft import _grid_ladder, loft_stack
+    from slicerecon.surface.loft import loft_stack
+    from slicerecon.surface.loft.ladder import _grid_ladder
     from slicerecon.io.volume import read_volume
 
     t = 2 * np.pi * np.arange(60) / 60
@@ -212,7 +217,7 @@ def test_grid_ladder_orders_and_fine_grids_option():
 # ---------------------------------------------------------------- check and repair
 
 def test_escalation_ladder_of_each_piece():
-    from slicerecon.surface.loft import _Overrides, _escalate
+    from slicerecon.surface.loft.repair import _escalate, _Overrides
 
     ov = _Overrides()
     slab, group, cap, gap = ("slab", 3, 0, 1), ("group", 4, (0,), (0, 1)), ("cap", 6, 2, True), ("gap", 1)
@@ -276,8 +281,9 @@ def test_shape_based_rings_zip_to_their_own_contours(real_data, tmp_path):
     contour, and the zipper strip fanned across the region through the rest of the slab.
     Rings are now matched only within two grid spacings of their contour."""
     from slicerecon.contours.slices import stack_contours
-    from slicerecon.surface.loft import _sample_spacing, _shape_based_slab
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft.sampling import _sample_spacing
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
+    from slicerecon.surface.loft.builder import MeshBuilder
     from slicerecon.mesh.checks import self_intersecting_faces
 
     stack = stack_contours(_frog_crop(real_data, tmp_path / "d.npy", 3, 14, 16), 1)
@@ -348,7 +354,7 @@ def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
 
     stack = _notched_stack()
     V, F, summary = loft_stack(stack, cap="flat")
-    assert summary.treatments == {"b-morph, re-laced locally": 2, "flat cap": 2}
+    assert summary.treatments == {"b-morph re-laced locally": 2, "flat cap": 2}
     assert len(summary.incompatible) == 2 and summary.problems == []
     c = check_mesh(V, F)
     assert c.ok, c.problems()
@@ -361,7 +367,7 @@ def test_a_pair_failing_on_a_short_stretch_is_still_b_morphed():
 
 
 def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
-    from slicerecon.surface.loft import _Overrides, _escalate, _escalate_failed
+    from slicerecon.surface.loft.repair import _escalate, _escalate_failed, _Overrides
 
     ov = _Overrides()
     group, cap = ("group", 2, (0,), (0, 1)), ("cap", 5, 0, True)
@@ -380,7 +386,7 @@ def test_a_piece_that_cannot_be_meshed_takes_the_next_treatment():
 def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monkeypatch):
     """A round that changes only other pieces must still see the problem it left alone
     (the later rounds test only what moved, plus what was bad before)."""
-    from slicerecon.surface import loft
+    from slicerecon.surface.loft import loft_stack, rounds
     from slicerecon.contours.slices import stack_contours
 
     calls = []
@@ -392,9 +398,9 @@ def test_a_problem_that_is_not_repaired_is_still_reported(frog_liver_crop, monke
             return True
         return False
 
-    monkeypatch.setattr(loft, "_escalate", elsewhere)
+    monkeypatch.setattr(rounds, "_escalate", elsewhere)
     stack = stack_contours(frog_liver_crop, 1)
-    V, F, summary = loft.loft_stack(stack)
+    V, F, summary = loft_stack(stack)
     assert len(calls) == 2 and calls[1] == calls[0]
     assert summary.problems and summary.problems == check_mesh(V, F).problems()
 
@@ -420,7 +426,7 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
     from matplotlib.path import Path
 
     from slicerecon.contours.curves import closest_points
-    from slicerecon.surface.loft import _grid_around, _inside_even_odd
+    from slicerecon.surface.loft.grid import _grid_around, _inside_even_odd
 
     rng = np.random.default_rng(seed)
     star = _star_maker(rng)
@@ -441,12 +447,12 @@ def test_scanline_inside_test_agrees_with_matplotlib(seed, n, h):
 @example(0, 3, 1.0)  # a star's vertex on a grid node
 def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
     """The shape-based slab computes its signed distances only on the band where the blend
-    can change sign (loft._band): on random star-shaped loops (with a hole, an island, and a
+    can change sign (grid._band): on random star-shaped loops (with a hole, an island, and a
     second slice that moved) marching cubes makes exactly the same mesh from the banded field
     as from the distances on the whole grid, at every level of the blend."""
     from skimage.measure import marching_cubes
 
-    from slicerecon.surface.loft import _band, _grid_around, _inside_even_odd, _sdf
+    from slicerecon.surface.loft.grid import _band, _grid_around, _inside_even_odd, _sdf
 
     rng = np.random.default_rng(seed)
     star = _star_maker(rng)
@@ -474,7 +480,7 @@ def test_banded_distances_give_the_same_level_set_as_the_full_field(seed, n, h):
 
 
 def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
-    from slicerecon.surface.loft import _Overrides, _escalate
+    from slicerecon.surface.loft.repair import _escalate, _Overrides
 
     slab = ("slab", 3, 0, 1)
     ov = _Overrides()
@@ -487,7 +493,7 @@ def test_a_curved_b_morph_slab_is_made_straight_before_it_goes_shape_based():
 
 
 def test_a_shape_based_group_moves_its_rings_near_the_contours_before_its_gap_goes_whole():
-    from slicerecon.surface.loft import _Overrides, _escalate
+    from slicerecon.surface.loft.repair import _escalate, _Overrides
 
     group = ("group", 20, (1,), (1,))
     ov = _Overrides()
@@ -513,8 +519,8 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     (a whole step without), so the strips that join them to the contours are not slivers:
     at 5 % of a step every strip had faces of nearly 180 degrees."""
     from slicerecon.contours.curves import closest_points
-    from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.surface.loft import _shape_based_slab
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
 
     lo, up = [_ellipse(0.0, 0.0, 6.0, 3.0)], [_ellipse(2.0, 0.0, 4.0, 4.0)]
     out = {}
@@ -537,7 +543,7 @@ def test_near_rings_take_the_shape_a_twentieth_of_a_step_in_but_stand_half_a_ste
     assert near["gaps"] == pytest.approx((0.5 * near["step"],) * 2)
     assert far["gaps"] == pytest.approx((far["step"],) * 2)
     assert far["off"][0] > 0.2 and far["off"][1] > 0.2
-    from slicerecon.surface.loft import _LEVEL_SET_PUSH
+    from slicerecon.surface.loft.grid import _LEVEL_SET_PUSH
 
     assert max(near["off"]) <= 0.05 * max(far["off"]) + _LEVEL_SET_PUSH * 0.5
     assert near["off"][0] < 0.15 * far["off"][0] and near["off"][1] < 0.15 * far["off"][1]
@@ -569,8 +575,9 @@ def test_shape_based_slab_on_a_grid_coarser_than_its_loops_falls_back_cleanly():
     """Loops smaller than every grid step of the ladder leave the blended field one sign
     everywhere; marching cubes raised ValueError there (a traceback out of the loft), and
     the piece must instead report that it cannot be meshed, for the repair to take over."""
-    from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.surface.loft import _FallbackError, _shape_based_slab
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.errors import _FallbackError
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
 
     t = 2 * np.pi * np.arange(12) / 12
     lo = np.column_stack([0.3 * np.cos(t), 0.3 * np.sin(t)])
@@ -604,8 +611,10 @@ def test_level_set_speeds_agree_with_the_b_morph_secants_on_concentric_circles()
     what the b-morph slab of the same pair gives; +0.5 for the same loops as holes (a hole
     that narrows as z grows is solid that grows)."""
     from slicerecon.morph.ballmap import ball_map
-    from slicerecon.surface.lofting import outward_normals
-    from slicerecon.surface.loft import _Slab, _bmorph_speeds, _level_set_speeds, _paths
+    from slicerecon.surface.loft.timing import outward_normals
+    from slicerecon.surface.loft.bmorph_slab import _Slab
+    from slicerecon.surface.loft.timing import _bmorph_speeds, _level_set_speeds
+    from slicerecon.surface.loft.trajectories import _paths
 
     lo, up = _circle(10.0), _circle(8.0)
     sag = 10.0 * (1 - np.cos(np.pi / 200))  # the polygons' own error, mm
@@ -625,10 +634,11 @@ def test_level_set_speeds_agree_with_the_b_morph_secants_on_concentric_circles()
 
 def test_level_set_speeds_are_clipped_to_two_slice_spacings():
     """Circles of radius 3 and 15, 4 mm apart: the far contour is 12 mm away, clipped to
-    two slice spacings (loft.LEVEL_SET_CLIP), so the level set leaves each contour at
+    two slice spacings (shape_based.LEVEL_SET_CLIP), so the level set leaves each contour at
     8 / 4 = 2 mm per mm (out of the small circle as z grows, into the large one as z falls),
     not 3."""
-    from slicerecon.surface.loft import LEVEL_SET_CLIP, _level_set_speeds
+    from slicerecon.surface.loft.shape_based import LEVEL_SET_CLIP
+    from slicerecon.surface.loft.timing import _level_set_speeds
 
     assert LEVEL_SET_CLIP == 2.0
     lo, up = _circle(3.0), _circle(15.0)
@@ -646,8 +656,8 @@ def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
     large one (radius 7 to 11), so the surface there is flat at mid-slab, exactly; with the
     distances unclipped it would climb from u = 1/3 to 2/3 over that stretch.  Nearer the
     contours it ramps."""
-    from slicerecon.surface.loft import _shape_based_slab
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
+    from slicerecon.surface.loft.builder import MeshBuilder
 
     lo, up = _circle(3.0), _circle(15.0)
     b = MeshBuilder()
@@ -662,7 +672,7 @@ def test_a_region_on_one_slice_only_ends_half_way_up_the_slab():
     # to marching cubes' float32 and the nudge of the field off zero at the nodes
     # (push_off_zero, _LEVEL_SET_PUSH of a 0.5 mm step), which moves the flat stretch by
     # that over the field's rise in z, 8 mm of distance over 2 mm
-    from slicerecon.surface.loft import _LEVEL_SET_PUSH
+    from slicerecon.surface.loft.grid import _LEVEL_SET_PUSH
 
     np.testing.assert_allclose(V[mid, 2], 1.0, atol=_LEVEL_SET_PUSH * 0.5 / 4.0 + 1e-4)
     assert np.all(V[r < 6.5, 2] < 1.0 - 1e-3)
@@ -700,9 +710,11 @@ def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
     of vertical) instead of the eroded cap, which meets the contour with no tangent
     matching at all (on the talus at 8 mm: mean distance 0.785 -> 0.773 mm, HD95 1.001 ->
     0.927 times the best other method's)."""
-    import slicerecon.surface.loft as loft
-    from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.surface.loft import _cap_mesh, _dome_rows, _region_medial, _rows_nested
+    from slicerecon.surface.loft import domes
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.caps import _cap_mesh
+    from slicerecon.surface.loft.domes import _dome_rows, _rows_nested
+    from slicerecon.surface.loft.medial import _region_medial
     from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(120) / 120
@@ -713,22 +725,22 @@ def test_a_dome_whose_rows_cross_at_full_lead_closes_at_a_fraction_of_it():
     v = -(reach / 2.0) * (0.75 + 0.25 * np.sin(4 * t))
     assert not _rows_nested([lp], _dome_rows([lp], height=2.0, v_loops=[v], spacing=1.0))
     made = {}
-    for leads in (loft._DOME_LEADS, ()):
+    for leads in (domes._DOME_LEADS, ()):
         b = MeshBuilder()
         ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
-        old, loft._DOME_LEADS = loft._DOME_LEADS, leads
+        old, domes._DOME_LEADS = domes._DOME_LEADS, leads
         try:
             made[leads] = _cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
                                     mode="smooth", spacing=1.0, frames=3)
         finally:
-            loft._DOME_LEADS = old
+            domes._DOME_LEADS = old
         V, F = b.result()
         e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
         _, count = np.unique(e, axis=0, return_counts=True)
         assert (count == 1).sum() == len(lp) and count.max() == 2  # open only at the contour
         assert not self_intersecting_faces(V, F).any()
         assert 1.5 < V[:, 2].max() <= 2.0 and V[:, 2].min() == 0.0  # closed within the height
-    assert made == {loft._DOME_LEADS: "smooth", (): "eroded"}
+    assert made == {domes._DOME_LEADS: "smooth", (): "eroded"}
 
 
 def test_slivers_that_float32_files_would_break_are_flagged_for_the_check():
@@ -737,7 +749,7 @@ def test_slivers_that_float32_files_would_break_are_flagged_for_the_check():
     rounds onto the edge (a float32 step there is 3e-5 mm) and a face degenerates: the frog's
     ileum passed the loft's own check and failed it read back from its PLY.  The faces at
     such a sliver are the ones the loft checks again as written."""
-    from slicerecon.surface.loft import _as_written, _risky_in_float32
+    from slicerecon.surface.loft.float32 import _as_written, _risky_in_float32
 
     V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
     F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
@@ -758,8 +770,9 @@ def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
     neighbour's, and that strip folds onto itself.  The dome is refused for it (each strip
     triangle must turn the loop's way seen from above), and the cap it makes instead does
     not cross itself."""
-    import slicerecon.surface.loft as loft
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import domes
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.caps import _cap_mesh
     from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(160) / 160
@@ -771,11 +784,11 @@ def test_a_dome_whose_strips_fold_under_its_top_is_not_taken(monkeypatch):
 
     def cap(unfolded_check: bool):
         if not unfolded_check:
-            monkeypatch.setattr(loft, "_strips_unfolded", lambda loops, rows: True)
+            monkeypatch.setattr(domes, "_strips_unfolded", lambda loops, rows: True)
         b = MeshBuilder()
         ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
-        kind = loft._cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
-                              mode="smooth", spacing=0.5, frames=3)
+        kind = _cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
+                         mode="smooth", spacing=0.5, frames=3)
         monkeypatch.undo()
         V, F = b.result()
         return kind, self_intersecting_faces(V, F).size
@@ -792,9 +805,10 @@ def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
     loop clockwise, the region on its right) both close as a smooth dome over a circle: the
     strip test turns with the loop.  (Taken one way only, it refused the hollow shell's
     cavity ends, which closed eroded: HD95 at 2 mm 1.05 -> 1.17 times mc-smooth's.)"""
-    import slicerecon.surface.loft as loft
     from slicerecon.contours.curves import signed_area
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import domes
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.caps import _cap_mesh
     from slicerecon.mesh.checks import self_intersecting_faces
 
     t = 2 * np.pi * np.arange(80) / 80
@@ -803,15 +817,15 @@ def test_the_strip_test_takes_a_round_dome_over_an_object_or_a_hole(hole):
         lp = lp[::-1]
     assert (signed_area(lp) < 0) == hole
     v = np.full(len(lp), -0.6)
-    rows = loft._dome_rows([lp], height=2.0, v_loops=[v], spacing=0.5)
-    assert loft._strips_unfolded([lp], rows)
+    rows = domes._dome_rows([lp], height=2.0, v_loops=[v], spacing=0.5)
+    assert domes._strips_unfolded([lp], rows)
     # rows moving out of the region instead turn against the loop everywhere
     outward = [([2 * lp - xy for xy in rows[0][0]], rows[0][1])]
-    assert not loft._strips_unfolded([lp], outward)
+    assert not domes._strips_unfolded([lp], outward)
     b = MeshBuilder()
     ids = b.add(np.column_stack([lp, np.zeros(len(lp))]))
-    kind = loft._cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
-                          mode="smooth", spacing=0.5, frames=3)
+    kind = _cap_mesh(b, [lp], [ids], 0.0, top=True, height=2.0, v_loops=[v],
+                     mode="smooth", spacing=0.5, frames=3)
     V, F = b.result()
     assert kind == "smooth" and self_intersecting_faces(V, F).size == 0
 
@@ -835,8 +849,8 @@ def test_a_lid_of_bunched_corners_is_fanned_from_its_centroid():
     import manifold3d
 
     from slicerecon.contours.curves import signed_area
-    from slicerecon.surface.lofting import MeshBuilder
-    from slicerecon.surface.loft import _lid
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.lids import _lid
 
     t = np.linspace(0.0, 2 * np.pi, 80, endpoint=False)
     t = t - 0.35 * np.sin(4 * t) / 4  # corners bunched at four places
@@ -934,7 +948,7 @@ def test_delaunay_flips_of_a_convex_polygon_give_its_delaunay_triangulation():
     triangle for triangle, on each of 200 polygons."""
     from scipy.spatial import Delaunay
 
-    from slicerecon.surface.lofting import delaunay_flips
+    from slicerecon.surface.loft.lids import delaunay_flips
 
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -955,7 +969,7 @@ def test_delaunay_flips_of_a_region_with_a_hole():
     not fallen (it rises: the ear clipping's slivers are gone)."""
     import manifold3d
 
-    from slicerecon.surface.lofting import delaunay_flips
+    from slicerecon.surface.loft.lids import delaunay_flips
 
     t = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
     t = t - 0.3 * np.sin(6 * t) / 6  # corners bunched at six places
@@ -1000,7 +1014,7 @@ def test_the_fan_of_a_loop_of_no_area_is_refused_without_a_warning():
     mean as the centre, and no RuntimeWarning (it divided by zero before)."""
     import warnings
 
-    from slicerecon.surface.loft import _fan
+    from slicerecon.surface.loft.lids import _fan
 
     flat = np.column_stack([np.arange(6.0), 2.0 * np.arange(6.0)])
     with warnings.catch_warnings():
@@ -1022,19 +1036,20 @@ def test_level_set_pieces_keep_their_field_off_zero_at_the_nodes(monkeypatch, pu
     160 degrees or under 5; with the old 1e-4 of a step, crossings nearly on nodes made
     needles (100 faces under 5 degrees, down to 0.27) and faces over 170 (the same faces,
     1736, either way)."""
-    from slicerecon.surface import loft
-    from slicerecon.surface.lofting import MeshBuilder
+    from slicerecon.surface.loft import grid
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
 
     if push is not None:
-        monkeypatch.setattr(loft, "_LEVEL_SET_PUSH", push)
+        monkeypatch.setattr(grid, "_LEVEL_SET_PUSH", push)
 
     lo = [_ellipse(0.3, 0.1, 6.2, 3.1, 0.3, n=90)]
     up = [_ellipse(1.7, 0.6, 4.3, 4.9, -0.4, n=90)]
     b = MeshBuilder()
     ids_lo = b.add(np.column_stack([lo[0], np.zeros(90)]))
     ids_up = b.add(np.column_stack([up[0], np.full(90, 3.0)]))
-    loft._shape_based_slab(b, lo, [ids_lo], up, [ids_up], 0.0, 3.0, is_hole=False, h=0.37,
-                           frames=7)
+    _shape_based_slab(b, lo, [ids_lo], up, [ids_up], 0.0, 3.0, is_hole=False, h=0.37,
+                      frames=7)
     V, F = b.result()
     A = _face_angles(V, F)
     assert len(F) == 1736

@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from slicerecon.surface.lofting import (MeshBuilder, cap_profile, combine_speeds, hermite_arclength,
-                                loop_params, medial_balls, outward_normals, project_params,
-                                quad_strip, triangulate_lid, zipper_strip)
+from slicerecon.surface.loft.builder import MeshBuilder
+from slicerecon.surface.loft.cap_profile import cap_profile
+from slicerecon.surface.loft.lids import triangulate_lid
+from slicerecon.surface.loft.medial import medial_balls
+from slicerecon.surface.loft.strips import loop_params, project_params, quad_strip, zipper_strip
+from slicerecon.surface.loft.timing import combine_speeds, hermite_arclength, outward_normals
 from slicerecon.mesh.base import signed_volume
 
 
@@ -163,7 +166,7 @@ def test_cap_profile_ends_and_tangents():
     want = a * (1 - 3 * xm**2 + 2 * xm**3)
     # (the fillet is tabulated at _FILLET_NODES and linear in between: a direction is off by
     # at most one node's turn)
-    from slicerecon.surface.lofting import _FILLET_NODES
+    from slicerecon.surface.loft.cap_profile import _FILLET_NODES
 
     np.testing.assert_allclose(ang[turning], want, atol=1.5 * a / (_FILLET_NODES - 1))
     # no bend where it leaves or where it levels: over the first and the last 2 % of its
@@ -180,7 +183,7 @@ def test_cap_profile_ends_and_tangents():
 def test_cap_travel_at_rise_inverts_the_profile():
     """Where each profile has risen to a height, the inverse gives the travel the profile
     has there: on fillets, on a flat run, and on the cubic where the fillet does not fit."""
-    from slicerecon.surface.lofting import cap_travel_at_rise
+    from slicerecon.surface.loft.cap_profile import cap_travel_at_rise
 
     tau = np.linspace(0, 1, 4001)
     reach = np.array([2.0, 4.0, 0.3, 6.0])
@@ -201,7 +204,7 @@ def test_cap_travel_at_rise_inverts_the_profile():
     assert end[0] < reach[0] and end[1] < reach[1]
     np.testing.assert_allclose(end[2:], reach[2:])
     # both from one tabulation of the fillets: the same figures
-    from slicerecon.surface.lofting import CapProfile
+    from slicerecon.surface.loft.cap_profile import CapProfile
 
     heights = np.array([0.3, 0.9, 1.4])
     profile = CapProfile(reach, 1.5, lead)
@@ -218,7 +221,8 @@ def test_dome_rows_leave_each_vertex_at_its_own_slab_speed():
     the slab on its other side (here ranging 0.2 to 2 per unit rise around the loop).  With
     one vertex's heights for all, the first row's slope was off by up to 60 % (the crease
     at the tilted ellipsoid's bottom slice)."""
-    from slicerecon.surface.loft import _dome_rows, _region_medial
+    from slicerecon.surface.loft.domes import _dome_rows
+    from slicerecon.surface.loft.medial import _region_medial
 
     lp = circle(120, 8.0)
     v = 1.1 + 0.9 * np.cos(np.linspace(0, 2 * np.pi, 120, endpoint=False))

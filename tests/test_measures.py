@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 from slicerecon.measure import measures as M
 from slicerecon.contours.curves import closest_points, curve_length
 from slicerecon.errors import MethodError, SliceReconError
-from slicerecon.morph.morphs import MORPHS, Morph, correspond
+from slicerecon.morph.morphs import Morph, correspond
 from slicerecon.morph.paths import make_path
 
 
@@ -168,7 +168,6 @@ def test_acceleration_of_a_rigid_translation_is_zero():
     assert M.acceleration(mo) < 1e-10
 
 
-@pytest.mark.skipif("li" not in MORPHS, reason="the LI baseline is not registered")
 def test_acceleration_of_li_between_translated_curves_is_zero():
     t = 2 * np.pi * np.arange(256) / 256
     P = np.column_stack([np.cos(t), 0.5 * np.sin(t) + 0.2 * np.sin(3 * t)])

@@ -519,49 +519,104 @@ def test_area_and_volume_of_polyhedra():
     assert M_mgeom.area(Vo, Fo) == pytest.approx(4 * np.sqrt(3) * 9, rel=1e-14)  # 8 faces of side 3 sqrt 2
 
 
+#: The three ways of computing the area: numpy (the loft's), libigl and pymeshlab.
+AREAS = {"numpy": M_mgeom.area, "igl": M_geom.area_igl, "meshlab": M_geom.area_meshlab}
+
+
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 40), m=st.integers(1, 60))
-def test_area_igl_and_meshlab_agree_on_any_triangle_soup(seed, n, m):
+def test_area_numpy_igl_and_meshlab_agree_on_any_triangle_soup(seed, n, m):
+    """Three independent sums (numpy cross products, libigl ``doublearea``, pymeshlab's
+    selection area) agree to 1e-12 relative on any soup, degenerate faces included (observed
+    at most 6e-16 over 300 seeds); ``surface_area`` hands each backend to its library."""
     rng = np.random.default_rng(seed)
     V = rng.normal(size=(n, 3)) * rng.uniform(0.1, 100)
     F = rng.integers(0, n, size=(m, 3))
-    a, b = M_mgeom.area(V, F), M_geom.area_meshlab(V, F)
-    assert a == pytest.approx(b, rel=1e-9, abs=1e-12 * max(1.0, a))
-    assert M_geom.surface_area(V, F, backend="meshlab") == b and M_geom.surface_area(V, F) == a
+    a, b, c = (f(V, F) for f in AREAS.values())
+    assert b == pytest.approx(c, rel=1e-12, abs=1e-14 * max(1.0, a))
+    assert a == pytest.approx(b, rel=1e-12, abs=1e-14 * max(1.0, a))
+    assert M_geom.surface_area(V, F, backend="meshlab") == c and M_geom.surface_area(V, F) == b
+    assert M_geom.surface_area(V, F, backend="igl") == b
+
+
+def test_igl_area_is_libigl_and_meshlab_area_is_pymeshlab(monkeypatch):
+    """Each backend really is its library: with ``igl.doublearea`` or pymeshlab's selection
+    area made wrong, only the backend that uses it changes."""
+    import igl
+    import pymeshlab
+
+    V, F = icosphere(3.0, 3)
+    a = {b: M_geom.surface_area(V, F, backend=b) for b in M_geom.BACKENDS}
+    real = igl.doublearea
+    monkeypatch.setattr(igl, "doublearea", lambda *args: 2 * real(*args))
+    assert M_geom.surface_area(V, F, backend="igl") == pytest.approx(2 * a["igl"], rel=1e-15)
+    assert M_geom.surface_area(V, F, backend="meshlab") == a["meshlab"]
+    monkeypatch.undo()
+    real_sel = pymeshlab.MeshSet.get_area_and_perimeter_of_selection
+
+    def doubled(ms):
+        out = dict(real_sel(ms))
+        out["selected_surface_area"] *= 2
+        return out
+
+    monkeypatch.setattr(pymeshlab.MeshSet, "get_area_and_perimeter_of_selection", doubled)
+    assert M_geom.surface_area(V, F, backend="meshlab") == pytest.approx(2 * a["meshlab"], rel=1e-15)
+    assert M_geom.surface_area(V, F, backend="igl") == a["igl"]
 
 
 @pytest.mark.parametrize("mesh", [cube(2.0), icosphere(3.0, 3), torus(3.0, 1.0, 60, 30)[:2],
                                   sdf_sphere_mc()], ids=["cube", "icosphere", "torus", "mc"])
 def test_volume_and_area_igl_and_meshlab_agree(mesh):
+    """libigl and pymeshlab agree on the area to 1e-12 relative (observed at most 4e-15
+    here, 6e-14 on the 180 x 90 uv sphere), numpy and pymeshlab on the volume to 1e-12
+    (observed 2e-15), and libigl's Voronoi vertex areas sum to libigl's area.  Each shape's
+    closed form is checked, backend by backend, in the tests that follow."""
     V, F = mesh
-    assert M_mgeom.volume(V, F) == pytest.approx(M_geom.volume_meshlab(V, F), rel=1e-9)
-    assert M_mgeom.area(V, F) == pytest.approx(M_geom.area_meshlab(V, F), rel=1e-9)
-    assert M_geom.vertex_areas(V, F).sum() == pytest.approx(M_mgeom.area(V, F), rel=1e-12)
+    assert M_mgeom.volume(V, F) == pytest.approx(M_geom.volume_meshlab(V, F), rel=1e-12)
+    assert M_geom.area_igl(V, F) == pytest.approx(M_geom.area_meshlab(V, F), rel=1e-12)
+    assert M_geom.vertex_areas(V, F).sum() == pytest.approx(M_geom.area_igl(V, F), rel=1e-12)
+
+
+@pytest.mark.parametrize("way", list(AREAS))
+def test_area_of_polyhedra_by_each_library(way):
+    """Exact areas: the unit right-corner tetrahedron 3/2 + sqrt(3)/2, the cube of side 2
+    24, the octahedron of circumradius 3 36 sqrt(3), to 1e-14 relative."""
+    f = AREAS[way]
+    assert f(TET_V, TET_F) == pytest.approx(1.5 + np.sqrt(3) / 2, rel=1e-14)
+    assert f(*cube(2.0)) == pytest.approx(24.0, rel=1e-14)
+    assert f(*octahedron(3.0)) == pytest.approx(4 * np.sqrt(3) * 9, rel=1e-14)
 
 
 @pytest.mark.parametrize("sphere", [icosphere(10.0, 5), uv_sphere(10.0, 90, 180)], ids=["ico", "uv"])
 def test_sphere_area_and_volume_within_the_inscribed_shell(sphere):
     """A convex mesh with its vertices on the sphere lies in the shell [R - s, R], where s is
     R minus the smallest plane distance of a face, so its area and volume lie between those
-    of the two balls (monotone under inclusion for convex bodies)."""
+    of the two balls (monotone under inclusion for convex bodies).  Each area (numpy,
+    libigl, pymeshlab) and each volume (numpy, pymeshlab) is checked on its own: the shell
+    is 2e-3 relative thick, so a wrong backend fails it."""
     V, F = sphere
     R, s = inradius_defect(V, F)
     assert R == pytest.approx(10.0, rel=1e-12) and 0 < s < 0.01
-    assert 4 * np.pi * (R - s) ** 2 <= M_mgeom.area(V, F) <= 4 * np.pi * R**2
-    assert 4 / 3 * np.pi * (R - s) ** 3 <= M_mgeom.volume(V, F) <= 4 / 3 * np.pi * R**3
+    for f in AREAS.values():
+        assert 4 * np.pi * (R - s) ** 2 <= f(V, F) <= 4 * np.pi * R**2
+    for f in (M_mgeom.volume, M_geom.volume_meshlab):
+        assert 4 / 3 * np.pi * (R - s) ** 3 <= f(V, F) <= 4 / 3 * np.pi * R**3
 
 
 @pytest.mark.parametrize("nu, nv", [(120, 60), (240, 120)])
 def test_torus_area_and_volume_to_second_order(nu, nv):
     """Leading-order chord errors: area -(pi^2/6)(1/nu^2 + 1/nv^2), volume -(pi^2/6)/nu^2
     -(2 pi^2/3)/nv^2 relative (polygon perimeter and polygon area of inscribed n-gons); we
-    allow twice that, which still fails any first-order or O(1) mistake."""
+    allow twice that, which still fails any first-order or O(1) mistake.  Each library's
+    area and volume on its own."""
     R, r = 3.0, 1.0
     V, F, _ = torus(R, r, nu, nv)
     ea = np.pi**2 / 6 * (1 / nu**2 + 1 / nv**2)
     ev = np.pi**2 / 6 / nu**2 + 2 * np.pi**2 / 3 / nv**2
-    assert -2 * ea < M_mgeom.area(V, F) / (4 * np.pi**2 * R * r) - 1 < 0
-    assert -2 * ev < M_mgeom.volume(V, F) / (2 * np.pi**2 * R * r**2) - 1 < 0
+    for f in AREAS.values():
+        assert -2 * ea < f(V, F) / (4 * np.pi**2 * R * r) - 1 < 0
+    for f in (M_mgeom.volume, M_geom.volume_meshlab):
+        assert -2 * ev < f(V, F) / (2 * np.pi**2 * R * r**2) - 1 < 0
 
 
 # --------------------------------------------------------------------------------------

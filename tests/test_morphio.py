@@ -223,10 +223,9 @@ def test_cli_bad_options(tmp_path, curves, capsys):
 def test_cli_as_a_subprocess(tmp_path, curves):
     a, b = curves
     out = tmp_path / "o.csv"
-    code = ("import argparse, sys; from slicerecon.cli import morph as morph_cli; ap = argparse.ArgumentParser(); "
-            "s = ap.add_subparsers(); morph_cli.add_parser(s); a = ap.parse_args(sys.argv[1:]); "
-            "sys.exit(a.func(a))")
-    res = subprocess.run([sys.executable, "-c", code, "morph", str(a), str(b), "--frames", "3", "-o", str(out)],
+    res = subprocess.run([sys.executable, "-m", "slicerecon", "morph", str(a), str(b),
+                          "--frames", "3", "-o", str(out)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith(f"{out}: 3 frames of ")
     assert np.loadtxt(out, delimiter=",", skiprows=1).shape[1] == 3

@@ -134,7 +134,7 @@ def test_colors_from_slicer_segmentation_header(tmp_path):
 
 @pytest.mark.realdata
 def test_colors_from_rtstruct(real_data):
-    from slicerecon.io.dicom import read_rtstruct
+    from slicerecon.io.rtstruct import read_rtstruct
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     rois = {r.number: r.color for r in read_rtstruct(p).rois if r.color is not None}

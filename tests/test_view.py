@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slicerecon.cli import app as cli
+from slicerecon.cli import main as cli_main
 from slicerecon.errors import InputFileError, LabelError, SliceReconError
 from slicerecon.io.meshes import write_mesh
 from slicerecon.reconstruct import METHODS, MethodSpec, reconstruct
@@ -34,12 +34,11 @@ def meshes():
 
 
 @pytest.fixture
-def main(monkeypatch, capsys):
-    """The CLI with ``view`` wired in, as the lead's ``_OPTIONAL_SUBCOMMANDS`` will do."""
-    monkeypatch.setitem(cli._OPTIONAL_SUBCOMMANDS, "view", "cli.view")
+def main(capsys):
+    """``slicerecon view ARGS`` through the command line's ``main``: (code, stdout, stderr)."""
 
     def call(*args):
-        code = cli.main(["view", *map(str, args)])
+        code = cli_main(["view", *map(str, args)])
         out, err = capsys.readouterr()
         return code, out, err
     return call
@@ -162,7 +161,7 @@ def test_a_label_the_method_fails_on_is_skipped_with_a_warning(stack_file, monke
 
 @pytest.mark.realdata
 def test_rtstruct_rois_are_lofted_with_their_colours(real_data):
-    from slicerecon.io.dicom import read_rtstruct
+    from slicerecon.io.rtstruct import read_rtstruct
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     rois = {r.number: r for r in read_rtstruct(p).rois if r.n_planes >= 2}
@@ -185,7 +184,7 @@ def test_rtstruct_view_and_cli_loft_the_same_mesh(real_data, tmp_path, capsys):
 
     p = real_data / "ibsi_sts001" / "rtstruct.dcm"
     out = tmp_path / "gtv.vtp"
-    assert cli.main([str(p), "-o", str(out), "--roi", "GTV_Mass_CT", "--method", "linear",
+    assert cli_main([str(p), "-o", str(out), "--roi", "GTV_Mass_CT", "--method", "linear",
                      "-q"]) == 0
     V, F = read_mesh(out)
     (part,) = load_parts(p, method="linear")
@@ -207,14 +206,14 @@ def test_rtstruct_rois_with_one_plane_are_left_out_alike(flat_and_tall, tmp_path
     by default when one ROI is left) and ``view`` leave it out alike, and lofted the same
     ROI, the same way."""
     out = tmp_path / "s.ply"
-    assert cli.main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
+    assert cli_main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
                      "--method", "linear"]) == 0
     err = capsys.readouterr().err
     assert err == ("slicerecon: warning: two.dcm: ROI 7 ('Flat') has contours on one plane "
                    "only; no surface spans one plane: left out\n")
     written = sorted(x.name for x in tmp_path.glob("s_*.ply"))
     assert written == ["s_3_Tall.ply"]
-    assert cli.main([str(flat_and_tall), "-o", str(out), "-q", "--method", "linear"]) == 0
+    assert cli_main([str(flat_and_tall), "-o", str(out), "-q", "--method", "linear"]) == 0
     from slicerecon.io.meshes import read_mesh
 
     V, F = read_mesh(out)
@@ -233,14 +232,14 @@ def test_rtstruct_bad_roi_choices(flat_and_tall, tmp_path, capsys):
                                               "'mc' needs a voxel stack"):
         load_parts(flat_and_tall, method="mc")
     out = tmp_path / "x.ply"
-    assert cli.main([str(flat_and_tall), "-o", str(out), "--roi", "Flat"]) == 2
+    assert cli_main([str(flat_and_tall), "-o", str(out), "--roi", "Flat"]) == 2
     assert "closed planar contours on 1 plane" in capsys.readouterr().err
     assert not out.exists()
 
 
 def test_rtstruct_rois_choice_rules(tmp_path):
-    from slicerecon.cli.app import rtstruct_rois
-    from slicerecon.io.dicom import read_rtstruct
+    from slicerecon.cli.reconstruct import rtstruct_rois
+    from slicerecon.io.rtstruct import read_rtstruct
 
     flat = read_rtstruct(make_rtstruct(tmp_path / "flat.dcm", [
         {"number": 1, "name": "F", "contours": [("CLOSED_PLANAR", circle(2.0, n=32, z=0.0))]}]))

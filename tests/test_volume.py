@@ -818,3 +818,35 @@ def test_metaimage_compressed_size_repair_and_no_temp_folder_otherwise(tmp_path,
             assert made == []
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         ["a.mhd", "a.zraw"] if detached else ["a.mha"])
+
+
+# --------------------------------------------------------------------------------------
+# where the names live
+# --------------------------------------------------------------------------------------
+
+
+def test_volume_is_one_type_wherever_it_is_imported_from():
+    """The type lives in io.labelmap, which imports no reader; the readers' modules and the
+    io package hand out that same object."""
+    import slicerecon.io as io
+    from slicerecon.io import labelmap, seg, volume
+
+    assert volume.Volume is labelmap.Volume is io.Volume is Volume
+    assert volume.SpacingWarning is labelmap.SpacingWarning is SpacingWarning
+    assert volume.validate_spacing is labelmap.validate_spacing is validate_spacing
+    assert io.read_volume is volume.read_volume and io.read_dicom_seg is seg.read_dicom_seg
+    assert Volume.__module__ == "slicerecon.io.labelmap"
+
+
+def test_importing_io_loads_no_heavy_library():
+    """``import slicerecon.io`` (every reader and writer) loads numpy, not the libraries the
+    readers use; those load inside the functions."""
+    import subprocess
+    import sys
+
+    heavy = ["SimpleITK", "pydicom", "pyvista", "vtk", "trimesh", "tifffile", "PIL", "scipy"]
+    script = (f"import sys, slicerecon.io\n"
+              f"print([m for m in {heavy!r} if m in sys.modules])\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"

@@ -8,7 +8,9 @@ as its own task on a Dask cluster (a local one of ``--workers`` processes, or th
 gives one task per ROI (label: ROI Number, name: ROI Name), lofted from its contours as
 ``slicerecon FILE -o OUT --roi N`` lofts it.  Rerunning skips the outputs that
 exist.  Exit code 0 when every task succeeded or was skipped, 1 when some failed (see the
-summary), 2 for bad options or a pattern that matches nothing.
+summary), 2 for bad options or a pattern that matches nothing.  A surface that a loft
+could not make, and a volumetric method made instead, is named with both methods and why,
+in the summary (``method``, ``method_requested``, ``loft_failed``) and in a line printed.
 """
 
 from __future__ import annotations
@@ -18,13 +20,14 @@ import sys
 from pathlib import Path
 
 from ..errors import SliceReconError
+from .common import EXIT_FAILED, EXIT_OK, fallback_note
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``batch`` subparser to an ``argparse`` subparsers object and return it."""
-    from .app import add_stack_arguments
+    from .common import add_stack_arguments
     from ..reconstruct import DEFAULT_METHOD
 
     p = subparsers.add_parser(
@@ -82,21 +85,30 @@ def run(args) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise SliceReconError("--workers sizes the local cluster; with --scheduler the "
                               "cluster's own workers run the tasks (give one or the other)")
-    from .app import _stderr_is_tty, stack_options
+    from .common import stack_options, stderr_is_tty
 
     spacing, options = stack_options(args)
     rows = run_batch(args.inputs, args.out, labels=labels, method=args.method,
                      fmt=args.format, options=options, spacing=spacing,
                      scheduler=args.scheduler, workers=args.workers,
-                     progress=not args.quiet and _stderr_is_tty())
+                     progress=not args.quiet and stderr_is_tty())
     counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "skipped", "failed")}
     if not args.quiet:
-        print(f"{args.out}/summary.csv: {counts['ok']} ok, {counts['skipped']} skipped, "
-              f"{counts['failed']} failed")
-        for r in rows:
-            if r["status"] == "failed":
-                lab = f" label {r['label']}" if r.get("label") not in (None, "") else ""
-                err, own = r["error"], f"{Path(r['file']).name}: "
-                err = err[len(own):] if err.startswith(own) else err
-                print(f"  failed: {r['file']}{lab}: {err}", file=sys.stderr)
-    return 1 if counts["failed"] else 0
+        _print_summary(args.out, rows, counts)
+    return EXIT_FAILED if counts["failed"] else EXIT_OK
+
+
+def _print_summary(out, rows, counts) -> None:
+    """The counts; a line for each surface a loft could not make (the method that made it
+    and why), and on stderr one for each failed task."""
+    print(f"{out}/summary.csv: {counts['ok']} ok, {counts['skipped']} skipped, "
+          f"{counts['failed']} failed")
+    for r in rows:
+        lab = f" label {r['label']}" if r.get("label") not in (None, "") else ""
+        if r.get("method_requested"):
+            print(f"  {r['file']}{lab}: "
+                  + fallback_note(r["method"], r["method_requested"], r.get("loft_failed")))
+        if r["status"] == "failed":
+            err, own = r["error"], f"{Path(r['file']).name}: "
+            err = err[len(own):] if err.startswith(own) else err
+            print(f"  failed: {r['file']}{lab}: {err}", file=sys.stderr)

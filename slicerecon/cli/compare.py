@@ -1,4 +1,4 @@
-"""``slicerecon compare`` and ``slicerecon measure``: many methods on one input, one mesh measured.
+"""``slicerecon compare``: many methods on one input, measured by the same code.
 
 ``slicerecon compare INPUT --methods a,b,... [--truth MESH] --out DIR`` runs every method on
 the same input and writes ``DIR/report.json`` (one record per method), ``DIR/report.md`` (the
@@ -11,10 +11,10 @@ section 5 (:mod:`slicerecon.measure.measures`) on every 1-1 contour pair of cons
 the slice spacing as the surface height, averaged over the pairs.  With ``--pair A B``
 (two curve files) or ``--pair NAME`` (``offset_circles``, ``s_strokes``, ``apple_pear``: the
 paper's figures 11-13) the methods are 2D morphs on that pair.  A method that fails is
-recorded with its one-line error and the others go on.
-
-``slicerecon measure MESH [--truth MESH] [--json]`` prints the checks and measures of one mesh
-(:func:`slicerecon.measure.report.mesh_report`).
+recorded with its one-line error and the others go on.  A record's ``made_by`` is the method
+that made its surface: where a loft could not loft the label and a volumetric method made
+it, that method, with ``method_requested`` and ``loft_failed`` (why) beside it, and the
+tables name it.
 
 Units: mm, mm^2, mm^3, 1/mm^2, seconds.  All measures are "quality deficiencies": lower is
 better, and the normalised value of a method is its value over the best (lowest) one.
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -32,10 +31,11 @@ import numpy as np
 
 from ..errors import InputFileError, MethodError, SliceReconError
 from ..errors import one_line as _one_line
+from .common import EXIT_OK, fallback_note, print_error
+from .report import jsonable
 
-__all__ = ["add_compare_parser", "run_compare", "add_measure_parser", "run_measure",
-           "compare_pair", "compare_stack", "normalise", "BUILTIN_PAIRS", "PAIR_COLUMNS",
-           "MESH_COLUMNS", "ACCURACY_COLUMNS"]
+__all__ = ["add_parser", "run", "compare_pair", "compare_stack", "slice_pairs", "normalise",
+           "BUILTIN_PAIRS", "PAIR_COLUMNS", "MESH_COLUMNS", "ACCURACY_COLUMNS"]
 
 #: Built-in curve pairs (the paper's figures 11, 12 and 13).
 BUILTIN_PAIRS = ("offset_circles", "s_strokes", "apple_pear")
@@ -61,21 +61,6 @@ DEFAULT_MAX_PAIRS = 40
 # helpers
 # --------------------------------------------------------------------------------------
 
-def _jsonable(x):
-    """Plain JSON values: numpy scalars to Python, non-finite floats to ``None``."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
 
 
 def normalise(records, columns):
@@ -201,7 +186,7 @@ def _draw_morph(mo, out: Path, method: str, *, height, frames: int, figures: boo
 
 
 # --------------------------------------------------------------------------------------
-# the two comparisons
+# a pair of curves
 # --------------------------------------------------------------------------------------
 
 def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: int = 9,
@@ -240,7 +225,7 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
     diameters (:func:`slicerecon.measure.measures.curve_diameter`).
     """
     from ..contours.curves import as_curve
-    from ..measure.measures import DEFAULT_SAMPLES, MEASURES, curve_diameter
+    from ..measure.measures import DEFAULT_SAMPLES, common_spacing, curve_diameter
     from ..morph.morphs import infer_closed
 
     P = as_curve(P, name="P")
@@ -249,30 +234,15 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
     if cl is None:
         _, _, cl = infer_closed(P, Q)
     c0 = cl[0] if isinstance(cl, tuple) else bool(cl)
-    from ..measure.measures import common_spacing
-
     spacing = common_spacing(P, Q, closed=c0)
     height = 0.5 * (curve_diameter(P) + curve_diameter(Q))
-    outp = Path(out) if out is not None else None
-    if outp is not None:
-        outp.mkdir(parents=True, exist_ok=True)
+    outp = _out_dir(out)
     records, panels = [], []
     for m in methods:
-        rec = {"method": m, "kind": "morph", "ok": False, "error": None, "values": {}, "files": []}
-        try:
-            mo, secs, meas = _morph_run(P, Q, m, closed=closed, spacing=spacing, height=height)
-            rec.update(ok=True, seconds=secs, measures=meas, compatibility=_compat_line(mo),
-                       pairs=len(mo))
-            rec["values"] = {k: meas[k] for k in MEASURES}
-            rec["values"]["seconds"] = secs
-            panel, files = _draw_morph(mo, outp or Path("."), m, height=height, frames=frames,
-                                       figures=figures and outp is not None)
-            rec["files"] = files
-            panels.append(panel)
-        except Exception as exc:  # a failing method is recorded; the others go on
-            rec["error"] = _one_line(exc)
-            panels.append({"method": m, "error": rec["error"]})
+        rec, panel = _pair_record(P, Q, m, closed=closed, spacing=spacing, height=height,
+                                  outp=outp, frames=frames, figures=figures)
         records.append(rec)
+        panels.append(panel)
         if progress:
             progress(f"{m}: " + ("ok" if rec["ok"] else f"failed: {rec['error']}"))
     cols = list(PAIR_COLUMNS)
@@ -289,6 +259,41 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
     report_["panels"] = panels
     return report_
 
+
+def _out_dir(out) -> Path | None:
+    """``out`` as a Path, made if missing (None stays None)."""
+    if out is None:
+        return None
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    return outp
+
+
+def _pair_record(P, Q, method, *, closed, spacing, height, outp, frames, figures):
+    """One morph on the pair: its record (measures, time, files) and its drawing panel;
+    a failure is recorded, not raised."""
+    from ..measure.measures import MEASURES
+
+    rec = {"method": method, "kind": "morph", "ok": False, "error": None, "values": {},
+           "files": []}
+    try:
+        mo, secs, meas = _morph_run(P, Q, method, closed=closed, spacing=spacing, height=height)
+        rec.update(ok=True, seconds=secs, measures=meas, compatibility=_compat_line(mo),
+                   pairs=len(mo))
+        rec["values"] = {k: meas[k] for k in MEASURES}
+        rec["values"]["seconds"] = secs
+        panel, files = _draw_morph(mo, outp or Path("."), method, height=height, frames=frames,
+                                   figures=figures and outp is not None)
+        rec["files"] = files
+    except Exception as exc:  # a failing method is recorded; the others go on
+        rec["error"] = _one_line(exc)
+        panel = {"method": method, "error": rec["error"]}
+    return rec, panel
+
+
+# --------------------------------------------------------------------------------------
+# a segmented stack
+# --------------------------------------------------------------------------------------
 
 def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
                   max_pairs: int = DEFAULT_MAX_PAIRS, frames: int = 9, figures: bool = True,
@@ -314,120 +319,223 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
     Returns
     -------
     dict
-        The report as written to ``report.json``.
+        The report as written to ``report.json``.  A 3D method's record has ``made_by``,
+        the method that made the surface (``mesh.info["method"]``); where that is not the
+        method asked for, ``method_requested`` and ``loft_failed`` say which and why.
     """
-    from ..contours.slices import stack_contours
-    from ..measure.measures import MEASURES
-    from ..measure.report import mesh_report
     from ..morph.morphs import MORPHS
-    from ..surface.pairing import pair_stack
-    from ..surface.loft import BMORPHS
-    from ..reconstruct import METHODS, reconstruct
+    from ..reconstruct import METHODS
 
-    outp = Path(out) if out is not None else None
-    if outp is not None:
-        outp.mkdir(parents=True, exist_ok=True)
-    records, panels = [], []
-    pairs = None
+    outp = _out_dir(out)
     has_morph = any(m in MORPHS for m in methods)
-    if has_morph:
-        stack = stack_contours(volume, label)
-        groups = pair_stack(stack)
-        pairs = [(stack[k][g.lower[0]].points, stack[k + 1][g.upper[0]].points, k)
-                 for k, gs in enumerate(groups) for g in gs if g.event == "1-1"]
-        if len(pairs) > max_pairs:
-            idx = np.unique(np.linspace(0, len(pairs) - 1, max_pairs).round().astype(int))
-            pairs = [pairs[i] for i in idx]
-    dz = float(volume.spacing[0])
+    pairs = slice_pairs(volume, label, max_pairs=max_pairs) if has_morph else None
     name = Path(volume.path).name if volume.path else "volume"
     if "mci" in methods and "mci" in METHODS:
-        # ITK loads lazily (seconds): warm it up so that mci is timed as the others are
-        from ..surface.mci import morphological_contour_interpolation
-
-        warm = np.zeros((3, 6, 6), np.uint8)
-        warm[:, 2:4, 2:4] = 1
-        morphological_contour_interpolation(warm, (2.0, 1.0, 1.0))
+        _warm_up_mci()
+    records, panels = [], []
     for m in methods:
-        rec = {"method": m, "kind": [], "ok": True, "error": None, "values": {}, "files": []}
-        errors = []
-        if m in METHODS:
-            rec["kind"].append(METHODS[m].kind)
-            try:
-                mesh = reconstruct(volume, label=label, method=m)
-                rep = mesh_report(mesh.vertices, mesh.faces, truth=truth)
-                rec["seconds"] = mesh.info["seconds"]
-                rec["mesh"] = rep
-                rec["mesh_ok"] = rep["check"]["ok"]
-                rec["problems"] = rep["problems"]
-                v = rec["values"]
-                v.update(mesh_area=rep["area"], mesh_volume=rep["volume"],
-                         mesh_mean_sq_H=rep["mean_sq_mean_curvature"],
-                         mesh_max_sq_H=rep["max_sq_mean_curvature"], seconds=mesh.info["seconds"])
-                if "accuracy" in rep:
-                    a = rep["accuracy"]
-                    v.update(mean_distance=a["mean"], hd95=a["hd95"], hausdorff=a["hausdorff"],
-                             abs_volume_error=a["abs_volume_error"])
-                if "loft_line" in mesh.info:
-                    why = "not b-compatible" if m in BMORPHS else f"the {m} morph failed on"
-                    rec["compatibility"] = (f"groups: {mesh.info['loft_line']}; "
-                                            f"{len(mesh.info['not_b_compatible'])} 1-1 pair(s) "
-                                            + why)
-                if outp is not None:
-                    from ..io.meshes import write_mesh
-
-                    rec["files"].append(str(write_mesh(mesh.vertices, mesh.faces, outp / f"{m}.ply")))
-                    if figures:
-                        from . import report
-
-                        rec["files"].append(str(report.render_surface(
-                            outp / f"{m}_surface.png", mesh.vertices, mesh.faces,
-                            title=f"{m} ({name})")))
-            except Exception as exc:
-                errors.append(_one_line(exc))
-        if m in MORPHS:
-            rec["kind"].append("morph")
-            try:
-                res = _stack_morph(m, pairs, dz, outp, frames, figures, panels)
-                rec["files"] += res.pop("files", [])
-                line = res.pop("compatibility")
-                rec["compatibility"] = "; ".join(x for x in (rec.get("compatibility"), line) if x)
-                rec.update(res)
-                for k in MEASURES:
-                    rec["values"][k] = rec["measures"][k]
-            except Exception as exc:
-                errors.append(_one_line(exc))
-        rec["kind"] = "+".join(rec["kind"])
-        if errors:
-            rec["ok"] = bool(rec["values"])
-            rec["error"] = "; ".join(errors)
+        rec = _stack_record(volume, m, label=label, truth=truth, pairs=pairs, outp=outp,
+                            frames=frames, figures=figures, panels=panels, name=name)
         records.append(rec)
         if progress:
-            progress(f"{m}: " + ("ok" if not errors else f"failed: {rec['error']}"))
+            progress(f"{m}: " + _progress_word(rec))
+    cols = _stack_columns(methods, has_morph=has_morph, truth=truth is not None)
+    norm_cols = [c for c in cols if c not in _NOT_NORMALISED]
+    normalise(records, norm_cols)
+    report_ = {"input": name, "mode": "stack", "methods": list(methods), "columns": cols,
+               "normalised_columns": norm_cols, "records": records,
+               "notes": _stack_notes(volume, name, label, pairs, max_pairs, truth is not None)}
+    if outp is not None:
+        _write_reports(outp, report_, panels if figures else [], norm_cols, figures, title=name)
+    return report_
+
+
+def slice_pairs(volume, label: int, *, max_pairs: int = DEFAULT_MAX_PAIRS) -> list:
+    """The 1-1 contour pairs of consecutive slices, at most ``max_pairs`` evenly chosen.
+
+    Returns
+    -------
+    list of ((n, 2), (m, 2), int)
+        The lower and upper contour (mm) and the lower slice's index.
+    """
+    from ..contours.slices import stack_contours
+    from ..surface.pairing import pair_stack
+
+    stack = stack_contours(volume, label)
+    groups = pair_stack(stack)
+    pairs = [(stack[k][g.lower[0]].points, stack[k + 1][g.upper[0]].points, k)
+             for k, gs in enumerate(groups) for g in gs if g.event == "1-1"]
+    if len(pairs) > max_pairs:
+        idx = np.unique(np.linspace(0, len(pairs) - 1, max_pairs).round().astype(int))
+        pairs = [pairs[i] for i in idx]
+    return pairs
+
+
+def _warm_up_mci() -> None:
+    """ITK loads lazily (seconds): warm it up so that mci is timed as the others are."""
+    from ..surface.mci import morphological_contour_interpolation
+
+    warm = np.zeros((3, 6, 6), np.uint8)
+    warm[:, 2:4, 2:4] = 1
+    morphological_contour_interpolation(warm, (2.0, 1.0, 1.0))
+
+
+def _progress_word(rec: dict) -> str:
+    word = f"failed: {rec['error']}" if rec["error"] else "ok"
+    if rec.get("method_requested"):
+        word += f" ({fallback_note(rec['made_by'], rec['method_requested'], rec['loft_failed'])})"
+    return word
+
+
+def _stack_record(volume, method, *, label, truth, pairs, outp, frames, figures, panels,
+                  name) -> dict:
+    """One method's record: as a 3D method (mesh, checks, measures, accuracy) and/or as a
+    2D morph (measures over the slice pairs); each part's failure is recorded, and the
+    record is ``ok`` while it has any value."""
+    from ..morph.morphs import MORPHS
+    from ..reconstruct import METHODS
+
+    rec = {"method": method, "kind": [], "ok": True, "error": None, "values": {}, "files": []}
+    errors = []
+    if method in METHODS:
+        rec["kind"].append(METHODS[method].kind)
+        try:
+            _add_mesh(rec, volume, method, label=label, truth=truth, outp=outp,
+                      figures=figures, name=name)
+        except Exception as exc:
+            errors.append(_one_line(exc))
+    if method in MORPHS:
+        rec["kind"].append("morph")
+        try:
+            _add_morph(rec, method, pairs, float(volume.spacing[0]), outp, frames, figures,
+                       panels)
+        except Exception as exc:
+            errors.append(_one_line(exc))
+    rec["kind"] = "+".join(rec["kind"])
+    if errors:
+        rec["ok"] = bool(rec["values"])
+        rec["error"] = "; ".join(errors)
+    return rec
+
+
+def _add_mesh(rec, volume, method, *, label, truth, outp, figures, name) -> None:
+    """Reconstruct by ``method`` and put the mesh's method, checks, measures and files in
+    ``rec``."""
+    from ..measure.report import mesh_report
+    from ..reconstruct import reconstruct
+
+    mesh = reconstruct(volume, label=label, method=method)
+    rep = mesh_report(mesh.vertices, mesh.faces, truth=truth)
+    rec.update(_made_by(mesh.info))
+    rec["seconds"] = mesh.info["seconds"]
+    rec["mesh"] = rep
+    rec["mesh_ok"] = rep["check"]["ok"]
+    rec["problems"] = rep["problems"]
+    rec["values"].update(_mesh_values(rep, mesh.info["seconds"]))
+    line = _treatment_line(mesh.info)
+    if line is not None:
+        rec["compatibility"] = line
+    if outp is not None:
+        rec["files"] += _mesh_files(mesh, method, outp, figures=figures, name=name)
+
+
+def _made_by(info: dict) -> dict:
+    """The record's fields that name the method that made a surface, from its ``info``:
+    ``made_by``, and where it is not the method asked for, ``method_requested`` and
+    ``loft_failed``."""
+    out = {"made_by": info["method"]}
+    if "method_requested" in info:
+        out.update(method_requested=info["method_requested"],
+                   loft_failed=info.get("loft_failed"))
+    return out
+
+
+def _mesh_values(rep: dict, seconds: float) -> dict:
+    """The table's mesh columns (and accuracy columns, with a truth) from a mesh report."""
+    v = dict(mesh_area=rep["area"], mesh_volume=rep["volume"],
+             mesh_mean_sq_H=rep["mean_sq_mean_curvature"],
+             mesh_max_sq_H=rep["max_sq_mean_curvature"], seconds=seconds)
+    if "accuracy" in rep:
+        a = rep["accuracy"]
+        v.update(mean_distance=a["mean"], hd95=a["hd95"], hausdorff=a["hausdorff"],
+                 abs_volume_error=a["abs_volume_error"])
+    return v
+
+
+def _treatment_line(info: dict) -> str | None:
+    """What the loft did, for the report's checks: the method that made the surface where
+    the loft fell back, else the loft's groups; None for a volumetric method."""
+    from ..surface.loft import BMORPHS
+
+    if "method_requested" in info:
+        return fallback_note(info["method"], info["method_requested"], info.get("loft_failed"))
+    if "loft_line" not in info:
+        return None
+    made = info["method"]
+    why = "not b-compatible" if made in BMORPHS else f"the {made} morph failed on"
+    return (f"groups: {info['loft_line']}; {len(info['not_b_compatible'])} 1-1 pair(s) "
+            + why)
+
+
+def _mesh_files(mesh, method, outp: Path, *, figures: bool, name: str) -> list[str]:
+    """``<method>.ply`` and, with ``figures``, ``<method>_surface.png`` (titled by the method
+    that made the surface)."""
+    from ..io.meshes import write_mesh
+
+    files = [str(write_mesh(mesh.vertices, mesh.faces, outp / f"{method}.ply"))]
+    if figures:
+        from . import report
+
+        made = mesh.info["method"]
+        what = method if made == method else f"{method}, made by {made}"
+        files.append(str(report.render_surface(outp / f"{method}_surface.png", mesh.vertices,
+                                               mesh.faces, title=f"{what} ({name})")))
+    return files
+
+
+def _add_morph(rec, method, pairs, dz, outp, frames, figures, panels) -> None:
+    """Put a morph's measures over the slice pairs (and its files) in ``rec``."""
+    from ..measure.measures import MEASURES
+
+    res = _stack_morph(method, pairs, dz, outp, frames, figures, panels)
+    rec["files"] += res.pop("files", [])
+    line = res.pop("compatibility")
+    rec["compatibility"] = "; ".join(x for x in (rec.get("compatibility"), line) if x)
+    rec.update(res)
+    for k in MEASURES:
+        rec["values"][k] = rec["measures"][k]
+
+
+def _stack_columns(methods, *, has_morph: bool, truth: bool) -> list[str]:
+    """The table's columns: the seven measures (with a morph), the mesh columns (with a 3D
+    method) and the accuracy columns (with a truth too), then the time."""
+    from ..measure.measures import MEASURES
+    from ..reconstruct import METHODS
+
     cols = []
     if has_morph:
         cols += list(MEASURES)
     if any(m in METHODS for m in methods):
         cols += list(MESH_COLUMNS)
-        if truth is not None:
+        if truth:
             cols += list(ACCURACY_COLUMNS)
     cols.append("seconds")
-    norm_cols = [c for c in cols if c not in _NOT_NORMALISED]
-    normalise(records, norm_cols)
+    return cols
+
+
+def _stack_notes(volume, name, label, pairs, max_pairs, truth: bool) -> list[str]:
     notes = [f"input {name}, label {label}, spacing (dz, dy, dx) = {tuple(volume.spacing)} mm"]
-    if has_morph:
+    if pairs is not None:
         notes.append(f"2D morph measures averaged over {len(pairs)} 1-1 contour pair(s) of "
-                     f"consecutive slices (at most {max_pairs}), stacked-surface height dz = {dz:g} mm")
-    if truth is not None:
+                     f"consecutive slices (at most {max_pairs}), stacked-surface height "
+                     f"dz = {float(volume.spacing[0]):g} mm")
+    if truth:
         notes.append("accuracy against the --truth mesh: mean symmetric surface distance, 95 % "
                      "Hausdorff, Hausdorff, |volume error| (slicerecon.measure.accuracy.surface_distance, "
                      "4 samples per mm^2 on each surface, both directions)")
     notes.append("normalised: value / best method's value (lower is better); volume and time "
                  "are not normalised")
-    report_ = {"input": name, "mode": "stack", "methods": list(methods), "columns": cols,
-               "normalised_columns": norm_cols, "records": records, "notes": notes}
-    if outp is not None:
-        _write_reports(outp, report_, panels if figures else [], norm_cols, figures, title=name)
-    return report_
+    return notes
 
 
 def _stack_morph(method, pairs, dz, outp, frames, figures, panels):
@@ -502,15 +610,15 @@ def _write_reports(outp: Path, report_: dict, panels, norm_cols, figures: bool, 
                                                  [p for p in drawable if "frames" in p],
                                                  title=f"{title}: one slice pair per morph")))
     report_["files"] = files
-    report.write_json(outp / "report.json", _jsonable(report_))
-    report.write_text(outp / "report.md", report.markdown_report(_jsonable(report_)))
+    report.write_json(outp / "report.json", jsonable(report_))
+    report.write_text(outp / "report.md", report.markdown_report(jsonable(report_)))
 
 
 # --------------------------------------------------------------------------------------
 # the command line
 # --------------------------------------------------------------------------------------
 
-def add_compare_parser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``compare`` subparser to an ``argparse`` subparsers object and return it."""
     p = subparsers.add_parser(
         "compare", prog="slicerecon compare",
@@ -534,27 +642,33 @@ def add_compare_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"at most N 1-1 slice pairs per 2D morph (default {DEFAULT_MAX_PAIRS})")
     p.add_argument("--no-figures", dest="figures", action="store_false", help="write no PNGs")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
-    p.set_defaults(func=run_compare)
+    p.set_defaults(func=run)
     return p
 
 
-def run_compare(args) -> int:
+def run(args) -> int:
     """Run ``slicerecon compare``; return the exit code (0 ok, 2 bad input or options)."""
     try:
-        return _run_compare(args)
+        out, truth = _check_args(args)
+        if args.pair is not None:
+            rep = _run_pair(args, out, truth)
+        else:
+            rep = _run_stack(args, out, truth)
     except SliceReconError as exc:
-        print(f"slicerecon: error: {exc}", file=sys.stderr)
-        return 2
+        return print_error(exc)
+    if not args.quiet:
+        bad = [r["method"] for r in rep["records"] if r.get("error")]
+        print(f"{out / 'report.md'}: {len(rep['records'])} method(s)"
+              + (f", failed: {', '.join(bad)}" if bad else ", all ran"))
+    return EXIT_OK
 
 
 def _say(args):
     return None if args.quiet else (lambda line: print(line, flush=True))
 
 
-def _run_compare(args) -> int:
-    from ..morph.morphs import MORPHS
-    from ..reconstruct import METHODS
-
+def _check_args(args):
+    """The output folder and the truth mesh (or None), once the options are checked."""
     if (args.input is None) == (args.pair is None):
         raise SliceReconError("give either INPUT (a stack) or --pair A B / --pair NAME")
     if args.max_pairs < 1:
@@ -567,113 +681,41 @@ def _run_compare(args) -> int:
         from ..io.meshes import read_mesh
 
         truth = read_mesh(args.truth)
-    if args.pair is not None:
-        if truth is not None:
-            raise SliceReconError("--truth is for a stack; a curve pair has no ground-truth surface")
-        methods = _parse_methods(args.methods, list(MORPHS), "morph")
-        P, Q, closed, label = _pair_curves(args.pair)
-        rep = compare_pair(P, Q, methods, closed=closed, out=out, label=label,
-                           figures=args.figures, progress=_say(args))
-    else:
-        from ..io.volume import read_volume
-
-        valid = list(METHODS) + [m for m in MORPHS if m not in METHODS]
-        methods = _parse_methods(args.methods, valid, "method")
-        volume = read_volume(args.input)
-        present = [int(v) for v in volume.labels_present()]
-        if args.label is not None:
-            label = args.label
-        elif len(present) == 1 or 1 in present:
-            label = present[0] if len(present) == 1 else 1
-        else:
-            raise SliceReconError(f"{Path(args.input).name}: holds labels "
-                                  f"{', '.join(map(str, present[:20]))}; choose one with --label N")
-        rep = compare_stack(volume, methods, label=label, truth=truth, out=out,
-                            max_pairs=args.max_pairs, figures=args.figures, progress=_say(args))
-    if not args.quiet:
-        bad = [r["method"] for r in rep["records"] if r.get("error")]
-        print(f"{out / 'report.md'}: {len(rep['records'])} method(s)"
-              + (f", failed: {', '.join(bad)}" if bad else ", all ran"))
-    return 0
+    if args.pair is not None and truth is not None:
+        raise SliceReconError("--truth is for a stack; a curve pair has no ground-truth surface")
+    return out, truth
 
 
-def add_measure_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the ``measure`` subparser to an ``argparse`` subparsers object and return it."""
-    p = subparsers.add_parser(
-        "measure", prog="slicerecon measure", help="checks and measures of one mesh",
-        description="Print the checks (watertight, manifold, oriented, self-intersections, "
-                    "Euler number) and measures (area, volume, mean and max squared mean "
-                    "curvature with libigl and pymeshlab, triangle corner angles) of a mesh, "
-                    "and with --truth its accuracy (mean symmetric distance, HD95, Hausdorff, "
-                    "volume error).")
-    p.add_argument("mesh", metavar="MESH", help="mesh file (.ply .stl .obj .off .vtp .vtk)")
-    p.add_argument("--truth", default=None, metavar="MESH", help="ground-truth mesh, same frame")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run_measure)
-    return p
+def _run_pair(args, out: Path, truth) -> dict:
+    from ..morph.morphs import MORPHS
+
+    methods = _parse_methods(args.methods, list(MORPHS), "morph")
+    P, Q, closed, label = _pair_curves(args.pair)
+    return compare_pair(P, Q, methods, closed=closed, out=out, label=label,
+                        figures=args.figures, progress=_say(args))
 
 
-def run_measure(args) -> int:
-    """Run ``slicerecon measure``; return the exit code (0 ok, 2 bad input)."""
-    import json
+def _run_stack(args, out: Path, truth) -> dict:
+    from ..io.volume import read_volume
+    from ..morph.morphs import MORPHS
+    from ..reconstruct import METHODS
 
-    from ..io.meshes import read_mesh
-    from ..measure.report import mesh_report
-
-    try:
-        V, F = read_mesh(args.mesh)
-        truth = read_mesh(args.truth) if args.truth is not None else None
-        rep = _jsonable(mesh_report(V, F, truth=truth))
-    except SliceReconError as exc:
-        print(f"slicerecon: error: {exc}", file=sys.stderr)
-        return 2
-    rep = {"mesh": str(args.mesh), **rep}
-    if args.json:
-        print(json.dumps(rep, indent=2))
-        return 0
-    print(_measure_text(rep))
-    return 0
+    valid = list(METHODS) + [m for m in MORPHS if m not in METHODS]
+    methods = _parse_methods(args.methods, valid, "method")
+    volume = read_volume(args.input)
+    label = _stack_label([int(v) for v in volume.labels_present()], args.label,
+                         Path(args.input).name)
+    return compare_stack(volume, methods, label=label, truth=truth, out=out,
+                         max_pairs=args.max_pairs, figures=args.figures, progress=_say(args))
 
 
-def _measure_text(rep: dict) -> str:
-    from .report import format_value as f
-
-    c = rep["check"]
-    lines = [
-        f"{rep['mesh']}: {c['n_vertices']} vertices, {c['n_faces']} faces, "
-        f"{c['n_components']} component(s)",
-        f"  area            {f(rep['area'])} mm^2 (numpy), {f(rep['area_meshlab'])} mm^2 (pymeshlab)",
-        f"  volume          {f(rep['volume'])} mm^3 (numpy), {f(rep['volume_meshlab'])} mm^3 (pymeshlab)",
-        f"  mean H^2        {f(rep['mean_sq_mean_curvature'])} 1/mm^2 (libigl), "
-        f"{f(rep['mean_sq_mean_curvature_meshlab'])} 1/mm^2 (pymeshlab)",
-        f"  max H^2         {f(rep['max_sq_mean_curvature'])} 1/mm^2 (libigl), "
-        f"{f(rep['max_sq_mean_curvature_meshlab'])} 1/mm^2 (pymeshlab)",
-        f"  Euler number    {c['euler_characteristic']}, genus {f(c['genus'])}",
-        f"  watertight      {f(c['watertight'])}",
-        f"  manifold        {f(c['edge_manifold'] and c['vertex_manifold'])} (edges "
-        f"{f(c['edge_manifold'])}, vertices "
-        f"{f(c['vertex_manifold'])})",
-        f"  oriented        {f(c['oriented'])}, outward {f(c['outward'])}",
-        f"  self-intersections {f(c['n_self_intersecting_faces'])} face(s)",
-        f"  degenerate      {c['n_degenerate_faces']} face(s), {c['n_duplicate_faces']} duplicate(s), "
-        f"{c['n_unreferenced_vertices']} unreferenced vertex(es)",
-    ]
-    if rep.get("angle_max") is not None:
-        from ..mesh.geometry import SLIVER_DEG
-
-        lines.append(f"  triangles       corner angles {rep['angle_min']:.1f} to "
-                     f"{rep['angle_max']:.1f} deg, {rep['n_sliver_faces']} face(s) with one "
-                     f"over {SLIVER_DEG:g} deg")
-    lines.append("  verdict         " + ("passes every check" if c["ok"] else "; ".join(rep["problems"])))
-    if "accuracy" in rep:
-        a = rep["accuracy"]
-        lines += [
-            "  accuracy against the truth (both directions, "
-            f"{f(a['density_used'])} and {f(a['density_used_true'])} samples/mm^2):",
-            f"    mean symmetric distance {f(a['mean'])} mm",
-            f"    HD95                    {f(a['hd95'])} mm",
-            f"    Hausdorff               {f(a['hausdorff'])} mm",
-            f"    volume error            {f(a['volume_error'])} mm^3 "
-            f"({f(None if a['rel_volume_error'] is None else 100 * a['rel_volume_error'])} %)",
-        ]
-    return "\n".join(lines)
+def _stack_label(present, label, src: str) -> int:
+    """``--label``, else the only label, else 1."""
+    if label is not None:
+        return label
+    if len(present) == 1:
+        return present[0]
+    if 1 in present:
+        return 1
+    raise SliceReconError(f"{src}: holds labels {', '.join(map(str, present[:20]))}; "
+                          "choose one with --label N")

@@ -13,12 +13,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SliceReconError
+from .common import print_error
 
 __all__ = ["add_parser", "run", "describe", "format_info"]
 
@@ -164,7 +164,9 @@ def describe(path) -> dict:
     """
     import warnings
 
-    from ..io.dicom import DicomWarning, dicom_modality, read_dicom_volume, read_rtstruct
+    from ..io.dicom import DicomWarning, dicom_modality
+    from ..io.rtstruct import read_rtstruct
+    from ..io.seg import read_dicom_volume
     from ..io.volume import read_volume
 
     p = Path(os.fspath(path))
@@ -246,8 +248,7 @@ def run(args) -> int:
     try:
         info = describe(args.input)
     except SliceReconError as exc:
-        print(f"slicerecon: error: {exc}", file=sys.stderr)
-        return 2
+        return print_error(exc)
     if args.json:
         print(json.dumps(info, indent=2))
     else:

@@ -9,11 +9,11 @@ the frames to ``OUT``: ``.svg`` (curves, frames and trajectories, as in the pape
 from __future__ import annotations
 
 import argparse
-import sys
 
 import numpy as np
 
 from ..errors import SliceReconError
+from .common import print_error
 
 __all__ = ["add_parser", "run"]
 
@@ -83,8 +83,7 @@ def run(args) -> int:
             traj = mo.path.point(np.linspace(0.0, 1.0, 33))[:, pick]
         write_frames(out, frames, P=mo.P, Q=mo.Q, closed=mo.closed, trajectories=traj)
     except SliceReconError as exc:
-        print(f"slicerecon: error: {exc}", file=sys.stderr)
-        return 2
+        return print_error(exc)
     verdict = mo.compatibility.summary() if mo.compatibility is not None else "no verdict"
     how = (f"curves resampled to {len(mo.P)} and {len(mo.Q)} points" if mo.resampled
            else f"curves of {len(mo.P)} and {len(mo.Q)} points")

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "format_value", "markdown_report", "write_json", "write_text",
-           "plot_curves", "plot_trajectories", "render_surface", "plot_bars", "paper_figure"]
+__all__ = ["COLUMNS", "format_value", "jsonable", "row_name", "markdown_report", "write_json",
+           "write_text", "plot_curves", "plot_trajectories", "render_surface", "plot_bars",
+           "paper_figure"]
 
 #: Columns of the comparison table: key in a record's ``"values"``, header, unit.
 COLUMNS = {
@@ -60,6 +61,38 @@ def format_value(v) -> str:
     return str(v)
 
 
+def jsonable(x):
+    """Plain JSON values: numpy scalars and arrays to Python, non-finite floats to ``None``.
+
+    >>> jsonable({"a": np.float64(1.5), 2: [np.int32(3), float("nan")], "b": np.bool_(True)})
+    {'a': 1.5, '2': [3, None], 'b': True}
+    """
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    return x
+
+
+def row_name(record: dict) -> str:
+    """A record's name in the tables: its method, and the method that made its surface
+    where that is another (a loft that fell back to ``sbi`` or ``mc``).
+
+    >>> row_name({"method": "circular", "made_by": "sbi"}), row_name({"method": "mc"})
+    ('circular (made by sbi)', 'mc')
+    """
+    made = record.get("made_by")
+    return record["method"] + (f" (made by {made})" if made and made != record["method"] else "")
+
+
 def _atomic_write_bytes(path: Path, data: bytes) -> Path:
     from ..io.meshes import atomic_path
 
@@ -84,7 +117,8 @@ def values_table(records, columns) -> list[str]:
     Parameters
     ----------
     records : list of dict
-        As in ``report.json``: ``"method"``, ``"ok"``, ``"error"``, ``"values"``.
+        As in ``report.json``: ``"method"``, ``"ok"``, ``"error"``, ``"values"``, and
+        ``"made_by"`` for a surface (see :func:`row_name`).
     columns : sequence of str
         Keys of :data:`COLUMNS`; headed by name and unit, cells by :func:`format_value`.
         A failed method's row says why.
@@ -100,7 +134,7 @@ def values_table(records, columns) -> list[str]:
         if not r["ok"]:
             lines.append(f"| {r['method']} | failed: {r['error']} |" + " |" * (len(columns) - 1))
             continue
-        lines.append("| " + " | ".join([r["method"]] + [format_value(r["values"].get(c))
+        lines.append("| " + " | ".join([row_name(r)] + [format_value(r["values"].get(c))
                                                          for c in columns]) + " |")
     return lines
 
@@ -124,7 +158,7 @@ def normalised_table(records, columns) -> list[str]:
         for c in columns:
             v = r["normalised"].get(c)
             cells.append("-" if v is None else ("inf" if v == float("inf") else f"{v:.3g}"))
-        lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {row_name(r)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -137,7 +171,9 @@ def markdown_report(report: dict) -> str:
         As ``slicerecon compare`` writes to ``report.json``: ``"input"``, ``"mode"``,
         ``"columns"`` (keys of :data:`COLUMNS` in use), ``"records"`` (one per method with
         ``"method"``, ``"ok"``, ``"error"``, ``"values"``, ``"normalised"``,
-        ``"compatibility"``, ``"problems"``) and ``"notes"``.
+        ``"compatibility"``, ``"problems"``, and for a surface ``"made_by"``, the method that
+        made it, named in the tables where it is not ``"method"``; the checks then say why,
+        from ``"compatibility"``) and ``"notes"``.
 
     Returns
     -------

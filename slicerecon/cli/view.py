@@ -65,14 +65,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _stack_meshes(path: Path, *, label, method: str, show_progress: bool):
     """Reconstruct a stack (or loft an RTSTRUCT): one Mesh per label, with colours where known."""
-    from ..io.dicom import rtstruct_of
+    from ..io.rtstruct import rtstruct_of
     from ..mesh.base import Mesh
     from ..reconstruct import reconstruct
 
     src = path.name
     rt = rtstruct_of(path)
     if rt is not None:
-        from .app import contour_method, loft_roi, rtstruct_rois
+        from ..surface.methods import contour_method, loft_roi
+        from .reconstruct import rtstruct_rois
 
         contour_method(method, src)
         rois = rtstruct_rois(rt, numbers=label, every=label is None)
@@ -383,10 +384,10 @@ def run(args) -> int:
                 and not os.environ.get("WAYLAND_DISPLAY"):
             raise SliceReconError("no display to open a window on; use --screenshot out.png "
                                   "to render off-screen")
-    from .app import _stderr_is_tty
+    from .common import stderr_is_tty
 
     parts = load_parts(args.file, label=label, method=args.method, names=names,
-                       show_progress=_stderr_is_tty())
+                       show_progress=stderr_is_tty())
     render(parts, screenshot=args.screenshot, window=tuple(args.window), legend=args.legend,
            title=Path(args.file).name)
     if args.screenshot is not None:

@@ -461,7 +461,8 @@ def colors_from_file(path) -> dict[int, tuple[int, int, int]]:
     p = Path(path)
     if not p.exists():
         raise InputFileError(f"{p}: no such file or directory")
-    from .dicom import is_dicom_file, rtstruct_of
+    from .dicom import is_dicom_file
+    from .rtstruct import rtstruct_of
 
     if p.is_file() and is_dicom_file(p):
         rt = rtstruct_of(p)

@@ -1,18 +1,19 @@
-"""Area, volume and curvature of triangle meshes, each with libigl and with pymeshlab, which
-must agree, and the mesh measures of the b-morph paper's section 5.3 (:func:`surface_area`,
+"""Area and curvature of triangle meshes, each with libigl and with pymeshlab, which must
+agree, the volume with pymeshlab (numpy's is :func:`slicerecon.mesh.geometry.volume`), and the
+mesh measures of the b-morph paper's section 5.3 (:func:`surface_area`,
 :func:`mean_sq_mean_curvature`, :func:`max_sq_mean_curvature`).
 
-pymeshlab is imported only inside the functions that call it.
+libigl and pymeshlab are imported only inside the functions that call them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from ..errors import MeshError, MethodError
-from ..mesh.geometry import area, as_mesh
+from ..mesh.geometry import as_mesh
 from ..mesh.meshlab import _meshset
 
-__all__ = ['area_meshlab', 'volume_meshlab', 'vertex_areas', 'mean_curvature_igl', 'mean_curvature_meshlab', 'gaussian_curvature_igl', 'gaussian_curvature_meshlab', 'surface_area', 'mean_sq_mean_curvature', 'max_sq_mean_curvature']
+__all__ = ['area_igl', 'area_meshlab', 'volume_meshlab', 'vertex_areas', 'mean_curvature_igl', 'mean_curvature_meshlab', 'gaussian_curvature_igl', 'gaussian_curvature_meshlab', 'surface_area', 'mean_sq_mean_curvature', 'max_sq_mean_curvature']
 
 
 #: Names accepted by the ``backend`` option of the curvature measures.
@@ -21,6 +22,39 @@ def _check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise MethodError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
     return backend
+def area_igl(V, F) -> float:
+    """Total surface area, mm^2, computed by libigl.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mm).
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    float
+        Half the sum of ``igl.doublearea(V, F)``, twice the area of each triangle (libigl
+        takes the root of the squared areas of its projections on the three coordinate
+        planes).  Degenerate triangles count 0.
+
+    See Also
+    --------
+    area_meshlab : the same figure from pymeshlab, as an independent check.
+    slicerecon.mesh.geometry.area : the same figure in numpy, which the loft uses.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    >>> bool(np.isclose(area_igl(V, F), 1.5 + np.sqrt(3) / 2, rtol=1e-15))
+    True
+    """
+    import igl
+
+    V, F = as_mesh(V, F)
+    return float(0.5 * np.sum(igl.doublearea(V, F)))
 def area_meshlab(V, F) -> float:
     """Total surface area, mm^2, computed by pymeshlab (double precision).
 
@@ -36,7 +70,7 @@ def area_meshlab(V, F) -> float:
     Selects every face and reads ``get_area_and_perimeter_of_selection()`` which
     accumulates in double precision.  ``get_geometric_measures()['surface_area']`` is
     accumulated in single precision in pymeshlab 2025.7 (relative error about 1e-7), too
-    coarse to check :func:`area` against.
+    coarse to check :func:`area_igl` against.
     """
     V, F = as_mesh(V, F)
     ms = _meshset(V, F)
@@ -77,13 +111,13 @@ def vertex_areas(V, F) -> np.ndarray:
     (n,) float ndarray
         The diagonal of libigl's ``massmatrix(V, F, MASSMATRIX_TYPE_VORONOI)``: the Voronoi
         cell of the vertex within each non-obtuse incident triangle, and half or a quarter
-        of an obtuse one.  The entries sum to :func:`area`; unreferenced vertices get 0.
+        of an obtuse one.  The entries sum to :func:`area_igl`; unreferenced vertices get 0.
 
     Examples
     --------
     >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
     >>> F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
-    >>> bool(np.isclose(vertex_areas(V, F).sum(), area(V, F)))
+    >>> bool(np.isclose(vertex_areas(V, F).sum(), area_igl(V, F)))
     True
     """
     import igl
@@ -240,9 +274,18 @@ def surface_area(V, F, *, backend: str = "igl") -> float:
     F : (m, 3) int
         Triangles.
     backend : {"igl", "meshlab"}
-        ``"igl"``: :func:`area` (numpy); ``"meshlab"``: :func:`area_meshlab`.
+        Which library computes it: :func:`area_igl` (``igl.doublearea``) or
+        :func:`area_meshlab`.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(subdivisions=5, radius=2.0)
+    >>> a = [surface_area(s.vertices, s.faces, backend=b) for b in BACKENDS]
+    >>> [round(x / (16 * np.pi), 4) for x in a]   # 4 pi R^2, inscribed: a little below
+    [0.9997, 0.9997]
     """
-    return area(V, F) if _check_backend(backend) == "igl" else area_meshlab(V, F)
+    return area_igl(V, F) if _check_backend(backend) == "igl" else area_meshlab(V, F)
 def _mean_curvature(V, F, backend: str) -> np.ndarray:
     if _check_backend(backend) == "igl":
         return mean_curvature_igl(V, F)

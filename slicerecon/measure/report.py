@@ -7,9 +7,9 @@ from __future__ import annotations
 from ..errors import MeshError
 from .accuracy import surface_distance
 from .angles import angle_figures, dihedral_angles
-from .geometry import area_meshlab, max_sq_mean_curvature, mean_sq_mean_curvature, volume_meshlab
+from .geometry import area_igl, area_meshlab, max_sq_mean_curvature, mean_sq_mean_curvature, volume_meshlab
 from ..mesh.checks import check_mesh
-from ..mesh.geometry import area, as_mesh, volume
+from ..mesh.geometry import as_mesh, volume
 
 __all__ = ['mesh_report']
 
@@ -35,9 +35,10 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
     Returns
     -------
     dict
-        ``"check"``: :meth:`MeshCheck.as_dict` and ``"problems"``; ``"area"``,
-        ``"area_meshlab"`` (mm^2), ``"volume"``, ``"volume_meshlab"`` (mm^3, ``None`` when
-        the mesh is not watertight); ``"mean_sq_mean_curvature"`` and
+        ``"check"``: :meth:`MeshCheck.as_dict` and ``"problems"``; ``"area"`` (libigl) and
+        ``"area_meshlab"`` (pymeshlab), mm^2; ``"volume"`` (the divergence theorem in numpy:
+        libigl has no surface volume) and ``"volume_meshlab"`` (mm^3, ``None`` when the
+        mesh is not watertight); ``"mean_sq_mean_curvature"`` and
         ``"max_sq_mean_curvature"`` (1/mm^2) with libigl and with pymeshlab
         (``"..._meshlab"``); ``"dihedral_max"`` (radians, largest bending angle);
         ``"angle_min"`` and ``"angle_max"`` (degrees, the least and largest corner angle
@@ -58,7 +59,7 @@ def mesh_report(V, F, *, truth=None, self_intersections: bool = True, density: f
     V, F = as_mesh(V, F)
     chk = check_mesh(V, F, self_intersections=self_intersections)
     out: dict = {"check": chk.as_dict(), "problems": chk.problems()}
-    out["area"] = area(V, F)
+    out["area"] = area_igl(V, F)
     out["area_meshlab"] = area_meshlab(V, F)
     out["volume"] = volume(V, F)
     try:

@@ -1,0 +1,181 @@
+"""The ``cap`` treatment: where an object or a hole starts or ends, the region closes by a
+smooth medial dome (:mod:`.domes`), by erosion where the dome's rows would cross (the level
+sets of its eroding signed distance), or flat (:mod:`.lids`).  Which regions close where,
+and the speeds their domes ask of the contours, are planned before any piece is meshed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...contours.curves import signed_area
+from .cache import _medial_key
+from .domes import _dome, _dome_mesh
+from .errors import _FallbackError
+from .grid import _grid_around, _push_off_nodes, _sdf
+from .ladder import _grid_ladder, _on_ladder
+from .lids import _lid
+from .medial import _region_medial
+from .rings import _boundary_loops, _join_ring, _match_rings
+
+
+def _regions_that_end(contours, ending: set):
+    """Group ending contours of one slice into regions: a loop with its ending children.
+
+    Returns a list of lists of contour indices, the first being the region's outer loop.
+    """
+    regions = []
+    for i, c in enumerate(contours):
+        if i not in ending:
+            continue
+        if c.parent >= 0 and c.parent in ending:
+            continue  # it belongs to its parent's region
+        kids = [j for j, d in enumerate(contours) if d.parent == i and j in ending]
+        regions.append([i, *kids])
+    return regions
+
+
+def _ends(groups, loops, skip=()):
+    """``(ends_top, ends_bot)``: per slice, the loops where a region ends above or below
+    (the first and last slices', and the ``1-0`` and ``0-1`` events of the slice gaps not
+    in ``skip``)."""
+    Z = len(loops)
+    ends_top = [set() for _ in range(Z)]
+    ends_bot = [set() for _ in range(Z)]
+    ends_bot[0].update(range(len(loops[0])))
+    ends_top[Z - 1].update(range(len(loops[Z - 1])))
+    for k, gs in enumerate(groups):
+        if k in skip:
+            continue
+        for g in gs:
+            if g.event == "1-0":
+                ends_top[k].add(g.lower[0])
+            elif g.event == "0-1":
+                ends_bot[k + 1].add(g.upper[0])
+    return ends_top, ends_bot
+
+
+@dataclass
+class _CapPlan:
+    """The caps of one loft, and what they ask of the speeds at their contours."""
+
+    caps: list   # (k, region, top, medial): the regions that close, in the order they are meshed
+    above: list  # per slice and loop: the signed speed of a smooth cap above it (NaN: none)
+    below: list  # the same, of a smooth cap below it
+    limit: list  # per slice and loop: the largest speed its caps allow (reach over height)
+
+
+def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache) -> _CapPlan:
+    """The regions that close on each slice, above (``ends_top``) and below (``ends_bot``),
+    with the speeds their smooth domes leave the contours at (they enter the C1 matching:
+    speeds first, meshes after).  ``cache`` holds the medial targets
+    (:func:`.medial._region_medial`) under :func:`.cache._medial_key`."""
+    Z = len(loops)
+    plan = _CapPlan(caps=[],
+                    above=[[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)],
+                    below=[[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)],
+                    limit=[[np.full(len(lp), np.inf) for lp in loops[k]] for k in range(Z)])
+    if cap == "none":
+        return plan
+    for k in range(Z):
+        for top, ends in ((True, ends_top[k]), (False, ends_bot[k])):
+            for region in _regions_that_end(stack[k], ends):
+                rl = [loops[k][i] for i in region]
+                medial = None
+                if cap == "smooth":
+                    # every vertex of a solid region moves into the solid (against its
+                    # outward normal) as the cap rises; a cavity's the other way
+                    solid = signed_area(rl[0]) > 0
+                    d = (-1.0 if solid else 1.0) * (1.0 if top else -1.0)
+                    mkey = _medial_key(k, region)
+                    if mkey not in cache:
+                        cache[mkey] = _region_medial(rl)
+                    medial = cache[mkey]
+                    for i, (target, _) in zip(region, medial):
+                        reach = np.linalg.norm(target - loops[k][i], axis=1)
+                        (plan.above if top else plan.below)[k][i] = d * reach / height
+                        plan.limit[k][i] = np.minimum(plan.limit[k][i], reach / height)
+                plan.caps.append((k, region, top, medial))
+    return plan
+
+
+def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
+              fine_first=False, skip=0, medial=None, grid=None):
+    """Close a region (outer loop + ending children) above (``top``) or below a slice.
+
+    Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
+    where the dome's rows would cross (an irregular contour) and the region closes instead
+    by the level sets of its eroding signed distance.
+    """
+    outer_is_hole = signed_area(loops[0]) < 0
+    facing_up = top != outer_is_hole
+    if mode == "flat":
+        _lid(builder, loops, loop_ids, facing_up=facing_up, z=z)
+        return "flat"
+    # the dome leaves the contour at the speed of the slab on the other side; where its
+    # rows cross, at a fraction of it, and then the eroded cap
+    rows = None if mode == "eroded" else _dome(loops, height=height, v_loops=v_loops,
+                                               spacing=spacing, medial=medial)
+    if rows is None:
+        _eroded_cap(builder, loops, loop_ids, z, top=top, height=height,
+                    h=spacing if grid is None else grid,
+                    fine_first=fine_first, frames=frames, skip=skip)
+        return "eroded"
+    _dome_mesh(builder, loops, loop_ids, z, rows, top=top, facing_up=facing_up)
+    return "smooth"
+
+
+def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_first=False,
+                skip=0):
+    """Cap by erosion: the level sets of the region's signed distance less a growing offset.
+
+    At height ``u * height`` the cap's cross-section is the region eroded by
+    ``d(u) = D (1 - sqrt(1 - u^2))`` (``D`` the region's largest inscribed radius): the
+    profile of a quarter ellipse, vertical at the contour and flat at the top.  Marching
+    cubes extracts it, so it is embedded whatever the contour's shape; the ring one frame
+    above the contour is joined to the contour's own vertices.
+    """
+    def on_grid(g):
+        return any(_eroded_cap_on_grid(builder, loops, loop_ids, z, top=top, height=height,
+                                       h=g, nf=nf) for nf in (max(4, frames), max(16, 4 * frames)))
+
+    if not _on_ladder(builder, _grid_ladder(loops, h, fine_first, skip=skip), skip, on_grid):
+        raise _FallbackError("eroded cap: the level sets do not match the contours")
+
+
+def _eroded_cap_on_grid(builder, loops, loop_ids, z, *, top, height, h, nf):
+    from skimage.measure import marching_cubes
+
+    xs, ys, X, Y = _grid_around(loops, h)
+    f0 = _sdf(loops, X, Y, h)
+    D = float(f0.max())
+    u = np.arange(1, nf + 1) / nf
+    d = D * (1.0 - np.sqrt(np.clip(1.0 - u * u, 0.0, 1.0)))
+    field = f0[None] - d[:, None, None]
+    field[-1] = np.minimum(field[-1], -h)  # closed at the top
+    _push_off_nodes(field, h)
+    if not (field[0] > 0).any():
+        return False
+    verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(height / nf, h, h),
+                                        allow_degenerate=False)
+    dzs = verts[:, 0] + height / nf
+    V = np.column_stack([verts[:, 2] + xs[0], verts[:, 1] + ys[0],
+                         z + dzs if top else z - dzs])
+    F = faces.astype(np.intp)
+    if not top:
+        F = F[:, ::-1]  # mirrored in z
+    if signed_area(loops[0]) < 0:
+        F = F[:, ::-1]  # a cavity: the solid is outside the loops
+    try:
+        rings = _boundary_loops(F)
+    except _FallbackError:
+        return False
+    match = _match_rings(V, rings, loops)
+    if match is None:
+        return False
+    base = builder.add(V)[0]
+    builder.faces(F + base)
+    for ring, c in zip(rings, match):
+        _join_ring(builder, V[ring], ring + base, loops[c], loop_ids[c], ring_above=top)
+    return True

@@ -1,0 +1,140 @@
+"""The loft's rounds of lofting and checking: each round lofts the stack with the repair's
+treatments, checks the surface (in float64 and as a float32 file holds it; after the first
+round only the pieces that moved), and moves the pieces that hold a problem down their
+ladder, until the surface passes or nothing more can change."""
+
+from __future__ import annotations
+
+from concurrent.futures import BrokenExecutor
+
+import numpy as np
+
+from .assembly import _loft_once
+from .errors import _PieceFailed
+from .float32 import _as_written, _risky_in_float32
+from .modes import BMORPHS
+from .pool import _pool_broke
+from .prefetch import _prefetch
+from .repair import _Overrides, _escalate, _escalate_failed, _repair_counts
+
+
+def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids, repair,
+                 max_rounds, relace, pool):
+    """:func:`.stack.loft_stack`'s rounds of lofting and checking; ``pool`` an executor or None."""
+    overrides = _Overrides()
+    cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
+    if pool is not None and method in BMORPHS:
+        try:
+            _prefetch(stack, pool, cache, frames=frames, cap=cap, fine_grids=fine_grids,
+                      local_repair=relace, progress=progress)
+        except BrokenExecutor as exc:
+            pool = _pool_broke(exc)  # what came back is in the cache; the rest is made here
+    last = previous = None
+    was_bad: set = set()
+    rounds = max(1, int(max_rounds)) if repair else 1
+    round_ = tries = 0
+    while round_ < rounds:
+        tries += 1
+        made_by: dict = {}
+        try:
+            V, F, summary, keys, owner = _loft_once(
+                stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
+                progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
+                cache=cache, local_repair=relace, made_by=made_by)
+        except _PieceFailed as exc:
+            # a piece that cannot be meshed its way at all: the next treatment on its ladder,
+            # without spending a round of checking (bounded: each piece's ladder is short)
+            if repair and tries < 4 * rounds and _escalate_failed(exc.key, overrides, cap=cap,
+                                                                  n_slices=len(stack)):
+                continue
+            if last is None:
+                raise
+            V, F, summary = last  # a repair that cannot be made: keep what the last round made
+            break
+        round_ += 1
+        last = (V, F, summary)
+        summary.repairs = {k: v for k, v in _repair_counts(overrides).items() if v}
+        if not repair:
+            return V, F, summary
+        # after the first round only the pieces that moved can cross anything new
+        signature = _piece_signatures(V, F, owner, keys, made_by)
+        moved = None if previous is None else _moved_faces(keys, owner, signature, previous,
+                                                           was_bad)
+        previous = signature
+        bad, as_written, pool = _check(V, F, cap=cap, moved=moved, pool=pool)
+        if as_written and bad.any() and rounds < 2 * max(1, int(max_rounds)):
+            rounds += 1  # its repairs get rounds of their own (on the frog upsampled 2x
+            # in-plane, the stomach's 51 such faces took four more)
+        was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
+        if not bad.any():
+            summary.problems = []
+            return V, F, summary
+        if not _escalate(sorted(was_bad), overrides, cap=cap, n_slices=len(stack),
+                         curved=method in ("circular", "parabolic"),
+                         timed=cache.get("level-set timed", frozenset())):
+            break
+    summary.problems = _problems_left(V, F, cap=cap)
+    return V, F, summary
+
+
+def _moved_faces(keys, owner, signature, previous, was_bad) -> np.ndarray:
+    """``(m,)`` bool: the faces of the pieces that moved since the last round (their
+    :func:`_piece_signatures` differ) and of those that held a problem last round (one that
+    could not be changed still crosses what it crossed), and the faces of no piece.  The
+    rest was checked clean, so only pairs with a face of these can cross."""
+    moved = [i for i, key in enumerate(keys)
+             if previous.get(key) != signature[key] or key in was_bad]
+    return np.isin(owner, moved) | (owner < 0)
+
+
+def _check(V, F, *, cap, moved, pool):
+    """``(bad, as_written, pool)``: the faces that fail the check
+    (:func:`slicerecon.mesh.checks.problem_faces`, testing only pairs with a face in
+    ``moved`` where given), whether they were found as written (the surface passes in
+    float64; PLY and STL files hold float32 coordinates, in which a sliver sound in float64
+    can vanish or fold: the loft works in frame mm), and the pool to go on with (None once
+    it broke: the same test then runs in this process)."""
+    from ...mesh.checks import problem_faces
+
+    check = dict(boundary=cap != "none", changed=moved, moved=moved)
+    try:
+        bad = problem_faces(V, F, **check, pool=pool)
+    except BrokenExecutor as exc:  # the same test in this process
+        pool = _pool_broke(exc)
+        bad = problem_faces(V, F, **check)
+    if bad.any():
+        return bad, False, pool
+    risky = _risky_in_float32(V, F)
+    if not risky.any():
+        return bad, False, pool
+    return problem_faces(_as_written(V), F, boundary=cap != "none", candidates=risky,
+                         moved=risky), True, pool
+
+
+def _problems_left(V, F, *, cap) -> list:
+    """What the check finds in the surface the rounds end with, in float64 or else as a
+    float32 file holds it (an open surface is no problem with ``cap="none"``)."""
+    from ...mesh.checks import check_mesh
+
+    problems = check_mesh(V, F).problems() or [
+        f"{p} (in float32, as PLY and STL files hold it)"
+        for p in check_mesh(_as_written(V), F).problems()]
+    if cap == "none":
+        problems = [p for p in problems if not p.startswith("not watertight")]
+    return problems
+
+
+def _piece_signatures(V, F, owner, keys, made_by=None) -> dict:
+    """What each piece's triangles are, by piece key: the cache key it was made or replayed
+    under where ``made_by`` (piece key -> cache key) has one (the same cache key gives the
+    same triangles), else a hash of its triangles' corner positions."""
+    made_by = made_by or {}
+    out = {key: made_by[key] for key in keys if key in made_by}
+    rest = [i for i, key in enumerate(keys) if key not in out]
+    if rest:
+        sel = np.flatnonzero(np.isin(owner, rest))
+        order = sel[np.argsort(owner[sel], kind="stable")]
+        bounds = np.searchsorted(owner[order], np.arange(len(keys) + 1))
+        corners = V[F[order]]
+        out.update({keys[i]: hash(corners[bounds[i]:bounds[i + 1]].tobytes()) for i in rest})
+    return out
