@@ -24,7 +24,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from slicerecon.morph.ballmap import ball_map, check_compatibility  # noqa: E402
+from slicerecon.morph.ballmap import ball_map
+from slicerecon.morph.compatibility import check_compatibility  # noqa: E402
 
 
 def loop(n, rng, base, centre):

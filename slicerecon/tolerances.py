@@ -103,3 +103,46 @@ FINE_GRID_REL = 1e-9
 #: centres overflow; any radius beyond this is a half-plane for every purpose here, and
 #: the square of a sum of two such lengths stays finite.
 DISK_RADIUS_CAP = 1e150
+
+#: Relative slack for round-off when a length, a parameter along a segment or a ratio that
+#: should land on an integer is compared with a bound: values within this (relative to their
+#: scale; absolutely for parameters in [0, 1]) count as on it.  About 4.5e6 times the unit
+#: round-off of a double (2.2e-16), room for the error of a sum of thousands of terms, and on
+#: the largest medical image (half a metre) still a nanometre.
+ROUND_OFF_REL = 1e-9
+
+#: A relative nudge far below :data:`ROUND_OFF_REL` and above the round-off of a handful of
+#: operations (a few 1e-16): it moves a bound, a radius or a grid index just past a value
+#: that was computed the same way twice, so that the two compare as intended, without
+#: moving anything a length in the data could tell apart.
+NUDGE_REL = 1e-12
+
+#: A winding number summed from a loop's turning angles counts as one (a point inside) when
+#: it is within this of 1: the sum of up to a million angles each rounded to 1e-15 stays far
+#: below it, and the next possible values are 0 and 2.
+WINDING_ONE_ABS = 1e-6
+
+#: The self-intersection test's face boxes are widened by this fraction of the mesh's
+#: largest coordinate, so that faces that touch exactly (a shared edge, a contact) fall in
+#: one block whatever the rounding of the box bounds: ten orders above a coordinate's
+#: round-off (2e-16 relative), and a micrometre on a metre, below any triangle lofted here.
+BOX_WIDEN_REL = 1e-6
+
+#: A vertex within this many mm of a slice plane lies on it (crease figures): lofted slice
+#: vertices are placed on the plane exactly, and 1e-9 mm is far below any row spacing.
+SLICE_PLANE_ABS = 1e-9
+
+#: Synthetic truth: the step (mm) of the central differences that give an implicit shape's
+#: gradient, near the cube root of the double's epsilon (6e-6) that balances truncation
+#: (which grows as step^2) against round-off (which grows as 1/step).
+SYNTH_GRADIENT_STEP = 1e-6
+
+#: Synthetic truth: an inner part of a shape (a shell's cavity) lies strictly inside its
+#: outer part when the outer implicit value at every projected vertex of it is below minus
+#: this (ten times :data:`SYNTH_PROJECT_ABS`, the accuracy of the projection).
+SYNTH_INSIDE_ABS = 1e-9
+
+#: The viewer's camera: the least scene radius and view half-height (mm) and the least
+#: camera distance, so that a scene of one point still has a finite, non-zero view.
+VIEW_MIN_EXTENT = 1e-9
+VIEW_MIN_DISTANCE = 1e-6

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from slicerecon.morph.ballmap import (
-    ball_map, check_compatibility, disk_radius_to_segments, gap_normals, one_way, prepare_pair,
-    split_at_overlaps,
-)
+from slicerecon.morph.ballmap import ball_map, gap_normals, prepare_pair
+from slicerecon.morph.compatibility import check_compatibility
+from slicerecon.morph.disks import disk_radius_to_segments, one_way
+from slicerecon.morph.overlaps import split_at_overlaps
 from slicerecon.errors import CompatibilityError, CurveError
 from slicerecon.tolerances import BALL_EMPTY_REL
 
@@ -505,7 +505,7 @@ def test_split_strokes_sharing_their_first_stretch():
 
 @pytest.mark.parametrize("closed", [True, False])
 def test_capsule_tree_finds_exactly_the_segments_within_reach(closed):
-    from slicerecon.morph.ballmap import CapsuleTree
+    from slicerecon.morph.disks import CapsuleTree
 
     rng = np.random.default_rng(5)
     Q = star(333, 1.0, ((3, 0.1, 0.0), (7, 0.03, 1.0)))
@@ -556,7 +556,7 @@ def _one_turn(s, L):
 
 
 def test_repair_lacing_relaces_only_the_failing_stretch():
-    from slicerecon.morph.ballmap import repair_lacing
+    from slicerecon.morph.relace import repair_lacing
 
     P, Q = _notched_pair()
     bm = ball_map(P, Q)
@@ -588,7 +588,7 @@ def test_repair_lacing_relaces_only_the_failing_stretch():
 
 
 def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
-    from slicerecon.morph.ballmap import repair_lacing
+    from slicerecon.morph.relace import repair_lacing
 
     t = 2 * np.pi * np.arange(150) / 150
     E = np.column_stack([12 * np.cos(t), 4 * np.sin(t)])
@@ -612,7 +612,7 @@ def test_repair_lacing_refuses_long_failures_and_compatible_pairs():
 def test_repaired_lacing_is_ordered_and_covers_every_vertex(seed, depth, width, shift):
     """Whatever the notch (depth, angular width, a shift of the centre), a lacing that
     repair_lacing returns keeps the order along both curves and pairs every vertex."""
-    from slicerecon.morph.ballmap import repair_lacing
+    from slicerecon.morph.relace import repair_lacing
 
     rng = np.random.default_rng(seed)
     t = 2 * np.pi * np.arange(120) / 120
@@ -646,8 +646,8 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     gives when it builds new trees."""
     from unittest import mock
 
-    from slicerecon.morph import ballmap as ballmap_module
-    from slicerecon.morph.ballmap import CapsuleTree
+    from slicerecon.morph import disks
+    from slicerecon.morph.disks import CapsuleTree
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 200))
@@ -662,7 +662,7 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     except (CurveError, CompatibilityError):
         return
     tree = bm.backward.ctree
-    if len(bm.P) * len(bm.Q) > ballmap_module._ALL_PAIRS:  # mapped with the trees
+    if len(bm.P) * len(bm.Q) > disks._ALL_PAIRS:  # mapped with the trees
         assert isinstance(tree, CapsuleTree) and np.array_equal(tree.curve, bm.P)
     else:
         tree = CapsuleTree(bm.P, closed=closed)
@@ -679,7 +679,7 @@ def test_capsules_hold_their_segments_and_the_reused_tree_gives_the_same_verdict
     fresh = dataclasses.replace(bm, forward=dataclasses.replace(bm.forward, ctree=None),
                                 backward=dataclasses.replace(bm.backward, ctree=None))
     a = check_compatibility(P, Q, ball=bm, closed=closed)
-    with mock.patch.object(ballmap_module, "_ALL_PAIRS", 0):  # the capsules, always
+    with mock.patch.object(disks, "_ALL_PAIRS", 0):  # the capsules, always
         b = check_compatibility(P, Q, ball=fresh, closed=closed)
     assert a.ok == b.ok
     assert [(f.curve, f.start, f.end, f.reason) for f in a.failures] == \
@@ -693,7 +693,8 @@ def test_curves_that_coincide_to_round_off_give_finite_disks_and_no_overflow(amp
     capped at DISK_RADIUS_CAP, where a disk is a half-plane, and the map is still made."""
     import warnings
 
-    from slicerecon.morph.ballmap import ball_map, check_compatibility
+    from slicerecon.morph.ballmap import ball_map
+    from slicerecon.morph.compatibility import check_compatibility
     from slicerecon.tolerances import DISK_RADIUS_CAP
 
     x1, x2 = np.linspace(0, 1, 60), np.linspace(0, 1, 61)
@@ -717,8 +718,9 @@ def test_one_way_by_the_table_equals_one_way_by_the_trees(seed, closed):
     positions on the other curve (two segments that share the touching vertex are one)."""
     from unittest import mock
 
-    from slicerecon.morph import ballmap as ballmap_module
-    from slicerecon.morph.ballmap import _arc_param, _one_way_all
+    from slicerecon.morph import disks
+    from slicerecon.morph.ballmap import _arc_param
+    from slicerecon.morph.disks import _one_way_all
     from slicerecon.contours.curves import cumulative_length
 
     rng = np.random.default_rng(seed)
@@ -734,7 +736,7 @@ def test_one_way_by_the_table_equals_one_way_by_the_trees(seed, closed):
         return
     N = gap_normals(P, Q, closed=closed_)
     table = _one_way_all(P, N, Q, closed_)
-    with mock.patch.object(ballmap_module, "_ALL_PAIRS", 0):
+    with mock.patch.object(disks, "_ALL_PAIRS", 0):
         trees = one_way(P, N, Q, closed=closed_)
     assert np.array_equal(np.isfinite(table.r), np.isfinite(trees.r))
     ok = np.isfinite(table.r)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import shapely
 
-from slicerecon.morph.ballmap import one_way
+from slicerecon.morph.disks import one_way
 from slicerecon.errors import CompatibilityError, CurveError, MethodError
 from slicerecon.morph.morphs import MORPHS, MorphSpec, correspond, infer_closed, morph, register
 from slicerecon.morph.paths import make_path

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError, SliceReconError, one_line
+from ..tolerances import VIEW_MIN_DISTANCE, VIEW_MIN_EXTENT
 
 __all__ = ["add_parser", "run", "load_parts", "render", "camera_for"]
 
@@ -155,8 +156,8 @@ def load_parts(path, *, label=None, method: str | None = None, names=None,
     LabelError, SliceReconError
         A ``label`` the file does not hold; a stack on which the method fails for every label.
     """
-    from ..reconstruct import DEFAULT_METHOD
     from ..io.scene import scene_parts
+    from ..reconstruct import DEFAULT_METHOD
 
     p = Path(path)
     if not p.exists():
@@ -223,7 +224,7 @@ def camera_for(bounds) -> list[tuple]:
     d = -e[look] * np.cos(tip) + e[up] * np.sin(tip)
     d = d * np.cos(turn) + e[side] * np.sin(turn)
     d /= np.linalg.norm(d)
-    radius = max(float(np.linalg.norm(extent)), 1e-9)
+    radius = max(float(np.linalg.norm(extent)), VIEW_MIN_EXTENT)
     position = centre + 2.5 * radius * d
     up_vec = e[up]  # the renderer makes it orthogonal to the view direction
     return [tuple(position), tuple(centre), tuple(up_vec)]
@@ -252,9 +253,9 @@ def _fit_camera(cam, points, *, aspect: float, reserve_right: float = 0.0,
     half_w = 0.5 * (u.max() - u.min()) / usable
     half_h = 0.5 * (v.max() - v.min()) / (1 - 2 * margin)
     centre_v = 0.5 * (v.max() + v.min())
-    half = max(half_h, half_w / aspect, 1e-9)
+    half = max(half_h, half_w / aspect, VIEW_MIN_EXTENT)
     dist = half / t - depth.min()  # the nearest corner at the screen's scale
-    dist = max(dist, 1e-6)
+    dist = max(dist, VIEW_MIN_DISTANCE)
     # shift the aim so the box sits left of the reserved strip
     screen_shift = reserve_right * (dist + depth.min()) * t * aspect
     target = foc + centre_u * right + centre_v * up + screen_shift * right

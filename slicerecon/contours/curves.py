@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import CurveError
-from ..tolerances import ABS_ZERO
+from ..tolerances import ABS_ZERO, ROUND_OFF_REL
 
 __all__ = [
     "as_curve",
@@ -317,7 +317,7 @@ def _near_pairs(pts, verts, ee, starts, ends):
 
     tree = cKDTree(verts)
     dv = tree.query(pts)[0]
-    radius = (dv + 0.5 * float(np.sqrt(ee.max()))) * (1.0 + 1e-9) + ABS_ZERO
+    radius = (dv + 0.5 * float(np.sqrt(ee.max()))) * (1.0 + ROUND_OFF_REL) + ABS_ZERO
     near = tree.query_ball_point(pts, radius, return_sorted=False)
     counts = np.fromiter((len(v) for v in near), dtype=np.intp, count=len(near))
     vert = np.fromiter((j for v in near for j in v), dtype=np.intp, count=int(counts.sum()))

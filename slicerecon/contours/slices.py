@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SliceReconError, SpacingError, VolumeError
+from ..tolerances import CONTOUR_MAX_SHIFT_PX, NUDGE_REL, ROUND_OFF_REL, SPECK_PIXELS
 from .curves import curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
-from ..errors import SliceReconError, SpacingError, VolumeError
-from ..tolerances import CONTOUR_MAX_SHIFT_PX, SPECK_PIXELS
 
 __all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
 
@@ -341,11 +341,11 @@ def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
     e_next = e[nxt]
     cross_adj = e[:, 0] * e_next[:, 1] - e[:, 1] * e_next[:, 0]
     dot_adj = np.einsum("ij,ij->i", e, e_next)
-    spike = (np.abs(cross_adj) <= 1e-12 * seg_len * seg_len[nxt]) & (dot_adj < 0)
+    spike = (np.abs(cross_adj) <= NUDGE_REL * seg_len * seg_len[nxt]) & (dot_adj < 0)
     bad[owner[spike]] = True
 
     mid = 0.5 * (a + b)
-    pairs = cKDTree(mid).query_pairs(r=float(seg_len.max()) * (1 + 1e-9), output_type="ndarray")
+    pairs = cKDTree(mid).query_pairs(r=float(seg_len.max()) * (1 + ROUND_OFF_REL), output_type="ndarray")
     if len(pairs) == 0:
         return bad
     i, j = pairs[:, 0], pairs[:, 1]

@@ -39,7 +39,12 @@ from ..errors import (
     SpacingError,
     VolumeError,
 )
-from ..tolerances import SYNTH_PROJECT_ABS
+from ..tolerances import (
+    ABS_ZERO,
+    SYNTH_GRADIENT_STEP,
+    SYNTH_INSIDE_ABS,
+    SYNTH_PROJECT_ABS,
+)
 
 __all__ = [
     "Shape",
@@ -700,7 +705,7 @@ def _orient_outward(V, F):
     return F if _mesh_volume(V, F) > 0 else F[:, ::-1].copy()
 
 
-def _gradient(f, p, eps=1e-6):
+def _gradient(f, p, eps=SYNTH_GRADIENT_STEP):
     g = np.empty_like(p)
     for i in range(3):
         d = np.zeros(3)
@@ -717,7 +722,7 @@ def _project(f, V, *, iters: int = 20):
         if np.max(np.abs(val)) < SYNTH_PROJECT_ABS:
             break
         g = _gradient(f, V)
-        V -= (val / np.maximum(np.einsum("ij,ij->i", g, g), 1e-12))[:, None] * g
+        V -= (val / np.maximum(np.einsum("ij,ij->i", g, g), ABS_ZERO))[:, None] * g
     return V
 
 
@@ -841,7 +846,7 @@ def hollow_shell(*, radius: float = 20.0, cavity_axes=(12.0, 9.0, 8.0),
     inner = ellipsoid(semi_axes=cavity_axes, angles_deg=(0, 0, 0),
                       center=c + _vec3(cavity_offset, "cavity_offset"))
     V, _ = inner.truth_mesh(edge=2.0)
-    if np.any(outer.implicit(V) >= -1e-9):
+    if np.any(outer.implicit(V) >= -SYNTH_INSIDE_ABS):
         raise SliceReconError("the cavity must lie strictly inside the sphere; "
                               f"got radius={radius}, cavity_axes={cavity_axes}, cavity_offset={cavity_offset}")
     return Shell(outer, inner, name="hollow_shell",

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SliceReconError, SpacingError
-from ..tolerances import WINDING_INSIDE
+from ..tolerances import NUDGE_REL, WINDING_INSIDE
 
 __all__ = ["mesh_to_stack", "winding_inside"]
 
@@ -27,8 +27,8 @@ _CHUNK = 1 << 21
 def _closed_mesh(V, F) -> tuple[np.ndarray, np.ndarray]:
     """Validate ``(V, F)`` and require it closed (watertight, consistently oriented)."""
     from ..errors import MeshError
-    from ..mesh.geometry import as_mesh
     from ..mesh.checks import check_mesh
+    from ..mesh.geometry import as_mesh
 
     V, F = as_mesh(V, F)
     c = check_mesh(V, F, self_intersections=False)
@@ -191,8 +191,8 @@ def mesh_to_stack(V, F, *, spacing=(1.0, 1.0, 1.0), origin=None, margin: int = 1
         if size is not None:
             raise SliceReconError("size is only taken together with origin")
         # indices below ceil(lo / d) have centres strictly below the box
-        i0 = np.ceil(lo / d - 1e-12).astype(np.int64) - m
-        i1 = np.floor(hi / d + 1e-12).astype(np.int64) + m
+        i0 = np.ceil(lo / d - NUDGE_REL).astype(np.int64) - m
+        i1 = np.floor(hi / d + NUDGE_REL).astype(np.int64) + m
         org = d * i0
         n = i1 - i0 + 1
         if np.any(n < 1):
@@ -206,7 +206,7 @@ def mesh_to_stack(V, F, *, spacing=(1.0, 1.0, 1.0), origin=None, margin: int = 1
         if org.shape != (3,) or not np.all(np.isfinite(org)):
             raise SliceReconError(f"origin must be (x, y, z) mm, 3 finite numbers; got {origin!r}")
         if size is None:
-            n = np.floor((hi - org) / d + 1e-12).astype(np.int64) + m + 1
+            n = np.floor((hi - org) / d + NUDGE_REL).astype(np.int64) + m + 1
         else:
             sz = np.asarray(size)
             if (sz.shape != (3,) or not np.issubdtype(sz.dtype, np.integer) or np.any(sz < 1)):

@@ -25,6 +25,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..errors import InputFileError
+from ..tolerances import ABS_ZERO, NUDGE_REL
 
 __all__ = ["read_curve", "write_frames", "svg_document", "BEZIER_STEPS", "CURVE_SUFFIXES",
            "FRAME_SUFFIXES"]
@@ -90,7 +91,7 @@ def read_curve(path):
         raise InputFileError(f"{name}: holds NaN or infinite coordinates")
     if len(arr) < 2:
         raise InputFileError(f"{name}: needs at least 2 points; got {len(arr)}")
-    if len(arr) > 3 and np.allclose(arr[0], arr[-1], rtol=0, atol=1e-12 * max(1.0, np.abs(arr).max())):
+    if len(arr) > 3 and np.allclose(arr[0], arr[-1], rtol=0, atol=NUDGE_REL * max(1.0, np.abs(arr).max())):
         arr = arr[:-1]
         closed = True if closed is None else closed
     return np.ascontiguousarray(arr), closed
@@ -288,7 +289,7 @@ def svg_document(frames, *, P=None, Q=None, closed=True, trajectories=None, size
         allpts.append(np.asarray(trajectories, float).reshape(-1, 2))
     pts = np.vstack(allpts)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    span = max(float((hi - lo).max()), 1e-12)
+    span = max(float((hi - lo).max()), ABS_ZERO)
     pad = 0.05 * span
     scale = size / (span + 2 * pad)
     w = (hi[0] - lo[0] + 2 * pad) * scale

@@ -5,8 +5,10 @@ largest angle, slivers) and the crease figures across the slice planes (``docs/c
 from __future__ import annotations
 
 import numpy as np
+
 from ..mesh.checks import _edge_table
 from ..mesh.geometry import SLIVER_DEG, _face_cross, as_mesh, corner_angles
+from ..tolerances import SLICE_PLANE_ABS
 
 __all__ = ['dihedral_angles', 'angle_figures', 'crease_figures']
 
@@ -76,7 +78,7 @@ def angle_figures(V, F) -> dict:
     return {"angle_min": float(sound.min()) if len(sound) else None,
             "angle_max": float(sound.max()) if len(sound) else None,
             "n_sliver_faces": int(np.sum(sound.max(axis=1) > SLIVER_DEG)) if len(sound) else 0}
-def crease_figures(V, F, z_slices, *, tol: float = 1e-9) -> dict:
+def crease_figures(V, F, z_slices, *, tol: float = SLICE_PLANE_ABS) -> dict:
     """How much a lofted surface bends at its slices, from its dihedral angles.
 
     Parameters

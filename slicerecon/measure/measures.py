@@ -51,7 +51,13 @@ import numpy as np
 
 from ..contours.curves import closest_points, cumulative_length, curve_length
 from ..errors import SliceReconError
-from ..tolerances import ABS_ZERO, DISTORTION_CAP, MEASURE_DEGENERATE_REL
+from ..tolerances import (
+    ABS_ZERO,
+    DISTORTION_CAP,
+    MEASURE_DEGENERATE_REL,
+    NUDGE_REL,
+    ROUND_OFF_REL,
+)
 
 __all__ = [
     "MeasureError",
@@ -273,18 +279,18 @@ def sample_morph(morph, *, side: str = "P", spacing=None, steps: int = DEFAULT_S
         d = np.mod(d + 0.5 * L, L) - 0.5 * L
         s = s[0] + np.concatenate([[0.0], np.cumsum(d)])
     env = np.maximum.accumulate(s)
-    back = int(np.count_nonzero(env > s + 1e-12 * L))
+    back = int(np.count_nonzero(env > s + NUDGE_REL * L))
     if closed:
         env = np.minimum(env, env[0] + L)
         knots = np.concatenate([env, [env[0] + L]])
         nxt = np.concatenate([np.arange(1, K), [0]])
-        n = max(3, int(math.ceil(L / u - 1e-9)))
+        n = max(3, int(math.ceil(L / u - ROUND_OFF_REL)))
         samp = env[0] + L * np.arange(n) / n
         h = L / n
     else:
         knots = env
         nxt = np.arange(1, K + 1)
-        n = max(2, int(math.ceil(L / u - 1e-9)) + 1)
+        n = max(2, int(math.ceil(L / u - ROUND_OFF_REL)) + 1)
         samp = np.linspace(0.0, L, n)
         h = L / (n - 1)
     k = np.clip(np.searchsorted(knots, samp, side="right") - 1, 0, len(knots) - 2)

@@ -10,8 +10,10 @@ cut into boxes; :func:`points_on_mesh` whether points lie on the surface.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+
 import numpy as np
-from ..tolerances import DEGENERATE_AREA_REL
+
+from ..tolerances import BOX_WIDEN_REL, DEGENERATE_AREA_REL
 from .geometry import _as_points, _cross_rows, _row_norm, as_mesh, volume
 
 __all__ = ['MeshCheck', 'check_mesh', 'self_intersecting_faces', 'problem_faces', 'points_on_mesh']
@@ -306,7 +308,7 @@ def _box_blocks(lo: np.ndarray, hi: np.ndarray, target: int) -> tuple[np.ndarray
     box reaches (one pair per face and block, the first block of every face first), and
     the number of blocks of the grid."""
     m = len(lo)
-    eps = 1e-6 * max(-float(lo.min()), float(hi.max()), 1.0)
+    eps = BOX_WIDEN_REL * max(-float(lo.min()), float(hi.max()), 1.0)
     origin = lo.min(axis=0) - eps
     ext = hi.max(axis=0) + eps - origin
     # the faces' mean box size stands for their size; about `target` of them per block face

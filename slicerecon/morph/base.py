@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable
+
 import numpy as np
-from .ballmap import BallMap, Compatibility
+
 from ..contours.curves import as_curve, curve_length, resample
 from ..errors import CurveError
-from .paths import Path
 from ..tolerances import OVERLAP_REL
+from .ballmap import BallMap
+from .compatibility import Compatibility
+from .paths import Path
 
 __all__ = ['Morph', 'MorphSpec', 'SampledPaths', 'infer_closed', 'DEFAULT_MIN_SAMPLES']
 

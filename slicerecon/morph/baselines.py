@@ -11,7 +11,7 @@ strokes with shared end points:
 ``cp``    Closest Projection: each sample of ``P`` goes to its closest point on ``Q``, straight
           trajectories.  Not symmetric; many-to-one and not monotone where ``P`` crosses the
           medial axis of ``Q`` (the paper calls it incompatible for its figures 11-13); the
-          Morph carries a :class:`~slicerecon.morph.ballmap.Compatibility` verdict saying where.
+          Morph carries a :class:`~slicerecon.morph.compatibility.Compatibility` verdict saying where.
 ``ci``    Curvature Interpolation: edge lengths and turning angles of the uniformly corresponded
           polygons interpolated linearly, the polygon rebuilt by integration, closed by the least
           relative change of lengths (loops) or fitted to the end points by a similarity
@@ -47,14 +47,37 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ballmap import Compatibility, Failure, _runs, prepare_pair
-from ..contours.curves import (as_curve, closest_points, cumulative_length, curve_length, normals,
-                     point_in_polygon, resample)
+from ..contours.curves import (
+    as_curve,
+    closest_points,
+    cumulative_length,
+    curve_length,
+    normals,
+    point_in_polygon,
+    resample,
+)
 from ..errors import CompatibilityError, CurveError
-from .base import (Morph, MorphSpec, SampledPaths, _check_closed, _prepare, _resample_pair,
-                     _sample_count)
+from ..tolerances import (
+    ABS_ZERO,
+    CP_JUMP_RATIO,
+    HP_MIN_LINK,
+    MONOTONE_REL,
+    OVERLAP_REL,
+    ROUND_OFF_REL,
+    WINDING_ONE_ABS,
+)
+from .ballmap import prepare_pair
+from .base import (
+    Morph,
+    MorphSpec,
+    SampledPaths,
+    _check_closed,
+    _prepare,
+    _resample_pair,
+    _sample_count,
+)
+from .compatibility import Compatibility, Failure, _runs
 from .paths import make_path
-from ..tolerances import (ABS_ZERO, CP_JUMP_RATIO, HP_MIN_LINK, MONOTONE_REL, OVERLAP_REL)
 
 __all__ = [
     "FramePaths",
@@ -435,7 +458,7 @@ def _cp_verdict(P, Q, closed, p, q, seg, u):
         fails.append(Failure("Q", float(lo), float(hi), "not onto"))
     if closed and not back.any():
         wind = d.sum() / LQ
-        if abs(wind - 1.0) > 1e-6:
+        if abs(wind - 1.0) > WINDING_ONE_ABS:
             fails.append(Failure("Q", 0.0, LQ, f"not onto (winds {wind:.3g} times)"))
     return Compatibility(ok=not fails, failures=fails, ball_map=None)
 
@@ -787,7 +810,7 @@ def _axis_hits(x0, y0, sign, axis, h, A, B):
             f = np.where(straddle, (oc - a_ac) / np.where(den != 0, den, 1.0), np.nan)
             cross = a_al + f * (b_al - a_al)
             th = (cross - oa) * sign[s:s + 1024, None] / h
-        ok = straddle & (th >= -1e-9) & (th <= 1 + 1e-9)
+        ok = straddle & (th >= -ROUND_OFF_REL) & (th <= 1 + ROUND_OFF_REL)
         th = np.where(ok, th, np.inf)
         j = np.argmin(th, axis=1)
         r = np.arange(len(j))

@@ -16,11 +16,19 @@ counter-clockwise unless given otherwise (both loops of a pair are made to turn 
 from __future__ import annotations
 
 import numpy as np
-from .ballmap import check_compatibility
+
 from ..errors import MethodError
-from .paths import make_path
+from .base import (
+    DEFAULT_MIN_SAMPLES,
+    Morph,
+    MorphSpec,
+    SampledPaths,
+    _prepare,
+    infer_closed,
+)
 from .baselines import BASELINES
-from .base import DEFAULT_MIN_SAMPLES, Morph, MorphSpec, SampledPaths, _prepare, infer_closed
+from .compatibility import check_compatibility
+from .paths import make_path
 
 __all__ = ["Morph", "MorphSpec", "MORPHS", "SampledPaths", "register", "correspond", "morph",
            "infer_closed", "DEFAULT_MIN_SAMPLES"]

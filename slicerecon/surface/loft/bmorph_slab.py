@@ -30,7 +30,9 @@ def _pair_lacing(A, B, local_repair):
     """A ``1-1`` pair's ``(ball-map, b-compatibility verdict, local re-lacing)``, the cache
     entry ``("bm", k, i, j)`` of :func:`.assembly._loft_once`; the re-lacing is None where
     the pair is b-compatible, where ``local_repair`` is off, or where it cannot be re-laced."""
-    from ...morph.ballmap import ball_map, check_compatibility, repair_lacing
+    from ...morph.ballmap import ball_map
+    from ...morph.compatibility import check_compatibility
+    from ...morph.relace import repair_lacing
 
     bm = ball_map(A, B)
     verdict = check_compatibility(A, B, ball=bm)

@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 from ...contours.curves import orientation, signed_area
+from ...tolerances import NUDGE_REL, ROUND_OFF_REL
 from .cap_profile import CapProfile
 from .lids import _lid
 from .medial import _region_medial
 from .strips import quad_strip
-
 
 #: A dome whose rows cross when it leaves its contour at the full speed of the slab on the
 #: other side tries these fractions of it before the eroded cap.
@@ -97,7 +97,7 @@ def _level_rows(tau, reach, height, lead):
     profile = CapProfile(reach, height, lead)
     travel, rise = profile.at(tau)
     heights = rise.min(axis=0)
-    flat = heights >= height * (1.0 - 1e-12)
+    flat = heights >= height * (1.0 - NUDGE_REL)
     keep = int(np.argmax(flat)) + 1 if flat.any() else len(tau)
     heights = heights[:keep]
     heights[flat[:keep]] = height
@@ -132,7 +132,7 @@ def _rows_nested(loops, rows) -> bool:
         cur = region([xys[r] for xys, _ in rows])
         if cur is None or cur.is_empty:
             return False
-        if not prev.buffer(1e-9 * max(1.0, np.sqrt(prev.area))).contains(cur):
+        if not prev.buffer(ROUND_OFF_REL * max(1.0, np.sqrt(prev.area))).contains(cur):
             return False
         prev = cur
     return True

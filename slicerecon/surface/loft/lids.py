@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...contours.curves import orientation, roll_rows, signed_area
+from ...tolerances import NUDGE_REL
 
 __all__ = ["triangulate_lid", "region_triangles", "delaunay_flips"]
 
@@ -94,7 +95,7 @@ def delaunay_flips(pts, tri) -> np.ndarray:
         return np.asarray(tri, dtype=np.intp).reshape(-1, 3)
     X, Y = (np.asarray(pts, dtype=float)[:, k].tolist() for k in (0, 1))
     span = max(max(X) - min(X), max(Y) - min(Y), 1e-300)
-    tol = 1e-12 * span**4
+    tol = NUDGE_REL * span**4
     E = {}  # directed edge -> the triangle that runs it
     for t, (a, b, c) in enumerate(T):
         E[a, b] = E[b, c] = E[c, a] = t

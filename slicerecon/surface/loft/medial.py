@@ -8,6 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ...contours.curves import normals, signed_area
+from ...tolerances import ABS_ZERO, ROUND_OFF_REL
 
 __all__ = ["shrink_balls", "medial_balls"]
 
@@ -40,7 +41,7 @@ def shrink_balls(points: np.ndarray, inward: np.ndarray, *, max_iter: int = 60) 
             break
         a = np.flatnonzero(active)
         d, j = tree.query(P[a] + r[a, None] * inward[a])
-        inside = (d < r[a] * (1 - 1e-9)) & (j != idx[a])
+        inside = (d < r[a] * (1 - ROUND_OFF_REL)) & (j != idx[a])
         ai = a[inside]
         x = P[j[inside]] - P[ai]
         denom = 2.0 * np.einsum("ij,ij->i", inward[ai], x)
@@ -101,7 +102,7 @@ def _region_medial(loops):
     for lp in loops:
         h = float(np.median(segment_lengths(lp, closed=True)))
         size = np.sqrt(abs(signed_area(lp)) / np.pi)
-        sig = min(0.3 * size / max(h, 1e-12), len(lp) / 6.0)
+        sig = min(0.3 * size / max(h, ABS_ZERO), len(lp) / 6.0)
         smoothed.append(gaussian_filter1d(lp, sigma=sig, axis=0, mode="wrap") if sig >= 0.5 else lp)
     # into the region: into the first loop, out of the others (the caps move the contour's
     # own vertices along its own normals, so that they leave it as the slab arrives)
@@ -133,7 +134,7 @@ def _smooth_reach(r, loop):
     from ...contours.curves import segment_lengths
 
     h = float(np.median(segment_lengths(loop, closed=True)))
-    sigma = 0.25 * float(np.median(r)) / max(h, 1e-12)
+    sigma = 0.25 * float(np.median(r)) / max(h, ABS_ZERO)
     if sigma < 0.5 or len(r) < 4:
         return r
     return gaussian_filter1d(r, sigma=min(sigma, len(r) / 4.0), mode="wrap")

@@ -51,7 +51,7 @@ def _warm_worker() -> None:
     import skimage.measure  # noqa: F401
 
     from ...mesh import checks  # noqa: F401
-    from ...morph import ballmap  # noqa: F401
+    from ...morph import compatibility, relace  # noqa: F401  (and the ball-map with them)
     from ...workers import ignore_interrupts
 
     ignore_interrupts()

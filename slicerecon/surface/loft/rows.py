@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...tolerances import ABS_ZERO, ROUND_OFF_REL
 from .strips import quad_strip, zipper_strip
-
 
 #: Two pairs of a slab closer than this many float32 steps (at the slab's largest
 #: coordinate) at both ends are one: written to PLY or STL, which hold float32, their rows'
@@ -20,9 +20,9 @@ def _same_pair_tol(P, Q, z0, z1) -> float:
     """The distance (mm) at or under which two pairs of a slab between ``P`` at ``z0`` and
     ``Q`` at ``z1`` count as one: ``_SAME_PAIR_STEPS`` float32 steps at the largest
     coordinate, or a relative 1e-9 of ``P``'s extent if that is larger."""
-    scale = max(float(np.ptp(P, axis=0).max()), 1e-12)
+    scale = max(float(np.ptp(P, axis=0).max()), ABS_ZERO)
     big = max(float(np.abs(P).max()), float(np.abs(Q).max()), abs(float(z0)), abs(float(z1)))
-    return max(1e-9 * scale, _SAME_PAIR_STEPS * float(np.spacing(np.float32(big))))
+    return max(ROUND_OFF_REL * scale, _SAME_PAIR_STEPS * float(np.spacing(np.float32(big))))
 
 
 def _part_close(xy, tol):

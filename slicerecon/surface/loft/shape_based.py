@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...tolerances import ROUND_OFF_REL
 from .errors import _FallbackError
 from .grid import _band, _grid_around, _inside_even_odd, _push_off_nodes, _sdf
 from .ladder import _grid_ladder, _on_ladder
 from .rings import _boundary_loops, _join_ring, _match_rings
-
 
 #: The shape-based pieces blend the two slices' signed distances clipped to plus or minus
 #: this many slice spacings.  Unclipped (the textbook shape-based interpolation), a region
@@ -85,7 +85,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         u = np.unique(u[(u >= delta) & (u <= 1.0 - delta)])
         # drop levels that repeat a neighbour up to round-off (1 - 1/nf against
         # (nf - 1)/nf): two levels an ulp apart give coincident vertices
-        u = u[np.concatenate([[True], np.diff(u) > 1e-9])]
+        u = u[np.concatenate([[True], np.diff(u) > ROUND_OFF_REL])]
         field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
         _push_off_nodes(field, h)
         if not field.min() < 0.0 < field.max():
@@ -106,8 +106,8 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         except _FallbackError:
             continue
         zb, zt = z0 + dz * w[0], z0 + dz * w[-1]
-        bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < 1e-9 * max(dz, 1)]
-        top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < 1e-9 * max(dz, 1)]
+        bot = [lp for lp in loops if abs(V[lp[0], 2] - zb) < ROUND_OFF_REL * max(dz, 1)]
+        top = [lp for lp in loops if abs(V[lp[0], 2] - zt) < ROUND_OFF_REL * max(dz, 1)]
         if len(bot) + len(top) != len(loops):
             continue
         mb = _match_rings(V, bot, lo_loops, tol=2.0 * h)

@@ -59,7 +59,7 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         A ``1-1`` pair that fails the b-compatibility check only on short stretches (at
         most a quarter of either contour) is still b-morphed: the stretches are re-laced
         in order along both contours and their pairs travel straight
-        (:func:`slicerecon.morph.ballmap.repair_lacing`; treatment ``b-morph re-laced
+        (:func:`slicerecon.morph.relace.repair_lacing`; treatment ``b-morph re-laced
         locally``).  ``False`` lofts every such pair shape-based.
     workers : int
         Worker processes for the pieces that need no other piece (the ball-maps of the

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 __all__ = ["LoftSummary", "RELACED"]
 
 #: The treatment of a ``1-1`` pair that is b-morphed once the short stretches where it fails
-#: the b-compatibility check are re-laced (:func:`slicerecon.morph.ballmap.repair_lacing`).
+#: the b-compatibility check are re-laced (:func:`slicerecon.morph.relace.repair_lacing`).
 #: No comma in it: the CLI lists treatments separated by commas.
 RELACED = "b-morph re-laced locally"
 

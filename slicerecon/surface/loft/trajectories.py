@@ -34,7 +34,7 @@ class _Trajectories:
 def _paths(bm, method: str, repaired=None):
     """Trajectories of a ball-map's pairs along the paths of ``method`` (section 4.2).
 
-    ``repaired`` marks pairs of a re-laced stretch (:func:`slicerecon.morph.ballmap.repair_lacing`):
+    ``repaired`` marks pairs of a re-laced stretch (:func:`slicerecon.morph.relace.repair_lacing`):
     they have no disk and travel straight.
     """
     from ...morph.paths import make_path
