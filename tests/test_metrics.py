@@ -861,6 +861,44 @@ def test_sample_cap_lowers_the_density_and_says_so():
     assert d["density_used_true"] == pytest.approx(1000 / M_mgeom.area(V * 1.1, F), rel=1e-12)
 
 
+def test_distances_to_measures_the_samples_then_the_vertices():
+    """Points above the flat patch z = 0 (inside its square) are |z| from it."""
+    V, F = grid_patch(10.0, 4)
+    S = np.array([[1.0, 2.0, 1.0], [3.0, 3.0, -2.0]])
+    verts = np.array([[5.0, 5.0, 3.0]])
+    assert np.allclose(M_acc._distances_to(S, verts, V, F), [1.0, 2.0, 3.0], rtol=0, atol=1e-12)
+    assert np.allclose(M_acc._distances_to(S, None, V, F), [1.0, 2.0], rtol=0, atol=1e-12)
+
+
+def test_distance_summary_uses_the_samples_and_the_vertices_only_for_the_maximum():
+    """d_st = samples [1, 2, 3] and a vertex at 10; d_ts = samples [0, 4]: the union of the
+    samples has mean 2 and RMS sqrt(6); the directed 95th percentiles (linear) are 2.9 and
+    3.8; the Hausdorff maximum is the vertex's 10."""
+    d = M_acc._distance_summary(np.array([1.0, 2.0, 3.0, 10.0]), np.array([0.0, 4.0]), 3, 2)
+    assert list(d) == ["mean", "rms", "hd95", "hausdorff", "mean_to_true", "mean_from_true",
+                       "hd95_to_true", "hd95_from_true"]
+    assert d["mean"] == pytest.approx(2.0, rel=1e-15)
+    assert d["rms"] == pytest.approx(np.sqrt(6.0), rel=1e-15)
+    assert d["hd95_to_true"] == pytest.approx(2.9, rel=1e-15)
+    assert d["hd95_from_true"] == pytest.approx(3.8, rel=1e-15)
+    assert d["hd95"] == d["hd95_from_true"] and d["hausdorff"] == 10.0
+    assert d["mean_to_true"] == d["mean_from_true"] == 2.0
+    assert all(type(v) is float for v in d.values())
+
+
+def test_volume_errors_and_sampling_summary():
+    Va, Fa = icosphere(2.0, 2)
+    Vp, Fp = grid_patch(3.0, 2)
+    v = M_mgeom.volume(Va, Fa)
+    e = M_acc._volume_errors(Va, Fa, Va * 2.0, Fa)
+    assert e["volume_error"] == v - 8.0 * v and e["abs_volume_error"] == -e["volume_error"]
+    assert e["rel_volume_error"] == pytest.approx(-7.0 / 8.0, rel=1e-14)
+    open_ = M_acc._volume_errors(Va, Fa, Vp, Fp)  # an open patch has no volume: no ratio
+    assert open_["volume_true"] == 0.0 and open_["rel_volume_error"] is None
+    assert M_acc._sampling_summary(10, 30, 4.0, 12.0) == {
+        "n_samples": 10, "n_samples_true": 30, "density_used": 2.5, "density_used_true": 2.5}
+
+
 def _unit(v):
     v = np.asarray(v, float)
     return v / np.linalg.norm(v)

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from slicerecon.data import synthetic as syn
+from slicerecon.data import voxelize as vox
 from slicerecon.errors import SliceReconError, SpacingError
 from slicerecon.errors import MeshError
 from slicerecon.io.volume import Volume
@@ -303,3 +304,73 @@ def test_bad_points(box):
         winding_inside(*box, np.zeros((3, 2)))
     with pytest.raises(SliceReconError, match="NaN"):
         winding_inside(*box, [[0.0, np.nan, 0.0]])
+
+
+# --------------------------------------------------------------------------------------
+# the steps of mesh_to_stack
+# --------------------------------------------------------------------------------------
+
+
+def test_snapped_grid_is_on_the_lattice_with_margin_layers_outside_the_box():
+    """Box x in [0.3, 2.7], y in [-1, 1], z in [2, 5.5] at d = (1, 0.5, 2): the lattice
+    centres within it run x 1..2, y -2..2, z 1..2 (a centre on the box's face is within);
+    one margin layer each side gives origin (0, -1.5, 0) and (4, 7, 4) voxels."""
+    lo, hi, d = np.array([0.3, -1.0, 2.0]), np.array([2.7, 1.0, 5.5]), np.array([1.0, 0.5, 2.0])
+    org, n = vox._snapped_grid(lo, hi, d, 1)
+    assert org.tolist() == [0.0, -1.5, 0.0] and n.tolist() == [4, 7, 4]
+    org2, n2 = vox._snapped_grid(lo, hi, d, 3)
+    assert (org2 == org - 2 * d).all() and (n2 == n + 4).all()
+    with pytest.raises(SliceReconError, match="between two voxel centres along axis x"):
+        vox._snapped_grid(np.array([0.2, 0, 0]), np.array([0.8, 1, 1]), np.ones(3), 0)
+
+
+def test_grid_from_origin_runs_margin_layers_past_the_box_or_is_size():
+    hi, d = np.array([2.0, 1.0, 3.0]), np.ones(3)
+    org, n = vox._grid_from_origin((0.25, 0.0, 0.0), None, hi, d, 2)
+    # last centres within the box: x 1.25, y 1, z 3; then two layers
+    assert org.tolist() == [0.25, 0.0, 0.0] and n.tolist() == [4, 4, 6]
+    _, n = vox._grid_from_origin((0.25, 0.0, 0.0), (5, 6, 7), hi, d, 2)
+    assert n.tolist() == [7, 6, 5]  # (Z, Y, X) in, (x, y, z) out
+    with pytest.raises(SliceReconError, match="size"):
+        vox._grid_from_origin((0, 0, 0), (5.0, 6, 7), hi, d, 2)
+
+
+def test_grid_counts_refuses_huge_grids():
+    assert vox._grid_counts(np.array([3, 4, 5])) == (3, 4, 5)
+    with pytest.raises(SliceReconError, match="too large"):
+        vox._grid_counts(np.array([2000, 2000, 501]))
+
+
+def test_margin_and_label_checks_refuse_bools():
+    assert vox._margin(2.0) == 2 and type(vox._margin(2.0)) is int
+    for bad in (True, -1, 0.5):
+        with pytest.raises(SliceReconError, match="margin"):
+            vox._margin(bad)
+    vox._check_label(255)
+    for bad in (True, 0, 256, 1.5):
+        with pytest.raises(SliceReconError, match="label"):
+            vox._check_label(bad)
+
+
+def test_axis_centres_and_in_range():
+    xs, ys, zs = vox._axis_centres(np.array([-1.0, 0.5, 2.0]), np.array([0.5, 1.0, 3.0]), (3, 2, 2))
+    assert xs.tolist() == [-1.0, -0.5, 0.0] and ys.tolist() == [0.5, 1.5] and zs.tolist() == [2.0, 5.0]
+    assert vox._in_range(xs, -0.5, 0.0).tolist() == [1, 2]  # both ends included
+    assert vox._in_range(xs, 0.1, 0.2).size == 0
+
+
+def test_slab_points_are_in_stack_order():
+    """The queries of a slab reshape to ``(z, y, x)``: slice, then row, then column."""
+    xs, ys, zs = np.array([0.0, 1.0, 2.0]), np.array([10.0, 20.0]), np.array([-1.0, -2.0])
+    Q = vox._slab_points(vox._plane_points(xs, ys), zs).reshape(2, 2, 3, 3)
+    zz, yy, xx = np.meshgrid(zs, ys, xs, indexing="ij")
+    assert np.array_equal(Q, np.stack([xx, yy, zz], -1))
+
+
+def test_chunking_does_not_change_the_stack(uv_sphere, monkeypatch):
+    """Slabs of one slice, of several, and winding queries cut inside a slice: one stack."""
+    ref, org = mesh_to_stack(*uv_sphere, spacing=(2.0, 0.8, 0.8))
+    for chunk in (300, 1000, 5000):
+        monkeypatch.setattr(vox, "_CHUNK", chunk)
+        lab, o = mesh_to_stack(*uv_sphere, spacing=(2.0, 0.8, 0.8))
+        assert o == org and np.array_equal(lab, ref)

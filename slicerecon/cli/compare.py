@@ -62,7 +62,6 @@ DEFAULT_MAX_PAIRS = 40
 # --------------------------------------------------------------------------------------
 
 
-
 def normalise(records, columns):
     """Add ``"normalised"`` (value / best) and ``"bars"`` (value / largest) to each record.
 

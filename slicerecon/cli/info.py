@@ -188,6 +188,7 @@ def _g(v: float) -> str:
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     width = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
              for i, h in enumerate(header)]
+
     def fmt(cells):
         return "  " + "  ".join(c.ljust(w) for c, w in zip(cells, width)).rstrip()
 

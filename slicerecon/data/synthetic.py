@@ -1009,57 +1009,160 @@ def make_stack(shape, *, spacing=(4.0, 1.0, 1.0), origin=None, margin: int = 1, 
     >>> labels.shape, geo.origin
     ((11, 41, 41), (-20.0, -20.0, -20.0))
     """
+    shape = _as_shape(shape)
+    sp = _spacing3(spacing)
+    d = np.array(sp[::-1])  # (dx, dy, dz)
+    m = _int_margin(margin)
+    if size is not None and origin is None:
+        raise SliceReconError("size is only taken together with origin")
+    if origin is None:
+        labels, org = _stack_on_lattice(shape, d, m)
+    else:
+        labels, org = _stack_from_origin(shape, origin, size, d, m)
+    return labels, StackGeometry(spacing=sp, origin=org, shape=tuple(int(v) for v in labels.shape))
+
+
+def _as_shape(shape) -> Shape:
+    """``shape`` itself, or the named shape of :data:`SHAPES` with default parameters."""
     if isinstance(shape, str):
         shape = make_shape(shape)
     if not isinstance(shape, Shape):
         raise SliceReconError(f"shape must be a Shape or one of {', '.join(SHAPES)}; got {type(shape).__name__}")
-    sp = _spacing3(spacing)
-    d = np.array(sp[::-1])  # (dx, dy, dz)
+    return shape
+
+
+def _int_margin(margin) -> int:
+    """``margin`` as an ``int``; it must be a whole number (negative allowed)."""
     m = int(margin)
     if m != margin:
         raise SliceReconError(f"margin must be an integer; got {margin!r}")
-    lo, hi = shape.bounds
-    if size is not None and origin is None:
-        raise SliceReconError("size is only taken together with origin")
+    return m
 
-    if origin is None:
-        pad = max(m, 1)
-        i0 = np.floor(lo / d).astype(int) - pad
-        i1 = np.ceil(hi / d).astype(int) + pad
-        axes = [d[a] * np.arange(i0[a], i1[a] + 1) for a in range(3)]
-        grid = _paint(shape, *axes)
-        occ = _occupied(grid, shape)
-        (z0, z1), (y0, y1), (x0, x1) = occ
-        sl = []
-        for a0, a1, length in ((z0, z1, grid.shape[0]), (y0, y1, grid.shape[1]), (x0, x1, grid.shape[2])):
-            s0, s1 = a0 - m, a1 + m + 1
-            if s0 >= s1:
-                raise VolumeError(f"margin {m} cuts away every voxel of shape {shape.name!r}")
-            sl.append(slice(s0, s1))
-        # from integer indices, so the origin is an exact multiple of the spacing
-        org = tuple(float(d[a] * (i0[a] + sl[2 - a].start)) for a in range(3))
-        # paint again at exactly the centres a reader computes, origin + i * spacing: the
-        # first grid's d * (i0 + i) can differ from them in the last bit, which flips
-        # voxels whose centre lies on the surface (e.g. a 3-4-5 triangle on a circle)
-        n = [sl[2 - a].stop - sl[2 - a].start for a in range(3)]
-        labels = np.ascontiguousarray(_paint(shape, *[org[a] + d[a] * np.arange(n[a])
-                                                      for a in range(3)]))
+
+def _paint_grid(shape: Shape, org, d: np.ndarray, n) -> np.ndarray:
+    """Paint ``shape`` at the centres ``org + d * arange(n)`` along each of ``x, y, z``.
+
+    Parameters
+    ----------
+    shape : Shape
+    org : (3,) float
+        Centre of voxel ``(0, 0, 0)``, ``(x, y, z)`` mm.
+    d : (3,) float
+        Spacing ``(dx, dy, dz)`` mm.
+    n : (3,) int
+        Voxels along ``(x, y, z)``.
+
+    Returns
+    -------
+    (Z, Y, X) uint8
+        The shape's labels at the voxel centres (:func:`_paint`).
+    """
+    return _paint(shape, *[org[a] + d[a] * np.arange(n[a]) for a in range(3)])
+
+
+def _stack_on_lattice(shape: Shape, d: np.ndarray, m: int) -> tuple[np.ndarray, tuple]:
+    """The default stack: centres at integer multiples of ``d``, cropped to ``m`` layers.
+
+    Parameters
+    ----------
+    shape : Shape
+    d : (3,) float
+        Spacing ``(dx, dy, dz)`` mm.
+    m : int
+        Empty layers kept beyond the occupied voxels on each of the six sides (negative:
+        occupied layers cut off).
+
+    Returns
+    -------
+    labels : (Z, Y, X) uint8, C-contiguous
+    origin : (x, y, z) float tuple, mm
+        An exact multiple of the spacing.
+
+    Raises
+    ------
+    VolumeError
+        If no voxel centre falls inside the shape, or ``m`` cuts every voxel away.
+    """
+    lo, hi = shape.bounds
+    pad = max(m, 1)
+    i0 = np.floor(lo / d).astype(int) - pad
+    i1 = np.ceil(hi / d).astype(int) + pad
+    axes = [d[a] * np.arange(i0[a], i1[a] + 1) for a in range(3)]
+    grid = _paint(shape, *axes)
+    sl = _crop_slices(_occupied(grid, shape), m, shape)
+    # from integer indices, so the origin is an exact multiple of the spacing
+    org = tuple(float(d[a] * (i0[a] + sl[2 - a].start)) for a in range(3))
+    # paint again at exactly the centres a reader computes, origin + i * spacing: the
+    # first grid's d * (i0 + i) can differ from them in the last bit, which flips
+    # voxels whose centre lies on the surface (e.g. a 3-4-5 triangle on a circle)
+    n = [sl[2 - a].stop - sl[2 - a].start for a in range(3)]
+    return np.ascontiguousarray(_paint_grid(shape, org, d, n)), org
+
+
+def _crop_slices(occ, m: int, shape: Shape) -> list[slice]:
+    """``(z, y, x)`` slices of the occupied index ranges ``occ`` widened by ``m`` on each side.
+
+    Raises
+    ------
+    VolumeError
+        If a negative ``m`` leaves nothing along an axis.
+    """
+    sl = []
+    for a0, a1 in occ:
+        s0, s1 = a0 - m, a1 + m + 1
+        if s0 >= s1:
+            raise VolumeError(f"margin {m} cuts away every voxel of shape {shape.name!r}")
+        sl.append(slice(s0, s1))
+    return sl
+
+
+def _stack_from_origin(shape: Shape, origin, size, d: np.ndarray,
+                       m: int) -> tuple[np.ndarray, tuple]:
+    """A stack whose voxel ``(0, 0, 0)`` is at ``origin``: exactly ``size``, or cropped past the shape.
+
+    Parameters
+    ----------
+    shape : Shape
+    origin : (x, y, z) float, mm
+        As given to :func:`make_stack`; validated here.
+    size : (Z, Y, X) int or None
+        As given to :func:`make_stack`; validated here.  None: the grid runs past the
+        shape's box and is cut to ``m`` layers past the last occupied voxel along each axis.
+    d : (3,) float
+        Spacing ``(dx, dy, dz)`` mm.
+    m : int
+        Empty layers kept past the last occupied voxel.
+
+    Returns
+    -------
+    labels : (Z, Y, X) uint8
+    origin : (x, y, z) float tuple, mm
+
+    Raises
+    ------
+    SliceReconError
+        If ``origin`` or ``size`` is malformed.
+    VolumeError
+        If ``size`` is None and no voxel centre falls inside the shape.
+    """
+    o = _vec3(origin, "origin")
+    if size is not None:
+        n = _grid_size(size)
     else:
-        o = _vec3(origin, "origin")
-        if size is not None:
-            sz = np.asarray(size)
-            if sz.shape != (3,) or np.any(sz < 1) or np.any(sz != np.round(sz)):
-                raise SliceReconError(f"size must be (Z, Y, X) positive integers; got {size!r}")
-            n = sz[::-1].astype(int)  # (X, Y, Z)
-        else:
-            n = np.maximum(np.ceil((hi - o) / d).astype(int) + max(m, 1) + 1, 1)
-        axes = [o[a] + d[a] * np.arange(n[a]) for a in range(3)]
-        labels = _paint(shape, *axes)
-        if size is None:
-            occ = _occupied(labels, shape)
-            labels = np.ascontiguousarray(labels[: occ[0][1] + m + 1, : occ[1][1] + m + 1, : occ[2][1] + m + 1])
-        org = tuple(float(v) for v in o)
-    return labels, StackGeometry(spacing=sp, origin=org, shape=tuple(int(v) for v in labels.shape))
+        n = np.maximum(np.ceil((shape.bounds[1] - o) / d).astype(int) + max(m, 1) + 1, 1)
+    labels = _paint_grid(shape, o, d, n)
+    if size is None:
+        occ = _occupied(labels, shape)
+        labels = np.ascontiguousarray(labels[: occ[0][1] + m + 1, : occ[1][1] + m + 1, : occ[2][1] + m + 1])
+    return labels, tuple(float(v) for v in o)
+
+
+def _grid_size(size) -> np.ndarray:
+    """``size`` ``(Z, Y, X)`` as voxel counts ``(X, Y, Z)``; whole positive numbers only."""
+    sz = np.asarray(size)
+    if sz.shape != (3,) or np.any(sz < 1) or np.any(sz != np.round(sz)):
+        raise SliceReconError(f"size must be (Z, Y, X) positive integers; got {size!r}")
+    return sz[::-1].astype(int)  # (X, Y, Z)
 
 
 def _occupied(grid, shape):

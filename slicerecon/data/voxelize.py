@@ -95,6 +95,7 @@ def winding_inside(V, F, points) -> np.ndarray:
 
 
 def _inside(V: np.ndarray, F: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """``(q,) bool``, ``|w| > WINDING_INSIDE`` at the ``(q, 3)`` points, in chunks of ``_CHUNK``."""
     import igl
 
     out = np.empty(len(P), dtype=bool)
@@ -180,63 +181,185 @@ def mesh_to_stack(V, F, *, spacing=(1.0, 1.0, 1.0), origin=None, margin: int = 1
     """
     V, F = _closed_mesh(V, F)
     d = _spacing(spacing)[::-1]  # (dx, dy, dz)
-    if isinstance(margin, bool) or int(margin) != margin or margin < 0:
-        raise SliceReconError(f"margin must be an integer >= 0; got {margin!r}")
-    m = int(margin)
-    if isinstance(label, bool) or int(label) != label or not 1 <= label <= 255:
-        raise SliceReconError(f"label must be an integer in 1..255; got {label!r}")
+    m = _margin(margin)
+    _check_label(label)
     lo, hi = V.min(axis=0), V.max(axis=0)
-
     if origin is None:
         if size is not None:
             raise SliceReconError("size is only taken together with origin")
-        # indices below ceil(lo / d) have centres strictly below the box
-        i0 = np.ceil(lo / d - NUDGE_REL).astype(np.int64) - m
-        i1 = np.floor(hi / d + NUDGE_REL).astype(np.int64) + m
-        org = d * i0
-        n = i1 - i0 + 1
-        if np.any(n < 1):
-            raise SliceReconError("with margin 0 the mesh lies between two voxel centres along "
-                                  f"axis {'xyz'[int(np.argmin(n))]}: an empty grid; use margin >= 1")
+        org, n = _snapped_grid(lo, hi, d, m)
     else:
-        try:
-            org = np.asarray(origin, dtype=float)
-        except (TypeError, ValueError):
-            org = np.empty(0)
-        if org.shape != (3,) or not np.all(np.isfinite(org)):
-            raise SliceReconError(f"origin must be (x, y, z) mm, 3 finite numbers; got {origin!r}")
-        if size is None:
-            n = np.floor((hi - org) / d + NUDGE_REL).astype(np.int64) + m + 1
-        else:
-            sz = np.asarray(size)
-            if (sz.shape != (3,) or not np.issubdtype(sz.dtype, np.integer) or np.any(sz < 1)):
-                raise SliceReconError(f"size must be (Z, Y, X), 3 positive integers; got {size!r}")
-            n = sz[::-1].astype(np.int64)
-        if np.any(n < 1):
-            raise SliceReconError(f"origin {tuple(org.tolist())} lies beyond the mesh's "
-                                  f"bounding box upper corner {tuple(hi.tolist())}: empty grid")
+        org, n = _grid_from_origin(origin, size, hi, d, m)
+    nx, ny, nz = _grid_counts(n)
+    labels = np.zeros((nz, ny, nx), dtype=np.uint8)
+    _paint_inside(labels, V, F, _axis_centres(org, d, (nx, ny, nz)), lo, hi, label)
+    return labels, tuple(float(v) + 0.0 for v in org)  # + 0.0: no -0.0
+
+
+def _margin(margin) -> int:
+    """``margin`` as an ``int``, which must be an integer >= 0 (``bool`` refused)."""
+    if isinstance(margin, bool) or int(margin) != margin or margin < 0:
+        raise SliceReconError(f"margin must be an integer >= 0; got {margin!r}")
+    return int(margin)
+
+
+def _check_label(label) -> None:
+    """Refuse a ``label`` that is not an integer in 1..255 (``bool`` refused)."""
+    if isinstance(label, bool) or int(label) != label or not 1 <= label <= 255:
+        raise SliceReconError(f"label must be an integer in 1..255; got {label!r}")
+
+
+def _snapped_grid(lo: np.ndarray, hi: np.ndarray, d: np.ndarray,
+                  m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The default grid: centres at whole multiples of the spacing, ``m`` layers outside.
+
+    Parameters
+    ----------
+    lo, hi : (3,) float
+        The mesh's bounding box ``(x, y, z)`` mm.
+    d : (3,) float
+        Spacing ``(dx, dy, dz)`` mm.
+    m : int
+        Voxel layers (>= 0) strictly outside the box on each side.
+
+    Returns
+    -------
+    origin : (3,) float
+        Centre of voxel ``(0, 0, 0)``, ``(x, y, z)`` mm.
+    n : (3,) int64
+        Voxels along ``(x, y, z)``.
+
+    Raises
+    ------
+    SliceReconError
+        If the grid is empty along an axis (``m == 0`` and no centre within the box).
+    """
+    # indices below ceil(lo / d) have centres strictly below the box
+    i0 = np.ceil(lo / d - NUDGE_REL).astype(np.int64) - m
+    i1 = np.floor(hi / d + NUDGE_REL).astype(np.int64) + m
+    org = d * i0
+    n = i1 - i0 + 1
+    if np.any(n < 1):
+        raise SliceReconError("with margin 0 the mesh lies between two voxel centres along "
+                              f"axis {'xyz'[int(np.argmin(n))]}: an empty grid; use margin >= 1")
+    return org, n
+
+
+def _grid_from_origin(origin, size, hi: np.ndarray, d: np.ndarray,
+                      m: int) -> tuple[np.ndarray, np.ndarray]:
+    """A grid whose voxel ``(0, 0, 0)`` is at ``origin``: ``size``, or up to ``m`` layers past ``hi``.
+
+    Parameters
+    ----------
+    origin : (x, y, z) float, mm
+        As given to :func:`mesh_to_stack`; validated here.
+    size : (Z, Y, X) int or None
+        As given to :func:`mesh_to_stack`; validated here.
+    hi : (3,) float
+        The bounding box's upper corner ``(x, y, z)`` mm.
+    d : (3,) float
+        Spacing ``(dx, dy, dz)`` mm.
+    m : int
+        Voxel layers (>= 0) past ``hi`` when ``size`` is None.
+
+    Returns
+    -------
+    origin : (3,) float
+        ``origin`` as an array, ``(x, y, z)`` mm.
+    n : (3,) int64
+        Voxels along ``(x, y, z)``.
+
+    Raises
+    ------
+    SliceReconError
+        If ``origin`` or ``size`` is malformed, or the grid is empty.
+    """
+    try:
+        org = np.asarray(origin, dtype=float)
+    except (TypeError, ValueError):
+        org = np.empty(0)
+    if org.shape != (3,) or not np.all(np.isfinite(org)):
+        raise SliceReconError(f"origin must be (x, y, z) mm, 3 finite numbers; got {origin!r}")
+    if size is None:
+        n = np.floor((hi - org) / d + NUDGE_REL).astype(np.int64) + m + 1
+    else:
+        sz = np.asarray(size)
+        if (sz.shape != (3,) or not np.issubdtype(sz.dtype, np.integer) or np.any(sz < 1)):
+            raise SliceReconError(f"size must be (Z, Y, X), 3 positive integers; got {size!r}")
+        n = sz[::-1].astype(np.int64)
+    if np.any(n < 1):
+        raise SliceReconError(f"origin {tuple(org.tolist())} lies beyond the mesh's "
+                              f"bounding box upper corner {tuple(hi.tolist())}: empty grid")
+    return org, n
+
+
+def _grid_counts(n: np.ndarray) -> tuple[int, int, int]:
+    """``(nx, ny, nz)`` as ints; a grid of more than 2e9 voxels raises ``SliceReconError``."""
     nx, ny, nz = (int(v) for v in n)
     if nx * ny * nz > 2_000_000_000:
         raise SliceReconError(f"grid of {nz} x {ny} x {nx} voxels is too large; use a coarser spacing")
+    return nx, ny, nz
 
+
+def _axis_centres(org: np.ndarray, d: np.ndarray,
+                  counts: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Voxel-centre coordinates ``xs (X,), ys (Y,), zs (Z,)`` mm: ``org + d * arange(count)``."""
+    nx, ny, nz = counts
     xs = org[0] + d[0] * np.arange(nx)
     ys = org[1] + d[1] * np.arange(ny)
     zs = org[2] + d[2] * np.arange(nz)
-    labels = np.zeros((nz, ny, nx), dtype=np.uint8)
+    return xs, ys, zs
+
+
+def _paint_inside(labels: np.ndarray, V: np.ndarray, F: np.ndarray, centres,
+                  lo: np.ndarray, hi: np.ndarray, label) -> None:
+    """Set ``labels[k, j, i] = label`` where centre ``(xs[i], ys[j], zs[k])`` is inside.
+
+    Parameters
+    ----------
+    labels : (Z, Y, X) uint8
+        Zeros on entry; written in place.
+    V : (n, 3) float
+        Vertices of the closed mesh (mm).
+    F : (m, 3) int
+        Its triangles.
+    centres : tuple of (X,), (Y,), (Z,) float
+        Voxel-centre coordinates ``xs, ys, zs`` (mm) along each axis.
+    lo, hi : (3,) float
+        The mesh's bounding box ``(x, y, z)`` mm: only centres within it are queried.
+    label : int
+        Value of the inside voxels.
+    """
+    xs, ys, zs = centres
     # only voxel centres inside the bounding box can be inside the mesh
-    ix = np.flatnonzero((xs >= lo[0]) & (xs <= hi[0]))
-    iy = np.flatnonzero((ys >= lo[1]) & (ys <= hi[1]))
-    iz = np.flatnonzero((zs >= lo[2]) & (zs <= hi[2]))
-    if ix.size and iy.size and iz.size:
-        gy, gx = np.meshgrid(ys[iy], xs[ix], indexing="ij")
-        plane = np.column_stack([gx.ravel(), gy.ravel()])
-        per_chunk = max(1, _CHUNK // len(plane))
-        sub = labels[iz[0]:iz[-1] + 1, iy[0]:iy[-1] + 1, ix[0]:ix[-1] + 1]
-        for s in range(0, iz.size, per_chunk):  # a few slices at a time
-            kz = iz[s:s + per_chunk]
-            Q = np.empty((len(kz) * len(plane), 3))
-            Q[:, :2] = np.tile(plane, (len(kz), 1))
-            Q[:, 2] = np.repeat(zs[kz], len(plane))
-            inside = _inside(V, F, Q).reshape(len(kz), iy.size, ix.size)
-            sub[kz - iz[0]] = inside.astype(np.uint8) * np.uint8(label)
-    return labels, tuple(float(v) + 0.0 for v in org)  # + 0.0: no -0.0
+    ix = _in_range(xs, lo[0], hi[0])
+    iy = _in_range(ys, lo[1], hi[1])
+    iz = _in_range(zs, lo[2], hi[2])
+    if not (ix.size and iy.size and iz.size):
+        return
+    plane = _plane_points(xs[ix], ys[iy])
+    per_chunk = max(1, _CHUNK // len(plane))
+    sub = labels[iz[0]:iz[-1] + 1, iy[0]:iy[-1] + 1, ix[0]:ix[-1] + 1]
+    for s in range(0, iz.size, per_chunk):  # a few slices at a time
+        kz = iz[s:s + per_chunk]
+        inside = _inside(V, F, _slab_points(plane, zs[kz])).reshape(len(kz), iy.size, ix.size)
+        sub[kz - iz[0]] = inside.astype(np.uint8) * np.uint8(label)
+
+
+def _in_range(c: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Indices of the coordinates ``c`` with ``lo <= c <= hi``."""
+    return np.flatnonzero((c >= lo) & (c <= hi))
+
+
+def _plane_points(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """``(Y * X, 2)`` points ``(x, y)`` of the grid ``xs`` by ``ys``, row by row (y slowest)."""
+    gy, gx = np.meshgrid(ys, xs, indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def _slab_points(plane: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """``(len(zs) * p, 3)`` query points: the ``(p, 2)`` plane at each ``z`` of ``zs`` in turn."""
+    Q = np.empty((len(zs) * len(plane), 3))
+    Q[:, :2] = np.tile(plane, (len(zs), 1))
+    Q[:, 2] = np.repeat(zs, len(plane))
+    return Q

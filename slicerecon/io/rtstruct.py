@@ -54,14 +54,12 @@ def one_plane_left_out(src: str, number: int, name: str) -> str:
             "spans one plane: left out")
 
 
-
 def is_rtstruct(path) -> bool:
     """Whether ``path`` is a DICOM RTSTRUCT file, by content (what the commands decide by).
 
     Raises what :func:`dicom_modality` raises for a DICOM file it cannot read.
     """
     return Path(path).is_file() and is_dicom_file(path) and dicom_modality(path) == "RTSTRUCT"
-
 
 
 # --------------------------------------------------------------------------------------
@@ -343,7 +341,6 @@ def _color(item) -> tuple | None:
     except (TypeError, ValueError):
         return None
     return rgb if len(rgb) == 3 else None
-
 
 
 def read_rtstruct(path) -> RTStruct:

@@ -118,8 +118,6 @@ def read_dicom_seg(path, *, spacing=None):
     return _guarded(name, "SEG", _seg_from, ds, p, name, override)
 
 
-
-
 def _seg_from(ds, p: Path, name: str, override) -> Volume:
     """The label map :class:`Volume` of a SEG dataset: the steps of the module docstring.
 

@@ -5,6 +5,7 @@ Hausdorff) by area-uniform sampling, and the floor a slice band puts under them.
 from __future__ import annotations
 
 import numpy as np
+
 from ..errors import MeshError, SliceReconError
 from ..mesh.checks import points_on_mesh
 from ..mesh.geometry import _face_cross, area, as_mesh, volume
@@ -24,12 +25,16 @@ def _sample_surface(V: np.ndarray, F: np.ndarray, n: int, seed: int) -> np.ndarr
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     a, b, c = V[F[f, 0]], V[F[f, 1]], V[F[f, 2]]
     return a + u[:, None] * (b - a) + v[:, None] * (c - a)
+
+
 def _check_sampling(density, max_samples) -> None:
     """The sampling options of :func:`surface_distance` and :func:`band_floor`."""
     if not (np.isfinite(density) and density > 0):
         raise SliceReconError(f"density must be a positive number of samples per mm^2; got {density!r}")
     if int(max_samples) < 1:
         raise SliceReconError(f"max_samples must be >= 1; got {max_samples!r}")
+
+
 def _area_samples(V, F, name: str, *, density: float, max_samples: int, seed: int):
     """``(points, area)``: ``ceil(density * area)`` points (at most ``max_samples``) uniform
     by area on a validated mesh (:func:`_sample_surface`, seeded); zero area raises."""
@@ -37,6 +42,8 @@ def _area_samples(V, F, name: str, *, density: float, max_samples: int, seed: in
     if not A > 0:
         raise MeshError(f"{name} has zero area; cannot sample it")
     return _sample_surface(V, F, int(min(max_samples, max(1, np.ceil(density * A)))), seed), A
+
+
 def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples: int = 1_000_000,
                      seed: int = 0, include_vertices: bool = True) -> dict:
     """Distances between a surface ``(V, F)`` and a ground-truth surface, and the volume error.
@@ -124,14 +131,58 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
     sampling = dict(density=density, max_samples=max_samples, seed=seed)
     S, A = _area_samples(V, F, "mesh", **sampling)
     T, A_true = _area_samples(V_true, F_true, "true mesh", **sampling)
-    n_s, n_t = len(S), len(T)
+    d_st = _distances_to(S, V if include_vertices else None, V_true, F_true)
+    d_ts = _distances_to(T, V_true if include_vertices else None, V, F)
+    return {**_distance_summary(d_st, d_ts, len(S), len(T)),
+            **_volume_errors(V, F, V_true, F_true),
+            **_sampling_summary(len(S), len(T), A, A_true)}
 
-    d_st = points_on_mesh(np.concatenate([S, V]) if include_vertices else S, V_true, F_true)
-    d_ts = points_on_mesh(np.concatenate([T, V_true]) if include_vertices else T, V, F)
+
+def _distances_to(samples: np.ndarray, vertices, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Distances from the samples, then from ``vertices`` (if not None), to the mesh ``(V, F)``.
+
+    Parameters
+    ----------
+    samples : (s, 3) float
+        Area samples of one surface (mm).
+    vertices : (n, 3) float or None
+        That surface's vertices, measured after the samples; None for the samples only.
+    V : (n', 3) float
+        Vertices of the other surface (mm).
+    F : (m', 3) int
+        Its triangles.
+
+    Returns
+    -------
+    (s,) or (s + n,) float
+        Exact point-to-triangle distances (mm), :func:`points_on_mesh`; the first ``s`` are
+        the samples'.
+    """
+    return points_on_mesh(np.concatenate([samples, vertices]) if vertices is not None else samples,
+                          V, F)
+
+
+def _distance_summary(d_st: np.ndarray, d_ts: np.ndarray, n_s: int, n_t: int) -> dict:
+    """The symmetric and directed distance statistics of :func:`surface_distance`.
+
+    Parameters
+    ----------
+    d_st : (n_s,) or (n_s + n,) float
+        Distances from the surface's samples (then its vertices) to the true surface (mm).
+    d_ts : (n_t,) or (n_t + n',) float
+        Distances from the true surface's samples (then its vertices) to the surface (mm).
+    n_s, n_t : int
+        How many of each are area samples: mean, RMS and percentiles use those only; the
+        Hausdorff maximum uses all.
+
+    Returns
+    -------
+    dict
+        ``mean``, ``rms``, ``hd95``, ``hausdorff``, ``mean_to_true``, ``mean_from_true``,
+        ``hd95_to_true``, ``hd95_from_true`` as floats (mm).
+    """
     a_st, a_ts = d_st[:n_s], d_ts[:n_t]
     both = np.concatenate([a_st, a_ts])
-    vol, vol_true = volume(V, F), volume(V_true, F_true)
-    err = vol - vol_true
     return {
         "mean": float(both.mean()),
         "rms": float(np.sqrt(np.mean(both**2))),
@@ -141,16 +192,39 @@ def surface_distance(V, F, V_true, F_true, *, density: float = 4.0, max_samples:
         "mean_from_true": float(a_ts.mean()),
         "hd95_to_true": float(np.percentile(a_st, 95)),
         "hd95_from_true": float(np.percentile(a_ts, 95)),
+    }
+
+
+def _volume_errors(V: np.ndarray, F: np.ndarray, V_true: np.ndarray, F_true: np.ndarray) -> dict:
+    """Signed volumes of both meshes and the volume error of :func:`surface_distance`.
+
+    Returns
+    -------
+    dict
+        ``volume``, ``volume_true``, ``volume_error``, ``abs_volume_error`` (mm^3) and
+        ``rel_volume_error`` (``None`` when the true volume is 0).
+    """
+    vol, vol_true = volume(V, F), volume(V_true, F_true)
+    err = vol - vol_true
+    return {
         "volume": float(vol),
         "volume_true": float(vol_true),
         "volume_error": float(err),
         "abs_volume_error": float(abs(err)),
         "rel_volume_error": float(err / vol_true) if vol_true != 0 else None,
+    }
+
+
+def _sampling_summary(n_s: int, n_t: int, A: float, A_true: float) -> dict:
+    """``n_samples``, ``n_samples_true`` and the densities they give per mm^2 of area ``A``, ``A_true``."""
+    return {
         "n_samples": n_s,
         "n_samples_true": n_t,
         "density_used": float(n_s / A),
         "density_used_true": float(n_t / A_true),
     }
+
+
 def band_floor(V_true, F_true, lo: float, hi: float, *, normal=(0.0, 0.0, 1.0),
                density: float = 4.0, max_samples: int = 1_000_000, seed: int = 0) -> dict:
     """The least directed HD95 from a true surface that any surface inside a band can have.

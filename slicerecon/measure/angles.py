@@ -65,6 +65,8 @@ def dihedral_angles(V, F, *, signed: bool = False) -> tuple[np.ndarray, np.ndarr
         # For the half-edge a -> b in face 1, n1 x n2 points along a -> b when convex.
         ang = np.where(np.einsum("ij,ij->i", c, e_dir) < 0.0, -ang, ang)
     return edges[interior], ang
+
+
 def angle_figures(V, F) -> dict:
     """``{"angle_min", "angle_max", "n_sliver_faces"}``: the least and largest corner angle
     (degrees, :func:`corner_angles`) and the faces with a corner over :data:`SLIVER_DEG`,
@@ -78,6 +80,8 @@ def angle_figures(V, F) -> dict:
     return {"angle_min": float(sound.min()) if len(sound) else None,
             "angle_max": float(sound.max()) if len(sound) else None,
             "n_sliver_faces": int(np.sum(sound.max(axis=1) > SLIVER_DEG)) if len(sound) else 0}
+
+
 def crease_figures(V, F, z_slices, *, tol: float = SLICE_PLANE_ABS) -> dict:
     """How much a lofted surface bends at its slices, from its dihedral angles.
 

@@ -18,10 +18,14 @@ __all__ = ['area_igl', 'area_meshlab', 'volume_meshlab', 'vertex_areas', 'mean_c
 
 #: Names accepted by the ``backend`` option of the curvature measures.
 BACKENDS = ("igl", "meshlab")
+
+
 def _check_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise MethodError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
     return backend
+
+
 def area_igl(V, F) -> float:
     """Total surface area, mm^2, computed by libigl.
 
@@ -55,6 +59,8 @@ def area_igl(V, F) -> float:
 
     V, F = as_mesh(V, F)
     return float(0.5 * np.sum(igl.doublearea(V, F)))
+
+
 def area_meshlab(V, F) -> float:
     """Total surface area, mm^2, computed by pymeshlab (double precision).
 
@@ -76,6 +82,8 @@ def area_meshlab(V, F) -> float:
     ms = _meshset(V, F)
     ms.set_selection_all()
     return float(ms.get_area_and_perimeter_of_selection()["selected_surface_area"])
+
+
 def volume_meshlab(V, F) -> float:
     """Signed enclosed volume, mm^3, computed by pymeshlab (``get_geometric_measures``).
 
@@ -96,6 +104,8 @@ def volume_meshlab(V, F) -> float:
     if "mesh_volume" not in measures:
         raise MeshError("pymeshlab reports no volume for this mesh: it is not watertight")
     return float(measures["mesh_volume"])
+
+
 def vertex_areas(V, F) -> np.ndarray:
     """Mixed Voronoi area of each vertex, ``(n,)`` float, mm^2 (Meyer et al. 2003).
 
@@ -126,11 +136,15 @@ def vertex_areas(V, F) -> np.ndarray:
     m = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), dtype=np.float64)
     # libigl sizes the matrix by the largest index used; trailing unreferenced vertices get 0
     return np.concatenate([m, np.zeros(V.shape[0] - m.shape[0])])
+
+
 def _pointwise(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
     out = np.full(values.shape, np.nan)
     ok = weights > 0
     out[ok] = values[ok] / weights[ok]
     return out
+
+
 def mean_curvature_igl(V, F) -> np.ndarray:
     """Signed mean curvature ``H = (k1 + k2) / 2`` at each vertex, 1/mm, with libigl.
 
@@ -174,6 +188,8 @@ def mean_curvature_igl(V, F) -> np.ndarray:
     N = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
     sign = np.where(np.einsum("ij,ij->i", LV, N) > 0.0, -1.0, 1.0)
     return sign * _pointwise(0.5 * np.linalg.norm(LV, axis=1), m)
+
+
 def gaussian_curvature_igl(V, F, *, integrated: bool = False) -> np.ndarray:
     """Gaussian curvature at each vertex by the angle defect, with libigl.
 
@@ -212,6 +228,8 @@ def gaussian_curvature_igl(V, F, *, integrated: bool = False) -> np.ndarray:
         used[F.ravel()] = True
         return np.where(used, defect, 0.0)
     return _pointwise(defect, vertex_areas(V, F))
+
+
 def _meshlab_curvature(V, F, kind: str) -> np.ndarray:
     V, F = as_mesh(V, F)
     # The filter drops unreferenced vertices (renumbering the rest), so hand it only the
@@ -225,6 +243,8 @@ def _meshlab_curvature(V, F, kind: str) -> np.ndarray:
     out = np.full(V.shape[0], np.nan)
     out[used] = cm.vertex_scalar_array()
     return out
+
+
 def mean_curvature_meshlab(V, F) -> np.ndarray:
     """Signed mean curvature at each vertex, 1/mm, with pymeshlab.
 
@@ -245,6 +265,8 @@ def mean_curvature_meshlab(V, F) -> np.ndarray:
         at unreferenced vertices.
     """
     return _meshlab_curvature(V, F, "Mean Curvature")
+
+
 def gaussian_curvature_meshlab(V, F) -> np.ndarray:
     """Gaussian curvature at each vertex, 1/mm^2, with pymeshlab.
 
@@ -264,6 +286,8 @@ def gaussian_curvature_meshlab(V, F) -> np.ndarray:
         discretisation error, not to round-off.  ``NaN`` at unreferenced vertices.
     """
     return _meshlab_curvature(V, F, "Gaussian Curvature")
+
+
 def surface_area(V, F, *, backend: str = "igl") -> float:
     """Surface area of the mesh, mm^2: the first mesh measure of the paper's section 5.3.
 
@@ -286,10 +310,14 @@ def surface_area(V, F, *, backend: str = "igl") -> float:
     [0.9997, 0.9997]
     """
     return area_igl(V, F) if _check_backend(backend) == "igl" else area_meshlab(V, F)
+
+
 def _mean_curvature(V, F, backend: str) -> np.ndarray:
     if _check_backend(backend) == "igl":
         return mean_curvature_igl(V, F)
     return mean_curvature_meshlab(V, F)
+
+
 def mean_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
     """Area-weighted average of ``H^2`` over the surface, 1/mm^2 (paper section 5.3).
 
@@ -322,6 +350,8 @@ def mean_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
     A = vertex_areas(V, F)
     ok = A > 0
     return float(np.sum(A[ok] * H[ok] ** 2) / np.sum(A[ok]))
+
+
 def max_sq_mean_curvature(V, F, *, backend: str = "igl") -> float:
     """Largest ``H^2`` over the referenced vertices, 1/mm^2 (paper section 5.3).
 

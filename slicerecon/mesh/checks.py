@@ -143,6 +143,8 @@ class MeshCheck:
                  vertex_manifold=self.vertex_manifold, oriented=self.oriented,
                  outward=self.outward, ok=self.ok)
         return d
+
+
 def _edge_table(F: np.ndarray, n: int):
     """Half-edges of ``F`` and their undirected edges.
 
@@ -168,6 +170,8 @@ def _edge_table(F: np.ndarray, n: int):
     ukey = sk[starts]
     edges = np.stack([ukey // n, ukey % n], axis=1)
     return he, eid, edges, count
+
+
 def _n_components(F: np.ndarray, n: int, edges: np.ndarray) -> tuple[int, np.ndarray]:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -177,6 +181,8 @@ def _n_components(F: np.ndarray, n: int, edges: np.ndarray) -> tuple[int, np.nda
     used = np.zeros(n, dtype=bool)
     used[F.ravel()] = True
     return int(np.unique(labels[used]).size), labels
+
+
 def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray, count: np.ndarray,
                           misoriented: np.ndarray) -> np.ndarray:
     """Referenced vertices whose incident faces form more than one fan.
@@ -253,6 +259,8 @@ def _nonmanifold_vertices(F: np.ndarray, eid: np.ndarray, edges: np.ndarray, cou
         comp_vertex[comp] = edges[nodes // 2, nodes % 2]
         bad |= np.bincount(comp_vertex, minlength=n) > 1
     return np.flatnonzero(bad)
+
+
 @dataclass(frozen=True)
 class _Defects:
     """The local invariants of a mesh, per edge and per face, for :func:`check_mesh` (which
@@ -267,6 +275,8 @@ class _Defects:
     degenerate: np.ndarray    # (m,) bool
     repeated: np.ndarray      # (m,) bool: the face and every copy of it
     n_duplicate: int          # faces equal to an earlier one
+
+
 def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m,)`` bool: faces of area at most ``DEGENERATE_AREA_REL`` times the squared mean
     edge length of ``F`` (each face's three edges counted)."""
@@ -277,6 +287,8 @@ def _degenerate(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     total = float(_row_norm(u).sum() + _row_norm(c - b).sum() + _row_norm(w).sum())
     mean_edge = total / (3 * len(F)) if len(F) else 0.0
     return fa <= DEGENERATE_AREA_REL * mean_edge**2
+
+
 def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None) -> _Defects:
     """``degenerate``: the faces' degenerate-area verdicts when known (at the scale of a
     larger mesh that ``F`` is part of); default :func:`_degenerate` of ``F``."""
@@ -299,10 +311,14 @@ def _defects(V: np.ndarray, F: np.ndarray, degenerate: np.ndarray | None = None)
     return _Defects(he, eid, edges, count, misoriented,
                     _nonmanifold_vertices(F, eid, edges, count, misoriented),
                     degenerate, repeated, int(same.sum()))
+
+
 #: Faces per box of :func:`self_intersecting_faces`: a larger mesh is tested box by box (a
 #: third of the memory of one call; the boxes go to a pool's workers when one is given), and
 #: so are the pairs with a changed face.
 _SI_CHUNK = 6000
+
+
 def _box_blocks(lo: np.ndarray, hi: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray, int]:
     """``(block, face)`` pairs: every block of :func:`_box_chunks`' grid that each face's
     box reaches (one pair per face and block, the first block of every face first), and
@@ -337,6 +353,8 @@ def _box_blocks(lo: np.ndarray, hi: np.ndarray, target: int) -> tuple[np.ndarray
     c += b0[multi][row]
     return (np.concatenate([blk, (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]]),
             np.concatenate([np.arange(m), multi[row]]), n_blocks)
+
+
 def _box_chunks(lo: np.ndarray, hi: np.ndarray, target: int) -> list[np.ndarray]:
     """Sets of faces such that any two faces whose bounding boxes meet share a set.
 
@@ -353,9 +371,13 @@ def _box_chunks(lo: np.ndarray, hi: np.ndarray, target: int) -> list[np.ndarray]
     blk, face = key // m, key % m
     cuts = np.flatnonzero(blk[1:] != blk[:-1]) + 1
     return np.split(face, cuts)
+
+
 #: Faces per block of the grid that picks the faces near the changed ones
 #: (:func:`_near_changed`): smaller blocks than the boxes tested, so fewer faces are kept.
 _NEAR_BLOCK = 256
+
+
 def _near_changed(lo: np.ndarray, hi: np.ndarray, changed: np.ndarray,
                   target: int = _NEAR_BLOCK) -> np.ndarray:
     """``(m,)`` bool: the faces in a block of :func:`_box_blocks`' grid that a changed face
@@ -366,6 +388,8 @@ def _near_changed(lo: np.ndarray, hi: np.ndarray, changed: np.ndarray,
     near = np.zeros(len(lo), dtype=bool)
     near[face[touched[blk]]] = True
     return near
+
+
 def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Sorted faces of the pairs that libigl's exact (CGAL) test finds meeting."""
     from igl.copyleft.cgal import remesh_self_intersections
@@ -376,6 +400,8 @@ def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
                                       np.ascontiguousarray(F, dtype=np.int64),
                                       detect_only=True)[2]
     return np.unique(pairs).astype(np.int64)
+
+
 def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     """Indices of the faces that meet another face of the same mesh anywhere but where
     they share vertices, by libigl's exact test (CGAL's predicates).
@@ -422,10 +448,14 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     if len(F) <= _SI_CHUNK:
         return _self_intersecting(V, F)
     return _self_intersecting_in_boxes(V, F, pool=pool)
+
+
 def _face_boxes(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``(m, 3)`` lower and upper corners of each face's bounding box."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+
+
 def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
                                 changed=None) -> np.ndarray:
     """:func:`self_intersecting_faces` on validated arrays, the faces cut into boxes of about
@@ -485,9 +515,13 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
             for i, sel in zip(b, f.result()):
                 hit[boxes[i][0][sel]] = True
     return np.flatnonzero(hit).astype(np.int64)
+
+
 def _self_intersecting_boxes(boxes) -> list:
     """:func:`_self_intersecting` of each ``(V, F)`` box (a worker's task)."""
     return [_self_intersecting(Vb, Fb) for Vb, Fb in boxes]
+
+
 def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
                   changed=None, pool=None) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
@@ -565,6 +599,8 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
         if len(idx) > 1:
             bad[idx[_self_intersecting_in_boxes(V, F[idx], pool=pool)]] = True
     return bad
+
+
 def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     """Count the invariants every slicerecon surface must keep (DESIGN.md, "Contracts").
 
@@ -635,6 +671,8 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
         n_unreferenced_vertices=n - n_used, euler_characteristic=int(chi),
         n_components=n_comp, genus=None if genus is None else int(genus),
     )
+
+
 def points_on_mesh(points, V, F) -> np.ndarray:
     """Exact distance from each point to the nearest point of the triangles, mm.
 

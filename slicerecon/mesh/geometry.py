@@ -48,9 +48,13 @@ def as_mesh(V, F, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     (dtype('float64'), dtype('int64'), (1, 3))
     """
     return as_mesh_arrays(V, F, name=name, min_faces=1, float_faces=True, wording="V, F")
+
+
 def _face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     a = V[F[:, 0]]
     return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+
+
 def face_areas(V, F) -> np.ndarray:
     """Area of each triangle, ``(m,)`` float, mm^2.
 
@@ -68,6 +72,8 @@ def face_areas(V, F) -> np.ndarray:
     """
     V, F = as_mesh(V, F)
     return 0.5 * np.linalg.norm(_face_cross(V, F), axis=1)
+
+
 def area(V, F) -> float:
     """Total surface area, mm^2: the sum of the triangle areas (computed in numpy).
 
@@ -93,6 +99,8 @@ def area(V, F) -> float:
     2.3660254037844384
     """
     return float(face_areas(V, F).sum())
+
+
 def volume(V, F) -> float:
     """Signed enclosed volume, mm^3, by the divergence theorem.
 
@@ -121,17 +129,23 @@ def volume(V, F) -> float:
     V = V - V.mean(axis=0)
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
 def _row_norm(x: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(x, axis=-1)`` for a last axis of 3, bit for bit (the squares summed
     left to right), without the strided reduction; raveled."""
     x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
     return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2).ravel()
+
+
 def _cross_rows(u: np.ndarray, w: np.ndarray) -> np.ndarray:
     """``np.cross(u, w)`` of two ``(m, 3)`` arrays, by components (``np.cross`` copies its
     operands, which costs more than the products on a mesh of millions of faces)."""
     return np.column_stack([u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1],
                             u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
                             u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]])
+
+
 def _as_points(points, name: str) -> np.ndarray:
     P = np.asarray(points, dtype=np.float64)
     if P.ndim != 2:
@@ -141,9 +155,13 @@ def _as_points(points, name: str) -> np.ndarray:
     if not np.all(np.isfinite(P)):
         raise MeshError(f"{name} holds NaN or infinite values")
     return np.ascontiguousarray(P)
+
+
 #: A triangle with a corner over this many degrees is counted as a sliver by
 #: :func:`mesh_report` (its third corner lies nearly on the opposite edge).
 SLIVER_DEG = 170.0
+
+
 def corner_angles(V, F) -> np.ndarray:
     """The three corner angles of each triangle, degrees, ``(m, 3)``: column ``k`` at
     corner ``F[:, k]``; libigl's ``internal_angles``.  Each row sums to 180; a face with a

@@ -11,6 +11,8 @@ import numpy as np
 
 
 _PYMESHLAB_LOCK = threading.Lock()
+
+
 def _pymeshlab():
     """The ``pymeshlab`` module, first loaded on a thread that lives as long as the process.
 
@@ -40,6 +42,8 @@ def _pymeshlab():
     import pymeshlab
 
     return pymeshlab
+
+
 def _meshset(V: np.ndarray, F: np.ndarray):
     pymeshlab = _pymeshlab()
 
