@@ -9,10 +9,12 @@ from hypothesis import given, settings, strategies as st
 from shapely.geometry import LinearRing, Polygon
 
 import slicerecon.contours.slices as contours_mod
+import slicerecon.contours.smoothing as smoothing_mod
 from slicerecon.contours.slices import Contour, StackContours, slice_contours, stack_contours
 from slicerecon.contours.curves import (closest_points, cumulative_length, curve_length, segment_lengths,
                                signed_area)
-from slicerecon.errors import LabelError, SliceReconError, SpacingError, VolumeError
+from slicerecon.contours.curves import resample as curves_resample
+from slicerecon.errors import CurveError, LabelError, SliceReconError, SpacingError, VolumeError
 from slicerecon.io.volume import Volume
 
 
@@ -267,7 +269,7 @@ FACING_LOOPS = np.array([[c == "#" for c in row] for row in """
 #######......""".split()])
 
 
-def _facing_gap(cs, arc=contours_mod.SMOOTH_FACING_ARC_PX):
+def _facing_gap(cs, arc=smoothing_mod.SMOOTH_FACING_ARC_PX):
     """The least distance between samples of two loops, or of one loop more than ``arc``
     of arc apart (arc length measured along the loop, both ways)."""
     best = np.inf
@@ -287,7 +289,7 @@ def test_smoothing_keeps_facing_loops_apart(monkeypatch):
     """No two facing smoothing samples end closer than SMOOTH_CLEARANCE_PX (0.5 px): the
     raw loops pass at 1/sqrt(2) px, the smoothing alone would bring them to 0.19 px, a gap
     the level-set pieces of the loft cannot resolve."""
-    c = contours_mod.SMOOTH_CLEARANCE_PX
+    c = smoothing_mod.SMOOTH_CLEARANCE_PX
     assert c == 0.5
     raw = slice_contours(FACING_LOOPS, smooth=False, resample=False)
     assert len(raw) == 2
@@ -298,7 +300,7 @@ def test_smoothing_keeps_facing_loops_apart(monkeypatch):
     # resampled, a chord may cut a few hundredths of a pixel closer
     assert LinearRing(slice_contours(FACING_LOOPS)[0].points).distance(
         LinearRing(slice_contours(FACING_LOOPS)[1].points)) > c - 0.05
-    monkeypatch.setattr(contours_mod, "SMOOTH_CLEARANCE_PX", 0.0)
+    monkeypatch.setattr(smoothing_mod, "SMOOTH_CLEARANCE_PX", 0.0)
     assert _facing_gap(slice_contours(FACING_LOOPS, resample=False)) < 0.25  # what it prevents
 
 
@@ -317,7 +319,7 @@ def test_smoothing_clearance_on_crowded_masks(kind):
         m[3:20, 8:24:4] = False
         m[14, 3:27] = False
     cs = slice_contours(m, resample=False, min_area=0)
-    assert _facing_gap(cs) >= contours_mod.SMOOTH_CLEARANCE_PX - 1e-9
+    assert _facing_gap(cs) >= smoothing_mod.SMOOTH_CLEARANCE_PX - 1e-9
 
 
 def test_clearance_reach_matches_every_pair():
@@ -327,8 +329,8 @@ def test_clearance_reach_matches_every_pair():
     owner = np.repeat(np.arange(3), n)
     q = np.concatenate([np.arange(k) for k in n])
     u = rng.random((n.sum(), 2)) * 6.0
-    got = contours_mod._clearance_reach(u, owner, q, n)
-    c = contours_mod.SMOOTH_CLEARANCE_PX
+    got = smoothing_mod._clearance_reach(u, owner, q, n)
+    c = smoothing_mod.SMOOTH_CLEARANCE_PX
     want = np.full(len(u), np.inf)
     for i in range(len(u)):
         for j in range(len(u)):
@@ -336,9 +338,9 @@ def test_clearance_reach_matches_every_pair():
                 continue
             d = float(np.linalg.norm(u[i] - u[j]))
             gap = abs(q[i] - q[j])
-            arc = min(gap, n[owner[i]] - gap) * contours_mod.SMOOTH_STEP_PX
-            facing = owner[i] != owner[j] or arc > contours_mod.SMOOTH_FACING_ARC_PX
-            if facing and d <= 2 * contours_mod.CONTOUR_MAX_SHIFT_PX + c:
+            arc = min(gap, n[owner[i]] - gap) * smoothing_mod.SMOOTH_STEP_PX
+            facing = owner[i] != owner[j] or arc > smoothing_mod.SMOOTH_FACING_ARC_PX
+            if facing and d <= 2 * smoothing_mod.CONTOUR_MAX_SHIFT_PX + c:
                 want[i] = min(want[i], max(0.0, (d - c) / 2))
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     assert np.isfinite(got).sum() > 50 and (got == 0).any()  # the test has pairs of both kinds
@@ -356,7 +358,7 @@ def test_square_keeps_its_area(side):
     assert c.area == pytest.approx(side * side, abs=2.0 + np.pi * s * s / 6)
     # the corners lose area; on a square whose side is under the pass band (16 px) the
     # low-pass rings along the sides by about as much (measured +0.10 px^2 at side 10)
-    assert c.area < side * side + (0.15 if side < contours_mod.SMOOTH_PASS_PX else 0.0)
+    assert c.area < side * side + (0.15 if side < smoothing_mod.SMOOTH_PASS_PX else 0.0)
     (raw,) = slice_contours(m, smooth=False, resample=False)
     (kept,) = slice_contours(m, resample=False)
     assert closest_points(kept.points, raw.points)[1].max() <= 0.5 + 1e-9  # the clamp
@@ -542,7 +544,7 @@ def test_fallback_when_smoothing_would_cross(monkeypatch):
     def swollen(loops):  # an absurd "smoothing" that blows every loop up 3 times
         return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in loops]
 
-    monkeypatch.setattr(contours_mod, "_lowpass", swollen)
+    monkeypatch.setattr(contours_mod, "_lowpass", swollen)  # where slice_contours looks it up
     cs = slice_contours(m, min_area=0)
     assert_simple_and_disjoint(cs)
     raw = slice_contours(m, min_area=0, smooth=False)
@@ -714,3 +716,117 @@ def test_bad_options(kw, error, match):
     m[2:6, 2:6] = True
     with pytest.raises(error, match=match):
         slice_contours(m, **kw)
+
+
+# --------------------------------------------------------------------------------------
+# the steps, one by one
+# --------------------------------------------------------------------------------------
+
+
+def _square(h, centre=(0.0, 0.0), ccw=True):
+    sq = np.array([[-h, -h], [h, -h], [h, h], [-h, h]], float) + centre
+    return sq if ccw else sq[::-1].copy()
+
+
+def test_drop_specks_keeps_loops_of_min_area_and_up():
+    loops = [_square(1.0), _square(0.25), _square(0.5, ccw=False)]
+    area = np.array([signed_area(l) for l in loops])  # 4, 0.25, -1
+    kept, kept_area = contours_mod._drop_specks(loops, area, 1.0)
+    assert [k is l for k, l in zip(kept, [loops[0], loops[2]])] == [True, True]
+    np.testing.assert_array_equal(kept_area, [4.0, -1.0])
+
+
+@pytest.mark.parametrize("nesting", ["_nesting", "_nesting_by_cover"])
+def test_nest_and_orient_orders_depth_first_and_orients_by_depth(nesting):
+    """An island in a hole in an outer square, and a second, smaller outer square, given
+    smallest first and all clockwise: out come the big square, its hole, the island, then
+    the small square, counter-clockwise at even depths."""
+    loops = [_square(0.5, ccw=False), _square(2.0, (20, 0), ccw=False),
+             _square(2.0, ccw=False), _square(4.0, ccw=False)]
+    area = np.array([signed_area(l) for l in loops])
+    out, depth, parent = contours_mod._nest_and_orient(loops, area,
+                                                       getattr(contours_mod, nesting))
+    assert [abs(signed_area(l)) for l in out] == [64.0, 16.0, 1.0, 16.0]
+    assert depth.tolist() == [0, 1, 2, 0] and parent.tolist() == [-1, 0, 1, -1]
+    assert [signed_area(l) > 0 for l in out] == [True, False, True, True]
+    assert out[3][0].tolist() == loops[1][0].tolist()  # reversed from the same start point
+
+
+def test_untangled_falls_back_a_level_per_round():
+    raw = [_square(1.0), _square(1.0, (3, 0))]
+    swollen = [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in raw]  # these cross
+    far = [raw[0] + 100.0, raw[1]]
+    sp = [0.5, 0.5]
+    want_1 = [curves_resample(r, spacing=0.5) for r in raw]
+    got = contours_mod._untangled(swollen, raw, sp, smoothed=True)
+    assert all(np.array_equal(g, w) for g, w in zip(got, want_1))  # level 1
+    got = contours_mod._untangled(swollen, raw, sp, smoothed=False)
+    assert all(g is r for g, r in zip(got, raw))  # level 2: not resampled again
+    got = contours_mod._untangled(swollen, raw, None, smoothed=True)
+    assert all(g is r for g, r in zip(got, raw))  # no level 1 without resampling
+    got = contours_mod._untangled(far, raw, sp, smoothed=True)
+    assert all(g is f for g, f in zip(got, far))  # nothing crosses: as asked
+
+
+def test_as_contours_read_only_with_the_area_of_the_points():
+    (c,) = contours_mod._as_contours([_square(1.0).astype(np.float32)], np.array([0]),
+                                     np.array([-1]))
+    assert c.points.dtype == np.float64 and not c.points.flags.writeable
+    assert (c.depth, c.parent, c.area) == (0, -1, 4.0)
+    assert type(c.depth) is int and type(c.area) is float
+
+
+def test_sample_spacings_given_or_per_loop():
+    loops = [_square(2.0), _square(20.0)]
+    np.testing.assert_array_equal(contours_mod._sample_spacings(loops, 0.7, 1.0), [0.7, 0.7])
+    got = contours_mod._sample_spacings(loops, None, 1.0)
+    np.testing.assert_allclose(got, [default_spacing(l, 1.0) for l in loops], rtol=1e-12)
+
+
+def test_cleaned_loops_skip_empty_and_degenerate_and_name_the_bad_one():
+    closed = np.vstack([_square(1.0), _square(1.0)[:1]])
+    out = contours_mod._cleaned_loops([np.zeros((0, 2)), closed, [[0, 0], [1, 1], [2, 2]]])
+    assert len(out) == 1 and np.array_equal(out[0], _square(1.0))
+    with pytest.raises(CurveError, match=r"loops\[1\] must be \(n, 2\) float; got shape"):
+        contours_mod._cleaned_loops([_square(1.0), np.zeros((4, 3))])
+    with pytest.raises(CurveError, match=r"loops\[0\] holds NaN"):
+        contours_mod._cleaned_loops([[[0, 0], [1, np.nan], [1, 1]]])
+
+
+def test_repaired_keeps_simple_loops_and_rebuilds_overlaps():
+    apart = [_square(1.0), _square(1.0, (5, 0))]
+    assert contours_mod._repaired(apart) is apart
+    rings = contours_mod._repaired([_square(1.0), _square(1.0, (1, 0))])
+    # the even-odd region of two overlapping squares: two 1 x 2 rectangles
+    assert sorted(abs(signed_area(r)) for r in rings) == [2.0, 2.0]
+
+
+def test_uniform_samples_half_a_pixel_apart_on_the_loop():
+    loops = [_square(5.0), _square(2.0, (20, 0))]
+    u, owner, q, n, first, perimeter = smoothing_mod._uniform_samples(loops)
+    np.testing.assert_allclose(perimeter, [40.0, 16.0])
+    assert n.tolist() == [80, 32] and first.tolist() == [0, 80]
+    assert owner.tolist() == [0] * 80 + [1] * 32 and q.tolist() == list(range(80)) + list(range(32))
+    np.testing.assert_allclose(u[first], [l[0] for l in loops])
+    np.testing.assert_allclose(np.linalg.norm(np.diff(u[:20], axis=0), axis=1), 0.5)
+    for k, l in enumerate(loops):
+        assert LinearRing(l).distance(shapely.MultiPoint(u[owner == k])) < 1e-12
+
+
+def test_band_gains_pass_stop_and_raised_cosine_between():
+    n = np.array([64])  # a loop of 32 px: mode m has wavelength 32 / m
+    q = np.arange(64)
+    gain = smoothing_mod._band_gains(np.array([32.0]), np.zeros(64, np.intp), q, n)
+    mode = np.minimum(q, 64 - q)
+    assert np.all(gain[mode <= 2] == 1.0)  # mean, ellipse, and 16 px
+    assert np.all(gain[mode >= 4] == 0.0)  # 8 px and shorter
+    assert gain[3] == pytest.approx(0.5 - 0.5 * np.cos(np.pi * (32 / 3 - 8) / 8))
+    np.testing.assert_array_equal(gain[1:], gain[:0:-1])  # +m and -m alike
+
+
+def test_clamped_moves_no_sample_more_than_half_a_pixel():
+    u = np.column_stack([np.arange(10.0) * 10, np.zeros(10)])  # far apart: no clearance
+    shift = np.column_stack([np.linspace(0, 2, 10), np.zeros(10)])
+    out = smoothing_mod._clamped(u, shift, np.arange(10), np.zeros(10, np.intp), np.ones(10, np.intp))
+    moved = out[:, 0] - u[:, 0]
+    np.testing.assert_allclose(moved, np.minimum(shift[:, 0], smoothing_mod.CONTOUR_MAX_SHIFT_PX))

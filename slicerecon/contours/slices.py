@@ -9,8 +9,12 @@ slice of a :class:`~slicerecon.io.volume.Volume`.
 
 The b-morph construction (paper, section 3) works on smooth curves: the ball-map fans out at
 the convex vertices of a polygon and collapses at its reflex ones, so the staircase of a
-pixel boundary has to go before any correspondence is sought.  The smoothing here removes
-that staircase and nothing that the pixel data resolve.
+pixel boundary has to go before any correspondence is sought.  The smoothing
+(:mod:`.smoothing`) removes that staircase and nothing that the pixel data resolve.
+
+:func:`contours_from_loops` gives the same kind of contours from loops drawn in mm (the planar
+contours of an RTSTRUCT, :func:`roi_contours`): the steps of orientation, order, resampling,
+fallback and output are shared; cleaning, repair and nesting by cover are its own.
 """
 
 from __future__ import annotations
@@ -21,24 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SliceReconError, SpacingError, VolumeError
-from ..tolerances import CONTOUR_MAX_SHIFT_PX, NUDGE_REL, ROUND_OFF_REL, SPECK_PIXELS
+from ..errors import CurveError, SliceReconError, SpacingError, VolumeError
+from ..tolerances import NUDGE_REL, REL_LENGTH, ROUND_OFF_REL, SPECK_PIXELS
 from .curves import curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
+from .packed import _Packed, _signed_areas
+from .smoothing import _lowpass
 
-__all__ = ["Contour", "StackContours", "slice_contours", "stack_contours"]
+__all__ = ["Contour", "StackContours", "contours_from_loops", "roi_contours", "slice_contours",
+           "stack_contours"]
 
-#: Smoothing: the raw polyline is first sampled uniformly at this step, in pixels.
-SMOOTH_STEP_PX = 0.5
-#: Smoothing: Fourier modes of wavelength at least this (pixels of arc length) pass untouched.
-SMOOTH_PASS_PX = 16.0
-#: Smoothing: Fourier modes of wavelength at most this are removed; in between, raised cosine.
-SMOOTH_STOP_PX = 8.0
-#: Smoothing: no two facing samples (of two loops, or of one loop's two sides of a slit or a
-#: neck) are brought closer than this, in pixels.
-SMOOTH_CLEARANCE_PX = 0.5
-#: Smoothing: samples of one loop face each other when more than this much arc apart (pixels).
-SMOOTH_FACING_ARC_PX = 4.0
 #: Default sampling: each loop at the chord that strays this far (pixels) from a circle of
 #: the loop's mean radius, and no finer or coarser than the next two (pixels).
 SAMPLE_CHORD_PX = 0.02
@@ -168,8 +164,64 @@ def _positive_or_none(value, name: str, error, *, allow_zero: bool):
     return v
 
 
+def _slice_options(mask, spacing, offset, min_area, sample_spacing):
+    """The arguments of :func:`slice_contours`, checked, with their defaults filled in.
+
+    Returns
+    -------
+    mask : (rows, cols) bool ndarray
+    frame : tuple of 4 float
+        ``(dx, dy, x0, y0)`` mm: pixel size and centre of pixel ``(0, 0)``, as
+        :func:`_to_mm` takes them.
+    min_area : float
+        In mm^2; default ``SPECK_PIXELS * dx * dy``.
+    sample_spacing : float or None
+        In mm; None for each loop's own (:func:`_loop_spacings`).
+    """
+    mask = _as_mask(mask)
+    dy, dx = _two_floats(spacing, "spacing", SpacingError, positive=True)
+    x0, y0 = _two_floats(offset, "offset", VolumeError, positive=False)
+    min_area = _positive_or_none(min_area, "min_area", SliceReconError, allow_zero=True)
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if min_area is None:
+        min_area = SPECK_PIXELS * dx * dy
+    return mask, (dx, dy, x0, y0), min_area, sample_spacing
+
+
+def _loop_options(sample_spacing, resolution) -> tuple[float, float]:
+    """``(sample_spacing, resolution)`` of :func:`contours_from_loops`, checked (both finite
+    and > 0, mm); ``resolution`` defaults to ``sample_spacing``."""
+    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
+                                       allow_zero=False)
+    if sample_spacing is None:
+        raise SpacingError("sample_spacing must be a finite number > 0; got None")
+    resolution = _positive_or_none(resolution, "resolution", SpacingError, allow_zero=False)
+    if resolution is None:
+        resolution = sample_spacing
+    return sample_spacing, resolution
+
+
+def _checked_loop(loop, i: int) -> np.ndarray | None:
+    """Loop ``i`` of :func:`contours_from_loops` as an ``(n, 2)`` float array of finite
+    numbers; None when it is empty.  Raises :class:`CurveError` naming ``loops[i]``."""
+    try:
+        arr = np.asarray(loop, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CurveError(f"loops[{i}] must be (n, 2) float; "
+                         f"got {type(loop).__name__}") from None
+    if arr.size == 0:
+        return None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise CurveError(f"loops[{i}] must be (n, 2) float; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise CurveError(f"loops[{i}] holds NaN or infinite values")
+    return arr
+
+
 # --------------------------------------------------------------------------------------
-# the steps: marching squares, nesting, smoothing, crossings
+# the steps of slice_contours: marching squares, specks, nesting, crossings, sampling, mm
+# (the smoothing is in .smoothing)
 # --------------------------------------------------------------------------------------
 
 
@@ -183,6 +235,26 @@ def _raw_loops(mask: np.ndarray) -> list[np.ndarray]:
         # (row, col) -> (x, y) = (col, row), undo the one-pixel pad, drop the closing point
         loops.append(np.ascontiguousarray(c[:-1, ::-1] - 1.0))
     return loops
+
+
+def _drop_specks(loops: list[np.ndarray], area: np.ndarray,
+                 min_area: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """The loops whose polygon encloses at least ``min_area``, and their signed ``area``.
+
+    Parameters
+    ----------
+    loops : list of L (n, 2) float ndarray
+    area : (L,) float ndarray
+        Signed area of each loop, in the unit of ``min_area``.
+    min_area : float
+
+    Returns
+    -------
+    loops : list of K (n, 2) float ndarray
+    area : (K,) float ndarray
+    """
+    keep = np.abs(area) >= min_area
+    return [l for l, k in zip(loops, keep) if k], area[keep]
 
 
 def _reverse(loop: np.ndarray) -> np.ndarray:
@@ -212,111 +284,6 @@ def _nesting(loops: list[np.ndarray], abs_area: np.ndarray) -> tuple[np.ndarray,
     direct = inside & (depth[None, :] == depth[:, None] - 1)
     parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
     return depth, parent
-
-
-class _Packed:
-    """Loops of one slice packed into one array, for vectorised work across loops."""
-
-    def __init__(self, loops: list[np.ndarray]):
-        self.sizes = np.array([len(l) for l in loops], dtype=np.intp)
-        self.start = np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.intp)
-        self.pts = np.concatenate(loops) if loops else np.empty((0, 2))
-        self.owner = np.repeat(np.arange(len(loops)), self.sizes)
-        idx = np.arange(len(self.pts))
-        last = idx - self.start[self.owner] + 1 == self.sizes[self.owner]
-        self.nxt = np.where(last, self.start[self.owner], idx + 1)
-
-    def signed_areas(self) -> np.ndarray:
-        """``(L,)`` shoelace area of each loop."""
-        p, q = self.pts, self.pts[self.nxt]
-        return 0.5 * np.add.reduceat(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1], self.start)
-
-    def split(self, arr: np.ndarray) -> list[np.ndarray]:
-        return np.split(arr, self.start[1:])
-
-
-def _signed_areas(loops: list[np.ndarray]) -> np.ndarray:
-    return _Packed(loops).signed_areas() if loops else np.empty(0)
-
-
-def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
-    """Smooth pixel loops: uniform samples, Fourier low-pass in arc length, shift clamp.
-
-    All loops of a slice at once: the uniform sampling and the gains are vectorised across
-    loops by laying the loops end to end on one arc-length axis; only the FFTs go loop by
-    loop.
-    """
-    pk = _Packed(loops_px)
-    n_loops = len(loops_px)
-    seg = np.linalg.norm(pk.pts[pk.nxt] - pk.pts, axis=1)
-    perimeter = np.add.reduceat(seg, pk.start)
-    s_vertex = np.cumsum(seg) - seg
-    s_local = s_vertex - s_vertex[pk.start][pk.owner]
-    base = np.concatenate([[0.0], np.cumsum(perimeter + 1.0)[:-1]])  # a gap of 1 between loops
-    # each loop closed by repeating its first point at arc length = perimeter
-    n_closed = len(pk.pts) + n_loops
-    at_vertex = np.arange(len(pk.pts)) + pk.owner
-    at_close = pk.start + pk.sizes + np.arange(n_loops)
-    xp = np.empty(n_closed)
-    fp = np.empty((n_closed, 2))
-    xp[at_vertex] = s_local + base[pk.owner]
-    xp[at_close] = perimeter + base
-    fp[at_vertex] = pk.pts
-    fp[at_close] = pk.pts[pk.start]
-
-    n = np.maximum(3, np.rint(perimeter / SMOOTH_STEP_PX).astype(np.intp))
-    owner = np.repeat(np.arange(n_loops), n)
-    first = np.concatenate([[0], np.cumsum(n)[:-1]])
-    q = np.arange(owner.size) - first[owner]
-    t = base[owner] + perimeter[owner] * q / n[owner]
-    u = np.column_stack([np.interp(t, xp, fp[:, 0]), np.interp(t, xp, fp[:, 1])])
-
-    k = np.minimum(q, n[owner] - q)  # |mode number| of each FFT bin
-    wavelength = np.divide(perimeter[owner], k, out=np.full(k.shape, np.inf), where=k > 0)
-    ramp = np.clip((wavelength - SMOOTH_STOP_PX) / (SMOOTH_PASS_PX - SMOOTH_STOP_PX), 0.0, 1.0)
-    gain = 0.5 - 0.5 * np.cos(np.pi * ramp)
-    gain[k <= 1] = 1.0  # centroid and best-fit ellipse always kept: a loop never vanishes
-
-    z = u[:, 0] + 1j * u[:, 1]
-    parts = np.split(z, first[1:])
-    gains = np.split(gain, first[1:])
-    z = np.concatenate([np.fft.ifft(np.fft.fft(zi) * gi) for zi, gi in zip(parts, gains)])
-    shift = np.column_stack([z.real, z.imag]) - u
-    length = np.linalg.norm(shift, axis=1)
-    reach = np.minimum(CONTOUR_MAX_SHIFT_PX, _clearance_reach(u, owner, q, n))
-    scale = np.minimum(1.0, reach / np.maximum(length, 1e-300))
-    return np.split(u + shift * scale[:, None], first[1:])
-
-
-def _clearance_reach(u: np.ndarray, owner: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """``(k,)`` how far (pixels) each smoothing sample may move and keep
-    ``SMOOTH_CLEARANCE_PX`` from every sample it faces: one of another loop, or of its own
-    loop more than ``SMOOTH_FACING_ARC_PX`` of arc away (the far side of a slit or a neck).
-
-    Two facing samples ``d`` apart may each move ``(d - SMOOTH_CLEARANCE_PX) / 2``, so no
-    two end closer than the clearance (and none that started closer moves at all); every
-    other sample gets ``inf``.  ``owner``, ``q``: each sample's loop and its index on it,
-    ``n`` the samples per loop (:func:`_lowpass`'s uniform samples, ``SMOOTH_STEP_PX``
-    apart).
-    """
-    from scipy.spatial import cKDTree
-
-    reach = np.full(len(u), np.inf)
-    r = 2.0 * CONTOUR_MAX_SHIFT_PX + SMOOTH_CLEARANCE_PX  # farther apart, no clamp needed
-    pairs = cKDTree(u).query_pairs(r=r, output_type="ndarray")
-    if not len(pairs):
-        return reach
-    i, j = pairs[:, 0], pairs[:, 1]
-    same = owner[i] == owner[j]
-    gap = np.abs(q[i] - q[j])
-    arc = np.minimum(gap, n[owner[i]] - gap) * SMOOTH_STEP_PX
-    facing = ~same | (arc > SMOOTH_FACING_ARC_PX)
-    i, j = i[facing], j[facing]
-    d = np.linalg.norm(u[i] - u[j], axis=1)
-    allowed = np.maximum(0.0, 0.5 * (d - SMOOTH_CLEARANCE_PX))
-    np.minimum.at(reach, i, allowed)
-    np.minimum.at(reach, j, allowed)
-    return reach
 
 
 def _crossing_loops(loops: list[np.ndarray]) -> np.ndarray:
@@ -382,8 +349,141 @@ def _loop_spacings(loops: list[np.ndarray], pixel: float) -> np.ndarray:
     return np.clip(chord, SAMPLE_MIN_PX * pixel, SAMPLE_MAX_PX * pixel)
 
 
+def _sample_spacings(loops: list[np.ndarray], sample_spacing: float | None,
+                     pixel: float) -> np.ndarray:
+    """``(L,)`` sample spacing (mm) of each loop: ``sample_spacing``, or when None each
+    loop's own (:func:`_loop_spacings` with pixels of size ``pixel``)."""
+    if sample_spacing is None:
+        return _loop_spacings(loops, pixel)
+    return np.full(len(loops), sample_spacing)
+
+
 def _to_mm(loop_px: np.ndarray, dx: float, dy: float, x0: float, y0: float) -> np.ndarray:
+    """``(n, 2)`` pixel ``(x, y) = (col, row)`` to frame mm: ``(x0 + x dx, y0 + y dy)``."""
     return loop_px * np.array([dx, dy]) + np.array([x0, y0])
+
+
+# --------------------------------------------------------------------------------------
+# the steps both public functions take: orientation and order, resampling, fallback, output
+# --------------------------------------------------------------------------------------
+
+
+def _nest_and_orient(loops: list[np.ndarray], signed_area: np.ndarray,
+                     nesting) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Nest the loops of one plane, orient them by depth and put them in depth-first order.
+
+    Parameters
+    ----------
+    loops : list of L (n, 2) float ndarray
+        Closed loops, first point not repeated, in any orientation.
+    signed_area : (L,) float ndarray
+        Their shoelace areas (in any unit).
+    nesting : callable
+        ``nesting(loops, abs_area) -> (depth, parent)``: :func:`_nesting` or
+        :func:`_nesting_by_cover`.
+
+    Returns
+    -------
+    loops : list of L (n, 2) float ndarray
+        In :func:`_depth_first` order; even depths counter-clockwise, odd depths clockwise.
+    depth, parent : (L,) int ndarray
+        Of each returned loop; ``parent`` indexes the returned list, -1 at depth 0.
+    """
+    abs_area = np.abs(signed_area)
+    depth, parent = nesting(loops, abs_area)
+    loops = _oriented_by_depth(loops, signed_area, depth)
+    return _in_depth_first_order(loops, depth, parent, abs_area)
+
+
+def _oriented_by_depth(loops: list[np.ndarray], signed_area: np.ndarray,
+                       depth: np.ndarray) -> list[np.ndarray]:
+    """The loops, each reversed where its ``signed_area`` disagrees with its ``depth``: even
+    depth counter-clockwise (positive area), odd depth clockwise."""
+    loops = list(loops)
+    want_positive = depth % 2 == 0
+    for i in np.flatnonzero((signed_area > 0) != want_positive):
+        loops[i] = _reverse(loops[i])
+    return loops
+
+
+def _depth_first(abs_area: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Order of :func:`slice_contours`: outer loops by decreasing area, each followed by its
+    children (by decreasing area), recursively; ties keep the input order."""
+    children: dict[int, list[int]] = {}
+    for i in np.lexsort((np.arange(len(abs_area)), -abs_area)):
+        children.setdefault(int(parent[i]), []).append(int(i))
+    order: list[int] = []
+    stack = list(reversed(children.get(-1, [])))
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children.get(i, [])))
+    return np.array(order, dtype=np.intp)
+
+
+def _in_depth_first_order(loops: list[np.ndarray], depth: np.ndarray, parent: np.ndarray,
+                          abs_area: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """``(loops, depth, parent)`` put in :func:`_depth_first` order (siblings by decreasing
+    ``abs_area``, ties in the given order), ``parent`` renumbered to the new order."""
+    order = _depth_first(abs_area, parent)
+    new_index = np.empty(len(loops), dtype=np.intp)
+    new_index[order] = np.arange(len(order))
+    loops = [loops[i] for i in order]
+    depth = depth[order]
+    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
+    return loops, depth, parent
+
+
+def _resampled(loops: list[np.ndarray], spacings) -> list[np.ndarray]:
+    """Each loop resampled uniformly in arc length at its entry of ``spacings`` (mm)."""
+    return [_resample(c, spacing=sp) for c, sp in zip(loops, spacings)]
+
+
+def _untangled(first: list[np.ndarray], raw: list[np.ndarray], spacings, *,
+               smoothed: bool) -> list[np.ndarray]:
+    """The loops, each that touches or crosses itself or another falling back until none does.
+
+    Parameters
+    ----------
+    first : list of L (n, 2) float ndarray
+        The loops as asked (smoothed and/or resampled).
+    raw : list of L (n, 2) float ndarray
+        The same loops neither smoothed nor resampled, which do not cross.
+    spacings : (L,) float or None
+        Their sample spacings; None when they were not resampled.
+    smoothed : bool
+        Whether ``first`` was smoothed.
+
+    Returns
+    -------
+    list of L (n, 2) float ndarray
+        Each loop at its fallback level: 0 as in ``first``; 1 the raw loop resampled at its
+        spacing (only below a smoothed and resampled loop); 2 the raw loop.  A loop goes a
+        level down each round in which it still crosses.
+    """
+    lowest = 1 if (spacings is not None and not smoothed) else 0
+    level = np.full(len(raw), lowest)
+    final = list(first)
+    while True:
+        bad = _crossing_loops(final) & (level < 2)
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            level[i] = 1 if (level[i] == 0 and spacings is not None) else 2
+            final[i] = _resample(raw[i], spacing=spacings[i]) if level[i] == 1 else raw[i]
+    return final
+
+
+def _as_contours(loops: list[np.ndarray], depth: np.ndarray,
+                 parent: np.ndarray) -> list[Contour]:
+    """Read-only float64 :class:`Contour` of each loop, its area that of its points."""
+    areas = _signed_areas(loops)
+    out = []
+    for pts, d, p, a in zip(loops, depth, parent, areas):
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        pts.setflags(write=False)
+        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -480,7 +580,7 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
        marching-squares polyline: true to the pixel data.  Nor does a sample move closer
        than ``SMOOTH_CLEARANCE_PX`` = 0.5 px to a sample it faces, of another loop or of
        its own loop's other side (a slit, a neck): two facing samples ``d`` apart move at
-       most ``(d - 0.5) / 2`` each (:func:`_clearance_reach`).  The raw loops pass at
+       most ``(d - 0.5) / 2`` each (:func:`.smoothing._clearance_reach`).  The raw loops pass at
        1/sqrt(2) px at saddles; without the clearance the smoothing brought loops of the
        frog skeleton within 0.18 px, closer than the loft's level-set pieces resolve.
        Measured on rasterised disks of radius 5, 20 and 50 px (centred off the pixel
@@ -514,69 +614,23 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
     >>> [(c.depth, c.parent, c.area) for c in cs]
     [(0, -1, 15.5), (1, 0, -3.5)]
     """
-    mask = _as_mask(mask)
-    dy, dx = _two_floats(spacing, "spacing", SpacingError, positive=True)
-    x0, y0 = _two_floats(offset, "offset", VolumeError, positive=False)
-    min_area = _positive_or_none(min_area, "min_area", SliceReconError, allow_zero=True)
-    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
-                                       allow_zero=False)
-    if min_area is None:
-        min_area = SPECK_PIXELS * dx * dy
+    mask, frame, min_area, sample_spacing = _slice_options(mask, spacing, offset, min_area,
+                                                           sample_spacing)
     if mask.size == 0 or not mask.any():
         return []
-
+    dx, dy = frame[:2]
     raw = _raw_loops(mask)
-    raw_area = _signed_areas(raw) * (dx * dy)
-    keep = np.abs(raw_area) >= min_area
-    raw = [l for l, k in zip(raw, keep) if k]
-    raw_area = raw_area[keep]
+    raw, raw_area = _drop_specks(raw, _signed_areas(raw) * (dx * dy), min_area)
     if not raw:
         return []
-    abs_area = np.abs(raw_area)
-    depth, parent = _nesting(raw, abs_area)
-
-    # orientation by depth parity: even depth CCW (positive area), odd depth CW
-    want_positive = depth % 2 == 0
-    for i in np.flatnonzero((raw_area > 0) != want_positive):
-        raw[i] = _reverse(raw[i])
-
-    # depth-first order: siblings by decreasing area, ties by find_contours order
-    order = _depth_first(abs_area, parent)
-    new_index = np.empty(len(raw), dtype=np.intp)
-    new_index[order] = np.arange(len(order))
-
-    raw = [raw[i] for i in order]
-    depth = depth[order]
-    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
-
-    raw_mm = [_to_mm(l, dx, dy, x0, y0) for l in raw]
-    if smooth:
-        first = [_to_mm(l, dx, dy, x0, y0) for l in _lowpass(raw)]
-    else:
-        first = list(raw_mm)
+    raw, depth, parent = _nest_and_orient(raw, raw_area, _nesting)
+    raw_mm = [_to_mm(l, *frame) for l in raw]
+    first = [_to_mm(l, *frame) for l in _lowpass(raw)] if smooth else raw_mm
+    spacings = None
     if resample:
-        spacings = (_loop_spacings(first, min(dx, dy)) if sample_spacing is None
-                    else np.full(len(first), sample_spacing))
-        first = [_resample(c, spacing=sp) for c, sp in zip(first, spacings)]
-    # fallback levels: 0 as asked, 1 unsmoothed but resampled, 2 marching-squares vertices
-    lowest = 0 if (smooth or not resample) else 1
-    level = np.full(len(raw), lowest)
-    final = list(first)
-    while True:
-        bad = _crossing_loops(final) & (level < 2)
-        if not bad.any():
-            break
-        for i in np.flatnonzero(bad):
-            level[i] = 1 if (level[i] == 0 and smooth and resample) else 2
-            final[i] = _resample(raw_mm[i], spacing=spacings[i]) if level[i] == 1 else raw_mm[i]
-
-    areas = _signed_areas(final)
-    out = []
-    for pts, d, p, a in zip(final, depth, parent, areas):
-        pts = np.ascontiguousarray(pts, dtype=np.float64)
-        pts.setflags(write=False)
-        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
-    return out
+        spacings = _sample_spacings(first, sample_spacing, min(dx, dy))
+        first = _resampled(first, spacings)
+    return _as_contours(_untangled(first, raw_mm, spacings, smoothed=smooth), depth, parent)
 
 
 def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,
@@ -654,12 +708,6 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
 # contours from given loops (planar contours of RTSTRUCT and the like)
 # --------------------------------------------------------------------------------------
 
-from ..errors import CurveError  # noqa: E402
-from ..tolerances import REL_LENGTH  # noqa: E402
-
-__all__ += ["contours_from_loops"]
-
-
 def _clean_loop(loop) -> np.ndarray | None:
     """``(n, 2)`` float loop without the repeated closing point and without consecutive
     duplicates; None when fewer than 3 distinct points remain or all lie on one line."""
@@ -676,6 +724,18 @@ def _clean_loop(loop) -> np.ndarray | None:
     if sv[1] <= REL_LENGTH * sv[0]:
         return None
     return np.ascontiguousarray(pts)
+
+
+def _cleaned_loops(loops) -> list[np.ndarray]:
+    """The given loops checked (:func:`_checked_loop`) and cleaned (:func:`_clean_loop`),
+    in order; empty and degenerate loops left out."""
+    out = []
+    for i, loop in enumerate(loops):
+        arr = _checked_loop(loop, i)
+        cleaned = None if arr is None else _clean_loop(arr)
+        if cleaned is not None:
+            out.append(cleaned)
+    return out
 
 
 def _ring_arrays(geom) -> list[np.ndarray]:
@@ -724,6 +784,21 @@ def _loops_need_repair(loops: list[np.ndarray]) -> bool:
     return False
 
 
+def _repaired(loops: list[np.ndarray]) -> list[np.ndarray]:
+    """The loops as they are if none touches or crosses itself or another
+    (:func:`_loops_need_repair`), else the rings of their even-odd region
+    (:func:`_even_odd_rings`)."""
+    if loops and _loops_need_repair(loops):
+        return _even_odd_rings(loops)
+    return loops
+
+
+def _smoothed_at(loops: list[np.ndarray], resolution: float) -> list[np.ndarray]:
+    """The loops (mm) low-passed as :func:`slice_contours` does, with ``resolution`` mm in
+    place of the pixel (:func:`~slicerecon.contours.smoothing._lowpass`)."""
+    return [l * resolution for l in _lowpass([l / resolution for l in loops])]
+
+
 def _nesting_by_cover(loops: list[np.ndarray],
                       abs_area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Depth and direct parent of each loop: loop ``i`` lies inside loop ``j`` when ``j``'s
@@ -740,21 +815,6 @@ def _nesting_by_cover(loops: list[np.ndarray],
     direct = inside & (depth[None, :] == depth[:, None] - 1)
     parent = np.where(direct.any(axis=1), direct.argmax(axis=1), -1)
     return depth, parent
-
-
-def _depth_first(abs_area: np.ndarray, parent: np.ndarray) -> np.ndarray:
-    """Order of :func:`slice_contours`: outer loops by decreasing area, each followed by its
-    children (by decreasing area), recursively; ties keep the input order."""
-    children: dict[int, list[int]] = {}
-    for i in np.lexsort((np.arange(len(abs_area)), -abs_area)):
-        children.setdefault(int(parent[i]), []).append(int(i))
-    order: list[int] = []
-    stack = list(reversed(children.get(-1, [])))
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(children.get(i, [])))
-    return np.array(order, dtype=np.intp)
 
 
 def contours_from_loops(loops, *, sample_spacing: float, smooth: bool = False,
@@ -822,74 +882,15 @@ def contours_from_loops(loops, *, sample_spacing: float, smooth: bool = False,
     >>> [(c.depth, c.parent, round(c.area, 6), len(c.points)) for c in cs]
     [(0, -1, 36.0, 48), (1, 0, -4.0, 16)]
     """
-    sample_spacing = _positive_or_none(sample_spacing, "sample_spacing", SpacingError,
-                                       allow_zero=False)
-    if sample_spacing is None:
-        raise SpacingError("sample_spacing must be a finite number > 0; got None")
-    resolution = _positive_or_none(resolution, "resolution", SpacingError, allow_zero=False)
-    if resolution is None:
-        resolution = sample_spacing
-    raw = []
-    for i, loop in enumerate(loops):
-        try:
-            arr = np.asarray(loop, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise CurveError(f"loops[{i}] must be (n, 2) float; "
-                             f"got {type(loop).__name__}") from None
-        if arr.size == 0:
-            continue
-        if arr.ndim != 2 or arr.shape[1] != 2:
-            raise CurveError(f"loops[{i}] must be (n, 2) float; got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise CurveError(f"loops[{i}] holds NaN or infinite values")
-        cleaned = _clean_loop(arr)
-        if cleaned is not None:
-            raw.append(cleaned)
+    sample_spacing, resolution = _loop_options(sample_spacing, resolution)
+    raw = _repaired(_cleaned_loops(loops))
     if not raw:
         return []
-    if _loops_need_repair(raw):
-        raw = _even_odd_rings(raw)
-        if not raw:
-            return []
-    raw_area = _signed_areas(raw)
-    abs_area = np.abs(raw_area)
-    depth, parent = _nesting_by_cover(raw, abs_area)
-    want_positive = depth % 2 == 0
-    for i in np.flatnonzero((raw_area > 0) != want_positive):
-        raw[i] = _reverse(raw[i])
-
-    order = _depth_first(abs_area, parent)
-    new_index = np.empty(len(raw), dtype=np.intp)
-    new_index[order] = np.arange(len(order))
-    raw = [raw[i] for i in order]
-    depth = depth[order]
-    parent = np.where(parent[order] >= 0, new_index[np.maximum(parent[order], 0)], -1)
-
-    if smooth:
-        scaled = _lowpass([l / resolution for l in raw])
-        first = [_resample(l * resolution, spacing=sample_spacing) for l in scaled]
-    else:
-        first = [_resample(l, spacing=sample_spacing) for l in raw]
-    level = np.zeros(len(raw), dtype=np.intp) if smooth else np.ones(len(raw), dtype=np.intp)
-    final = list(first)
-    while True:
-        bad = _crossing_loops(final) & (level < 2)
-        if not bad.any():
-            break
-        for i in np.flatnonzero(bad):
-            level[i] += 1
-            final[i] = _resample(raw[i], spacing=sample_spacing) if level[i] == 1 else raw[i]
-
-    areas = _signed_areas(final)
-    out = []
-    for pts, d, p, a in zip(final, depth, parent, areas):
-        pts = np.ascontiguousarray(pts, dtype=np.float64)
-        pts.setflags(write=False)
-        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
-    return out
-
-
-__all__ += ["roi_contours"]
+    raw, depth, parent = _nest_and_orient(raw, _signed_areas(raw), _nesting_by_cover)
+    first = _smoothed_at(raw, resolution) if smooth else raw
+    spacings = [sample_spacing] * len(raw)
+    final = _untangled(_resampled(first, spacings), raw, spacings, smoothed=smooth)
+    return _as_contours(final, depth, parent)
 
 
 def roi_contours(roi, *, sample_spacing: float | None = None, smooth: bool = False,
