@@ -749,3 +749,179 @@ def test_one_way_by_the_table_equals_one_way_by_the_trees(seed, closed):
     if closed_:
         gap = np.minimum(gap, cum[-1] - gap)
     assert np.all(gap <= 1e-9) and np.array_equal(v_table, v_trees)
+
+
+# ---------------------------------------------------------------- the named steps
+
+def test_radius_to_a_point_closed_form():
+    """r(x) = |x - p|^2 / (2 N.(x - p)) in front, inf behind, 0 at p itself."""
+    from slicerecon.morph.disks import _radius_to_point
+
+    p, N = np.zeros((4, 2)), np.tile([0.0, 1.0], (4, 1))
+    x = np.array([[1.0, 1.0], [0.0, 2.0], [1.0, -1.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(_radius_to_point(p, N, x), [1.0, 1.0, np.inf, 0.0])
+
+
+def test_one_way_result_clamps_round_off_and_leaves_misses_empty():
+    from slicerecon.morph.disks import _one_way_of
+
+    p, N = np.zeros((3, 2)), np.tile([0.0, 1.0], (3, 1))
+    x = np.array([[0.0, 0.0], [1.0, 1.0], [5.0, 5.0]])
+    ow = _one_way_of(p, N, np.array([-1e-17, 1.0, np.inf]), x, np.array([0, 1, -1]),
+                     np.zeros(3), 0, None)
+    np.testing.assert_array_equal(ow.r, [0.0, 1.0, np.inf])
+    np.testing.assert_array_equal(ow.m, [[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    assert np.isnan(ow.q[2]).all() and np.array_equal(ow.q[:2], x[:2])
+
+
+def test_upper_bounds_hold_the_exact_radii():
+    """The first disks (coarse map, nearest vertices) are never smaller than the exact ones."""
+    from scipy.spatial import cKDTree
+
+    from slicerecon.morph.disks import CapsuleTree, _radius_to_point, _upper_bounds
+
+    P, Q = star(300, 1.0, ((5, 0.2, 0.3),)), circle(280, 1.4, (0.05, 0.0))
+    P, Q, closed, _ = prepare_pair(P, Q)
+    N = gap_normals(P, Q, closed=closed)
+    exact = one_way(P, N, Q, closed=closed).r
+    r, _ = _upper_bounds(P, N, Q, closed, cKDTree(Q), CapsuleTree(Q, closed=closed), 500,
+                         lambda x, idx: _radius_to_point(P[idx], N[idx], x))
+    assert np.all(np.isfinite(r)) and np.all(r >= exact * (1 - 1e-12))
+
+
+def test_vertex_pair_disks_are_on_the_bisector_and_symmetric():
+    from slicerecon.morph.ballmap import _vertex_pair_disks
+
+    p, q = np.array([[0.0, 0.0]]), np.array([[2.0, 2.0]])
+    npv, nqv = np.array([[0.0, 1.0]]), np.array([[-1.0, 0.0]])
+    m, r = _vertex_pair_disks(p, q, npv, nqv)
+    np.testing.assert_array_equal(m, [[0.0, 2.0]])   # both tangent disks have centre (0, 2)
+    np.testing.assert_array_equal(r, [2.0])
+    rng = np.random.default_rng(3)
+    p, q = rng.normal(size=(50, 2)), rng.normal(size=(50, 2))
+    npv = (q - p) + rng.normal(scale=0.3, size=(50, 2))
+    nqv = (p - q) + rng.normal(scale=0.3, size=(50, 2))
+    npv /= np.linalg.norm(npv, axis=1, keepdims=True)
+    nqv /= np.linalg.norm(nqv, axis=1, keepdims=True)
+    m, r = _vertex_pair_disks(p, q, npv, nqv)
+    m2, _ = _vertex_pair_disks(q, p, nqv, npv)
+    np.testing.assert_allclose(m, m2, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(m - q, axis=1), r, rtol=1e-9)
+
+
+def test_a_vertex_of_q_that_is_the_image_of_its_own_image_makes_one_pair():
+    from slicerecon.morph.ballmap import _same_vertex_pair
+
+    vQ_f = np.array([2, -1, 0, 1])        # P's vertices land on Q's 2, -, 0, 1
+    vP_b = np.array([2, 3, 0])            # Q's vertices land on P's 2, 3, 0
+    okf = np.array([True, True, True, False])
+    np.testing.assert_array_equal(_same_vertex_pair(vQ_f, vP_b, okf), [True, False, True])
+
+
+def test_merged_pairs_hold_every_sample_once():
+    """Both one-way maps, P's samples first, each pair seen from P (p on P, q on Q)."""
+    from slicerecon.contours.curves import cumulative_length
+    from slicerecon.morph.ballmap import _merged_pairs
+
+    P, Q, closed, _ = prepare_pair(circle(40), circle(50, 2.0))
+    nP, nQ = gap_normals(P, Q, closed=closed), gap_normals(Q, P, closed=closed)
+    fw, bw = one_way(P, nP, Q, closed=closed), one_way(Q, nQ, P, closed=closed)
+    A = _merged_pairs(P, Q, nP, nQ, fw, bw, cumulative_length(P, closed=True),
+                      cumulative_length(Q, closed=True), closed)
+    f, b = A["source"] == 0, A["source"] == 1
+    assert f.sum() == 40 and b.sum() == 50 and np.all(f[:40])
+    np.testing.assert_array_equal(A["vertex_p"][f], np.arange(40))
+    np.testing.assert_array_equal(A["vertex_q"][b], np.arange(50))
+    np.testing.assert_array_equal(A["p"][f], P)
+    np.testing.assert_array_equal(A["q"][b], Q)
+    np.testing.assert_array_equal(A["r"], np.concatenate([fw.r, bw.r]))
+    for x in ("p", "q"):  # every disk touches both of its points
+        np.testing.assert_allclose(np.linalg.norm(A["m"] - A[x], axis=1), A["r"], atol=1e-12)
+
+
+def test_gap_stretches_between_crossings_and_their_middles():
+    from slicerecon.contours.curves import cumulative_length
+    from slicerecon.morph.ballmap import _crossings_along, _stretch_middles, _stretches
+
+    P, Q = circle(64, 10.0), circle(64, 10.0, (6.0, 0.0))
+    s_cross = _crossings_along(P, Q, True)
+    cum = cumulative_length(P, closed=True)
+    np.testing.assert_allclose(s_cross, 10 * np.array([np.arccos(0.3), 2 * np.pi - np.arccos(0.3)]),
+                               rtol=2e-3)
+    s_cross, piece, wrap = _stretches(s_cross, cum[:64], float(cum[-1]), True)
+    assert wrap and set(piece.tolist()) == {0, 1}   # the stretch past vertex 0 is one
+    ids, rep = _stretch_middles(piece, cum[:64], s_cross, wrap)
+    np.testing.assert_array_equal(ids, [0, 1])
+    assert rep[0] == 0 and rep[1] == 32            # the middles: angle 0 and pi
+
+
+def test_stroke_ends_are_matched_and_set_exactly():
+    from slicerecon.morph.ballmap import _stroke_to_ends
+
+    x = np.linspace(0, 1, 11)
+    P = np.column_stack([x, np.zeros(11)])
+    Q = np.column_stack([x[::-1], 0.1 * np.sin(np.pi * x)])
+    Q[0] += 1e-9
+    Q2, rev = _stroke_to_ends(P, Q.copy(), ("P", "Q"))
+    assert rev and np.array_equal(Q2[[0, -1]], P[[0, -1]])
+    with pytest.raises(CompatibilityError, match="share both end points"):
+        _stroke_to_ends(P, Q + [0.5, 0.0], ("P", "Q"))
+
+
+def test_not_monotone_and_winding_failures():
+    from slicerecon.morph.compatibility import _not_monotone, _run_failures
+
+    s = np.array([0.0, 1.0, 2.0, 1.5, 3.0, 4.0])
+    f = _not_monotone(s, 5.0, "Q", False)
+    assert [(x.start, x.end, x.reason) for x in f] == [(1.5, 2.0, "not monotone")]
+    twice = np.mod(np.linspace(0, 20, 40, endpoint=False), 10.0)
+    f = _not_monotone(twice, 10.0, "P", True)
+    assert len(f) == 1 and f[0].reason == "not onto (winds 2 times)"
+    assert _not_monotone(np.linspace(0, 10, 40, endpoint=False), 10.0, "P", True) == []
+    f = _run_failures(np.array([True, False, False, True, True]), np.arange(6.0), "P", "x", True)
+    assert [(x.start, x.end) for x in f] == [(3.0, 0.0)]   # one run, wrapping past vertex 0
+
+
+def test_own_disk_test_by_table_and_by_capsules_agree():
+    from unittest import mock
+
+    from slicerecon.morph import disks
+    from slicerecon.morph.compatibility import _in_own_disk
+
+    P, Q = star(200, 1.0, ((6, 0.25, 0.0),)), circle(150, 1.3)
+    bm = ball_map(P, Q)
+    table = _in_own_disk(bm.forward, bm.backward, bm.P, True)
+    with mock.patch.object(disks, "_ALL_PAIRS", 0):
+        caps = _in_own_disk(bm.forward, bm.backward, bm.P, True)
+    assert table.any() and np.array_equal(table, caps)
+
+
+def test_relace_steps_runs_turns_and_fractions():
+    from slicerecon.morph.relace import _bad_runs, _fractions_inside, _one_turn, _walk_from_good
+
+    bad = np.array([True, False, False, True, True, False, True])
+    order = _walk_from_good(bad)
+    np.testing.assert_array_equal(order, [1, 2, 3, 4, 5, 6, 0])
+    assert _bad_runs(bad[order]) == [(2, 3), (5, 6)]          # the last reaches the end
+    assert _one_turn(np.array([0.0, 1.0, 3.0, 7.0]), 8.0)
+    assert not _one_turn(np.array([0.0, 3.0, 1.0, 7.0]), 8.0)   # a step back
+    cum = np.array([0.0, 1.0, 2.0, 3.0, 4.0])                  # a loop of 4 unit edges
+    np.testing.assert_array_equal(_fractions_inside(cum, 3.0, 2.0, 4.0), [0.5, 1.0, 1.5, 0.0])
+    np.testing.assert_array_equal(_fractions_inside(cum, 3.0, 0.0, 4.0), [2.0] * 4)
+
+
+def test_overlap_steps_runs_order_and_pairs_of_runs():
+    from slicerecon.morph.overlaps import _consecutive, _in_order_along_q, _shared_runs
+
+    shared = np.array([True, True, False, False, True, True, True, False, True])
+    assert _shared_runs(shared, True) == [(8, 1), (4, 6)]   # the run past vertex 0 first
+    ends_only = np.array([True, False, True, False, True])
+    assert _shared_runs(ends_only, False) == []                 # nothing but the end points
+    assert _shared_runs(np.array([True, True, False, False, True]), False) == [(0, 1), (4, 4)]
+    runs = [(0, 1), (4, 6)]
+    assert _consecutive(runs, True) == [((0, 1), (4, 6)), ((4, 6), (0, 1))]
+    assert _consecutive(runs, False) == [((0, 1), (4, 6))]
+    sproj = np.array([5.0, 0, 0, 0, 1.0, 0, 0])
+    assert _in_order_along_q(runs, sproj, 8.0, True, ("P", "Q")) == [(4, 6), (0, 1)]
+    with pytest.raises(CompatibilityError, match="different order"):
+        _in_order_along_q(runs, sproj, 8.0, False, ("P", "Q"))

@@ -460,3 +460,90 @@ def test_bad_input():
     with pytest.raises(CurveError, match="closes on itself"):
         hook = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
         ci_frames(hook, hook, 0.5, closed=False)
+
+
+# ---------------------------------------------------------------- the named steps
+
+def test_shortley_weller_is_exact_for_a_harmonic_quadratic():
+    """One node with four uneven links to the boundary: the five-point Laplacian on the
+    uneven stencil and the one-sided gradient are exact for u = x^2 - y^2 + 3x + 2y."""
+    from slicerecon.morph.baselines import _LINKS, _gradient, _solve_shortley_weller
+
+    def u(x, y):
+        return x * x - y * y + 3 * x + 2 * y
+
+    hh = np.array([[0.3], [0.7], [0.5], [0.2]])
+    bval = np.array([[u(sg * hh[d, 0], 0.0) if axis == 0 else u(0.0, sg * hh[d, 0])]
+                     for d, (_, _, axis, sg) in enumerate(_LINKS)])
+    nb = np.full((4, 1), -1)
+    sol = _solve_shortley_weller(hh, nb, bval)
+    np.testing.assert_allclose(sol, [0.0], atol=1e-13)
+    np.testing.assert_allclose(_gradient(sol, hh, nb, bval), [[3.0, 2.0]], atol=1e-12)
+
+
+def test_heat_grid_keeps_its_border_out_of_the_region():
+    from slicerecon.morph.baselines import _heat_grid
+
+    c = circle(40, 1.0)
+    xs, ys, ins = _heat_grid([np.vstack([c, c[:1]])], lambda x: np.ones(len(x), bool), 0.1)
+    assert xs[0] <= -1.25 and xs[-1] >= 1.25 and np.allclose(np.diff(xs), 0.1)
+    assert ins.shape == (len(ys), len(xs)) and ins[1:-1, 1:-1].all()
+    assert not (ins[[0, -1]].any() or ins[:, [0, -1]].any())
+
+
+def test_rk4_levels_follow_a_constant_velocity_exactly():
+    from slicerecon.morph.baselines import HP_SUBSTEPS, TIME_SAMPLES, _integrate_levels
+
+    P = circle(7)
+    S = _integrate_levels(lambda x: np.tile([2.0, -1.0], (len(x), 1)), P,
+                          1.0 / ((TIME_SAMPLES - 1) * HP_SUBSTEPS))
+    assert S.shape == (TIME_SAMPLES, 7, 2)
+    np.testing.assert_array_equal(S[0], P)
+    np.testing.assert_allclose(S[-1], P + [2.0, -1.0], atol=1e-12)
+
+
+def test_resampled_pieces_share_their_end_points():
+    from slicerecon.morph.baselines import _resampled_pieces
+
+    x = np.linspace(0, 1, 9)
+    a = np.column_stack([x, 0.2 * np.sin(np.pi * x)])
+    b = np.column_stack([x, -0.5 * np.sin(np.pi * x)])
+    (ra, rb), = _resampled_pieces([(a, b)], 0.05, equal=True)
+    assert len(ra) == len(rb) and np.array_equal(ra[[0, -1]], rb[[0, -1]])
+    (ra, rb), = _resampled_pieces([(a, b)], 0.05, equal=False)
+    assert len(ra) < len(rb) and np.array_equal(ra[[0, -1]], rb[[0, -1]])
+
+
+def test_crossings_are_found_once_and_their_order_checked():
+    import shapely
+
+    from slicerecon.morph.baselines import _check_same_order, _crossings
+
+    P, Q = circle(64, 10.0), circle(64, 10.0, (6.0, 0.0))
+    X = _crossings(shapely.LinearRing(P), shapely.LinearRing(Q), P, True, 1e-6)
+    np.testing.assert_allclose(np.sort(X[:, 1]), [-np.sqrt(91), np.sqrt(91)], rtol=2e-3)
+    assert _crossings(shapely.LinearRing(P), shapely.LinearRing(P + 50), P, True, 1e-6) is None
+    _check_same_order(np.array([3.0, 5.0, 1.0]), True)          # cyclically in order
+    with pytest.raises(CompatibilityError, match="loops"):
+        _check_same_order(np.array([3.0, 1.0, 5.0]), True)
+    with pytest.raises(CompatibilityError, match="strokes"):
+        _check_same_order(np.array([1.0, 3.0, 2.0]), False)
+
+
+def test_lb_placement_is_the_identity_on_the_li_frame():
+    """A shape that already is the Linear Interpolation frame is placed where it is."""
+    from slicerecon.morph.baselines import _lb_place
+
+    P, Q = circle(12), 2 * circle(12) + [1.0, 0.5]
+    ta = np.array([0.0, 0.4, 1.0])
+    g = (1 - ta[:, None]) * (P[:, 0] + 1j * P[:, 1]) + ta[:, None] * (Q[:, 0] + 1j * Q[:, 1])
+    np.testing.assert_allclose(_lb_place(0.3j * g + 7, P, Q, ta), g, atol=1e-12)
+
+
+def test_ci_stroke_fit_refuses_a_closed_rebuild():
+    from slicerecon.morph.baselines import _ci_fit_stroke
+
+    P = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.5]])
+    U = np.array([[[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]])   # a unit square
+    with pytest.raises(CurveError, match="closes on itself"):
+        _ci_fit_stroke(np.ones((1, 4)), U, P, np.ones(4))

@@ -189,3 +189,27 @@ def test_point_along_times_each_path_on_its_own(kind):
     np.testing.assert_allclose(got2[:, 1], path.point_along(1 - t), atol=1e-13)
     with pytest.raises(CurveError, match=r"t must be \(12,\) or \(12, R\)"):
         path.point_along(t[:5])
+
+
+def test_arc_paths_closed_form():
+    """A quarter circle from (1, 0) to (0, 1) about the origin: length pi/2, curvature 1,
+    leaving along the normal (circular) or the tangent (tangent), either way the same arc."""
+    from slicerecon.morph.paths import _arc_path
+
+    p, m, q = np.array([[1.0, 0.0]]), np.array([[1.0, 1.0]]), np.array([[0.0, 1.0]])
+    circ = _arc_path("circular", p, m, q, np.array([[0.0, 1.0]]), q - p)
+    np.testing.assert_allclose(circ.length, [np.pi / 2], rtol=1e-12)
+    np.testing.assert_allclose(circ.point(0.5), [[np.sqrt(0.5), np.sqrt(0.5)]], atol=1e-12)
+    tang = _arc_path("tangent", p, m, q, np.array([[1.0, 0.0]]), q - p)  # P's tangent: (0, 1)
+    np.testing.assert_allclose(tang.point(0.5), [[np.sqrt(0.5), np.sqrt(0.5)]], atol=1e-12)
+    np.testing.assert_allclose(tang.length, [np.pi / 2], rtol=1e-12)
+
+
+def test_parabolic_path_table_ends_at_the_bezier_length():
+    from slicerecon.morph.paths import _parabolic_path
+
+    p, m, q = np.array([[0.0, 0.0]]), np.array([[1.0, 1.0]]), np.array([[2.0, 0.0]])
+    path = _parabolic_path(p, m, q, np.array([[np.sqrt(0.5), np.sqrt(0.5)]]))
+    # B(u) = (2u, 2u(1 - u)): length = int_0^1 2 sqrt(1 + (1 - 2u)^2) du = sqrt(2) + asinh(1)
+    np.testing.assert_allclose(path.length, [np.sqrt(2) + np.arcsinh(1.0)], rtol=1e-9)
+    np.testing.assert_allclose(path.point(0.5), [[1.0, 0.5]], atol=1e-12)

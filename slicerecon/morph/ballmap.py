@@ -69,6 +69,8 @@ def _validate(curve, name: str, closed: bool) -> np.ndarray:
     if not geom.is_simple:
         raise CurveError(f"{name} intersects itself")
     return arr
+
+
 def prepare_pair(P, Q, *, closed=True, names=("P", "Q")):
     """Validate two curves and bring them into a common orientation.
 
@@ -99,6 +101,33 @@ def prepare_pair(P, Q, *, closed=True, names=("P", "Q")):
     CompatibilityError
         A loop paired with a stroke, or strokes whose end points differ.
     """
+    closed = _one_nature(closed, names)
+    P = _validate(P, names[0], closed)
+    Q = _validate(Q, names[1], closed)
+    if closed:
+        reversed_ = bool(np.sign(signed_area(P)) != np.sign(signed_area(Q)))
+        return P, (Q[::-1].copy() if reversed_ else Q), closed, reversed_
+    Q, reversed_ = _stroke_to_ends(P, Q, names)
+    return P, Q, closed, reversed_
+
+
+def _one_nature(closed, names):
+    """Loops or strokes, from one flag or a flag per curve.
+
+    Parameters
+    ----------
+    closed : bool or (bool, bool)
+    names : (str, str)
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    CompatibilityError
+        For a loop and a stroke.
+    """
     if isinstance(closed, (tuple, list)):
         cp, cq = (bool(c) for c in closed)
         if cp != cq:
@@ -106,29 +135,48 @@ def prepare_pair(P, Q, *, closed=True, names=("P", "Q")):
             raise CompatibilityError(f"{loop} is a loop but {stroke} is a stroke; a b-morph pairs "
                                      "two loops or two strokes")
         closed = cp
-    closed = bool(closed)
-    P = _validate(P, names[0], closed)
-    Q = _validate(Q, names[1], closed)
+    return bool(closed)
+
+
+def _stroke_to_ends(P, Q, names):
+    """The stroke ``Q`` from ``P``'s first end point to its last, ending there exactly.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+        Validated strokes.
+    names : (str, str)
+
+    Returns
+    -------
+    Q : (m, 2) float
+        Reversed if its ends are nearer ``P``'s the other way round; its end points set to
+        ``P``'s.
+    reversed : bool
+
+    Raises
+    ------
+    CompatibilityError
+        When the end points are further apart than ``OVERLAP_REL`` times the smaller mean
+        edge length.
+    """
+    h = min(segment_lengths(P, closed=False).mean(), segment_lengths(Q, closed=False).mean())
+    tol = OVERLAP_REL * h
+    same = max(np.linalg.norm(P[0] - Q[0]), np.linalg.norm(P[-1] - Q[-1]))
+    swap = max(np.linalg.norm(P[0] - Q[-1]), np.linalg.norm(P[-1] - Q[0]))
     reversed_ = False
-    if closed:
-        if np.sign(signed_area(P)) != np.sign(signed_area(Q)):
-            Q = Q[::-1].copy()
-            reversed_ = True
-    else:
-        h = min(segment_lengths(P, closed=False).mean(), segment_lengths(Q, closed=False).mean())
-        tol = OVERLAP_REL * h
-        same = max(np.linalg.norm(P[0] - Q[0]), np.linalg.norm(P[-1] - Q[-1]))
-        swap = max(np.linalg.norm(P[0] - Q[-1]), np.linalg.norm(P[-1] - Q[0]))
-        if swap < same:
-            Q = Q[::-1].copy()
-            reversed_ = True
-            same = swap
-        if same > tol:
-            raise CompatibilityError(
-                f"strokes {names[0]} and {names[1]} must share both end points; they are "
-                f"{same:.6g} apart (tolerance {tol:.3g})")
-        Q[0], Q[-1] = P[0], P[-1]
-    return P, Q, closed, reversed_
+    if swap < same:
+        Q = Q[::-1].copy()
+        reversed_ = True
+        same = swap
+    if same > tol:
+        raise CompatibilityError(
+            f"strokes {names[0]} and {names[1]} must share both end points; they are "
+            f"{same:.6g} apart (tolerance {tol:.3g})")
+    Q[0], Q[-1] = P[0], P[-1]
+    return Q, reversed_
+
+
 def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndarray:
     """Unit normals of ``P`` at its vertices, pointing into the gap between ``P`` and ``Q``.
 
@@ -152,52 +200,136 @@ def gap_normals(P: np.ndarray, Q: np.ndarray, *, closed: bool = True) -> np.ndar
     # The side of the gap is constant between consecutive crossings of P and Q, so one
     # representative vertex per stretch between crossings is tested (point-in-polygon costs
     # O(len(Q)) per point; the crossings come from GEOS, which indexes the segments).
+    cum = cumulative_length(P, closed=closed)
+    s = cum[:len(P)]
+    s_cross, piece, wrap = _stretches(_crossings_along(P, Q, closed), s, float(cum[-1]), closed)
+    ids, rep = _stretch_middles(piece, s, s_cross, wrap)
+    sign = _gap_side(P, Q, n, rep, closed)[np.searchsorted(ids, piece)]
+    return n * sign[:, None]
+
+
+def _crossings_along(P, Q, closed):
+    """Arc lengths on ``P`` of the points where ``P`` and ``Q`` meet, sorted.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+    closed : bool
+
+    Returns
+    -------
+    (c,) float
+    """
     import shapely
 
     ring = np.vstack([P, P[:1]]) if closed else P
     line_p = shapely.LineString(ring)
     line_q = shapely.LineString(np.vstack([Q, Q[:1]]) if closed else Q)
     pts = shapely.get_coordinates(shapely.intersection(line_p, line_q))
-    s_cross = np.sort(shapely.line_locate_point(line_p, shapely.points(pts))) if len(pts) else np.zeros(0)
-    cum = cumulative_length(P, closed=closed)
-    s = cum[:len(P)]
+    if not len(pts):
+        return np.zeros(0)
+    return np.sort(shapely.line_locate_point(line_p, shapely.points(pts)))
+
+
+def _stretches(s_cross, s, L, closed):
+    """The stretch between crossings that holds each vertex of ``P``.
+
+    Parameters
+    ----------
+    s_cross : (c,) float
+        Sorted arc lengths of the crossings (:func:`_crossings_along`).
+    s : (n,) float
+        Arc lengths of ``P``'s vertices.
+    L : float
+        ``P``'s length.
+    closed : bool
+
+    Returns
+    -------
+    s_cross : (c',) float
+        For a loop, the crossings not at vertex 0.
+    piece : (n,) int
+        Each vertex's stretch: the number of crossings before it; the stretch that wraps
+        past vertex 0 of a loop is one (0) unless a crossing is there.
+    wrap : bool
+        Whether a stretch wraps.
+    """
     tol = REL_LENGTH * max(float(s[-1]), ABS_ZERO)
     wrap = False
     if closed and len(s_cross):
-        total = float(cum[-1])
-        at_start = np.any((s_cross <= tol) | (s_cross >= total - tol))
-        s_cross = s_cross[(s_cross > tol) & (s_cross < total - tol)]
-        # the stretch that wraps past vertex 0 is one stretch, unless a crossing is there
+        at_start = np.any((s_cross <= tol) | (s_cross >= L - tol))
+        s_cross = s_cross[(s_cross > tol) & (s_cross < L - tol)]
         wrap = bool(len(s_cross)) and not at_start
     piece = np.searchsorted(s_cross, s, side="left")
     if wrap:
         piece[piece == len(s_cross)] = 0
-    # representative of each stretch: its middle vertex in the order along P (the stretch
-    # that wraps past vertex 0 is ordered from its part after the last crossing)
-    nP = len(P)
-    order = np.arange(nP)
+    return s_cross, piece, wrap
+
+
+def _stretch_middles(piece, s, s_cross, wrap):
+    """A representative vertex of each stretch: its middle one in the order along ``P``.
+
+    Parameters
+    ----------
+    piece : (n,) int
+        Each vertex's stretch (:func:`_stretches`).
+    s : (n,) float
+        Arc lengths of the vertices.
+    s_cross : (c,) float
+    wrap : bool
+        As :func:`_stretches` returns them.
+
+    Returns
+    -------
+    ids : (j,) int
+        The stretches, sorted.
+    rep : (j,) int
+        Their representatives (the stretch that wraps past vertex 0 is ordered from its
+        part after the last crossing; stretches are contiguous in that order except for
+        rounding at a crossing, so the middle of its members is taken).
+    """
+    order = np.arange(len(piece))
     if wrap:
         tail = piece == 0
-        order = np.concatenate([order[tail & (s > s_cross[-1])], order[~(tail & (s > s_cross[-1]))]])
+        after_last = tail & (s > s_cross[-1])
+        order = np.concatenate([order[after_last], order[~after_last]])
     po = piece[order]
-    ids, first, counts = np.unique(po, return_index=True, return_counts=True)
-    # stretches are contiguous in `order` except for rounding at a crossing: take the middle
-    # of each stretch's members
+    ids, counts = np.unique(po, return_counts=True)
     starts = np.searchsorted(np.sort(po, kind="stable"), ids)
     members = order[np.argsort(po, kind="stable")]
-    rep = members[starts + counts // 2]
+    return ids, members[starts + counts // 2]
+
+
+def _gap_side(P, Q, n, rep, closed):
+    """Whether the normals at the vertices ``rep`` point into the gap (+1) or away (-1).
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+    n : (n, 2) float
+        ``P``'s normals.
+    rep : (j,) int
+        The vertices tested.
+    closed : bool
+
+    Returns
+    -------
+    (j,) float
+        Loops: inwards where the vertex is outside ``Q``, outwards where it is inside.
+        Strokes: +1 where a short probe along the normal lies in the loop ``P`` then ``Q``
+        reversed.
+    """
     if closed:
         inward = 1.0 if signed_area(P) > 0 else -1.0
         inside_q = point_in_polygon(P[rep], Q)
-        sign_rep = np.where(inside_q, -inward, inward)
-    else:
-        loop = np.vstack([P, Q[-2:0:-1]])
-        seg = segment_lengths(P, closed=False)
-        h = np.minimum(np.concatenate([[seg[0]], seg]), np.concatenate([seg, [seg[-1]]]))
-        probe = P[rep] + GAP_PROBE_REL * h[rep, None] * n[rep]
-        sign_rep = np.where(point_in_polygon(probe, loop), 1.0, -1.0)
-    sign = sign_rep[np.searchsorted(ids, piece)]
-    return n * sign[:, None]
+        return np.where(inside_q, -inward, inward)
+    loop = np.vstack([P, Q[-2:0:-1]])
+    seg = segment_lengths(P, closed=False)
+    h = np.minimum(np.concatenate([[seg[0]], seg]), np.concatenate([seg, [seg[-1]]]))
+    probe = P[rep] + GAP_PROBE_REL * h[rep, None] * n[rep]
+    return np.where(point_in_polygon(probe, loop), 1.0, -1.0)
+
+
 @dataclass(frozen=True, eq=False)
 class BallMap:
     """The ball-map between two curves, both ways, and its merged, ordered list of pairs.
@@ -268,6 +400,8 @@ class BallMap:
                        r=self.r, normal_p=self.normal_q, normal_q=self.normal_p, s_p=self.s_q,
                        s_q=self.s_p, vertex_p=self.vertex_q, vertex_q=self.vertex_p,
                        source=1 - self.source, length_p=self.length_q, length_q=self.length_p)
+
+
 def _arc_param(curve, closed, seg, u, cum):
     """Arc length of the point ``u`` along segment ``seg``, and the vertex it sits on (or -1);
     ``cum`` is the curve's :func:`~slicerecon.contours.curves.cumulative_length`."""
@@ -287,6 +421,8 @@ def _arc_param(curve, closed, seg, u, cum):
         s = np.where(vert == 0, 0.0, s)
         s = np.mod(s, cum[-1])
     return s, vert
+
+
 def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     """Ball-map correspondence between two curves, both ways, laced into one ordered list.
 
@@ -341,64 +477,197 @@ def ball_map(P, Q, *, closed=True, names=("P", "Q")) -> BallMap:
     bw = one_way(Q, nQ, P, closed=closed)
     cumP = cumulative_length(P, closed=closed)
     cumQ = cumulative_length(Q, closed=closed)
-    LP, LQ = float(cumP[-1]), float(cumQ[-1])
-    iP = np.arange(len(P))
-    iQ = np.arange(len(Q))
+    arrays = _merged_pairs(P, Q, nP, nQ, fw, bw, cumP, cumQ, closed)
+    tie_key = _tie_key(arrays, closed, float(cumP[-1]), float(cumQ[-1]))
+    arrays = _join_crossed_vertices(_laced(arrays, tie_key), P, Q, cumQ, closed, tie_key)
+    return BallMap(P=P, Q=Q, closed=closed, q_reversed=rev, forward=fw, backward=bw,
+                   length_p=float(cumP[-1]), length_q=float(cumQ[-1]), **arrays)
+
+
+def _landings(ow, other, cum_other, closed):
+    """Where the one-way map's touching points land on the other curve.
+
+    Parameters
+    ----------
+    ow : OneWay
+        The map onto ``other``.
+    other : (m, 2) float
+        The curve it maps onto.
+    cum_other : (m + 1,) or (m,) float
+        Its cumulative length.
+    closed : bool
+
+    Returns
+    -------
+    s : (n,) float
+        Arc length of each touching point on ``other`` (:func:`_arc_param`).
+    vertex : (n,) int
+        The vertex of ``other`` it is, or -1.
+    x : (n, 2) float
+        The touching point, exactly that vertex where it is one.
+    """
+    s, vertex = _arc_param(other, closed, ow.seg, ow.u, cum_other)
+    x = np.where((vertex >= 0)[:, None], other[np.maximum(vertex, 0)], ow.q)
+    return s, vertex, x
+
+
+def _unit_towards(m, x, fallback):
+    """Unit vectors from ``x`` to ``m``, ``fallback`` where they (almost) coincide.
+
+    Parameters
+    ----------
+    m, x, fallback : (k, 2) float
+
+    Returns
+    -------
+    (k, 2) float
+    """
+    d = m - x
+    nd = np.linalg.norm(d, axis=1, keepdims=True)
+    return np.divide(d, nd, out=fallback.copy(), where=nd > ABS_ZERO * 1e3)
+
+
+def _one_way_pairs(ow, own, n_own, cum_own, landing, sel):
+    """The pairs of the samples ``sel`` of a one-way map, seen from the curve mapped.
+
+    Parameters
+    ----------
+    ow : OneWay
+        The map from the vertices of ``own``.
+    own : (n, 2) float
+        The curve mapped.
+    n_own : (n, 2) float
+        Its gap normals.
+    cum_own : (n + 1,) or (n,) float
+        Its cumulative length.
+    landing : tuple
+        :func:`_landings` of ``ow``.
+    sel : (n,) bool
+        The samples kept.
+
+    Returns
+    -------
+    dict of arrays
+        The columns of :class:`BallMap` (``p``, ``q``, ``m``, ``r``, ``normal_p``,
+        ``normal_q``, ``s_p``, ``s_q``, ``vertex_p``, ``vertex_q``) with ``own`` in the
+        place of ``P``; the normal at the touching point points towards the disk's centre.
+    """
+    s_other, v_other, x_other = landing
+    n = n_own[sel]
+    return dict(p=own[sel], q=x_other[sel], m=ow.m[sel], r=ow.r[sel], normal_p=n,
+                normal_q=_unit_towards(ow.m[sel], ow.q[sel], -n), s_p=cum_own[:len(own)][sel],
+                s_q=s_other[sel], vertex_p=np.arange(len(own))[sel], vertex_q=v_other[sel])
+
+
+_SWAP = dict(p="q", q="p", m="m", r="r", normal_p="normal_q", normal_q="normal_p", s_p="s_q",
+             s_q="s_p", vertex_p="vertex_q", vertex_q="vertex_p")
+
+
+def _merged_pairs(P, Q, nP, nQ, fw, bw, cumP, cumQ, closed):
+    """The pairs of both one-way maps, those from ``P`` first, each once.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+    nP, nQ : (n, 2), (m, 2) float
+        Their gap normals.
+    fw, bw : OneWay
+        The maps ``P -> Q`` and ``Q -> P``.
+    cumP, cumQ : float arrays
+        Cumulative lengths.
+    closed : bool
+
+    Returns
+    -------
+    dict of arrays
+        The columns of :class:`BallMap` and ``source``.  Samples whose disk touches nothing
+        are left out, and so is the pair of a vertex of ``Q`` that lands on a vertex of ``P``
+        whose own pair lands on it (the two are one pair).
+    """
+    landing_f = _landings(fw, Q, cumQ, closed)
+    landing_b = _landings(bw, P, cumP, closed)
     okf = np.isfinite(fw.r)
-    okb = np.isfinite(bw.r)
-    sQ_f, vQ_f = _arc_param(Q, closed, fw.seg, fw.u, cumQ)
-    sP_b, vP_b = _arc_param(P, closed, bw.seg, bw.u, cumP)
-    sP_f = cumP[:len(P)]
-    sQ_b = cumQ[:len(Q)]
-    # a P vertex that lands on a Q vertex whose own image is that P vertex: one pair
-    dup = np.zeros(len(Q), dtype=bool)
+    keep_b = np.isfinite(bw.r) & ~_same_vertex_pair(landing_f[1], landing_b[1], okf)
+    f = _one_way_pairs(fw, P, nP, cumP, landing_f, okf)
+    b = _one_way_pairs(bw, Q, nQ, cumQ, landing_b, keep_b)
+    merged = {key: np.concatenate([f[key], b[_SWAP[key]]]) for key in f}
+    merged["source"] = np.concatenate([np.zeros(okf.sum(), np.intp),
+                                       np.ones(keep_b.sum(), np.intp)])
+    return merged
+
+
+def _same_vertex_pair(vQ_f, vP_b, okf):
+    """The vertices of ``Q`` that land on a vertex of ``P`` whose own image is them.
+
+    Parameters
+    ----------
+    vQ_f : (n,) int
+        The vertex of ``Q`` each vertex of ``P`` lands on, or -1.
+    vP_b : (m,) int
+        The vertex of ``P`` each vertex of ``Q`` lands on, or -1.
+    okf : (n,) bool
+        The vertices of ``P`` whose disk touches ``Q``.
+
+    Returns
+    -------
+    (m,) bool
+    """
+    dup = np.zeros(len(vP_b), dtype=bool)
     hit = okf & (vQ_f >= 0)
     back_of_hit = vP_b[vQ_f[hit]]
-    dup[vQ_f[hit][back_of_hit == iP[hit]]] = True
-    keep_b = okb & ~dup
-    s_p = np.concatenate([sP_f[okf], sP_b[keep_b]])
-    s_q = np.concatenate([sQ_f[okf], sQ_b[keep_b]])
-    vert_p = np.concatenate([iP[okf], vP_b[keep_b]])
-    vert_q = np.concatenate([vQ_f[okf], iQ[keep_b]])
-    source = np.concatenate([np.zeros(okf.sum(), np.intp), np.ones(keep_b.sum(), np.intp)])
-    # a touching point at a segment's end is that vertex, exactly
-    fq = np.where((vQ_f >= 0)[:, None], Q[np.maximum(vQ_f, 0)], fw.q)
-    bq = np.where((vP_b >= 0)[:, None], P[np.maximum(vP_b, 0)], bw.q)
-    p = np.concatenate([P[okf], bq[keep_b]])
-    q = np.concatenate([fq[okf], Q[keep_b]])
-    m = np.concatenate([fw.m[okf], bw.m[keep_b]])
-    r = np.concatenate([fw.r[okf], bw.r[keep_b]])
-    # normals of P at p and of Q at q, both towards m
-    n_p_own = nP[okf]
-    n_q_own = nQ[keep_b]
+    dup[vQ_f[hit][back_of_hit == np.flatnonzero(hit)]] = True
+    return dup
 
-    def towards(m_, x_, fallback):
-        d = m_ - x_
-        nd = np.linalg.norm(d, axis=1, keepdims=True)
-        return np.divide(d, nd, out=fallback.copy(), where=nd > ABS_ZERO * 1e3)
 
-    normal_p = np.concatenate([n_p_own, towards(bw.m[keep_b], bw.q[keep_b], -n_q_own)])
-    normal_q = np.concatenate([towards(fw.m[okf], fw.q[okf], -n_p_own), n_q_own])
-    # lacing order: by s_p, ties along Q
-    if closed and okf.sum() > 1:
-        ref_s = sP_f[okf]
-        ref_q = np.unwrap(sQ_f[okf], period=LQ)
+def _tie_key(arrays, closed, LP, LQ):
+    """The key that orders pairs of equal ``s_p`` along ``Q``.
 
-        def tie_key(sp, sq):
-            g = np.interp(sp, np.concatenate([ref_s, [ref_s[0] + LP]]),
-                          np.concatenate([ref_q, [ref_q[0] + LQ]]))
-            return np.mod(sq - g + 0.5 * LQ, LQ)
-    else:
-        def tie_key(sp, sq):
-            return sq
-    arrays = dict(p=p, q=q, m=m, r=r, normal_p=normal_p, normal_q=normal_q, s_p=s_p, s_q=s_q,
-                  vertex_p=vert_p, vertex_q=vert_q, source=source)
-    order = np.lexsort((tie_key(s_p, s_q), s_p))
-    arrays = {k: v[order] for k, v in arrays.items()}
-    arrays = _join_crossed_vertices(arrays, P, Q, nP, nQ, cumQ, closed, LP, LQ, tie_key)
-    return BallMap(P=P, Q=Q, closed=closed, q_reversed=rev, forward=fw, backward=bw,
-                   length_p=LP, length_q=LQ, **arrays)
-def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LP, LQ, tie_key, passes=4):
+    Parameters
+    ----------
+    arrays : dict of arrays
+        The merged pairs (:func:`_merged_pairs`).
+    closed : bool
+    LP, LQ : float
+        The curves' lengths.
+
+    Returns
+    -------
+    callable
+        ``tie_key(s_p, s_q) -> (k,) float``: for loops the arc length on ``Q`` relative to
+        the one that the pairs from ``P`` give by interpolation at ``s_p``, half a turn
+        either way; for strokes ``s_q``.
+    """
+    fwd = arrays["source"] == 0
+    if not (closed and fwd.sum() > 1):
+        return lambda sp, sq: sq
+    ref_s = arrays["s_p"][fwd]
+    ref_q = np.unwrap(arrays["s_q"][fwd], period=LQ)
+
+    def tie_key(sp, sq):
+        g = np.interp(sp, np.concatenate([ref_s, [ref_s[0] + LP]]),
+                      np.concatenate([ref_q, [ref_q[0] + LQ]]))
+        return np.mod(sq - g + 0.5 * LQ, LQ)
+
+    return tie_key
+
+
+def _laced(A, tie_key):
+    """The pairs ordered by ``s_p``, ties by ``tie_key`` (:func:`_tie_key`).
+
+    Parameters
+    ----------
+    A : dict of (k, ...) arrays
+    tie_key : callable
+
+    Returns
+    -------
+    dict of (k, ...) arrays
+    """
+    order = np.lexsort((tie_key(A["s_p"], A["s_q"]), A["s_p"]))
+    return {key: v[order] for key, v in A.items()}
+
+
+def _join_crossed_vertices(A, P, Q, cumQ, closed, tie_key, passes=4):
     """Where the one-way maps of a vertex of P and a vertex of Q cross, pair the two vertices.
 
     At a vertex that is a convex corner of the gap the polygon's medial axis branches: a disk
@@ -411,55 +680,115 @@ def _join_crossed_vertices(A, P, Q, nP, nQ, cumQ, closed, LP, LQ, tie_key, passe
     """
     hq = float(segment_lengths(Q, closed=closed).max())
     hp = float(segment_lengths(P, closed=closed).max())
+    LP = float(cumulative_length(P, closed=closed)[-1])
     for _ in range(passes):
-        sq = A["s_q"]
-        k = len(sq)
-        if k < 2:
+        if len(A["s_q"]) < 2:
             return A
-        d = np.diff(np.concatenate([sq, sq[:1]])) if closed else np.diff(sq)
-        if closed:
-            d = np.mod(d + 0.5 * LQ, LQ) - 0.5 * LQ
-        i0 = np.arange(len(d))
-        i1 = (i0 + 1) % k
-        src = A["source"]
-        sp = A["s_p"]
-        dp = np.diff(np.concatenate([sp, sp[:1] + (LP if closed else 0.0)]))[:len(d)]
-        cand = (d < -MONOTONE_REL * LQ) & (d > -hq) & (dp <= hp) & (src[i0] != src[i1])
-        if not cand.any():
+        a, b = _crossed_vertex_pairs(A, closed, LP, float(cumQ[-1]), hp, hq)
+        if not a.size:
             return A
-        # keep non-overlapping inversions
-        ks = np.flatnonzero(cand)
-        ks = ks[np.concatenate([[True], np.diff(ks) > 1])] if ks.size > 1 else ks
-        a = np.where(src[ks] == 0, ks, i1[ks])       # the pair from a vertex of P
-        b = np.where(src[ks] == 0, i1[ks], ks)       # the pair from a vertex of Q
-        vi = A["vertex_p"][a]
-        vj = A["vertex_q"][b]
-        p = P[vi]
-        q = Q[vj]
-        npv = A["normal_p"][a]
-        nqv = A["normal_q"][b]
-        dvec = q - p
-        dd = np.einsum("ij,ij->i", dvec, dvec)
-        # centres on the bisector of pq: of the disk tangent to P at p through q, and of the
-        # disk tangent to Q at q through p; their midpoint keeps |m - p| = |m - q| and does
-        # not depend on which curve is called P
-        dp = np.einsum("ij,ij->i", dvec, npv)
-        dq = -np.einsum("ij,ij->i", dvec, nqv)
-        ok = (dp > 0) & (dq > 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rp = dd / (2 * np.where(ok, dp, 1.0))
-            rq = dd / (2 * np.where(ok, dq, 1.0))
-        mm = np.where(ok[:, None], 0.5 * (p + rp[:, None] * npv + q + rq[:, None] * nqv), 0.5 * (p + q))
-        rr = np.linalg.norm(mm - p, axis=1)
-        A["q"][a] = q
-        A["m"][a] = mm
-        A["r"][a] = rr
-        A["normal_q"][a] = A["normal_q"][b]
-        A["s_q"][a] = cumQ[vj]
-        A["vertex_q"][a] = vj
-        keep = np.ones(k, dtype=bool)
-        keep[b] = False
-        A = {key: v[keep] for key, v in A.items()}
-        order = np.lexsort((tie_key(A["s_p"], A["s_q"]), A["s_p"]))
-        A = {key: v[order] for key, v in A.items()}
+        A = _laced(_pair_the_vertices(A, a, b, P, Q, cumQ), tie_key)
     return A
+
+
+def _crossed_vertex_pairs(A, closed, LP, LQ, hp, hq):
+    """Consecutive pairs of the lacing, one from each curve, that cross by less than an edge.
+
+    Parameters
+    ----------
+    A : dict of (k, ...) arrays
+        The laced pairs (``k >= 2``).
+    closed : bool
+    LP, LQ : float
+        The curves' lengths.
+    hp, hq : float
+        Their longest edges.
+
+    Returns
+    -------
+    a, b : (j,) int
+        Of each crossing (none overlapping another), the pair from a vertex of ``P`` and
+        the pair from a vertex of ``Q``.
+    """
+    sq = A["s_q"]
+    k = len(sq)
+    d = np.diff(np.concatenate([sq, sq[:1]])) if closed else np.diff(sq)
+    if closed:
+        d = np.mod(d + 0.5 * LQ, LQ) - 0.5 * LQ
+    i0 = np.arange(len(d))
+    i1 = (i0 + 1) % k
+    src = A["source"]
+    sp = A["s_p"]
+    dp = np.diff(np.concatenate([sp, sp[:1] + (LP if closed else 0.0)]))[:len(d)]
+    cand = (d < -MONOTONE_REL * LQ) & (d > -hq) & (dp <= hp) & (src[i0] != src[i1])
+    # keep non-overlapping inversions
+    ks = np.flatnonzero(cand)
+    ks = ks[np.concatenate([[True], np.diff(ks) > 1])] if ks.size > 1 else ks
+    a = np.where(src[ks] == 0, ks, i1[ks])       # the pair from a vertex of P
+    b = np.where(src[ks] == 0, i1[ks], ks)       # the pair from a vertex of Q
+    return a, b
+
+
+def _vertex_pair_disks(p, q, npv, nqv):
+    """Disks through two vertices ``p`` and ``q``, centred on their bisector.
+
+    Parameters
+    ----------
+    p, q : (j, 2) float
+        Vertices of ``P`` and of ``Q``.
+    npv, nqv : (j, 2) float
+        Their normals into the gap.
+
+    Returns
+    -------
+    m : (j, 2) float
+        The midpoint of the centres of the disk tangent to ``P`` at ``p`` through ``q`` and
+        of the disk tangent to ``Q`` at ``q`` through ``p`` (it keeps ``|m - p| = |m - q|``
+        and does not depend on which curve is called ``P``); the midpoint of ``pq`` where
+        either vertex is behind the other's normal.
+    r : (j,) float
+        ``|m - p|``.
+    """
+    dvec = q - p
+    dd = np.einsum("ij,ij->i", dvec, dvec)
+    dp = np.einsum("ij,ij->i", dvec, npv)
+    dq = -np.einsum("ij,ij->i", dvec, nqv)
+    ok = (dp > 0) & (dq > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rp = dd / (2 * np.where(ok, dp, 1.0))
+        rq = dd / (2 * np.where(ok, dq, 1.0))
+    mm = np.where(ok[:, None], 0.5 * (p + rp[:, None] * npv + q + rq[:, None] * nqv), 0.5 * (p + q))
+    return mm, np.linalg.norm(mm - p, axis=1)
+
+
+def _pair_the_vertices(A, a, b, P, Q, cumQ):
+    """The lacing with each crossing ``(a, b)`` replaced by the pair of its two vertices.
+
+    Parameters
+    ----------
+    A : dict of (k, ...) arrays
+        The laced pairs; the rows ``a`` are overwritten.
+    a, b : (j,) int
+        The crossings (:func:`_crossed_vertex_pairs`).
+    P, Q : (n, 2), (m, 2) float
+    cumQ : float array
+        ``Q``'s cumulative length.
+
+    Returns
+    -------
+    dict of (k - j, ...) arrays
+        The pair ``a`` now joins its vertex of ``P`` to ``b``'s vertex of ``Q``, with the
+        disk of :func:`_vertex_pair_disks`; the pairs ``b`` are gone.
+    """
+    vj = A["vertex_q"][b]
+    q = Q[vj]
+    mm, rr = _vertex_pair_disks(P[A["vertex_p"][a]], q, A["normal_p"][a], A["normal_q"][b])
+    A["q"][a] = q
+    A["m"][a] = mm
+    A["r"][a] = rr
+    A["normal_q"][a] = A["normal_q"][b]
+    A["s_q"][a] = cumQ[vj]
+    A["vertex_q"][a] = vj
+    keep = np.ones(len(A["s_q"]), dtype=bool)
+    keep[b] = False
+    return {key: v[keep] for key, v in A.items()}

@@ -24,6 +24,8 @@ __all__ = ['Morph', 'MorphSpec', 'SampledPaths', 'infer_closed', 'DEFAULT_MIN_SA
 
 #: Each curve is resampled with at least this many samples before the ball-map (default).
 DEFAULT_MIN_SAMPLES = 128
+
+
 class SampledPaths:
     """Trajectories given as polylines, travelled at uniform arc-length speed.
 
@@ -84,6 +86,8 @@ class SampledPaths:
         n = np.linalg.norm(d, axis=-1, keepdims=True)
         out = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
         return out[0] if scalar else out
+
+
 @dataclass(frozen=True, eq=False)
 class Morph:
     """Corresponded pairs and their trajectories.
@@ -160,6 +164,8 @@ class Morph:
         if n < 2:
             raise CurveError(f"frames needs n >= 2; got {n}")
         return self.trajectory(np.linspace(0.0, 1.0, n))
+
+
 @dataclass(frozen=True)
 class MorphSpec:
     """A registered morph.
@@ -179,6 +185,8 @@ class MorphSpec:
     correspond: Callable[..., Morph]
     family: str
     description: str
+
+
 def infer_closed(P: np.ndarray, Q: np.ndarray):
     """Guess whether two curves are loops or strokes.
 
@@ -216,6 +224,8 @@ def infer_closed(P: np.ndarray, Q: np.ndarray):
         c = (P, Q)[other]
         flags[other] = True if len(c) >= 3 else False
     return P, Q, tuple(flags)
+
+
 def _prepare(P, Q, closed, samples, names):
     """Validated curves and their closedness, resampled as ``samples`` says
     (:func:`_resample_pair`; ``False`` or ``0``: as given, without the closedness check)."""
@@ -230,14 +240,20 @@ def _prepare(P, Q, closed, samples, names):
     _check_closed(P, Q, closed, names)
     P, Q = _resample_pair(P, Q, closed, samples)
     return P, Q, closed
+
+
 def _check_closed(P, Q, closed, names) -> None:
     """Each curve valid as the loop or stroke ``closed`` says (:func:`as_curve` raises)."""
     for name, c, cl in ((names[0], P, closed[0]), (names[1], Q, closed[1])):
         as_curve(c, name=name, closed=cl)
+
+
 def _sample_count(L: float, h: float, closed: bool) -> int:
     """Samples of a curve of length ``L`` at spacing about ``h``: at least 3 on a loop, 2 on a stroke."""
     k = int(round(L / h))
     return max(3, k) if closed else max(2, k + 1)
+
+
 def _resample_pair(P, Q, closed, samples, *, equal: bool = False):
     """``P`` and ``Q`` resampled uniformly in arc length, as every morph samples them.
 

@@ -304,51 +304,88 @@ def split_at_crossings(P, Q, *, closed: bool = True):
 
     gP = shapely.LinearRing(P) if closed else shapely.LineString(P)
     gQ = shapely.LinearRing(Q) if closed else shapely.LineString(Q)
-    inter = gP.intersection(gQ)
+    LP, LQ = curve_length(P, closed=closed), curve_length(Q, closed=closed)
+    X = _crossings(gP, gQ, P, closed, OVERLAP_REL * min(LP / len(P), LQ / len(Q)))
+    if X is None or (closed and len(X) < 2) or (not closed and len(X) == 0):
+        return None
+    sP = np.array([gP.project(shapely.Point(x)) for x in X])
+    sQ = np.array([gQ.project(shapely.Point(x)) for x in X])
+    order = np.argsort(sP, kind="stable")
+    X, sP, sQ = X[order], sP[order], sQ[order]
+    _check_same_order(sQ, closed)
+    if closed:  # from each crossing to the next, the last to the first
+        steps = [(i, (i + 1) % len(X)) for i in range(len(X))]
+    else:  # from an end point or a crossing to the next
+        X = np.vstack([P[:1], X, P[-1:]])
+        sP, sQ = np.concatenate([[0.0], sP, [LP]]), np.concatenate([[0.0], sQ, [LQ]])
+        steps = [(i, i + 1) for i in range(len(X) - 1)]
+    return [(_cut(P, LP, closed, sP[i], sP[j], X[i], X[j]),
+             _cut(Q, LQ, closed, sQ[i], sQ[j], X[i], X[j])) for i, j in steps]
+
+
+def _crossings(gP, gQ, P, closed, tol):
+    """The points where two curves meet, each once.
+
+    Parameters
+    ----------
+    gP, gQ : shapely geometries
+        The curves (rings for loops).
+    P : (n, 2) float
+        The first curve's vertices.
+    closed : bool
+    tol : float
+        Points closer than this are one; a stroke's end points are not crossings.
+
+    Returns
+    -------
+    (c, 2) float or None
+        The crossings, touching points and ends of shared stretches; None when the curves
+        do not meet.
+    """
+    import shapely
+
     pts = []
-    for g in shapely.get_parts(inter):
+    for g in shapely.get_parts(gP.intersection(gQ)):
         c = np.asarray(g.coords)
         if len(c):
             pts.append(c if g.geom_type == "Point" else c[[0, -1]])
     if not pts:
         return None
     X = np.vstack(pts)
-    LP, LQ = curve_length(P, closed=closed), curve_length(Q, closed=closed)
-    tol = OVERLAP_REL * min(LP / len(P), LQ / len(Q))
     if not closed:
         far = np.minimum(np.linalg.norm(X - P[0], axis=1), np.linalg.norm(X - P[-1], axis=1)) > tol
         X = X[far]
-    # drop repeats
     keep = []
     for i in range(len(X)):
         if all(np.linalg.norm(X[i] - X[j]) > tol for j in keep):
             keep.append(i)
-    X = X[keep]
-    if (closed and len(X) < 2) or (not closed and len(X) == 0):
-        return None
-    sP = np.array([gP.project(shapely.Point(x)) for x in X])
-    sQ = np.array([gQ.project(shapely.Point(x)) for x in X])
-    order = np.argsort(sP, kind="stable")
-    X, sP, sQ = X[order], sP[order], sQ[order]
+    return X[keep]
+
+
+def _check_same_order(sQ, closed):
+    """Raise unless the crossings, in order along ``P``, come in the same order along ``Q``.
+
+    Parameters
+    ----------
+    sQ : (c,) float
+        Their arc lengths on ``Q``, in order along ``P``.
+    closed : bool
+        Loops: the same cyclic order.
+
+    Raises
+    ------
+    CompatibilityError
+    """
     if closed:
         rank = np.argsort(np.argsort(sQ, kind="stable"), kind="stable")
         step = np.mod(np.diff(np.concatenate([rank, rank[:1]])), len(rank))
-        if not np.all(step == 1):
-            raise CompatibilityError("the crossings of the two loops come in a different order "
-                                     "along each; they cannot be cut into stroke pairs")
-        k = len(X)
-        return [(_cut(P, LP, True, sP[i], sP[(i + 1) % k], X[i], X[(i + 1) % k]),
-                 _cut(Q, LQ, True, sQ[i], sQ[(i + 1) % k], X[i], X[(i + 1) % k]))
-                for i in range(k)]
-    if np.any(np.diff(sQ) <= 0):
-        raise CompatibilityError("the crossings of the two strokes come in a different order "
+        same = np.all(step == 1)
+    else:
+        same = not np.any(np.diff(sQ) <= 0)
+    if not same:
+        kind = "loops" if closed else "strokes"
+        raise CompatibilityError(f"the crossings of the two {kind} come in a different order "
                                  "along each; they cannot be cut into stroke pairs")
-    ends = np.vstack([P[:1], X, P[-1:]])
-    sp = np.concatenate([[0.0], sP, [LP]])
-    sq = np.concatenate([[0.0], sQ, [LQ]])
-    return [(_cut(P, LP, False, sp[i], sp[i + 1], ends[i], ends[i + 1]),
-             _cut(Q, LQ, False, sq[i], sq[i + 1], ends[i], ends[i + 1]))
-            for i in range(len(X) + 1)]
 
 
 def _join(parts, closed):
@@ -361,13 +398,29 @@ def _join(parts, closed):
     return np.concatenate(out, axis=-2)
 
 
-def _pieces_equal(pieces, h):
-    """Each stroke pair resampled to a common count at spacing about ``h``."""
+def _resampled_pieces(pieces, h, *, equal):
+    """Each stroke pair resampled at spacing about ``h``, sharing its end points exactly.
+
+    Parameters
+    ----------
+    pieces : list of ((a, 2), (b, 2)) float
+        Stroke pairs (:func:`split_at_crossings`).
+    h : float
+        Spacing.
+    equal : bool
+        The same count on both strokes of a pair (the larger of the two).
+
+    Returns
+    -------
+    list of ((a', 2), (b', 2)) float
+    """
     out = []
     for a, b in pieces:
-        n = max(_sample_count(curve_length(a, closed=False), h, False),
-                _sample_count(curve_length(b, closed=False), h, False))
-        ra, rb = resample(a, n=n, closed=False), resample(b, n=n, closed=False)
+        na = _sample_count(curve_length(a, closed=False), h, False)
+        nb = _sample_count(curve_length(b, closed=False), h, False)
+        if equal:
+            na = nb = max(na, nb)
+        ra, rb = resample(a, n=na, closed=False), resample(b, n=nb, closed=False)
         rb[0], rb[-1] = ra[0], ra[-1]
         out.append((ra, rb))
     return out
@@ -423,7 +476,7 @@ def linear_interpolation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -
     if pieces is None:
         p, q = _li_pairs(P, Q, closed)
         return _straight("li", p, q, closed, p, q, resampled)
-    pieces = _pieces_equal(pieces, _spacing(P, Q, closed))
+    pieces = _resampled_pieces(pieces, _spacing(P, Q, closed), equal=True)
     p = _join([a for a, _ in pieces], closed)
     q = _join([b for _, b in pieces], closed)
     return _straight("li", p, q, closed, p, q, True)
@@ -569,28 +622,77 @@ def ci_frames(P, Q, t, *, closed: bool) -> np.ndarray:
         [np.zeros((len(ta), 1)), np.cumsum((1 - tt) * aP + tt * aQ, axis=1)], axis=1)   # (T, m)
     ell = (1 - tt) * lP + tt * lQ                                   # (T, m)
     U = np.stack([np.cos(th), np.sin(th)], axis=-1)                 # (T, m, 2)
-    if closed:
-        A = ell[..., None] * U                                      # (T, m, 2): columns l_i u_i
-        g = A.sum(axis=1)                                           # (T, 2) closing gap
-        M = np.einsum("tmi,tmj->tij", A, A)                         # (T, 2, 2)
-        lam = np.linalg.solve(M, -g[..., None])[..., 0]             # (T, 2)
-        eps = np.einsum("tmi,ti->tm", A, lam)                       # least-norm e
-        E = (ell * (1 + eps))[..., None] * U
-        V = np.concatenate([np.zeros((len(ta), 1, 2)), np.cumsum(E[:, :-1], axis=1)], axis=1)
-        c = (1 - tt) * P.mean(axis=0) + tt * Q.mean(axis=0)
-        V = V - V.mean(axis=1, keepdims=True) + c[:, None, :]
-    else:
-        E = ell[..., None] * U
-        W = np.concatenate([np.zeros((len(ta), 1, 2)), np.cumsum(E, axis=1)], axis=1)
-        z = W[..., 0] + 1j * W[..., 1]
-        A0, B0 = complex(*P[0]), complex(*P[-1])
-        chord = z[:, -1] - z[:, 0]
-        if np.any(np.abs(chord) <= ABS_ZERO * max(1.0, float(lP.sum()))):
-            raise CurveError("ci: a rebuilt stroke closes on itself; its end points cannot be fitted")
-        w = A0 + (z - z[:, :1]) * ((B0 - A0) / chord)[:, None]
-        V = np.stack([w.real, w.imag], axis=-1)
-        V[:, 0], V[:, -1] = P[0], P[-1]
+    V = _ci_close_loop(ell, U, P, Q, tt) if closed else _ci_fit_stroke(ell, U, P, lP)
     return V[0] if scalar else V
+
+
+def _ci_close_loop(ell, U, P, Q, tt):
+    """Loop frames from edge lengths and directions, closed by the least change of lengths.
+
+    Parameters
+    ----------
+    ell : (T, m) float
+        Edge lengths of each frame.
+    U : (T, m, 2) float
+        Their unit directions.
+    P, Q : (m, 2) float
+        The end loops.
+    tt : (T, 1) float
+        The frames' times.
+
+    Returns
+    -------
+    (T, m, 2) float
+        The vertices: lengths ``l_i (1 + e_i)`` with the least-norm ``e`` that closes each
+        loop (a 2 x 2 solve per frame), the vertex centroid on the interpolated centroid.
+    """
+    A = ell[..., None] * U                                          # (T, m, 2): columns l_i u_i
+    g = A.sum(axis=1)                                               # (T, 2) closing gap
+    M = np.einsum("tmi,tmj->tij", A, A)                             # (T, 2, 2)
+    lam = np.linalg.solve(M, -g[..., None])[..., 0]                 # (T, 2)
+    eps = np.einsum("tmi,ti->tm", A, lam)                           # least-norm e
+    E = (ell * (1 + eps))[..., None] * U
+    V = np.concatenate([np.zeros((len(tt), 1, 2)), np.cumsum(E[:, :-1], axis=1)], axis=1)
+    c = (1 - tt) * P.mean(axis=0) + tt * Q.mean(axis=0)
+    return V - V.mean(axis=1, keepdims=True) + c[:, None, :]
+
+
+def _ci_fit_stroke(ell, U, P, lP):
+    """Stroke frames from edge lengths and directions, fitted to ``P``'s end points.
+
+    Parameters
+    ----------
+    ell : (T, m) float
+        Edge lengths of each frame.
+    U : (T, m, 2) float
+        Their unit directions.
+    P : (m + 1, 2) float
+        The first stroke (its end points are every frame's).
+    lP : (m,) float
+        Its edge lengths (for the scale of the degeneracy test).
+
+    Returns
+    -------
+    (T, m + 1, 2) float
+        Each stroke built from the origin and mapped by the similarity that takes its first
+        and last points to ``P``'s.
+
+    Raises
+    ------
+    CurveError
+        When a rebuilt stroke closes on itself.
+    """
+    E = ell[..., None] * U
+    W = np.concatenate([np.zeros((len(ell), 1, 2)), np.cumsum(E, axis=1)], axis=1)
+    z = W[..., 0] + 1j * W[..., 1]
+    A0, B0 = complex(*P[0]), complex(*P[-1])
+    chord = z[:, -1] - z[:, 0]
+    if np.any(np.abs(chord) <= ABS_ZERO * max(1.0, float(lP.sum()))):
+        raise CurveError("ci: a rebuilt stroke closes on itself; its end points cannot be fitted")
+    w = A0 + (z - z[:, :1]) * ((B0 - A0) / chord)[:, None]
+    V = np.stack([w.real, w.imag], axis=-1)
+    V[:, 0], V[:, -1] = P[0], P[-1]
+    return V
 
 
 def _frames_morph(method, P, Q, closed, frames, resampled):
@@ -608,7 +710,7 @@ def _corresponded_frames(method, fn, P, Q, closed, samples, names):
         frames = fn(p, q, t, closed=closed)
         frames[0], frames[-1] = p, q
         return _frames_morph(method, p, q, closed, frames, resampled)
-    pieces = _pieces_equal(pieces, _spacing(P, Q, closed))
+    pieces = _resampled_pieces(pieces, _spacing(P, Q, closed), equal=True)
     fr = []
     for a, b in pieces:
         f = fn(a, b, t, closed=False)
@@ -704,16 +806,40 @@ def lb_frames(P, Q, t, *, closed: bool) -> np.ndarray:
     >>> bool(np.allclose(lb_frames(P, P, 0.5, closed=False), P))
     True
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.linalg import spsolve
-
     P, Q = _pair_arrays(P, Q, closed)
     ta = _frames_t(t)
     scalar = np.ndim(t) == 0
-    n = len(P)
     wP, wQ = _lb_weights(P, closed), _lb_weights(Q, closed)
-    T = len(ta)
     w = (1 - ta[:, None]) * wP + ta[:, None] * wQ                  # (T, rows)
+    cols, pins, pin_val = _lb_stencil(P, closed)
+    z = _lb_solve(w, cols, pins, pin_val, len(P))
+    if closed:
+        z = _lb_place(z, P, Q, ta)
+    V = np.stack([z.real, z.imag], axis=-1)
+    if not closed:
+        V[:, 0], V[:, -1] = P[0], P[-1]
+    return V[0] if scalar else V
+
+
+def _lb_stencil(P, closed):
+    """The vertices each row of the Laplace Blending system joins, and the pinned vertices.
+
+    Parameters
+    ----------
+    P : (n, 2) float
+    closed : bool
+
+    Returns
+    -------
+    cols : (rows, 3) int
+        Previous vertex, vertex, next vertex: every vertex of a loop, the inner ones of a
+        stroke.
+    pins : (2,) int
+        A loop's vertices 0 and ``n // 2``, a stroke's end points.
+    pin_val : (2,) complex
+        Their positions: 0 and 1 for a loop (its gauge), ``P``'s end points for a stroke.
+    """
+    n = len(P)
     if closed:
         i = np.arange(n)
         cols = np.stack([(i - 1) % n, i, (i + 1) % n], axis=1)      # (rows, 3)
@@ -724,6 +850,33 @@ def lb_frames(P, Q, t, *, closed: bool) -> np.ndarray:
         cols = np.stack([i - 1, i, i + 1], axis=1)
         pins = np.array([0, n - 1])
         pin_val = np.array([complex(*P[0]), complex(*P[-1])])
+    return cols, pins, pin_val
+
+
+def _lb_solve(w, cols, pins, pin_val, n):
+    """The least-squares curves of the relative coordinates ``w``, all frames in one solve.
+
+    Parameters
+    ----------
+    w : (T, rows) complex
+        Relative coordinates of each frame.
+    cols : (rows, 3) int
+    pins : (2,) int
+    pin_val : (2,) complex
+        :func:`_lb_stencil`.
+    n : int
+        Vertex count.
+
+    Returns
+    -------
+    (T, n) complex
+        The vertices of each frame, ``min sum_i |v_i - v_(i-1) - w_i (v_(i+1) - v_(i-1))|^2``
+        with the pins held (normal equations of the block-diagonal system).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    T = len(w)
     rows = cols.shape[0]
     coef = np.stack([-(1 - w), np.ones_like(w), -w], axis=-1)      # (T, rows, 3)
     free = np.ones(n, dtype=bool)
@@ -746,16 +899,31 @@ def lb_frames(P, Q, t, *, closed: bool) -> np.ndarray:
     z = np.empty((T, n), dtype=complex)
     z[:, free] = np.asarray(x).reshape(T, nf)
     z[:, pins] = pin_val
-    if closed:
-        g = (1 - ta[:, None]) * (P[:, 0] + 1j * P[:, 1]) + ta[:, None] * (Q[:, 0] + 1j * Q[:, 1])
-        f0 = z - z.mean(axis=1, keepdims=True)
-        g0 = g - g.mean(axis=1, keepdims=True)
-        beta = np.sum(np.conj(f0) * g0, axis=1) / np.sum(np.abs(f0) ** 2, axis=1)
-        z = g.mean(axis=1, keepdims=True) + beta[:, None] * f0
-    V = np.stack([z.real, z.imag], axis=-1)
-    if not closed:
-        V[:, 0], V[:, -1] = P[0], P[-1]
-    return V[0] if scalar else V
+    return z
+
+
+def _lb_place(z, P, Q, ta):
+    """Loop frames placed by the similarity that best fits the Linear Interpolation frames.
+
+    Parameters
+    ----------
+    z : (T, n) complex
+        The frames' shapes (:func:`_lb_solve`).
+    P, Q : (n, 2) float
+    ta : (T,) float
+        Their times.
+
+    Returns
+    -------
+    (T, n) complex
+        Each shape with its centroid on that of ``(1 - t) P + t Q`` and rotated and scaled
+        by the complex least-squares factor.
+    """
+    g = (1 - ta[:, None]) * (P[:, 0] + 1j * P[:, 1]) + ta[:, None] * (Q[:, 0] + 1j * Q[:, 1])
+    f0 = z - z.mean(axis=1, keepdims=True)
+    g0 = g - g.mean(axis=1, keepdims=True)
+    beta = np.sum(np.conj(f0) * g0, axis=1) / np.sum(np.abs(f0) ** 2, axis=1)
+    return g.mean(axis=1, keepdims=True) + beta[:, None] * f0
 
 
 def laplace_blending(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Morph:
@@ -850,11 +1018,41 @@ def heat_field(boundaries, values, inside, *, spacing: float):
     ``HP_MIN_LINK``) and the boundary value is used there: the five-point Laplacian on the
     uneven stencil (Shortley and Weller 1938), second-order accurate in the temperature.
     """
-    from scipy.ndimage import distance_transform_edt
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.linalg import spsolve
-
     h = float(spacing)
+    xs, ys, ins = _heat_grid(boundaries, inside, h)
+    jj, ii = np.nonzero(ins)
+    if len(jj) == 0:
+        raise CompatibilityError("hp: the gap between the curves holds no grid node")
+    theta, nb, bval = _links(boundaries, values, xs, ys, ins, jj, ii, h)
+    hh = theta * h
+    sol = _solve_shortley_weller(hh, nb, bval)
+    u = np.full(ins.shape, np.nan)
+    u[jj, ii] = sol
+    return xs, ys, u, _nearest_filled(ins, jj, ii, _gradient(sol, hh, nb, bval))
+
+
+#: The four grid links of a node: (dj, di, axis, sign); +x, -x, +y, -y.
+_LINKS = ((0, 1, 0, 1.0), (0, -1, 0, -1.0), (1, 0, 1, 1.0), (-1, 0, 1, -1.0))
+
+
+def _heat_grid(boundaries, inside, h):
+    """The grid over the boundaries (2.5 spacings beyond them) and its nodes in the region.
+
+    Parameters
+    ----------
+    boundaries : list of (n_j, 2) float
+    inside : callable
+        The region's test.
+    h : float
+        Spacing.
+
+    Returns
+    -------
+    xs, ys : (nx,), (ny,) float
+        Node coordinates.
+    ins : (ny, nx) bool
+        Nodes in the region (never on the grid's border).
+    """
     allpts = np.vstack(boundaries)
     lo = allpts.min(axis=0) - 2.5 * h
     hi = allpts.max(axis=0) + 2.5 * h
@@ -864,37 +1062,112 @@ def heat_field(boundaries, values, inside, *, spacing: float):
     ins = inside(np.column_stack([X.ravel(), Y.ravel()])).reshape(X.shape)
     ins[[0, -1], :] = False
     ins[:, [0, -1]] = False
+    return xs, ys, ins
+
+
+def _links(boundaries, values, xs, ys, ins, jj, ii, h):
+    """Each region node's four links: their length and the value at their far end.
+
+    Parameters
+    ----------
+    boundaries : list of (n_j, 2) float
+    values : list of float
+    xs, ys : (nx,), (ny,) float
+        Node coordinates.
+    ins : (ny, nx) bool
+        Nodes in the region.
+    jj, ii : (N,) int
+        Their rows and columns.
+    h : float
+        Spacing.
+
+    Returns
+    -------
+    theta : (4, N) float
+        Link length over ``h`` (in the order of ``_LINKS``): 1 to a node in the region, the
+        fraction at which the link crosses a boundary (at least ``HP_MIN_LINK``) otherwise.
+    nb : (4, N) int
+        The unknown at the far end, or -1 where it is a boundary.
+    bval : (4, N) float
+        The boundary value there.
+    """
     A = np.vstack([b[:-1] for b in boundaries])
     B = np.vstack([b[1:] for b in boundaries])
     val = np.concatenate([np.full(len(b) - 1, float(v)) for b, v in zip(boundaries, values)])
-    jj, ii = np.nonzero(ins)
     N = len(jj)
-    if N == 0:
-        raise CompatibilityError("hp: the gap between the curves holds no grid node")
     idx = np.full(ins.shape, -1)
     idx[jj, ii] = np.arange(N)
-    # per direction: neighbour distance (fraction) and value (unknown index or boundary value)
-    dirs = ((0, 1, 0, 1.0), (0, -1, 0, -1.0), (1, 0, 1, 1.0), (-1, 0, 1, -1.0))   # (dj, di, axis, sign)
     theta = np.ones((4, N))
     nb = np.full((4, N), -1)
     bval = np.zeros((4, N))
-    for d, (dj, di, axis, sg) in enumerate(dirs):
+    for d, (dj, di, axis, sg) in enumerate(_LINKS):
         inner = ins[jj + dj, ii + di]
         nb[d, inner] = idx[jj[inner] + dj, ii[inner] + di]
         out = np.flatnonzero(~inner)
         if out.size:
-            th, wh = _axis_hits(X[jj[out], ii[out]], Y[jj[out], ii[out]], np.full(out.size, sg),
-                                axis, h, A, B)
-            miss = ~np.isfinite(th)
-            if miss.any():  # the polygon test and the crossing test disagree (grazing): nearest
-                mid = np.column_stack([X[jj[out], ii[out]], Y[jj[out], ii[out]]])[miss]
-                mid[:, axis] += 0.5 * sg * h
-                _, _, seg, _ = closest_points(mid, np.vstack([A, B[-1:]]), closed=False)
-                wh[miss] = np.clip(seg, 0, len(A) - 1)
-                th[miss] = 1.0
+            x0, y0 = xs[ii[out]], ys[jj[out]]
+            th, wh = _boundary_hits(x0, y0, axis, sg, h, A, B)
             theta[d, out] = np.clip(th, HP_MIN_LINK, 1.0)
             bval[d, out] = val[wh]
-    hh = theta * h
+    return theta, nb, bval
+
+
+def _boundary_hits(x0, y0, axis, sg, h, A, B):
+    """Where links leaving the region from ``(x0, y0)`` cross the boundary segments.
+
+    Parameters
+    ----------
+    x0, y0 : (L,) float
+        The nodes.
+    axis : int
+        0 for links along x, 1 along y.
+    sg : float
+        Their direction, +1 or -1.
+    h : float
+        Their length.
+    A, B : (s, 2) float
+        The boundary segments.
+
+    Returns
+    -------
+    theta : (L,) float
+        :func:`_axis_hits`; 1 where the link crosses no segment (the polygon test and the
+        crossing test disagree, a grazing link).
+    which : (L,) int
+        The segment hit, for a grazing link the segment nearest the link's midpoint.
+    """
+    th, wh = _axis_hits(x0, y0, np.full(len(x0), sg), axis, h, A, B)
+    miss = ~np.isfinite(th)
+    if miss.any():  # the polygon test and the crossing test disagree (grazing): nearest
+        mid = np.column_stack([x0, y0])[miss]
+        mid[:, axis] += 0.5 * sg * h
+        _, _, seg, _ = closest_points(mid, np.vstack([A, B[-1:]]), closed=False)
+        wh[miss] = np.clip(seg, 0, len(A) - 1)
+        th[miss] = 1.0
+    return th, wh
+
+
+def _solve_shortley_weller(hh, nb, bval):
+    """Solve the five-point Laplacian on the uneven stencil.
+
+    Parameters
+    ----------
+    hh : (4, N) float
+        Link lengths, in the order of ``_LINKS``.
+    nb : (4, N) int
+        Unknown at each link's far end, or -1.
+    bval : (4, N) float
+        Boundary value there.
+
+    Returns
+    -------
+    (N,) float
+        The temperature at the nodes.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    N = hh.shape[1]
     rows, cols, data = [np.arange(N)], [np.arange(N)], []
     diag = np.zeros(N)
     rhs = np.zeros(N)
@@ -912,19 +1185,55 @@ def heat_field(boundaries, values, inside, *, spacing: float):
     data = [diag] + data
     M = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
                    shape=(N, N)).tocsc()
-    sol = spsolve(M, rhs)
+    return spsolve(M, rhs)
+
+
+def _gradient(sol, hh, nb, bval):
+    """The temperature's gradient at the nodes, second order on the uneven stencil.
+
+    Parameters
+    ----------
+    sol : (N,) float
+        Temperatures.
+    hh : (4, N) float
+        Link lengths.
+    nb, bval : (4, N) int, (4, N) float
+        Unknown at each link's far end, or -1 and the boundary value there.
+
+    Returns
+    -------
+    (N, 2) float
+        ``(du/dx, du/dy)``.
+    """
     nbval = np.where(nb >= 0, sol[np.clip(nb, 0, None)], bval)      # (4, N)
-    g = np.zeros((N, 2))
+    g = np.zeros((len(sol), 2))
     for axis, (dp, dm) in enumerate(((0, 1), (2, 3))):
         hp_, hm = hh[dp], hh[dm]
         g[:, axis] = (hm ** 2 * (nbval[dp] - sol) + hp_ ** 2 * (sol - nbval[dm])) / (hp_ * hm * (hp_ + hm))
-    u = np.full(ins.shape, np.nan)
-    u[jj, ii] = sol
+    return g
+
+
+def _nearest_filled(ins, jj, ii, g):
+    """Node values on the whole grid, outside the region those of the nearest node in it.
+
+    Parameters
+    ----------
+    ins : (ny, nx) bool
+    jj, ii : (N,) int
+        The region's nodes.
+    g : (N, 2) float
+        Their values.
+
+    Returns
+    -------
+    (ny, nx, 2) float
+    """
+    from scipy.ndimage import distance_transform_edt
+
     _, (nj, ni) = distance_transform_edt(~ins, return_indices=True)
     grad = np.zeros(ins.shape + (2,))
     grad[jj, ii] = g
-    grad = grad[nj, ni]
-    return xs, ys, u, grad
+    return grad[nj, ni]
 
 
 def _region(P, Q, closed):
@@ -951,8 +1260,6 @@ def _region(P, Q, closed):
 
 def _trace_piece(P, Q, closed, spacing):
     """Heat trajectories from the samples of ``P`` to ``Q``: (TIME_SAMPLES, len(P), 2)."""
-    from scipy.interpolate import RegularGridInterpolator
-
     bounds, inside = _region(P, Q, closed)
     span = float(np.ptp(np.vstack([P, Q]), axis=0).max())
     on_q, to_q = closest_points(P, Q, closed=closed)[:2]   # each sample's foot on Q, distance
@@ -964,13 +1271,41 @@ def _trace_piece(P, Q, closed, spacing):
         foot = on_q
         w = np.linspace(0.0, 1.0, TIME_SAMPLES)[:, None, None]
         return (1 - w) * P[None] + w * foot[None]
+    du = 1.0 / ((TIME_SAMPLES - 1) * HP_SUBSTEPS)
+    # no sub-step longer than a quarter of the pair's size
+    velocity = _heat_velocity(xs, ys, grad, spacing, 0.25 * span / du)
+    S = _end_on_q(_integrate_levels(velocity, P, du), inside, Q, closed)   # (T, k, 2)
+    # pairs on both curves (crossings, shared end points) do not move
+    still = to_q <= OVERLAP_REL * spacing
+    S[:, still] = P[still]
+    return S
+
+
+def _heat_velocity(xs, ys, grad, spacing, cap):
+    """The velocity ``dx/du = grad u / |grad u|^2`` of the level sets, from the grid.
+
+    Parameters
+    ----------
+    xs, ys : (nx,), (ny,) float
+    grad : (ny, nx, 2) float
+        :func:`heat_field`.
+    spacing : float
+        Grid spacing (the floor of ``|grad u|^2`` is ``ABS_ZERO / spacing^2``).
+    cap : float
+        The highest speed.
+
+    Returns
+    -------
+    callable
+        ``velocity(x (k, 2)) -> (k, 2)``, the gradient interpolated bilinearly at the
+        points clipped to the grid.
+    """
+    from scipy.interpolate import RegularGridInterpolator
+
     gi = [RegularGridInterpolator((ys, xs), grad[..., c], bounds_error=False, fill_value=None)
           for c in (0, 1)]
     lo = np.array([xs[0], ys[0]])
     hi = np.array([xs[-1], ys[-1]])
-    steps = (TIME_SAMPLES - 1) * HP_SUBSTEPS
-    du = 1.0 / steps
-    cap = 0.25 * span / du  # no sub-step longer than a quarter of the pair's size
 
     def f(x):
         x = np.clip(x, lo, hi)
@@ -981,6 +1316,26 @@ def _trace_piece(P, Q, closed, spacing):
         sp = np.linalg.norm(v, axis=1, keepdims=True)
         return v * np.minimum(1.0, cap / np.maximum(sp, ABS_ZERO))
 
+    return f
+
+
+def _integrate_levels(f, P, du):
+    """RK4 in ``u`` from ``P`` (``u = 0``), ``HP_SUBSTEPS`` per level step.
+
+    Parameters
+    ----------
+    f : callable
+        :func:`_heat_velocity`.
+    P : (k, 2) float
+    du : float
+        The sub-step, ``1 / ((TIME_SAMPLES - 1) HP_SUBSTEPS)``.
+
+    Returns
+    -------
+    (TIME_SAMPLES, k, 2) float
+        The points at ``u = j / (TIME_SAMPLES - 1)``.
+    """
+    steps = (TIME_SAMPLES - 1) * HP_SUBSTEPS
     x = P.copy()
     out = [x.copy()]
     for s in range(steps):
@@ -991,8 +1346,27 @@ def _trace_piece(P, Q, closed, spacing):
         x = x + du / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         if (s + 1) % HP_SUBSTEPS == 0:
             out.append(x.copy())
-    S = np.stack(out)                                                # (T, k, 2)
-    # a trajectory ends where it first leaves the gap (it has reached Q), at its foot on Q
+    return np.stack(out)
+
+
+def _end_on_q(S, inside, Q, closed):
+    """Trajectories ended where they first leave the gap (they reached ``Q``), at their foot.
+
+    Parameters
+    ----------
+    S : (T, k, 2) float
+        Points of the trajectories at the level steps.
+    inside : callable
+        The gap's test.
+    Q : (m, 2) float
+    closed : bool
+
+    Returns
+    -------
+    (T, k, 2) float
+        From the first step outside the gap on (the last step if none), the closest point
+        on ``Q`` to the point there.
+    """
     T, k = S.shape[:2]
     ins = inside(S[1:].reshape(-1, 2)).reshape(T - 1, k)
     left = ~ins
@@ -1000,11 +1374,7 @@ def _trace_piece(P, Q, closed, spacing):
     end = S[first, np.arange(k)]
     foot = closest_points(end, Q, closed=closed)[0]
     later = np.arange(T)[:, None] >= first[None, :]
-    S = np.where(later[..., None], foot[None], S)
-    # pairs on both curves (crossings, shared end points) do not move
-    still = to_q <= OVERLAP_REL * spacing
-    S[:, still] = P[still]
-    return S
+    return np.where(later[..., None], foot[None], S)
 
 
 def heat_propagation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Morph:
@@ -1055,17 +1425,9 @@ def heat_propagation(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Mo
         S = _trace_piece(P, Q, closed, grid)
         Pm, Qm = P, Q
     else:
-        fr, ps, qs = [], [], []
-        for a, b in pieces:
-            na = _sample_count(curve_length(a, closed=False), h, False)
-            nb = _sample_count(curve_length(b, closed=False), h, False)
-            ra, rb = resample(a, n=na, closed=False), resample(b, n=nb, closed=False)
-            rb[0], rb[-1] = ra[0], ra[-1]
-            fr.append(_trace_piece(ra, rb, False, grid))
-            ps.append(ra)
-            qs.append(rb)
-        S = _join(fr, closed)
-        Pm, Qm = _join(ps, closed), _join(qs, closed)
+        pieces = _resampled_pieces(pieces, h, equal=False)
+        S = _join([_trace_piece(a, b, False, grid) for a, b in pieces], closed)
+        Pm, Qm = _join([a for a, _ in pieces], closed), _join([b for _, b in pieces], closed)
         resampled = True
     return _frames_morph("hp", Pm, Qm, closed, S, resampled)
 

@@ -39,6 +39,8 @@ class Failure:
 
     def __str__(self):
         return f"{self.curve} [{self.start:.6g}, {self.end:.6g}]: {self.reason}"
+
+
 @dataclass(frozen=True, eq=False)
 class Compatibility:
     """Verdict of :func:`check_compatibility`.
@@ -73,6 +75,8 @@ class Compatibility:
             more = f" (and {len(fs) - 1} more)" if len(fs) > 1 else ""
             parts.append(f"{reason} on {curve} at [{f.start:.6g}, {f.end:.6g}]{more}")
         return "not b-compatible: " + "; ".join(parts)
+
+
 def _runs(mask: np.ndarray, cyclic: bool):
     """Start and end indices (inclusive) of runs of True."""
     if not mask.any():
@@ -90,6 +94,8 @@ def _runs(mask: np.ndarray, cyclic: bool):
     if cyclic and len(runs) > 1 and mask[0] and mask[-1]:
         runs = [(runs[-1][0], runs[0][1])] + runs[1:-1]
     return runs
+
+
 def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) -> Compatibility:
     """Is the sampled ball-map between ``P`` and ``Q`` a b-compatible correspondence?
 
@@ -118,61 +124,136 @@ def check_compatibility(P, Q=None, *, closed=True, names=("P", "Q"), ball=None) 
         ``ok`` and the failing arc-length intervals with their reason.
     """
     bm = ball if ball is not None else ball_map(P, Q, closed=closed, names=names)
-    fails: list[Failure] = []
-    LP, LQ = bm.length_p, bm.length_q
-    cum_of = {"P": cumulative_length(bm.P, closed=bm.closed),
-              "Q": cumulative_length(bm.Q, closed=bm.closed)}
-    # onto: samples whose disk touches nothing
-    for ow, cname in ((bm.forward, "P"), (bm.backward, "Q")):
-        cum = cum_of[cname]
-        for a, b in _runs(~np.isfinite(ow.r), bm.closed):
-            fails.append(Failure(cname, float(cum[a]), float(cum[b]), "not onto"))
-    # monotone along both curves
-    k = len(bm.s_p)
-    if k >= 2:
-        for s, L, cname in ((bm.s_q, LQ, "Q"), (bm.s_p, LP, "P")):
-            if bm.closed:
-                d = np.diff(np.concatenate([s, s[:1]]))
-                d = np.mod(d + 0.5 * L, L) - 0.5 * L
-                bad = d < -MONOTONE_REL * L
-                wind = d.sum() / L
-                if not bad.any() and abs(wind - 1.0) > WINDING_ONE_ABS:
-                    fails.append(Failure(cname, 0.0, L, f"not onto (winds {wind:.3g} times)"))
-            else:
-                d = np.diff(s)
-                bad = d < -MONOTONE_REL * L
-            for a, b in _runs(bad, bm.closed):
-                # the run of backward steps goes from s[a] down to s[b + 1]
-                fails.append(Failure(cname, float(s[(b + 1) % k]), float(s[a]), "not monotone"))
-    # empty disks with respect to the own curve
-    for ow, other, own, cname in ((bm.forward, bm.backward, bm.P, "P"),
-                                  (bm.backward, bm.forward, bm.Q, "Q")):
-        fin = np.isfinite(ow.r) & (ow.r > 0)
-        if not fin.any():
-            continue
-        # vertices of the own curve inside the disk: end points of the segments that reach
-        # into the slightly shrunk disk (found with the capsule hierarchy of the own curve,
-        # the one the map the other way was found with), or on small curves every vertex
-        # tested against every disk
-        shrunk = np.where(fin, ow.r * (1.0 - BALL_EMPTY_REL) - ABS_ZERO, 0.0)
-        nown = len(own)
-        bad = np.zeros(nown, dtype=bool)
-        fi = np.flatnonzero(fin)
-        if len(fi) * nown <= disks._ALL_PAIRS:  # read at call time: one switch for both
-            # every vertex against every disk (the vertices the capsules would find)
-            d = own[None, :, :] - ow.m[fi, None, :]
-            inside = np.sqrt(np.einsum("kij,kij->ki", d, d)) < shrunk[fi, None]
-            bad[fi[inside.any(axis=1)]] = True
-        else:
-            tree = other.ctree
-            if tree is None or tree.closed != bm.closed or not np.array_equal(tree.curve, own):
-                tree = CapsuleTree(own, closed=bm.closed)
-            samp, seg = tree.segments_reaching(ow.m, shrunk, fi)
-            for v in (seg, (seg + 1) % nown if bm.closed else seg + 1):
-                d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
-                inside = d < shrunk[samp]
-                bad[samp[inside]] = True
-        cum = cum_of[cname]
-        for a, b in _runs(bad, bm.closed):
-            fails.append(Failure(cname, float(cum[a]), float(cum[b]), "disk not empty"))
+    cum_p = cumulative_length(bm.P, closed=bm.closed)
+    cum_q = cumulative_length(bm.Q, closed=bm.closed)
+    fails = _run_failures(~np.isfinite(bm.forward.r), cum_p, "P", "not onto", bm.closed)
+    fails += _run_failures(~np.isfinite(bm.backward.r), cum_q, "Q", "not onto", bm.closed)
+    if len(bm.s_p) >= 2:
+        fails += _not_monotone(bm.s_q, bm.length_q, "Q", bm.closed)
+        fails += _not_monotone(bm.s_p, bm.length_p, "P", bm.closed)
+    fails += _run_failures(_in_own_disk(bm.forward, bm.backward, bm.P, bm.closed), cum_p, "P",
+                           "disk not empty", bm.closed)
+    fails += _run_failures(_in_own_disk(bm.backward, bm.forward, bm.Q, bm.closed), cum_q, "Q",
+                           "disk not empty", bm.closed)
     return Compatibility(ok=not fails, failures=fails, ball_map=bm)
+
+
+def _run_failures(mask, cum, curve, reason, closed):
+    """One failure per run of flagged vertices.
+
+    Parameters
+    ----------
+    mask : (n,) bool
+        Flagged vertices of the curve.
+    cum : float array
+        Its cumulative length.
+    curve, reason : str
+        As in :class:`Failure`.
+    closed : bool
+        Whether runs wrap past vertex 0.
+
+    Returns
+    -------
+    list of Failure
+        From the arc length of each run's first vertex to that of its last.
+    """
+    return [Failure(curve, float(cum[a]), float(cum[b]), reason) for a, b in _runs(mask, closed)]
+
+
+def _not_monotone(s, L, curve, closed):
+    """Where the lacing's arc lengths on one curve go back, and whether a loop's wind once.
+
+    Parameters
+    ----------
+    s : (k,) float
+        Arc lengths of the pairs on the curve, in lacing order (``k >= 2``).
+    L : float
+        The curve's length.
+    curve : str
+        ``"P"`` or ``"Q"``.
+    closed : bool
+
+    Returns
+    -------
+    list of Failure
+        A ``"not onto"`` failure over the whole loop when there is no backward step but the
+        steps do not add up to one turn; a ``"not monotone"`` one per run of backward steps
+        (by more than ``MONOTONE_REL`` of ``L``), from where it ends to where it starts.
+    """
+    fails = []
+    if closed:
+        d = np.diff(np.concatenate([s, s[:1]]))
+        d = np.mod(d + 0.5 * L, L) - 0.5 * L
+        bad = d < -MONOTONE_REL * L
+        wind = d.sum() / L
+        if not bad.any() and abs(wind - 1.0) > WINDING_ONE_ABS:
+            fails.append(Failure(curve, 0.0, L, f"not onto (winds {wind:.3g} times)"))
+    else:
+        d = np.diff(s)
+        bad = d < -MONOTONE_REL * L
+    k = len(s)
+    for a, b in _runs(bad, closed):
+        # the run of backward steps goes from s[a] down to s[b + 1]
+        fails.append(Failure(curve, float(s[(b + 1) % k]), float(s[a]), "not monotone"))
+    return fails
+
+
+def _in_own_disk(ow, other, own, closed):
+    """The samples whose disk holds a vertex of their own curve.
+
+    Parameters
+    ----------
+    ow : OneWay
+        The map from the vertices of ``own``.
+    other : OneWay
+        The map the other way (its capsule hierarchy is of ``own``'s segments).
+    own : (n, 2) float
+        The samples' curve.
+    closed : bool
+
+    Returns
+    -------
+    (n,) bool
+        The samples with a finite, positive radius and a vertex of ``own`` inside the disk
+        shrunk by ``BALL_EMPTY_REL`` of its radius: every vertex tested against every disk on
+        small curves, else the end points of the segments that reach into it.
+    """
+    fin = np.isfinite(ow.r) & (ow.r > 0)
+    nown = len(own)
+    bad = np.zeros(nown, dtype=bool)
+    if not fin.any():
+        return bad
+    shrunk = np.where(fin, ow.r * (1.0 - BALL_EMPTY_REL) - ABS_ZERO, 0.0)
+    fi = np.flatnonzero(fin)
+    if len(fi) * nown <= disks._ALL_PAIRS:  # read at call time: one switch for both
+        # every vertex against every disk (the vertices the capsules would find)
+        d = own[None, :, :] - ow.m[fi, None, :]
+        inside = np.sqrt(np.einsum("kij,kij->ki", d, d)) < shrunk[fi, None]
+        bad[fi[inside.any(axis=1)]] = True
+        return bad
+    samp, seg = _own_tree(other, own, closed).segments_reaching(ow.m, shrunk, fi)
+    for v in (seg, (seg + 1) % nown if closed else seg + 1):
+        d = np.linalg.norm(own[v] - ow.m[samp], axis=1)
+        inside = d < shrunk[samp]
+        bad[samp[inside]] = True
+    return bad
+
+
+def _own_tree(other, own, closed):
+    """The capsule hierarchy of ``own``: the one ``other`` was found with, else a new one.
+
+    Parameters
+    ----------
+    other : OneWay
+        A map onto ``own``.
+    own : (n, 2) float
+    closed : bool
+
+    Returns
+    -------
+    CapsuleTree
+    """
+    tree = other.ctree
+    if tree is None or tree.closed != closed or not np.array_equal(tree.curve, own):
+        tree = CapsuleTree(own, closed=closed)
+    return tree

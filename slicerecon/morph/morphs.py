@@ -35,12 +35,16 @@ __all__ = ["Morph", "MorphSpec", "MORPHS", "SampledPaths", "register", "correspo
 
 
 MORPHS: dict[str, MorphSpec] = {}
+
+
 def register(spec: MorphSpec) -> MorphSpec:
     """Add a morph to :data:`MORPHS` (a name may be registered once)."""
     if spec.name in MORPHS:
         raise MethodError(f"morph {spec.name!r} is already registered")
     MORPHS[spec.name] = spec
     return spec
+
+
 def _bmorph_factory(kind: str):
     def corr(P, Q, *, closed=None, samples=None, names=("P", "Q")) -> Morph:
         P, Q, closed = _prepare(P, Q, closed, samples, names)
@@ -54,16 +58,22 @@ def _bmorph_factory(kind: str):
     corr.__name__ = f"correspond_{kind}"
     corr.__doc__ = f"Ball-map correspondence with {kind} paths (paper, section 4)."
     return corr
+
+
 for _kind, _desc in (("linear", "linear b-morph: ball-map pairs, straight paths p-q (section 4.2)"),
                      ("circular", "circular b-morph: arcs orthogonal to both curves (section 4.2)"),
                      ("parabolic", "parabolic b-morph: quadratic Bezier p, m, q (section 4.2)")):
     register(MorphSpec(_kind, _bmorph_factory(_kind), "b-morph", _desc))
 for _spec_ in BASELINES:
     register(_spec_)
+
+
 def _spec(method: str) -> MorphSpec:
     if method not in MORPHS:
         raise MethodError(f"unknown morph {method!r}; valid morphs: {', '.join(sorted(MORPHS))}")
     return MORPHS[method]
+
+
 def correspond(P, Q, *, method: str = "circular", closed=None, samples=None,
                names=("P", "Q")) -> Morph:
     """Correspondence and trajectories between two curves.
@@ -107,6 +117,8 @@ def correspond(P, Q, *, method: str = "circular", closed=None, samples=None,
     True
     """
     return _spec(method).correspond(P, Q, closed=closed, samples=samples, names=names)
+
+
 def morph(P, Q, t, *, method: str = "circular", closed=None, samples=None) -> np.ndarray:
     """The in-between curve at time ``t`` (``P`` at 0, ``Q`` at 1).
 

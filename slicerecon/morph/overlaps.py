@@ -31,6 +31,8 @@ class StaticStretch:
     p_index: np.ndarray
     q_index: np.ndarray
     points: np.ndarray
+
+
 @dataclass(frozen=True)
 class StrokePiece:
     """A stroke of ``P`` and a stroke of ``Q`` between two shared stretches, same end points.
@@ -46,6 +48,8 @@ class StrokePiece:
     Q: np.ndarray
     p_index: np.ndarray
     q_index: np.ndarray
+
+
 @dataclass(frozen=True)
 class Overlaps:
     """Result of :func:`split_at_overlaps`.
@@ -66,6 +70,8 @@ class Overlaps:
     strokes: list
     whole: bool
     q_reversed: bool
+
+
 def _project(A, B, closed):
     """Distance from each vertex of ``A`` to the polyline ``B`` and the arc length of the
     closest point on ``B`` (among the segments at the four nearest vertices of ``B``)."""
@@ -89,6 +95,8 @@ def _project(A, B, closed):
     cum = cumulative_length(B, closed=closed)
     sg = segs[row, c]
     return d[row, c], cum[sg] + u[row, c] * (cum[sg + 1] - cum[sg])
+
+
 def _between(s, lo, hi, L, closed, open_=True):
     """Indices of the arc lengths ``s`` (sorted vertex positions) within (lo, hi), cyclic."""
     if closed:
@@ -99,6 +107,8 @@ def _between(s, lo, hi, L, closed, open_=True):
         return idx[np.argsort(rel[idx], kind="stable")]
     sel = (s > lo) & (s < hi) if open_ else (s >= lo) & (s <= hi)
     return np.flatnonzero(sel)
+
+
 def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overlaps:
     """Cut two curves where they share a stretch (paper, appendix A.1).
 
@@ -138,58 +148,178 @@ def split_at_overlaps(P, Q, *, closed=True, tol=None, names=("P", "Q")) -> Overl
     if tol is None:
         tol = OVERLAP_REL * min(segment_lengths(P, closed=closed).mean(),
                                 segment_lengths(Q, closed=closed).mean())
-    nP, nQ = len(P), len(Q)
+    cumQ = cumulative_length(Q, closed=closed)
+    LQ, sQ = float(cumQ[-1]), cumQ[:len(Q)]
+    shared, sproj = _on_other(P, Q, closed, tol, LQ)
+    if closed and shared.all():
+        return Overlaps(static=[StaticStretch(np.arange(len(P)), np.arange(len(Q)), P.copy())],
+                        strokes=[], whole=False, q_reversed=rev)
+    runs = _shared_runs(shared, closed)
+    if not runs:
+        return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
+    runs = _in_order_along_q(runs, sproj, LQ, closed, names)
+    static = [_static_stretch(P, sQ, sproj, a, b, LQ, closed) for a, b in runs]
+    strokes = [_stroke_between(P, Q, sQ, sproj, b, a2, LQ, closed)
+               for (_, b), (a2, _) in _consecutive(runs, closed)]
+    return Overlaps(static=[x for x in static if x is not None],
+                    strokes=[x for x in strokes if x is not None], whole=False, q_reversed=rev)
+
+
+def _on_other(P, Q, closed, tol, LQ):
+    """Which vertices of ``P`` lie on ``Q``, and where they project on it.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+    closed : bool
+    tol : float
+        Distance below which a vertex lies on ``Q``.
+    LQ : float
+        ``Q``'s length.
+
+    Returns
+    -------
+    shared : (n,) bool
+        Strokes' end points always.
+    sproj : (n,) float
+        Arc length on ``Q`` of each vertex's closest point (strokes' end points at 0 and
+        ``LQ``).
+    """
     dist, sproj = _project(P, Q, closed)
     shared = dist <= tol
-    cumQ = cumulative_length(Q, closed=closed)
-    LQ = float(cumQ[-1])
-    sQ = cumQ[:nQ]
     if not closed:
         shared[[0, -1]] = True
         sproj[0], sproj[-1] = 0.0, LQ
-        runs = [(a, b) for a, b in _runs(shared, False) if b > a or a in (0, nP - 1)]
-    else:
-        if shared.all():
-            return Overlaps(static=[StaticStretch(np.arange(nP), np.arange(nQ), P.copy())],
-                            strokes=[], whole=False, q_reversed=rev)
-        runs = [(a, b) for a, b in _runs(shared, True) if (b - a) % nP >= 1]
-    if (closed and not runs) or (not closed and len(runs) == 2 and runs[0] == (0, 0)
-                                 and runs[-1] == (nP - 1, nP - 1)):
-        return Overlaps(static=[], strokes=[], whole=True, q_reversed=rev)
+    return shared, sproj
+
+
+def _shared_runs(shared, closed):
+    """The runs of vertices of ``P`` on ``Q`` that split the curves.
+
+    Parameters
+    ----------
+    shared : (n,) bool
+        :func:`_on_other`.
+    closed : bool
+
+    Returns
+    -------
+    list of (int, int)
+        First and last vertex of each run, in order along ``P``: for loops the runs of two
+        vertices or more; for strokes also the end points, each a run of its own.  Empty
+        when there is nothing to split (no stretch is shared).
+    """
+    nP = len(shared)
     if closed:
-        # start from the run that comes first along Q, and check the order along Q
+        return [(a, b) for a, b in _runs(shared, True) if (b - a) % nP >= 1]
+    runs = [(a, b) for a, b in _runs(shared, False) if b > a or a in (0, nP - 1)]
+    if len(runs) == 2 and runs[0] == (0, 0) and runs[-1] == (nP - 1, nP - 1):
+        return []
+    return runs
+
+
+def _in_order_along_q(runs, sproj, LQ, closed, names):
+    """The runs, a loop's starting with the one that comes first along ``Q``.
+
+    Parameters
+    ----------
+    runs : list of (int, int)
+        :func:`_shared_runs`.
+    sproj : (n,) float
+        Arc lengths on ``Q`` of the vertices of ``P``.
+    LQ : float
+        ``Q``'s length.
+    closed : bool
+    names : (str, str)
+
+    Returns
+    -------
+    list of (int, int)
+
+    Raises
+    ------
+    CompatibilityError
+        When the runs do not come in the same order along ``Q`` as along ``P``.
+    """
+    if closed:
         first = int(np.argmin([sproj[a] for a, _ in runs]))
         runs = runs[first:] + runs[:first]
-        starts = np.array([sproj[a] for a, _ in runs])
-        if np.any(np.diff(np.mod(starts - starts[0], LQ)) < 0):
-            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in "
-                                     "a different order along the two curves")
-    else:
-        starts = np.array([sproj[a] for a, _ in runs])
-        if np.any(np.diff(starts) < 0):
-            raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in "
-                                     "a different order along the two curves")
-    static, strokes = [], []
-    count = len(runs)
-    for i in range(count):
-        a, b = runs[i]
-        pidx = np.arange(a, a + ((b - a) % nP) + 1) % nP
-        if len(pidx) > 1:
-            qidx = _between(sQ, sproj[a], sproj[b], LQ, closed, open_=False)
-            static.append(StaticStretch(pidx, qidx, P[pidx]))
-        if not closed and i == count - 1:
-            break
-        a2, _ = runs[(i + 1) % count]
-        span = (a2 - b) % nP if closed else a2 - b
-        if closed and count == 1:
-            span = (a - b) % nP
-            a2 = a
-        pi = np.arange(b, b + span + 1) % nP
-        qi = _between(sQ, sproj[b], sproj[a2], LQ, closed)
-        if len(pi) == 2 and len(qi) == 0:
-            continue  # a single shared edge on both curves: nothing moves
-        Pp = P[pi]
-        Qp = np.vstack([P[b], Q[qi], P[a2]])
-        strokes.append(StrokePiece(P=Pp, Q=Qp, p_index=pi,
-                                   q_index=np.concatenate([[-1], qi, [-1]]).astype(np.intp)))
-    return Overlaps(static=static, strokes=strokes, whole=False, q_reversed=rev)
+    starts = np.array([sproj[a] for a, _ in runs])
+    steps = np.diff(np.mod(starts - starts[0], LQ)) if closed else np.diff(starts)
+    if np.any(steps < 0):
+        raise CompatibilityError(f"the stretches shared by {names[0]} and {names[1]} come in "
+                                 "a different order along the two curves")
+    return runs
+
+
+def _consecutive(runs, closed):
+    """The pairs of consecutive runs (for loops also the last with the first).
+
+    Parameters
+    ----------
+    runs : list of (int, int)
+    closed : bool
+
+    Returns
+    -------
+    list of ((int, int), (int, int))
+    """
+    return list(zip(runs, runs[1:] + runs[:1])) if closed else list(zip(runs, runs[1:]))
+
+
+def _static_stretch(P, sQ, sproj, a, b, LQ, closed):
+    """The shared stretch of ``P``'s vertices ``a`` to ``b``, if it has two vertices or more.
+
+    Parameters
+    ----------
+    P : (n, 2) float
+    sQ : (m,) float
+        Arc lengths of ``Q``'s vertices.
+    sproj : (n,) float
+        Arc lengths on ``Q`` of the vertices of ``P``.
+    a, b : int
+        First and last vertex of the run (``b < a`` wraps on a loop).
+    LQ : float
+    closed : bool
+
+    Returns
+    -------
+    StaticStretch or None
+        With the vertices of ``Q`` between the projections of ``a`` and ``b``.
+    """
+    nP = len(P)
+    pidx = np.arange(a, a + ((b - a) % nP) + 1) % nP
+    if len(pidx) < 2:
+        return None
+    qidx = _between(sQ, sproj[a], sproj[b], LQ, closed, open_=False)
+    return StaticStretch(pidx, qidx, P[pidx])
+
+
+def _stroke_between(P, Q, sQ, sproj, b, a2, LQ, closed):
+    """The stroke pair from the end ``b`` of one shared run to the start ``a2`` of the next.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float
+    sQ : (m,) float
+        Arc lengths of ``Q``'s vertices.
+    sproj : (n,) float
+        Arc lengths on ``Q`` of the vertices of ``P``.
+    b, a2 : int
+        Vertices of ``P`` (``a2 <= b`` wraps on a loop; ``a2 == b`` goes round it).
+    LQ : float
+    closed : bool
+
+    Returns
+    -------
+    StrokePiece or None
+        None for a single shared edge (two vertices of ``P``, none of ``Q`` between): nothing
+        moves there.
+    """
+    nP = len(P)
+    pi = np.arange(b, b + (a2 - b) % nP + 1) % nP
+    qi = _between(sQ, sproj[b], sproj[a2], LQ, closed)
+    if len(pi) == 2 and len(qi) == 0:
+        return None
+    return StrokePiece(P=P[pi], Q=np.vstack([P[b], Q[qi], P[a2]]), p_index=pi,
+                       q_index=np.concatenate([[-1], qi, [-1]]).astype(np.intp))

@@ -156,48 +156,65 @@ class Path:
         return out[0] if scalar else out
 
     def _eval_s(self, s, want):
+        """Points (``want == "point"``) or unit directions at arc lengths ``s`` (T, k)."""
         k = self.kind
-        p, m, q = self.p, self.m, self.q
         if k == "linear":
-            d = self.start_dir[None]
-            out = p[None] + s[..., None] * d if want == "point" else np.broadcast_to(d, s.shape + (2,))
+            out = self._linear_at(s, want)
         elif k == "hat":
-            r = 0.5 * self.length[None, :]
-            first = s <= r
-            d1 = self.start_dir[None]
-            d2 = _unit(q - m, self.start_dir)[None]
-            if want == "point":
-                out = np.where(first[..., None], p[None] + s[..., None] * d1,
-                               m[None] + (s - r)[..., None] * d2)
-            else:
-                second = (s >= r) & (self.length[None, :] > 0)
-                out = np.where(second[..., None], d2, d1)
+            out = self._hat_at(s, want)
         elif k in ("tangent", "circular"):
-            kap = self._arc[0][None, :]
-            d = self.start_dir[None]
-            n = _perp(d)
-            phi = kap * s
-            if want == "point":
-                # p + d sin(ks)/k + n (1 - cos(ks))/k, written without cancellation
-                a = s * np.sinc(phi / np.pi)
-                half = 0.5 * phi
-                b = s * np.sin(half) * np.sinc(half / np.pi)
-                out = p[None] + a[..., None] * d + b[..., None] * n
-            else:
-                out = np.cos(phi)[..., None] * d + np.sin(phi)[..., None] * n
+            out = self._arc_at(s, want)
         elif k == "parabolic":
-            u = self._bezier_u(s)
-            if want == "point":
-                w0 = (1 - u) ** 2
-                w1 = 2 * u * (1 - u)
-                w2 = u * u
-                out = w0[..., None] * p + w1[..., None] * m + w2[..., None] * q
-            else:
-                v = (1 - u)[..., None] * (m - p)[None] + u[..., None] * (q - m)[None]
-                out = _unit(v, np.broadcast_to(self.start_dir, v.shape))
+            out = self._parabolic_at(s, want)
         else:  # pragma: no cover - kinds are checked at construction
             raise MethodError(k)
         return np.asarray(out)
+
+    def _linear_at(self, s, want):
+        """Straight from ``p`` along the start direction."""
+        d = self.start_dir[None]
+        if want == "point":
+            return self.p[None] + s[..., None] * d
+        return np.broadcast_to(d, s.shape + (2,))
+
+    def _hat_at(self, s, want):
+        """Straight to ``m`` along the start direction, then straight to ``q``."""
+        p, m, q = self.p, self.m, self.q
+        r = 0.5 * self.length[None, :]
+        first = s <= r
+        d1 = self.start_dir[None]
+        d2 = _unit(q - m, self.start_dir)[None]
+        if want == "point":
+            return np.where(first[..., None], p[None] + s[..., None] * d1,
+                            m[None] + (s - r)[..., None] * d2)
+        second = (s >= r) & (self.length[None, :] > 0)
+        return np.where(second[..., None], d2, d1)
+
+    def _arc_at(self, s, want):
+        """On the circle of curvature ``_arc[0]`` leaving ``p`` along the start direction."""
+        kap = self._arc[0][None, :]
+        d = self.start_dir[None]
+        n = _perp(d)
+        phi = kap * s
+        if want == "point":
+            # p + d sin(ks)/k + n (1 - cos(ks))/k, written without cancellation
+            a = s * np.sinc(phi / np.pi)
+            half = 0.5 * phi
+            b = s * np.sin(half) * np.sinc(half / np.pi)
+            return self.p[None] + a[..., None] * d + b[..., None] * n
+        return np.cos(phi)[..., None] * d + np.sin(phi)[..., None] * n
+
+    def _parabolic_at(self, s, want):
+        """On the quadratic Bezier ``p, m, q``, at the parameter of arc length ``s``."""
+        p, m, q = self.p, self.m, self.q
+        u = self._bezier_u(s)
+        if want == "point":
+            w0 = (1 - u) ** 2
+            w1 = 2 * u * (1 - u)
+            w2 = u * u
+            return w0[..., None] * p + w1[..., None] * m + w2[..., None] * q
+        v = (1 - u)[..., None] * (m - p)[None] + u[..., None] * (q - m)[None]
+        return _unit(v, np.broadcast_to(self.start_dir, v.shape))
 
     # -- Bezier arc length ---------------------------------------------------------------
     def _speed(self, u):
@@ -276,44 +293,80 @@ def make_path(kind: str, p, m, q, *, normal=None) -> Path:
     if kind not in PATH_KINDS:
         raise MethodError(f"unknown path {kind!r}; valid paths: {', '.join(PATH_KINDS)}")
     p, m, q, normal = _check_triangle(p, m, q, normal)
-    k = len(p)
-    fallback = normal if normal is not None else np.tile([1.0, 0.0], (k, 1))
+    fallback = normal if normal is not None else np.tile([1.0, 0.0], (len(p), 1))
     nrm = _unit(m - p, fallback)            # disk normal at p (into the gap)
     chord = q - p
-    c = np.linalg.norm(chord, axis=1)
-    r = np.linalg.norm(m - p, axis=1)
     if kind == "linear":
-        d = _unit(chord, nrm)
-        return Path(kind, p, m, q, d, c)
+        return Path(kind, p, m, q, _unit(chord, nrm), np.linalg.norm(chord, axis=1))
     if kind == "hat":
-        rq = np.linalg.norm(q - m, axis=1)
-        return Path(kind, p, m, q, nrm, r + rq)
+        r = np.linalg.norm(m - p, axis=1)
+        return Path(kind, p, m, q, nrm, r + np.linalg.norm(q - m, axis=1))
     if kind in ("tangent", "circular"):
-        # start direction: along the normal (circular) or along P's tangent (tangent arc)
-        if kind == "circular":
-            d = nrm
-        else:
-            tang = _perp(nrm)
-            d = np.where((np.einsum("ij,ij->i", tang, chord) < 0)[:, None], -tang, tang)
-        # signed angle phi from d to the chord; the arc turns by 2 phi over the chord
-        cosang = np.einsum("ij,ij->i", d, chord)
-        sinang = np.einsum("ij,ij->i", _perp(d), chord)
-        phi = np.arctan2(sinang, cosang)
-        straight = (np.abs(phi) < PARALLEL_ANGLE) | (c <= ABS_ZERO)
-        sphi = np.sin(phi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            length = np.where(straight, c, c * phi / sphi)
-            kap = np.where(straight, 0.0, 2.0 * sphi / np.where(c > 0, c, 1.0))
-        return Path(kind, p, m, q, d, length, _arc=(kap,))
-    # parabolic
-    d = _unit(m - p, _unit(chord, nrm))
-    path = Path(kind, p, m, q, d, np.zeros(k))
+        return _arc_path(kind, p, m, q, nrm, chord)
+    return _parabolic_path(p, m, q, _unit(m - p, _unit(chord, nrm)))
+
+
+def _arc_path(kind, p, m, q, nrm, chord):
+    """Circular arcs from ``p`` to ``q``, leaving ``p`` along the normal or the tangent.
+
+    Parameters
+    ----------
+    kind : str
+        ``"circular"`` (start along ``nrm``) or ``"tangent"`` (along ``P``'s tangent, the
+        way of the chord).
+    p, m, q : (k, 2) float
+    nrm : (k, 2) float
+        Unit normals at ``p``.
+    chord : (k, 2) float
+        ``q - p``.
+
+    Returns
+    -------
+    Path
+        With the arcs' lengths and curvatures (straight where the start direction is
+        within ``PARALLEL_ANGLE`` of the chord, or the chord is empty).
+    """
+    c = np.linalg.norm(chord, axis=1)
+    if kind == "circular":
+        d = nrm
+    else:
+        tang = _perp(nrm)
+        d = np.where((np.einsum("ij,ij->i", tang, chord) < 0)[:, None], -tang, tang)
+    # signed angle phi from d to the chord; the arc turns by 2 phi over the chord
+    cosang = np.einsum("ij,ij->i", d, chord)
+    sinang = np.einsum("ij,ij->i", _perp(d), chord)
+    phi = np.arctan2(sinang, cosang)
+    straight = (np.abs(phi) < PARALLEL_ANGLE) | (c <= ABS_ZERO)
+    sphi = np.sin(phi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        length = np.where(straight, c, c * phi / sphi)
+        kap = np.where(straight, 0.0, 2.0 * sphi / np.where(c > 0, c, 1.0))
+    return Path(kind, p, m, q, d, length, _arc=(kap,))
+
+
+def _parabolic_path(p, m, q, d):
+    """Quadratic Bezier paths with control point ``m``, and their arc-length tables.
+
+    Parameters
+    ----------
+    p, m, q : (k, 2) float
+    d : (k, 2) float
+        Unit start directions.
+
+    Returns
+    -------
+    Path
+        With the cumulative arc length at ``_PANELS`` equal steps of the Bezier parameter
+        (5-point Gauss-Legendre on each), for the uniform arc-length parameter.
+    """
+    k = len(p)
+    path = Path("parabolic", p, m, q, d, np.zeros(k))
     edges = np.linspace(0.0, 1.0, _PANELS + 1)
     u0 = np.broadcast_to(edges[:-1, None], (_PANELS, k))
     u1 = np.broadcast_to(edges[1:, None], (_PANELS, k))
     pieces = path._integral(u0, u1)  # (PANELS, k)
     table = np.concatenate([np.zeros((1, k)), np.cumsum(pieces, axis=0)], axis=0).T
-    return Path(kind, p, m, q, d, table[:, -1].copy(), _table=np.ascontiguousarray(table))
+    return Path("parabolic", p, m, q, d, table[:, -1].copy(), _table=np.ascontiguousarray(table))
 
 
 def hat(p, m, q, *, normal=None) -> Path:
