@@ -4,7 +4,7 @@ Each case is a closed surface whose truth is known exactly, sliced into a mask s
 each slice spacing, reconstructed by each method and scored against the truth surface:
 
 * the shipped synthetic shapes (``data_synthetic/truth.json``), re-made with
-  :func:`slicerecon.data.synthetic.make_stack` at 1 mm pixels and each slice spacing, scored
+  :func:`slicerecon.data.stacks.make_stack` at 1 mm pixels and each slice spacing, scored
   against ``make_shape(shape, **params).truth_mesh()``;
 * three bones of the Visible Human Female (``../shared/data_real/vhf_meshes/``: talus,
   patella, fibula; CC BY 4.0, Andreassen et al., Sci Data 2022), sliced with
@@ -47,7 +47,7 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slicerecon.data import synthetic as syn  # noqa: E402
+from slicerecon import data as syn  # noqa: E402
 from slicerecon.mesh.geometry import SLIVER_DEG  # noqa: E402
 from slicerecon.measure.angles import angle_figures  # noqa: E402
 from slicerecon.measure.accuracy import band_floor, surface_distance  # noqa: E402

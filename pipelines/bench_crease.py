@@ -83,7 +83,7 @@ def ellipsoid_sections(file="ellipsoid_dz4.tif") -> StackContours:
     import trimesh
 
     from slicerecon.contours.curves import resample
-    from slicerecon.data.synthetic import make_shape
+    from slicerecon.data.shapes import make_shape
 
     entry = next(e for e in json.loads((SYNTHETIC / "truth.json").read_text())["stacks"]
                  if e["file"] == file)

@@ -29,7 +29,7 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slicerecon.data import synthetic as syn  # noqa: E402
+from slicerecon import data as syn  # noqa: E402
 
 #: (file stem, shape name, shape parameters) of the TIFF stacks.
 TIFF_STACKS = [
@@ -122,7 +122,7 @@ def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> 
                   "its holes. Volumes and areas are exact "
                   "(closed forms) where the error is 0, else numerically converged within the "
                   "stated absolute error. The truth surface of each stack is "
-                  "slicerecon.data.synthetic.make_shape(shape, **params).truth_mesh()."),
+                  "slicerecon.data.shapes.make_shape(shape, **params).truth_mesh()."),
         "command": command,
         "stacks": entries,
     }
@@ -135,7 +135,7 @@ def _readme(truth: dict) -> str:
     lines = [
         "# Synthetic stacks with ground truth",
         "",
-        "Made by `" + truth["command"] + "` (deterministic; `slicerecon.data.synthetic`).",
+        "Made by `" + truth["command"] + "` (deterministic; `slicerecon.data`).",
         "Each voxel carries a label iff its centre lies strictly inside the analytic shape.",
         "Spacing is `(dz, dy, dx)` mm; origin `(x, y, z)` mm is the centre of voxel `(0, 0, 0)`.",
         "ImageJ TIFFs carry no origin: their shapes were moved so that the origin is zero.",

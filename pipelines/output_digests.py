@@ -1,7 +1,7 @@
 """Digests of every method's output, to show that a change leaves the surfaces bit for bit.
 
 Every reconstruction method (``slicerecon methods``) is run on the named synthetic shapes
-(``slicerecon.data.synthetic.SHAPES``) sampled at 1 mm pixels and 2, 4 and 8 mm slices, and on
+(``slicerecon.data.shapes.SHAPES``) sampled at 1 mm pixels and 2, 4 and 8 mm slices, and on
 labels 2, 3, 6 and 15 of the VTK frog tissue map (``../shared/data_real/frogtissue``, skipped
 when absent). For each surface the SHA-256 of its vertex and face arrays (as written:
 float64 ``(V, 3)`` little-endian, int64 ``(F, 3)``) is recorded, together with the method
@@ -57,7 +57,7 @@ def _digest(V, F) -> str:
 
 
 def _synthetic_case(name: str, dz: float):
-    from slicerecon.data.synthetic import make_stack
+    from slicerecon.data.stacks import make_stack
     from slicerecon.io.volume import Volume
 
     labels, geo = make_stack(name, spacing=(dz, 1.0, 1.0))
@@ -110,7 +110,7 @@ def _cli_digests() -> dict:
 
 def digests(*, workers: int = 1, frog: bool = True) -> dict:
     """Every case's digest, by name (see the module docstring)."""
-    from slicerecon.data.synthetic import SHAPES
+    from slicerecon.data.shapes import SHAPES
 
     methods = _methods()
     cases = [("synthetic", (name, dz), m) for name in SHAPES for dz in SLICE_SPACINGS for m in methods]

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from _bench import git_revision  # noqa: E402  (pipelines/ is on sys.path: see _bench.py)
 
-from slicerecon.data import synthetic  # noqa: E402
+from slicerecon.data import pairs  # noqa: E402
 from slicerecon.cli.compare import compare_pair  # noqa: E402
 from slicerecon.cli.report import jsonable  # noqa: E402
 from slicerecon.measure.measures import (DEFAULT_SAMPLES, DEFAULT_STEPS, DEFAULT_SURFACE_FRAMES,  # noqa: E402
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for fig, case, title in CASES:
-            P, Q = getattr(synthetic, case)()
+            P, Q = getattr(pairs, case)()
             rep = compare_pair(P, Q, methods, out=Path(tmp) / fig, label=title,
                                progress=lambda line, f=fig: print(f"{f}: {line}", flush=True))
             shutil.copyfile(Path(tmp) / fig / "figure.png", img / f"{fig}.png")

@@ -42,7 +42,8 @@ MOVED: dict[str, tuple[str, ...]] = {
     "slicerecon.volumetric": ("slicerecon.surface.volumetric",),
     "slicerecon.mci": ("slicerecon.surface.mci",),
     "slicerecon.measures": ("slicerecon.measure.measures",),
-    "slicerecon.synthetic": ("slicerecon.data.synthetic",),
+    "slicerecon.synthetic": ("slicerecon.data.shapes", "slicerecon.data.stacks",
+                             "slicerecon.data.pairs"),
     "slicerecon.voxelize": ("slicerecon.data.voxelize",),
     "slicerecon.report": ("slicerecon.cli.report",),
 }

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slicerecon.data import synthetic as syn
+from slicerecon import data as syn
 from slicerecon.morph.baselines import (FramePaths, best_cyclic_shift, ci_frames, heat_propagation,
                                   lb_frames, split_at_crossings)
 from slicerecon.contours.curves import closest_points, cumulative_length

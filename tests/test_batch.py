@@ -16,7 +16,8 @@ from slicerecon.batch import (SUMMARY_FIELDS, expand_inputs, output_path, parse_
 from slicerecon.errors import InputFileError, SliceReconError
 from slicerecon.mesh.base import signed_volume
 from slicerecon.io.meshes import read_mesh
-from slicerecon.data.synthetic import make_stack, sphere, two_objects, write_stack
+from slicerecon.data.stacks import make_stack, write_stack
+from slicerecon.data.shapes import sphere, two_objects
 
 distributed = pytest.importorskip("distributed")
 

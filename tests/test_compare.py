@@ -47,7 +47,7 @@ def test_normalise_divides_by_the_best_and_bars_by_the_largest():
 # ---------------------------------------------------------------- a pair of curves
 
 def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
-    from slicerecon.data.synthetic import s_strokes
+    from slicerecon.data.pairs import s_strokes
 
     P, Q = s_strokes()
     rep = C.compare_pair(P, Q, ["linear", "circular"], out=tmp_path, label="S")
@@ -84,7 +84,7 @@ def test_compare_pair_writes_every_file_with_every_measure(tmp_path):
 def test_the_drawn_surface_is_made_only_for_figures(tmp_path, monkeypatch):
     """The 96-column surface a panel shows is made when the figures are drawn, not without."""
     from slicerecon.measure import measures
-    from slicerecon.data.synthetic import offset_circles
+    from slicerecon.data.pairs import offset_circles
 
     drawn = []
     real = measures.stacked_surface
@@ -106,7 +106,7 @@ def test_a_failing_method_is_recorded_and_the_others_go_on(tmp_path, monkeypatch
         raise RuntimeError("solver diverged\nsecond line")
 
     monkeypatch.setitem(MORPHS, "broken", MorphSpec("broken", broken, "baseline", "test"))
-    from slicerecon.data.synthetic import offset_circles
+    from slicerecon.data.pairs import offset_circles
 
     P, Q = offset_circles(n=64)
     rep = C.compare_pair(P, Q, ["broken", "linear"], out=tmp_path, figures=False)
@@ -164,7 +164,8 @@ def test_compare_errors_are_one_line_with_exit_2(tmp_path, capsys, argv, match):
 @pytest.fixture(scope="module")
 def sphere_stack(tmp_path_factory):
     from slicerecon.io.meshes import write_mesh
-    from slicerecon.data.synthetic import make_stack, sphere, write_stack
+    from slicerecon.data.stacks import make_stack, write_stack
+    from slicerecon.data.shapes import sphere
 
     d = tmp_path_factory.mktemp("stack")
     shape = sphere(radius=7.0, center=(8.0, 8.0, 8.0))
@@ -204,7 +205,7 @@ def test_a_loft_that_falls_back_is_named_in_the_reports(tmp_path, capsys):
     """report.json and report.md name the method that made each surface (info["method"]):
     where the loft asked for could not loft the label (one-pixel specks,
     tests/test_loft_robust.py), sbi or mc, with the loft asked for and why."""
-    from slicerecon.data.synthetic import write_stack
+    from slicerecon.data.stacks import write_stack
 
     specks = np.zeros((4, 20, 20), np.uint8)
     specks[1, 5, 5] = specks[2, 12, 7] = 1

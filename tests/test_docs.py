@@ -84,7 +84,7 @@ def test_cli_examples_print_what_the_pages_say(page, tmp_path, monkeypatch, caps
     from slicerecon.cli import main
 
     from slicerecon.io.meshes import write_mesh
-    from slicerecon.data.synthetic import make_shape
+    from slicerecon.data.shapes import make_shape
 
     examples = [(c, p) for c, p in _examples(page) if p and any(k in c for k in CLI_CHECKED)]
     assert len(examples) >= 5

@@ -121,7 +121,7 @@ def test_each_slice_bends_like_its_neighbouring_rows(volumes, name):
 def test_circular_is_closer_to_the_truth_than_marching_cubes(volumes, entry):
     from slicerecon.mesh.base import merge_meshes
     from slicerecon.measure.accuracy import surface_distance
-    from slicerecon.data.synthetic import make_shape
+    from slicerecon.data.shapes import make_shape
 
     vol = volumes[entry["file"]]
     Vt, Ft = make_shape(entry["shape"], **entry["params"]).truth_mesh()

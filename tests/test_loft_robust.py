@@ -996,7 +996,7 @@ def test_dome_lids_have_no_slivers(name):
     off the slices): no angle over 170 degrees, where ear clipping alone left 31, 82, 20
     and 15 such faces (the standing torus's annuli up to 179.3 degrees)."""
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.data.synthetic import make_stack
+    from slicerecon.data.stacks import make_stack
     from slicerecon.io.volume import Volume
 
     lab = make_stack(name, spacing=(4.0, 1.0, 1.0))[0]

@@ -29,7 +29,7 @@ def hand_morph(p, q, *, closed, kind="linear", m=None):
 # ---------------------------------------------------------------- sampling (section 5.1)
 
 def test_samples_lie_on_both_curves_and_weights_sum_to_mean_perimeter():
-    from slicerecon.data.synthetic import apple_pear
+    from slicerecon.data.pairs import apple_pear
 
     P, Q = apple_pear()
     mo = correspond(P, Q, method="circular")
@@ -45,7 +45,7 @@ def test_samples_lie_on_both_curves_and_weights_sum_to_mean_perimeter():
 
 
 def test_stroke_samples_keep_both_end_points():
-    from slicerecon.data.synthetic import s_strokes
+    from slicerecon.data.pairs import s_strokes
 
     P, Q = s_strokes()
     mo = correspond(P, Q, method="linear")
@@ -243,7 +243,7 @@ def test_curve_diameter():
 # ---------------------------------------------------------------- all seven, two ways
 
 def test_morph_measures_are_the_means_of_both_ways_and_match_the_single_functions():
-    from slicerecon.data.synthetic import offset_circles
+    from slicerecon.data.pairs import offset_circles
 
     P, Q = offset_circles()
     r = M.measure_pair(P, Q, method="circular")
@@ -261,7 +261,7 @@ def test_morph_measures_are_the_means_of_both_ways_and_match_the_single_function
 
 
 def test_symmetric_b_morph_measures_the_same_from_either_curve():
-    from slicerecon.data.synthetic import offset_circles
+    from slicerecon.data.pairs import offset_circles
 
     P, Q = offset_circles()
     a = M.measure_pair(P, Q, method="linear")

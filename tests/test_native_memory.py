@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from slicerecon.errors import InputFileError
-from slicerecon.data.synthetic import write_stack
+from slicerecon.data.stacks import write_stack
 from slicerecon.io.volume import read_volume
 
 THREAD_SCRIPT = """
@@ -28,7 +28,8 @@ import threading
 
 def work():
     from slicerecon.reconstruct import reconstruct
-    from slicerecon.data.synthetic import make_stack, sphere
+    from slicerecon.data.stacks import make_stack
+    from slicerecon.data.shapes import sphere
     from slicerecon.io.volume import Volume
 
     labels, geo = make_stack(sphere(radius=12.0), spacing=(3.0, 1.0, 1.0))

@@ -11,7 +11,8 @@ from slicerecon.mesh.base import Mesh, signed_volume
 from slicerecon.reconstruct import reconstruct
 from slicerecon.io.scene import (PALETTE, colors_from_file, label_color, read_names_file,
                               read_scene, scene_parts, write_scene)
-from slicerecon.data.synthetic import make_stack, two_objects
+from slicerecon.data.stacks import make_stack
+from slicerecon.data.shapes import two_objects
 from slicerecon.io.volume import Volume
 
 FROG_TISSUES = {1: "blood", 2: "brain", 3: "duodenum", 4: "eye_retina", 5: "eye_white",

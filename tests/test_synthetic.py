@@ -1,4 +1,4 @@
-"""Tests of slicerecon.data.synthetic: exact measures, truth meshes, stacks, files, 2D pairs."""
+"""Tests of slicerecon.data (shapes, stacks, pairs): exact measures, truth meshes, stacks, files, 2D pairs."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import scipy.ndimage as ndi
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from slicerecon.data import synthetic as syn
+from slicerecon import data as syn
+from slicerecon.data import shapes as shapes_mod
+from slicerecon.data import stacks
 from slicerecon.contours.curves import signed_area
 from slicerecon.errors import (
     CurveError,
@@ -197,7 +199,7 @@ def test_implicit_mesh_pipeline_recovers_a_sphere_within_its_stated_error():
     r = 9.0
     ball = syn.CapsuleTree(np.array([[[0.0, 0, 0], [0.0, 0, 1e-9]]]), np.array([r]), 1.0, np.zeros(3))
     key = ball._key()
-    vol, area, dv, da = syn._capsule_measures(key, 0.3)
+    vol, area, dv, da = shapes_mod._capsule_measures(key, 0.3)
     assert 0 < dv < 1e-3 * vol and 0 < da < 1e-3 * area
     assert abs(vol - 4 / 3 * math.pi * r ** 3) <= dv
     assert abs(area - 4 * math.pi * r ** 2) <= da
@@ -632,7 +634,7 @@ def test_pair_errors():
 def test_paint_grid_is_the_inside_test_at_the_centres():
     s = syn.two_objects(label_map=True)
     org, d, n = np.array([-31.0, -12.5, -9.0]), np.array([1.5, 1.25, 3.0]), np.array([43, 21, 7])
-    lab = syn._paint_grid(s, org, d, n)
+    lab = stacks._paint_grid(s, org, d, n)
     xs, ys, zs = (org[a] + d[a] * np.arange(n[a]) for a in range(3))
     zz, yy, xx = np.meshgrid(zs, ys, xs, indexing="ij")
     pts = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
@@ -644,7 +646,7 @@ def test_paint_grid_is_the_inside_test_at_the_centres():
 def test_stack_on_lattice_is_a_multiple_of_the_spacing_with_margin_layers(shapes):
     d = np.array([1.0, 0.5, 3.0])
     for m in (0, 2):
-        lab, org = syn._stack_on_lattice(shapes["ellipsoid"], d, m)
+        lab, org = stacks._stack_on_lattice(shapes["ellipsoid"], d, m)
         assert lab.flags.c_contiguous
         steps = np.divide(org, d)
         assert np.array_equal(steps, np.round(steps))
@@ -655,35 +657,35 @@ def test_stack_on_lattice_is_a_multiple_of_the_spacing_with_margin_layers(shapes
 
 def test_stack_from_origin_keeps_the_low_sides_and_crops_past_the_shape(shapes):
     s, d = shapes["sphere"], np.array([1.0, 1.0, 2.0])
-    lab, org = syn._stack_from_origin(s, (-30.0, -30.0, -30.0), None, d, 1)
+    lab, org = stacks._stack_from_origin(s, (-30.0, -30.0, -30.0), None, d, 1)
     assert org == (-30.0, -30.0, -30.0) and lab.flags.c_contiguous
     for axis in range(3):
         occ = np.flatnonzero(lab.any(axis=tuple(a for a in range(3) if a != axis)))
         assert occ[0] > 1 and occ[-1] == lab.shape[axis] - 2  # one empty layer past the end
-    lab, _ = syn._stack_from_origin(s, (-30.0, -30.0, -30.0), (2, 3, 4), d, 1)
+    lab, _ = stacks._stack_from_origin(s, (-30.0, -30.0, -30.0), (2, 3, 4), d, 1)
     assert lab.shape == (2, 3, 4) and not lab.any()  # exactly size, whatever it holds
 
 
 def test_crop_slices_widen_or_cut_the_occupied_ranges(shapes):
     occ = [(3, 5), (0, 9), (4, 4)]
-    assert syn._crop_slices(occ, 1, shapes["sphere"]) == [slice(2, 7), slice(-1, 11), slice(3, 6)]
-    assert syn._crop_slices(occ[:2], -1, shapes["sphere"]) == [slice(4, 5), slice(1, 9)]
+    assert stacks._crop_slices(occ, 1, shapes["sphere"]) == [slice(2, 7), slice(-1, 11), slice(3, 6)]
+    assert stacks._crop_slices(occ[:2], -1, shapes["sphere"]) == [slice(4, 5), slice(1, 9)]
     with pytest.raises(VolumeError, match="margin -1 cuts away every voxel of shape 'sphere'"):
-        syn._crop_slices(occ, -1, shapes["sphere"])  # the single layer along x
+        stacks._crop_slices(occ, -1, shapes["sphere"])  # the single layer along x
 
 
 def test_grid_size_margin_and_shape_checks(shapes):
-    assert syn._grid_size((5, 6.0, 7)).tolist() == [7, 6, 5]  # (Z, Y, X) in, (X, Y, Z) out
+    assert stacks._grid_size((5, 6.0, 7)).tolist() == [7, 6, 5]  # (Z, Y, X) in, (X, Y, Z) out
     for bad in ((5, 6.5, 7), (5, 0, 7), (5, 6)):
         with pytest.raises(SliceReconError, match="size"):
-            syn._grid_size(bad)
-    assert syn._int_margin(-2.0) == -2 and type(syn._int_margin(-2.0)) is int
+            stacks._grid_size(bad)
+    assert stacks._int_margin(-2.0) == -2 and type(stacks._int_margin(-2.0)) is int
     with pytest.raises(SliceReconError, match="margin"):
-        syn._int_margin(0.5)
-    assert syn._as_shape(shapes["torus_lying"]) is shapes["torus_lying"]
-    assert syn._as_shape("torus_lying").name == "torus_lying"
+        stacks._int_margin(0.5)
+    assert stacks._as_shape(shapes["torus_lying"]) is shapes["torus_lying"]
+    assert stacks._as_shape("torus_lying").name == "torus_lying"
     with pytest.raises(SliceReconError, match="Shape or one of sphere"):
-        syn._as_shape(None)
+        stacks._as_shape(None)
 
 
 # ------------------------------------------------------------------ errors

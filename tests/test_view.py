@@ -11,7 +11,8 @@ from slicerecon.errors import InputFileError, LabelError, SliceReconError
 from slicerecon.io.meshes import write_mesh
 from slicerecon.reconstruct import METHODS, MethodSpec, reconstruct
 from slicerecon.io.scene import label_color, write_scene
-from slicerecon.data.synthetic import make_stack, two_objects, write_stack
+from slicerecon.data.stacks import make_stack, write_stack
+from slicerecon.data.shapes import two_objects
 from slicerecon.cli.view import BACKGROUND, camera_for, load_parts, render
 from slicerecon.io.volume import Volume
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from slicerecon.data import synthetic as syn
+from slicerecon import data as syn
 from slicerecon.data import voxelize as vox
 from slicerecon.errors import SliceReconError, SpacingError
 from slicerecon.errors import MeshError
@@ -219,7 +219,7 @@ def test_torus_standing_slice_topology_and_area():
 
 
 # --------------------------------------------------------------------------------------
-# agreement with the analytic stacks of slicerecon.data.synthetic
+# agreement with the analytic stacks of slicerecon.data.stacks
 # --------------------------------------------------------------------------------------
 
 

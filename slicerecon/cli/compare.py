@@ -117,14 +117,14 @@ def _parse_methods(text, valid, what):
 
 def _pair_curves(pair):
     """Curves of ``--pair``: two files or one built-in name; returns P, Q, closed, label."""
-    from ..data import synthetic
+    from ..data import pairs
 
     if len(pair) == 1:
         name = pair[0]
         if name not in BUILTIN_PAIRS:
             raise SliceReconError(f"--pair {name}: not a built-in pair; give two curve files "
                                   f"or one of {', '.join(BUILTIN_PAIRS)}")
-        P, Q = getattr(synthetic, name)()
+        P, Q = getattr(pairs, name)()
         return P, Q, name != "s_strokes", name
     if len(pair) != 2:
         raise SliceReconError(f"--pair takes two curve files A B or one built-in name; got {len(pair)} values")

@@ -1,7 +1,36 @@
-"""Stacks whose truth is known: analytic shapes sampled on voxel grids with their exact
-surfaces (:mod:`.synthetic`), and closed meshes sliced into stacks (:mod:`.voxelize`)."""
+"""Stacks whose truth is known: analytic shapes with their exact surfaces
+(:mod:`.shapes`), sampled into stacks and written to files (:mod:`.stacks`), closed meshes
+sliced into stacks (:mod:`.voxelize`), and the 2D curve pairs of the paper's figures 11-13
+(:mod:`.pairs`)."""
 
-from .synthetic import SHAPES, make_shape, make_stack
-from .voxelize import mesh_to_stack
+from .pairs import apple_pear, offset_circles, s_strokes
+from .shapes import (
+    SHAPES,
+    CapsuleTree,
+    Disjoint,
+    Ellipsoid,
+    Shape,
+    Shell,
+    Torus,
+    Twisted,
+    ellipsoid,
+    ellipsoid_area,
+    hollow_shell,
+    make_shape,
+    sphere,
+    torus_lying,
+    torus_standing,
+    twisted_ellipsoid,
+    two_objects,
+    y_tube,
+)
+from .stacks import StackGeometry, make_stack, write_stack
+from .voxelize import mesh_to_stack, winding_inside
 
-__all__ = ["SHAPES", "make_shape", "make_stack", "mesh_to_stack"]
+__all__ = [
+    "Shape", "Ellipsoid", "Torus", "CapsuleTree", "Shell", "Disjoint", "Twisted", "SHAPES",
+    "make_shape", "sphere", "ellipsoid", "torus_lying", "torus_standing", "y_tube",
+    "hollow_shell", "two_objects", "twisted_ellipsoid", "ellipsoid_area", "StackGeometry",
+    "make_stack", "write_stack", "offset_circles", "s_strokes", "apple_pear", "mesh_to_stack",
+    "winding_inside",
+]

@@ -167,7 +167,7 @@ def mesh_to_stack(V, F, *, spacing=(1.0, 1.0, 1.0), origin=None, margin: int = 1
     A voxel is inside iff ``|w| > 0.5`` at its centre, ``w`` being the winding number of
     the mesh (:func:`winding_inside`): point sampling, no partial-volume averaging, so
     ``count * dz * dy * dx`` estimates the volume to first order in the spacing, as the
-    stacks of :func:`slicerecon.data.synthetic.make_stack` do for analytic shapes.  Voxel
+    stacks of :func:`slicerecon.data.stacks.make_stack` do for analytic shapes.  Voxel
     ``(k, j, i)`` has its centre at ``origin + (i dx, j dy, k dz)``; slices are planes of
     constant ``z``.  The query runs in bounded chunks.
 

@@ -1,22 +1,15 @@
-"""Analytic shapes as segmented slice stacks, with their exact surfaces, and 2D test pairs.
+"""Analytic 3D shapes with their exact surfaces, the truth that reconstructions are scored against.
 
-Every 3D shape here is defined in physical millimetres by an implicit function on ``(n, 3)``
-points ``(x, y, z)`` (negative strictly inside), and knows its exact volume and surface area
+Every shape is defined in physical millimetres by an implicit function on ``(n, 3)`` points
+``(x, y, z)`` (negative strictly inside), and knows its exact volume and surface area
 (closed forms where they exist, else a numerically converged value with its stated error),
 its bounding box, and a fine triangle mesh of its surface for scoring reconstructions.
-The named shapes (:data:`SHAPES`) are a sphere, a tilted ellipsoid, a torus lying on its
-side (slices 1 -> 2 -> 1 blobs), a standing torus (annular slices), a Y-tube (1 -> 2), a
-hollow shell (a nested cavity), two disjoint objects (binary or label map) and a twisted
-ellipsoid (slices that turn).
+The named shapes (:data:`SHAPES`, :func:`make_shape`) are a sphere, a tilted ellipsoid, a
+torus lying on its side (slices 1 -> 2 -> 1 blobs), a standing torus (annular slices), a
+Y-tube (1 -> 2), a hollow shell (a nested cavity), two disjoint objects (binary or label
+map) and a twisted ellipsoid (slices that turn).
 
-:func:`make_stack` samples a shape on a voxel grid into a label stack ``(Z, Y, X)``;
-:func:`write_stack` writes such a stack to TIFF (ImageJ), NRRD, NIfTI or MetaImage.
-:func:`offset_circles`, :func:`s_strokes` and :func:`apple_pear` give the 2D curve pairs of
-the b-morph paper's figures 11, 12 and 13.
-
-Conventions (``docs/conventions.md``): volumes are indexed ``(z, y, x)`` with spacing
-``(dz, dy, dx)`` mm and origin ``(x, y, z)`` mm = the centre of voxel ``(0, 0, 0)``; slices are
-planes of constant ``z``; loops are counter-clockwise seen from +z; meshes ``(V, F)`` have
+Conventions (``docs/conventions.md``): points are ``(x, y, z)`` mm; meshes ``(V, F)`` have
 outward normals.
 """
 
@@ -25,19 +18,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import (
-    CurveError,
-    InputFileError,
     LabelError,
     MethodError,
     SliceReconError,
     SpacingError,
-    VolumeError,
 )
 from ..tolerances import (
     ABS_ZERO,
@@ -46,37 +34,8 @@ from ..tolerances import (
     SYNTH_PROJECT_ABS,
 )
 
-__all__ = [
-    "Shape",
-    "Ellipsoid",
-    "Torus",
-    "CapsuleTree",
-    "Shell",
-    "Disjoint",
-    "Twisted",
-    "StackGeometry",
-    "SHAPES",
-    "make_shape",
-    "sphere",
-    "ellipsoid",
-    "torus_lying",
-    "torus_standing",
-    "y_tube",
-    "hollow_shell",
-    "two_objects",
-    "twisted_ellipsoid",
-    "ellipsoid_area",
-    "make_stack",
-    "write_stack",
-    "offset_circles",
-    "s_strokes",
-    "apple_pear",
-]
+__all__ = ['Shape', 'Ellipsoid', 'Torus', 'CapsuleTree', 'Shell', 'Disjoint', 'Twisted', 'SHAPES', 'make_shape', 'sphere', 'ellipsoid', 'torus_lying', 'torus_standing', 'y_tube', 'hollow_shell', 'two_objects', 'twisted_ellipsoid', 'ellipsoid_area']
 
-
-# --------------------------------------------------------------------------------------
-# validation helpers
-# --------------------------------------------------------------------------------------
 
 def _as_points(points, name: str = "points") -> np.ndarray:
     arr = np.asarray(points, dtype=float)
@@ -118,10 +77,6 @@ def _rotation(angles_deg) -> np.ndarray:
     return Rotation.from_euler("xyz", a, degrees=True).as_matrix()
 
 
-# --------------------------------------------------------------------------------------
-# exact measures
-# --------------------------------------------------------------------------------------
-
 def ellipsoid_area(a: float, b: float, c: float) -> float:
     """Exact surface area of an ellipsoid with semi-axes ``a, b, c`` (mm -> mm^2).
 
@@ -136,10 +91,6 @@ def ellipsoid_area(a: float, b: float, c: float) -> float:
     a, b, c = (_positive(v, "semi-axis") for v in (a, b, c))
     return float(4.0 * math.pi * a * b * c * elliprg(a ** -2, b ** -2, c ** -2))
 
-
-# --------------------------------------------------------------------------------------
-# shapes
-# --------------------------------------------------------------------------------------
 
 class Shape:
     """A closed solid in physical mm with its exact measures and a truth surface.
@@ -687,10 +638,6 @@ class Disjoint(Shape):
         return dataclasses.replace(self, parts=tuple(s.translated(offset) for s in self.parts), params=p)
 
 
-# --------------------------------------------------------------------------------------
-# meshes of implicit surfaces
-# --------------------------------------------------------------------------------------
-
 def _mesh_volume(V, F) -> float:
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
@@ -743,10 +690,6 @@ def _implicit_mesh(f, lo, hi, h):
     V = _project(f, V.astype(float) + lo)
     return V, _orient_outward(V, F.astype(np.int64))
 
-
-# --------------------------------------------------------------------------------------
-# the registry of named shapes
-# --------------------------------------------------------------------------------------
 
 def sphere(*, radius: float = 20.0, center=(0.0, 0.0, 0.0)) -> Ellipsoid:
     """Solid sphere of ``radius`` mm about ``center`` ``(x, y, z)`` mm.
@@ -916,438 +859,3 @@ def make_shape(name: str, **params) -> Shape:
     if name not in SHAPES:
         raise MethodError(f"unknown shape {name!r}; valid names: {', '.join(SHAPES)}")
     return SHAPES[name](**params)
-
-
-# --------------------------------------------------------------------------------------
-# stacks
-# --------------------------------------------------------------------------------------
-
-@dataclasses.dataclass(frozen=True)
-class StackGeometry:
-    """Where a label stack sits in physical space.
-
-    Attributes
-    ----------
-    spacing : (dz, dy, dx) float, mm
-    origin : (x, y, z) float, mm
-        Centre of voxel ``(0, 0, 0)``.
-    shape : (Z, Y, X) int
-    """
-
-    spacing: tuple
-    origin: tuple
-    shape: tuple
-
-    def axis_positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Voxel-centre coordinates ``(x (X,), y (Y,), z (Z,))`` mm along each axis."""
-        dz, dy, dx = self.spacing
-        Z, Y, X = self.shape
-        ox, oy, oz = self.origin
-        return ox + dx * np.arange(X), oy + dy * np.arange(Y), oz + dz * np.arange(Z)
-
-    @property
-    def voxel_volume(self) -> float:
-        """Volume of one voxel, mm^3."""
-        return float(np.prod(self.spacing))
-
-
-def _paint(shape: Shape, xs, ys, zs) -> np.ndarray:
-    out = np.zeros((len(zs), len(ys), len(xs)), dtype=np.uint8)
-    gx, gy = np.meshgrid(xs, ys, indexing="xy")  # (Y, X)
-    lo, hi = shape.bounds
-    for k, z in enumerate(zs):  # one slice at a time; slices outside the box stay empty
-        if lo[2] <= z <= hi[2]:
-            pts = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)])
-            out[k] = shape.label_of(pts).reshape(gx.shape)
-    return out
-
-
-def make_stack(shape, *, spacing=(4.0, 1.0, 1.0), origin=None, margin: int = 1, size=None):
-    """Sample a shape on a voxel grid: a label stack and where it sits.
-
-    A voxel carries a part's label iff its **centre** lies strictly inside that part (point
-    sampling, no partial-volume averaging), so ``count * dz * dy * dx`` estimates the volume
-    to first order in the spacing.
-
-    Parameters
-    ----------
-    shape : Shape or str
-        A shape, or a name from :data:`SHAPES` (default parameters).
-    spacing : (dz, dy, dx) float, mm
-        Distance between slice centres, rows and columns.
-    origin : (x, y, z) float, mm, optional
-        Centre of voxel ``(0, 0, 0)``.  By default the grid points are integer multiples of
-        the spacing (so physical 0 is a voxel centre) and the stack is cropped to the
-        occupied voxels plus ``margin`` empty layers on each of its six sides.  When given,
-        voxel ``(0, 0, 0)`` sits exactly there and the stack extends to ``margin`` empty
-        layers past the last occupied voxel along each axis (the low sides are whatever the
-        origin makes them: an origin inside the shape's box cuts it at the border).
-    margin : int
-        Empty layers kept beyond the occupied voxels (default 1, so every slice mask
-        closes).  ``0`` makes the shape touch all six faces of the grid (with the default
-        origin); a negative value cuts that many occupied layers off each side.
-    size : (Z, Y, X) int, optional
-        Grid size, with ``origin`` only: the grid is exactly this, whatever it holds.
-
-    Returns
-    -------
-    labels : (Z, Y, X) uint8
-        0 outside; the shape's label(s) inside.
-    geometry : StackGeometry
-        ``spacing``, ``origin`` and ``shape`` of the stack.
-
-    Raises
-    ------
-    SpacingError
-        If ``spacing`` is not three positive numbers.
-    VolumeError
-        If no voxel centre falls inside the shape.
-
-    Examples
-    --------
-    >>> labels, geo = make_stack("sphere", spacing=(4.0, 1.0, 1.0))
-    >>> labels.shape, geo.origin
-    ((11, 41, 41), (-20.0, -20.0, -20.0))
-    """
-    shape = _as_shape(shape)
-    sp = _spacing3(spacing)
-    d = np.array(sp[::-1])  # (dx, dy, dz)
-    m = _int_margin(margin)
-    if size is not None and origin is None:
-        raise SliceReconError("size is only taken together with origin")
-    if origin is None:
-        labels, org = _stack_on_lattice(shape, d, m)
-    else:
-        labels, org = _stack_from_origin(shape, origin, size, d, m)
-    return labels, StackGeometry(spacing=sp, origin=org, shape=tuple(int(v) for v in labels.shape))
-
-
-def _as_shape(shape) -> Shape:
-    """``shape`` itself, or the named shape of :data:`SHAPES` with default parameters."""
-    if isinstance(shape, str):
-        shape = make_shape(shape)
-    if not isinstance(shape, Shape):
-        raise SliceReconError(f"shape must be a Shape or one of {', '.join(SHAPES)}; got {type(shape).__name__}")
-    return shape
-
-
-def _int_margin(margin) -> int:
-    """``margin`` as an ``int``; it must be a whole number (negative allowed)."""
-    m = int(margin)
-    if m != margin:
-        raise SliceReconError(f"margin must be an integer; got {margin!r}")
-    return m
-
-
-def _paint_grid(shape: Shape, org, d: np.ndarray, n) -> np.ndarray:
-    """Paint ``shape`` at the centres ``org + d * arange(n)`` along each of ``x, y, z``.
-
-    Parameters
-    ----------
-    shape : Shape
-    org : (3,) float
-        Centre of voxel ``(0, 0, 0)``, ``(x, y, z)`` mm.
-    d : (3,) float
-        Spacing ``(dx, dy, dz)`` mm.
-    n : (3,) int
-        Voxels along ``(x, y, z)``.
-
-    Returns
-    -------
-    (Z, Y, X) uint8
-        The shape's labels at the voxel centres (:func:`_paint`).
-    """
-    return _paint(shape, *[org[a] + d[a] * np.arange(n[a]) for a in range(3)])
-
-
-def _stack_on_lattice(shape: Shape, d: np.ndarray, m: int) -> tuple[np.ndarray, tuple]:
-    """The default stack: centres at integer multiples of ``d``, cropped to ``m`` layers.
-
-    Parameters
-    ----------
-    shape : Shape
-    d : (3,) float
-        Spacing ``(dx, dy, dz)`` mm.
-    m : int
-        Empty layers kept beyond the occupied voxels on each of the six sides (negative:
-        occupied layers cut off).
-
-    Returns
-    -------
-    labels : (Z, Y, X) uint8, C-contiguous
-    origin : (x, y, z) float tuple, mm
-        An exact multiple of the spacing.
-
-    Raises
-    ------
-    VolumeError
-        If no voxel centre falls inside the shape, or ``m`` cuts every voxel away.
-    """
-    lo, hi = shape.bounds
-    pad = max(m, 1)
-    i0 = np.floor(lo / d).astype(int) - pad
-    i1 = np.ceil(hi / d).astype(int) + pad
-    axes = [d[a] * np.arange(i0[a], i1[a] + 1) for a in range(3)]
-    grid = _paint(shape, *axes)
-    sl = _crop_slices(_occupied(grid, shape), m, shape)
-    # from integer indices, so the origin is an exact multiple of the spacing
-    org = tuple(float(d[a] * (i0[a] + sl[2 - a].start)) for a in range(3))
-    # paint again at exactly the centres a reader computes, origin + i * spacing: the
-    # first grid's d * (i0 + i) can differ from them in the last bit, which flips
-    # voxels whose centre lies on the surface (e.g. a 3-4-5 triangle on a circle)
-    n = [sl[2 - a].stop - sl[2 - a].start for a in range(3)]
-    return np.ascontiguousarray(_paint_grid(shape, org, d, n)), org
-
-
-def _crop_slices(occ, m: int, shape: Shape) -> list[slice]:
-    """``(z, y, x)`` slices of the occupied index ranges ``occ`` widened by ``m`` on each side.
-
-    Raises
-    ------
-    VolumeError
-        If a negative ``m`` leaves nothing along an axis.
-    """
-    sl = []
-    for a0, a1 in occ:
-        s0, s1 = a0 - m, a1 + m + 1
-        if s0 >= s1:
-            raise VolumeError(f"margin {m} cuts away every voxel of shape {shape.name!r}")
-        sl.append(slice(s0, s1))
-    return sl
-
-
-def _stack_from_origin(shape: Shape, origin, size, d: np.ndarray,
-                       m: int) -> tuple[np.ndarray, tuple]:
-    """A stack whose voxel ``(0, 0, 0)`` is at ``origin``: exactly ``size``, or cropped past the shape.
-
-    Parameters
-    ----------
-    shape : Shape
-    origin : (x, y, z) float, mm
-        As given to :func:`make_stack`; validated here.
-    size : (Z, Y, X) int or None
-        As given to :func:`make_stack`; validated here.  None: the grid runs past the
-        shape's box and is cut to ``m`` layers past the last occupied voxel along each axis.
-    d : (3,) float
-        Spacing ``(dx, dy, dz)`` mm.
-    m : int
-        Empty layers kept past the last occupied voxel.
-
-    Returns
-    -------
-    labels : (Z, Y, X) uint8
-    origin : (x, y, z) float tuple, mm
-
-    Raises
-    ------
-    SliceReconError
-        If ``origin`` or ``size`` is malformed.
-    VolumeError
-        If ``size`` is None and no voxel centre falls inside the shape.
-    """
-    o = _vec3(origin, "origin")
-    if size is not None:
-        n = _grid_size(size)
-    else:
-        n = np.maximum(np.ceil((shape.bounds[1] - o) / d).astype(int) + max(m, 1) + 1, 1)
-    labels = _paint_grid(shape, o, d, n)
-    if size is None:
-        occ = _occupied(labels, shape)
-        labels = np.ascontiguousarray(labels[: occ[0][1] + m + 1, : occ[1][1] + m + 1, : occ[2][1] + m + 1])
-    return labels, tuple(float(v) for v in o)
-
-
-def _grid_size(size) -> np.ndarray:
-    """``size`` ``(Z, Y, X)`` as voxel counts ``(X, Y, Z)``; whole positive numbers only."""
-    sz = np.asarray(size)
-    if sz.shape != (3,) or np.any(sz < 1) or np.any(sz != np.round(sz)):
-        raise SliceReconError(f"size must be (Z, Y, X) positive integers; got {size!r}")
-    return sz[::-1].astype(int)  # (X, Y, Z)
-
-
-def _occupied(grid, shape):
-    nz = [np.flatnonzero(grid.any(axis=tuple(b for b in range(3) if b != a))) for a in range(3)]
-    if any(len(v) == 0 for v in nz):
-        raise VolumeError(f"no voxel centre falls inside shape {shape.name!r} at this spacing and origin")
-    return [(int(v[0]), int(v[-1])) for v in nz]
-
-
-_SITK_SUFFIXES = (".nrrd", ".nhdr", ".nii", ".nii.gz", ".mha", ".mhd")
-_TIFF_SUFFIXES = (".tif", ".tiff")
-
-
-def write_stack(path, labels, spacing, origin=None, *, compress: bool = True) -> Path:
-    """Write a label stack ``(Z, Y, X)`` with its spacing (and origin where the format has one).
-
-    Parameters
-    ----------
-    path : str or Path
-        ``.tif``/``.tiff``: multi-page ImageJ TIFF (zlib-compressed when ``compress``), with
-        ``resolution = (1/dx, 1/dy)`` pixels per mm and ``spacing = dz``, unit mm, axes ZYX.
-        ImageJ TIFFs carry **no origin**: a reader puts voxel ``(0, 0, 0)`` at ``(0, 0, 0)``,
-        so an ``origin`` other than zero is refused for TIFF.
-        ``.nrrd``, ``.nhdr``, ``.nii``, ``.nii.gz``, ``.mha``, ``.mhd``: written by SimpleITK with
-        spacing ``(dx, dy, dz)``, ``origin`` and identity direction.
-    labels : (Z, Y, X) integer array
-    spacing : (dz, dy, dx) float, mm
-    origin : (x, y, z) float, mm, optional
-        Centre of voxel ``(0, 0, 0)``; default zero.
-    compress : bool
-        Compress where the format allows (zlib TIFF, gzip NRRD/NIfTI/MHA).
-
-    Returns
-    -------
-    Path
-        The file written.  It is written to a temporary name in the same folder and moved
-        into place, so a failure never leaves a half-written file.
-    """
-    path = Path(path)
-    name = path.name.lower()
-    arr = np.asarray(labels)
-    if arr.ndim != 3:
-        raise VolumeError(f"{path.name}: labels must be (Z, Y, X); got an array with {arr.ndim} dimension(s)")
-    if not np.issubdtype(arr.dtype, np.integer) and arr.dtype != bool:
-        raise VolumeError(f"{path.name}: labels must be integer-valued; got dtype {arr.dtype}")
-    dz, dy, dx = _spacing3(spacing)
-    org = np.zeros(3) if origin is None else _vec3(origin, "origin")
-    if arr.dtype == bool or (arr.min(initial=0) >= 0 and arr.max(initial=0) <= 255):
-        arr = arr.astype(np.uint8)
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    try:
-        if name.endswith(_TIFF_SUFFIXES):
-            if np.any(org != 0):
-                raise InputFileError(f"{path.name}: ImageJ TIFF carries no origin; got origin {tuple(org)} "
-                                     "(write NRRD or NIfTI, or move the shape so the origin is zero)")
-            import tifffile
-
-            tifffile.imwrite(tmp, arr, imagej=True, resolution=(1.0 / dx, 1.0 / dy),
-                             metadata={"spacing": dz, "unit": "mm", "axes": "ZYX"},
-                             compression="zlib" if compress else None)
-        elif name.endswith(_SITK_SUFFIXES):
-            import SimpleITK as sitk
-
-            img = sitk.GetImageFromArray(arr)
-            img.SetSpacing((dx, dy, dz))
-            img.SetOrigin(tuple(float(v) for v in org))
-            sitk.WriteImage(img, str(tmp), useCompression=bool(compress))
-        else:
-            raise InputFileError(f"{path.name}: cannot write this format; use one of "
-                                 f"{', '.join(_TIFF_SUFFIXES + _SITK_SUFFIXES)}")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
-# --------------------------------------------------------------------------------------
-# 2D pairs (paper section 5, figures 11-13)
-# --------------------------------------------------------------------------------------
-
-def _check_n(n, need: int) -> int:
-    if int(n) != n or n < need:
-        raise CurveError(f"n must be an integer >= {need}; got {n!r}")
-    return int(n)
-
-
-def _uniform(fn, n: int, *, closed: bool, dense: int = 20001) -> np.ndarray:
-    """``n`` points of the parametric curve ``fn(t)``, ``t`` in [0, 1], equally spaced in arc length.
-
-    Arc length is integrated on ``dense`` chords and inverted by interpolation; every
-    returned point lies exactly on the curve.
-    """
-    t = np.linspace(0.0, 1.0, dense)
-    pts = fn(t)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    target = s[-1] * (np.arange(n) / n if closed else np.linspace(0.0, 1.0, n))
-    return fn(np.interp(target, s, t))
-
-
-def _polar(radius_fn, center):
-    def fn(t):
-        th = 2 * np.pi * t
-        r = radius_fn(th)
-        return np.column_stack([center[0] + r * np.cos(th), center[1] + r * np.sin(th)])
-    return fn
-
-
-def offset_circles(*, n: int = 128, radius: float = 10.0, offset: float = 6.0):
-    """Two equal circles whose centres are ``offset`` apart along x (paper figure 11).
-
-    Returns
-    -------
-    P, Q : (n, 2) float
-        CCW loops, uniform in arc length, P centred at the origin and Q at ``(offset, 0)``;
-        for ``0 < offset < 2 radius`` they cross at exactly two points
-        ``(offset / 2, +-sqrt(radius^2 - offset^2 / 4))``.
-    """
-    n = _check_n(n, 3)
-    r = _positive(radius, "radius")
-    d = _positive(offset, "offset")
-    if not d < 2 * r:
-        raise CurveError(f"offset must be < 2 * radius for the circles to cross; got offset={d}, radius={r}")
-    th = 2 * np.pi * np.arange(n) / n
-    P = np.column_stack([r * np.cos(th), r * np.sin(th)])
-    return P, P + [d, 0.0]
-
-
-def s_strokes(*, n: int = 101, length: float = 20.0, amplitude: float = 2.5):
-    """Two S-shaped strokes with shared end points, mirror images of each other (figure 12).
-
-    ``P(t) = (amplitude sin(2 pi t), length (t - 1/2))`` for ``t`` in [0, 1] runs from
-    ``(0, -length/2)`` to ``(0, length/2)``; ``Q`` is ``P`` mirrored in the line through the
-    end points (the y axis), ``(x, y) -> (-x, y)``.  They cross at the origin, in the middle.
-    The pair is b-compatible only while ``amplitude <= length / (2 pi)`` (beyond it the disk
-    at the middle of each lobe touches the other stroke twice); the default 2.5 for a length
-    of 20 is inside that bound, as the paper's figure 12 pair is.
-
-    Returns
-    -------
-    P, Q : (n, 2) float
-        Strokes uniform in arc length, both from ``(0, -length/2)`` to ``(0, length/2)``.
-    """
-    n = _check_n(n, 2)
-    L = _positive(length, "length")
-    a = _positive(amplitude, "amplitude")
-    P = _uniform(lambda t: np.column_stack([a * np.sin(2 * np.pi * t), L * (t - 0.5)]), n, closed=False)
-    P[0] = (0.0, -L / 2)
-    P[-1] = (0.0, L / 2)
-    return P, P * [-1.0, 1.0]
-
-
-def _bump(th, at, kappa):
-    """Smooth periodic bump (von Mises shape), 1 at angle ``at``."""
-    return np.exp(kappa * (np.cos(th - at) - 1.0))
-
-
-def _apple_r(th):
-    return 10.0 * (1.0 + 0.04 * np.cos(2 * th) - 0.2 * _bump(th, np.pi / 2, 10.0)
-                   - 0.05 * _bump(th, -np.pi / 2, 8.0))
-
-
-def _pear_r(th):
-    return 7.0 * (1.0 + 1.3 * _bump(th, np.pi / 2, 7.0) + 0.1 * np.cos(2 * th))
-
-
-def apple_pear(*, n: int = 200):
-    """An apple-shaped loop and a pear-shaped loop of equal area, overlapping (figure 13).
-
-    Both are smooth star-shaped polar curves ``r(theta) (cos theta, sin theta)`` with
-    ``r > 0`` (so simple): the apple is a round, slightly wide loop with a dimple at the top
-    and a shallower one at the bottom; the pear is a round bulb with a narrower neck and top.  The pear is
-    scaled to the apple's area and placed so the two overlap.
-
-    Returns
-    -------
-    P, Q : (n, 2) float
-        CCW loops, uniform in arc length (mm): ``P`` the apple about the origin, ``Q`` the
-        pear about ``(2, -4)``.
-    """
-    n = _check_n(n, 3)
-    th = np.linspace(0, 2 * np.pi, 4097)[:-1]
-    area_a = 0.5 * np.mean(_apple_r(th) ** 2) * 2 * np.pi
-    area_p = 0.5 * np.mean(_pear_r(th) ** 2) * 2 * np.pi
-    k = math.sqrt(area_a / area_p)
-    P = _uniform(_polar(_apple_r, (0.0, 0.0)), n, closed=True)
-    Q = _uniform(_polar(lambda t: k * _pear_r(t), (2.0, -4.0)), n, closed=True)
-    return P, Q
