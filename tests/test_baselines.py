@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from slicerecon import data as syn
 from slicerecon.morph.baselines import (FramePaths, best_cyclic_shift, ci_frames, heat_propagation,
-                                  lb_frames, split_at_crossings)
+                                        lb_frames, split_at_crossings)
 from slicerecon.contours.curves import closest_points, cumulative_length
 from slicerecon.errors import CompatibilityError, CurveError, MethodError
 from slicerecon.morph.morphs import MORPHS, correspond, morph
@@ -467,7 +467,7 @@ def test_bad_input():
 def test_shortley_weller_is_exact_for_a_harmonic_quadratic():
     """One node with four uneven links to the boundary: the five-point Laplacian on the
     uneven stencil and the one-sided gradient are exact for u = x^2 - y^2 + 3x + 2y."""
-    from slicerecon.morph.baselines import _LINKS, _gradient, _solve_shortley_weller
+    from slicerecon.morph.baselines.hp import _LINKS, _gradient, _solve_shortley_weller
 
     def u(x, y):
         return x * x - y * y + 3 * x + 2 * y
@@ -482,7 +482,7 @@ def test_shortley_weller_is_exact_for_a_harmonic_quadratic():
 
 
 def test_heat_grid_keeps_its_border_out_of_the_region():
-    from slicerecon.morph.baselines import _heat_grid
+    from slicerecon.morph.baselines.hp import _heat_grid
 
     c = circle(40, 1.0)
     xs, ys, ins = _heat_grid([np.vstack([c, c[:1]])], lambda x: np.ones(len(x), bool), 0.1)
@@ -492,7 +492,8 @@ def test_heat_grid_keeps_its_border_out_of_the_region():
 
 
 def test_rk4_levels_follow_a_constant_velocity_exactly():
-    from slicerecon.morph.baselines import HP_SUBSTEPS, TIME_SAMPLES, _integrate_levels
+    from slicerecon.morph.baselines.hp import HP_SUBSTEPS, _integrate_levels
+    from slicerecon.morph.baselines import TIME_SAMPLES
 
     P = circle(7)
     S = _integrate_levels(lambda x: np.tile([2.0, -1.0], (len(x), 1)), P,
@@ -503,7 +504,7 @@ def test_rk4_levels_follow_a_constant_velocity_exactly():
 
 
 def test_resampled_pieces_share_their_end_points():
-    from slicerecon.morph.baselines import _resampled_pieces
+    from slicerecon.morph.baselines.common import _resampled_pieces
 
     x = np.linspace(0, 1, 9)
     a = np.column_stack([x, 0.2 * np.sin(np.pi * x)])
@@ -517,7 +518,7 @@ def test_resampled_pieces_share_their_end_points():
 def test_crossings_are_found_once_and_their_order_checked():
     import shapely
 
-    from slicerecon.morph.baselines import _check_same_order, _crossings
+    from slicerecon.morph.baselines.common import _check_same_order, _crossings
 
     P, Q = circle(64, 10.0), circle(64, 10.0, (6.0, 0.0))
     X = _crossings(shapely.LinearRing(P), shapely.LinearRing(Q), P, True, 1e-6)
@@ -532,7 +533,7 @@ def test_crossings_are_found_once_and_their_order_checked():
 
 def test_lb_placement_is_the_identity_on_the_li_frame():
     """A shape that already is the Linear Interpolation frame is placed where it is."""
-    from slicerecon.morph.baselines import _lb_place
+    from slicerecon.morph.baselines.lb import _lb_place
 
     P, Q = circle(12), 2 * circle(12) + [1.0, 0.5]
     ta = np.array([0.0, 0.4, 1.0])
@@ -541,7 +542,7 @@ def test_lb_placement_is_the_identity_on_the_li_frame():
 
 
 def test_ci_stroke_fit_refuses_a_closed_rebuild():
-    from slicerecon.morph.baselines import _ci_fit_stroke
+    from slicerecon.morph.baselines.ci import _ci_fit_stroke
 
     P = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.5]])
     U = np.array([[[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]])   # a unit square
