@@ -27,13 +27,14 @@ dihedral angles across the slice-plane edges (medians over 20-degree arcs of the
 to 32 degrees at the shifted slab's slices, for all three paths alike: where the motion turns
 back at a slice the loft stands the surface vertical there and bends it within the first
 rows, which a dihedral angle cannot tell from a crease).  What does is the angle between the
-one-sided tangent planes, :func:`crease_angles`.
+one-sided tangent planes, :func:`slicerecon.measure.angles.crease_angles`.
 """
 
 import numpy as np
 import pytest
 
 from slicerecon.io import Volume
+from slicerecon.measure.angles import crease_angles
 from slicerecon.io.volume import read_volume
 from slicerecon.reconstruct import reconstruct
 
@@ -71,77 +72,6 @@ def kinked_stack(dxy=1.0, dz=4.0):
         labels[k + 1] = (X - cx) ** 2 + (Y - cy) ** 2 < r * r
     vol = Volume.from_array(labels, spacing=(dz, dxy, dxy), origin=(x[0], y[0], -dz))
     return vol, dz * np.arange(len(radii))
-
-
-# --------------------------------------------------------------------------------------
-# the measure: the angle between the one-sided tangent planes at each slice vertex
-# --------------------------------------------------------------------------------------
-
-
-def section(V, F, z):
-    """Segments ``(m, 2, 2)`` ``(x, y)`` where the plane of height ``z`` cuts the faces.
-
-    A vertex counts as below the plane or not (half-open), so that a plane through a row of
-    vertices gives that row's own edges: a face is cut where it has corners on both sides,
-    and an edge crosses where its ends differ.
-    """
-    d = V[F, 2] - z
-    below = d < 0
-    cut = below.any(axis=1) & ~below.all(axis=1)
-    T, dt, bt = V[F[cut]], d[cut], below[cut]
-    ends = []
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        cross = bt[:, a] != bt[:, b]
-        w = np.where(cross, dt[:, a] / np.where(cross, dt[:, a] - dt[:, b], 1.0), 0.0)
-        P = T[:, a, :2] + w[:, None] * (T[:, b, :2] - T[:, a, :2])
-        ends.append(np.where(cross[:, None], P, np.nan))
-    ends = np.stack(ends, axis=1)  # two of the three edges of each cut face are crossed
-    order = np.argsort(np.isnan(ends[..., 0]), axis=1, kind="stable")[:, :2]
-    return np.take_along_axis(ends, order[..., None], axis=1)
-
-
-def normal_offsets(p, n, segs):
-    """Signed distance ``s`` along each line ``p + s n`` to its nearest crossing with the
-    segments (NaN where it crosses none)."""
-    a, e = segs[:, 0], segs[:, 1] - segs[:, 0]
-    w = a[None] - p[:, None]
-
-    def cross(u, v):
-        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-    den = cross(n[:, None], e[None])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = cross(w, e[None]) / den
-        t = cross(w, n[:, None]) / den
-    s = np.where((np.abs(den) > 1e-15) & (t >= 0) & (t <= 1), s, np.inf)
-    best = s[np.arange(len(p)), np.argmin(np.abs(s), axis=1)]
-    return np.where(np.isfinite(best), best, np.nan)
-
-
-def crease_angles(V, F, z, delta):
-    """Crease angle (degrees) of the surface at each of its vertices on the plane of height
-    ``z``: the angle between the tangent planes from below and from above.
-
-    The outward offset ``f(h)`` of the surface at height ``z + h`` along the vertex's
-    horizontal outward normal gives the slopes ``f'(0+)`` and ``f'(0-)`` by the third-order
-    one-sided differences over ``h = +-delta, +-2 delta, +-3 delta``
-    (``(18 f1 - 9 f2 + 2 f3) / (6 delta)``, exact for cubics: the loft times each path by a
-    cubic in height), and the crease is ``|atan f'(0+) - atan f'(0-)|``.  Only the normal part
-    of the slopes tilts the tangent plane, so the contour's own tangential sliding does not
-    enter.  ``delta`` should be a whole number of rows, so that the six sections fall on
-    rows of vertices, where the mesh is the loft's surface rather than a chord between rows.
-    """
-    on = np.abs(V[:, 2] - z) < 1e-9
-    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    vn = np.zeros_like(V)
-    for c in range(3):
-        np.add.at(vn, F[:, c], N)
-    p, n = V[on, :2], vn[on, :2]
-    n = n / np.linalg.norm(n, axis=1, keepdims=True)
-    f = {j: normal_offsets(p, n, section(V, F, z + j * delta)) for j in (1, 2, 3, -1, -2, -3)}
-    up = (18 * f[1] - 9 * f[2] + 2 * f[3]) / (6 * delta)
-    down = -(18 * f[-1] - 9 * f[-2] + 2 * f[-3]) / (6 * delta)
-    return np.degrees(np.abs(np.arctan(up) - np.arctan(down)))
 
 
 def slice_creases(V, F, z_slices, dz):
