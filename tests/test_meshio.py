@@ -129,3 +129,22 @@ def test_signed_volume_and_flip():
     V2, F2 = merge_meshes([(V, F), (V + 10, F)])
     assert signed_volume(V2, F2) == pytest.approx(8.0, rel=1e-12)
     assert Mesh(V, F).volume == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize("ext", [".ply", ".stl", ".obj", ".vtp", ".vtk"])
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_written_files_take_the_users_umask(tmp_path, ext, umask):
+    """A mesh file gets the mode any new file gets (0o666 less the umask), not the private
+    0o600 of the temporary file it was written to (every mesh used to be 0o600: others in
+    the user's group could not open it)."""
+    import os
+    import stat
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    old = os.umask(umask)
+    try:
+        out = write_mesh(V, F, tmp_path / f"m{ext}")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask

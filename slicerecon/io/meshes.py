@@ -91,11 +91,43 @@ def label_output_path(output, label: int, name: str | None = None) -> Path:
     return p.with_name(f"{p.stem}_{tag}{p.suffix}")
 
 
+def new_file_mode() -> int:
+    """The mode a new file gets from ``open``: ``0o666`` less the process's umask.
+
+    A temporary file (``mkstemp``) is private (``0o600``), and a rename keeps its mode, so
+    a file written through one is given this mode before it takes its final name.
+
+    >>> import os
+    >>> old = os.umask(0o022)
+    >>> oct(new_file_mode())
+    '0o644'
+    >>> _ = os.umask(old)
+    """
+    return 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    """The process's umask: read from ``/proc`` where the kernel shows it (Linux), since
+    setting and restoring it would, for an instant, give other threads' new files none."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path`` (same extension); rename it onto ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` is left as it was.
+    On any exception the temporary file is removed and ``path`` is left as it was.  The
+    file takes the mode any new file would (:func:`new_file_mode`: the user's umask), not
+    the temporary file's private one.
     """
     p = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=f".partial{p.suffix}",
@@ -103,6 +135,7 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, new_file_mode())
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):
