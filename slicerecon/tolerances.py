@@ -140,7 +140,7 @@ SYNTH_GRADIENT_STEP = 1e-6
 #: Synthetic truth: an inner part of a shape (a shell's cavity) lies strictly inside its
 #: outer part when the outer implicit value at every projected vertex of it is below minus
 #: this (ten times :data:`SYNTH_PROJECT_ABS`, the accuracy of the projection).
-SYNTH_INSIDE_ABS = 1e-9
+SYNTH_INSIDE_ABS = 10 * SYNTH_PROJECT_ABS
 
 #: The viewer's camera: the least scene radius and view half-height (mm) and the least
 #: camera distance, so that a scene of one point still has a finite, non-zero view.

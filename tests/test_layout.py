@@ -25,7 +25,7 @@ STAGES = ["base", "mesh", "io", "contours", "morph", "surface", "reconstruct", "
           "data", "batch", "cli"]
 
 #: Top-level modules that are not a subpackage, by stage.
-_TOP = {"__init__": "base", "_moved": "base", "errors": "base", "tolerances": "base",
+_TOP = {"_moved": "base", "errors": "base", "tolerances": "base",
         "workers": "base", "reconstruct": "reconstruct", "batch": "batch",
         "__main__": "cli"}
 
@@ -46,7 +46,7 @@ def _stage(module: str) -> str:
     parts = module.split(".")
     if len(parts) == 1:
         return "base"  # the package's own __init__
-    if parts[1] in _TOP and len(parts) == 2 and not (PACKAGE / parts[1]).is_dir():
+    if len(parts) == 2 and parts[1] in _TOP:
         return _TOP[parts[1]]
     return parts[1]
 

@@ -208,7 +208,7 @@ def crease_angles(V, F, z, delta):
     rows of vertices, where the mesh is the loft's surface rather than a chord between rows.
     """
     on = np.abs(V[:, 2] - z) < SLICE_PLANE_ABS
-    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = _face_cross(V, F)  # twice each face's area along its normal: area weights
     vn = np.zeros_like(V)
     for c in range(3):
         np.add.at(vn, F[:, c], N)
