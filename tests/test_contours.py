@@ -9,6 +9,7 @@ from hypothesis import given, settings, strategies as st
 from shapely.geometry import LinearRing, Polygon
 
 import slicerecon.contours.slices as contours_mod
+import slicerecon.contours.fidelity as fidelity_mod
 import slicerecon.contours.smoothing as smoothing_mod
 from slicerecon.contours.slices import Contour, StackContours, slice_contours, stack_contours
 from slicerecon.contours.curves import (closest_points, cumulative_length, curve_length, segment_lengths,
@@ -26,6 +27,12 @@ from slicerecon.io.volume import Volume
 def disk_mask(r, centre, shape):
     yy, xx = np.mgrid[0:shape[0], 0:shape[1]]
     return (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= r * r
+
+
+def assert_pixel_true(points, m):
+    """The loop's polygon holds exactly the pixel centres of the mask ``m`` (pixel units)."""
+    got = fidelity_mod.rasterised([np.asarray(points)], m.shape)
+    assert np.array_equal(got, m), f"{int((got != m).sum())} pixel centres on the wrong side"
 
 
 def default_spacing(loop, pixel):
@@ -101,7 +108,11 @@ def test_border_closure_on_the_padded_boundary():
     # the same with smoothing and resampling: still closed, within half a pixel of that
     (s,) = slice_contours(m)
     edges = np.linalg.norm(np.roll(s.points, -1, axis=0) - s.points, axis=1)
-    assert edges[-1] <= 1.0 + 1e-9 and edges.min() > 0.5  # the closing edge is an edge like any
+    # the closing edge is an edge like any; the shortest are the pixel-true corners', whose
+    # two vertices stop PIXEL_TRUE_MARGIN_PX short of the corner pixel's centre
+    corner = fidelity_mod.PIXEL_TRUE_MARGIN_PX * np.sqrt(2.0)
+    assert edges[-1] <= 1.0 + 1e-9 and edges.min() >= corner - 1e-9
+    assert_pixel_true(s.points, m)
     assert_simple_and_disjoint([s])
     assert closest_points(s.points, p)[1].max() <= 0.5 + 1e-9
 
@@ -211,8 +222,13 @@ def test_disk_radius_area_and_fidelity(r):
         # (2/3)(s^2 / 8r)(2 pi r) = pi s^2 / 6, and the smoothing changes it by less than
         # one more pixel (measured 0.5 to 0.7 px^2 beyond that deficit)
         assert raw.area == pytest.approx(m.sum() - 0.5, abs=1e-9)
-        s = float(np.median(segment_lengths(c.points)))
-        assert c.area == pytest.approx(m.sum() - np.pi * s * s / 6, abs=1.0)
+        # the loop is true to the pixels, and its area that of the disk less the chords'
+        # deficit (samples s px apart on a circle cut pi s^2 / 6), to a mean offset of
+        # 0.03 px along the perimeter (measured: 0.3, 3.2 and 0.1 px^2 at r = 5, 20, 50)
+        assert_pixel_true(c.points, m)
+        s = float(np.median(segment_lengths(c.guide)))
+        assert c.area == pytest.approx(np.pi * r * r - np.pi * s * s / 6,
+                                       abs=0.5 + 0.03 * 2 * np.pi * r)
         # true to the pixels: no output point more than half a pixel off the raw polyline
         assert closest_points(c.points, raw.points)[1].max() <= 0.5
 
@@ -228,12 +244,16 @@ def test_disk_radius_20_within_0_3_px_and_staircase_removed():
     # the staircase turns back and forth; the smoothed disk is (nearly) convex
     assert total_turning(raw.points) > 4.0
     assert total_turning(c.points) < 1.15
-    # normals agree with the radial direction to within 10 degrees everywhere
+    # the guide's normals agree with the radial direction to within 10 degrees everywhere;
+    # the points' too, but where pixel-true vertices were spliced in (measured 21 degrees
+    # at most, where the smoothing put a centre 0.1 px from the circle on its wrong side)
     from slicerecon.contours.curves import normals
 
-    n = normals(c.points)
-    radial = (c.points - centre) / radius[:, None]
-    assert np.degrees(np.arccos(np.clip(-(n * radial).sum(axis=1), -1, 1))).max() < 10
+    for pts, worst in ((c.guide, 10), (c.points, 25)):
+        n = normals(pts)
+        radial = (pts - centre) / np.linalg.norm(pts - centre, axis=1)[:, None]
+        assert np.degrees(np.arccos(np.clip(-(n * radial).sum(axis=1), -1, 1))).max() < worst
+    assert_pixel_true(c.points, m)
 
 
 def test_smoothing_samples_stay_within_half_a_pixel():
@@ -300,8 +320,12 @@ def test_smoothing_keeps_facing_loops_apart(monkeypatch):
     # resampled, a chord may cut a few hundredths of a pixel closer
     assert LinearRing(slice_contours(FACING_LOOPS)[0].points).distance(
         LinearRing(slice_contours(FACING_LOOPS)[1].points)) > c - 0.05
+    # without the clearance the smoothing alone brings them to 0.19 px; held true to the
+    # pixels, their vertices stop PIXEL_TRUE_MARGIN_PX = 0.25 px short of the centres
+    # between them, which keeps them apart by more than that
     monkeypatch.setattr(smoothing_mod, "SMOOTH_CLEARANCE_PX", 0.0)
-    assert _facing_gap(slice_contours(FACING_LOOPS, resample=False)) < 0.25  # what it prevents
+    gap = _facing_gap(slice_contours(FACING_LOOPS, resample=False))
+    assert gap >= fidelity_mod.PIXEL_TRUE_MARGIN_PX - 1e-9
 
 
 @pytest.mark.parametrize("kind", ["noise", "checkerboard", "slits"])
@@ -354,11 +378,12 @@ def test_square_keeps_its_area(side):
     # four rounded corners, each losing at most half a pixel area (measured 1.5-2.0 total),
     # and the samples s px apart cut the corners' arcs, which turn once in all, by
     # pi s^2 / 6 at most (measured: 2.6 px^2 in all at side 40, s = 1.8 px)
-    s = float(np.median(segment_lengths(c.points)))
-    assert c.area == pytest.approx(side * side, abs=2.0 + np.pi * s * s / 6)
-    # the corners lose area; on a square whose side is under the pass band (16 px) the
-    # low-pass rings along the sides by about as much (measured +0.10 px^2 at side 10)
-    assert c.area < side * side + (0.15 if side < smoothing_mod.SMOOTH_PASS_PX else 0.0)
+    # held true to the pixels, the corners keep their pixels: the area is the square's to a
+    # mean offset of 0.075 px along the sides (the low-pass bulges the sides out on a
+    # square whose perimeter is under three pass bands: measured +2.96 px^2 at side 10,
+    # +1.8 at 20, +1.2 at 40)
+    assert_pixel_true(c.points, m)
+    assert c.area == pytest.approx(side * side, abs=0.075 * 4 * side)
     (raw,) = slice_contours(m, smooth=False, resample=False)
     (kept,) = slice_contours(m, resample=False)
     assert closest_points(kept.points, raw.points)[1].max() <= 0.5 + 1e-9  # the clamp
@@ -415,14 +440,15 @@ def test_resampled_spacing_is_uniform_in_arc_length(smooth, sample_spacing):
     sampled = slice_contours(m, sample_spacing=sample_spacing, **kw)
     assert len(dense) == len(sampled) == 2
     for d, s in zip(dense, sampled):
-        h = default_spacing(d.points, min(dx, dy)) if sample_spacing is None else sample_spacing
-        # the samples lie on the dense polyline, at arc lengths k * L / n from its first point
-        foot, dist, seg, u = closest_points(s.points, d.points)
+        h = default_spacing(d.guide, min(dx, dy)) if sample_spacing is None else sample_spacing
+        # the guides' samples lie on the dense guide, at arc lengths k * L / n from its first
+        # point (the points are the guide's but where pixel-true vertices were spliced in)
+        foot, dist, seg, u = closest_points(s.guide, d.guide)
         assert dist.max() < 1e-9
-        cum = cumulative_length(d.points)
+        cum = cumulative_length(d.guide)
         L = cum[-1]
         arc = cum[seg] + u * (cum[seg + 1] - cum[seg])
-        n = len(s.points)
+        n = len(s.guide)
         assert n == max(3, round(L / h))
         steps = np.diff(np.concatenate([arc, [L]]))
         np.testing.assert_allclose(steps, L / n, rtol=1e-9)
@@ -541,17 +567,18 @@ def test_fallback_when_smoothing_would_cross(monkeypatch):
     """If the smoothed loops cross, the output falls back to unsmoothed loops, still valid."""
     m = np.array([[1, 0], [0, 1]], bool)
 
-    def swollen(loops):  # an absurd "smoothing" that blows every loop up 3 times
-        return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in loops]
+    class Swollen(smoothing_mod._Lowpass):  # an absurd "smoothing": every loop blown up 3x
+        def loops(self, limit=None):
+            return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in super().loops(limit)]
 
-    monkeypatch.setattr(contours_mod, "_lowpass", swollen)  # where slice_contours looks it up
-    cs = slice_contours(m, min_area=0)
-    assert_simple_and_disjoint(cs)
-    raw = slice_contours(m, min_area=0, smooth=False)
-    for c, r in zip(cs, raw):
-        np.testing.assert_allclose(c.points, r.points)
-    cs = slice_contours(m, min_area=0, resample=False)
-    assert_simple_and_disjoint(cs)
+    monkeypatch.setattr(contours_mod, "_Lowpass", Swollen)  # where slice_contours looks it up
+    for kw in ({}, {"resample": False}):
+        cs = slice_contours(m, min_area=0, **kw)
+        assert_simple_and_disjoint(cs)
+        # each falls back to its vertices slid along their pixel edges, which never cross
+        # and hold the mask's pixels
+        assert_pixel_true(np.vstack([cs[0].points]), m & np.array([[1, 0], [0, 0]], bool))
+        assert all(c.smooth is None for c in cs)
 
 
 # --------------------------------------------------------------------------------------
@@ -605,6 +632,9 @@ def test_random_blobs_property(blob, smooth):
     total = sum(c.area for c in cs) / (dx * dy)
     perimeter = sum(curve_length(to_px(r.points, spacing, offset)) for r in raw)
     assert abs(total - m.sum()) <= 0.3 * perimeter + 1e-9
+    # and smoothed or not, the loops hold exactly the mask's pixel centres (even-odd)
+    got = fidelity_mod.rasterised([to_px(c.points, spacing, offset) for c in cs], m.shape)
+    assert np.array_equal(got, m)
 
 
 # --------------------------------------------------------------------------------------
@@ -824,9 +854,24 @@ def test_band_gains_pass_stop_and_raised_cosine_between():
     np.testing.assert_array_equal(gain[1:], gain[:0:-1])  # +m and -m alike
 
 
-def test_clamped_moves_no_sample_more_than_half_a_pixel():
-    u = np.column_stack([np.arange(10.0) * 10, np.zeros(10)])  # far apart: no clearance
+def test_clamped_moves_no_sample_more_than_its_reach():
+    u = np.column_stack([np.arange(10.0) * 10, np.zeros(10)])
     shift = np.column_stack([np.linspace(0, 2, 10), np.zeros(10)])
-    out = smoothing_mod._clamped(u, shift, np.arange(10), np.zeros(10, np.intp), np.ones(10, np.intp))
-    moved = out[:, 0] - u[:, 0]
-    np.testing.assert_allclose(moved, np.minimum(shift[:, 0], smoothing_mod.CONTOUR_MAX_SHIFT_PX))
+    reach = np.linspace(0.0, 1.0, 10)
+    out = smoothing_mod._clamped(u, shift, reach)
+    np.testing.assert_allclose(out[:, 0] - u[:, 0], np.minimum(shift[:, 0], reach))
+    np.testing.assert_array_equal(out[:, 1], 0.0)
+
+
+def test_lowpass_moves_no_sample_more_than_half_a_pixel_nor_past_its_limit():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    m = ndimage.binary_opening(rng.random((60, 60)) < 0.55, iterations=2)
+    lp = smoothing_mod._Lowpass(contours_mod._raw_loops(m))
+    assert np.all(lp.reach <= smoothing_mod.CONTOUR_MAX_SHIFT_PX)
+    moved = np.linalg.norm(np.concatenate(lp.loops()) - lp.u, axis=1)
+    assert moved.max() <= smoothing_mod.CONTOUR_MAX_SHIFT_PX + 1e-12
+    limit = np.where(np.arange(len(lp.u)) % 2 == 0, 0.0, 0.1)
+    moved = np.linalg.norm(np.concatenate(lp.loops(limit)) - lp.u, axis=1)
+    assert np.all(moved <= limit + 1e-12)

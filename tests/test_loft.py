@@ -357,7 +357,7 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
 
     from slicerecon.contours.curves import cumulative_length
     from slicerecon.surface.loft import rows as slab_rows
-    from slicerecon.surface.loft.bmorph_slab import _bmorph_slab_mesh
+    from slicerecon.surface.loft.bmorph_slab import _bmorph_slab_mesh, _Slab
     from slicerecon.surface.loft.builder import MeshBuilder
 
     if steps is not None:
@@ -385,7 +385,7 @@ def test_pairs_that_would_meet_in_float32_are_one(steps, monkeypatch):
         b = MeshBuilder()
         lo = b.add(np.column_stack([P, np.zeros(n)]))
         up = b.add(np.column_stack([Q, np.full(n, 4.0)]))
-        _bmorph_slab_mesh(b, SimpleNamespace(bm=bm, traj=traj), lo, up, 0.0, 4.0,
+        _bmorph_slab_mesh(b, _Slab(0, 0, 0, bm, traj), lo, up, 0.0, 4.0,
                           np.zeros(n), np.zeros(n), frames)
         V, F = np.vstack(b._V), np.vstack(b._F)
         e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)

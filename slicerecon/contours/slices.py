@@ -27,10 +27,11 @@ import numpy as np
 
 from ..errors import CurveError, SliceReconError, SpacingError, VolumeError
 from ..tolerances import NUDGE_REL, REL_LENGTH, ROUND_OFF_REL, SPECK_PIXELS
-from .curves import curve_length, orientation, point_in_polygon
+from .curves import cumulative_length, curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
+from .fidelity import constrained, pixel_true, rasterised
 from .packed import _Packed, _signed_areas
-from .smoothing import _lowpass
+from .smoothing import _Lowpass, _lowpass
 
 __all__ = ["Contour", "StackContours", "contours_from_loops", "roi_contours", "slice_contours",
            "stack_contours"]
@@ -60,12 +61,37 @@ class Contour:
     area : float
         Signed area of ``points`` in mm^2 (shoelace): positive for outer boundaries,
         negative for holes.
+    smooth : (m, 2) float ndarray, read-only, or None
+        The loop's smoothed twin where it differs from ``points``.  A smoothed contour is
+        held true to its pixels (:mod:`.fidelity`): where the smoothing would put a pixel
+        centre on the wrong side, vertices slid along the pixel edges are spliced in.
+        ``smooth`` is the smoothed curve resampled without them; the b-morph finds its
+        correspondence on it (:attr:`guide`), and its slabs bend from it to ``points``
+        towards each slice.  None where the two are the same.
+    smooth_at : (n,) float ndarray, read-only, or None
+        Where along ``smooth`` (mm of its arc length from its first point) each point of
+        ``points`` lies; None with ``smooth``.
     """
 
     points: np.ndarray
     depth: int
     parent: int
     area: float
+    smooth: np.ndarray | None = None
+    smooth_at: np.ndarray | None = None
+
+    @property
+    def guide(self) -> np.ndarray:
+        """The curve the b-morph's correspondence is found on: :attr:`smooth` if set, else
+        :attr:`points`."""
+        return self.points if self.smooth is None else self.smooth
+
+    @property
+    def guide_at(self) -> np.ndarray:
+        """``(n,)`` where along :attr:`guide` each point lies (mm of its arc length)."""
+        if self.smooth_at is not None:
+            return self.smooth_at
+        return cumulative_length(self.points, closed=True)[:-1]
 
     @property
     def is_hole(self) -> bool:
@@ -474,16 +500,24 @@ def _untangled(first: list[np.ndarray], raw: list[np.ndarray], spacings, *,
     return final
 
 
-def _as_contours(loops: list[np.ndarray], depth: np.ndarray,
-                 parent: np.ndarray) -> list[Contour]:
-    """Read-only float64 :class:`Contour` of each loop, its area that of its points."""
+def _as_contours(loops: list[np.ndarray], depth: np.ndarray, parent: np.ndarray,
+                 twins: list | None = None) -> list[Contour]:
+    """Read-only float64 :class:`Contour` of each loop, its area that of its points, with
+    its smoothed twin ``(guide, at)`` from ``twins`` where it has one."""
     areas = _signed_areas(loops)
+    twins = [None] * len(loops) if twins is None else twins
     out = []
-    for pts, d, p, a in zip(loops, depth, parent, areas):
-        pts = np.ascontiguousarray(pts, dtype=np.float64)
-        pts.setflags(write=False)
-        out.append(Contour(points=pts, depth=int(d), parent=int(p), area=float(a)))
+    for pts, d, p, a, t in zip(loops, depth, parent, areas, twins):
+        smooth, at = (None, None) if t is None else (_read_only(t[0]), _read_only(t[1]))
+        out.append(Contour(points=_read_only(pts), depth=int(d), parent=int(p), area=float(a),
+                           smooth=smooth, smooth_at=at))
     return out
+
+
+def _read_only(a) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
 
 
 # --------------------------------------------------------------------------------------
@@ -618,19 +652,44 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
                                                            sample_spacing)
     if mask.size == 0 or not mask.any():
         return []
+    # the work on the label's bounding box alone: the same pixels give the same loops
+    # bit for bit wherever they sit in the image (the pixel-true step decides by distances)
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    mask = mask[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
     dx, dy = frame[:2]
+    frame = (dx, dy, frame[2] + cols[0] * dx, frame[3] + rows[0] * dy)
     raw = _raw_loops(mask)
     raw, raw_area = _drop_specks(raw, _signed_areas(raw) * (dx * dy), min_area)
     if not raw:
         return []
     raw, depth, parent = _nest_and_orient(raw, raw_area, _nesting)
     raw_mm = [_to_mm(l, *frame) for l in raw]
-    first = [_to_mm(l, *frame) for l in _lowpass(raw)] if smooth else raw_mm
-    spacings = None
-    if resample:
-        spacings = _sample_spacings(first, sample_spacing, min(dx, dy))
-        first = _resampled(first, spacings)
-    return _as_contours(_untangled(first, raw_mm, spacings, smoothed=smooth), depth, parent)
+
+    if not smooth:
+        spacings = None if not resample else _sample_spacings(raw_mm, sample_spacing, min(dx, dy))
+        first = raw_mm if not resample else _resampled(raw_mm, spacings)
+        return _as_contours(_untangled(first, raw_mm, spacings, smoothed=False), depth, parent)
+    lowpass = _Lowpass(raw)
+    held = constrained(raw, lowpass.loops())
+    held_mm = [_to_mm(l, *frame) for l in held]
+    spacings = None if not resample else _sample_spacings(
+        [_to_mm(l, *frame) for l in lowpass.loops()], sample_spacing, min(dx, dy))
+    fell = set()
+
+    def finish(loops_px):
+        first = [_to_mm(l, *frame) for l in loops_px]
+        final = _untangled(first, held_mm, spacings, smoothed=True)
+        fell.clear()
+        fell.update(i for i, (f, a) in enumerate(zip(final, first)) if f is not a)
+        return final
+
+    final, twins = pixel_true(raw, lowpass, held, rasterised(raw, mask.shape),
+                              spacings=spacings, scale=frame[:2], finish=finish,
+                              to_px=lambda lp: (lp - np.array(frame[2:])) / np.array(frame[:2]),
+                              to_mm=lambda lp: _to_mm(lp, *frame))
+    # a loop that fell back is its own twin
+    return _as_contours(final, depth, parent,
+                        [None if i in fell else t for i, t in enumerate(twins)])
 
 
 def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,

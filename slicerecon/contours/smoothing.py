@@ -45,10 +45,33 @@ def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
     list of (m, 2) float ndarray
         Each loop's ``max(3, round(perimeter / SMOOTH_STEP_PX))`` smoothed samples.
     """
-    u, owner, q, n, first, perimeter = _uniform_samples(loops_px)
-    gain = _band_gains(perimeter, owner, q, n)
-    shift = _fourier_filtered(u, gain, first) - u
-    return np.split(_clamped(u, shift, owner, q, n), first[1:])
+    return _Lowpass(loops_px).loops()
+
+
+class _Lowpass:
+    """The low-pass of :func:`_lowpass`, prepared once so that the clamp can be tightened
+    sample by sample and the loops remade (:func:`slicerecon.contours.fidelity.pixel_true`).
+
+    Attributes
+    ----------
+    u : (k, 2) float ndarray
+        The uniform samples of the raw loops (pixels), loop after loop.
+    reach : (k,) float ndarray
+        How far each may move: ``CONTOUR_MAX_SHIFT_PX``, less where it faces another sample
+        (:func:`_clearance_reach`).
+    """
+
+    def __init__(self, loops_px: list[np.ndarray]):
+        self.u, self.owner, q, n, self.first, self.perimeter = _uniform_samples(loops_px)
+        self.gain = _band_gains(self.perimeter, self.owner, q, n)
+        self.shift = _fourier_filtered(self.u, self.gain, self.first) - self.u
+        self.reach = np.minimum(CONTOUR_MAX_SHIFT_PX, _clearance_reach(self.u, self.owner, q, n))
+
+    def loops(self, limit: np.ndarray | None = None) -> list[np.ndarray]:
+        """The smoothed loops, each sample's move shortened to its reach and to ``limit``
+        (``(k,)`` pixels, per sample) if given."""
+        reach = self.reach if limit is None else np.minimum(self.reach, limit)
+        return np.split(_clamped(self.u, self.shift, reach), self.first[1:])
 
 
 def _arc_length_axis(pk: _Packed) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -135,12 +158,10 @@ def _fourier_filtered(u: np.ndarray, gain: np.ndarray, first: np.ndarray) -> np.
     return np.column_stack([z.real, z.imag])
 
 
-def _clamped(u: np.ndarray, shift: np.ndarray, owner: np.ndarray, q: np.ndarray,
-             n: np.ndarray) -> np.ndarray:
-    """``(k, 2)`` the samples ``u`` moved by ``shift``, each move shortened to at most
-    ``CONTOUR_MAX_SHIFT_PX`` and to its :func:`_clearance_reach`."""
+def _clamped(u: np.ndarray, shift: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """``(k, 2)`` the samples ``u`` moved by ``shift``, each move shortened to at most its
+    ``reach`` (pixels)."""
     length = np.linalg.norm(shift, axis=1)
-    reach = np.minimum(CONTOUR_MAX_SHIFT_PX, _clearance_reach(u, owner, q, n))
     scale = np.minimum(1.0, reach / np.maximum(length, 1e-300))
     return u + shift * scale[:, None]
 

@@ -63,6 +63,7 @@ class _Round:
     stack: object
     z: np.ndarray        # (Z,) the slices' heights (mm)
     loops: list          # per slice, its loops (n, 2)
+    guides: list         # per slice, each loop's smoothed twin (Contour.guide)
     ids: list            # per slice, the builder's ids of each loop's vertices
     pieces: _Pieces      # the builder, the piece keys, the cache
     summary: LoftSummary
@@ -101,9 +102,11 @@ def _start(stack, *, method, frames, cap, cap_height, progress, fine_grids, over
     pieces = _Pieces(cache, made_by)
     z = np.asarray(stack.z, dtype=float)
     loops = [[c.points for c in stack[k]] for k in range(len(stack))]
+    guides = [[c.guide for c in stack[k]] for k in range(len(stack))]
     ids = [[pieces.builder.add(np.column_stack([lp, np.full(len(lp), z[k])])) for lp in loops[k]]
            for k in range(len(stack))]
-    return _Round(stack=stack, z=z, loops=loops, ids=ids, pieces=pieces, summary=LoftSummary(),
+    return _Round(stack=stack, z=z, loops=loops, guides=guides, ids=ids, pieces=pieces,
+                  summary=LoftSummary(),
                   overrides=overrides, method=method, frames=frames, adapt=adapt, h=h,
                   grid=_grid_spacing(stack, h), cap=cap,
                   cap_height=dz / 2.0 if cap_height is None else float(cap_height),
@@ -157,7 +160,7 @@ def _pair_slab(r: _Round, k, g, *, local_repair):
     b-compatible, nor re-laced); the pairs that fail the check are listed in the summary."""
     i, j = g.lower[0], g.upper[0]
     if ("bm", k, i, j) not in r.cache:
-        r.cache["bm", k, i, j] = _pair_lacing(r.loops[k][i], r.loops[k + 1][j], local_repair)
+        r.cache["bm", k, i, j] = _pair_lacing(r.guides[k][i], r.guides[k + 1][j], local_repair)
     bm, verdict, fixed = r.cache["bm", k, i, j]
     if not _b_morphed(bm, verdict, fixed):
         r.summary.incompatible.append((k, i, j, verdict.summary()))
@@ -165,7 +168,8 @@ def _pair_slab(r: _Round, k, g, *, local_repair):
     if fixed is not None:
         r.summary.incompatible.append((k, i, j, verdict.summary()))
         r.summary.count(RELACED, 1)
-    return _make_slab(k, i, j, bm, fixed, r.method, straight=(k, i, j) in r.overrides.straight)
+    return _make_slab(k, i, j, bm, fixed, r.method, straight=(k, i, j) in r.overrides.straight,
+                      lower=r.stack[k][i], upper=r.stack[k + 1][j])
 
 
 def _bmorph_sides(r: _Round, slabs):
@@ -176,8 +180,8 @@ def _bmorph_sides(r: _Round, slabs):
     for slab in slabs:
         k, i, j = slab.k, slab.lo, slab.up
         above[k][i], below[k + 1][j] = _bmorph_speeds(
-            slab, r.z[k + 1] - r.z[k], outward_normals(r.loops[k][i]),
-            outward_normals(r.loops[k + 1][j]))
+            slab, r.z[k + 1] - r.z[k], outward_normals(r.guides[k][i]),
+            outward_normals(r.guides[k + 1][j]))
     return below, above
 
 

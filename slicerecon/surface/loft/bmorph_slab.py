@@ -22,8 +22,29 @@ class _Slab:
     k: int
     lo: int
     up: int
-    bm: object          # BallMap
+    bm: object          # BallMap, on the contours' guides (Contour.guide)
     traj: object        # Trajectories
+    at_lo: np.ndarray = None   # where along bm.P each point of the lower contour lies (mm)
+    at_up: np.ndarray = None   # the same for the upper contour along bm.Q
+    bend_lo: np.ndarray = None  # (n, 2) each lower point less the guide there
+    bend_up: np.ndarray = None
+
+    def __post_init__(self):
+        for end, curve in (("lo", self.bm.P), ("up", self.bm.Q)):
+            if getattr(self, f"at_{end}") is None:
+                setattr(self, f"at_{end}", cumulative_length(curve, closed=True)[:-1])
+            if getattr(self, f"bend_{end}") is None:
+                setattr(self, f"bend_{end}", np.zeros((len(getattr(self, f"at_{end}")), 2)))
+
+    def on_points(self, values, lower: bool) -> np.ndarray:
+        """Values at the vertices of the lower (``lower``) or upper guide, at the points
+        of that contour (interpolated along the guide by arc length; the same array where
+        the contour is its own guide)."""
+        curve, at = (self.bm.P, self.at_lo) if lower else (self.bm.Q, self.at_up)
+        if len(at) == len(curve) and not (self.bend_lo if lower else self.bend_up).any():
+            return values
+        cum = cumulative_length(curve, closed=True)
+        return np.interp(at, cum[:-1], values, period=cum[-1])
 
 
 def _pair_lacing(A, B, local_repair):
@@ -44,18 +65,59 @@ def _b_morphed(bm, verdict, fixed) -> bool:
     return fixed is not None or (verdict.ok and not bm.q_reversed)
 
 
-def _make_slab(k, i, j, bm, fixed, method, *, straight=False) -> _Slab:
+def _make_slab(k, i, j, bm, fixed, method, *, straight=False, lower=None, upper=None) -> _Slab:
     """The b-morph slab of the pair ``(k, i, j)`` with this :func:`_pair_lacing` (``fixed``
     its re-lacing or None): trajectories along the paths of ``method``, straight for the
-    re-laced pairs, or for every pair where the repair made the slab ``straight``."""
+    re-laced pairs, or for every pair where the repair made the slab ``straight``.
+    ``lower``, ``upper``: the two :class:`~slicerecon.contours.slices.Contour`, whose
+    guides the ball-map was found on (None: their points were)."""
     lacing, repaired = (bm, None) if fixed is None else (fixed.ball, fixed.repaired)
     if straight:
         repaired = np.ones(len(lacing.p), dtype=bool)
-    return _Slab(k, i, j, lacing, _paths(lacing, method, repaired))
+    ends = {}
+    for end, c in (("lo", lower), ("up", upper)):
+        if c is not None and c.smooth is not None:
+            ends[f"at_{end}"] = c.guide_at
+            ends[f"bend_{end}"] = c.points - _on_guide(c.guide, c.guide_at)
+    return _Slab(k, i, j, lacing, _paths(lacing, method, repaired), **ends)
+
+
+def _on_guide(curve, at):
+    """``(n, 2)`` the points ``at`` mm of arc length along the closed ``curve``."""
+    cum = cumulative_length(curve, closed=True)
+    ring = np.vstack([curve, curve[:1]])
+    return np.column_stack([np.interp(at, cum, ring[:, c]) for c in (0, 1)])
+
+
+#: A contour's offset from its guide (:attr:`~slicerecon.contours.slices.Contour.smooth`)
+#: fades out over this fraction of the slab on its side: by mid-slab, where the rows of
+#: the two contours' trajectories meet (:func:`_bmorph_slab_mesh`), the slab is the
+#: guides' b-morph itself, embedded as before.
+BEND_REACH = 0.5
 
 
 def _interp_cyclic(s, s_vertices, values, period):
     return np.interp(s, s_vertices, values, period=period)
+
+
+def _bends_at_pairs(slab, sP, sQ, u):
+    """``(d_p, d_q, h_lo, h_up)``: each pair's ends' offsets from the guides
+    (:func:`_bmorph_slab_mesh`), interpolated along them, and the fades of the lower and
+    the upper one at the rows' heights ``u``: ``H(u / w)`` and ``H((1 - u) / w)``, ``H(x) =
+    1 - 3x^2 + 2x^3`` up to ``x = 1`` and 0 beyond, over ``w`` = ``BEND_REACH`` of the
+    slab."""
+    bm = slab.bm
+    d_p = np.column_stack([_interp_cyclic(bm.s_p, slab.at_lo, slab.bend_lo[:, c], sP[-1])
+                           for c in (0, 1)])
+    d_q = np.column_stack([_interp_cyclic(bm.s_q, slab.at_up, slab.bend_up[:, c], sQ[-1])
+                           for c in (0, 1)])
+    return d_p, d_q, _fade(u / BEND_REACH), _fade((1.0 - u) / BEND_REACH)
+
+
+def _fade(x):
+    """``1 - 3x^2 + 2x^3`` on ``[0, 1]``, 0 beyond: 1 with slope 0 at 0, 0 with slope 0 at 1."""
+    x = np.clip(x, 0.0, 1.0)
+    return 1.0 - 3.0 * x * x + 2.0 * x ** 3
 
 
 def _vertex_pairs(vertex, keep):
@@ -74,16 +136,29 @@ def _vertex_pairs(vertex, keep):
 
 
 def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames):
+    """Mesh a b-morph slab's rows between its contours' points ``ids_lo`` and ``ids_up``
+    (speeds ``v_lo``, ``v_up`` at them).
+
+    The ball-map is found on the contours' guides; where a contour's points leave its guide
+    (:attr:`~slicerecon.contours.slices.Contour.smooth`), the rows carry the offset from
+    that contour with the cubic ``1 - 3u^2 + 2u^3``, whose slope is zero at both slices, so
+    the slab still meets each slice at right angles (C1 as before) and its zipper strips
+    end on the contour's own points, placed along the guide where they lie.
+    """
     bm, tr = slab.bm, slab.traj
     dz = z1 - z0
     sP = cumulative_length(bm.P, closed=True)
     sQ = cumulative_length(bm.Q, closed=True)
-    vP = _interp_cyclic(bm.s_p, sP[:-1], np.abs(v_lo), sP[-1])
-    vQ = _interp_cyclic(bm.s_q, sQ[:-1], np.abs(v_up), sQ[-1])
+    vP = _interp_cyclic(bm.s_p, slab.at_lo, np.abs(v_lo), sP[-1])
+    vQ = _interp_cyclic(bm.s_q, slab.at_up, np.abs(v_up), sQ[-1])
     u = np.arange(1, frames) / frames
     s = hermite_arclength(u, tr.length, vP * dz, vQ * dz)
     frac = np.divide(s, tr.length[:, None], out=np.zeros_like(s), where=tr.length[:, None] > 0)
     xy = tr.at(frac)  # (M, frames-1, 2)
+    bent = slab.bend_lo.any() or slab.bend_up.any()
+    if bent:
+        d_p, d_q, h_lo, h_up = _bends_at_pairs(slab, sP, sQ, u)
+        xy0, xy = xy, xy + d_p[:, None, :] * h_lo[None, :, None] + d_q[:, None, :] * h_up[None, :, None]
     # pairs that repeat their neighbour (both curves' points the same, as where the one-way
     # maps meet at a crossing, or as good as the same once written) would give zero-area
     # triangles: keep one of each run
@@ -94,7 +169,7 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     if not keep.any():
         keep[0] = True
     heights = z0 + u * dz
-    t_lo, t_up = sP[:-1] / sP[-1], sQ[:-1] / sQ[-1]
+    t_lo, t_up = slab.at_lo / sP[-1], slab.at_up / sQ[-1]
     t_p, t_q = bm.s_p / sP[-1], bm.s_q / sQ[-1]
     half = len(u) // 2
     lower, upper = _vertex_pairs(bm.vertex_p, keep), _vertex_pairs(bm.vertex_q, keep)
@@ -106,4 +181,49 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
         # along P, which both sets keep in order)
         parts = [(xy[lower, :half].transpose(1, 0, 2), heights[:half], t_p[lower], t_p[lower]),
                  (xy[upper, half:].transpose(1, 0, 2), heights[half:], t_p[upper], t_q[upper])]
+        if bent:
+            parts = _parts_at_points(slab, parts, xy0, (lower, upper), (t_p, t_q), (t_lo, t_up),
+                                     (h_lo, h_up), half)
     _rows_mesh(builder, parts, ids_lo, t_lo, ids_up, t_up, tol=tol)
+
+
+def _parts_at_points(slab, parts, xy0, sel, t_pq, t_ends, fades, half):
+    """The two parts of a bent slab (:func:`_bmorph_slab_mesh`) with the rows of an end
+    whose contour leaves its guide following trajectories at that contour's own points
+    instead of at its guide's vertices: each blended from its two neighbours by their
+    place along the guide, and carried from the point's own offset (the spliced detail of
+    the contour, finer than the guide's vertices, reaches the rows).  Each offset is gone
+    by mid-slab (``BEND_REACH``), so a part carries its own contour's alone."""
+    (lower, upper), (t_p, t_q), (t_lo, t_up), (h_lo, h_up) = sel, t_pq, t_ends, fades
+    out = list(parts)
+    if slab.bend_lo.any():
+        rows = (_rows_at(xy0[lower, :half], t_p[lower], t_lo)
+                + slab.bend_lo[:, None, :] * h_lo[None, :half, None])
+        out[0] = (rows.transpose(1, 0, 2), parts[0][1], t_lo, t_lo)
+    if slab.bend_up.any():
+        rows = (_rows_at(xy0[upper, half:], t_q[upper], t_up)
+                + slab.bend_up[:, None, :] * h_up[None, half:, None])
+        out[1] = (rows.transpose(1, 0, 2), parts[1][1], _cyclic_map(t_q[upper], t_p[upper], t_up),
+                  t_up)
+    return out
+
+
+def _rows_at(rows, t, at):
+    """``(n, R, 2)`` the trajectories' ``rows`` ``(k, R, 2)``, placed at cyclic fractions
+    ``t``, interpolated at ``at``."""
+    k, R, _ = rows.shape
+    flat = rows.reshape(k, R * 2)
+    return np.stack([np.interp(at, t, flat[:, c], period=1.0) for c in range(R * 2)],
+                    axis=1).reshape(len(at), R, 2)
+
+
+def _cyclic_map(t_from, t_to, at):
+    """Where the fractions ``at`` of one loop fall on another, by the monotone cyclic map
+    that takes ``t_from`` to ``t_to`` (both fractions of a turn, in the same cyclic order),
+    interpolated linearly."""
+    order = np.argsort(t_from, kind="stable")
+    x, y = t_from[order], t_to[order]
+    y = y[0] + np.concatenate([[0.0], np.cumsum(np.diff(y) % 1.0)])  # unwrapped, increasing
+    x = np.concatenate([x - 1.0, x, x + 1.0])
+    y = np.concatenate([y - 1.0, y, y + 1.0])
+    return np.interp(at, x, y) % 1.0

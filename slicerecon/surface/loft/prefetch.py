@@ -75,6 +75,7 @@ class _Ahead:
         self.pool = pool
         self.z = np.asarray(stack.z, dtype=float)
         self.loops = [[c.points for c in stack[k]] for k in range(len(stack))]
+        self.guides = [[c.guide for c in stack[k]] for k in range(len(stack))]
         self.ids, self.n_before = _contour_ids(self.loops)
         h = _sample_spacing(stack)
         self.grid = _grid_spacing(stack, h)
@@ -95,7 +96,7 @@ class _Ahead:
 
     def ball_maps(self, pairs, local_repair) -> None:
         """Submit the ball-maps of the ``1-1`` pairs ``(k, group)``, a batch per task."""
-        loops = self.loops
+        loops = self.guides  # the correspondence is found on the smoothed twins
         for b in range(0, len(pairs), _PREFETCH_BATCH):
             batch = pairs[b:b + _PREFETCH_BATCH]
             f = self.pool.submit(_ball_maps_job, [(loops[k][g.lower[0]], loops[k + 1][g.upper[0]])

@@ -118,7 +118,8 @@ def _bmorph_speeds(slab, dz, outP, outQ):
     sq = bm.vertex_q >= 0
     sign1 = np.sign(np.einsum("ij,ij->i", tr.d1, outQ[np.clip(bm.vertex_q, 0, nQ - 1)]))
     above_lo[bm.vertex_q[sq]] = (tr.length / dz * sign1)[sq]
-    return below_up, above_lo
+    # at the contours' own points (the guides' vertices unless the contours leave them)
+    return slab.on_points(below_up, lower=True), slab.on_points(above_lo, lower=False)
 
 
 def _end_speed(sigma1, slab, *, above, beyond):
@@ -136,16 +137,19 @@ def _end_speed(sigma1, slab, *, above, beyond):
     bm = slab.bm
     if above:  # end contour is the slab's lower one: trajectories land on its upper one
         far = beyond[slab.k + 1][slab.up]
-        mine, land, curve = bm.vertex_p, bm.s_q, bm.Q
+        mine, land, curve, at_far, n_mine = bm.vertex_p, bm.s_q, bm.Q, slab.at_up, len(bm.P)
     else:
         far = beyond[slab.k][slab.lo]
-        mine, land, curve = bm.vertex_q, bm.s_p, bm.P
+        mine, land, curve, at_far, n_mine = bm.vertex_q, bm.s_p, bm.P, slab.at_lo, len(bm.Q)
     if not np.isfinite(far).any():
         return sigma1
     cum = cumulative_length(curve, closed=True)
     sel = mine >= 0
-    sigma2 = np.full(len(sigma1), np.nan)
-    sigma2[mine[sel]] = np.interp(land[sel], cum[:-1], np.nan_to_num(far), period=cum[-1])
+    # per vertex of this end's guide, the far speed where its trajectory lands (the far
+    # contour's points placed along the far guide), then at this end's own points
+    sigma2 = np.full(n_mine, np.nan)
+    sigma2[mine[sel]] = np.interp(land[sel], at_far, np.nan_to_num(far), period=cum[-1])
+    sigma2 = slab.on_points(sigma2, lower=above)
     est = 0.5 * (3.0 * sigma1 - sigma2)
     ok = np.isfinite(est) & (np.sign(est) == np.sign(sigma1))
     est = np.sign(sigma1) * np.minimum(np.abs(est), 3.0 * np.abs(sigma1))

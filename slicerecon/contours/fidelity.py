@@ -1,0 +1,231 @@
+"""Contours true to the pixels: a slice's smoothed contours classify its pixel centres as its
+mask does, every centre of the region inside and every other outside.
+
+The marching-squares loops of a mask have one vertex on each pixel edge whose two centres
+differ, at its midpoint, and one segment per pixel cell, between two of its edges.  A
+vertex may move anywhere along its own edge short of the two centres and the loop still
+classifies every centre as the mask does: each segment stays in its cell and cuts off the
+same corners, and the two segments of a saddle cell, cutting opposite corners, cannot cross
+(the 2D analogue of surface nets, whose vertices stay in their cells).  So the loops stay
+embedded and true to the pixels however their vertices slide.
+
+:func:`pixel_true` smooths under that constraint: each marching-squares vertex goes to where
+the low-passed curve (:mod:`.smoothing`) crosses its edge, held ``PIXEL_TRUE_MARGIN_PX`` off
+the centres.  The loops are then resampled at their spacing (by arc-length places between
+those vertices); a resampling chord that still crosses a centre (a tight bend) gets the
+constrained vertices near it back, and a loop still wrong after that keeps all of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A constrained vertex stays this far (pixels) from either centre of its edge: in the
+#: middle half of the edge.  Where the smoothed curve cuts a pixel's corner off, the two
+#: vertices on the edges of that corner both stop here, and the edge between them is
+#: ``0.25 sqrt 2 = 0.35`` px long: no sliver.  The curve then passes the centre at 0.18 px
+#: at least, ten times more than the resampling chords stray from a round loop
+#: (``SAMPLE_CHORD_PX`` = 0.02 px, :func:`slicerecon.contours.slices._loop_spacings`).
+PIXEL_TRUE_MARGIN_PX = 0.25
+
+#: Rounds of the constrained Taubin relaxation of the vertices slid along their edges
+#: (:func:`constrained`), and its two steps (Taubin's lambda and mu: 1 / lambda + 1 / mu =
+#: 0.1, the pass band of the usual choice, so that the long waves of the curve stay).
+PIXEL_TRUE_RELAX = 10
+TAUBIN_STEPS = (0.5, -0.53)
+
+#: Rounds that splice the constrained vertices near each wrong centre into the smoothed
+#: loop, the last giving a loop still wrong all of them.
+PIXEL_TRUE_ROUNDS = 3
+
+
+
+def rasterised(loops_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+    """``(rows, cols)`` bool: the pixel centres inside the loops (pixel ``(x, y)``), by the
+    even-odd rule, so that holes and islands count as the mask's nesting does."""
+    from skimage.draw import polygon
+
+    inside = np.zeros(shape, dtype=bool)
+    for lp in loops_px:
+        rr, cc = polygon(lp[:, 1], lp[:, 0], shape)
+        inside[rr, cc] ^= True
+    return inside
+
+
+def constrained(raw: list[np.ndarray], smooth: list[np.ndarray]) -> list[np.ndarray]:
+    """Each marching-squares loop ``raw`` (pixel ``(x, y)``, vertices at pixel-edge
+    midpoints) with its vertices slid along their edges to where the smoothed loop
+    (``smooth``, its uniform samples as :class:`.smoothing._Lowpass` makes them, the first
+    at the raw loop's first vertex) crosses them, ``PIXEL_TRUE_MARGIN_PX`` short of the
+    centres at most."""
+    from .curves import cumulative_length
+
+    out = []
+    for r, sm in zip(raw, smooth):
+        s = cumulative_length(r, closed=True)
+        t = s[-1] * np.arange(len(sm) + 1) / len(sm)   # where the samples came from
+        ring = np.vstack([sm, sm[:1]])
+        at = s[:-1]
+        P = np.column_stack([np.interp(at, t, ring[:, 0]), np.interp(at, t, ring[:, 1])])
+        step = s[-1] / len(sm)
+        ahead, behind = (at + step) % s[-1], (at - step) % s[-1]
+        T = (np.column_stack([np.interp(ahead, t, ring[:, 0]), np.interp(ahead, t, ring[:, 1])])
+             - np.column_stack([np.interp(behind, t, ring[:, 0]),
+                                np.interp(behind, t, ring[:, 1])]))
+        # the edge of each vertex: along x where x is at a half pixel, else along y
+        along_x = np.abs(r[:, 0] - np.round(r[:, 0])) > 0.25
+        e = np.where(along_x[:, None], [1.0, 0.0], [0.0, 1.0])
+        # the smoothed curve near the vertex as the line P + sigma T; it crosses v + tau e at
+        # tau = cross(P - v, T) / cross(e, T); an edge along the curve: its nearest point
+        d = P - r
+        den = e[:, 0] * T[:, 1] - e[:, 1] * T[:, 0]
+        num = d[:, 0] * T[:, 1] - d[:, 1] * T[:, 0]
+        tau = np.where(np.abs(den) > 1e-6 * np.linalg.norm(T, axis=1),
+                       num / np.where(den == 0.0, 1.0, den), np.sum(d * e, axis=1))
+        lim = 0.5 - PIXEL_TRUE_MARGIN_PX
+        tau = np.clip(tau, -lim, lim)
+        # where the smoothed curve is far off the band (a spur a pixel or two wide), the
+        # vertices stop at alternate ends of their edges, a zigzag: relaxed away by Taubin
+        # steps (a Laplacian step, then a slightly larger one back, so that the loop does
+        # not shrink), each vertex along its own edge and inside its band
+        for _ in range(PIXEL_TRUE_RELAX):
+            for step in TAUBIN_STEPS:
+                v = r + tau[:, None] * e
+                mid = 0.5 * (np.roll(v, 1, axis=0) + np.roll(v, -1, axis=0))
+                tau = np.clip(tau + step * np.sum((mid - v) * e, axis=1), -lim, lim)
+        out.append(r + tau[:, None] * e)
+    return out
+
+
+def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np.ndarray, *,
+               spacings, scale, finish, to_px, to_mm):
+    """The final loops of a slice: the smoothed loops, resampled, with the constrained
+    vertices spliced in wherever the smoothing puts a pixel centre on the wrong side.
+
+    Everything is placed by arc length along the raw loop: the smoothed loop is a Fourier
+    series in it (:meth:`.smoothing._Lowpass.at`) and each constrained vertex is its raw
+    vertex slid along its edge, so the two splice by that one parameter.
+
+    Parameters
+    ----------
+    raw : list of (n, 2) float ndarray
+        The marching-squares loops (pixels).
+    lowpass : slicerecon.contours.smoothing._Lowpass
+        Their smoothing.
+    held : list of (n, 2) float ndarray
+        The raw loops constrained to their edges (:func:`constrained`): true to the pixels.
+    truth : (rows, cols) bool ndarray
+        The pixel centres inside the raw loops (:func:`rasterised`).
+    spacings : (L,) float ndarray or None
+        Each loop's sample spacing (mm), or None not to resample (then the smoothing's
+        samples are the loop's points).
+    scale : (2,) float
+        ``(dx, dy)``: mm per pixel.
+    finish : callable
+        ``finish(loops_px)``: pixel loops to the final mm loops (to mm, untangled).
+    to_px, to_mm : callable
+        A final mm loop back to pixel ``(x, y)``, and a pixel loop to mm.
+
+    Returns
+    -------
+    loops : list of (n, 2) float ndarray
+        The final loops (mm).
+    twins : list of None or (guide, at)
+        Per loop, None where nothing was spliced in, else its smoothed twin: the smoothed
+        loop resampled as if nothing were (``(m, 2)`` mm; the b-morph's correspondence is
+        found on it), and where along it each point of the loop lies (``(n,)`` mm of its
+        arc length).
+    """
+    from scipy.spatial import cKDTree
+
+    from .curves import cumulative_length
+
+    scale = np.asarray(scale, dtype=float)
+    arc = [cumulative_length(r, closed=True) for r in raw]
+    dense = lowpass.loops()
+    places = [_smooth_places(d, a[-1], scale, sp)
+              for d, a, sp in zip(dense, arc, [None] * len(raw) if spacings is None
+                                  else spacings)]
+    sizes = [len(r) for r in raw]
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    tree = cKDTree(np.concatenate(held))
+    chord = 0.5 if spacings is None else float(np.max(spacings, initial=0.0) / scale.min())
+    # a centre a chord crosses lies within half the chord of its nearer end
+    radius = 0.5 * chord + 1.0
+    flagged = np.zeros(len(tree.data), dtype=bool)
+    plain = [_at_places(d, a[-1], p) for d, a, p in zip(dense, arc, places)]
+    for rnd in range(PIXEL_TRUE_ROUNDS + 1):
+        flags = np.split(flagged, first[1:])
+        made = [(pl, None) if not f.any() else _spliced(d, a, p, h, f, 0.5 * chord)
+                for pl, d, a, p, h, f in zip(plain, dense, arc, places, held, flags)]
+        loops = finish([m[0] for m in made])
+        wrong = _misclassified([to_px(lp) for lp in loops], truth)
+        if not len(wrong):
+            break
+        near = np.concatenate(tree.query_ball_point(wrong, r=radius)).astype(np.intp)
+        if rnd == PIXEL_TRUE_ROUNDS - 1:  # the last round: the loops still wrong, whole
+            owner = np.repeat(np.arange(len(raw)), sizes)
+            near = np.flatnonzero(np.isin(owner, owner[near]))
+        flagged[near] = True
+    twins = []
+    for (_, s_pts), pl, a, p in zip(made, plain, arc, places):
+        if s_pts is None:
+            twins.append(None)
+            continue
+        guide = to_mm(pl)
+        cum = cumulative_length(guide, closed=True)
+        twins.append((guide, np.interp(s_pts, np.append(p, a[-1]), cum)))
+    return loops, twins
+
+
+def _at_places(dense: np.ndarray, perimeter: float, places: np.ndarray) -> np.ndarray:
+    """The smoothed loop (its uniform samples ``dense``, pixels) at raw arc lengths
+    ``places``, along the chords between its samples."""
+    n = len(dense)
+    ring = np.vstack([dense, dense[:1]])
+    u = perimeter * np.arange(n + 1) / n
+    return np.column_stack([np.interp(places, u, ring[:, 0]), np.interp(places, u, ring[:, 1])])
+
+
+def _smooth_places(dense: np.ndarray, perimeter: float, scale: np.ndarray,
+                   spacing: float | None) -> np.ndarray:
+    """Raw arc lengths of a loop's final points: uniform in the smoothed loop's own arc
+    length (its samples ``dense``) at ``spacing`` mm (as
+    :func:`slicerecon.contours.curves.resample` places them), or every smoothed sample when
+    ``spacing`` is None."""
+    from .curves import cumulative_length
+
+    n = len(dense)
+    if spacing is None:
+        return perimeter * np.arange(n) / n
+    s = cumulative_length(dense * scale, closed=True)
+    k = max(3, int(round(s[-1] / spacing)))
+    return np.interp(s[-1] * np.arange(k) / k, s, perimeter * np.arange(n + 1) / n)
+
+
+def _spliced(dense, arc, places, held, flags, gap):
+    """One loop's final points (pixels) and their raw arc lengths: the smoothed loop (its
+    samples ``dense``) at the raw arc lengths ``places``, but the constrained vertices
+    ``held[flags]`` at their own (``arc``), with the places within ``gap`` pixels (of arc,
+    or of distance to a constrained neighbour: no sliver edge) of one left out."""
+    perimeter = arc[-1]
+    t = np.asarray(places, dtype=float)
+    at = arc[:-1][flags]
+    d = np.abs(t[:, None] - at[None, :])
+    t = t[np.minimum(d, perimeter - d).min(axis=1) >= gap]
+    s = np.concatenate([t, at])
+    order = np.argsort(s, kind="stable")
+    s, is_held = s[order], order >= len(t)
+    pts = np.vstack([_at_places(dense, perimeter, t), held[flags]])[order]
+    d_next = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    d_prev = np.roll(d_next, 1)
+    short = ~is_held & (((d_next < gap) & np.roll(is_held, -1))
+                        | ((d_prev < gap) & np.roll(is_held, 1)))
+    return pts[~short], s[~short]
+
+
+def _misclassified(loops_px: list[np.ndarray], truth: np.ndarray) -> np.ndarray:
+    """``(m, 2)`` pixel ``(x, y)`` of the centres the loops put on the other side of
+    ``truth``."""
+    rows, cols = np.nonzero(rasterised(loops_px, truth.shape) != truth)
+    return np.column_stack([cols, rows]).astype(float)
