@@ -44,7 +44,7 @@ def _loft_once(stack, *, method, frames, cap, cap_height, progress, fine_grids, 
     bmorph = _bmorph_sides(r, slabs)
     sides = _level_set_sides(r, bmorph, slabs, shape, gaps)
     caps = _plan_caps(r.stack, r.loops, *_ends(groups, r.loops, skip=gaps), cap=r.cap,
-                      height=r.cap_height, cache=r.cache)
+                      height=r.cap_height, cache=r.cache, groups=groups, frames=r.frames)
     speeds = _combined_speeds(*sides, slabs, caps)
     # the b-morph sides alone, for the slabs the repair times by them
     own_speeds = _combined_speeds(*bmorph, slabs, caps) if overrides.own else speeds
@@ -74,7 +74,7 @@ class _Round:
     h: float             # the contours' sample spacing (mm)
     grid: float          # the level-set pieces' grid (mm)
     cap: str
-    cap_height: float    # mm
+    cap_height: float | None  # mm, or None: each cap's own from the data (.caps.cap_height)
     fine_grids: bool
     progress: bool
 
@@ -109,7 +109,7 @@ def _start(stack, *, method, frames, cap, cap_height, progress, fine_grids, over
                   summary=LoftSummary(),
                   overrides=overrides, method=method, frames=frames, adapt=adapt, h=h,
                   grid=_grid_spacing(stack, h), cap=cap,
-                  cap_height=dz / 2.0 if cap_height is None else float(cap_height),
+                  cap_height=None if cap_height is None else float(cap_height),
                   fine_grids=fine_grids, progress=progress)
 
 
@@ -280,10 +280,10 @@ def _mesh_level_set_pieces(r: _Round, shape, gaps) -> None:
 
 
 def _mesh_caps(r: _Round, caps, speeds) -> None:
-    """Mesh the caps ``(k, region, top, medial)`` of :func:`.caps._plan_caps`, each leaving
+    """Mesh the caps ``(k, region, top, medial, height)`` of :func:`.caps._plan_caps`, each leaving
     its contours at their speeds, in the mode the repair chose (else the loft's)."""
     builder, loops, ids, z = r.pieces.builder, r.loops, r.ids, r.z
-    for k, region, top, medial in caps:
+    for k, region, top, medial, height in caps:
         key = ("cap", k, region[0], top)
         r.pieces.own(key)
         mode, skip = r.overrides.cap.get(key, r.cap), r.overrides.skip.get(key, 0)
@@ -294,7 +294,7 @@ def _mesh_caps(r: _Round, caps, speeds) -> None:
                 (key, mode, skip, *(v.tobytes() for v in v_loops)),
                 lambda: _cap_mesh(builder, [loops[k][i] for i in region],
                                   [ids[k][i] for i in region], z[k], top=top,
-                                  height=r.cap_height, v_loops=v_loops, mode=mode, spacing=r.h,
+                                  height=height, v_loops=v_loops, mode=mode, spacing=r.h,
                                   grid=r.grid, frames=max(2, r.frames // 2),
                                   fine_first=r.fine_grids, skip=skip, medial=medial))
         except _FallbackError as exc:

@@ -66,11 +66,91 @@ class _CapPlan:
     limit: list  # per slice and loop: the largest speed its caps allow (reach over height)
 
 
-def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache) -> _CapPlan:
+#: The volume of a cap over a region of area ``A`` rising ``H``, over ``A H``: 2/3, the
+#: half-ellipsoid's, whose profile the caps follow (a quarter ellipse, vertical at the
+#: contour and level at the top; :mod:`.cap_profile`, :func:`_eroded_cap`).
+CAP_FILL = 2.0 / 3.0
+
+
+def cap_height(stack, groups, k, region, top, *, frames) -> float:
+    """How far (mm) beyond slice ``k`` the region ``region`` (an outer loop and its ending
+    children) closes, from the data: the end of an object lies anywhere within one slice
+    spacing ``dz`` beyond its last slice, and there it is placed by the region's trend.
+
+    * A region on this slice alone (capped on both sides): a lens, each cap rising
+      ``dz / (2 CAP_FILL)`` = 3/4 ``dz``, so that the two hold its area times ``dz``, the
+      volume its pixels stand for.
+    * Else the areas ``A0``, ``A1``, ``A2`` of the region here and of what it joins one and
+      two slices before: the cross-section of a smooth end is, to second order, a
+      parabola in the distance (a sphere's or an ellipsoid's exactly), so the tip lies at
+      the first zero beyond ``k`` of the parabola through the three, or with two slices
+      only, of the line through the two (the parabola's first order).  Where that zero is
+      not within ``dz`` (the area does not shrink, or too slowly), the end is abrupt
+      somewhere in the gap and the cap stands half way, where the error is least whatever
+      the end.
+
+    The height is kept one step of the loft (``dz / frames``) inside the gap at both ends.
+    """
+    dz = float(stack.spacing[0])
+    step = dz / max(2, int(frames))
+    areas = _areas_before(stack, groups, k, region[0], top, n=2)
+    if len(areas) == 1:  # a lens: capped on the other side too
+        h = 0.5 * dz / CAP_FILL
+    else:
+        h = _first_zero(areas, dz)
+        h = 0.5 * dz if h is None or not 0.0 < h < dz else h
+    return float(np.clip(h, step, dz - step))
+
+
+def _first_zero(areas, dz):
+    """The least positive ``x`` where the parabola (the line, for two) through
+    ``(0, areas[0])``, ``(-dz, areas[1])``, ``(-2 dz, areas[2])`` is zero; None if none."""
+    a0, a1 = areas[0], areas[1]
+    if len(areas) == 2:
+        return dz * a0 / (a1 - a0) if a1 > a0 else None
+    a2 = areas[2]
+    c = (a0 - 2.0 * a1 + a2) / (2.0 * dz * dz)
+    b = (a0 - a1) / dz + c * dz
+    roots = np.roots([c, b, a0]) if abs(c) > 1e-12 * max(a0, 1e-300) / (dz * dz) else (
+        np.array([-a0 / b]) if b < 0 else np.array([]))
+    roots = roots[np.isreal(roots)].real
+    roots = roots[roots > 0]
+    if len(roots):
+        return float(roots.min())
+    return dz * a0 / (a1 - a0) if a1 > a0 else None
+
+
+def _areas_before(stack, groups, k, i, top, n):
+    """``[A0, A1, ...]``: the area (mm^2) of loop ``i`` of slice ``k`` and of the loops it
+    joins on the ``n`` slices before its end (below it for a top cap, above for a bottom
+    one), as far as they go."""
+    areas = [abs(float(stack[k][i].area))]
+    mine, sl = {i}, k
+    for _ in range(n):
+        gap = sl - 1 if top else sl
+        if not 0 <= gap < len(groups):
+            break
+        nxt = set()
+        for g in groups[gap]:
+            here, there = (g.upper, g.lower) if top else (g.lower, g.upper)
+            if mine & set(here):
+                nxt.update(there)
+        sl = gap if top else gap + 1
+        if not nxt:
+            break
+        areas.append(float(sum(abs(stack[sl][j].area) for j in nxt)))
+        mine = nxt
+    return areas
+
+
+def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache, groups=None,
+               frames=8) -> _CapPlan:
     """The regions that close on each slice, above (``ends_top``) and below (``ends_bot``),
     with the speeds their smooth domes leave the contours at (they enter the C1 matching:
     speeds first, meshes after).  ``cache`` holds the medial targets
-    (:func:`.medial._region_medial`) under :func:`.cache._medial_key`."""
+    (:func:`.medial._region_medial`) under :func:`.cache._medial_key`.  ``height``: the
+    caps' height (mm), or None for each its own from the data (:func:`cap_height`, with
+    the stack's pairing ``groups`` and the loft's ``frames``)."""
     Z = len(loops)
     plan = _CapPlan(caps=[],
                     above=[[np.full(len(lp), np.nan) for lp in loops[k]] for k in range(Z)],
@@ -83,6 +163,8 @@ def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache) -> _CapP
             for region in _regions_that_end(stack[k], ends):
                 rl = [loops[k][i] for i in region]
                 medial = None
+                h = (cap_height(stack, groups, k, region, top, frames=frames)
+                     if height is None else height)
                 if cap == "smooth":
                     # every vertex of a solid region moves into the solid (against its
                     # outward normal) as the cap rises; a cavity's the other way
@@ -94,9 +176,9 @@ def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache) -> _CapP
                     medial = cache[mkey]
                     for i, (target, _) in zip(region, medial):
                         reach = np.linalg.norm(target - loops[k][i], axis=1)
-                        (plan.above if top else plan.below)[k][i] = d * reach / height
-                        plan.limit[k][i] = np.minimum(plan.limit[k][i], reach / height)
-                plan.caps.append((k, region, top, medial))
+                        (plan.above if top else plan.below)[k][i] = d * reach / h
+                        plan.limit[k][i] = np.minimum(plan.limit[k][i], reach / h)
+                plan.caps.append((k, region, top, medial, h))
     return plan
 
 

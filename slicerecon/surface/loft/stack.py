@@ -34,7 +34,9 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     cap : {"smooth", "flat", "none"}
         How regions close where an object or a hole starts or ends.
     cap_height : float, optional
-        Height of a smooth cap in mm; default half the slice spacing.
+        Height of every cap in mm; by default each cap's own, from the data: within one
+        slice spacing, where the trend of the region's area over its last slices closes it
+        (:func:`.caps.cap_height`).
     progress : bool
         Show a progress bar over the slice gaps.
     fine_grids : bool
