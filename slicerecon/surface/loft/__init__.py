@@ -23,11 +23,12 @@ each group gets one treatment:
 ``cap``
     Where an object or a hole starts or ends (``1-0``, ``0-1``, and every contour of the
     first and last slice): the region closes within ``cap_height`` (by default each cap's
-    own, from the trend of the region's area, :func:`.caps.cap_height`) by a dome whose trajectories run from each contour vertex to its point on the
-    region's medial axis, leaving the contour at the slab's speed and arriving horizontally
-    with no bend at either end (:func:`.cap_profile.cap_profile`), then a small flat
-    lid.  ``cap="flat"`` closes with the flat region at the contour's
-    height; ``cap="none"`` leaves the ends open.
+    own, from the trend of the region's area, :func:`.caps.cap_height`) by a dome whose
+    trajectories run from each contour vertex to its point on the region's medial axis,
+    leaving the contour at the slab's speed and arriving horizontally with no bend at
+    either end (:func:`.cap_profile.cap_profile`), then a small flat lid.
+    ``cap="flat"`` closes with the flat region at the contour's height; ``cap="none"``
+    leaves the ends open.
 
 C1 timing: every contour vertex on an interior slice has a trajectory down and one up.  Each
 trajectory keeps its 2D path and gets a monotone cubic Hermite timing of arc length against

@@ -158,7 +158,8 @@ def _bmorph_slab_mesh(builder, slab, ids_lo, ids_up, z0, z1, v_lo, v_up, frames)
     bent = slab.bend_lo.any() or slab.bend_up.any()
     if bent:
         d_p, d_q, h_lo, h_up = _bends_at_pairs(slab, sP, sQ, u)
-        xy0, xy = xy, xy + d_p[:, None, :] * h_lo[None, :, None] + d_q[:, None, :] * h_up[None, :, None]
+        xy0 = xy
+        xy = xy + d_p[:, None, :] * h_lo[None, :, None] + d_q[:, None, :] * h_up[None, :, None]
     # pairs that repeat their neighbour (both curves' points the same, as where the one-way
     # maps meet at a crossing, or as good as the same once written) would give zero-area
     # triangles: keep one of each run
