@@ -280,8 +280,8 @@ def _mesh_level_set_pieces(r: _Round, shape, gaps) -> None:
 
 
 def _mesh_caps(r: _Round, caps, speeds) -> None:
-    """Mesh the caps ``(k, region, top, medial, height)`` of :func:`.caps._plan_caps`, each leaving
-    its contours at their speeds, in the mode the repair chose (else the loft's)."""
+    """Mesh the caps ``(k, region, top, medial, height)`` of :func:`.caps._plan_caps`, each
+    leaving its contours at their speeds, in the mode the repair chose (else the loft's)."""
     builder, loops, ids, z = r.pieces.builder, r.loops, r.ids, r.z
     for k, region, top, medial, height in caps:
         key = ("cap", k, region[0], top)
@@ -296,7 +296,8 @@ def _mesh_caps(r: _Round, caps, speeds) -> None:
                                   [ids[k][i] for i in region], z[k], top=top,
                                   height=height, v_loops=v_loops, mode=mode, spacing=r.h,
                                   grid=r.grid, frames=max(2, r.frames // 2),
-                                  fine_first=r.fine_grids, skip=skip, medial=medial))
+                                  fine_first=r.fine_grids, skip=skip, medial=medial,
+                                  contours=[r.stack[k][i] for i in region]))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         r.summary.count(f"{made} cap", 1)

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...contours.curves import signed_area
+from ...contours.curves import cumulative_length, signed_area
 from .cache import _medial_key
-from .domes import _dome, _dome_mesh
+from .domes import _dome, _dome_mesh, _rows_nested, _strips_unfolded
 from .errors import _FallbackError
 from .grid import _grid_around, _push_off_nodes, _sdf
 from .ladder import _grid_ladder, _on_ladder
@@ -183,7 +183,7 @@ def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache, groups=N
 
 
 def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
-              fine_first=False, skip=0, medial=None, grid=None):
+              fine_first=False, skip=0, medial=None, grid=None, contours=None):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
@@ -197,8 +197,13 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         return "flat"
     # the dome leaves the contour at the speed of the slab on the other side; where its
     # rows cross, at a fraction of it, and then the eroded cap
-    rows = None if mode == "eroded" else _dome(loops, height=height, v_loops=v_loops,
-                                               spacing=spacing, medial=medial)
+    if mode == "eroded":
+        rows = None
+    elif contours is not None and any(c.smooth is not None for c in contours):
+        rows = _dome_on_guides(loops, contours, height=height, v_loops=v_loops,
+                               spacing=spacing)
+    else:
+        rows = _dome(loops, height=height, v_loops=v_loops, spacing=spacing, medial=medial)
     if rows is None:
         _eroded_cap(builder, loops, loop_ids, z, top=top, height=height,
                     h=spacing if grid is None else grid,
@@ -206,6 +211,41 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         return "eroded"
     _dome_mesh(builder, loops, loop_ids, z, rows, top=top, facing_up=facing_up)
     return "smooth"
+
+
+def _dome_on_guides(loops, contours, *, height, v_loops, spacing):
+    """The rows of the dome over contours held true to their pixels
+    (:attr:`~slicerecon.contours.slices.Contour.smooth`), at their own points: the dome is
+    made on the smoothed guides (whose rows nest where the points' kinks would make them
+    cross), each row then placed at the points by where they lie along the guide, carrying
+    the points' offsets from it with the fade of the b-morph slabs over the dome's lower
+    half (:func:`.bmorph_slab._fade`).  None where the dome on the guides, or its rows so
+    placed, would cross or fold."""
+    from .bmorph_slab import BEND_REACH, _fade, _on_guide
+
+    guides = [c.guide for c in contours]
+    ats = [c.guide_at for c in contours]
+    v_guides = []
+    for g, at, v in zip(guides, ats, v_loops):
+        cum = cumulative_length(g, closed=True)
+        v_guides.append(np.interp(cum[:-1], at, v, period=cum[-1]))
+    rows = _dome(guides, height=height, v_loops=v_guides, spacing=spacing)
+    if rows is None:
+        return None
+    placed = []
+    for lp, g, at, (xys, rises) in zip(loops, guides, ats, rows):
+        cum = cumulative_length(g, closed=True)
+        bend = lp - _on_guide(g, at)
+        fade = _fade(np.asarray(rises) / (BEND_REACH * height))
+        out = []
+        for xy, f in zip(xys, fade):
+            ring = np.vstack([xy, xy[:1]])
+            at_row = np.column_stack([np.interp(at, cum, ring[:, c]) for c in (0, 1)])
+            out.append(at_row + f * bend)
+        placed.append((out, rises))
+    if _rows_nested(loops, placed) and _strips_unfolded(loops, placed):
+        return placed
+    return None
 
 
 def _eroded_cap(builder, loops, loop_ids, z, *, top, height, h, frames, fine_first=False,
