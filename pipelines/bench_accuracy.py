@@ -521,16 +521,17 @@ def main(argv=None) -> int:
         "",
         f"**{line}**",
         "",
-        "**HD95 floor.** The caps close within half a slice spacing of the first and last "
-        "contours, so the b-morph lies in the band from half a slice below the first slice "
-        "holding the label to half a slice above the last (as marching cubes on the raw stack "
-        "does; *beyond band* in the results says how far each mesh leaves it). A true sample "
+        "**HD95 floor.** Marching cubes on the raw stack closes an object half a slice "
+        "spacing beyond its first and last contours, so it lies in the band from half a slice "
+        "below the first slice holding the label to half a slice above the last (*beyond "
+        "band* in the results says how far each mesh leaves it; the b-morph's caps, whose "
+        "height comes from the data, reach anywhere within one spacing). A true sample "
         "outside the band is at least its distance to the band from any surface inside it, so "
         "the 95th percentile of those distances over the truth's samples "
-        "(`slicerecon.measure.accuracy.band_floor`, the same samples as the distances) is a lower bound "
-        "of the HD95 of every surface in the band. Where the b-morph's HD95 equals it and no "
-        "other method is lower, the pair is marked *a tie at the floor*: the strict target "
-        "(lowest) is missed, and no surface in the band could meet it.",
+        "(`slicerecon.measure.accuracy.band_floor`, the same samples as the distances) is a "
+        "lower bound of the HD95 of every surface in the band. Where the b-morph's HD95 equals "
+        "it and no other method is lower, the pair is marked *a tie at the floor*: the strict "
+        "target (lowest) is missed, and no surface in the band could meet it.",
         "",
         "## Ratio of the circular b-morph to the best other method",
         "",

@@ -70,7 +70,8 @@ def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
                         "sample apart along the trajectories)")
     p.add_argument("--cap", choices=("smooth", "flat", "none"), default="smooth",
                    help="loft methods: how objects and holes close where they start or end "
-                        "(default: smooth, within half a slice spacing)")
+                        "(default: smooth, within one slice spacing, as far as the trend of "
+                        "the region's area over its last slices puts the end)")
     p.add_argument("--smooth", dest="smooth", action=argparse.BooleanOptionalAction,
                    default=True,
                    help="loft methods: smooth the contours below the pixel scale (default); "
