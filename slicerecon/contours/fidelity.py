@@ -9,11 +9,13 @@ same corners, and the two segments of a saddle cell, cutting opposite corners, c
 (the 2D analogue of surface nets, whose vertices stay in their cells).  So the loops stay
 embedded and true to the pixels however their vertices slide.
 
-:func:`pixel_true` smooths under that constraint: each marching-squares vertex goes to where
-the low-passed curve (:mod:`.smoothing`) crosses its edge, held ``PIXEL_TRUE_MARGIN_PX`` off
-the centres.  The loops are then resampled at their spacing (by arc-length places between
-those vertices); a resampling chord that still crosses a centre (a tight bend) gets the
-constrained vertices near it back, and a loop still wrong after that keeps all of them.
+:func:`pixel_true` keeps the smoothing (:mod:`.smoothing`) where it is true to the pixels,
+and where it puts a centre on the wrong side (it cuts pixel corners and one-pixel spurs)
+splices in, near that centre, those edge-bound vertices (:func:`constrained`: each where the
+smoothed curve crosses its edge, ``PIXEL_TRUE_MARGIN_PX`` off the centres, relaxed along
+its edge), round after round until no centre is wrong; the last round gives a loop still
+wrong all of them, true by construction.  The smoothed curve itself stays beside the
+contour as its guide (:attr:`slicerecon.contours.slices.Contour.smooth`).
 """
 
 from __future__ import annotations
@@ -30,14 +32,13 @@ PIXEL_TRUE_MARGIN_PX = 0.25
 
 #: Rounds of the constrained Taubin relaxation of the vertices slid along their edges
 #: (:func:`constrained`), and its two steps (Taubin's lambda and mu: 1 / lambda + 1 / mu =
-#: 0.1, the pass band of the usual choice, so that the long waves of the curve stay).
+#: 0.11, the pass band of the usual choice, so that the long waves of the curve stay).
 PIXEL_TRUE_RELAX = 10
 TAUBIN_STEPS = (0.5, -0.53)
 
 #: Rounds that splice the constrained vertices near each wrong centre into the smoothed
 #: loop, the last giving a loop still wrong all of them.
 PIXEL_TRUE_ROUNDS = 3
-
 
 
 def rasterised(loops_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
@@ -67,8 +68,8 @@ def constrained(raw: list[np.ndarray], smooth: list[np.ndarray]) -> list[np.ndar
         ring = np.vstack([sm, sm[:1]])
         at = s[:-1]
         P = np.column_stack([np.interp(at, t, ring[:, 0]), np.interp(at, t, ring[:, 1])])
-        step = s[-1] / len(sm)
-        ahead, behind = (at + step) % s[-1], (at - step) % s[-1]
+        ds = s[-1] / len(sm)
+        ahead, behind = (at + ds) % s[-1], (at - ds) % s[-1]
         T = (np.column_stack([np.interp(ahead, t, ring[:, 0]), np.interp(ahead, t, ring[:, 1])])
              - np.column_stack([np.interp(behind, t, ring[:, 0]),
                                 np.interp(behind, t, ring[:, 1])]))
@@ -102,9 +103,9 @@ def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np
     """The final loops of a slice: the smoothed loops, resampled, with the constrained
     vertices spliced in wherever the smoothing puts a pixel centre on the wrong side.
 
-    Everything is placed by arc length along the raw loop: the smoothed loop is a Fourier
-    series in it (:meth:`.smoothing._Lowpass.at`) and each constrained vertex is its raw
-    vertex slid along its edge, so the two splice by that one parameter.
+    Everything is placed by arc length along the raw loop: the smoothing's samples are
+    uniform in it and each constrained vertex is its raw vertex slid along its edge, so the
+    two splice by that one parameter.
 
     Parameters
     ----------

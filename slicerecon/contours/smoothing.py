@@ -49,8 +49,9 @@ def _lowpass(loops_px: list[np.ndarray]) -> list[np.ndarray]:
 
 
 class _Lowpass:
-    """The low-pass of :func:`_lowpass`, prepared once so that the clamp can be tightened
-    sample by sample and the loops remade (:func:`slicerecon.contours.fidelity.pixel_true`).
+    """The low-pass of :func:`_lowpass`, prepared once: its samples lie at uniform arc
+    lengths of the raw loops, by which :mod:`.fidelity` splices edge-bound vertices into
+    them; :meth:`loops` can tighten the clamp sample by sample.
 
     Attributes
     ----------
