@@ -43,14 +43,29 @@ PIXEL_TRUE_ROUNDS = 3
 
 def rasterised(loops_px: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
     """``(rows, cols)`` bool: the pixel centres inside the loops (pixel ``(x, y)``), by the
-    even-odd rule, so that holes and islands count as the mask's nesting does."""
-    from skimage.draw import polygon
+    even-odd rule, so that holes and islands count as the mask's nesting does.
 
-    inside = np.zeros(shape, dtype=bool)
-    for lp in loops_px:
-        rr, cc = polygon(lp[:, 1], lp[:, 0], shape)
-        inside[rr, cc] ^= True
-    return inside
+    One scanline pass over every segment of every loop: each crossing of a segment with a
+    row of centres (half-open in y, ``min(y0, y1) <= y < max(y0, y1)``) toggles every centre
+    right of it, a histogram of the crossings summed along the rows.
+    """
+    rows_n, cols_n = shape
+    loops_px = [np.asarray(lp, dtype=float) for lp in loops_px if len(lp)]
+    if not loops_px:
+        return np.zeros(shape, dtype=bool)
+    p = np.concatenate(loops_px)
+    q = np.concatenate([np.roll(lp, -1, axis=0) for lp in loops_px])
+    lo, hi = np.minimum(p[:, 1], q[:, 1]), np.maximum(p[:, 1], q[:, 1])
+    first = np.ceil(lo).astype(np.int64)
+    count = np.maximum(np.ceil(hi).astype(np.int64) - first, 0)
+    seg = np.repeat(np.arange(len(p)), count)
+    row = first[seg] + np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
+    t = (row - p[seg, 1]) / (q[seg, 1] - p[seg, 1])
+    x = p[seg, 0] + t * (q[seg, 0] - p[seg, 0])
+    keep = (row >= 0) & (row < rows_n)
+    col = np.clip(np.floor(x[keep]).astype(np.int64) + 1, 0, cols_n)
+    hist = np.bincount(row[keep] * (cols_n + 1) + col, minlength=rows_n * (cols_n + 1))
+    return (np.cumsum(hist.reshape(rows_n, cols_n + 1), axis=1)[:, :cols_n] & 1).astype(bool)
 
 
 def constrained(raw: list[np.ndarray], smooth: list[np.ndarray]) -> list[np.ndarray]:
@@ -58,44 +73,55 @@ def constrained(raw: list[np.ndarray], smooth: list[np.ndarray]) -> list[np.ndar
     midpoints) with its vertices slid along their edges to where the smoothed loop
     (``smooth``, its uniform samples as :class:`.smoothing._Lowpass` makes them, the first
     at the raw loop's first vertex) crosses them, ``PIXEL_TRUE_MARGIN_PX`` short of the
-    centres at most."""
+    centres at most, then relaxed (all loops of the slice at once)."""
+    if not raw:
+        return []
+    sizes = np.array([len(r) for r in raw])
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    idx = np.arange(sizes.sum())
+    owner = np.repeat(np.arange(len(raw)), sizes)
+    nxt = np.where(idx + 1 == start[owner] + sizes[owner], start[owner], idx + 1)
+    prv = np.where(idx == start[owner], start[owner] + sizes[owner] - 1, idx - 1)
+    r = np.concatenate(raw)
+    P, T = map(np.concatenate, zip(*[_curve_at_vertices(a, b) for a, b in zip(raw, smooth)]))
+    # the edge of each vertex: along x where x is at a half pixel, else along y
+    along_x = np.abs(r[:, 0] - np.round(r[:, 0])) > 0.25
+    e = np.where(along_x[:, None], [1.0, 0.0], [0.0, 1.0])
+    # the smoothed curve near the vertex as the line P + sigma T; it crosses v + tau e at
+    # tau = cross(P - v, T) / cross(e, T); an edge along the curve: its nearest point
+    d = P - r
+    den = e[:, 0] * T[:, 1] - e[:, 1] * T[:, 0]
+    num = d[:, 0] * T[:, 1] - d[:, 1] * T[:, 0]
+    tau = np.where(np.abs(den) > 1e-6 * np.linalg.norm(T, axis=1),
+                   num / np.where(den == 0.0, 1.0, den), np.sum(d * e, axis=1))
+    lim = 0.5 - PIXEL_TRUE_MARGIN_PX
+    tau = np.clip(tau, -lim, lim)
+    # where the smoothed curve is far off the band (a spur a pixel or two wide), the
+    # vertices stop at alternate ends of their edges, a zigzag: relaxed away by Taubin
+    # steps (a Laplacian step, then a slightly larger one back, so that the loop does not
+    # shrink), each vertex along its own edge and inside its band
+    for _ in range(PIXEL_TRUE_RELAX):
+        for step in TAUBIN_STEPS:
+            v = r + tau[:, None] * e
+            mid = 0.5 * (v[prv] + v[nxt])
+            tau = np.clip(tau + step * np.sum((mid - v) * e, axis=1), -lim, lim)
+    return np.split(r + tau[:, None] * e, start[1:])
+
+
+def _curve_at_vertices(raw: np.ndarray, smooth: np.ndarray):
+    """``(P, T)``: the smoothed loop at the raw loop's vertices (by raw arc length, where
+    its uniform samples came from) and its chord across one sample step there."""
     from .curves import cumulative_length
 
-    out = []
-    for r, sm in zip(raw, smooth):
-        s = cumulative_length(r, closed=True)
-        t = s[-1] * np.arange(len(sm) + 1) / len(sm)   # where the samples came from
-        ring = np.vstack([sm, sm[:1]])
-        at = s[:-1]
-        P = np.column_stack([np.interp(at, t, ring[:, 0]), np.interp(at, t, ring[:, 1])])
-        ds = s[-1] / len(sm)
-        ahead, behind = (at + ds) % s[-1], (at - ds) % s[-1]
-        T = (np.column_stack([np.interp(ahead, t, ring[:, 0]), np.interp(ahead, t, ring[:, 1])])
-             - np.column_stack([np.interp(behind, t, ring[:, 0]),
-                                np.interp(behind, t, ring[:, 1])]))
-        # the edge of each vertex: along x where x is at a half pixel, else along y
-        along_x = np.abs(r[:, 0] - np.round(r[:, 0])) > 0.25
-        e = np.where(along_x[:, None], [1.0, 0.0], [0.0, 1.0])
-        # the smoothed curve near the vertex as the line P + sigma T; it crosses v + tau e at
-        # tau = cross(P - v, T) / cross(e, T); an edge along the curve: its nearest point
-        d = P - r
-        den = e[:, 0] * T[:, 1] - e[:, 1] * T[:, 0]
-        num = d[:, 0] * T[:, 1] - d[:, 1] * T[:, 0]
-        tau = np.where(np.abs(den) > 1e-6 * np.linalg.norm(T, axis=1),
-                       num / np.where(den == 0.0, 1.0, den), np.sum(d * e, axis=1))
-        lim = 0.5 - PIXEL_TRUE_MARGIN_PX
-        tau = np.clip(tau, -lim, lim)
-        # where the smoothed curve is far off the band (a spur a pixel or two wide), the
-        # vertices stop at alternate ends of their edges, a zigzag: relaxed away by Taubin
-        # steps (a Laplacian step, then a slightly larger one back, so that the loop does
-        # not shrink), each vertex along its own edge and inside its band
-        for _ in range(PIXEL_TRUE_RELAX):
-            for step in TAUBIN_STEPS:
-                v = r + tau[:, None] * e
-                mid = 0.5 * (np.roll(v, 1, axis=0) + np.roll(v, -1, axis=0))
-                tau = np.clip(tau + step * np.sum((mid - v) * e, axis=1), -lim, lim)
-        out.append(r + tau[:, None] * e)
-    return out
+    s = cumulative_length(raw, closed=True)
+    t = s[-1] * np.arange(len(smooth) + 1) / len(smooth)
+    ring = np.vstack([smooth, smooth[:1]])
+
+    def at(x):
+        return np.column_stack([np.interp(x, t, ring[:, 0]), np.interp(x, t, ring[:, 1])])
+
+    ds = s[-1] / len(smooth)
+    return at(s[:-1]), at((s[:-1] + ds) % s[-1]) - at((s[:-1] - ds) % s[-1])
 
 
 def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np.ndarray, *,
