@@ -374,3 +374,22 @@ def test_docs_cli_help_blocks_are_the_parsers_help():
                            capture_output=True, text=True, env=env)
         assert r.returncode == 0, r.stderr
         assert r.stdout.rstrip("\n") == block, f"docs/cli.md: the help of {sub or 'the main command'} is stale"
+
+
+def test_no_pixel_true_lofts_the_smoothing_alone(tmp_path):
+    """``--no-pixel-true`` reaches the contours: on a box, whose corner pixels the smoothing
+    cuts, the surface differs from the default's, and the same method made both."""
+    import SimpleITK as sitk
+
+    lab = np.zeros((5, 20, 20), np.uint8)
+    lab[1:4, 4:16, 5:15] = 1
+    img = sitk.GetImageFromArray(lab)
+    img.SetSpacing((1.0, 1.0, 3.0))
+    src = tmp_path / "box.nrrd"
+    sitk.WriteImage(img, str(src))
+    a, b = tmp_path / "a.ply", tmp_path / "b.ply"
+    assert main([str(src), "-o", str(a), "-q"]) == 0
+    assert main([str(src), "-o", str(b), "-q", "--no-pixel-true"]) == 0
+    Va, _ = read_mesh(a)
+    Vb, _ = read_mesh(b)
+    assert len(Va) != len(Vb) or not np.allclose(Va, Vb)

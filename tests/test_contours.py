@@ -875,3 +875,17 @@ def test_lowpass_moves_no_sample_more_than_half_a_pixel_nor_past_its_limit():
     limit = np.where(np.arange(len(lp.u)) % 2 == 0, 0.0, 0.1)
     moved = np.linalg.norm(np.concatenate(lp.loops(limit)) - lp.u, axis=1)
     assert np.all(moved <= limit + 1e-12)
+
+
+def test_pixel_true_off_keeps_the_smoothing_alone():
+    """``pixel_true=False``: the smoothed loops as they are, which cut a square's corner
+    pixels; on, the same square's pixels all come back, the guide being that smoothing."""
+    m = np.zeros((16, 16), bool)
+    m[3:13, 3:13] = True
+    (off,) = slice_contours(m, pixel_true=False)
+    (on,) = slice_contours(m)
+    assert off.smooth is None
+    got = fidelity_mod.rasterised([off.points], m.shape)
+    assert (m & ~got).sum() > 0  # the corners the smoothing cuts
+    assert_pixel_true(on.points, m)
+    np.testing.assert_allclose(on.guide, off.points, atol=1e-9)

@@ -58,8 +58,9 @@ def fallback_note(made_by: str, requested: str, why: str | None) -> str:
 def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
     """Add the options the main command and ``batch`` share: ``--spacing`` and the loft's.
 
-    ``--spacing DZ DY DX`` (mm), ``--frames N``, ``--cap {smooth,flat,none}`` and
-    ``--smooth``/``--no-smooth`` (``smooth``); read them back with :func:`stack_options`.  ``batch``
+    ``--spacing DZ DY DX`` (mm), ``--frames N``, ``--cap {smooth,flat,none}``,
+    ``--smooth``/``--no-smooth`` (``smooth``) and ``--pixel-true``/``--no-pixel-true``
+    (``pixel_true``); read them back with :func:`stack_options`.  ``batch``
     takes exactly three spacing numbers (``spacing_nargs=3``), so that its input patterns
     may follow them; the main command takes any count and names the input in the error.
     """
@@ -76,6 +77,12 @@ def add_stack_arguments(p, *, spacing_help: str, spacing_nargs="+") -> None:
                    default=True,
                    help="loft methods: smooth the contours below the pixel scale (default); "
                         "--no-smooth lofts the raw marching-squares contours")
+    p.add_argument("--pixel-true", dest="pixel_true", action=argparse.BooleanOptionalAction,
+                   default=True,
+                   help="loft methods: hold the smoothed contours true to the pixels, every "
+                        "pixel centre of the label inside and every other outside, so the "
+                        "surface gives each slice back (default); --no-pixel-true keeps the "
+                        "smoothing alone, which cuts pixel corners and one-pixel spurs")
 
 
 def parse_spacing(values, source: str | None = None):
@@ -108,7 +115,8 @@ def stack_options(args, *, source: str | None = None):
     ``spacing`` as :func:`parse_spacing`; ``options`` as
     :func:`slicerecon.surface.methods.loft_options` for ``args.method`` (``progress`` off).
     """
-    options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    options = loft_options(args.method, frames=args.frames, cap=args.cap, smooth=args.smooth,
+                           pixel_true=args.pixel_true)
     return parse_spacing(args.spacing, source), options
 
 

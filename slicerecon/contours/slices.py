@@ -29,7 +29,8 @@ from ..errors import CurveError, SliceReconError, SpacingError, VolumeError
 from ..tolerances import NUDGE_REL, REL_LENGTH, ROUND_OFF_REL, SPECK_PIXELS
 from .curves import cumulative_length, curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
-from .fidelity import constrained, pixel_true, rasterised
+from .fidelity import constrained, rasterised
+from .fidelity import pixel_true as _pixel_true
 from .packed import _Packed, _signed_areas
 from .smoothing import _Lowpass, _lowpass
 
@@ -527,7 +528,7 @@ def _read_only(a) -> np.ndarray:
 
 def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool = True,
                    min_area: float | None = None, resample: bool = True,
-                   sample_spacing: float | None = None) -> list[Contour]:
+                   sample_spacing: float | None = None, pixel_true: bool = True) -> list[Contour]:
     """Closed, oriented, nested boundary loops of a 2D mask, in mm.
 
     Parameters
@@ -548,6 +549,10 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
     resample : bool
         Resample each loop uniformly in arc length (default).  Without it a loop keeps the
         marching-squares vertices (``smooth=False``) or the smoothing samples.
+    pixel_true : bool
+        Hold the smoothed loops true to the pixels (default; :mod:`.fidelity`): every pixel
+        centre of the region inside, every other outside.  False keeps the smoothing alone,
+        which cuts pixel corners and one-pixel spurs (within half a pixel).
     sample_spacing : float, optional
         Target arc-length spacing of the resampled loops in mm.  The count is
         ``max(3, round(perimeter / sample_spacing))`` (:func:`slicerecon.contours.curves.resample`).
@@ -670,6 +675,12 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         first = raw_mm if not resample else _resampled(raw_mm, spacings)
         return _as_contours(_untangled(first, raw_mm, spacings, smoothed=False), depth, parent)
     lowpass = _Lowpass(raw)
+    if not pixel_true:
+        first = [_to_mm(l, *frame) for l in lowpass.loops()]
+        spacings = None if not resample else _sample_spacings(first, sample_spacing,
+                                                              min(dx, dy))
+        first = first if not resample else _resampled(first, spacings)
+        return _as_contours(_untangled(first, raw_mm, spacings, smoothed=True), depth, parent)
     held = constrained(raw, lowpass.loops())
     held_mm = [_to_mm(l, *frame) for l in held]
     spacings = None if not resample else _sample_spacings(
@@ -683,17 +694,18 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         fell.update(i for i, (f, a) in enumerate(zip(final, first)) if f is not a)
         return final
 
-    final, twins = pixel_true(raw, lowpass, held, rasterised(raw, mask.shape),
-                              spacings=spacings, scale=frame[:2], finish=finish,
-                              to_px=lambda lp: (lp - np.array(frame[2:])) / np.array(frame[:2]),
-                              to_mm=lambda lp: _to_mm(lp, *frame))
+    final, twins = _pixel_true(raw, lowpass, held, rasterised(raw, mask.shape),
+                               spacings=spacings, scale=frame[:2], finish=finish,
+                               to_px=lambda lp: (lp - np.array(frame[2:])) / np.array(frame[:2]),
+                               to_mm=lambda lp: _to_mm(lp, *frame))
     # a loop that fell back is its own twin
     return _as_contours(final, depth, parent,
                         [None if i in fell else t for i, t in enumerate(twins)])
 
 
 def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,
-                   sample_spacing: float | None = None, progress: bool = False) -> StackContours:
+                   sample_spacing: float | None = None, progress: bool = False,
+                   pixel_true: bool = True) -> StackContours:
     """The contours of one label on every slice of a volume.
 
     Parameters
@@ -702,7 +714,7 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
         Labels ``(Z, Y, X)``, spacing ``(dz, dy, dx)`` mm, ``frame_origin`` ``(x, y, z)``.
     label : int
         The label to contour; must be present in the volume.
-    smooth, min_area, sample_spacing
+    smooth, min_area, sample_spacing, pixel_true
         As for :func:`slice_contours`, applied to every slice (loops are always resampled).
     progress : bool
         Show a progress bar (tqdm) over the slices.
@@ -757,7 +769,8 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
         c0, c1 = max(c[0] - 1, 0), min(c[-1] + 2, n_cols)
         slices.append(slice_contours(mask[k, r0:r1, c0:c1], spacing=(dy, dx),
                                      offset=(fx + c0 * dx, fy + r0 * dy), smooth=smooth,
-                                     min_area=min_area, sample_spacing=sample_spacing))
+                                     min_area=min_area, sample_spacing=sample_spacing,
+                                     pixel_true=pixel_true))
     z = fz + dz * np.arange(n_slices, dtype=np.float64)
     z.setflags(write=False)
     return StackContours(label=int(label), z=z, slices=slices, spacing=(dz, dy, dx))

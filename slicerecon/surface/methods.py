@@ -69,11 +69,11 @@ def check_method(method: str) -> MethodSpec:
 
 
 def loft_options(method: str, *, frames=None, cap: str = "smooth", smooth: bool = True,
-                 progress: bool = False) -> dict:
+                 progress: bool = False, pixel_true: bool = True) -> dict:
     """The options the CLI and the batch pass to :func:`~slicerecon.reconstruct.reconstruct` for ``method``.
 
-    Loft methods take ``frames``, ``cap``, ``smooth`` and ``progress``; volumetric methods
-    take none (``{}``).
+    Loft methods take ``frames``, ``cap``, ``smooth``, ``pixel_true`` and ``progress``;
+    volumetric methods take none (``{}``).
 
     Raises
     ------
@@ -84,7 +84,10 @@ def loft_options(method: str, *, frames=None, cap: str = "smooth", smooth: bool 
         raise SliceReconError(f"--frames must be at least 2; got {frames}")
     if check_method(method).kind != "loft":
         return {}
-    return {"frames": frames, "cap": cap, "smooth": smooth, "progress": progress}
+    out = {"frames": frames, "cap": cap, "smooth": smooth, "progress": progress}
+    if not pixel_true:
+        out["pixel_true"] = False  # the default is left out, as the options were before
+    return out
 
 
 def contour_method(method: str, src: str) -> MethodSpec:
@@ -182,9 +185,10 @@ def _volumetric_fallback(volume, label, *, check):
 
 def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_height=None,
                smooth=True, sample_spacing=None, progress=False, check=True,
-               fine_grids=False, workers=1):
+               fine_grids=False, workers=1, pixel_true=True):
     """One label of a volume lofted by ``method``, made by a volumetric method where the
-    loft fails: ``(V, F, info)`` in the frame.
+    loft fails: ``(V, F, info)`` in the frame.  ``smooth``, ``sample_spacing``,
+    ``pixel_true``: the contours' (:func:`slicerecon.contours.slices.stack_contours`).
 
     ``info["made_by"]`` names the fallback (``sbi`` or ``mc``) and ``info["loft_failed"]``
     the reason, with a :class:`LoftFallbackWarning`, when the loft did not make the surface.
@@ -193,7 +197,7 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
     from .loft import LoftError
 
     stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
-                           progress=False)
+                           progress=False, pixel_true=pixel_true)
     try:
         return loft_contours(stack, method=method, frames=frames, cap=cap,
                              cap_height=cap_height, progress=progress, check=check,
