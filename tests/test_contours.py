@@ -567,11 +567,10 @@ def test_fallback_when_smoothing_would_cross(monkeypatch):
     """If the smoothed loops cross, the output falls back to unsmoothed loops, still valid."""
     m = np.array([[1, 0], [0, 1]], bool)
 
-    class Swollen(smoothing_mod._Lowpass):  # an absurd "smoothing": every loop blown up 3x
-        def loops(self, limit=None):
-            return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in super().loops(limit)]
+    def swollen(loops):  # an absurd "smoothing" that blows every loop up 3 times
+        return [3.0 * (l - l.mean(axis=0)) + l.mean(axis=0) for l in smoothing_mod._lowpass(loops)]
 
-    monkeypatch.setattr(contours_mod, "_Lowpass", Swollen)  # where slice_contours looks it up
+    monkeypatch.setattr(contours_mod, "_lowpass", swollen)  # where slice_contours looks it up
     for kw in ({}, {"resample": False}):
         cs = slice_contours(m, min_area=0, **kw)
         assert_simple_and_disjoint(cs)

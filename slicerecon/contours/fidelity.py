@@ -124,8 +124,37 @@ def _curve_at_vertices(raw: np.ndarray, smooth: np.ndarray):
     return at(s[:-1]), at((s[:-1] + ds) % s[-1]) - at((s[:-1] - ds) % s[-1])
 
 
-def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np.ndarray, *,
-               spacings, scale, finish, to_px, to_mm):
+def true_to_pixels(raw: list[np.ndarray], smooth: list[np.ndarray], shape, *, frame,
+                   spacings, untangle):
+    """The final loops of a slice, true to its pixels, and their twins (:func:`pixel_true`).
+
+    ``raw``, ``smooth``: the marching-squares loops and their smoothing's samples (pixels);
+    ``shape`` the slice's; ``frame`` ``(dx, dy, x0, y0)`` mm; ``spacings`` each loop's
+    sample spacing (mm) or None; ``untangle(loops_mm, fallback_mm)`` the loops with each
+    that touches or crosses itself or another falling back (a loop that falls back is its
+    own twin).
+    """
+    scale, origin = np.array(frame[:2], dtype=float), np.array(frame[2:], dtype=float)
+    held = constrained(raw, smooth)
+    held_mm = [lp * scale + origin for lp in held]
+    fell = set()
+
+    def finish(loops_px):
+        first = [lp * scale + origin for lp in loops_px]
+        final = untangle(first, held_mm)
+        fell.clear()
+        fell.update(i for i, (f, a) in enumerate(zip(final, first)) if f is not a)
+        return final
+
+    final, twins = pixel_true(raw, smooth, held, rasterised(raw, shape), spacings=spacings,
+                              scale=scale, finish=finish,
+                              to_px=lambda lp: (lp - origin) / scale,
+                              to_mm=lambda lp: lp * scale + origin)
+    return final, [None if i in fell else t for i, t in enumerate(twins)]
+
+
+def pixel_true(raw: list[np.ndarray], dense: list[np.ndarray], held: list[np.ndarray],
+               truth: np.ndarray, *, spacings, scale, finish, to_px, to_mm):
     """The final loops of a slice: the smoothed loops, resampled, with the constrained
     vertices spliced in wherever the smoothing puts a pixel centre on the wrong side.
 
@@ -137,8 +166,8 @@ def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np
     ----------
     raw : list of (n, 2) float ndarray
         The marching-squares loops (pixels).
-    lowpass : slicerecon.contours.smoothing._Lowpass
-        Their smoothing.
+    dense : list of (m, 2) float ndarray
+        Their smoothing's samples (:func:`.smoothing._lowpass`), at uniform raw arc lengths.
     held : list of (n, 2) float ndarray
         The raw loops constrained to their edges (:func:`constrained`): true to the pixels.
     truth : (rows, cols) bool ndarray
@@ -169,7 +198,6 @@ def pixel_true(raw: list[np.ndarray], lowpass, held: list[np.ndarray], truth: np
 
     scale = np.asarray(scale, dtype=float)
     arc = [cumulative_length(r, closed=True) for r in raw]
-    dense = lowpass.loops()
     places = [_smooth_places(d, a[-1], scale, sp)
               for d, a, sp in zip(dense, arc, [None] * len(raw) if spacings is None
                                   else spacings)]

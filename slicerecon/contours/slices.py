@@ -29,10 +29,9 @@ from ..errors import CurveError, SliceReconError, SpacingError, VolumeError
 from ..tolerances import NUDGE_REL, REL_LENGTH, ROUND_OFF_REL, SPECK_PIXELS
 from .curves import cumulative_length, curve_length, orientation, point_in_polygon
 from .curves import resample as _resample
-from .fidelity import constrained, rasterised
-from .fidelity import pixel_true as _pixel_true
+from .fidelity import true_to_pixels
 from .packed import _Packed, _signed_areas
-from .smoothing import _Lowpass, _lowpass
+from .smoothing import _lowpass
 
 __all__ = ["Contour", "StackContours", "contours_from_loops", "roi_contours", "slice_contours",
            "stack_contours"]
@@ -669,38 +668,17 @@ def slice_contours(mask, *, spacing=(1.0, 1.0), offset=(0.0, 0.0), smooth: bool 
         return []
     raw, depth, parent = _nest_and_orient(raw, raw_area, _nesting)
     raw_mm = [_to_mm(l, *frame) for l in raw]
-
-    if not smooth:
-        spacings = None if not resample else _sample_spacings(raw_mm, sample_spacing, min(dx, dy))
-        first = raw_mm if not resample else _resampled(raw_mm, spacings)
-        return _as_contours(_untangled(first, raw_mm, spacings, smoothed=False), depth, parent)
-    lowpass = _Lowpass(raw)
-    if not pixel_true:
-        first = [_to_mm(l, *frame) for l in lowpass.loops()]
-        spacings = None if not resample else _sample_spacings(first, sample_spacing,
-                                                              min(dx, dy))
-        first = first if not resample else _resampled(first, spacings)
-        return _as_contours(_untangled(first, raw_mm, spacings, smoothed=True), depth, parent)
-    held = constrained(raw, lowpass.loops())
-    held_mm = [_to_mm(l, *frame) for l in held]
-    spacings = None if not resample else _sample_spacings(
-        [_to_mm(l, *frame) for l in lowpass.loops()], sample_spacing, min(dx, dy))
-    fell = set()
-
-    def finish(loops_px):
-        first = [_to_mm(l, *frame) for l in loops_px]
-        final = _untangled(first, held_mm, spacings, smoothed=True)
-        fell.clear()
-        fell.update(i for i, (f, a) in enumerate(zip(final, first)) if f is not a)
-        return final
-
-    final, twins = _pixel_true(raw, lowpass, held, rasterised(raw, mask.shape),
-                               spacings=spacings, scale=frame[:2], finish=finish,
-                               to_px=lambda lp: (lp - np.array(frame[2:])) / np.array(frame[:2]),
-                               to_mm=lambda lp: _to_mm(lp, *frame))
-    # a loop that fell back is its own twin
-    return _as_contours(final, depth, parent,
-                        [None if i in fell else t for i, t in enumerate(twins)])
+    smooth_px = _lowpass(raw) if smooth else None
+    first = raw_mm if not smooth else [_to_mm(l, *frame) for l in smooth_px]
+    spacings = _sample_spacings(first, sample_spacing, min(dx, dy)) if resample else None
+    if not smooth or not pixel_true:
+        first = _resampled(first, spacings) if resample else first
+        return _as_contours(_untangled(first, raw_mm, spacings, smoothed=smooth), depth, parent)
+    final, twins = true_to_pixels(
+        raw, smooth_px, mask.shape, frame=frame,
+        untangle=lambda loops, fallback: _untangled(loops, fallback, spacings, smoothed=True),
+        spacings=spacings)
+    return _as_contours(final, depth, parent, twins)
 
 
 def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float | None = None,
