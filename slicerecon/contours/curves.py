@@ -21,6 +21,7 @@ __all__ = [
     "segment_lengths",
     "cumulative_length",
     "curve_length",
+    "loop_at",
     "resample",
     "signed_area",
     "orientation",
@@ -108,6 +109,22 @@ def cumulative_length(curve: np.ndarray, *, closed: bool = True) -> np.ndarray:
     Returns ``(n + 1,)`` for a loop (the last entry is the perimeter) and ``(n,)`` for a stroke.
     """
     return np.concatenate([[0.0], np.cumsum(segment_lengths(curve, closed=closed))])
+
+
+def loop_at(loop: np.ndarray, params: np.ndarray, at) -> np.ndarray:
+    """``(m, 2)`` the points of a loop at parameters ``at``, along its chords.
+
+    ``params`` ``(n + 1,)`` is the parameter of each vertex, increasing, and last of the
+    closing return to the first (an arc length from :func:`cumulative_length`, or the
+    fractions a loop's samples were taken at); ``at`` lies in ``[params[0], params[-1]]``.
+
+    >>> sq = np.array([[0., 0.], [1., 0.], [1., 1.], [0., 1.]])
+    >>> loop_at(sq, cumulative_length(sq), [0.5, 3.5])
+    array([[0.5, 0. ],
+           [0. , 0.5]])
+    """
+    ring = np.vstack([loop, loop[:1]])
+    return np.column_stack([np.interp(at, params, ring[:, 0]), np.interp(at, params, ring[:, 1])])
 
 
 def curve_length(curve: np.ndarray, *, closed: bool = True) -> float:

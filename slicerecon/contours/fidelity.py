@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .curves import cumulative_length, loop_at
+
 #: A constrained vertex stays this far (pixels) from either centre of its edge: in the
 #: middle half of the edge.  Where the smoothed curve cuts a pixel's corner off, the two
 #: vertices on the edges of that corner both stop here, and the edge between them is
@@ -111,17 +113,11 @@ def constrained(raw: list[np.ndarray], smooth: list[np.ndarray]) -> list[np.ndar
 def _curve_at_vertices(raw: np.ndarray, smooth: np.ndarray):
     """``(P, T)``: the smoothed loop at the raw loop's vertices (by raw arc length, where
     its uniform samples came from) and its chord across one sample step there."""
-    from .curves import cumulative_length
-
     s = cumulative_length(raw, closed=True)
-    t = s[-1] * np.arange(len(smooth) + 1) / len(smooth)
-    ring = np.vstack([smooth, smooth[:1]])
-
-    def at(x):
-        return np.column_stack([np.interp(x, t, ring[:, 0]), np.interp(x, t, ring[:, 1])])
-
     ds = s[-1] / len(smooth)
-    return at(s[:-1]), at((s[:-1] + ds) % s[-1]) - at((s[:-1] - ds) % s[-1])
+    return (_at_places(smooth, s[-1], s[:-1]),
+            _at_places(smooth, s[-1], (s[:-1] + ds) % s[-1])
+            - _at_places(smooth, s[-1], (s[:-1] - ds) % s[-1]))
 
 
 def true_to_pixels(raw: list[np.ndarray], smooth: list[np.ndarray], shape, *, frame,
@@ -194,8 +190,6 @@ def pixel_true(raw: list[np.ndarray], dense: list[np.ndarray], held: list[np.nda
     """
     from scipy.spatial import cKDTree
 
-    from .curves import cumulative_length
-
     scale = np.asarray(scale, dtype=float)
     arc = [cumulative_length(r, closed=True) for r in raw]
     places = [_smooth_places(d, a[-1], scale, sp)
@@ -236,10 +230,7 @@ def pixel_true(raw: list[np.ndarray], dense: list[np.ndarray], held: list[np.nda
 def _at_places(dense: np.ndarray, perimeter: float, places: np.ndarray) -> np.ndarray:
     """The smoothed loop (its uniform samples ``dense``, pixels) at raw arc lengths
     ``places``, along the chords between its samples."""
-    n = len(dense)
-    ring = np.vstack([dense, dense[:1]])
-    u = perimeter * np.arange(n + 1) / n
-    return np.column_stack([np.interp(places, u, ring[:, 0]), np.interp(places, u, ring[:, 1])])
+    return loop_at(dense, perimeter * np.arange(len(dense) + 1) / len(dense), places)
 
 
 def _smooth_places(dense: np.ndarray, perimeter: float, scale: np.ndarray,
@@ -248,8 +239,6 @@ def _smooth_places(dense: np.ndarray, perimeter: float, scale: np.ndarray,
     length (its samples ``dense``) at ``spacing`` mm (as
     :func:`slicerecon.contours.curves.resample` places them), or every smoothed sample when
     ``spacing`` is None."""
-    from .curves import cumulative_length
-
     n = len(dense)
     if spacing is None:
         return perimeter * np.arange(n) / n

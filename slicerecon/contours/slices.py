@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import CurveError, SliceReconError, SpacingError, VolumeError
 from ..tolerances import NUDGE_REL, REL_LENGTH, ROUND_OFF_REL, SPECK_PIXELS
-from .curves import cumulative_length, curve_length, orientation, point_in_polygon
+from .curves import cumulative_length, curve_length, loop_at, orientation, point_in_polygon
 from .curves import resample as _resample
 from .fidelity import true_to_pixels
 from .packed import _Packed, _signed_areas
@@ -92,6 +92,14 @@ class Contour:
         if self.smooth_at is not None:
             return self.smooth_at
         return cumulative_length(self.points, closed=True)[:-1]
+
+    @property
+    def guide_offsets(self) -> np.ndarray:
+        """``(n, 2)`` each point less the guide where it lies along it (zeros without a
+        twin): what a slab or a dome carries from the guide to the points."""
+        if self.smooth is None:
+            return np.zeros_like(self.points)
+        return self.points - loop_at(self.smooth, cumulative_length(self.smooth), self.smooth_at)
 
     @property
     def is_hole(self) -> bool:

@@ -78,15 +78,9 @@ def _make_slab(k, i, j, bm, fixed, method, *, straight=False, lower=None, upper=
     for end, c in (("lo", lower), ("up", upper)):
         if c is not None and c.smooth is not None:
             ends[f"at_{end}"] = c.guide_at
-            ends[f"bend_{end}"] = c.points - _on_guide(c.guide, c.guide_at)
+            ends[f"bend_{end}"] = c.guide_offsets
     return _Slab(k, i, j, lacing, _paths(lacing, method, repaired), **ends)
 
-
-def _on_guide(curve, at):
-    """``(n, 2)`` the points ``at`` mm of arc length along the closed ``curve``."""
-    cum = cumulative_length(curve, closed=True)
-    ring = np.vstack([curve, curve[:1]])
-    return np.column_stack([np.interp(at, cum, ring[:, c]) for c in (0, 1)])
 
 
 #: A contour's offset from its guide (:attr:`~slicerecon.contours.slices.Contour.smooth`)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...contours.curves import cumulative_length, signed_area
+from ...contours.curves import cumulative_length, loop_at, signed_area
 from .cache import _medial_key
 from .domes import _dome, _dome_mesh, _rows_nested, _strips_unfolded
 from .errors import _FallbackError
@@ -221,27 +221,23 @@ def _dome_on_guides(loops, contours, *, height, v_loops, spacing):
     the points' offsets from it with the fade of the b-morph slabs over the dome's lower
     half (:func:`.bmorph_slab._fade`).  None where the dome on the guides, or its rows so
     placed, would cross or fold."""
-    from .bmorph_slab import BEND_REACH, _fade, _on_guide
+    from .bmorph_slab import BEND_REACH, _fade
 
     guides = [c.guide for c in contours]
     ats = [c.guide_at for c in contours]
-    v_guides = []
-    for g, at, v in zip(guides, ats, v_loops):
-        cum = cumulative_length(g, closed=True)
-        v_guides.append(np.interp(cum[:-1], at, v, period=cum[-1]))
+    cums = [cumulative_length(g, closed=True) for g in guides]
+    # the speeds at the points, at the guides' vertices
+    v_guides = [np.interp(cum[:-1], at, v, period=cum[-1])
+                for cum, at, v in zip(cums, ats, v_loops)]
     rows = _dome(guides, height=height, v_loops=v_guides, spacing=spacing)
     if rows is None:
         return None
     placed = []
-    for lp, g, at, (xys, rises) in zip(loops, guides, ats, rows):
-        cum = cumulative_length(g, closed=True)
-        bend = lp - _on_guide(g, at)
+    for c, cum, at, (xys, rises) in zip(contours, cums, ats, rows):
+        bend = c.guide_offsets
         fade = _fade(np.asarray(rises) / (BEND_REACH * height))
-        out = []
-        for xy, f in zip(xys, fade):
-            ring = np.vstack([xy, xy[:1]])
-            at_row = np.column_stack([np.interp(at, cum, ring[:, c]) for c in (0, 1)])
-            out.append(at_row + f * bend)
+        # each row's vertex i sits where the guide's vertex i does, along the guide
+        out = [loop_at(xy, cum, at) + f * bend for xy, f in zip(xys, fade)]
         placed.append((out, rises))
     if _rows_nested(loops, placed) and _strips_unfolded(loops, placed):
         return placed
