@@ -30,11 +30,15 @@ class _Slab:
     bend_up: np.ndarray = None
 
     def __post_init__(self):
-        for end, curve in (("lo", self.bm.P), ("up", self.bm.Q)):
-            if getattr(self, f"at_{end}") is None:
-                setattr(self, f"at_{end}", cumulative_length(curve, closed=True)[:-1])
-            if getattr(self, f"bend_{end}") is None:
-                setattr(self, f"bend_{end}", np.zeros((len(getattr(self, f"at_{end}")), 2)))
+        # contours that are their own guides: their points are the guides' vertices
+        if self.at_lo is None:
+            self.at_lo = cumulative_length(self.bm.P, closed=True)[:-1]
+        if self.at_up is None:
+            self.at_up = cumulative_length(self.bm.Q, closed=True)[:-1]
+        if self.bend_lo is None:
+            self.bend_lo = np.zeros((len(self.at_lo), 2))
+        if self.bend_up is None:
+            self.bend_up = np.zeros((len(self.at_up), 2))
 
     def on_points(self, values, lower: bool) -> np.ndarray:
         """Values at the vertices of the lower (``lower``) or upper guide, at the points
@@ -74,12 +78,12 @@ def _make_slab(k, i, j, bm, fixed, method, *, straight=False, lower=None, upper=
     lacing, repaired = (bm, None) if fixed is None else (fixed.ball, fixed.repaired)
     if straight:
         repaired = np.ones(len(lacing.p), dtype=bool)
-    ends = {}
-    for end, c in (("lo", lower), ("up", upper)):
-        if c is not None and c.smooth is not None:
-            ends[f"at_{end}"] = c.guide_at
-            ends[f"bend_{end}"] = c.guide_offsets
-    return _Slab(k, i, j, lacing, _paths(lacing, method, repaired), **ends)
+    def end(c):  # where the points lie along the guide, and their offsets from it
+        return (None, None) if c is None or c.smooth is None else (c.guide_at, c.guide_offsets)
+
+    (at_lo, bend_lo), (at_up, bend_up) = end(lower), end(upper)
+    return _Slab(k, i, j, lacing, _paths(lacing, method, repaired), at_lo=at_lo, at_up=at_up,
+                 bend_lo=bend_lo, bend_up=bend_up)
 
 
 
