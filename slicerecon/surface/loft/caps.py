@@ -104,20 +104,18 @@ def cap_height(stack, groups, k, region, top, *, frames) -> float:
 
 def _first_zero(areas, dz):
     """The least positive ``x`` where the parabola (the line, for two) through
-    ``(0, areas[0])``, ``(-dz, areas[1])``, ``(-2 dz, areas[2])`` is zero; None if none."""
+    ``(0, areas[0])``, ``(-dz, areas[1])``, ``(-2 dz, areas[2])`` is zero; where the
+    parabola has none, the line's; None if neither has."""
     a0, a1 = areas[0], areas[1]
+    line = dz * a0 / (a1 - a0) if a1 > a0 else None
     if len(areas) == 2:
-        return dz * a0 / (a1 - a0) if a1 > a0 else None
-    a2 = areas[2]
-    c = (a0 - 2.0 * a1 + a2) / (2.0 * dz * dz)
+        return line
+    c = (a0 - 2.0 * a1 + areas[2]) / (2.0 * dz * dz)
     b = (a0 - a1) / dz + c * dz
-    roots = np.roots([c, b, a0]) if abs(c) > 1e-12 * max(a0, 1e-300) / (dz * dz) else (
-        np.array([-a0 / b]) if b < 0 else np.array([]))
+    roots = np.roots([c, b, a0])  # a first coefficient of 0 is dropped: the line's root
     roots = roots[np.isreal(roots)].real
     roots = roots[roots > 0]
-    if len(roots):
-        return float(roots.min())
-    return dz * a0 / (a1 - a0) if a1 > a0 else None
+    return float(roots.min()) if len(roots) else line
 
 
 def _areas_before(stack, groups, k, i, top, n):
