@@ -925,3 +925,61 @@ def test_overlap_steps_runs_order_and_pairs_of_runs():
     assert _in_order_along_q(runs, sproj, 8.0, True, ("P", "Q")) == [(4, 6), (0, 1)]
     with pytest.raises(CompatibilityError, match="different order"):
         _in_order_along_q(runs, sproj, 8.0, False, ("P", "Q"))
+
+
+def _circle_and_bulge(n, k, amp):
+    """A circle of radius 2 (``n`` vertices) and a loop sharing its lower half (the same
+    polygon, each edge cut in ``k``), bulging to radius ``2 + amp sin^2`` on the upper half."""
+    from slicerecon.contours.curves import cumulative_length, loop_at
+
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    a = 2 * np.column_stack([np.cos(t), np.sin(t)])
+    cum = cumulative_length(a)
+    h = n // 2
+    low = loop_at(a, cum, np.linspace(cum[h], cum[n], h * k, endpoint=False))
+    tu = np.linspace(0, np.pi, 3 * h, endpoint=False)
+    up = (2 + amp * np.sin(tu) ** 2)[:, None] * np.column_stack([np.cos(tu), np.sin(tu)])
+    return a, np.vstack([up, low])
+
+
+@pytest.mark.parametrize("n, k, amp", [(48, 4, 0.5), (36, 5, 0.6)])
+def test_lacing_at_overlaps_walls_and_strokes(n, k, amp):
+    """Appendix A.1: two loops sharing a stretch whose whole ball-map fails the check (the
+    shared half is degenerate) are laced by a wall on the shared half and the stroke's own
+    ball-map on the other: every vertex of both in the lacing, in order along both, the
+    wall's pairs standing still, the stroke's disks touching both curves."""
+    from slicerecon.contours.curves import cumulative_length
+    from slicerecon.morph.overlaps import lacing_at_overlaps
+
+    a, b = _circle_and_bulge(n, k, amp)
+    assert not check_compatibility(a, b).ok
+    split = lacing_at_overlaps(a, b)
+    assert (split.n_static, split.n_strokes) == (1, 1) and split.verdict.ok
+    bm, wall = split.ball, split.static
+    assert set(bm.vertex_p[bm.vertex_p >= 0]) == set(range(len(a)))
+    assert set(bm.vertex_q[bm.vertex_q >= 0]) == set(range(len(b)))
+    # in order: one turn of each loop, never a step back
+    for s, L in ((bm.s_p, bm.length_p), (bm.s_q, bm.length_q)):
+        d = np.mod(np.diff(np.concatenate([s, s[:1]])) + 0.5 * L, L) - 0.5 * L
+        assert d.min() >= -1e-9 and abs(d.sum() - L) < 1e-9
+    # the wall: the lower half, standing still; its pairs are vertices on both curves
+    assert np.all(bm.p[wall, 1] <= 1e-9) and np.allclose(bm.p[wall], bm.q[wall], atol=1e-9)
+    assert np.allclose(bm.r[wall], 0.0, atol=1e-9)
+    # the stroke: the upper half, each disk tangent at p and touching q
+    st = ~wall
+    assert np.all(bm.p[st, 1] >= -1e-9) and bm.r[st].max() > 0.1
+    np.testing.assert_allclose(np.linalg.norm(bm.m[st] - bm.p[st], axis=1), bm.r[st], atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(bm.m[st] - bm.q[st], axis=1), bm.r[st], atol=1e-9)
+    # arc lengths agree with the points' places on their loops
+    cum = cumulative_length(b)
+    on = bm.vertex_q >= 0
+    np.testing.assert_allclose(bm.s_q[on], cum[bm.vertex_q[on]], atol=1e-9)
+
+
+def test_lacing_at_overlaps_is_none_without_a_shared_stretch():
+    from slicerecon.morph.overlaps import lacing_at_overlaps
+
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    c = np.column_stack([np.cos(t), np.sin(t)])
+    assert lacing_at_overlaps(2 * c, c) is None            # nested, nothing shared
+    assert lacing_at_overlaps(c, c[::-1]) is None           # turning opposite ways

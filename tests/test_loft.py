@@ -451,3 +451,31 @@ def test_each_half_of_a_slab_follows_one_contours_vertices():
         assert np.array_equal((near - near[0]) % len(C), np.arange(len(C)))
     e = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)
     assert e.min() > e.mean() / 3.0
+
+
+def test_a_pair_sharing_pixel_edges_is_split_at_overlaps():
+    """Appendix A.1 in the loft: raw marching-squares contours of a rectangle and of the
+    same rectangle with a bump share three sides; the pair is b-morphed split at the shared
+    stretches, which stand as vertical walls (every vertex between the slices over the
+    lower half lies on the rectangle's own outline), and the surface is valid."""
+    from slicerecon.io.volume import Volume
+    from slicerecon.morph.overlaps import _project
+    from slicerecon.surface.loft.summary import SPLIT, SPLIT_RELACED
+
+    lab = np.zeros((2, 24, 30), np.uint8)
+    yy, xx = np.mgrid[:24, :30]
+    lab[:, 4:18, 4:24] = 1
+    lab[1][(yy - 17) ** 2 / 16 + (xx - 14) ** 2 / 36 <= 1] = 1
+    stack = stack_contours(Volume.from_array(lab, spacing=(2.0, 1.0, 1.0)), 1, smooth=False)
+    V, F, summary = loft_stack(stack, method="circular", cap="flat")
+    assert summary.treatments.get(SPLIT, 0) + summary.treatments.get(SPLIT_RELACED, 0) == 1
+    assert "b-morph split at overlaps" in summary.line()
+    assert check_mesh(V, F).ok
+    z0, z1 = stack.z[0], stack.z[1]
+    # the lower half, two pixels off the corners (where the two loops' samples differ)
+    x, y = V[:, 0], V[:, 1]
+    away = ((y > 6.0) & (y < 10.0)) | ((y < 6.0) & (x > 6.0) & (x < 21.0))
+    mid = (V[:, 2] > z0 + 1e-6) & (V[:, 2] < z1 - 1e-6) & away
+    assert mid.sum() > 20
+    d, _ = _project(V[mid, :2], stack[0][0].points, True)
+    assert d.max() < 1e-6

@@ -5,7 +5,7 @@ the sub-curves between them are morphed as strokes with shared end points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -14,10 +14,11 @@ from ..contours.curves import cumulative_length, segment_lengths
 from ..errors import CompatibilityError
 from ..tolerances import OVERLAP_REL
 from .ballmap import prepare_pair
-from .compatibility import _runs
+from .compatibility import Compatibility, Failure, _not_monotone, _runs
 from .disks import _segments
 
-__all__ = ['StaticStretch', 'StrokePiece', 'Overlaps', 'split_at_overlaps']
+__all__ = ['StaticStretch', 'StrokePiece', 'Overlaps', 'split_at_overlaps', 'SplitLacing',
+           'lacing_at_overlaps']
 
 
 @dataclass(frozen=True)
@@ -323,3 +324,180 @@ def _stroke_between(P, Q, sQ, sproj, b, a2, LQ, closed):
         return None
     return StrokePiece(P=P[pi], Q=np.vstack([P[b], Q[qi], P[a2]]), p_index=pi,
                        q_index=np.concatenate([[-1], qi, [-1]]).astype(np.intp))
+
+
+@dataclass(frozen=True, eq=False)
+class SplitLacing:
+    """Two loops' lacing split at their shared stretches (appendix A.1).
+
+    Attributes
+    ----------
+    ball : BallMap
+        The lacing of the whole loops: on each shared stretch every vertex of both curves
+        paired with its projection on the other (a vertical wall: the pair stays put), and
+        between the stretches the pairs of the strokes' own ball-maps, at the loops' arc
+        lengths.  Its one-way maps are the whole loops' (``ball_map(P, Q)``).
+    static : (k,) bool
+        Which pairs lie on a shared stretch (they travel straight, and nowhere).
+    verdict : Compatibility
+        The strokes' own checks (:func:`~slicerecon.morph.compatibility.check_compatibility`
+        on each stroke pair), their failures moved to the loops' arc lengths, and the order
+        of the whole lacing along both loops.
+    n_static, n_strokes : int
+        How many shared stretches and stroke pairs.
+    """
+
+    ball: object
+    static: np.ndarray
+    verdict: object
+    n_static: int
+    n_strokes: int
+
+    @property
+    def repaired(self) -> np.ndarray:
+        """The pairs that travel straight (:func:`slicerecon.surface.loft` trajectories)."""
+        return self.static
+
+
+def lacing_at_overlaps(P, Q, *, ball=None, tol=None) -> SplitLacing | None:
+    """The lacing of two loops split at the stretches they share (paper, appendix A.1).
+
+    The shared stretches (:func:`split_at_overlaps`) stay put; the stroke pairs between
+    them are corresponded by their own ball-maps, each a b-morph of two strokes with
+    shared end points.  Marching-squares contours of two slices share every stretch of
+    pixel edges the mask keeps from one slice to the next; there the whole loops' ball-map
+    is degenerate (disks of radius 0 along a stretch, the order of the pairs decided by
+    rounding), while the split's is exact.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like of float
+        Two loops turning the same way.
+    ball : BallMap, optional
+        Their whole ball-map (``ball_map(P, Q)``), if already computed.
+    tol : float, optional
+        Distance below which a vertex of one curve lies on the other (as for
+        :func:`split_at_overlaps`).
+
+    Returns
+    -------
+    SplitLacing or None
+        None when the loops share no stretch, turn opposite ways, share their stretches in
+        a different order, or a stroke cannot be mapped (too short, or touching itself).
+
+    Examples
+    --------
+    Two squares sharing their bottom edge and the lower part of both sides:
+
+    >>> from slicerecon.contours.curves import resample
+    >>> a = resample(np.array([[0., 0], [4, 0], [4, 4], [0, 4]]), spacing=0.5)
+    >>> b = resample(np.array([[0., 0], [4, 0], [4, 2], [3, 3], [1, 3], [0, 2]]), spacing=0.5)
+    >>> split = lacing_at_overlaps(a, b)
+    >>> split.n_static, split.n_strokes, bool(split.verdict.ok)
+    (1, 1, True)
+    """
+    from ..errors import CurveError
+    from .ballmap import ball_map
+
+    try:
+        ov = split_at_overlaps(P, Q, closed=True, tol=tol)
+    except CompatibilityError:
+        return None
+    if ov.whole or ov.q_reversed or not ov.static:
+        return None
+    P, Q, _, _ = prepare_pair(P, Q, closed=True)
+    bm = ball if ball is not None else ball_map(P, Q)
+    cumP, cumQ = cumulative_length(P, closed=True), cumulative_length(Q, closed=True)
+    LP, LQ = float(cumP[-1]), float(cumQ[-1])
+    if tol is None:
+        tol = OVERLAP_REL * min(segment_lengths(P, closed=True).mean(),
+                                segment_lengths(Q, closed=True).mean())
+    parts, fails = [_wall_pairs(P, Q, st, cumP, cumQ, tol) for st in ov.static], []
+    for piece in ov.strokes:
+        try:
+            stroke = ball_map(piece.P, piece.Q, closed=False)
+        except (CurveError, CompatibilityError):
+            return None
+        arrays, failures = _stroke_pairs(stroke, piece, cumP, Q, cumQ)
+        parts.append(arrays)
+        fails += failures
+    pairs = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    s0p, s0q = cumP[ov.static[0].p_index[0]], pairs["s_q"][0]
+    order = np.lexsort((np.mod(pairs["s_q"] - s0q, LQ), np.mod(pairs["s_p"] - s0p, LP)))
+    pairs = {key: v[order] for key, v in pairs.items()}
+    static = pairs.pop("static")
+    fails += _not_monotone(pairs["s_q"], LQ, "Q", True) + _not_monotone(pairs["s_p"], LP, "P", True)
+    laced = replace(bm, **pairs)
+    return SplitLacing(ball=laced, static=static,
+                       verdict=Compatibility(ok=not fails, failures=fails, ball_map=laced),
+                       n_static=len(ov.static), n_strokes=len(ov.strokes))
+
+
+def _pair_arrays(p, q, s_p, s_q, vertex_p, vertex_q, source, normal_p, static):
+    """The fields of a run of lacing pairs (:class:`~slicerecon.morph.ballmap.BallMap`'s
+    ``p`` to ``source``, and whether each is static)."""
+    n = len(p)
+    return {"p": p, "q": q, "m": 0.5 * (p + q), "r": 0.5 * np.linalg.norm(q - p, axis=1),
+            "normal_p": normal_p, "normal_q": -normal_p, "s_p": s_p, "s_q": s_q,
+            "vertex_p": np.asarray(vertex_p, dtype=np.intp),
+            "vertex_q": np.asarray(vertex_q, dtype=np.intp),
+            "source": np.asarray(source, dtype=np.intp), "static": np.full(n, static)}
+
+
+def _wall_pairs(P, Q, st, cumP, cumQ, tol):
+    """The pairs of a shared stretch: each vertex of either curve on it with its closest
+    point on the other (a pair that stays put, up to the sharing tolerance ``tol``); a
+    vertex of ``Q`` that a vertex of ``P`` lands on is that pair's, not a pair of its own."""
+    from ..contours.curves import loop_at, normals
+
+    LP, LQ = float(cumP[-1]), float(cumQ[-1])
+    _, sq = _project(P[st.p_index], Q, True)
+    sq = np.mod(sq, LQ)
+    q = loop_at(Q, cumQ, sq)
+    qi = st.q_index
+    # the vertex of Q on the stretch nearest each landing, if it is there
+    near = (np.argmin(np.linalg.norm(q[:, None, :] - Q[qi][None, :, :], axis=2), axis=1)
+            if len(qi) else np.zeros(len(q), dtype=np.intp))
+    hit = (np.linalg.norm(q - Q[qi][near], axis=1) <= tol) if len(qi) else np.zeros(len(q), bool)
+    vq = np.where(hit, qi[near] if len(qi) else -1, -1)
+    q = np.where(hit[:, None], Q[qi][near] if len(qi) else q, q)
+    sq = np.where(hit, cumQ[vq], sq)
+    own = np.setdiff1d(qi, vq[hit])  # Q's vertices no vertex of P lands on
+    _, sp = _project(Q[own], P, True)
+    sp = np.mod(sp, LP)
+    nP = normals(P, closed=True)
+    nearest = np.argmin(np.abs(np.mod(cumP[:-1][None, :] - sp[:, None] + 0.5 * LP, LP)
+                               - 0.5 * LP), axis=1)
+    return _pair_arrays(np.vstack([P[st.p_index], loop_at(P, cumP, sp)]), np.vstack([q, Q[own]]),
+                        np.concatenate([cumP[st.p_index], sp]),
+                        np.concatenate([sq, cumQ[own]]),
+                        np.concatenate([st.p_index, np.full(len(sp), -1)]),
+                        np.concatenate([vq, own]),
+                        np.concatenate([np.zeros(len(sq)), np.ones(len(sp))]),
+                        np.vstack([nP[st.p_index], nP[nearest]]), True)
+
+
+def _stroke_pairs(stroke, piece, cumP, Q, cumQ):
+    """A stroke pair's ball-map at the loops' arc lengths: its pairs
+    (:func:`_pair_arrays`) and its check's failures there."""
+    from .compatibility import check_compatibility
+
+    LP, LQ = float(cumP[-1]), float(cumQ[-1])
+    s0p = cumP[piece.p_index[0]]
+    _, s0q = _project(piece.P[:1], Q, True)
+    s0q = float(s0q[0])
+    arrays = _pair_arrays(
+        stroke.p, stroke.q, np.mod(s0p + stroke.s_p, LP), np.mod(s0q + stroke.s_q, LQ),
+        np.where(stroke.vertex_p >= 0, piece.p_index[np.maximum(stroke.vertex_p, 0)], -1),
+        np.where(stroke.vertex_q >= 0, piece.q_index[np.maximum(stroke.vertex_q, 0)], -1),
+        stroke.source, stroke.normal_p, False)
+    arrays.update(m=stroke.m, r=stroke.r, normal_q=stroke.normal_q)
+    inner = ~(((stroke.s_p <= 0) & (stroke.s_q <= 0))
+              | ((stroke.s_p >= stroke.length_p) & (stroke.s_q >= stroke.length_q)))
+    arrays = {key: v[inner] for key, v in arrays.items()}
+    verdict = check_compatibility(None, ball=stroke)
+    offset = {"P": (s0p, LP), "Q": (s0q, LQ)}
+    failures = [Failure(f.curve, float(np.mod(offset[f.curve][0] + f.start, offset[f.curve][1])),
+                        float(np.mod(offset[f.curve][0] + f.end, offset[f.curve][1])), f.reason)
+                for f in verdict.failures]
+    return arrays, failures

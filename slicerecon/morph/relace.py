@@ -31,12 +31,15 @@ class RepairedLacing:
         How many stretches were re-laced.
     fraction : float
         Their share of the length of ``P``.
+    kept : (k,) int
+        The index of each pair in the lacing that was re-laced, -1 for the new pairs.
     """
 
     ball: BallMap
     repaired: np.ndarray
     n_stretches: int
     fraction: float
+    kept: np.ndarray | None = None
 
 
 def _on_intervals(s, intervals, L):
@@ -110,7 +113,8 @@ def repair_lacing(bm: BallMap, verdict: "Compatibility", *, max_fraction: float 
         return None
     cols = _walk_columns(bm, order, runs, pieces)
     return RepairedLacing(_relaced(bm, cols, cum_p, cum_q), cols["rep"], len(pieces),
-                          float(covered_p / bm.length_p))
+                          float(covered_p / bm.length_p),
+                          np.where(cols["rep"], -1, cols["old"]).astype(np.intp))
 
 
 def _failing_pairs(bm, verdict, margin):

@@ -7,6 +7,10 @@ each group gets one treatment:
     A ``1-1`` pair that passes the b-compatibility check: the slab is swept by the ball-map
     trajectories of the chosen path (circular by default), sampled at ``frames - 1``
     horizontal rows; its bottom and top rows are the contours' own vertices.
+``b-morph re-laced locally``, ``b-morph split at overlaps``
+    A ``1-1`` pair that fails the check on short stretches only, re-laced there; one whose
+    contours share stretches (appendix A.1), b-morphed as the strokes between them with the
+    stretches standing as vertical walls (:func:`slicerecon.morph.overlaps.lacing_at_overlaps`).
 ``li``, ``cp``, ``ci``, ``lb``, ``hp``
     With ``method`` a baseline morph (section 2), every ``1-1`` pair is swept by that morph,
     its in-between curves stacked linearly in z, whether or not the pair is b-compatible

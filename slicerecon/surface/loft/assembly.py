@@ -15,14 +15,15 @@ import numpy as np
 
 from ..pairing import pair_stack
 from .baseline_slab import _baseline_slab_mesh
-from .bmorph_slab import _b_morphed, _bmorph_slab_mesh, _make_slab, _pair_lacing
+from .bmorph_slab import (_b_morphed, _bmorph_slab_mesh, _lacing_treatment, _make_slab,
+                          _pair_lacing)
 from .cache import _group_key, _Pieces, _speeds_key
 from .caps import _cap_mesh, _ends, _plan_caps
 from .errors import LoftError, _FallbackError, _PieceFailed
 from .modes import BMORPHS, _check_modes
 from .sampling import _default_frames, _grid_spacing, _sample_spacing, _slab_frames
 from .shape_based import _shape_based_slab
-from .summary import RELACED, LoftSummary
+from .summary import BMORPH_TREATMENTS, LoftSummary
 from .timing import _bmorph_speeds, _combined_speeds, _piece_speeds, outward_normals
 
 
@@ -167,7 +168,7 @@ def _pair_slab(r: _Round, k, g, *, local_repair):
         return None
     if fixed is not None:
         r.summary.incompatible.append((k, i, j, verdict.summary()))
-        r.summary.count(RELACED, 1)
+        r.summary.count(_lacing_treatment(fixed), 1)
     return _make_slab(k, i, j, bm, fixed, r.method, straight=(k, i, j) in r.overrides.straight,
                       lower=r.stack[k][i], upper=r.stack[k + 1][j])
 
@@ -233,7 +234,7 @@ def _mesh_bmorph_slabs(r: _Round, slabs, speeds, own_speeds) -> None:
                                       z[k], z[k + 1], v_lo, v_up,
                                       _slab_frames(slab, z[k + 1] - z[k], r.h) if r.adapt
                                       else r.frames))
-    n_plain = len(slabs) - r.summary.treatments.get(RELACED, 0)
+    n_plain = len(slabs) - sum(r.summary.treatments.get(t, 0) for t in BMORPH_TREATMENTS[1:])
     if n_plain:
         r.summary.count("b-morph", n_plain)
 

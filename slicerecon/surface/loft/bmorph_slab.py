@@ -52,16 +52,64 @@ class _Slab:
 
 
 def _pair_lacing(A, B, local_repair):
-    """A ``1-1`` pair's ``(ball-map, b-compatibility verdict, local re-lacing)``, the cache
-    entry ``("bm", k, i, j)`` of :func:`.assembly._loft_once`; the re-lacing is None where
-    the pair is b-compatible, where ``local_repair`` is off, or where it cannot be re-laced."""
+    """A ``1-1`` pair's ``(ball-map, b-compatibility verdict, lacing)``, the cache entry
+    ``("bm", k, i, j)`` of :func:`.assembly._loft_once`.  The lacing is None where the pair
+    is b-compatible; else, where the loops share stretches, their lacing split there
+    (appendix A.1, :func:`slicerecon.morph.overlaps.lacing_at_overlaps`) if its strokes are
+    b-compatible, or that lacing re-laced where they are not; else the whole ball-map
+    re-laced (:func:`slicerecon.morph.relace.repair_lacing`); None where none of these is
+    found, or ``local_repair`` is off and the strokes are not b-compatible."""
     from ...morph.ballmap import ball_map
     from ...morph.compatibility import check_compatibility
+    from ...morph.overlaps import lacing_at_overlaps
     from ...morph.relace import repair_lacing
 
     bm = ball_map(A, B)
     verdict = check_compatibility(A, B, ball=bm)
-    return bm, verdict, (repair_lacing(bm, verdict) if not verdict.ok and local_repair else None)
+    if verdict.ok and not bm.q_reversed:
+        return bm, verdict, None
+    split = lacing_at_overlaps(A, B, ball=bm) if not bm.q_reversed else None
+    if split is not None and split.verdict.ok:
+        return bm, verdict, split
+    if not local_repair:
+        return bm, verdict, None
+    if split is not None:
+        fixed = repair_lacing(split.ball, split.verdict)
+        if fixed is not None:
+            return bm, verdict, _SplitRelaced(fixed, split)
+    return bm, verdict, repair_lacing(bm, verdict)
+
+
+@dataclass(frozen=True, eq=False)
+class _SplitRelaced:
+    """A lacing split at overlaps (:class:`~slicerecon.morph.overlaps.SplitLacing`) whose
+    strokes were re-laced where they fail the check: its walls' and its re-laced pairs
+    travel straight."""
+
+    relaced: object   # RepairedLacing of split.ball
+    split: object     # SplitLacing
+
+    @property
+    def ball(self):
+        return self.relaced.ball
+
+    @property
+    def repaired(self):
+        kept = self.relaced.kept
+        return self.relaced.repaired | ((kept >= 0) & self.split.static[np.maximum(kept, 0)])
+
+
+def _lacing_treatment(fixed) -> str:
+    """The summary's name of the treatment of a b-morph slab laced by ``fixed`` (the third
+    item of :func:`_pair_lacing`)."""
+    from ...morph.overlaps import SplitLacing
+    from .summary import RELACED, SPLIT, SPLIT_RELACED
+
+    if fixed is None:
+        return "b-morph"
+    if isinstance(fixed, SplitLacing):
+        return SPLIT
+    return SPLIT_RELACED if isinstance(fixed, _SplitRelaced) else RELACED
 
 
 def _b_morphed(bm, verdict, fixed) -> bool:

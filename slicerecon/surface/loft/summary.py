@@ -5,12 +5,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["LoftSummary", "RELACED"]
+__all__ = ["LoftSummary", "RELACED", "SPLIT", "SPLIT_RELACED", "BMORPH_TREATMENTS"]
 
 #: The treatment of a ``1-1`` pair that is b-morphed once the short stretches where it fails
 #: the b-compatibility check are re-laced (:func:`slicerecon.morph.relace.repair_lacing`).
 #: No comma in it: the CLI lists treatments separated by commas.
 RELACED = "b-morph re-laced locally"
+
+#: The treatment of a ``1-1`` pair whose loops share stretches, b-morphed as the strokes
+#: between them with the stretches standing as vertical walls (appendix A.1,
+#: :func:`slicerecon.morph.overlaps.lacing_at_overlaps`); and of one whose strokes were
+#: then re-laced where they fail the check.
+SPLIT = "b-morph split at overlaps"
+SPLIT_RELACED = "b-morph split at overlaps and re-laced"
+
+#: Every treatment of a ``1-1`` pair that is a b-morph slab.
+BMORPH_TREATMENTS = ("b-morph", RELACED, SPLIT, SPLIT_RELACED)
 
 
 @dataclass
