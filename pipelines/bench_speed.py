@@ -1,12 +1,13 @@
-"""Speed benchmark: a whole label map end to end, two methods, and the growth with resolution.
+"""Speed benchmark: a whole label map end to end, every method, and the growth with resolution.
 
 Every label (default 1-15) of the VTK frog tissue map (``../shared/data_real/frogtissue/
 frogtissue.mhd``, 500 x 470 x 136 voxels, 1 x 1 x 1.5 mm) is reconstructed end to end: the
 volume is read, each label is cut to its bounding box (plus one empty voxel each side, the
 box ``mc`` and ``mc-smooth`` crop to internally anyway, so every method sees the same
 array), reconstructed, and written as PLY to a temporary directory.  The default method
-(:data:`slicerecon.reconstruct.DEFAULT_METHOD`) is measured against ``mc-smooth`` in the
-same run, each method in a fresh subprocess so that its peak resident memory
+(:data:`slicerecon.reconstruct.DEFAULT_METHOD`), the linear loft, ``sbi``, ``mci``,
+``mc-smooth`` and ``mc`` are measured in the same run (``--methods``), interleaved, with
+every ratio to ``mc-smooth`` (``--reference``), each method in a fresh subprocess so that its peak resident memory
 (``getrusage(RUSAGE_SELF).ru_maxrss``, which counts numpy's and the C libraries'
 allocations, unlike tracemalloc) is its own.  Then the stack is upsampled 2x in-plane
 (``np.repeat`` on the row and column axes, in-plane spacing halved, origin moved so that the
@@ -19,7 +20,7 @@ figures): the loft cannot be faster than that test of a mesh of its output's siz
 Run from the repository root::
 
     python pipelines/bench_speed.py                          # writes docs/speed.md
-    python pipelines/bench_speed.py --labels 2 6 --methods mc sbi --out /tmp/speed.md
+    python pipelines/bench_speed.py --labels 2 6 --methods circular sbi --out /tmp/speed.md
 
 Order is fixed (methods in the given order, then the upsampled stack in the same order),
 nothing is random.  This is a benchmark, not a test: nothing here asserts.
@@ -55,6 +56,14 @@ FROG_NAMES = {1: "blood", 2: "brain", 3: "duodenum", 4: "eye_retina", 5: "eye_wh
               13: "skeleton", 14: "spleen", 15: "stomach"}
 REFERENCE = "mc-smooth"
 GROWTH_TARGET = 2.3
+
+
+def default_methods(default: str) -> list[str]:
+    """The methods measured by default: the default loft, the linear one, the users'
+    alternatives between thick slices (shape-based interpolation and ITK's morphological
+    contour interpolation, 3D Slicer's), and what a viewer shows (smoothed and plain
+    marching cubes)."""
+    return list(dict.fromkeys([default, "linear", "sbi", "mci", REFERENCE, "mc"]))
 
 
 def _maxrss_mib() -> float:
@@ -158,7 +167,9 @@ def worker(path: Path, method: str, labels: list[int], factor: int, fmt: str) ->
                 continue
             row.update(status="ok", box=list(sub.labels.shape), crop_s=t1 - t0,
                        reconstruct_s=t2 - t1, write_s=t3 - t2, seconds=t3 - t0,
-                       n_faces=int(len(mesh.faces)))
+                       n_faces=int(len(mesh.faces)),
+                       # the loft's own checking of its surface, inside reconstruct_s
+                       verify_s=mesh.info.get("check_seconds"))
             rows.append(row)
         rss_peak = _maxrss_mib()
         if factor == 1:
@@ -241,72 +252,113 @@ def _ok_times(result: dict) -> dict[int, float]:
     return {r["label"]: r["seconds"] for r in result.get("rows", []) if r.get("status") == "ok"}
 
 
-def report(results: dict, methods: list[str], labels: list[int], factor: int) -> tuple[list[str], dict]:
+def _sum_or_none(values):
+    values = list(values)
+    return None if not values or any(v is None for v in values) else float(sum(values))
+
+
+def report(results: dict, methods: list[str], labels: list[int], factor: int,
+           reference: str | None = None) -> tuple[list[str], dict]:
     """Markdown lines and the summary figures.
 
-    Sums and ratios are taken over the labels that every method reconstructed on every
-    stack measured (the common labels), so a failed label never flatters a total.
+    ``methods`` in the order measured; the first is the method under test, ``reference``
+    (default the last) the one every ratio divides by.  Sums and ratios are taken over the
+    labels that every method reconstructed on every stack measured (the common labels), so
+    a failed label never flatters a total.
     """
     factors = [1, factor] if factor > 1 else [1]
-    first, ref = methods[0], methods[-1]
+    ref = reference if reference is not None else methods[-1]
+    first = methods[0]
     ok = {(m, f): _ok_times(results[(m, f)]) for m in methods for f in factors}
     common = [lab for lab in labels if all(lab in ok[k] for k in ok)]
-    summary: dict = {"methods": methods, "labels": labels, "common_labels": common}
-    lines = ["## Per label, original stack", "",
-             "Wall time of crop + reconstruct + write per label, seconds; "
-             f"ratio = {first} / {ref}.", "",
-             "| label | name | box (Z, Y, X) | " + " | ".join(f"{m} s" for m in methods)
-             + " | " + " | ".join(f"{m} faces" for m in methods) + f" | ratio {first} / {ref} |",
-             "|---|---|---|" + "---|" * (2 * len(methods) + 1)]
+    summary: dict = {"methods": methods, "reference": ref, "labels": labels,
+                     "common_labels": common}
     byl = {m: {r["label"]: r for r in results[(m, 1)].get("rows", [])} for m in methods}
+    others = [m for m in methods if m != ref]
+    lines = ["## Per label, original stack", "",
+             "Wall time of crop + reconstruct + write per label, seconds, and each method's "
+             f"ratio to {ref} (measured in the same run).", "",
+             "| label | name | box (Z, Y, X) | " + " | ".join(f"{m} s" for m in methods)
+             + " | " + " | ".join(f"{m} / {ref}" for m in others) + " |",
+             "|---|---|---|" + "---|" * (len(methods) + len(others))]
     for lab in labels:
         rs = [byl[m].get(lab, {}) for m in methods]
         box = next((r["box"] for r in rs if "box" in r), None)
         cells = [(_f(r.get("seconds"), ".3f") if r.get("status") == "ok"
                   else (r.get("status", "-") + (f" ({r['error']})" if r.get("error") else "")).replace("|", "/"))
                  for r in rs]
-        faces = [str(r.get("n_faces", "-")) for r in rs]
-        ratio = _ratio(ok[(first, 1)].get(lab), ok[(ref, 1)].get(lab))
+        ratios = [_f(_ratio(ok[(m, 1)].get(lab), ok[(ref, 1)].get(lab))) for m in others]
         lines.append(f"| {lab} | {FROG_NAMES.get(lab, '')} | {tuple(box) if box else '-'} | "
-                     + " | ".join(cells) + " | " + " | ".join(faces) + f" | {_f(ratio)} |")
+                     + " | ".join(cells) + " | " + " | ".join(ratios) + " |")
+    lines += ["", "Faces written per label:", "",
+              "| label | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    for lab in labels:
+        lines.append(f"| {lab} | " + " | ".join(str(byl[m].get(lab, {}).get("n_faces", "-"))
+                                             for m in methods) + " |")
     lines.append("")
 
     lines += ["## Totals and memory", "",
               f"Sums over the {len(common)} common labels (reconstructed by every method on every "
               f"stack: {', '.join(map(str, common)) or 'none'}). End to end = read + label boxes + "
-              "those labels' crop, reconstruct and write. Peak memory is the subprocess's peak "
-              "resident set (ru_maxrss), MiB, after importing and warming up the method, after "
-              "reading (and upsampling) the volume, and at the end.", "",
-              "| stack | method | read s | upsample s | common labels s | end to end s | "
-              "failed labels | peak MiB after import | after read | at end |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "those labels' crop, reconstruct and write; *of which verification* is the time a "
+              "loft spent checking its own surface (`info[\"check_seconds\"]`: the exact "
+              "self-intersection and manifold tests of every repair round and of the surface "
+              "handed on), part of its total, not beside it. Peak memory is the subprocess's "
+              "peak resident set (ru_maxrss), MiB, after importing and warming up the method, "
+              "after reading (and upsampling) the volume, and at the end.", "",
+              f"| stack | method | end to end s | of which verification s | ratio to {ref} | "
+              "faces | failed labels | read s | upsample s | peak MiB after import | "
+              "after read | at end |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     tot: dict = {}
+    for f in factors:
+        for m in methods:
+            r = results[(m, f)]
+            if "failed" in r:
+                continue
+            lab_s = sum(ok[(m, f)][lab] for lab in common)
+            rows = {x["label"]: x for x in r["rows"]}
+            verify = _sum_or_none(rows[lab].get("verify_s") for lab in common)
+            faces = sum(int(rows[lab]["n_faces"]) for lab in common)
+            tot[(m, f)] = {"labels_s": lab_s, "end_to_end_s": r["read_s"] + r["boxes_s"] + lab_s,
+                           "verify_s": verify, "faces": faces,
+                           "peak_mib": r["rss_peak_mib"]}
     for f in factors:
         for m in methods:
             r = results[(m, f)]
             stack = "original" if f == 1 else f"{f}x in-plane"
             if "failed" in r:
-                lines.append(f"| {stack} | {m} | process failed: {r['failed']} | | | | | | | |")
+                lines.append(f"| {stack} | {m} | process failed: {r['failed']} |"
+                             + " |" * 9)
                 continue
-            lab_s = sum(ok[(m, f)][lab] for lab in common)
-            e2e = r["read_s"] + r["boxes_s"] + lab_s
-            tot[(m, f)] = {"labels_s": lab_s, "end_to_end_s": e2e}
+            t = tot[(m, f)]
+            rr = _ratio(t["end_to_end_s"], tot.get((ref, f), {}).get("end_to_end_s"))
             failed = [x["label"] for x in r["rows"] if x.get("status") == "failed"]
-            lines.append(f"| {stack} {tuple(r['shape'])} | {m} | {_f(r['read_s'])} | "
-                         f"{_f(r['upsample_s'])} | {_f(lab_s)} | {_f(e2e)} | "
-                         f"{', '.join(map(str, failed)) or 'none'} | {_f(r['rss_import_mib'], '.0f')} | "
+            lines.append(f"| {stack} {tuple(r['shape'])} | {m} | {_f(t['end_to_end_s'])} | "
+                         f"{_f(t['verify_s'])} | **{_f(rr)}x** | {t['faces']} | "
+                         f"{', '.join(map(str, failed)) or 'none'} | {_f(r['read_s'])} | "
+                         f"{_f(r['upsample_s'])} | {_f(r['rss_import_mib'], '.0f')} | "
                          f"{_f(r['rss_ready_mib'], '.0f')} | {_f(r['rss_peak_mib'], '.0f')} |")
     lines.append("")
     summary["totals"] = {f"{m} x{f}": v for (m, f), v in tot.items()}
-    if len(methods) == 2 and common and (first, 1) in tot and (ref, 1) in tot:
+    summary["ratios"] = {m: _ratio(tot[(m, 1)]["end_to_end_s"], tot[(ref, 1)]["end_to_end_s"])
+                         for m in methods if (m, 1) in tot and (ref, 1) in tot and common}
+    if common and (first, 1) in tot and (ref, 1) in tot and first != ref:
         summary["ratio_end_to_end"] = _ratio(tot[(first, 1)]["end_to_end_s"], tot[(ref, 1)]["end_to_end_s"])
         summary["ratio_labels"] = _ratio(tot[(first, 1)]["labels_s"], tot[(ref, 1)]["labels_s"])
         lines += [f"**Ratio {first} / {ref} on the original stack: end to end "
                   f"{_f(summary['ratio_end_to_end'])}x, common labels only "
-                  f"{_f(summary['ratio_labels'])}x.**", ""]
+                  f"{_f(summary['ratio_labels'])}x"
+                  + (f", of which its verification {_f(_ratio(tot[(first, 1)]['verify_s'], tot[(ref, 1)]['end_to_end_s']))}x"
+                     if tot[(first, 1)]["verify_s"] is not None else "") + ".**", ""]
+        faster = [m for m in others if m != first and (m, 1) in tot
+                  and tot[(first, 1)]["end_to_end_s"] < tot[(m, 1)]["end_to_end_s"]]
+        slower = [m for m in others if m != first and (m, 1) in tot and m not in faster]
+        summary["faster_than"], summary["slower_than"] = faster, slower
+        lines += [f"{first} is faster end to end than: {', '.join(faster) or 'none'}; "
+                  f"slower than: {', '.join(slower) or 'none'}.", ""]
     checks = {m: [byl[m][lab].get("check_s") for lab in common] for m in methods}
-    if len(methods) == 2 and common and (ref, 1) in tot and all(
-            c is not None for c in checks[first]):
+    if common and (ref, 1) in tot and all(c is not None for c in checks[first]):
         chk = {m: sum(checks[m]) if all(c is not None for c in checks[m]) else None
                for m in methods}
         floor = _ratio(chk[first], tot[(ref, 1)]["end_to_end_s"])
@@ -361,9 +413,11 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--methods", nargs=2, default=None, metavar=("METHOD", "REFERENCE"),
-                    help=f"the pair to compare (default {DEFAULT_METHOD} {REFERENCE}); ratios are "
-                         "first / second")
+    ap.add_argument("--methods", nargs="+", default=None, metavar="METHOD",
+                    help=f"the methods, in order, the first the one under test (default "
+                         f"{' '.join(default_methods(DEFAULT_METHOD))})")
+    ap.add_argument("--reference", default=REFERENCE,
+                    help=f"the method every ratio divides by, measured too (default {REFERENCE})")
     ap.add_argument("--labels", nargs="+", type=int, default=list(range(1, 16)),
                     help="labels to reconstruct (default 1-15)")
     ap.add_argument("--input", type=Path, default=FROG, help="label map (default the frog)")
@@ -391,16 +445,15 @@ def main(argv=None) -> int:
         ap.error("--upsample must be >= 1")
     if any(lab < 1 for lab in args.labels):
         ap.error("labels must be >= 1")
-    methods = list(args.methods or [DEFAULT_METHOD, REFERENCE])
+    methods = list(dict.fromkeys(args.methods or default_methods(DEFAULT_METHOD)))
+    if args.reference not in methods:
+        methods.append(args.reference)
     missing = [m for m in methods if m not in METHODS]
     for m in missing:
         print(f"note: method {m!r} is not registered; skipped (registered: {', '.join(METHODS)})")
     methods = [m for m in methods if m in METHODS]
-    if not methods:
-        ap.error("no registered method to run")
-    if len(methods) == 2 and methods[0] == methods[1]:
-        methods = methods[:1]
-        print(f"note: default method and reference are both {methods[0]!r}; measured once")
+    if args.reference not in methods:
+        ap.error(f"the reference {args.reference!r} is not registered")
     command = "python pipelines/bench_speed.py" + (" " + shlex.join(argv) if argv else "")
 
     factors = [1, args.upsample] if args.upsample > 1 else [1]
@@ -423,9 +476,9 @@ def main(argv=None) -> int:
                       f"{r['labels_s']:.2f} s, peak {r['rss_peak_mib']:.0f} MiB", flush=True)
     results = {k: merge_repeats(v) for k, v in runs.items()}
 
-    body, summary = report(results, methods, args.labels, args.upsample)
+    body, summary = report(results, methods, args.labels, args.upsample, args.reference)
     date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    head = ["# Speed of the default method against mc-smooth, end to end", "",
+    head = [f"# Speed of {methods[0]} and the alternatives against {args.reference}, end to end", "",
             "Written by `pipelines/bench_speed.py`; do not edit by hand.", "",
             f"    {command}", "",
             f"Code: git {git_revision()}. "

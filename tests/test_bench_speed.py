@@ -51,3 +51,37 @@ def test_merge_repeats_keeps_each_labels_fastest_run_and_check():
     assert [r["seconds"] for r in out["rows"]] == [6.0, 3.0]
     assert [r["check_s"] for r in out["rows"]] == [2.0, 1.0]
     assert out["read_s"] == 0.25 and out["labels_s"] == pytest.approx(9.0)
+
+
+def test_report_of_several_methods_ratios_to_the_reference_and_verification_inside():
+    def with_verify(res, v):
+        for row in res["rows"]:
+            row["verify_s"] = v
+        return res
+
+    results = {("circular", 1): with_verify(_result("circular", {1: (8.0, 2.0, 100)}), 3.0),
+               ("sbi", 1): _result("sbi", {1: (4.0, 1.0, 80)}),
+               ("mci", 1): _result("mci", {1: (16.0, 1.0, 90)}),
+               ("mc-smooth", 1): _result("mc-smooth", {1: (1.0, 0.5, 60)})}
+    methods = ["circular", "sbi", "mci", "mc-smooth"]
+    lines, summary = bs.report(results, methods, [1], 1, "mc-smooth")
+    e2e = {m: 0.75 + s for m, s in (("circular", 8.0), ("sbi", 4.0), ("mci", 16.0),
+                                     ("mc-smooth", 1.0))}
+    for m in methods:
+        assert summary["ratios"][m] == pytest.approx(e2e[m] / e2e["mc-smooth"])
+    assert summary["totals"]["circular x1"]["verify_s"] == pytest.approx(3.0)
+    assert summary["totals"]["sbi x1"]["verify_s"] is None      # no loft, no own check
+    assert summary["faster_than"] == ["mci"] and summary["slower_than"] == ["sbi"]
+    text = "\n".join(lines)
+    assert "| original (3, 4, 5) | circular | 8.75 | 3.00 | **5.00x** | 100 |" in text
+    assert "of which its verification 1.71x" in text
+    # every table row has its header's cell count
+    for block in text.split("\n\n"):
+        rows = [r for r in block.splitlines() if r.startswith("|")]
+        if rows:
+            assert len({r.count("|") for r in rows}) == 1, block
+
+
+def test_default_methods_are_the_loft_and_the_users_alternatives():
+    assert bs.default_methods("circular") == ["circular", "linear", "sbi", "mci", "mc-smooth",
+                                              "mc"]

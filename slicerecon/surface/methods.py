@@ -133,7 +133,8 @@ def loft_contours(stack, *, method: str, frames=None, cap: str = "smooth", cap_h
     F : (m, 3) int
         Outward faces.
     info : dict
-        ``loft`` (treatments and events), ``loft_line`` and ``not_b_compatible``.
+        ``loft`` (treatments and events), ``loft_line``, ``not_b_compatible`` and
+        ``check_seconds`` (the time the loft spent checking its surface, in every round).
 
     Raises
     ------
@@ -152,7 +153,8 @@ def loft_contours(stack, *, method: str, frames=None, cap: str = "smooth", cap_h
     if check and summary.problems:
         raise LoftError("the lofted surface fails its checks (" + "; ".join(summary.problems) + ")")
     return V, F, {"loft": summary.as_dict(), "loft_line": summary.line(),
-                  "not_b_compatible": [list(x) for x in summary.incompatible]}
+                  "not_b_compatible": [list(x) for x in summary.incompatible],
+                  "check_seconds": summary.check_seconds}
 
 
 class LoftFallbackWarning(UserWarning):

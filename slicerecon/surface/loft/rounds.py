@@ -5,6 +5,7 @@ ladder, until the surface passes or nothing more can change."""
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import BrokenExecutor
 
 import numpy as np
@@ -33,6 +34,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
     was_bad: set = set()
     rounds = max(1, int(max_rounds)) if repair else 1
     round_ = tries = 0
+    checking = 0.0  # seconds spent checking, over the rounds (LoftSummary.check_seconds)
     while round_ < rounds:
         tries += 1
         made_by: dict = {}
@@ -61,7 +63,10 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         moved = None if previous is None else _moved_faces(keys, owner, signature, previous,
                                                            was_bad)
         previous = signature
+        t0 = time.perf_counter()
         bad, as_written, pool = _check(V, F, cap=cap, moved=moved, pool=pool)
+        checking += time.perf_counter() - t0
+        summary.check_seconds = checking
         if as_written and bad.any() and rounds < 2 * max(1, int(max_rounds)):
             rounds += 1  # its repairs get rounds of their own (on the frog upsampled 2x
             # in-plane, the stomach's 51 such faces took four more)
@@ -73,7 +78,9 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
                          curved=method in ("circular", "parabolic"),
                          timed=cache.get("level-set timed", frozenset())):
             break
+    t0 = time.perf_counter()
     summary.problems = _problems_left(V, F, cap=cap)
+    summary.check_seconds = checking + time.perf_counter() - t0
     return V, F, summary
 
 

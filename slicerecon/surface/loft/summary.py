@@ -32,6 +32,7 @@ class LoftSummary:
     incompatible: list = field(default_factory=list)  # (k, lower index, upper index, reason)
     repairs: dict = field(default_factory=dict)        # what the check-and-repair changed
     problems: list | None = None                       # what the check found at the end
+    check_seconds: float = 0.0  # time spent checking, all rounds (not in as_dict: a timing)
 
     def count(self, key: str, n: int = 1) -> None:
         self.treatments[key] = self.treatments.get(key, 0) + n
