@@ -39,7 +39,9 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     -------
     Mesh
         Vertices in mm in the input's physical frame, faces outward; ``info`` records the
-        method that made the surface (``method``), the label, options and the time taken.
+        method that made the surface (``method``), the label, options and the time taken,
+        the label's name and colour where the volume has them (``label_name``, ``color``),
+        and the frame where the volume states one (``space``: ``"LPS"``; none for a TIFF).
         Where a loft method could not loft the label and a volumetric method made it,
         ``method`` is that method's (``sbi`` or ``mc``), ``method_requested`` the loft
         asked for and ``loft_failed`` why.
@@ -74,4 +76,8 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     name = volume.label_names.get(int(label)) if volume.label_names else None
     if name:
         info["label_name"] = name
+    if int(label) in volume.label_colors:
+        info["color"] = volume.label_colors[int(label)]
+    if volume.space is not None:
+        info["space"] = volume.space
     return Mesh(np.ascontiguousarray(V), np.ascontiguousarray(F), info)

@@ -311,20 +311,31 @@ def test_all_labels_as_one_scene(tmp_path, capsys):
     blocks = pv.read(vtm)
     assert len(blocks) == 2 and all(b.n_cells > 0 for b in blocks)
     assert "scene of 2 label(s)" in out
-    # one .vtp with a per-cell label array, in RAS: x and y negated, z kept
+    # a .npy has no patient frame: the scene states none, and --ras is refused at once
+    assert "no patient frame" in out
+    assert all("SPACE" not in b.field_data for b in blocks)
+    code, _, err = run(capsys, src, "-o", tmp_path / "r.vtp", "--all-labels", "--scene",
+                       "--ras", "--spacing", 3, 1, 1, "--method", "mc")
+    assert code == 2 and "two.npy: --ras maps LPS to RAS, but this file states no " \
+        "patient frame" in err and not (tmp_path / "r.vtp").exists()
+    # the same labels in a NRRD (LPS): one .vtp with a per-cell label array, in RAS: x and
+    # y negated, z kept
+    from slicerecon.data.stacks import write_stack
+
+    nrrd = write_stack(tmp_path / "two.nrrd", lab, (3.0, 1.0, 1.0))
     vtp = tmp_path / "scene.vtp"
-    assert run(capsys, src, "-o", vtp, "--all-labels", "--scene", "--ras", "--spacing", 3, 1,
-               1, "--method", "mc")[0] == 0
+    assert run(capsys, nrrd, "-o", vtp, "--all-labels", "--scene", "--ras",
+               "--method", "mc")[0] == 0
     poly = pv.read(vtp)
     assert sorted(set(np.asarray(poly.cell_data["label"]).tolist())) == [1, 2]
     lps = tmp_path / "lps.vtp"
-    assert run(capsys, src, "-o", lps, "--all-labels", "--scene", "--spacing", 3, 1, 1,
-               "--method", "mc")[0] == 0
+    code, out, _ = run(capsys, nrrd, "-o", lps, "--all-labels", "--scene", "--method", "mc")
+    assert code == 0 and "LPS (the input physical frame)" in out
     np.testing.assert_allclose(np.asarray(poly.points), np.asarray(pv.read(lps).points)
                                * [-1, -1, 1])
-    # and the file says which frame its points are in
-    assert list(poly.field_data["coordinates"]) == ["RAS"]
-    assert list(pv.read(lps).field_data["coordinates"]) == ["LPS"]
+    # and the file says which frame its points are in, as 3D Slicer reads it
+    assert list(poly.field_data["SPACE"]) == ["RAS"]
+    assert list(pv.read(lps).field_data["SPACE"]) == ["LPS"]
     # a scene needs a scene format
     code, _, err = run(capsys, src, "-o", tmp_path / "x.ply", "--scene", "--spacing", 3, 1, 1)
     assert code == 2 and "x.ply: unknown scene format '.ply'; use one of .vtm, .vtp" in err

@@ -57,10 +57,13 @@ def test_describe_image(two_label_nifti):
     np.testing.assert_allclose(info["direction"], rot, atol=1e-6)
     voxel = 2.0 * 0.5 * 0.25
     frame_z0 = float((rot.T @ np.array([1.0, 2.0, 3.0]))[2])
+    assert info["frame"] == "patient LPS mm" and info["layers"] == 1
     assert info["labels"] == [
-        {"label": 2, "name": None, "voxels": 12, "volume_mm3": pytest.approx(12 * voxel),
+        {"label": 2, "name": None, "color": None, "voxels": 12,
+         "volume_mm3": pytest.approx(12 * voxel),
          "slices": [1, 2], "z_mm": pytest.approx([frame_z0 + 2.0, frame_z0 + 4.0])},
-        {"label": 7, "name": None, "voxels": 1, "volume_mm3": pytest.approx(voxel),
+        {"label": 7, "name": None, "color": None, "voxels": 1,
+         "volume_mm3": pytest.approx(voxel),
          "slices": [4, 4], "z_mm": pytest.approx([frame_z0 + 8.0, frame_z0 + 8.0])},
     ]
     # the counts are the volume's own
@@ -74,6 +77,7 @@ def test_info_text_and_json(two_label_nifti, capsys):
     out = capsys.readouterr().out
     lines = out.splitlines()
     assert lines[0] == "file:      two.nii.gz"
+    assert lines[2] == "frame:     patient LPS mm"
     assert "size:      4 x 5 x 6 (X x Y x Z), uint8" in lines
     assert "spacing:   2 0.5 0.25 mm (dz dy dx)" in lines
     assert any(l.startswith("direction: (0, -1, 0) (1, 0, 0) (0, 0, 1)") for l in lines)
@@ -84,6 +88,18 @@ def test_info_text_and_json(two_label_nifti, capsys):
     data = json.loads(capsys.readouterr().out)
     assert data == json.loads(json.dumps(describe(path)))
     assert format_info(data) == out.rstrip("\n")
+
+
+def test_info_of_a_tiff_names_no_patient_frame(tmp_path, capsys):
+    from slicerecon.data.stacks import write_stack
+
+    lab = np.zeros((3, 4, 5), np.uint8)
+    lab[1, 1:3, 1:4] = 1
+    path = write_stack(tmp_path / "m.tif", lab, (2.0, 1.0, 1.0))
+    assert describe(path)["frame"] == "image axes mm (no patient frame)"
+    assert info_main([str(path)]) == 0
+    assert "frame:     image axes mm (no patient frame)" in capsys.readouterr().out.splitlines()
+    assert "LPS" not in format_info(describe(path))
 
 
 def test_info_seg_names_and_rtstruct(tmp_path, capsys):

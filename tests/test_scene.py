@@ -9,8 +9,9 @@ import pytest
 from slicerecon.errors import InputFileError, SliceReconError
 from slicerecon.mesh.base import Mesh, signed_volume
 from slicerecon.reconstruct import reconstruct
-from slicerecon.io.scene import (PALETTE, colors_from_file, label_color, read_names_file,
-                              read_scene, scene_parts, write_scene)
+from slicerecon.io.scene import (PALETTE, colors_from_file, label_color, palette,
+                                 read_names_file, read_scene, scene_parts, scene_space,
+                                 write_scene)
 from slicerecon.data.stacks import make_stack
 from slicerecon.data.shapes import two_objects
 from slicerecon.io.volume import Volume
@@ -37,7 +38,8 @@ def closed_and_oriented(F) -> bool:
 @pytest.fixture(scope="module")
 def two_meshes():
     labels, geo = make_stack(two_objects(label_map=True), spacing=(3.0, 1.0, 1.0))
-    vol = Volume.from_array(labels, spacing=geo.spacing, origin=geo.origin)
+    # as from a medical image: in LPS
+    vol = Volume.from_array(labels, spacing=geo.spacing, origin=geo.origin, space="LPS")
     return [reconstruct(vol, label=lab, method="mc") for lab in (1, 2)]
 
 
@@ -48,15 +50,69 @@ def listing(d):
 # ---------------------------------------------------------------- colours and names
 
 
-def test_palette_is_tab20_saturated_then_light():
+def _lab(rgb):
+    from skimage.color import rgb2lab
+
+    return rgb2lab((np.asarray(rgb, dtype=float) / 255.0)[None])[0]
+
+
+def _min_distance(lab):
+    d = np.sqrt(((lab[:, None] - lab[None]) ** 2).sum(-1))
+    np.fill_diagonal(d, np.inf)
+    return d.min()
+
+
+def test_palette_starts_with_tab10_and_keeps_its_colours_apart():
     import matplotlib
 
-    tab20 = np.round(np.array(matplotlib.colormaps["tab20"].colors) * 255).astype(int)
-    expect = np.vstack([tab20[0::2], tab20[1::2]])
-    np.testing.assert_array_equal(PALETTE, expect)
-    assert len({tuple(c) for c in PALETTE[:10]}) == 10
-    assert label_color(1) == tuple(PALETTE[0]) and label_color(20) == tuple(PALETTE[19])
-    assert label_color(21) == label_color(1) and label_color(0) == label_color(20)
+    tab10 = np.round(np.array(matplotlib.colormaps["tab10"].colors) * 255).astype(int)
+    np.testing.assert_array_equal(PALETTE, tab10)
+    table = palette()
+    assert table.shape == (256, 3) and table.dtype == np.uint8 and not table.flags.writeable
+    np.testing.assert_array_equal(table[:10], tab10)
+    assert len({tuple(c) for c in table}) == 256
+    assert [label_color(k) for k in range(1, 257)] == [tuple(int(v) for v in c) for c in table]
+    assert label_color(257) == label_color(1) and label_color(0) == label_color(256)
+    # the colours the old 20-colour table repeated are now distinct up to 256 labels, and
+    # the first 40 are as far apart (CIELAB) as tab10's two closest colours
+    lab = _lab(table)
+    assert _min_distance(lab[:40]) == pytest.approx(_min_distance(lab[:10]), abs=1e-9)
+    assert _min_distance(lab[:40]) > 27
+    assert _min_distance(lab) > 12
+    # none is near the white background; the added ones have lightness 25-85 (to rounding)
+    white = _lab([[255, 255, 255]])[0]
+    assert np.sqrt(((lab - white) ** 2).sum(-1)).min() > 15
+    assert np.all((lab[10:, 0] > 24.5) & (lab[10:, 0] < 85.5))
+    # deterministic: the same table when it is made again
+    palette.cache_clear()
+    np.testing.assert_array_equal(palette(), table)
+
+
+def test_scene_of_40_labels_has_40_distinct_colours_and_blocks_named_by_label(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    import pyvista as pv
+
+    meshes = [Mesh(TET_V + 3 * k, TET_F, {"label": k, **({"label_name": f"organ {k}"}
+                                                         if k % 2 else {})})
+              for k in range(1, 41)]
+    out = write_scene(meshes, tmp_path / "many.vtm")
+    sets = ET.parse(out).getroot().find("vtkMultiBlockDataSet").findall("DataSet")
+    assert [d.get("name") for d in sets] == [
+        f"label_{k}_organ {k}" if k % 2 else f"label_{k}" for k in range(1, 41)]
+    assert [d.get("file") for d in sets] == [
+        f"many/many_{k}_organ_{k}.vtp" if k % 2 else f"many/many_{k}.vtp"
+        for k in range(1, 41)]
+    back = read_scene(out)
+    assert [m.info["label"] for m in back] == list(range(1, 41))
+    colours = [m.info["color"] for m in back]
+    assert len(set(colours)) == 40 and colours == [label_color(k) for k in range(1, 41)]
+    assert _min_distance(_lab(colours)) > 27
+    # the .vtp scene: the same 40 colours in its per-cell RGB array
+    poly = pv.read(str(write_scene(meshes, tmp_path / "many.vtp")))
+    rgb = np.asarray(poly.cell_data["RGB"])
+    lab = np.asarray(poly.cell_data["label"])
+    assert {tuple(rgb[lab == k][0]) for k in range(1, 41)} == set(colours)
 
 
 def test_scene_parts_priority_and_defaults(two_meshes):
@@ -163,7 +219,7 @@ def test_vtp_round_trip_keeps_labels_colours_names(tmp_path, two_meshes):
     np.testing.assert_array_equal(rgb[lab == 2], np.tile((10, 200, 30), (b.n_faces, 1)))
     assert list(poly.field_data["label_names"]) == ["left", "right"]
     np.testing.assert_array_equal(poly.field_data["label_values"], [1, 2])
-    assert list(poly.field_data["coordinates"]) == ["LPS"]
+    assert list(poly.field_data["SPACE"]) == ["LPS"]
 
     back = read_scene(out)
     assert [m.info["label"] for m in back] == [1, 2]
@@ -179,8 +235,8 @@ def test_ras_negates_x_and_y_exactly_and_stays_outward(tmp_path, two_meshes):
     ras = read_scene(write_scene(two_meshes, tmp_path / "ras.vtp", ras=True))
     vtm = read_scene(write_scene(two_meshes, tmp_path / "ras.vtm", ras=True))
     for a, b, c, orig in zip(lps, ras, vtm, two_meshes):
-        assert a.info["coordinates"] == "LPS" and b.info["coordinates"] == "RAS"
-        assert c.info["coordinates"] == "RAS"
+        assert a.info["space"] == "LPS" and b.info["space"] == "RAS"
+        assert c.info["space"] == "RAS"
         np.testing.assert_array_equal(b.vertices[:, :2], -orig.vertices[:, :2])
         np.testing.assert_array_equal(b.vertices[:, 2], orig.vertices[:, 2])
         np.testing.assert_array_equal(c.vertices, b.vertices)
@@ -195,6 +251,43 @@ def test_ras_negates_x_and_y_exactly_and_stays_outward(tmp_path, two_meshes):
         assert np.einsum("ij,ij->i", n, Vb[Fb].mean(1) - Vb.mean(0)).sum() > 0
 
 
+def test_a_scene_without_a_stated_frame_says_none_and_refuses_ras(tmp_path):
+    import pyvista as pv
+
+    plain = [(TET_V, TET_F), Mesh(TET_V + 2, TET_F, {"label": 2})]  # as from a TIFF
+    assert scene_space(plain) is None
+    for name in ("plain.vtp", "plain.vtm"):
+        out = write_scene(plain, tmp_path / name)
+        data = pv.read(str(out))
+        for poly in (data if isinstance(data, pv.MultiBlock) else [data]):
+            assert "SPACE" not in poly.field_data and "coordinates" not in poly.field_data
+        assert all("space" not in m.info for m in read_scene(out))
+        with pytest.raises(SliceReconError, match="no stated frame"):
+            write_scene(plain, tmp_path / f"ras_{name}", ras=True)
+        assert not (tmp_path / f"ras_{name}").exists()
+    # a frame stated for meshes that carry none; meshes that disagree
+    assert read_scene(write_scene(plain, tmp_path / "s.vtp", space="LPS"))[0].info["space"] \
+        == "LPS"
+    mixed = [Mesh(TET_V, TET_F, {"label": 1, "space": "LPS"}),
+             Mesh(TET_V, TET_F, {"label": 2, "space": "RAS"})]
+    with pytest.raises(SliceReconError, match="different frames"):
+        write_scene(mixed, tmp_path / "mixed.vtp")
+    with pytest.raises(SliceReconError, match="space must be"):
+        write_scene(plain, tmp_path / "x.vtp", space="lps")
+
+
+def test_read_scene_takes_the_frame_of_older_scenes(tmp_path, two_meshes):
+    """Scenes of slicerecon 0.1 named the frame in a field array ``coordinates``."""
+    import pyvista as pv
+
+    old = tmp_path / "old.vtp"
+    poly = pv.read(str(write_scene(two_meshes, tmp_path / "new.vtp")))
+    poly.field_data.remove("SPACE")
+    poly.field_data["coordinates"] = ["RAS"]
+    poly.save(str(old))
+    assert [m.info["space"] for m in read_scene(old)] == ["RAS", "RAS"]
+
+
 # ---------------------------------------------------------------- .vtm
 
 
@@ -202,27 +295,33 @@ def test_vtm_named_blocks_labels_colours(tmp_path, two_meshes):
     import pyvista as pv
 
     out = write_scene(two_meshes, tmp_path / "scene.vtm", names=["left", "right"])
-    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_0.vtp", "scene/scene_1.vtp"]
+    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_1_left.vtp",
+                                 "scene/scene_2_right.vtp"]
     mb = pv.read(str(out))
-    assert isinstance(mb, pv.MultiBlock) and mb.keys() == ["left", "right"]
-    for lab, key, orig in zip((1, 2), mb.keys(), two_meshes):
+    assert isinstance(mb, pv.MultiBlock) and mb.keys() == ["label_1_left", "label_2_right"]
+    for lab, key, name, orig in zip((1, 2), mb.keys(), ("left", "right"), two_meshes):
         blk = mb[key]
         np.testing.assert_array_equal(blk.cell_data["label"], np.full(blk.n_cells, lab))
         np.testing.assert_array_equal(blk.field_data["color"], [label_color(lab)])
-        assert list(blk.field_data["name"]) == [key]
+        assert list(blk.field_data["name"]) == [name]
+        assert list(blk.field_data["SPACE"]) == ["LPS"]
         np.testing.assert_array_equal(blk.points, orig.vertices)
     # rewriting with fewer labels replaces the pieces folder: no stale piece is left
     write_scene(two_meshes[:1], out)
-    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_0.vtp"]
+    assert listing(tmp_path) == ["scene", "scene.vtm", "scene/scene_1.vtp"]
     assert [m.info["label"] for m in read_scene(out)] == [1]
+    # blocks are named by label, whatever their order in the scene
+    write_scene(two_meshes[::-1], out)
+    assert pv.read(str(out)).keys() == ["label_2", "label_1"]
+    assert [m.info["label"] for m in read_scene(out)] == [2, 1]
 
 
-def test_vtm_duplicate_names_get_label_suffix(tmp_path):
+def test_vtm_duplicate_names_keep_distinct_blocks(tmp_path):
     out = write_scene([(TET_V, TET_F), (TET_V + 3, TET_F)], tmp_path / "d.vtm",
                       names=["bone", "bone"])
     import pyvista as pv
 
-    assert pv.read(str(out)).keys() == ["bone", "bone_2"]
+    assert pv.read(str(out)).keys() == ["label_1_bone", "label_2_bone"]
     assert [m.info["label_name"] for m in read_scene(out)] == ["bone", "bone"]
 
 
@@ -280,7 +379,8 @@ def test_vtm_xml_names_blocks_and_every_piece_reads_alone(tmp_path, two_meshes):
     sets = root.find("vtkMultiBlockDataSet").findall("DataSet")
     # the block names ParaView's pipeline browser and multiblock inspector show
     assert [(d.get("index"), d.get("name"), d.get("file")) for d in sets] == [
-        ("0", "left lung", "scene/scene_0.vtp"), ("1", "right", "scene/scene_1.vtp")]
+        ("0", "label_1_left lung", "scene/scene_1_left_lung.vtp"),
+        ("1", "label_2_right", "scene/scene_2_right.vtp")]
 
     # VTK's own multiblock reader hands the names on as block metadata
     mbr = vtk.vtkXMLMultiBlockDataReader()
@@ -289,10 +389,11 @@ def test_vtm_xml_names_blocks_and_every_piece_reads_alone(tmp_path, two_meshes):
     mb = mbr.GetOutput()
     assert mb.GetNumberOfBlocks() == 2
     assert [mb.GetMetaData(i).Get(vtk.vtkCompositeDataSet.NAME()) for i in range(2)] == \
-        ["left lung", "right"]
+        ["label_1_left lung", "label_2_right"]
 
     # each piece is a complete PolyData on its own (a user may open one organ alone)
-    for d, lab, rgb, orig in zip(sets, (1, 2), (label_color(1), (10, 200, 30)), two_meshes):
+    for d, lab, name, rgb, orig in zip(sets, (1, 2), ("left lung", "right"),
+                                       (label_color(1), (10, 200, 30)), two_meshes):
         reader = vtk.vtkXMLPolyDataReader()
         reader.SetFileName(str(tmp_path / d.get("file")))
         reader.Update()
@@ -306,8 +407,10 @@ def test_vtm_xml_names_blocks_and_every_piece_reads_alone(tmp_path, two_meshes):
         assert colours.dtype == np.uint8 and colours.shape == (orig.n_faces, 3)
         np.testing.assert_array_equal(colours, np.tile(rgb, (orig.n_faces, 1)))
         field = _vtk_arrays(poly.GetFieldData())
-        assert field["name"].GetValue(0) == d.get("name")
-        assert field["coordinates"].GetValue(0) == "LPS"
+        assert field["name"].GetValue(0) == name
+        # 3D Slicer's frame tag: a string array SPACE in the field data
+        assert isinstance(field["SPACE"], vtk.vtkStringArray)
+        assert field["SPACE"].GetValue(0) == "LPS"
         np.testing.assert_array_equal(vtk_to_numpy(field["color"]).ravel(), rgb)
 
 
@@ -371,13 +474,16 @@ class Boom(RuntimeError):
 def test_failed_vtm_save_leaves_nothing(tmp_path, two_meshes, monkeypatch):
     import pyvista as pv
 
-    real = pv.MultiBlock.save
+    real = pv.PolyData.save
+    saved = []
 
     def save_then_fail(self, filename, *a, **k):
         real(self, filename, *a, **k)  # the pieces are on disk, in the temporary folder
-        raise Boom("disk full")
+        saved.append(filename)
+        if len(saved) == 2:
+            raise Boom("disk full")
 
-    monkeypatch.setattr(pv.MultiBlock, "save", save_then_fail)
+    monkeypatch.setattr(pv.PolyData, "save", save_then_fail)
     with pytest.raises(Boom):
         write_scene(two_meshes, tmp_path / "scene.vtm")
     assert listing(tmp_path) == []
@@ -452,9 +558,12 @@ def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
     facts = json.loads(r.stdout.strip().splitlines()[-1])
     mb = pv.read(str(out))
     assert mb.n_blocks == 15
-    assert mb.keys() == [FROG_TISSUES[k] for k in range(1, 16)]
+    assert mb.keys() == [f"label_{k}_{FROG_TISSUES[k]}" for k in range(1, 16)]
     for lab, key in zip(range(1, 16), mb.keys()):
         blk = mb[key]
+        assert list(blk.field_data["name"]) == [FROG_TISSUES[lab]]
+        assert list(blk.field_data["SPACE"]) == ["LPS"]  # a MetaImage: ITK's LPS
+        assert tuple(blk.field_data["color"][0]) == label_color(lab)
         labels = np.asarray(blk.cell_data["label"])
         assert np.all(labels == lab)
         F = np.asarray(blk.faces).reshape(-1, 4)[:, 1:]

@@ -1,9 +1,9 @@
 """The ``slicerecon info`` subcommand: what an input file holds.
 
 ``slicerecon info INPUT`` prints, for an image (anything :func:`slicerecon.io.volume.read_volume`
-reads, and DICOM SEG), its format, size, spacing, origin, direction and, per label, the
-voxel count, the volume in mm^3, the name where the file carries one and the slices it
-occupies; for a DICOM RTSTRUCT, each ROI with its number, name, colour, planes, contours,
+reads, and DICOM SEG), its format, frame, size, spacing, origin, direction and, per label,
+the voxel count, the volume in mm^3, the name and colour where the file carries them (and
+the layer, in a segmentation of overlapping layers) and the slices it occupies; for a DICOM RTSTRUCT, each ROI with its number, name, colour, planes, contours,
 z range and plane gaps.  ``--json`` prints the same as one JSON object.  It is what a user
 reads to choose ``--label`` or ``--roi``.
 """
@@ -35,6 +35,10 @@ _FORMATS = {
     ".npy": "NumPy",
 }
 
+#: How ``info`` names a volume's frame (``Volume.space``).
+_FRAMES = {"LPS": "patient LPS mm", "RAS": "patient RAS mm",
+           None: "image axes mm (no patient frame)"}
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``info`` subparser to an ``argparse`` subparsers object and return it."""
@@ -63,30 +67,49 @@ def _extension(p: Path) -> str:
     return ".nii.gz" if name.endswith(".nii.gz") else p.suffix.lower()
 
 
-def _label_table(volume) -> list[dict]:
-    """Per label: voxels, mm^3, name, first and last slice and their frame z."""
-    labels = volume.labels
+def _occupied(labels, present) -> np.ndarray:
+    """``(Z, L)`` bool: which slices of one label map (one layer) hold each label of
+    ``present`` (labels of other layers hold none)."""
     top = int(labels.max())
+    if top <= 1 << 16:
+        per_slice = np.stack([np.bincount(s.ravel(), minlength=top + 1) for s in labels])
+        occ = np.zeros((len(labels), len(present)), dtype=bool)
+        inside = present <= top
+        occ[:, inside] = per_slice[:, present[inside]] > 0
+        return occ
+    return np.stack([np.isin(present, np.unique(s)) for s in labels])
+
+
+def _label_table(volume) -> list[dict]:
+    """Per label: voxels, mm^3, name, colour, first and last slice and their frame z (and,
+    in a volume of several layers, the layer that holds it)."""
     present = volume.labels_present()
     dz, dy, dx = volume.spacing
     z0 = float(volume.frame_origin[2])
-    if top <= 1 << 16:
-        per_slice = np.stack([np.bincount(s.ravel(), minlength=top + 1) for s in labels])
-        occupied = per_slice[:, present] > 0  # (Z, L)
-    else:
-        occupied = np.stack([np.isin(present, np.unique(s)) for s in labels])
+    layers = (volume.labels, *volume.layers)
+    occupied = np.zeros((volume.shape[0], len(present)), dtype=bool)
+    layer_of = np.zeros(len(present), dtype=int)
+    for k, layer in enumerate(layers):
+        occ = _occupied(layer, present)
+        layer_of[occ.any(axis=0)] = k
+        occupied |= occ
     counts = volume.voxel_counts()
     rows = []
     for col, lab in enumerate(int(v) for v in present):
         ks = np.flatnonzero(occupied[:, col])
-        rows.append({
+        color = volume.label_colors.get(lab)
+        row = {
             "label": lab,
             "name": volume.label_names.get(lab),
+            "color": list(color) if color is not None else None,
             "voxels": counts[lab],
             "volume_mm3": counts[lab] * dz * dy * dx,
             "slices": [int(ks[0]), int(ks[-1])],
             "z_mm": [z0 + ks[0] * dz, z0 + ks[-1] * dz],
-        })
+        }
+        if len(layers) > 1:
+            row["layer"] = int(layer_of[col])
+        rows.append(row)
     return rows
 
 
@@ -104,6 +127,8 @@ def _describe_volume(volume, fmt: str) -> dict:
         "spacing": list(volume.spacing),
         "origin": list(volume.origin),
         "direction": None if identity else direction.tolist(),
+        "frame": _FRAMES[volume.space],
+        "layers": 1 + len(volume.layers),
         "labels": _label_table(volume),
     }
 
@@ -148,10 +173,14 @@ def describe(path) -> dict:
     dict
         For an image, ``kind = "image"``: ``file``, ``path``, ``format``, ``size``
         ``[X, Y, Z]``, ``dtype``, ``spacing`` ``[dz, dy, dx]`` mm, ``origin`` ``[x, y, z]``
-        mm, ``direction`` (rows of the matrix, None for the identity) and ``labels``: one
-        dict per label with ``label``, ``name`` (or None), ``voxels``, ``volume_mm3``,
-        ``slices`` ``[first, last]`` index and ``z_mm`` their frame z
-        (``frame_origin[2] + k dz``; the physical z when the direction is the identity).
+        mm, ``direction`` (rows of the matrix, None for the identity), ``frame``
+        (``"patient LPS mm"``, or ``"image axes mm (no patient frame)"`` for a TIFF, PNG
+        or ``.npy``), ``layers`` (label maps: more than 1 where segments overlap) and
+        ``labels``: one dict per label with ``label``, ``name`` (or None), ``color``
+        (``[r, g, b]`` 0-255 or None), ``voxels``, ``volume_mm3``, ``slices``
+        ``[first, last]`` index and ``z_mm`` their frame z (``frame_origin[2] + k dz``;
+        the physical z when the direction is the identity), and, with several layers,
+        ``layer``.
         For an RTSTRUCT, ``kind = "rtstruct"``: ``file``, ``path``, ``format``, ``frame``
         and ``rois``: ``number``, ``name``, ``color`` ``[r, g, b]`` or None, ``planes``,
         ``contours``, ``z_mm`` ``[first, last]``, ``gaps_mm`` ``[min, median, max]``,
@@ -221,7 +250,9 @@ def format_info(info: dict) -> str:
         return "\n".join(lines)
     nx, ny, nz = info["size"]
     dz, dy, dx = info["spacing"]
-    lines.append(f"size:      {nx} x {ny} x {nz} (X x Y x Z), {info['dtype']}")
+    lines.append(f"frame:     {info['frame']}")
+    layers = f", {info['layers']} layers" if info["layers"] > 1 else ""
+    lines.append(f"size:      {nx} x {ny} x {nz} (X x Y x Z), {info['dtype']}{layers}")
     lines.append(f"spacing:   {_g(dz)} {_g(dy)} {_g(dx)} mm (dz dy dx)")
     lines.append("origin:    (" + ", ".join(_g(v) for v in info["origin"]) + ") mm")
     if info["direction"] is None:
@@ -231,13 +262,22 @@ def format_info(info: dict) -> str:
                 for row in info["direction"]]
         lines.append("direction: " + " ".join(rows) + " (rows)")
     lines.append(f"labels:    {len(info['labels'])}")
+    colours = any(lab["color"] for lab in info["labels"])
     rows = []
     for lab in info["labels"]:
         k0, k1 = lab["slices"]
         z0, z1 = lab["z_mm"]
-        rows.append([str(lab["label"]), lab["name"] or "-", str(lab["voxels"]),
-                     f"{lab['volume_mm3']:.1f}", f"{k0}-{k1}", f"{_g(z0)} .. {_g(z1)}"])
-    lines += _table(["label", "name", "voxels", "volume mm^3", "slices", "z mm"], rows)
+        row = [str(lab["label"]), lab["name"] or "-"]
+        if colours:
+            row.append(",".join(map(str, lab["color"])) if lab["color"] else "-")
+        if info["layers"] > 1:
+            row.append(str(lab["layer"]))
+        rows.append(row + [str(lab["voxels"]), f"{lab['volume_mm3']:.1f}", f"{k0}-{k1}",
+                           f"{_g(z0)} .. {_g(z1)}"])
+    header = (["label", "name"] + (["colour"] if colours else [])
+              + (["layer"] if info["layers"] > 1 else [])
+              + ["voxels", "volume mm^3", "slices", "z mm"])
+    lines += _table(header, rows)
     return "\n".join(lines)
 
 

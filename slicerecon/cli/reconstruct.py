@@ -106,6 +106,10 @@ def run(args) -> int:
         raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
                               "(use --label N)")
     volume = read_volume(args.input, spacing=spacing)
+    if args.ras and volume.space != "LPS":
+        raise SliceReconError(f"{src}: --ras maps LPS to RAS, but this file states no patient "
+                              "frame (a TIFF, PNG or .npy stack has none); its coordinates "
+                              "are the image's own")
     labels = choose_labels([int(v) for v in volume.labels_present()], label=args.label,
                            every=args.all_labels, src=src)
     meshes = _reconstruct_labels(volume, labels, args.method, options, workers=workers,
@@ -222,15 +226,25 @@ def _write_scene(args, meshes, colors) -> None:
     write_scene(meshes, args.output, colors=colors, ras=args.ras)
     if not args.quiet:
         print(f"{args.output}: scene of {len(meshes)} label(s), "
-              f"{sum(m.n_faces for m in meshes)} faces, "
-              f"{'RAS' if args.ras else 'LPS (the input physical frame)'}")
+              f"{sum(m.n_faces for m in meshes)} faces, {_frame_words(meshes, args.ras)}")
+
+
+def _frame_words(meshes, ras: bool) -> str:
+    """How the scene line names the frame: LPS, RAS, or none (a TIFF's own axes)."""
+    from ..io.scene import scene_space
+
+    if ras:
+        return "RAS"
+    if scene_space(meshes) == "LPS":
+        return "LPS (the input physical frame)"
+    return "the image's own x, y, z (no patient frame)"
 
 
 def _to_ras(meshes) -> list:
     from ..io.scene import _LPS_TO_RAS
     from ..mesh.base import Mesh
 
-    return [Mesh(m.vertices * _LPS_TO_RAS, m.faces, {**m.info, "coordinates": "RAS"})
+    return [Mesh(m.vertices * _LPS_TO_RAS, m.faces, {**m.info, "space": "RAS"})
             for m in meshes]
 
 
@@ -241,7 +255,7 @@ def _write_all(meshes, outputs) -> None:
     written = []
     try:
         for m, out in zip(meshes, outputs):
-            written.append(write_mesh(m.vertices, m.faces, out))
+            written.append(write_mesh(m.vertices, m.faces, out, space=m.info.get("space")))
     except BaseException:
         for w in written:
             w.unlink(missing_ok=True)

@@ -15,6 +15,11 @@ validation, so a volume from any file or from :meth:`Volume.from_array` obeys th
   a binary mask and becomes label 1; every other label map keeps its labels;
 * colour (RGB, RGBA) and multichannel images are errors.
 
+A volume may carry more than one label map, as *layers*, where its segments overlap (a
+multi-layer 3D Slicer ``.seg.nrrd``): ``labels`` is the first layer and ``layers`` the
+others, each ``(Z, Y, X)``, no label in two layers; :meth:`Volume.mask`,
+:meth:`Volume.labels_present` and :meth:`Volume.voxel_counts` look at them all.
+
 Errors are :class:`~slicerecon.errors.VolumeError` (content) and
 :class:`~slicerecon.errors.SpacingError` (spacing); each message is one line that starts
 with the file name.  This module imports no reader: the readers import it.
@@ -32,7 +37,13 @@ import numpy as np
 from ..errors import LabelError, SpacingError, VolumeError
 from ..tolerances import DIRECTION_ORTHO
 
-__all__ = ["Volume", "SpacingWarning", "validate_spacing"]
+__all__ = ["Volume", "SpacingWarning", "validate_spacing", "SPACES"]
+
+#: Names of the physical frames a volume can declare (``Volume.space``).  ``"LPS"``: +x
+#: towards the patient's left, +y posterior, +z superior, the frame ITK and DICOM give
+#: every NIfTI, NRRD, MetaImage and DICOM image; ``"RAS"``: x and y the other way.  A
+#: volume with no stated frame (a TIFF, PNG slices, ``.npy``) has ``space`` None.
+SPACES = ("LPS", "RAS")
 
 #: The end of a message about a missing or bad spacing: how to give one.
 _SPACING_HINT = "set it with --spacing DZ DY DX (or read_volume(..., spacing=(dz, dy, dx)))"
@@ -211,6 +222,53 @@ def _validate_labels(labels, name: str) -> tuple[np.ndarray, bool]:
     return arr, binary255
 
 
+def _validate_space(space, name: str):
+    if space is None:
+        return None
+    if space not in SPACES:
+        raise VolumeError(f"{name}: space must be one of {', '.join(SPACES)} or None; "
+                          f"got {space!r}")
+    return str(space)
+
+
+def _validate_colors(colors, name: str) -> dict:
+    """``{label: (r, g, b)}`` with integers 0-255."""
+    out = {}
+    for key, value in dict(colors or {}).items():
+        try:
+            ikey = int(key)
+            rgb = np.asarray(value)
+            ok = rgb.shape == (3,) and np.issubdtype(rgb.dtype, np.integer) \
+                and rgb.min() >= 0 and rgb.max() <= 255
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise VolumeError(f"{name}: label_colors must map integer labels to 3 integers "
+                              f"0-255; got {key!r}: {value!r}")
+        out[ikey] = tuple(int(v) for v in rgb)
+    return out
+
+
+def _validate_layers(layers, first: np.ndarray, name: str) -> tuple:
+    """The layers after the first, validated as ``labels`` are; no label in two layers."""
+    if not layers:
+        return ()
+    out = []
+    seen = {int(v): 0 for v in _label_counts(first)[0]}
+    for k, layer in enumerate(layers or (), start=1):
+        arr, _ = _validate_labels(layer, f"{name}: layer {k}")
+        if arr.shape != first.shape:
+            raise VolumeError(f"{name}: layer {k} has shape {arr.shape}, the first layer "
+                              f"{first.shape}; every layer must be the same size")
+        for v in _label_counts(arr)[0]:
+            if int(v) in seen:
+                raise VolumeError(f"{name}: label {int(v)} is in layers {seen[int(v)]} and "
+                                  f"{k}; a label lies in one layer")
+            seen[int(v)] = k
+        out.append(arr)
+    return tuple(out)
+
+
 def _label_counts(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Non-zero labels, sorted, and how many voxels hold each."""
     hi = int(labels.max())
@@ -255,6 +313,17 @@ class Volume:
         Names of labels where the file carries them, else empty.
     path : str or None
         The file it came from, for messages.
+    space : {"LPS", "RAS"} or None
+        The physical frame the file states (:data:`SPACES`): ``"LPS"`` for every NIfTI,
+        NRRD, MetaImage and DICOM image (ITK's and DICOM's patient frame); None for a
+        TIFF, PNG slices or ``.npy``, which have no patient frame (their ``x, y, z`` are
+        the image's columns, rows and slices in mm).
+    label_colors : dict of int to (r, g, b)
+        Colours (integers 0-255) of labels where the file carries them (a 3D Slicer
+        segmentation's segment colours), else empty.
+    layers : tuple of (Z, Y, X) integer ndarray
+        Further label maps where segments overlap (see the module docstring); empty for an
+        ordinary label map.
 
     Notes
     -----
@@ -280,6 +349,9 @@ class Volume:
     direction: np.ndarray = None
     label_names: dict = dataclasses.field(default_factory=dict)
     path: str | None = None
+    space: str | None = None
+    label_colors: dict = dataclasses.field(default_factory=dict)
+    layers: tuple = ()
 
     def __post_init__(self):
         name = _display_name(self.path)
@@ -300,6 +372,9 @@ class Volume:
                 ikey = 1
             names[ikey] = str(value)
         path = None if self.path is None else os.fspath(self.path)
+        space = _validate_space(self.space, name)
+        colors = _validate_colors(self.label_colors, name)
+        layers = _validate_layers(self.layers, labels, name)
         for field, value in (
             ("labels", labels),
             ("spacing", spacing),
@@ -307,6 +382,9 @@ class Volume:
             ("direction", direction),
             ("label_names", names),
             ("path", path),
+            ("space", space),
+            ("label_colors", colors),
+            ("layers", layers),
         ):
             object.__setattr__(self, field, value)
 
@@ -320,6 +398,9 @@ class Volume:
         direction=None,
         label_names=None,
         path=None,
+        space=None,
+        label_colors=None,
+        layers=(),
     ) -> "Volume":
         """Build a volume from an array, validated as the file readers do.
 
@@ -337,6 +418,12 @@ class Volume:
         label_names : dict of int to str, optional
         path : str, optional
             Where the array came from, used in messages.
+        space : {"LPS", "RAS"}, optional
+            The physical frame of ``origin`` and ``direction``, where it is known.
+        label_colors : dict of int to (r, g, b), optional
+            Colours, integers 0-255.
+        layers : sequence of (Z, Y, X) array_like, optional
+            Further label maps, for segments that overlap those of ``labels``.
 
         Raises
         ------
@@ -350,6 +437,9 @@ class Volume:
             direction=direction,
             label_names={} if label_names is None else label_names,
             path=path,
+            space=space,
+            label_colors={} if label_colors is None else label_colors,
+            layers=tuple(layers),
         )
 
     @property
@@ -392,7 +482,7 @@ class Volume:
         return {int(v): int(c) for v, c in zip(values, counts)}
 
     def mask(self, label: int = 1) -> np.ndarray:
-        """``(Z, Y, X)`` bool: where the volume holds ``label``.
+        """``(Z, Y, X)`` bool: where the volume holds ``label`` (in whichever layer holds it).
 
         Raises
         ------
@@ -405,7 +495,10 @@ class Volume:
             raise LabelError(
                 f"{_display_name(self.path)}: label {label!r} is not in the volume; labels present: {shown}"
             )
-        return self.labels == label
+        for layer, (values, _) in zip((self.labels, *self.layers), self._layer_counts):
+            if label in values:
+                return layer == label
+        raise AssertionError("unreachable: the label is present")  # pragma: no cover
 
     def with_spacing(self, spacing) -> "Volume":
         """A copy of the volume with ``spacing`` ``(dz, dy, dx)`` mm in place of its own.
@@ -419,8 +512,17 @@ class Volume:
         return dataclasses.replace(self, spacing=spacing)
 
     @functools.cached_property
+    def _layer_counts(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [_label_counts(layer) for layer in (self.labels, *self.layers)]
+
+    @functools.cached_property
     def _counts(self) -> tuple[np.ndarray, np.ndarray]:
-        return _label_counts(self.labels)
+        if not self.layers:
+            return self._layer_counts[0]
+        values = np.concatenate([v for v, _ in self._layer_counts])
+        counts = np.concatenate([c for _, c in self._layer_counts])
+        order = np.argsort(values, kind="stable")
+        return values[order], counts[order]
 
     def __repr__(self) -> str:
         return (

@@ -1,7 +1,15 @@
 """Mesh output (and input) by file extension, written atomically.
 
 Supported: ``.ply``, ``.stl``, ``.obj`` (through trimesh) and ``.vtp``, ``.vtk`` (VTK XML
-PolyData and legacy VTK, through pyvista) for ParaView and 3D Slicer.
+PolyData and legacy VTK, through VTK) for ParaView and 3D Slicer.
+
+Each file can say which physical frame its coordinates are in, as 3D Slicer writes and
+reads it (its model storage node): ``SPACE=LPS`` (or ``SPACE=RAS``) in the header line of a
+legacy ``.vtk``, in the 80-byte header (binary) or ``solid`` line (ASCII) of an ``.stl``,
+in a ``comment`` line of a ``.ply`` and a ``#`` comment at the top of an ``.obj``; a
+``.vtp`` carries a field-data string array ``SPACE`` holding ``LPS``.  Slicer loads a
+model in the frame its file states and, where none is stated, as LPS with a warning.
+:func:`file_space` reads the tag back.
 """
 
 from __future__ import annotations
@@ -17,11 +25,19 @@ from ..errors import InputFileError, SliceReconError
 from ..mesh.base import as_mesh_arrays, polydata, polydata_arrays
 
 __all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
-           "check_mesh_path", "label_output_path"]
+           "check_mesh_path", "label_output_path", "file_space", "HEADER"]
 
 #: Extensions write_mesh understands, with the library that writes them.
 MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
                 ".vtp": "pyvista", ".vtk": "pyvista"}
+
+
+#: The header text slicerecon writes into mesh files (``.vtk`` header line, ``.stl``
+#: header, ``.obj`` comment), followed by the frame tag where the frame is known.
+HEADER = "slicerecon output."
+
+#: Frames a mesh file can be tagged with (3D Slicer's ``SPACE=`` values).
+_SPACES = ("LPS", "RAS")
 
 
 def _ext(path) -> str:
@@ -143,7 +159,33 @@ def atomic_path(path):
         raise
 
 
-def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
+def _check_space(space):
+    if space is not None and space not in _SPACES:
+        raise SliceReconError(f"space must be one of {', '.join(_SPACES)} or None; "
+                              f"got {space!r}")
+
+
+def _header(space) -> str:
+    return HEADER if space is None else f"{HEADER} SPACE={space}"
+
+
+def _tag_trimesh_export(data, ext: str, space, binary: bool):
+    """Put the frame tag into what trimesh exported: an STL header, a PLY comment, an OBJ
+    comment (the places 3D Slicer looks for it)."""
+    if ext == ".stl":
+        if binary:  # the 80-byte header, padded with zeros
+            return _header(space).encode("ascii").ljust(80, b"\0") + data[80:]
+        first, rest = data.split("\n", 1)
+        return f"solid {_header(space)}\n{rest}" if first.startswith("solid") else data
+    if space is None:
+        return data
+    if ext == ".ply":  # a comment line right after the format line
+        cut = data.index(b"\n", data.index(b"format")) + 1
+        return data[:cut] + f"comment SPACE={space}\n".encode("ascii") + data[cut:]
+    return f"# {_header(space)}\n{data}"  # .obj: the first comment of the file
+
+
+def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=None,
                binary: bool = True) -> Path:
     """Write a triangle mesh; the format follows the extension of ``path``.
 
@@ -155,6 +197,10 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
         Triangles, counter-clockwise seen from outside.
     path : str or Path
         Output file: ``.ply``, ``.stl``, ``.obj``, ``.vtp`` or ``.vtk``.
+    space : {"LPS", "RAS"} or None
+        The physical frame of ``vertices``, written into the file as 3D Slicer reads it
+        (see the module docstring); None (a TIFF's stack, which has no patient frame)
+        writes no tag.
     cell_data, point_data : dict of str -> array, optional
         Arrays attached to faces / vertices (written to ``.vtp``/``.vtk`` and, for
         integer or float arrays of faces, to ``.ply`` as face properties by trimesh).
@@ -166,11 +212,19 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
     Path
         The written path.
 
+    Raises
+    ------
+    InputFileError
+        An unknown extension or a missing directory.
+    SliceReconError
+        A ``space`` other than ``"LPS"``, ``"RAS"`` or None.
+
     Notes
     -----
     The mesh is written to a temporary file in the same directory and renamed onto ``path``
     at the end, so a failed write never leaves a half-written file.  Coordinates are written
-    as given (slicerecon passes physical millimetres).
+    as given (slicerecon passes physical millimetres).  The same mesh gives the same bytes
+    on every run.
 
     Examples
     --------
@@ -178,26 +232,29 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
     >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     >>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     >>> d = tempfile.mkdtemp()
-    >>> write_mesh(V, F, os.path.join(d, "t.stl")).name
-    't.stl'
+    >>> out = write_mesh(V, F, os.path.join(d, "t.stl"), space="LPS")
+    >>> out.name, file_space(out)
+    ('t.stl', 'LPS')
     """
     V, F = as_mesh_arrays(vertices, faces)
+    _check_space(space)
     p = check_mesh_path(path)
-    lib = MESH_FORMATS[_ext(p)]
+    ext = _ext(p)
     with atomic_path(p) as tmp:
-        if lib == "trimesh":
+        if MESH_FORMATS[ext] == "trimesh":
             import trimesh
 
             mesh = trimesh.Trimesh(V, F, process=False, validate=False)
-            if _ext(p) == ".ply" and cell_data:
+            if ext == ".ply" and cell_data:
                 for k, v in cell_data.items():
                     mesh.face_attributes[k] = np.asarray(v)
-            if _ext(p) == ".stl":
+            if ext == ".stl":
                 data = mesh.export(file_type="stl" if binary else "stl_ascii")
-            elif _ext(p) == ".ply":
+            elif ext == ".ply":
                 data = mesh.export(file_type="ply", encoding="binary" if binary else "ascii")
             else:
                 data = mesh.export(file_type="obj", include_normals=False, include_texture=False)
+            data = _tag_trimesh_export(data, ext, space, binary)
             mode = "wb" if isinstance(data, bytes) else "w"
             with open(tmp, mode) as fh:
                 fh.write(data)
@@ -207,8 +264,76 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
                 poly.cell_data[k] = np.asarray(v)
             for k, v in (point_data or {}).items():
                 poly.point_data[k] = np.asarray(v)
-            poly.save(str(tmp), binary=binary)
+            _write_vtk(poly, tmp, ext, space, binary)
     return p
+
+
+def _write_vtk(poly, path, ext: str, space, binary: bool) -> None:
+    """A ``.vtp`` (the frame as field data ``SPACE``) or a legacy ``.vtk`` (in its header)."""
+    if ext == ".vtp":
+        if space is not None:
+            poly.field_data["SPACE"] = [space]
+        poly.save(str(path), binary=binary)
+        return
+    from vtkmodules.vtkIOLegacy import vtkPolyDataWriter
+
+    writer = vtkPolyDataWriter()
+    writer.SetFileName(str(path))
+    writer.SetInputData(poly)
+    writer.SetHeader(_header(space))
+    if binary:
+        writer.SetFileTypeToBinary()
+    else:
+        writer.SetFileTypeToASCII()
+    if writer.Write() != 1:
+        raise OSError(f"{path}: VTK could not write the file")
+
+
+def file_space(path) -> str | None:
+    """The frame a mesh file states, as 3D Slicer reads it: ``"LPS"``, ``"RAS"`` or None.
+
+    The legacy ``.vtk`` header line, the ``.stl`` header, the ``.ply`` comments and the
+    ``.obj`` comments at the top of the file are searched for ``SPACE=LPS`` or
+    ``SPACE=RAS``; a ``.vtp``'s field-data array ``SPACE`` is read.
+
+    Raises
+    ------
+    InputFileError
+        A missing file or an extension that is not a mesh format.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(f"{p}: no such file")
+    ext = _ext(p)
+    if ext not in MESH_FORMATS:
+        raise InputFileError(f"{p}: unknown mesh format {p.suffix or '(no extension)'!r}")
+    if ext == ".vtp":
+        import pyvista as pv
+
+        poly = pv.read(str(p))
+        if "SPACE" not in poly.field_data:
+            return None
+        text = " ".join(str(v) for v in np.atleast_1d(poly.field_data["SPACE"]))
+        return next((s for s in _SPACES if s in text), None)
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if ext == ".vtk":
+        lines = head.split(b"\n", 2)
+        text = lines[1] if len(lines) > 1 else b""
+    elif ext == ".stl":
+        text = head[:80] if not head.startswith(b"solid") else head.split(b"\n", 1)[0]
+    elif ext == ".ply":
+        end = head.find(b"end_header")
+        text = b"\n".join(line for line in head[:end].split(b"\n")
+                          if line.startswith(b"comment"))
+    else:  # .obj: the comment lines before the first data line
+        top = []
+        for line in head.split(b"\n"):
+            if not line.startswith(b"#"):
+                break
+            top.append(line)
+        text = b"\n".join(top)
+    return next((s for s in _SPACES if f"SPACE={s}".encode() in text), None)
 
 
 def read_mesh(path):

@@ -1,19 +1,25 @@
 """Labelled scenes: several label surfaces in one file, named and coloured.
 
 A scene is what ``--all-labels`` makes of a label map: one closed surface per label.  It is
-written either as a VTK multiblock (``.vtm``, one named block per label) or as one VTK XML
-PolyData (``.vtp``) whose cells carry their label and colour, so that ParaView and
-3D Slicer open it with the organs named and coloured.
+written either as a VTK multiblock (``.vtm``, one block per label, named by its label and
+name) or as one VTK XML PolyData (``.vtp``) whose cells carry their label and colour, so
+that ParaView and 3D Slicer open it with the organs named and coloured.
 
 Coordinates are millimetres in the input's physical frame.  For the medical formats
 slicerecon reads (NIfTI, NRRD, MetaImage and DICOM, all through ITK or pydicom) that frame
 is **LPS**: +x towards the patient's left, +y posterior, +z superior, as ITK and DICOM
-define it.  ``ras=True`` writes **RAS** instead (x and y negated) for tools that want it.
+define it, and the scene says so (field-data array ``SPACE``, 3D Slicer's convention).  A
+TIFF, PNG or ``.npy`` stack has no patient frame; its scene states none.  ``ras=True``
+writes **RAS** instead of LPS (x and y negated) for tools that want it.
+
+Colours: the input's own where it has them (a Slicer segmentation's segment colours, an
+RTSTRUCT's ROI Display Colours), else :func:`label_color`, a table of distinct colours.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import re
@@ -27,36 +33,75 @@ import numpy as np
 from ..errors import InputFileError, SliceReconError
 from ..mesh.base import Mesh, as_mesh_arrays
 
-__all__ = ["SCENE_FORMATS", "PALETTE", "label_color", "check_scene_path", "write_scene", "read_scene",
-           "colors_from_file", "read_names_file", "scene_parts"]
+__all__ = ["SCENE_FORMATS", "PALETTE", "palette", "label_color", "check_scene_path",
+           "scene_space", "block_name", "write_scene", "read_scene", "colors_from_file", "read_names_file", "scene_parts"]
 
 #: Extensions :func:`write_scene` writes.
 SCENE_FORMATS = (".vtm", ".vtp")
 
-#: The fixed palette of label colours, ``(20, 3)`` uint8 RGB: matplotlib's ``tab20`` (the
-#: Vega ``category20`` scheme) with its ten saturated colours first and its ten light ones
-#: after, so that labels 1..10 get ten distinct hues.  Label ``L`` gets
-#: ``PALETTE[(L - 1) % 20]``.
+#: The ten colours the label colours start with, ``(10, 3)`` uint8 RGB: matplotlib's
+#: ``tab10`` (the Vega ``category10`` scheme), so labels 1..10 look as in most plots.
 PALETTE = np.array([
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
     (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
-    (174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150), (197, 176, 213),
-    (196, 156, 148), (247, 182, 210), (199, 199, 199), (219, 219, 141), (158, 218, 229),
 ], dtype=np.uint8)
 PALETTE.setflags(write=False)
+
+#: How many colours :func:`palette` makes before the label colours repeat.
+PALETTE_SIZE = 256
+
+#: Lightness (CIELAB L*) of the colours :func:`palette` adds: dark enough to stand out on a
+#: white background, light enough to show shading.
+_LIGHTNESS = (25.0, 85.0)
 
 #: LPS -> RAS: negate x and y.  A rotation by 180 degrees about z (determinant +1), so the
 #: face winding, and with it the outward orientation, stays as it is.
 _LPS_TO_RAS = np.array([-1.0, -1.0, 1.0])
 
 
-def label_color(label: int) -> tuple[int, int, int]:
-    """The palette colour of a label, ``(r, g, b)`` 0-255: ``PALETTE[(label - 1) % 20]``.
+@functools.lru_cache(maxsize=1)
+def palette() -> np.ndarray:
+    """The label colour table, ``(PALETTE_SIZE, 3)`` uint8 RGB, read-only.
 
-    >>> label_color(1), label_color(21)
+    :data:`PALETTE` (``tab10``) first; then, one at a time, the colour farthest (CIELAB
+    distance) from every colour chosen so far and from the white background, among the
+    colours of a 24-level RGB grid with lightness in ``_LIGHTNESS``: the greedy
+    farthest-point construction of Glasbey et al. (2007, "Colour displays for categorical
+    images").  Deterministic; any first ``n`` are as far apart as the method makes them
+    (the first 40 at least CIELAB 27 apart, as far as ``tab10``'s closest pair).
+
+    >>> palette().shape, tuple(palette()[0])
+    ((256, 3), (31, 119, 180))
+    """
+    from skimage.color import rgb2lab
+
+    grid = np.linspace(0.0, 1.0, 24)
+    rgb = np.stack(np.meshgrid(grid, grid, grid, indexing="ij"), axis=-1).reshape(-1, 3)
+    lab = rgb2lab(rgb[None])[0]
+    keep = (lab[:, 0] >= _LIGHTNESS[0]) & (lab[:, 0] <= _LIGHTNESS[1])
+    rgb, lab = rgb[keep], lab[keep]
+    seeds = rgb2lab(np.vstack([PALETTE / 255.0, np.ones((1, 3))])[None])[0]
+    dist = ((lab[:, None, :] - seeds[None]) ** 2).sum(axis=-1).min(axis=1)
+    chosen = [np.asarray(PALETTE, dtype=float) / 255.0]
+    for _ in range(PALETTE_SIZE - len(PALETTE)):
+        i = int(np.argmax(dist))
+        chosen.append(rgb[i:i + 1])
+        dist = np.minimum(dist, ((lab - lab[i]) ** 2).sum(axis=-1))
+    table = np.round(np.vstack(chosen) * 255).astype(np.uint8)
+    table.setflags(write=False)
+    return table
+
+
+def label_color(label: int) -> tuple[int, int, int]:
+    """The colour of a label, ``(r, g, b)`` 0-255: ``palette()[(label - 1) % PALETTE_SIZE]``.
+
+    Labels 1 to 256 get 256 distinct colours, the first ten those of ``tab10``.
+
+    >>> label_color(1), label_color(257)
     ((31, 119, 180), (31, 119, 180))
     """
-    return tuple(int(v) for v in PALETTE[(int(label) - 1) % len(PALETTE)])
+    table = palette()
+    return tuple(int(v) for v in table[(int(label) - 1) % len(table)])
 
 
 # ---------------------------------------------------------------- inputs
@@ -176,7 +221,34 @@ def check_scene_path(path) -> Path:
 # ---------------------------------------------------------------- writing
 
 
-def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> Path:
+def scene_space(meshes, space=None):
+    """The frame a scene's meshes are in: ``space`` when given, else the one their
+    ``info["space"]`` all state, else None (no stated frame).
+
+    Raises
+    ------
+    SliceReconError
+        ``space`` not ``"LPS"``, ``"RAS"`` or None, or meshes that state different frames.
+
+    >>> scene_space([Mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), {"space": "LPS"})])
+    'LPS'
+    """
+    if space is not None:
+        if space not in ("LPS", "RAS"):
+            raise SliceReconError(f"space must be 'LPS', 'RAS' or None; got {space!r}")
+        return space
+    if isinstance(meshes, Mesh):
+        meshes = [meshes]
+    stated = {(m.info or {}).get("space") for m in meshes if isinstance(m, Mesh)}
+    stated.discard(None)
+    if len(stated) > 1:
+        raise SliceReconError(f"meshes state different frames ({', '.join(sorted(stated))}); "
+                              "a scene is in one frame")
+    return stated.pop() if stated else None
+
+
+def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False,
+                space=None) -> Path:
     """Write one surface per label as a named, coloured scene (``.vtm`` or ``.vtp``).
 
     Parameters
@@ -187,22 +259,27 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
         :func:`slicerecon.reconstruct.reconstruct` returns them (see :func:`scene_parts`
         for how labels, names and colours are found).
     path : str or Path
-        ``.vtm``: a VTK multiblock, one block per label named after it, each a PolyData with
-        cell array ``label`` (int32), cell array ``RGB`` (uint8, 3 components) and field
-        arrays ``label`` (int32), ``name`` (string) and ``color`` (uint8 ``(1, 3)``); the
-        blocks are written as ``<stem>/<stem>_<i>.vtp`` beside the ``.vtm``.
+        ``.vtm``: a VTK multiblock, one block per label named ``label_<L>`` or
+        ``label_<L>_<name>``, each a PolyData with cell array ``label`` (int32), cell array
+        ``RGB`` (uint8, 3 components) and field arrays ``label`` (int32), ``name``
+        (string) and ``color`` (uint8 ``(1, 3)``); the blocks are written as
+        ``<stem>/<stem>_<L>[_<name>].vtp`` beside the ``.vtm``.
         ``.vtp``: one PolyData of all labels (vertices not shared between labels) with cell
         arrays ``label`` (int32) and ``RGB`` (uint8, 3 components) and field arrays
         ``label_values`` (int32 ``(L,)``), ``label_names`` (string ``(L,)``) and
         ``label_colors`` (uint8 ``(L, 3)``).
-        Both carry the field array ``coordinates``: ``"LPS"`` or ``"RAS"``.
+        Where the frame is known, every PolyData carries the field-data string array
+        ``SPACE`` (``"LPS"`` or ``"RAS"``), which 3D Slicer reads.
     names : dict of int -> str or sequence of str, optional
         Label names, overriding the meshes' own (``info["label_name"]``).
     colors : dict of int -> RGB or sequence of RGB, optional
         Colours (integers 0-255 or floats 0-1), overriding the meshes' ``info["color"]`` and
-        the :data:`PALETTE`.
+        :func:`label_color`.
     ras : bool
         Write RAS coordinates (``x, y -> -x, -y``) instead of the input's LPS.
+    space : {"LPS", "RAS"}, optional
+        The frame of the meshes' vertices; by default the one their ``info["space"]``
+        states (:func:`scene_space`), and none for meshes that state none (a TIFF's).
 
     Returns
     -------
@@ -215,19 +292,18 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
         An extension other than ``.vtm``/``.vtp``, a missing directory, or (``.vtm``) a
         folder ``<stem>/`` in the way that is not a previous scene's pieces.
     SliceReconError
-        Bad meshes, names or colours (see :func:`scene_parts`).
+        Bad meshes, names or colours (see :func:`scene_parts`); ``ras=True`` for meshes
+        that are not in LPS.
 
     Notes
     -----
     The coordinate convention is LPS, as in ITK and DICOM: slicerecon writes vertices in the
     physical frame SimpleITK reports for the input, which for NIfTI, NRRD, MetaImage and
     DICOM is LPS (for a TIFF or PNG stack, which has no patient frame, it is just the
-    image's ``(x, y, z)`` in mm).  3D Slicer's scene is RAS, but Slicer (4.11 and later)
-    writes model files in LPS and reads a model file as LPS unless told otherwise (its load
-    dialog has the choice); ParaView has no patient frame and shows the numbers as they
-    are.  Pass ``ras=True`` for tools that expect RAS coordinates in the file.
-    Negating x and y is a rotation by 180 degrees about z, so the faces keep their winding
-    and stay outward.
+    image's ``(x, y, z)`` in mm, and no frame is written).  3D Slicer's scene is RAS; it
+    reads a model file in the frame the file states (``docs/conventions.md``); ParaView
+    has no patient frame and shows the numbers as they are.  Negating x and y is a
+    rotation by 180 degrees about z, so the faces keep their winding and stay outward.
 
     The write is atomic: a ``.vtp`` is written to a temporary file and renamed; a ``.vtm``
     and its folder of pieces are written into a temporary folder beside ``path`` and moved
@@ -246,10 +322,16 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
     >>> [(m.info["label"], m.info["label_name"]) for m in read_scene(os.path.join(d, "s.vtp"))]
     [(1, 'a'), (2, 'b')]
     """
+    frame = scene_space(meshes, space)
     parts = scene_parts(meshes, names=names, colors=colors)
     p = check_scene_path(path)
-    frame = "RAS" if ras else "LPS"
     if ras:
+        if frame != "LPS":
+            raise SliceReconError(f"{p.name}: --ras maps LPS to RAS, but the meshes are "
+                                  + ("in RAS already" if frame else
+                                     "in no stated frame (a TIFF, PNG or .npy stack has no "
+                                     "patient frame)"))
+        frame = "RAS"
         for part in parts:
             part["vertices"] = part["vertices"] * _LPS_TO_RAS
     if p.suffix.lower() == ".vtp":
@@ -259,7 +341,7 @@ def write_scene(meshes, path, *, names=None, colors=None, ras: bool = False) -> 
     return p
 
 
-def _write_vtp(parts, p: Path, frame: str) -> None:
+def _write_vtp(parts, p: Path, frame) -> None:
     from .meshes import atomic_path
     from ..mesh.base import polydata
 
@@ -277,28 +359,52 @@ def _write_vtp(parts, p: Path, frame: str) -> None:
     poly.field_data["label_values"] = np.array([q["label"] for q in parts], dtype=np.int32)
     poly.field_data["label_names"] = [q["name"] for q in parts]
     poly.field_data["label_colors"] = np.array([q["color"] for q in parts], dtype=np.uint8)
-    poly.field_data["coordinates"] = [frame]
+    if frame is not None:
+        poly.field_data["SPACE"] = [frame]
     with atomic_path(p) as tmp:
         poly.save(str(tmp), binary=True)
 
 
-def _block_name(part, used: set) -> str:
-    name = part["name"]
-    if name in used:
-        name = f"{name}_{part['label']}"
-    used.add(name)
-    return name
+def _named(part) -> bool:
+    return part["name"] != f"label_{part['label']}"
+
+
+def block_name(part) -> str:
+    """A scene block's name: ``label_<L>``, or ``label_<L>_<name>`` for a named label.
+
+    >>> block_name({"label": 6, "name": "heart"}), block_name({"label": 3, "name": "label_3"})
+    ('label_6_heart', 'label_3')
+    """
+    return f"label_{part['label']}" + (f"_{part['name']}" if _named(part) else "")
+
+
+def _piece_name(part, stem: str) -> str:
+    """A block's file: ``<stem>_<L>[_<name>].vtp``, as ``--all-labels`` names its files."""
+    from .meshes import label_output_path
+
+    return label_output_path(f"{stem}.vtp", part["label"],
+                             part["name"] if _named(part) else None).name
 
 
 def _is_piece_folder(folder: Path, stem: str) -> bool:
-    """Whether ``folder`` holds nothing but a previous scene's ``<stem>_<i>.vtp`` pieces."""
-    pat = re.compile(rf"{re.escape(stem)}_\d+\.vtp")
+    """Whether ``folder`` holds nothing but a previous scene's ``<stem>_<L>[_<name>].vtp``."""
+    pat = re.compile(rf"{re.escape(stem)}_\d+(_[\w-]+)?\.vtp")
     return all(f.is_file() and pat.fullmatch(f.name) for f in folder.iterdir())
 
 
-def _write_vtm(parts, p: Path, frame: str) -> None:
-    import pyvista as pv
+def _vtm_xml(entries) -> str:
+    """The ``.vtm`` index: one ``DataSet`` per ``(name, file)``, in order."""
+    from xml.sax.saxutils import quoteattr
 
+    rows = "".join(f"    <DataSet index=\"{i}\" name={quoteattr(name)} file={quoteattr(file)}/>\n"
+                   for i, (name, file) in enumerate(entries))
+    return ('<?xml version="1.0"?>\n'
+            '<VTKFile type="vtkMultiBlockDataSet" version="1.0" byte_order="LittleEndian" '
+            'header_type="UInt32" compressor="vtkZLibDataCompressor">\n'
+            f"  <vtkMultiBlockDataSet>\n{rows}  </vtkMultiBlockDataSet>\n</VTKFile>\n")
+
+
+def _write_vtm(parts, p: Path, frame) -> None:
     from ..mesh.base import polydata
 
     parent = p.parent
@@ -306,27 +412,31 @@ def _write_vtm(parts, p: Path, frame: str) -> None:
     if folder.exists() and not (folder.is_dir() and _is_piece_folder(folder, p.stem)):
         raise InputFileError(f"{p}: the scene's pieces go in {folder}/, which exists and "
                              "holds other files; choose another name")
-    blocks = pv.MultiBlock()
-    used: set = set()
-    for part in parts:
-        poly = polydata(part["vertices"], part["faces"])
-        poly.cell_data["label"] = np.full(poly.n_cells, part["label"], dtype=np.int32)
-        poly.cell_data["RGB"] = np.tile(np.array(part["color"], dtype=np.uint8),
-                                        (poly.n_cells, 1))
-        poly.field_data["label"] = np.array([part["label"]], dtype=np.int32)
-        poly.field_data["name"] = [part["name"]]
-        poly.field_data["color"] = np.array([part["color"]], dtype=np.uint8)
-        poly.field_data["coordinates"] = [frame]
-        blocks[_block_name(part, used)] = poly
     tmpdir = Path(tempfile.mkdtemp(prefix=f".{p.stem}.", suffix=".partial", dir=parent))
     old = None
     moved = False
     try:
-        blocks.save(str(tmpdir / p.name), binary=True)
+        pieces = tmpdir / p.stem
+        pieces.mkdir()
+        entries = []
+        for part in parts:
+            poly = polydata(part["vertices"], part["faces"])
+            poly.cell_data["label"] = np.full(poly.n_cells, part["label"], dtype=np.int32)
+            poly.cell_data["RGB"] = np.tile(np.array(part["color"], dtype=np.uint8),
+                                            (poly.n_cells, 1))
+            poly.field_data["label"] = np.array([part["label"]], dtype=np.int32)
+            poly.field_data["name"] = [part["name"]]
+            poly.field_data["color"] = np.array([part["color"]], dtype=np.uint8)
+            if frame is not None:
+                poly.field_data["SPACE"] = [frame]
+            piece = _piece_name(part, p.stem)
+            poly.save(str(pieces / piece), binary=True)
+            entries.append((block_name(part), f"{p.stem}/{piece}"))
+        (tmpdir / p.name).write_text(_vtm_xml(entries), encoding="utf-8")
         if folder.exists():
             old = parent / f"{tmpdir.name}.old"
             os.replace(folder, old)
-        os.replace(tmpdir / p.stem, folder)
+        os.replace(pieces, folder)
         moved = True
         os.replace(tmpdir / p.name, p)
     except BaseException:
@@ -349,6 +459,12 @@ def _field_str(poly, key):
         return None
     val = poly.field_data[key]
     return [str(v) for v in np.atleast_1d(val)]
+
+
+def _frame_of(poly):
+    """``"LPS"``/``"RAS"`` from field array ``SPACE`` (or the older ``coordinates``)."""
+    text = _field_str(poly, "SPACE") or _field_str(poly, "coordinates") or []
+    return next((f for f in ("LPS", "RAS") if any(f in t for t in text)), None)
 
 
 def _split_by_label(V, F, cell_labels):
@@ -375,7 +491,8 @@ def read_scene(path) -> list[Mesh]:
     list of Mesh
         In block order (``.vtm``) or ascending label (``.vtp``); ``info`` holds ``label``,
         ``label_name`` (block name or field data, where present), ``color`` (``(r, g, b)``
-        0-255, where present) and ``coordinates`` (``"LPS"``/``"RAS"``, where recorded).
+        0-255, where present) and ``space`` (``"LPS"``/``"RAS"``, where the file states
+        it: field array ``SPACE``, or ``coordinates`` in scenes of slicerecon 0.1).
         Vertices in mm as stored; faces triangulated.
 
     Raises
@@ -411,9 +528,9 @@ def read_scene(path) -> list[Mesh]:
             info = {"label": label, "label_name": names[0] if names else (key or None)}
             if "color" in poly.field_data:
                 info["color"] = tuple(int(v) for v in np.asarray(poly.field_data["color"]).ravel()[:3])
-            frame = _field_str(poly, "coordinates")
+            frame = _frame_of(poly)
             if frame:
-                info["coordinates"] = frame[0]
+                info["space"] = frame
             V, F = polydata_arrays(poly)
             meshes.append(Mesh(V, F, info))
     else:
@@ -428,7 +545,7 @@ def read_scene(path) -> list[Mesh]:
                   if "label_colors" in poly.field_data else np.zeros((0, 3), int))
         name_of = {int(v): n for v, n in zip(np.atleast_1d(values), names)}
         color_of = {int(v): tuple(int(c) for c in rgb) for v, rgb in zip(np.atleast_1d(values), colors)}
-        frame = _field_str(poly, "coordinates")
+        frame = _frame_of(poly)
         for lab, Vl, Fl in _split_by_label(V, F, cell_labels):
             info = {"label": lab}
             if lab in name_of:
@@ -436,7 +553,7 @@ def read_scene(path) -> list[Mesh]:
             if lab in color_of:
                 info["color"] = color_of[lab]
             if frame:
-                info["coordinates"] = frame[0]
+                info["space"] = frame
             meshes.append(Mesh(Vl, Fl, info))
     if not meshes:
         raise InputFileError(f"{p}: holds no triangles")
@@ -449,9 +566,11 @@ def read_scene(path) -> list[Mesh]:
 def colors_from_file(path) -> dict[int, tuple[int, int, int]]:
     """Label colours that an input file carries, ``{label: (r, g, b)}`` 0-255.
 
-    A 3D Slicer segmentation (``.seg.nrrd`` and other NRRD/NIfTI/MetaImage headers with
-    ``SegmentN_Color`` and ``SegmentN_LabelValue``) gives its segment colours; a DICOM
-    RTSTRUCT its ROI Display Colours by ROI number.  Anything else gives ``{}``.
+    A 3D Slicer segmentation (``.seg.nrrd``: :func:`slicerecon.io.slicer_seg.read_segments`)
+    gives its segment colours by the labels :func:`~slicerecon.io.volume.read_volume`
+    gives the segments; NIfTI/MetaImage headers with ``SegmentN_Color`` and
+    ``SegmentN_LabelValue`` theirs by label value; a DICOM RTSTRUCT its ROI Display
+    Colours by ROI number.  Anything else gives ``{}``.
 
     Raises
     ------
@@ -468,6 +587,13 @@ def colors_from_file(path) -> dict[int, tuple[int, int, int]]:
         rt = rtstruct_of(p)
         return {} if rt is None else {int(r.number): tuple(int(v) for v in r.color)
                                       for r in rt.rois if r.color is not None}
+    from .slicer_seg import is_slicer_segmentation, read_segments
+
+    if is_slicer_segmentation(p):  # labels as read_volume gives them, layers and all
+        try:
+            return {s.label: s.color for s in read_segments(p) if s.color is not None}
+        except SliceReconError:
+            return {}
     name = p.name.lower()
     if not name.endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".mha", ".mhd")):
         return {}

@@ -169,7 +169,7 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
         raise VolumeError(f"{name}: no foreground: every frame of the SEG is empty")
     return Volume.from_array(labels, spacing=override if override is not None else (dz, dy, dx),
                              origin=tuple(origin), direction=direction, label_names=label_names,
-                             path=os.fspath(p))
+                             path=os.fspath(p), space="LPS")
 
 
 # --------------------------------------------------------------------------------------

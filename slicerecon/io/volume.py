@@ -30,6 +30,7 @@ from ..errors import InputFileError, VolumeError
 from .dicom import is_dicom_file
 from .labelmap import _SPACING_HINT, SpacingWarning, Volume, _display_name, validate_spacing
 from .seg import read_dicom_volume
+from .slicer_seg import is_slicer_segmentation, slicer_segmentation_fields
 
 __all__ = [
     "Volume",
@@ -141,14 +142,17 @@ def read_volume(path, *, spacing=None) -> Volume:
     Spacing, origin and direction:
 
     * NIfTI, NRRD, MetaImage: as SimpleITK reads them (``GetSpacing`` is ``(x, y, z)`` and
-      is reversed to ``(dz, dy, dx)``). NRRD label names come from Slicer's
-      ``SegmentN_Name`` / ``SegmentN_LabelValue`` header keys.
+      is reversed to ``(dz, dy, dx)``), in ITK's LPS frame (``space = "LPS"``). A 3D
+      Slicer segmentation (``.seg.nrrd``, or a NRRD with ``SegmentN_`` header fields) is
+      read by :func:`slicerecon.io.slicer_seg.slicer_segmentation_fields`: each segment a
+      label with its name and colour, overlapping layers included.
     * TIFF: ImageJ metadata (``spacing`` is dz, ``unit``, and X/YResolution in pixels per
       unit, so ``dx = 1 / XResolution``; a calibrated ImageJ stack without ``spacing`` has
       ImageJ's default depth of 1 unit), else X/YResolution with ResolutionUnit inch or
       cm, with dz assumed equal to dx (and a warning). Units nm, um/micron/µm, mm, cm, m
       and inch are converted to mm. 72 and 96 dpi are treated as placeholders, not a
-      calibration. The origin is ``(0, 0, 0)`` and the direction the identity.
+      calibration. The origin is ``(0, 0, 0)`` and the direction the identity; no patient
+      frame (``space`` None).
     * folder of slices: as a TIFF for the first slice when it is a TIFF, else 1 mm.
     * ``.npy``: 1 mm, origin 0, identity direction.
 
@@ -175,6 +179,8 @@ def read_volume(path, *, spacing=None) -> Volume:
             shown = f"extension {ext!r}" if ext else "no extension"
             raise InputFileError(f"{name}: unsupported file type ({shown}); slicerecon reads {_supported_list()}")
         reader = {"tiff": _read_tiff, "png": _read_png, "itk": _read_itk, "npy": _read_npy}[kind]
+        if kind == "itk" and is_slicer_segmentation(p):
+            reader = slicer_segmentation_fields  # each segment a label, layers and all
         fields = reader(p, name)
     if override is not None:
         fields["spacing"] = override
@@ -512,6 +518,7 @@ def _read_itk(p: Path, name: str) -> dict:
         "origin": tuple(float(v) for v in img.GetOrigin()),
         "direction": np.array(img.GetDirection(), dtype=float).reshape(3, 3),
         "label_names": _segment_names(img),
+        "space": "LPS",  # ITK's physical frame, whatever the file's own convention
     }
 
 

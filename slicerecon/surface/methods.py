@@ -236,7 +236,7 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
         Closed, outward surface in patient LPS mm; ``info`` has ``what`` ``"ROI"``,
         ``label`` the ROI Number, ``label_name`` the ROI Name, ``color`` its ROI Display
         Colour ``(r, g, b)`` 0-255 where the file gives one, ``method``, ``seconds``,
-        ``loft_line``, ``not_b_compatible`` and ``coordinates``.
+        ``loft_line``, ``not_b_compatible`` and ``space`` (``"LPS"``).
 
     Raises
     ------
@@ -264,7 +264,7 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
                        "method": spec.name, "seconds": time.perf_counter() - t0,
                        "loft_line": info["loft_line"],
                        "not_b_compatible": info["not_b_compatible"],
-                       "coordinates": "LPS (patient)"})
+                       "space": "LPS"})  # DICOM patient coordinates
 
 
 # ---------------------------------------------------------------- the registered methods
