@@ -48,7 +48,7 @@ def test_the_comparison_sees_a_stale_line():
 CLI_PAGES = ("docs/index.md", "docs/cli.md")
 CLI_CHECKED = ("-o two.ply", "brain1.vtk", "gtv.vtp", "liver.stl", "-o scene.vtm",
                "-o surface.ply", "mcs.vtk", "li.ply", "torus.obj", "scene.vtp",
-               "measure surface.ply")
+               "measure surface.ply", "kidney.seg.nrrd")
 
 
 def _examples(page):

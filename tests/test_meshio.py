@@ -148,3 +148,142 @@ def test_written_files_take_the_users_umask(tmp_path, ext, umask):
     finally:
         os.umask(old)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+
+
+# ---------------------------------------------------------------- the frame tag 3D Slicer reads
+# 3D Slicer's model storage node looks for SPACE=LPS / SPACE=RAS in the header of a legacy
+# .vtk, the header of an .stl, the comments of a .ply and of an .obj (the VTK readers'
+# GetHeader / GetComments / GetComment), and in a field-data string array SPACE of a .vtp.
+# These tests read the files with those VTK readers, with pyvista, and as bytes.
+
+
+def _vtk_tag_text(path, ext):
+    """What Slicer's reader hands to its SPACE= search: the same VTK calls it makes."""
+    import vtk
+
+    if ext == ".vtk":
+        r = vtk.vtkPolyDataReader()
+    elif ext == ".stl":
+        r = vtk.vtkSTLReader()
+    elif ext == ".ply":
+        r = vtk.vtkPLYReader()
+    elif ext == ".obj":
+        r = vtk.vtkOBJReader()
+    else:
+        r = vtk.vtkXMLPolyDataReader()
+    r.SetFileName(str(path))
+    r.Update()
+    assert r.GetOutput().GetNumberOfCells() > 0
+    if ext in (".vtk", ".stl"):
+        return r.GetHeader() or ""
+    if ext == ".ply":
+        c = r.GetComments()
+        return "\n".join(c.GetValue(i) for i in range(c.GetNumberOfValues()))
+    if ext == ".obj":
+        return r.GetComment() or ""
+    fd = r.GetOutput().GetFieldData()
+    arr = fd.GetAbstractArray("SPACE")
+    if arr is None:
+        return ""
+    assert isinstance(arr, vtk.vtkStringArray)
+    return "SPACE=" + arr.GetValue(0)
+
+
+def _header_bytes(path, ext) -> bytes:
+    """The header of the file as bytes, parsed by hand (no VTK, no trimesh)."""
+    data = path.read_bytes()
+    if ext == ".vtk":
+        return data.split(b"\n")[1]  # the legacy format's second line is its header
+    if ext == ".stl":
+        return data[:80] if not data.startswith(b"solid") else data.split(b"\n")[0]
+    if ext == ".ply":
+        return data[:data.index(b"end_header")]
+    if ext == ".obj":
+        return data.split(b"\n")[0]
+    return data[:data.index(b"<AppendedData")] if b"<AppendedData" in data else data
+
+
+@pytest.mark.parametrize("binary", [True, False])
+@pytest.mark.parametrize("ext", sorted(MESH_FORMATS))
+@pytest.mark.parametrize("space", ["LPS", "RAS"])
+def test_every_format_carries_the_frame_tag(tmp_path, blob, ext, space, binary):
+    import pyvista as pv
+
+    from slicerecon.io.meshes import file_space
+
+    V, F = blob
+    p = write_mesh(V, F, tmp_path / f"m{ext}", space=space, binary=binary)
+    assert file_space(p) == space
+    # Slicer's own test: the substring SPACE=<frame> in what the VTK reader returns
+    text = _vtk_tag_text(p, ext)
+    assert f"SPACE={space}" in text and f"SPACE={'RAS' if space == 'LPS' else 'LPS'}" \
+        not in text
+    head = _header_bytes(p, ext)
+    if ext == ".vtp":  # a string array named SPACE in the field data, read by pyvista too
+        assert list(pv.read(p).field_data["SPACE"]) == [space]
+        assert b'Name="SPACE"' in head
+    else:
+        assert f"SPACE={space}".encode() in head
+        assert head.count(b"SPACE=") == 1
+    if ext == ".ply":
+        assert f"\ncomment SPACE={space}\n".encode() in head
+    if ext == ".obj":
+        assert head == f"# slicerecon output. SPACE={space}".encode()
+    if ext == ".stl" and binary:
+        assert head == f"slicerecon output. SPACE={space}".encode().ljust(80, b"\0")
+    # the tag changes nothing else: the same mesh reads back
+    V2, F2 = read_mesh(p)
+    assert F2.shape == F.shape
+    assert abs(signed_volume(V2, F2) - signed_volume(V, F)) <= 1e-4 * signed_volume(V, F)
+
+
+@pytest.mark.parametrize("ext", sorted(MESH_FORMATS))
+def test_no_frame_no_tag_and_the_same_bytes_every_run(tmp_path, blob, ext):
+    from slicerecon.io.meshes import file_space
+
+    V, F = blob
+    a = write_mesh(V, F, tmp_path / f"a{ext}")
+    assert file_space(a) is None
+    assert b"SPACE" not in a.read_bytes()[:4096] and "SPACE" not in _vtk_tag_text(a, ext)
+    for space in (None, "LPS"):
+        one = write_mesh(V, F, tmp_path / f"one{ext}", space=space).read_bytes()
+        two = write_mesh(V, F, tmp_path / f"two{ext}", space=space).read_bytes()
+        assert one == two, "byte-identical run to run"
+    with pytest.raises(SliceReconError, match="space must be one of LPS, RAS or None"):
+        write_mesh(V, F, tmp_path / f"x{ext}", space="ras")
+    assert not (tmp_path / f"x{ext}").exists()
+
+
+def _mesh_files(run_dir, src, extra=()):
+    """``slicerecon SRC -o out.<ext>`` for every format (marching cubes: quick)."""
+    from slicerecon.cli import main
+
+    out = {}
+    for ext in sorted(MESH_FORMATS):
+        p = run_dir / f"out{ext}"
+        assert main([str(src), "-o", str(p), "--method", "mc", "-q", *extra]) == 0
+        out[ext] = p
+    return out
+
+
+def test_cli_tags_what_the_input_states(tmp_path):
+    """A NRRD (ITK's LPS) gives LPS files, with --ras RAS files; a TIFF, which has no
+    patient frame, gives files that name no frame at all."""
+    from slicerecon.data.stacks import write_stack
+    from slicerecon.io.meshes import file_space
+
+    z, y, x = np.mgrid[:9, :20, :20]
+    lab = (((x - 10) ** 2 + (y - 10) ** 2 + (3 * (z - 4)) ** 2) < 49).astype(np.uint8)
+    nrrd = write_stack(tmp_path / "ball.nrrd", lab, (3.0, 1.0, 1.0), origin=(5.0, -7.0, 2.0))
+    tif = write_stack(tmp_path / "ball.tif", lab, (3.0, 1.0, 1.0))
+    for src, extra, want in ((nrrd, (), "LPS"), (nrrd, ("--ras",), "RAS"), (tif, (), None)):
+        d = tmp_path / f"{src.suffix[1:]}{'_'.join(extra)}"
+        d.mkdir()
+        for ext, p in _mesh_files(d, src, extra).items():
+            assert file_space(p) == want, (src.name, extra, ext)
+            if want is None:
+                assert b"LPS" not in p.read_bytes()[:4096] and "LPS" not in _vtk_tag_text(p, ext)
+    # the RAS file is the LPS one with x and y negated
+    lps, _ = read_mesh(tmp_path / "nrrd" / "out.vtp")
+    ras, _ = read_mesh(tmp_path / "nrrd--ras" / "out.vtp")
+    np.testing.assert_array_equal(ras, lps * [-1, -1, 1])
