@@ -73,16 +73,18 @@ def test_palette_starts_with_tab10_and_keeps_its_colours_apart():
     assert len({tuple(c) for c in table}) == 256
     assert [label_color(k) for k in range(1, 257)] == [tuple(int(v) for v in c) for c in table]
     assert label_color(257) == label_color(1) and label_color(0) == label_color(256)
-    # the colours the old 20-colour table repeated are now distinct up to 256 labels, and
-    # the first 40 are as far apart (CIELAB) as tab10's two closest colours
+    # the colours the old 20-colour table repeated are now distinct up to 256 labels; the
+    # first 30 nearly as far apart (CIELAB) as tab10's two closest colours (27.7)
     lab = _lab(table)
-    assert _min_distance(lab[:40]) == pytest.approx(_min_distance(lab[:10]), abs=1e-9)
-    assert _min_distance(lab[:40]) > 27
-    assert _min_distance(lab) > 12
-    # none is near the white background; the added ones have lightness 25-85 (to rounding)
+    assert _min_distance(lab[:10]) == pytest.approx(27.70, abs=0.01)
+    assert _min_distance(lab[:30]) > 27 and _min_distance(lab[:40]) > 24.9
+    assert _min_distance(lab) > 10
+    # none is near the white background; the added ones have lightness 30-80 and chroma
+    # at most 70 (to rounding)
     white = _lab([[255, 255, 255]])[0]
     assert np.sqrt(((lab - white) ** 2).sum(-1)).min() > 15
-    assert np.all((lab[10:, 0] > 24.5) & (lab[10:, 0] < 85.5))
+    assert np.all((lab[10:, 0] > 29.5) & (lab[10:, 0] < 80.5))
+    assert np.hypot(lab[10:, 1], lab[10:, 2]).max() < 70.5
     # deterministic: the same table when it is made again
     palette.cache_clear()
     np.testing.assert_array_equal(palette(), table)
@@ -107,7 +109,7 @@ def test_scene_of_40_labels_has_40_distinct_colours_and_blocks_named_by_label(tm
     assert [m.info["label"] for m in back] == list(range(1, 41))
     colours = [m.info["color"] for m in back]
     assert len(set(colours)) == 40 and colours == [label_color(k) for k in range(1, 41)]
-    assert _min_distance(_lab(colours)) > 27
+    assert _min_distance(_lab(colours)) > 24.9
     # the .vtp scene: the same 40 colours in its per-cell RGB array
     poly = pv.read(str(write_scene(meshes, tmp_path / "many.vtp")))
     rgb = np.asarray(poly.cell_data["RGB"])

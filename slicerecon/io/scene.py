@@ -52,7 +52,11 @@ PALETTE_SIZE = 256
 
 #: Lightness (CIELAB L*) of the colours :func:`palette` adds: dark enough to stand out on a
 #: white background, light enough to show shading.
-_LIGHTNESS = (25.0, 85.0)
+_LIGHTNESS = (30.0, 80.0)
+
+#: Largest chroma (CIELAB C*) of the colours :func:`palette` adds: no neon primaries, which
+#: the farthest-point rule would pick first and which drown the shading of a large surface.
+_CHROMA = 70.0
 
 #: LPS -> RAS: negate x and y.  A rotation by 180 degrees about z (determinant +1), so the
 #: face winding, and with it the outward orientation, stays as it is.
@@ -65,10 +69,11 @@ def palette() -> np.ndarray:
 
     :data:`PALETTE` (``tab10``) first; then, one at a time, the colour farthest (CIELAB
     distance) from every colour chosen so far and from the white background, among the
-    colours of a 24-level RGB grid with lightness in ``_LIGHTNESS``: the greedy
-    farthest-point construction of Glasbey et al. (2007, "Colour displays for categorical
-    images").  Deterministic; any first ``n`` are as far apart as the method makes them
-    (the first 40 at least CIELAB 27 apart, as far as ``tab10``'s closest pair).
+    colours of a 24-level RGB grid with lightness in ``_LIGHTNESS`` and chroma at most
+    ``_CHROMA``: the greedy farthest-point construction of Glasbey et al. (2007, "Colour
+    displays for categorical images").  Deterministic; any first ``n`` are as far apart as
+    the method makes them (CIELAB distance: the first 30 at least 27.3 apart, nearly
+    ``tab10``'s closest pair, 27.7; the first 40 at least 25; all 256 distinct).
 
     >>> palette().shape, tuple(palette()[0])
     ((256, 3), (31, 119, 180))
@@ -78,7 +83,8 @@ def palette() -> np.ndarray:
     grid = np.linspace(0.0, 1.0, 24)
     rgb = np.stack(np.meshgrid(grid, grid, grid, indexing="ij"), axis=-1).reshape(-1, 3)
     lab = rgb2lab(rgb[None])[0]
-    keep = (lab[:, 0] >= _LIGHTNESS[0]) & (lab[:, 0] <= _LIGHTNESS[1])
+    keep = ((lab[:, 0] >= _LIGHTNESS[0]) & (lab[:, 0] <= _LIGHTNESS[1])
+            & (np.hypot(lab[:, 1], lab[:, 2]) <= _CHROMA))
     rgb, lab = rgb[keep], lab[keep]
     seeds = rgb2lab(np.vstack([PALETTE / 255.0, np.ones((1, 3))])[None])[0]
     dist = ((lab[:, None, :] - seeds[None]) ** 2).sum(axis=-1).min(axis=1)
