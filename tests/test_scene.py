@@ -578,3 +578,16 @@ def test_frog_scene_has_15_named_closed_outward_blocks(real_data, tmp_path):
         area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]),
                                     axis=1).sum()
         assert 0 < voxels - signed_volume(V, F) < 0.1 * area, key
+
+
+def test_a_scene_is_the_same_bytes_every_time(tmp_path, two_meshes):
+    def files(d):
+        return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*"))
+                if p.is_file()}
+
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+        write_scene(two_meshes, tmp_path / run / "s.vtm", names=["left", "right"])
+        write_scene(two_meshes, tmp_path / run / "s.vtp", names=["left", "right"])
+    assert files(tmp_path / "a") == files(tmp_path / "b")
+    assert len(files(tmp_path / "a")) == 4
