@@ -75,8 +75,8 @@ def palette() -> np.ndarray:
     the method makes them (CIELAB distance: the first 30 at least 27.3 apart, nearly
     ``tab10``'s closest pair, 27.7; the first 40 at least 25; all 256 distinct).
 
-    >>> palette().shape, tuple(palette()[0])
-    ((256, 3), (31, 119, 180))
+    >>> palette().shape, palette()[0].tolist()
+    ((256, 3), [31, 119, 180])
     """
     from skimage.color import rgb2lab
 
