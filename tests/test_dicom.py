@@ -1147,3 +1147,40 @@ def test_rtstruct_rois_in_workers_same_files(tmp_path):
     assert names == sorted(p.name for p in (tmp_path / "2").iterdir())
     for name in names:
         assert (tmp_path / "1" / name).read_bytes() == (tmp_path / "2" / name).read_bytes()
+
+
+def test_seg_segment_colours_from_recommended_display_cielab(tmp_path):
+    """Recommended Display CIELab Value (L* 0-100 and a*, b* -128-127 scaled to 0-65535)
+    becomes the label's sRGB colour; an item with a bad value has none."""
+    import pydicom
+    from skimage.color import rgb2lab
+
+    a = np.zeros((8, 16), np.uint8)
+    a[1:4, 2:6] = 1
+    p = make_seg(tmp_path / "seg.dcm", [(1, (0, 0, 0.0), a), (2, (0, 0, 2.0), a),
+                                        (3, (0, 0, 4.0), a)],
+                 segments={1: "Liver", 2: "Kidney", 3: "Bad"}, pixel_spacing=(0.5, 0.25))
+    ds = pydicom.dcmread(p)
+    for item, rgb in zip(ds.SegmentSequence, ((255, 0, 0), (40, 120, 200))):
+        L, A, B = rgb2lab(np.array([[rgb]], float) / 255.0)[0, 0]
+        item.RecommendedDisplayCIELabValue = [round(L * 65535 / 100),
+                                              round((A + 128) * 65535 / 255),
+                                              round((B + 128) * 65535 / 255)]
+    ds.SegmentSequence[2].RecommendedDisplayCIELabValue = [30000, 2]  # two values: none
+    ds.save_as(p)
+    vol = read_dicom_seg(p)
+    assert set(vol.label_colors) == {1, 2}
+    for lab, rgb in ((1, (255, 0, 0)), (2, (40, 120, 200))):
+        assert np.abs(np.subtract(vol.label_colors[lab], rgb)).max() <= 1, lab
+    # the colour reaches the surface and the scene
+    from slicerecon.reconstruct import reconstruct
+
+    assert reconstruct(vol, label=2, method="mc").info["color"] == vol.label_colors[2]
+
+
+@pytest.mark.realdata
+def test_liver_seg_colour_is_its_recommended_display_colour():
+    _need(LIVER / "liver_seg.dcm")
+    r, g, b = read_dicom_seg(LIVER / "liver_seg.dcm").label_colors[1]
+    # Lab (63.6, 32.0, 30.7), a liver's red-brown
+    assert r > g > b and r > 180

@@ -12,8 +12,9 @@ define it, and the scene says so (field-data array ``SPACE``, 3D Slicer's conven
 TIFF, PNG or ``.npy`` stack has no patient frame; its scene states none.  ``ras=True``
 writes **RAS** instead of LPS (x and y negated) for tools that want it.
 
-Colours: the input's own where it has them (a Slicer segmentation's segment colours, an
-RTSTRUCT's ROI Display Colours), else :func:`label_color`, a table of distinct colours.
+Colours: the input's own where it has them (a Slicer segmentation's segment colours, a
+DICOM SEG's Recommended Display CIELab values, an RTSTRUCT's ROI Display Colours), else
+:func:`label_color`, a table of distinct colours.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ a :class:`~slicerecon.io.labelmap.Volume` label map with its frame geometry, in 
    (:func:`_slice_spacing`);
 5. the masks (:func:`_binary_masks`) placed into the label array, the higher segment number
    winning where segments overlap (:func:`_segment_labels`, :func:`_labelmap_labels`);
-6. the names of the segments (:func:`_segment_names`) and the origin (:func:`_seg_origin`).
+6. the names and colours of the segments (:func:`_segment_names`, :func:`_segment_colors`)
+   and the origin (:func:`_seg_origin`).
 
 :func:`read_dicom_volume` is the entry for any DICOM file that should become a volume (what
 :func:`slicerecon.io.volume.read_volume` sends ``.dcm`` files to): a SEG does, an RTSTRUCT
@@ -169,7 +170,8 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
         raise VolumeError(f"{name}: no foreground: every frame of the SEG is empty")
     return Volume.from_array(labels, spacing=override if override is not None else (dz, dy, dx),
                              origin=tuple(origin), direction=direction, label_names=label_names,
-                             path=os.fspath(p), space="LPS")
+                             path=os.fspath(p), space="LPS",
+                             label_colors=_segment_colors(ds))
 
 
 # --------------------------------------------------------------------------------------
@@ -594,6 +596,33 @@ def _segment_names(ds) -> dict[int, str]:
         if text:
             label_names[num] = text
     return label_names
+
+
+def _segment_colors(ds) -> dict[int, tuple[int, int, int]]:
+    """Recommended Display CIELab Value of each segment, as sRGB 0-255.
+
+    DICOM scales L* (0-100) and a*, b* (-128-127) to 0-65535 (PS3.3 C.10.7.1.1); the
+    conversion to sRGB takes the D65 white point, as DCMTK's and dcmjs's do, and clips a
+    colour outside the sRGB gamut.  Items without a usable number or value are left out.
+    """
+    out = {}
+    for item in ds.get("SegmentSequence", []) or []:
+        try:
+            num = int(item.SegmentNumber)
+            v = np.array([float(x) for x in item.RecommendedDisplayCIELabValue])
+        except (AttributeError, TypeError, ValueError):
+            continue
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or v.min() < 0 or v.max() > 65535:
+            continue
+        lab = np.array([v[0] * 100.0 / 65535.0, v[1] * 255.0 / 65535.0 - 128.0,
+                        v[2] * 255.0 / 65535.0 - 128.0])
+        from skimage.color import lab2rgb
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # out of gamut: clipped, as said
+            rgb = np.clip(lab2rgb(lab[None, None])[0, 0], 0.0, 1.0)
+        out[num] = tuple(int(c) for c in np.round(rgb * 255))
+    return out
 
 
 def _labelmap_labels(masks: np.ndarray, k_of_frame: np.ndarray, n_slices: int) -> np.ndarray:
