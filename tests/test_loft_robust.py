@@ -1084,3 +1084,66 @@ def test_the_frog_duodenum_has_few_slivers_and_needles(real_data):
     ang = corner_angles(mesh.vertices, mesh.faces)
     assert np.sum(ang.max(axis=1) > 170.0) <= 10
     assert np.mean(ang.min(axis=1) < 5.0) < 0.01
+
+
+def test_best_shift_is_the_overlap_peak_and_zero_where_one_footprint_holds_the_other():
+    from slicerecon.surface.loft.shape_based import _best_shift
+
+    a = np.zeros((20, 30), bool)
+    a[5:8, 3:20] = True
+    b = np.zeros((20, 30), bool)
+    b[9:12, 6:23] = True                       # the same bar, 4 rows and 3 columns on
+    assert _best_shift(a, b).tolist() == [4, 3]
+    assert _best_shift(b, a).tolist() == [-4, -3]
+    big = np.zeros((20, 30), bool)
+    big[3:12, 2:25] = True                     # holds the bar wherever it slides inside
+    assert _best_shift(a, big).tolist() == [0, 0]
+    assert _best_shift(a, np.zeros_like(a)).tolist() == [0, 0]
+
+
+def test_moving_blend_of_a_shape_and_its_translate_is_that_shape_carried_along():
+    """With the upper field the lower one translated by the shift, the blend at every height
+    u is the lower field translated by u times the shift (both terms agree): a thread that
+    slides keeps its cross-section instead of thinning where the two do not overlap."""
+    from slicerecon.surface.loft.shape_based import _moving_blend
+
+    gy, gx = np.mgrid[0:40, 0:60].astype(float)
+    disk = lambda cy, cx: 3.0 - np.hypot(gy - cy, gx - cx)   # signed distance, + inside
+    f0, f1 = disk(20, 15), disk(26, 39)                      # 6 rows and 24 columns on
+    u = np.array([0.0, 0.25, 0.5, 1.0])
+    field = _moving_blend(f0, f1, u, np.array([6, 24]))
+    for k, t in enumerate(u):
+        want = disk(20 + 6 * t, 15 + 24 * t)
+        # the same inside (bilinear sampling of the cones: exact but within a cell of the
+        # apex; beyond the grid the edge values, all outside)
+        near = np.abs(want) < 0.25
+        assert np.array_equal(field[k][~near] > 0, want[~near] > 0)
+        # and the same values, to bilinear sampling's bound h^2 |f''| / 8 = 1 / (8 r) on a
+        # distance r >= 1 cell from the centre
+        inner = (np.abs(gy - 20 - 6 * t) < 5) & (np.abs(gx - 15 - 24 * t) < 5) & (want <= 2.0)
+        np.testing.assert_allclose(field[k][inner], want[inner], atol=0.125)
+    still = _moving_blend(f0, f1, u, np.zeros(2, int))
+    assert (still[2] > 0).sum() == 0                          # as they lie: gone mid-way
+    np.testing.assert_array_equal(still, (1 - u)[:, None, None] * f0 + u[:, None, None] * f1)
+
+
+def test_a_sliding_thread_keeps_its_cross_section_through_a_shape_based_slab():
+    """Two thin ellipses that overlap a little (a vessel crossing the slices obliquely): the
+    shape-based piece's cut half-way up holds about the thread's own area, where the blend
+    as they lie would pinch it."""
+    from slicerecon.surface.loft.builder import MeshBuilder
+    from slicerecon.surface.loft.shape_based import _shape_based_slab
+
+    lo, up = _ellipse(0.0, 0.0, 8.0, 1.5), _ellipse(2.5, 2.5, 8.0, 1.5)
+    b = MeshBuilder()
+    ids_lo = b.add(np.column_stack([lo, np.zeros(len(lo))]))
+    ids_up = b.add(np.column_stack([up, np.full(len(up), 4.0)]))
+    _shape_based_slab(b, [lo], [ids_lo], [up], [ids_up], 0.0, 4.0, is_hole=False, h=0.25,
+                      frames=8)
+    V, F = b.result()
+    import trimesh
+
+    cut = trimesh.Trimesh(V, F, process=False).section(plane_origin=[0, 0, 2.0],
+                                                       plane_normal=[0, 0, 1])
+    area = sum(p.area for p in cut.to_2D()[0].polygons_full)
+    assert area == pytest.approx(np.pi * 8.0 * 1.5, rel=0.1)

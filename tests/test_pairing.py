@@ -94,3 +94,29 @@ def test_on_real_slice_contours():
     k1 = ((xx - 20) ** 2 + (yy - 30) ** 2 < 8 ** 2) | ((xx - 40) ** 2 + (yy - 30) ** 2 < 8 ** 2)
     g = pair_slices(slice_contours(k0), slice_contours(k1))
     assert event_counts(g) == {"1-n": 1}
+
+
+def test_regions_that_just_miss_each_other_pair_within_the_reach():
+    """A thread crossing the slices obliquely: its two cross-sections do not overlap, but
+    they are nearer than the reach (the slice spacing: a surface leaning under 45 degrees
+    from the slices' normal) and each is the other's nearest, so they are one 1-1 group;
+    farther apart, an end and a start."""
+    from slicerecon.contours.slices import Contour
+    from slicerecon.surface.pairing import pair_slices
+
+    t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    disk = lambda cx, r=1.0: Contour(np.column_stack([cx + r * np.cos(t), r * np.sin(t)]),
+                                     0, -1, np.pi * r * r)
+    lo, up = [disk(0.0)], [disk(3.5)]                      # 1.5 mm apart
+    assert [g.event for g in pair_slices(lo, up)] == ["1-0", "0-1"]
+    assert [g.event for g in pair_slices(lo, up, reach=2.0)] == ["1-1"]
+    assert [g.event for g in pair_slices(lo, up, reach=1.0)] == ["1-0", "0-1"]
+    # two ends below, one start above: only the nearer end joins it
+    lo2 = [disk(0.0), disk(-4.0)]
+    events = sorted(g.event for g in pair_slices(lo2, up, reach=10.0))
+    assert events == ["1-0", "1-1"]
+    g = next(g for g in pair_slices(lo2, up, reach=10.0) if g.event == "1-1")
+    assert (g.lower, g.upper) == ((0,), (0,))
+    # a region that overlaps one above is not joined to another by reach
+    up2 = [disk(0.5), disk(3.5)]
+    assert sorted(g.event for g in pair_slices(lo, up2, reach=10.0)) == ["0-1", "1-1"]

@@ -75,7 +75,7 @@ def region_polygons(contours):
     return polys
 
 
-def pair_slices(lower, upper, *, min_overlap: float = 0.0):
+def pair_slices(lower, upper, *, min_overlap: float = 0.0, reach: float = 0.0):
     """Group the contours of two consecutive slices by region overlap.
 
     Parameters
@@ -84,6 +84,10 @@ def pair_slices(lower, upper, *, min_overlap: float = 0.0):
         Contours of slice ``k`` and ``k + 1`` (frame mm; only their ``x, y`` matter).
     min_overlap : float
         Area (mm^2) two regions must share to be joined; 0 joins any positive overlap.
+    reach : float
+        Also join a region that overlaps nothing on the other slice to the nearest such
+        region there, where each is the other's nearest and they are at most ``reach`` (mm)
+        apart (:func:`pair_stack` passes the slice spacing); 0 joins by overlap alone.
 
     Returns
     -------
@@ -123,6 +127,9 @@ def pair_slices(lower, upper, *, min_overlap: float = 0.0):
                 rows.append(i)
                 cols.append(na + j)
     n = na + nb
+    if reach > 0 and na and nb:
+        near_rows, near_cols = _near_misses(pa, pb, hole_a, hole_b, rows, cols, na, reach)
+        rows, cols = rows + near_rows, cols + near_cols
     graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
     groups = {}
@@ -137,16 +144,44 @@ def pair_slices(lower, upper, *, min_overlap: float = 0.0):
     return out
 
 
-def pair_stack(stack, *, min_overlap: float = 0.0):
+def pair_stack(stack, *, min_overlap: float = 0.0, reach: float | None = None):
     """Pair every pair of consecutive slices of a :class:`~slicerecon.contours.slices.StackContours`.
+
+    ``reach`` (mm, default the slice spacing): a region that ends on one slice and one that
+    starts on the next, each the other's nearest, closer than this, are one region
+    crossing the slices obliquely (:func:`pair_slices`).  One slice spacing is the reach of
+    a surface that leans at most 45 degrees from the slices' normal: a thread that slides
+    less than that per slice stays one thread, as a surface steeper than the slices are
+    apart is read as continuous; flatter than that, two ends.
 
     Returns
     -------
     list of list of Group
         ``groups[k]`` pairs slice ``k`` with slice ``k + 1``; ``len(groups) == len(stack) - 1``.
     """
-    return [pair_slices(stack[k], stack[k + 1], min_overlap=min_overlap)
+    reach = float(stack.spacing[0]) if reach is None else float(reach)
+    return [pair_slices(stack[k], stack[k + 1], min_overlap=min_overlap, reach=reach)
             for k in range(len(stack) - 1)]
+
+
+def _near_misses(pa, pb, hole_a, hole_b, rows, cols, na, reach):
+    """``(rows, cols)``: the edges of :func:`pair_slices`'s graph between a region of the
+    lower slice that overlaps nothing above and one of the upper slice that overlaps
+    nothing below (both solids or both holes), each the other's nearest such region, at
+    most ``reach`` apart."""
+    lone_a = sorted(set(range(len(pa))) - set(rows))
+    lone_b = sorted(set(range(len(pb))) - {c - na for c in cols})
+    if not lone_a or not lone_b:
+        return [], []
+    d = np.array([[pa[i].distance(pb[j]) if hole_a[i] == hole_b[j] else np.inf
+                   for j in lone_b] for i in lone_a])
+    near_rows, near_cols = [], []
+    for ii, i in enumerate(lone_a):
+        jj = int(np.argmin(d[ii]))
+        if d[ii, jj] <= reach and int(np.argmin(d[:, jj])) == ii:
+            near_rows.append(i)
+            near_cols.append(na + lone_b[jj])
+    return near_rows, near_cols
 
 
 def event_counts(groups) -> dict:

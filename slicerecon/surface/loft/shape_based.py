@@ -65,18 +65,47 @@ def _shape_based_slab(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *, is
 
 def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z1, *,
                               is_hole, h, frames, deltas=_RING_DELTAS):
-    from skimage.measure import marching_cubes
+    """The piece on a grid of step ``h``; returns its steps, or 0 when its rings do not
+    match the contours (nothing is added).
 
+    A piece of one loop to one loop whose footprints share less than half the smaller one
+    is blended in the frame that moves by their best overlap (:func:`_best_shift`,
+    :func:`_moving_blend`): one region going to one region has one motion, and where the
+    two share less than they do not, the region has moved more than it has changed shape
+    (a thread crossing the slices obliquely), and keeps its cross-section instead of
+    pinching where the two do not overlap.  Else (a region that changes shape in place,
+    as a lobe that grows; every branching piece, which has no one motion), and where the
+    moving frame's rings do not match the contours, the blend of the two fields as they
+    lie."""
     xs, ys, X, Y = _grid_around(lo_loops + up_loops, h)
     m0, m1 = _inside_even_odd(lo_loops, xs, ys), _inside_even_odd(up_loops, xs, ys)
-    band = _band(m0, m1)
-    f0 = _sdf(lo_loops, X, Y, h, inside=m0, where=band)
-    f1 = _sdf(up_loops, X, Y, h, inside=m1, where=band)
-    dz = z1 - z0
+    moved = (len(lo_loops) == 1 and len(up_loops) == 1
+             and 2 * np.count_nonzero(m0 & m1) < min(np.count_nonzero(m0), np.count_nonzero(m1)))
+    shift = _best_shift(m0, m1) if moved else np.zeros(2, dtype=int)
+    # a moving frame samples the fields off the grid points, so it needs them everywhere
+    where = None if shift.any() else _band(m0, m1)
+    f0 = _sdf(lo_loops, X, Y, h, inside=m0, where=where)
+    f1 = _sdf(up_loops, X, Y, h, inside=m1, where=where)
     # clipped to LEVEL_SET_CLIP slice spacings: the sign of each field, hence the band, is
     # unchanged
-    clip = LEVEL_SET_CLIP * abs(dz)
+    clip = LEVEL_SET_CLIP * abs(z1 - z0)
     f0, f1 = np.clip(f0, -clip, clip), np.clip(f1, -clip, clip)
+    for s in ([shift, np.zeros(2, dtype=int)] if shift.any() else [shift]):
+        made = _level_set_piece(builder, f0, f1, s, xs, ys, lo_loops, lo_ids, up_loops, up_ids,
+                                z0, z1, is_hole=is_hole, h=h, frames=frames, deltas=deltas)
+        if made:
+            return made
+    return 0
+
+
+def _level_set_piece(builder, f0, f1, shift, xs, ys, lo_loops, lo_ids, up_loops, up_ids, z0,
+                     z1, *, is_hole, h, frames, deltas):
+    """The zero level set of the blend of ``f0`` and ``f1`` in the frame moving by ``shift``
+    (:func:`_moving_blend`), meshed between the slices and joined to the contours; its
+    steps, or 0 where its rings do not match the contours on any of ``deltas``."""
+    from skimage.measure import marching_cubes
+
+    dz = z1 - z0
     nf = max(3, frames)
     # the first and last levels close to the contours, so that a small contour still has
     # its own ring there before the blend closes it; tried nearer and nearer
@@ -86,7 +115,7 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
         # drop levels that repeat a neighbour up to round-off (1 - 1/nf against
         # (nf - 1)/nf): two levels an ulp apart give coincident vertices
         u = u[np.concatenate([[True], np.diff(u) > ROUND_OFF_REL])]
-        field = (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
+        field = _moving_blend(f0, f1, u, shift)
         _push_off_nodes(field, h)
         if not field.min() < 0.0 < field.max():
             continue  # loops too small for this grid: no level set at all
@@ -124,3 +153,41 @@ def _shape_based_slab_on_grid(builder, lo_loops, lo_ids, up_loops, up_ids, z0, z
             _join_ring(builder, V[ring], ring + base, up_loops[c], up_ids[c], ring_above=False)
         return nf
     return 0
+
+
+def _best_shift(m0, m1) -> np.ndarray:
+    """``(dy, dx)`` grid steps: the translation that carries the lower footprint ``m0``
+    onto the upper one ``m1`` with the most overlap (the peak of their cross-correlation,
+    counted in grid cells); of the translations that overlap them as much, the shortest,
+    so 0 wherever one footprint holds the other or they overlap best as they lie."""
+    from scipy.signal import correlate
+
+    if not m0.any() or not m1.any():
+        return np.zeros(2, dtype=int)
+    c = correlate(m1.astype(float), m0.astype(float), mode="full", method="fft")
+    # counts of cells: the peak and every tie within round-off of the FFT
+    best = np.argwhere(c >= c.max() - 0.5) - (np.array(m0.shape) - 1)
+    return best[np.argmin((best ** 2).sum(axis=1))].astype(int)
+
+
+def _moving_blend(f0, f1, u, shift) -> np.ndarray:
+    """``(len(u), ny, nx)``: the linear blend of the two slices' signed distances in a frame
+    moving by ``shift`` (grid steps) from the lower slice to the upper: at height ``u`` the
+    lower field carried ``u`` of the way and the upper one brought back ``1 - u`` of it,
+    ``(1 - u) f0(x - u s) + u f1(x + (1 - u) s)`` (bilinear between the grid points; beyond
+    the grid the nearest edge value, outside every loop).  With ``shift`` 0 it is the blend
+    of the two fields as they lie."""
+    u = np.asarray(u, dtype=float)
+    if not np.any(shift):
+        return (1 - u)[:, None, None] * f0[None] + u[:, None, None] * f1[None]
+    from scipy.ndimage import map_coordinates
+
+    ny, nx = f0.shape
+    gy, gx = np.mgrid[0:ny, 0:nx].astype(float)
+    out = np.empty((len(u), ny, nx))
+    for i, t in enumerate(u):
+        a = map_coordinates(f0, [gy - t * shift[0], gx - t * shift[1]], order=1, mode="nearest")
+        b = map_coordinates(f1, [gy + (1 - t) * shift[0], gx + (1 - t) * shift[1]], order=1,
+                            mode="nearest")
+        out[i] = (1 - t) * a + t * b
+    return out
