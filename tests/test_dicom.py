@@ -993,7 +993,8 @@ SEG_EDITS = {
              "Segmentation Type 'SURFACE' is not BINARY, FRACTIONAL or LABELMAP"),
     "no_pixels": (lambda ds: delattr(ds, "PixelData"), "the SEG holds no pixel data"),
     "short_pixels": (lambda ds: setattr(ds, "PixelData", b"\x00\x01"),
-                     "cannot decode the SEG's pixel data"),
+                     "truncated: the header promises 32 bytes of voxel data but the file "
+                     "holds 2"),
     "groups": (lambda ds: ds.PerFrameFunctionalGroupsSequence.pop(),
                "1 per-frame functional groups for 2 frames"),
     "no_position": (lambda ds: delattr(ds.PerFrameFunctionalGroupsSequence[1], "PlanePositionSequence"),

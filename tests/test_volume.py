@@ -401,10 +401,10 @@ def test_tiff_truncated_or_fake_is_input_error(tmp_path):
     trunc.write_bytes(good.read_bytes()[:400])
     fake = tmp_path / "fake.tiff"
     fake.write_text("not an image\n")
-    for f in (trunc, fake):
+    for f, said in ((trunc, "truncated or damaged TIFF"), (fake, "cannot read this TIFF")):
         with pytest.raises(InputFileError) as exc:
             read_volume(f)
-        check_message(exc, f.name, "cannot read this TIFF")
+        check_message(exc, f.name, said)
 
 
 # --------------------------------------------------------------------------------------

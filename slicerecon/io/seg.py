@@ -205,6 +205,7 @@ def _frame_pixels(ds, name: str) -> np.ndarray:
     """
     if "PixelData" not in ds:
         raise InputFileError(f"{name}: the SEG holds no pixel data")
+    _check_pixel_claim(ds, name)
     try:
         pix = np.asarray(ds.pixel_array)
     except Exception as exc:
@@ -216,6 +217,37 @@ def _frame_pixels(ds, name: str) -> np.ndarray:
         raise InputFileError(f"{name}: pixel data of shape {pix.shape}; a SEG has (frames, rows, "
                              "columns)")
     return pix
+
+
+def _check_pixel_claim(ds, name: str) -> None:
+    """Before the pixels are decoded: the frames the header claims fit in memory, and
+    uncompressed pixel data holds every byte they need.
+
+    Raises
+    ------
+    VolumeError
+        Rows x Columns x Number of Frames exceeds :func:`~slicerecon.io.payload.memory_budget`.
+    InputFileError
+        Uncompressed pixel data shorter than the header promises.
+    """
+    from .payload import _short, check_claim
+
+    try:
+        rows, cols = int(ds.Rows), int(ds.Columns)
+        frames = int(ds.get("NumberOfFrames", 1) or 1)
+        bits = int(ds.get("BitsAllocated", 8) or 8)
+    except (TypeError, ValueError, AttributeError):
+        return  # pydicom's decoder names what is missing
+    # decoded, every pixel takes at least one byte
+    check_claim(name, (frames, rows, cols), max(1, bits // 8), what="pixels (frames x rows x "
+                "columns)")
+    if ds.file_meta.get("TransferSyntaxUID", None) is None or \
+            ds.file_meta.TransferSyntaxUID.is_compressed:
+        return
+    need = (rows * cols * frames * bits + 7) // 8
+    have = len(ds.PixelData)
+    if have < need:
+        raise _short(name, need, have)
 
 
 def _first(seq_owner, keyword):

@@ -194,7 +194,7 @@ def _brief(exc: BaseException) -> str:
         text = line.strip()
         text = re.sub(r"^Exception thrown in SimpleITK \w+:", "", text)
         text = re.sub(r"\S+\.(cxx|cpp|hxx|h|txx|py):\d+:?", "", text).strip()
-        text = re.sub(r"^(sitk::ERROR|ITK ERROR|ERROR)\s*:\s*", "", text)
+        text = re.sub(r"^(sitk::ERROR|itk::ERROR|ITK ERROR|ERROR)\s*:\s*", "", text)
         text = re.sub(r"^\w+\(0x[0-9a-fA-F]+\)\s*:\s*", "", text)
         text = re.sub(r"^Reason\s*:\s*", "", text)
         text = re.sub(r"<[^>]*>", "", text).strip(" :.")
@@ -209,16 +209,41 @@ def _brief(exc: BaseException) -> str:
 # ---- TIFF ----------------------------------------------------------------------------
 
 
+class _TiffLog(logging.Handler):
+    """tifffile's log records of one read, kept instead of printed."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(" ".join(record.getMessage().split()))
+
+    def damage(self) -> str | None:
+        """What tifffile said about missing or broken pages, or None."""
+        for msg in self.messages:
+            if any(k in msg for k in ("invalid page offset", "failed to reshape", "truncat",
+                                      "corrupt", "failed to read")):
+                return re.sub(r"<[^>]*>\s*", "", msg)[:160]
+        return None
+
+
 @contextlib.contextmanager
 def _quiet_tifffile():
-    """tifffile logs every malformed tag; the reader reports one line instead."""
+    """tifffile logs every malformed tag; the reader keeps the records (yielded) and
+    reports one line instead."""
     logger = logging.getLogger("tifffile")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
+    level, propagate = logger.level, logger.propagate
+    handler = _TiffLog()
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
+    logger.propagate = False
     try:
-        yield
+        yield handler
     finally:
+        logger.removeHandler(handler)
         logger.setLevel(level)
+        logger.propagate = propagate
 
 
 def _normalise_unit(unit) -> str:
@@ -278,19 +303,41 @@ def _tiff_stack(tif, name: str) -> np.ndarray:
         )
     if len(series) > 1 and all(s.ndim == 2 and s.shape == shape for s in series) and first.ndim == 2:
         # pages written one by one, each its own series
+        from .payload import check_claim
+
+        check_claim(name, (len(series), *shape), first.dtype.itemsize)
         return np.stack([s.asarray() for s in series])
+    from .payload import check_claim
+
+    check_claim(name, shape, first.dtype.itemsize)
     data = first.asarray()
     keep = [n for ax, n in zip(axes, shape) if ax in "YX" or n > 1]
     return data.reshape(keep) if len(keep) >= 2 else data
+
+
+def _tiff_damage(name: str, log: _TiffLog, exc: BaseException | None = None) -> None:
+    """An InputFileError when tifffile found pages missing or cut short."""
+    said = log.damage()
+    text = str(exc) if exc is not None else ""
+    if said or "failed to read" in text:
+        raise InputFileError(f"{name}: truncated or damaged TIFF: {said or _brief(exc)}")
 
 
 def _read_tiff(p: Path, name: str) -> dict:
     import tifffile
 
     try:
-        with _quiet_tifffile(), tifffile.TiffFile(p) as tif:
-            data = _tiff_stack(tif, name)
-            spacing, assumed = _tiff_spacing(tif, tif.pages.first)
+        with _quiet_tifffile() as log, tifffile.TiffFile(p) as tif:
+            try:
+                data = _tiff_stack(tif, name)
+                spacing, assumed = _tiff_spacing(tif, tif.pages.first)
+            except (VolumeError, InputFileError):
+                _tiff_damage(name, log)
+                raise
+            except Exception as exc:
+                _tiff_damage(name, log, exc)
+                raise
+            _tiff_damage(name, log)
     except (VolumeError, InputFileError):
         raise
     except Exception as exc:  # tifffile raises many kinds on corrupt files
@@ -337,9 +384,14 @@ def _read_slice(p: Path, folder: str) -> tuple[np.ndarray, tuple | None]:
     import tifffile
 
     try:
-        with _quiet_tifffile(), tifffile.TiffFile(p) as tif:
-            data = _tiff_stack(tif, name)
-            note = _tiff_spacing(tif, tif.pages.first)
+        with _quiet_tifffile() as log, tifffile.TiffFile(p) as tif:
+            try:
+                data = _tiff_stack(tif, name)
+                note = _tiff_spacing(tif, tif.pages.first)
+            except Exception as exc:
+                _tiff_damage(name, log, exc)
+                raise
+            _tiff_damage(name, log)
     except (VolumeError, InputFileError):
         raise
     except Exception as exc:
@@ -478,11 +530,16 @@ def _read_itk(p: Path, name: str) -> dict:
 
     import SimpleITK as sitk
 
+    from .native import quiet_native_stderr
+    from .payload import check_itk_payload
+
+    kind = _extension(p)
     with ExitStack() as stack:  # a temporary folder only for a MetaImage that needs repair
-        src = _metaimage_repair(p, name, stack) \
-            if p.suffix.lower() in (".mha", ".mhd") else p
+        src = _metaimage_repair(p, name, stack) if kind in (".mha", ".mhd") else p
+        check_itk_payload(src, name, kind)  # whole, and not larger than memory
         try:
-            img = sitk.ReadImage(os.fspath(src))
+            with quiet_native_stderr():  # ITK's MetaImage and NIfTI code print to stderr
+                img = sitk.ReadImage(os.fspath(src))
         except RuntimeError as exc:
             raise InputFileError(f"{name}: cannot read this file ({_brief(exc)})") from None
     ncomp = img.GetNumberOfComponentsPerPixel()
@@ -524,8 +581,11 @@ def _read_npy(p: Path, name: str) -> dict:
             magic = fh.read(6)
         if magic != b"\x93NUMPY":
             raise InputFileError(f"{name}: not a .npy file (no NumPy header)")
+        from .payload import check_npy_payload
+
+        check_npy_payload(p, name)  # whole, and not larger than memory
         labels = np.load(p, allow_pickle=False)
-    except InputFileError:
+    except (InputFileError, VolumeError):
         raise
     except (ValueError, OSError, EOFError) as exc:
         raise InputFileError(f"{name}: cannot read this .npy file ({_brief(exc)})") from None

@@ -1,0 +1,73 @@
+"""Compiled libraries kept off the terminal.
+
+ITK's MetaImage and NIfTI readers, VTK's off-screen renderer and other compiled code write
+their own messages straight to the process's standard error (file descriptor 2), below
+Python's ``sys.stderr`` and its warnings.  :func:`quiet_native_stderr` sends that
+descriptor to a temporary file for the length of a call, so that a reader's one-line
+error, and a quiet run's silence, are all the user sees; what the library said is kept
+for the error message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+
+__all__ = ["quiet_native_stderr", "NativeOutput"]
+
+
+class NativeOutput:
+    """What compiled code wrote to standard error inside :func:`quiet_native_stderr`.
+
+    ``text`` is filled in when the block ends.
+    """
+
+    def __init__(self):
+        self.text = ""
+
+    def lines(self) -> list[str]:
+        """The non-blank lines written, stripped."""
+        return [line.strip() for line in self.text.splitlines() if line.strip()]
+
+
+@contextlib.contextmanager
+def quiet_native_stderr():
+    """Send file descriptor 2 to a temporary file for the block; yield a
+    :class:`NativeOutput` whose ``text`` holds what was written once the block ends.
+
+    Python's own ``sys.stderr`` is flushed before and after, so nothing written before the
+    block is lost and nothing written in it reaches the terminal.  Where descriptor 2
+    cannot be duplicated (no such descriptor), the block runs as it is.
+
+    Examples
+    --------
+    >>> with quiet_native_stderr() as out:
+    ...     _ = os.write(2, b"a library's own line\\n")
+    >>> out.lines()
+    ["a library's own line"]
+    """
+    out = NativeOutput()
+    try:
+        sys.stderr.flush()
+    except (AttributeError, ValueError, OSError):
+        pass
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield out
+        return
+    with tempfile.TemporaryFile(prefix="slicerecon-stderr-") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            try:
+                sys.stderr.flush()
+            except (AttributeError, ValueError, OSError):
+                pass
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.text = tmp.read(1 << 16).decode("utf-8", "replace")
