@@ -71,6 +71,8 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
             "seconds": seconds, **extra}
     if made_by != method:
         info["method_requested"] = method
+    if getattr(volume, "assumed", ()):
+        info["assumed"] = list(volume.assumed)  # what the reader assumed, for a quiet run
     name = volume.label_names.get(int(label)) if volume.label_names else None
     if name:
         info["label_name"] = name

@@ -159,9 +159,8 @@ def test_a_loft_that_falls_back_is_named_by_the_method_that_made_it(tmp_path, ca
     assert second == f"  made by {made}, not linear: no contour to loft (every loop is below " \
                      "the speck size of slice_contours)"
     assert "groups:" not in stdout
-    # the warning says it too, in one line
-    assert err.startswith("slicerecon: warning: specks.npy: label 1: no contour to loft")
-    assert f"reconstructed by {made} instead" in err and err.count("\n") == 1
+    # said once, in the result line: no warning beside it (issue #23 item 6)
+    assert err == ""
     assert signed_volume(*read_mesh(out)) > 0
 
 
@@ -277,9 +276,11 @@ def test_every_bad_input_one_line_exit_2_no_output(tmp_path, capsys, monkeypatch
 
 
 def test_missing_spacing_warns_in_one_line(tmp_path, npy, capsys):
-    code, _, err = run(capsys, npy, "-o", tmp_path / "w.ply", "-q")
+    code, _, err = run(capsys, npy, "-o", tmp_path / "w.ply")
     assert code == 0
     assert err.count("\n") == 1 and err.startswith("slicerecon: warning: ") and "--spacing" in err
+    # --quiet: nothing at all on success
+    assert run(capsys, npy, "-o", tmp_path / "w.ply", "-q") == (0, "", "")
 
 
 def test_subprocess_and_python_m(tmp_path, npy):

@@ -207,11 +207,15 @@ def test_rtstruct_rois_with_one_plane_are_left_out_alike(flat_and_tall, tmp_path
     by default when one ROI is left) and ``view`` leave it out alike, and lofted the same
     ROI, the same way."""
     out = tmp_path / "s.ply"
-    assert cli_main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
+    assert cli_main([str(flat_and_tall), "-o", str(out), "--all-labels",
                      "--method", "linear"]) == 0
     err = capsys.readouterr().err
     assert err == ("slicerecon: warning: two.dcm: ROI 7 ('Flat') has contours on one plane "
                    "only; no surface spans one plane: left out\n")
+    # --quiet: nothing at all on success
+    assert cli_main([str(flat_and_tall), "-o", str(out), "--all-labels", "-q",
+                     "--method", "linear"]) == 0
+    assert capsys.readouterr() == ("", "")
     written = sorted(x.name for x in tmp_path.glob("s_*.ply"))
     assert written == ["s_3_Tall.ply"]
     assert cli_main([str(flat_and_tall), "-o", str(out), "-q", "--method", "linear"]) == 0

@@ -9,12 +9,14 @@ behind.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
 
 from ..errors import SliceReconError
+from ..io.native import quiet_native_stderr
 from . import batch, compare, info, measure, methods, morph, reconstruct, view
-from .common import EXIT_INTERRUPTED, Parser, print_error, show_warning
+from .common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, show_warning
 
 __all__ = ["main", "SUBCOMMANDS"]
 
@@ -40,9 +42,34 @@ def _run_subcommand(name: str, argv) -> int:
     return int(module.run(args) or 0)
 
 
+def _quiet(argv) -> bool:
+    """Whether ``-q``/``--quiet`` is among the options (before a ``--``)."""
+    args = argv[:argv.index("--")] if "--" in argv else argv
+    return "-q" in args or "--quiet" in args
+
+
+def _dispatch(argv) -> tuple[int, str | None]:
+    """Run the command; ``(exit code, the error line to print or None)``."""
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            return _run_subcommand(argv[0], argv[1:]), None
+        return reconstruct.run(reconstruct.parser().parse_args(argv)), None
+    except SliceReconError as exc:
+        return EXIT_USAGE, f"slicerecon: error: {exc}"
+    except OSError as exc:  # e.g. permission denied on the output directory
+        name = getattr(exc, "filename", None)
+        return EXIT_USAGE, f"slicerecon: error: {name + ': ' if name else ''}{exc.strerror or exc}"
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED, "slicerecon: interrupted"
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 success, 1 some ``batch`` tasks
     failed, 2 bad input or options, 130 interrupted).
+
+    With ``--quiet``, a run that succeeds prints nothing: no warning (what was assumed or
+    fell back is in the meshes' ``info``), and nothing that compiled libraries (ITK, VTK)
+    write to the process's standard error; an error is still its one line.
 
     Parameters
     ----------
@@ -50,22 +77,26 @@ def main(argv=None) -> int:
         The arguments after ``slicerecon`` (default ``sys.argv[1:]``).
     """
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    quiet = _quiet(argv)
     old = warnings.showwarning
     warnings.showwarning = show_warning
+    native = None
     try:
-        if argv and argv[0] in SUBCOMMANDS:
-            return _run_subcommand(argv[0], argv[1:])
-        return reconstruct.run(reconstruct.parser().parse_args(argv))
-    except SliceReconError as exc:
-        return print_error(exc)
-    except OSError as exc:  # e.g. permission denied on the output directory
-        name = getattr(exc, "filename", None)
-        return print_error(f"{name + ': ' if name else ''}{exc.strerror or exc}")
-    except KeyboardInterrupt:
-        print("slicerecon: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        with warnings.catch_warnings():
+            if quiet:
+                warnings.simplefilter("ignore")
+            try:
+                with (quiet_native_stderr() if quiet else contextlib.nullcontext()) as native:
+                    code, error = _dispatch(argv)
+            except BaseException:
+                if native is not None and native.text:  # a crash: what the libraries said
+                    sys.stderr.write(native.text)
+                raise
     finally:
         warnings.showwarning = old
+    if error:
+        print(error, file=sys.stderr)
+    return int(code or 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -185,9 +185,19 @@ def _reconstruct_labels(volume, labels, method: str, options: dict, *, workers: 
                               shared=(volume, method, options),
                               cost=lambda lab: sizes[lab] if lab < len(sizes) else 0,
                               show=show, desc="labels")
-    return [reconstruct(volume, label=lab, method=method, **options)
+    return [_reconstruct_said_once(volume, lab, method, options)
             for lab in tqdm(labels, desc="labels", unit="label",
                             disable=not show or len(labels) < 2)]
+
+
+def _reconstruct_said_once(volume, label: int, method: str, options: dict):
+    """:func:`slicerecon.reconstruct.reconstruct`, without the fallback's warning: the
+    label's result line says ``made by sbi, not circular: why`` (:func:`label_lines`)."""
+    from ..reconstruct import LoftFallbackWarning, reconstruct
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=LoftFallbackWarning)
+        return reconstruct(volume, label=label, method=method, **options)
 
 
 # ---------------------------------------------------------------- writing
@@ -378,10 +388,8 @@ def _rtstruct_meshes(args, rt, method: str, src: str, *, workers: int = 1) -> li
 
 
 def _reconstruct_label(label):
-    from ..reconstruct import reconstruct
-
     volume, method, options = worker_shared()
-    return reconstruct(volume, label=label, method=method, **options)
+    return _reconstruct_said_once(volume, label, method, options)
 
 
 def _loft_roi_task(roi):

@@ -308,6 +308,18 @@ def render(parts, *, screenshot=None, window=(1024, 768), legend: bool = True,
     from ..mesh.base import polydata
 
     off = screenshot is not None
+    if off:
+        # VTK's off-screen window says "bad X server connection" on stderr where there is
+        # no display, below Python's warnings: keep its descriptor off the terminal
+        from ..io.native import quiet_native_stderr
+
+        with quiet_native_stderr():
+            return _render(pv, polydata, parts, w, off, shot, legend, title)
+    return _render(pv, polydata, parts, w, off, None, legend, title)
+
+
+def _render(pv, polydata, parts, w, off: bool, shot, legend: bool, title):
+    """:func:`render` once its arguments are checked."""
     pl = pv.Plotter(off_screen=off, window_size=[int(w[0]), int(w[1])])
     pl.set_background(BACKGROUND)
     entries = []

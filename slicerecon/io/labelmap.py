@@ -255,6 +255,11 @@ class Volume:
         Names of labels where the file carries them, else empty.
     path : str or None
         The file it came from, for messages.
+    assumed : tuple of str
+        What the reader had to assume, one note each (``"no voxel spacing in a .npy file;
+        assumed 1 mm voxels"``); empty when the file said everything.  The reader warns of
+        each once; :func:`slicerecon.reconstruct.reconstruct` copies them into the mesh's
+        ``info["assumed"]``, where a quiet run still has them.
 
     Notes
     -----
@@ -280,6 +285,7 @@ class Volume:
     direction: np.ndarray = None
     label_names: dict = dataclasses.field(default_factory=dict)
     path: str | None = None
+    assumed: tuple = ()
 
     def __post_init__(self):
         name = _display_name(self.path)
@@ -307,6 +313,7 @@ class Volume:
             ("direction", direction),
             ("label_names", names),
             ("path", path),
+            ("assumed", tuple(str(note) for note in (self.assumed or ()))),
         ):
             object.__setattr__(self, field, value)
 
@@ -320,6 +327,7 @@ class Volume:
         direction=None,
         label_names=None,
         path=None,
+        assumed=(),
     ) -> "Volume":
         """Build a volume from an array, validated as the file readers do.
 
@@ -337,6 +345,8 @@ class Volume:
         label_names : dict of int to str, optional
         path : str, optional
             Where the array came from, used in messages.
+        assumed : sequence of str, optional
+            What the reader assumed (see the class's attributes).
 
         Raises
         ------
@@ -350,6 +360,7 @@ class Volume:
             direction=direction,
             label_names={} if label_names is None else label_names,
             path=path,
+            assumed=tuple(assumed or ()),
         )
 
     @property
@@ -416,7 +427,9 @@ class Volume:
             If ``spacing`` is not 3 finite numbers > 0.
         """
         spacing = validate_spacing(spacing)
-        return dataclasses.replace(self, spacing=spacing)
+        # a spacing given makes the reader's assumption about it void
+        kept = tuple(n for n in self.assumed if "spacing" not in n)
+        return dataclasses.replace(self, spacing=spacing, assumed=kept)
 
     @functools.cached_property
     def _counts(self) -> tuple[np.ndarray, np.ndarray]:

@@ -37,9 +37,10 @@ def quiet_native_stderr():
     """Send file descriptor 2 to a temporary file for the block; yield a
     :class:`NativeOutput` whose ``text`` holds what was written once the block ends.
 
-    Python's own ``sys.stderr`` is flushed before and after, so nothing written before the
-    block is lost and nothing written in it reaches the terminal.  Where descriptor 2
-    cannot be duplicated (no such descriptor), the block runs as it is.
+    Python's own ``sys.stderr``, where it is descriptor 2, is flushed first and, for the
+    block, replaced by a stream to where descriptor 2 went before: Python's writes (a
+    one-line error, a traceback) reach the terminal, the libraries' do not.  Where
+    descriptor 2 cannot be duplicated (no such descriptor), the block runs as it is.
 
     Examples
     --------
@@ -58,16 +59,32 @@ def quiet_native_stderr():
     except OSError:
         yield out
         return
+    old = sys.stderr
+    python_side = None
+    if old is not None and _is_fd2(old):
+        # Python's own writes (an error line, a traceback) still go where they went
+        python_side = os.fdopen(os.dup(saved), "w", buffering=1,
+                                encoding=getattr(old, "encoding", None) or "utf-8",
+                                errors="backslashreplace")
     with tempfile.TemporaryFile(prefix="slicerecon-stderr-") as tmp:
         os.dup2(tmp.fileno(), 2)
+        if python_side is not None:
+            sys.stderr = python_side
         try:
             yield out
         finally:
-            try:
-                sys.stderr.flush()
-            except (AttributeError, ValueError, OSError):
-                pass
+            if python_side is not None:
+                sys.stderr = old
+                python_side.close()
             os.dup2(saved, 2)
             os.close(saved)
             tmp.seek(0)
             out.text = tmp.read(1 << 16).decode("utf-8", "replace")
+
+
+def _is_fd2(stream) -> bool:
+    """Whether ``stream`` writes to file descriptor 2 (not a test's capture buffer)."""
+    try:
+        return stream.fileno() == 2
+    except (AttributeError, ValueError, OSError):
+        return False

@@ -146,11 +146,14 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
     s = np.array([along[plane == k].min() for k in range(int(plane.max()) + 1)])
     declared = _declared_slice_spacing(ds, shared, per_frame)
     dz, k_of_plane, note = _slice_spacing(s, declared, override, name)
+    notes = []
     if note is not None:
         warnings.warn(note, stacklevel=_WARN_LEVEL)
+        notes.append(str(note))
     masks, note = _binary_masks(pix, ds, seg_type, name)
     if note is not None:
         warnings.warn(note, stacklevel=_WARN_LEVEL)
+        notes.append(str(note))
     label_names = _segment_names(ds)
 
     n_slices = int(k_of_plane[-1]) + 1
@@ -160,8 +163,9 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
     else:
         labels, overlap = _segment_labels(masks, segs, k_of_frame, n_slices, name)
         if overlap:
-            warnings.warn(f"{name}: segments overlap in {overlap} voxel(s); the higher segment "
-                          "number was kept there", DicomWarning, stacklevel=_WARN_LEVEL)
+            notes.append(f"{name}: segments overlap in {overlap} voxel(s); the higher "
+                         "segment number was kept there")
+            warnings.warn(notes[-1], DicomWarning, stacklevel=_WARN_LEVEL)
 
     origin = _seg_origin(positions, along, plane, s, normal)
     direction = np.column_stack([row_dir, col_dir, normal])
@@ -169,7 +173,7 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
         raise VolumeError(f"{name}: no foreground: every frame of the SEG is empty")
     return Volume.from_array(labels, spacing=override if override is not None else (dz, dy, dx),
                              origin=tuple(origin), direction=direction, label_names=label_names,
-                             path=os.fspath(p))
+                             path=os.fspath(p), assumed=notes)
 
 
 # --------------------------------------------------------------------------------------

@@ -180,7 +180,7 @@ def read_volume(path, *, spacing=None) -> Volume:
         fields["spacing"] = override
         fields.pop("assumed", None)
     assumed = fields.pop("assumed", None)
-    volume = Volume(path=os.fspath(p), **fields)
+    volume = Volume(path=os.fspath(p), assumed=(assumed,) if assumed else (), **fields)
     if assumed:
         warnings.warn(f"{name}: {assumed}; {_SPACING_HINT}", SpacingWarning, stacklevel=2)
     return volume
