@@ -1,5 +1,43 @@
 """The command line: ``slicerecon`` and its subcommands (a leaf: nothing in the package imports it)."""
 
-from .app import main
+import signal
+import threading
 
-__all__ = ["main"]
+__all__ = ["main", "Terminated"]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the run is, so that its clean-up (temporary and partial
+    files, worker processes) runs as after Ctrl-C; the run ends with exit code 143."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def main(argv=None) -> int:
+    """Run the command line (:func:`slicerecon.cli.app.main`); returns the exit code.
+
+    The command line's modules, and the libraries they load, are imported here, and SIGTERM
+    is turned into :class:`Terminated` for the whole run, so that a Ctrl-C or a SIGTERM
+    while they load ends the run as one at any other moment does: ``slicerecon:
+    interrupted``, exit code 130 (143 after SIGTERM), no traceback, nothing left behind.
+    """
+    import sys
+    import warnings
+
+    # SWIG-wrapped modules (SimpleITK, VTK) warn of their own types at import and exit
+    warnings.filterwarnings("ignore", message=r"builtin type (swig|Swig)",
+                            category=DeprecationWarning)
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    try:
+        try:
+            from .app import main as run
+        except KeyboardInterrupt as exc:
+            print("slicerecon: interrupted", file=sys.stderr)
+            return 143 if isinstance(exc, Terminated) else 130
+        return run(argv)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)

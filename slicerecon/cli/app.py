@@ -10,12 +10,14 @@ behind.
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
+import threading
 import warnings
 
 from ..errors import SliceReconError
 from ..io.native import quiet_native_stderr
-from . import batch, compare, info, measure, methods, morph, reconstruct, view
+from . import Terminated, batch, compare, info, measure, methods, morph, reconstruct, view
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, show_warning
 
 __all__ = ["main", "SUBCOMMANDS"]
@@ -59,13 +61,37 @@ def _dispatch(argv) -> tuple[int, str | None]:
     except OSError as exc:  # e.g. permission denied on the output directory
         name = getattr(exc, "filename", None)
         return EXIT_USAGE, f"slicerecon: error: {name + ': ' if name else ''}{exc.strerror or exc}"
+    except Terminated:
+        return EXIT_TERMINATED, "slicerecon: interrupted"
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED, "slicerecon: interrupted"
 
 
+#: Exit code after SIGTERM: 128 + 15, as a shell reports a process it ended.
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM raises :class:`~slicerecon.cli.Terminated` for the block (in the main
+    thread only, where Python delivers signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 success, 1 some ``batch`` tasks
-    failed, 2 bad input or options, 130 interrupted).
+    failed, 2 bad input or options, 130 interrupted, 143 ended by SIGTERM).
 
     With ``--quiet``, a run that succeeds prints nothing: no warning (what was assumed or
     fell back is in the meshes' ``info``), and nothing that compiled libraries (ITK, VTK)
@@ -86,7 +112,8 @@ def main(argv=None) -> int:
             if quiet:
                 warnings.simplefilter("ignore")
             try:
-                with (quiet_native_stderr() if quiet else contextlib.nullcontext()) as native:
+                with _sigterm_as_interrupt(), \
+                        (quiet_native_stderr() if quiet else contextlib.nullcontext()) as native:
                     code, error = _dispatch(argv)
             except BaseException:
                 if native is not None and native.text:  # a crash: what the libraries said

@@ -193,11 +193,24 @@ def _reconstruct_labels(volume, labels, method: str, options: dict, *, workers: 
 def _reconstruct_said_once(volume, label: int, method: str, options: dict):
     """:func:`slicerecon.reconstruct.reconstruct`, without the fallback's warning: the
     label's result line says ``made by sbi, not circular: why`` (:func:`label_lines`)."""
+    from ..errors import SliceReconError
     from ..reconstruct import LoftFallbackWarning, reconstruct
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=LoftFallbackWarning)
-        return reconstruct(volume, label=label, method=method, **options)
+        try:
+            return reconstruct(volume, label=label, method=method, **options)
+        except SliceReconError as exc:
+            # an error from inside a method names neither the file nor the label: add both
+            src = Path(volume.path).name if volume.path else "labels"
+            msg = " ".join(str(exc).split())
+            if msg.startswith(f"{src}: ") or msg.startswith(f"{volume.path}: "):
+                raise
+            try:
+                named = type(exc)(f"{src}: label {label}: {msg}")
+            except TypeError:  # a subclass that takes other arguments
+                named = SliceReconError(f"{src}: label {label}: {msg}")
+            raise named from None
 
 
 # ---------------------------------------------------------------- writing
