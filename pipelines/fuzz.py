@@ -91,6 +91,8 @@ DTYPES = ("uint8", "int8", "uint16", "int16", "uint32", "int32", "int64", "float
           "float64")
 KINDS = ("blobs", "torus", "lines_specks", "checkerboard", "border", "one_slice",
          "single_slice", "holes", "many_labels", "tiny", "branching")
+#: The line of the ``--doc`` page after which the summary is written (and rewritten).
+DOC_MARK = "<!-- fuzz summary: written by pipelines/fuzz.py --doc -->"
 CLASSES = ("ok", "clear error", "crash", "broken mesh", "leftover", "unclear error",
            "accepted bad input", "noisy", "timeout")
 
@@ -607,7 +609,7 @@ def one(seed: int, i: int, timeout: float, save: Path | None) -> dict:
             "saved": str(saved) if saved else None}
 
 
-def summary(rows: list[dict], args, elapsed: float) -> str:
+def summary(rows: list[dict], args, elapsed: float, revision: str | None = None) -> str:
     from collections import Counter
 
     lines = []
@@ -616,7 +618,7 @@ def summary(rows: list[dict], args, elapsed: float) -> str:
                  f"--workers {args.workers}" + (f" --budget {args.budget:g}" if args.budget
                                                  else "") + "`")
     lines.append("")
-    lines.append(f"Code: {git_revision()}. {machine_line()}. {len(rows)} cases of {args.n} "
+    lines.append(f"Code: {revision or git_revision()}. {machine_line()}. {len(rows)} cases of {args.n} "
                  f"run in {elapsed:.0f} s.")
     lines.append("")
     lines.append("| class | cases |")
@@ -668,9 +670,25 @@ def main(argv=None) -> int:
     p.add_argument("--first", type=int, default=0, help="first case number (default 0)")
     p.add_argument("--json", type=Path, default=None, help="write every row to this file")
     p.add_argument("--doc", type=Path, default=None,
-                   help="write the summary into this Markdown file, after its '## Fuzz' line")
+                   help="write the summary into this Markdown page, after its DOC_MARK line")
+    p.add_argument("--summarize", type=Path, default=None, metavar="JSON",
+                   help="run nothing: summarise the rows a run wrote with --json")
     args = p.parse_args(argv)
     git_revision()
+    if args.summarize is not None:
+        data = json.loads(args.summarize.read_text())
+        if isinstance(data, list):  # rows alone: the options are this command's
+            data = {"rows": data, "meta": {
+                "n": args.n, "seed": args.seed, "workers": args.workers, "budget": args.budget,
+                "elapsed": sum(r["seconds"] for r in data), "revision": git_revision()}}
+        rows, meta = data["rows"], data["meta"]
+        for key in ("n", "seed", "workers", "budget"):
+            setattr(args, key, meta[key])
+        text = summary(rows, args, meta["elapsed"], revision=meta["revision"])
+        print(text)
+        if args.doc:
+            _write_doc(args.doc, text)
+        return 0
     t0 = time.perf_counter()
     rows = []
     ids = range(args.first, args.first + args.n)
@@ -696,16 +714,24 @@ def main(argv=None) -> int:
                       f"{str(row['format']):<16} {str(row['dtype']):<8} {row['method']:<9} "
                       f"{row['seconds']:6.1f}s  {row['why'][:90]}", flush=True)
     rows.sort(key=lambda r: r["id"])
-    text = summary(rows, args, time.perf_counter() - t0)
+    elapsed = time.perf_counter() - t0
+    text = summary(rows, args, elapsed)
     print()
     print(text)
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+        meta = {"n": args.n, "seed": args.seed, "workers": args.workers,
+                "budget": args.budget, "elapsed": elapsed, "revision": git_revision()}
+        args.json.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     if args.doc:
-        old = args.doc.read_text() if args.doc.exists() else "# Reliability\n\n## Fuzz\n"
-        head = old.split("## Fuzz")[0] if "## Fuzz" in old else old + "\n"
-        args.doc.write_text(head + "## Fuzz\n\n" + text)
+        _write_doc(args.doc, text)
     return 0
+
+
+def _write_doc(doc: Path, text: str) -> None:
+    """Write ``text`` into the page ``doc`` after its :data:`DOC_MARK` line."""
+    old = doc.read_text() if doc.exists() else "# Reliability\n"
+    head = old.split(DOC_MARK)[0] if DOC_MARK in old else old + "\n"
+    doc.write_text(head + DOC_MARK + "\n\n" + text)
 
 
 if __name__ == "__main__":

@@ -129,3 +129,19 @@ def test_quiet_error_is_still_one_line(tmp_path):
         assert r.stderr.count("\n") == 1 and r.stderr.startswith(
             "slicerecon: error: half.mha: truncated"), r.stderr
         assert not (tmp_path / "h.ply").exists()
+
+
+def test_no_library_warning_even_with_python_warnings_on(tmp_path):
+    """With every Python warning shown (PYTHONWARNINGS=default, as a developer's shell may
+    have it), a run through ITK (mci) and VTK (an off-screen screenshot) prints no library
+    warning: no SWIG DeprecationWarning, no VTK or ITK line."""
+    src = tmp_path / "box.nrrd"
+    a = np.zeros((6, 20, 20), np.uint8)
+    a[1:5, 4:16, 4:16] = 1
+    sitk.WriteImage(sitk.GetImageFromArray(a), os.fspath(src))
+    env = {"PYTHONWARNINGS": "default"}
+    r = run_cli(src, "-o", tmp_path / "b.ply", "--method", "mci", "--quiet", env=env)
+    assert (r.returncode, r.stdout, r.stderr) == (0, "", "")
+    r = run_cli("view", tmp_path / "b.ply", "--screenshot", tmp_path / "b.png", "--window",
+                "120", "100", env=env)
+    assert r.returncode == 0 and r.stderr == "", r.stderr

@@ -87,7 +87,8 @@ def test_rtstruct_bad_roi_and_method(real_data, tmp_path, capsys):
 @pytest.mark.slow
 def test_frog_all_labels_default_method_is_valid(real_data, tmp_path, capsys):
     """The default loft on the 15 frog organs (and the stray labels): every output passes the
-    invariants; labels the loft could not mesh validly are said in one warning line each."""
+    invariants; labels the loft could not mesh validly are said once each, in their result
+    line, with no warning beside it."""
     src = real_data / "frogtissue" / "frogtissue.mhd"
     code, out, err = _cli(src, "-o", tmp_path / "frog.ply", "--all-labels")
     assert code == 0, err
@@ -100,7 +101,7 @@ def test_frog_all_labels_default_method_is_valid(real_data, tmp_path, capsys):
     warned = [ln for ln in err.splitlines() if ln.startswith("slicerecon: warning: ")]
     lines = out.splitlines()
     fell_back = [(lines[i - 1], ln) for i, ln in enumerate(lines) if ln.startswith("  made by ")]
-    assert len(fell_back) == len([w for w in warned if "instead" in w])
+    assert [w for w in warned if "instead" in w] == []
     # every label with a contour lofts: the only fall-backs are the two stray labels made of
     # specks (nothing above the speck size to loft); the nerve's thin hole pair, whose strips
     # folded on every grid, lofts since its rings can move near the contours

@@ -355,18 +355,25 @@ def _read_tiff(p: Path, name: str) -> dict:
 def _read_png_array(p: Path, name: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
+    from .payload import check_claim
+
     try:
-        with Image.open(p) as im:
-            mode = im.mode
-            if mode in ("RGB", "RGBA", "LA", "CMYK", "YCbCr", "RGBX", "HSV", "LAB"):
-                raise VolumeError(
-                    f"{name}: a colour or multichannel image (mode {mode}); "
-                    "slicerecon needs one label per pixel (grey, palette or 1-bit PNG)"
-                )
-            arr = np.asarray(im)
+        with warnings.catch_warnings():
+            # Pillow's own guard warns of large images; the claim check below says it once
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(p) as im:
+                mode = im.mode
+                if mode in ("RGB", "RGBA", "LA", "CMYK", "YCbCr", "RGBX", "HSV", "LAB"):
+                    raise VolumeError(
+                        f"{name}: a colour or multichannel image (mode {mode}); "
+                        "slicerecon needs one label per pixel (grey, palette or 1-bit PNG)"
+                    )
+                check_claim(name, im.size[::-1], 4 if mode in ("I", "F", "I;32") else 2)
+                arr = np.asarray(im)
     except VolumeError:
         raise
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError,
+            Image.DecompressionBombError) as exc:
         raise InputFileError(f"{name}: cannot read this PNG ({_brief(exc)})") from None
     return arr
 
