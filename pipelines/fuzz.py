@@ -421,6 +421,22 @@ def _processes_with(marker: str) -> list[int]:
     return found
 
 
+def _survivors(marker: str, grace: float) -> list[int]:
+    """The processes of a run still there ``grace`` seconds after its main process ended
+    (killed then, so that nothing of the fuzz run is left)."""
+    deadline = time.monotonic() + grace
+    alive = _processes_with(marker)
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.25)
+        alive = _processes_with(marker)
+    for pid in alive:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    return alive
+
+
 def run_case(case: dict, work: Path, timeout: float) -> dict:
     """Run one case in ``work`` (its input already there); returns what happened."""
     outdir = work / "out"
@@ -437,25 +453,24 @@ def run_case(case: dict, work: Path, timeout: float) -> dict:
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, cwd=work, start_new_session=True)
     timed_out = False
+    alive = []
     try:
         if "signal" in case:
             try:
                 proc.wait(timeout=case["delay"])
             except subprocess.TimeoutExpired:
                 proc.send_signal(getattr(signal, case["signal"]))
+            # the main process first: an orphaned worker would hold the pipes open
+            proc.wait(timeout=timeout)
+            alive = _survivors(marker, grace=15.0)
         stdout, stderr = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         timed_out = True
         os.killpg(proc.pid, signal.SIGKILL)
+        _survivors(marker, grace=0.0)
         stdout, stderr = proc.communicate()
     seconds = time.perf_counter() - t0
-    time.sleep(0.3)  # let workers of a killed run notice
-    alive = _processes_with(marker)
-    for pid in alive:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
+    alive = alive or _survivors(marker, grace=2.0)
     return {"cmd": cmd, "returncode": proc.returncode, "stdout": stdout, "stderr": stderr,
             "seconds": seconds, "timed_out": timed_out, "alive": alive,
             "outputs": sorted(p.name for p in outdir.rglob("*") if p.is_file()),
@@ -512,7 +527,9 @@ def check_outputs(case: dict, result: dict) -> tuple[str, str]:
     return "ok", f"{len(meshes)} mesh(es)"
 
 
-def _one_clear_line(result: dict) -> tuple[bool, str]:
+def _one_clear_line(result: dict, case: dict | None = None) -> tuple[bool, str]:
+    """Whether stderr is one ``slicerecon: error:`` line that names the file, an option or
+    the value given, and that line."""
     err = result["stderr"]
     lines = err.splitlines()
     name = Path(str(result["cmd"][3])).name
@@ -524,8 +541,10 @@ def _one_clear_line(result: dict) -> tuple[bool, str]:
     if not line.startswith("slicerecon: error: "):
         return False, f"not an error line: {line[:200]}"
     body = line[len("slicerecon: error: "):]
-    if ":" not in body[:len(name) + 40] and "--" not in body and "see 'slicerecon" not in body:
-        return False, f"names neither the file nor the option: {line[:200]}"
+    given = [a for a in (case or {}).get("args", []) if len(a) > 1 and not a.startswith("-")]
+    if (name not in body and "--" not in body and "see 'slicerecon" not in body
+            and not any(repr(a) in body or f" {a} " in f" {body} " for a in given)):
+        return False, f"names neither the file nor the option or value: {line[:200]}"
     return True, body[:200]
 
 
@@ -557,7 +576,7 @@ def classify(case: dict, result: dict) -> tuple[str, str]:
             return "accepted bad input", f"exit 0 on {case['kind']}"
         return check_outputs(case, result)
     if rc == 2:
-        clear, why = _one_clear_line(result)
+        clear, why = _one_clear_line(result, case)
         if not clear:
             return "unclear error", why
         if result["outputs"] or result["temps"]:

@@ -8,6 +8,7 @@ them at once on an interruption or an error (:func:`stop`).
 from __future__ import annotations
 
 import os
+import sys
 
 from .errors import SliceReconError
 
@@ -35,10 +36,58 @@ def check_count(n: int) -> int:
 
 def ignore_interrupts() -> None:
     """In a worker process: leave Ctrl-C to the main process, which stops the workers
-    (each would otherwise print its own traceback and go on to its next task)."""
+    (each would otherwise print its own traceback and go on to its next task), and end
+    when the main process is gone (:func:`_exit_with_parent`)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
+
+
+#: Seconds between a worker's looks at whether its main process is still there.
+_PARENT_POLL = 0.5
+
+
+def _exit_with_parent() -> None:
+    """End this worker once its parent is gone.
+
+    A main process ended by SIGKILL (or the out-of-memory killer) runs no clean-up, and a
+    spawned pool's workers would go on with their task and then wait on their queue for
+    ever.  On Linux the kernel is asked to send this process SIGKILL when its parent ends
+    (``prctl(PR_SET_PDEATHSIG)``); everywhere, a thread compares the parent's id every
+    ``_PARENT_POLL`` seconds with the one this worker started under (an orphan is given to
+    another parent) and ends the process when it changed (a thread that runs only when no
+    compiled call holds the interpreter, hence the kernel's way first).
+    """
+    import threading
+    import time
+
+    import multiprocessing
+
+    # the process that started this one (the parent may be gone already, and this process
+    # given to another, while it was still importing)
+    started_by = multiprocessing.parent_process()
+    parent = started_by.pid if started_by is not None else os.getppid()
+    if os.getppid() != parent:
+        os._exit(1)
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() != parent:  # the parent ended before the request
+            os._exit(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(_PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="slicerecon-exit-with-parent", daemon=True).start()
 
 
 def spawn_pool(n: int, *, initializer=ignore_interrupts, initargs=()):

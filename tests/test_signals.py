@@ -50,3 +50,45 @@ def test_signal_ends_the_run_cleanly(tmp_path, sig, code, delay):
     assert proc.returncode == code, stderr
     assert (stdout, stderr) == ("", "slicerecon: interrupted\n")
     assert list(out.iterdir()) == [] and list(tmp.iterdir()) == []
+
+
+def _processes_with(marker: str) -> list[int]:
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter():
+        try:
+            if proc.environ().get("SLICERECON_TEST_RUN") == marker:
+                found.append(proc.pid)
+        except (psutil.Error, OSError):
+            continue
+    return found
+
+
+@pytest.mark.slow
+def test_sigkill_leaves_no_worker_running(tmp_path):
+    """SIGKILL runs no clean-up in the main process; its spawned workers notice that it is
+    gone and end within a second or two instead of waiting on their queue for ever."""
+    import uuid
+
+    src = labels_stack(tmp_path / "six.nrrd")
+    marker = uuid.uuid4().hex
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SLICERECON_TEST_RUN": marker}
+    proc = subprocess.Popen([sys.executable, "-m", "slicerecon", src, "-o", tmp_path / "m.ply",
+                             "--all-labels", "--workers", "2", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    deadline = time.monotonic() + 60
+    while len(_processes_with(marker)) < 3 and time.monotonic() < deadline:
+        time.sleep(0.2)  # the main process and its two workers
+    if proc.poll() is not None:
+        pytest.skip("the run ended before the workers were seen")
+    assert len(_processes_with(marker)) >= 3
+    proc.kill()
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 20
+    while _processes_with(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _processes_with(marker)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == []
