@@ -91,6 +91,10 @@ DTYPES = ("uint8", "int8", "uint16", "int16", "uint32", "int32", "int64", "float
           "float64")
 KINDS = ("blobs", "torus", "lines_specks", "checkerboard", "border", "one_slice",
          "single_slice", "holes", "many_labels", "tiny", "branching")
+#: Words of slicerecon's internal checks: an error line that holds them says what failed
+#: inside a method, not what is wrong with the input (an ``unclear error``).
+INTERNAL_WORDS = ("mesh F must hold", "mesh V must", "must be (n, 3)", "must be (m, 3)")
+
 #: The line of the ``--doc`` page after which the summary is written (and rewritten).
 DOC_MARK = "<!-- fuzz summary: written by pipelines/fuzz.py --doc -->"
 CLASSES = ("ok", "clear error", "crash", "broken mesh", "leftover", "unclear error",
@@ -579,6 +583,9 @@ def classify(case: dict, result: dict) -> tuple[str, str]:
         clear, why = _one_clear_line(result, case)
         if not clear:
             return "unclear error", why
+        internal = next((w for w in INTERNAL_WORDS if w in err), None)
+        if internal:  # one line, but an internal check's words, not the input's problem
+            return "unclear error", f"an internal check's words ({internal!r}): {why}"
         if result["outputs"] or result["temps"]:
             return "leftover", f"left behind: {(result['outputs'] + result['temps'])[:5]}"
         return "clear error", why
