@@ -3,16 +3,9 @@
 import signal
 import threading
 
+from .signals import Terminated, on_sigterm
+
 __all__ = ["main", "Terminated"]
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the run is, so that its clean-up (temporary and partial
-    files, worker processes) runs as after Ctrl-C; the run ends with exit code 143."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
 
 
 def main(argv=None) -> int:
@@ -30,7 +23,7 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore", message=r"builtin type (swig|Swig)",
                             category=DeprecationWarning)
     main_thread = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    old = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
     try:
         try:
             from .app import main as run

@@ -17,8 +17,9 @@ import warnings
 
 from ..errors import SliceReconError
 from ..io.native import quiet_native_stderr
-from . import Terminated, batch, compare, info, measure, methods, morph, reconstruct, view
+from . import batch, compare, info, measure, methods, morph, reconstruct, view
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, Parser, show_warning
+from .signals import EXIT_TERMINATED, Terminated, on_sigterm
 
 __all__ = ["main", "SUBCOMMANDS"]
 
@@ -67,14 +68,6 @@ def _dispatch(argv) -> tuple[int, str | None]:
         return EXIT_INTERRUPTED, "slicerecon: interrupted"
 
 
-#: Exit code after SIGTERM: 128 + 15, as a shell reports a process it ended.
-EXIT_TERMINATED = 128 + signal.SIGTERM
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
-
-
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM raises :class:`~slicerecon.cli.Terminated` for the block (in the main
@@ -82,7 +75,7 @@ def _sigterm_as_interrupt():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    old = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         yield
     finally:
