@@ -324,6 +324,11 @@ class Volume:
     layers : tuple of (Z, Y, X) integer ndarray
         Further label maps where segments overlap (see the module docstring); empty for an
         ordinary label map.
+    assumed : tuple of str
+        What the reader had to assume, one note each (``"no voxel spacing in a .npy file;
+        assumed 1 mm voxels"``); empty when the file said everything.  The reader warns of
+        each once; :func:`slicerecon.reconstruct.reconstruct` copies them into the mesh's
+        ``info["assumed"]``, where a quiet run still has them.
 
     Notes
     -----
@@ -352,6 +357,7 @@ class Volume:
     space: str | None = None
     label_colors: dict = dataclasses.field(default_factory=dict)
     layers: tuple = ()
+    assumed: tuple = ()
 
     def __post_init__(self):
         name = _display_name(self.path)
@@ -385,6 +391,7 @@ class Volume:
             ("space", space),
             ("label_colors", colors),
             ("layers", layers),
+            ("assumed", tuple(str(note) for note in (self.assumed or ()))),
         ):
             object.__setattr__(self, field, value)
 
@@ -401,6 +408,7 @@ class Volume:
         space=None,
         label_colors=None,
         layers=(),
+        assumed=(),
     ) -> "Volume":
         """Build a volume from an array, validated as the file readers do.
 
@@ -424,6 +432,8 @@ class Volume:
             Colours, integers 0-255.
         layers : sequence of (Z, Y, X) array_like, optional
             Further label maps, for segments that overlap those of ``labels``.
+        assumed : sequence of str, optional
+            What the reader assumed (see the class's attributes).
 
         Raises
         ------
@@ -440,6 +450,7 @@ class Volume:
             space=space,
             label_colors={} if label_colors is None else label_colors,
             layers=tuple(layers),
+            assumed=tuple(assumed or ()),
         )
 
     @property
@@ -509,7 +520,9 @@ class Volume:
             If ``spacing`` is not 3 finite numbers > 0.
         """
         spacing = validate_spacing(spacing)
-        return dataclasses.replace(self, spacing=spacing)
+        # a spacing given makes the reader's assumption about it void
+        kept = tuple(n for n in self.assumed if "spacing" not in n)
+        return dataclasses.replace(self, spacing=spacing, assumed=kept)
 
     @functools.cached_property
     def _layer_counts(self) -> list[tuple[np.ndarray, np.ndarray]]:

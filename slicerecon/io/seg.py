@@ -147,11 +147,14 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
     s = np.array([along[plane == k].min() for k in range(int(plane.max()) + 1)])
     declared = _declared_slice_spacing(ds, shared, per_frame)
     dz, k_of_plane, note = _slice_spacing(s, declared, override, name)
+    notes = []
     if note is not None:
         warnings.warn(note, stacklevel=_WARN_LEVEL)
+        notes.append(str(note))
     masks, note = _binary_masks(pix, ds, seg_type, name)
     if note is not None:
         warnings.warn(note, stacklevel=_WARN_LEVEL)
+        notes.append(str(note))
     label_names = _segment_names(ds)
 
     n_slices = int(k_of_plane[-1]) + 1
@@ -161,8 +164,9 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
     else:
         labels, overlap = _segment_labels(masks, segs, k_of_frame, n_slices, name)
         if overlap:
-            warnings.warn(f"{name}: segments overlap in {overlap} voxel(s); the higher segment "
-                          "number was kept there", DicomWarning, stacklevel=_WARN_LEVEL)
+            notes.append(f"{name}: segments overlap in {overlap} voxel(s); the higher "
+                         "segment number was kept there")
+            warnings.warn(notes[-1], DicomWarning, stacklevel=_WARN_LEVEL)
 
     origin = _seg_origin(positions, along, plane, s, normal)
     direction = np.column_stack([row_dir, col_dir, normal])
@@ -171,7 +175,7 @@ def _seg_from(ds, p: Path, name: str, override) -> Volume:
     return Volume.from_array(labels, spacing=override if override is not None else (dz, dy, dx),
                              origin=tuple(origin), direction=direction, label_names=label_names,
                              path=os.fspath(p), space="LPS",
-                             label_colors=_segment_colors(ds))
+                             label_colors=_segment_colors(ds), assumed=notes)
 
 
 # --------------------------------------------------------------------------------------
@@ -207,6 +211,7 @@ def _frame_pixels(ds, name: str) -> np.ndarray:
     """
     if "PixelData" not in ds:
         raise InputFileError(f"{name}: the SEG holds no pixel data")
+    _check_pixel_claim(ds, name)
     try:
         pix = np.asarray(ds.pixel_array)
     except Exception as exc:
@@ -218,6 +223,37 @@ def _frame_pixels(ds, name: str) -> np.ndarray:
         raise InputFileError(f"{name}: pixel data of shape {pix.shape}; a SEG has (frames, rows, "
                              "columns)")
     return pix
+
+
+def _check_pixel_claim(ds, name: str) -> None:
+    """Before the pixels are decoded: the frames the header claims fit in memory, and
+    uncompressed pixel data holds every byte they need.
+
+    Raises
+    ------
+    VolumeError
+        Rows x Columns x Number of Frames exceeds :func:`~slicerecon.io.payload.memory_budget`.
+    InputFileError
+        Uncompressed pixel data shorter than the header promises.
+    """
+    from .payload import _short, check_claim
+
+    try:
+        rows, cols = int(ds.Rows), int(ds.Columns)
+        frames = int(ds.get("NumberOfFrames", 1) or 1)
+        bits = int(ds.get("BitsAllocated", 8) or 8)
+    except (TypeError, ValueError, AttributeError):
+        return  # pydicom's decoder names what is missing
+    # decoded, every pixel takes at least one byte
+    check_claim(name, (frames, rows, cols), max(1, bits // 8), what="pixels (frames x rows x "
+                "columns)")
+    if ds.file_meta.get("TransferSyntaxUID", None) is None or \
+            ds.file_meta.TransferSyntaxUID.is_compressed:
+        return
+    need = (rows * cols * frames * bits + 7) // 8
+    have = len(ds.PixelData)
+    if have < need:
+        raise _short(name, need, have)
 
 
 def _first(seq_owner, keyword):
