@@ -546,8 +546,9 @@ def _one_clear_line(result: dict, case: dict | None = None) -> tuple[bool, str]:
         return False, f"not an error line: {line[:200]}"
     body = line[len("slicerecon: error: "):]
     given = [a for a in (case or {}).get("args", []) if len(a) > 1 and not a.startswith("-")]
+    given.append(str(result["cmd"][5]))  # the output asked for
     if (name not in body and "--" not in body and "see 'slicerecon" not in body
-            and not any(repr(a) in body or f" {a} " in f" {body} " for a in given)):
+            and not any(a in body for a in given)):
         return False, f"names neither the file nor the option or value: {line[:200]}"
     return True, body[:200]
 
@@ -669,6 +670,17 @@ def summary(rows: list[dict], args, elapsed: float, revision: str | None = None)
         sub = [r for r in rows if r["group"] == "stack" and r["method"] == m]
         cnt = Counter(r["class"] for r in sub)
         lines.append(f"| {m} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
+                     + " |")
+    lines.append("")
+    lines.append("Stacks through the loft methods by cap:")
+    lines.append("")
+    lines.append("| cap | cases | " + " | ".join(CLASSES) + " |")
+    lines.append("|---|---:|" + "---:|" * len(CLASSES))
+    for cap in CAPS:
+        sub = [r for r in rows if r["group"] == "stack" and r["method"] in LOFTS
+               and r["cap"] == cap]
+        cnt = Counter(r["class"] for r in sub)
+        lines.append(f"| {cap} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
                      + " |")
     bad = [r for r in rows if r["class"] not in ("ok", "clear error")]
     if bad:

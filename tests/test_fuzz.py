@@ -115,6 +115,8 @@ def test_classify_errors_signals_and_leftovers():
     assert fuzz.classify(bad, result(0))[0] == "accepted bad input"
     assert fuzz.classify(bad, result(2, stderr=line + line))[0] == "unclear error"
     assert fuzz.classify(bad, result(2, stderr="ITK says no\n"))[0] == "unclear error"
+    nodir = "slicerecon: error: /x/out/mesh.ply: directory /x/out does not exist\n"
+    assert fuzz.classify(bad, result(2, stderr=nodir))[0] == "clear error"
     inner = "slicerecon: error: stack.nrrd: label 1: mesh F must hold at least one face\n"
     assert fuzz.classify(good, result(2, stderr=inner))[0] == "unclear error"
     assert fuzz.classify(bad, result(2, stderr=line, outputs=["mesh.ply"]))[0] == "leftover"

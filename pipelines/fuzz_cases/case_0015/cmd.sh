@@ -1,0 +1,4 @@
+#!/bin/sh
+# rerun from this folder
+cd "$(dirname "$0")"
+python -m slicerecon stack.mha -o mesh.ply --method cp --cap none --label 1

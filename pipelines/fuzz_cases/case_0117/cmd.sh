@@ -1,0 +1,4 @@
+#!/bin/sh
+# rerun from this folder
+cd "$(dirname "$0")"
+python -m slicerecon stack.nii.gz -o mesh.ply --method circular --cap flat --all-labels
