@@ -292,3 +292,25 @@ def test_cli_damaged_inputs_one_line_exit_2_nothing_left(tmp_path):
         # no ITK line ("MetaImage: M_ReadElementsData ...") and no system error text
         assert "MetaImage" not in r.stderr and "No such file" not in r.stderr, r.stderr
         assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind", ["gzip", "gzip, two members", "bzip2", "zlib"])
+@pytest.mark.parametrize("n", [0, 10, 70_000, 3_000_000])
+def test_streamed_count_matches_the_inflated_length(tmp_path, kind, n):
+    """The streaming count (at most 4 MB inflated at a time) against plain decompression:
+    every byte counted up to the claim, never beyond it."""
+    import bz2
+    import zlib
+
+    from slicerecon.io.payload import _Scan, _scan_stream
+
+    data = np.random.default_rng(n).integers(0, 4, n).astype(np.uint8).tobytes()
+    packed = {"gzip": lambda: gzip.compress(data),
+              "gzip, two members": lambda: gzip.compress(data[:n // 3])
+              + gzip.compress(data[n // 3:]),
+              "bzip2": lambda: bz2.compress(data), "zlib": lambda: zlib.compress(data)}[kind]()
+    f = tmp_path / "x"
+    f.write_bytes(b"HEAD" + packed)
+    for claim in (n, n + 1, max(n // 2, 1)):
+        decomp = bz2.BZ2Decompressor() if kind == "bzip2" else zlib.decompressobj(47)
+        assert _scan_stream(f, 4, _Scan(claim), decomp, "x").got == min(claim, n)

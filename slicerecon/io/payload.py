@@ -152,41 +152,41 @@ def _scan_raw(path: Path, offset: int, scan: _Scan) -> _Scan:
 
 def _scan_stream(path: Path, offset: int, scan: _Scan, decomp, name: str) -> _Scan:
     """Feed ``scan`` with what ``decomp`` (a zlib or bz2 decompressor) inflates from
-    ``path`` after ``offset``; stops at the claimed size, so a bomb is never inflated
-    beyond it.  A stream that ends early or is corrupt leaves ``scan.got`` short."""
+    ``path`` after ``offset``, at most ``_CHUNK`` bytes at a time; stops at the claimed
+    size, so a bomb is never inflated beyond it.  Further gzip members are read on.  A
+    stream that ends early leaves ``scan.got`` short.
+
+    Raises
+    ------
+    InputFileError
+        The stream is corrupt.
+    """
+    is_zlib = not isinstance(decomp, bz2.BZ2Decompressor)
     with open(path, "rb") as fh:
         fh.seek(offset)
         while True:
-            block = fh.read(1 << 16)
-            if not block:
+            pending = fh.read(1 << 16)
+            if not pending:
                 return scan
             try:
-                out = decomp.decompress(block, _CHUNK)
-                if scan.feed(out):
-                    return scan
-                while not getattr(decomp, "needs_input", True) and not decomp.eof:
-                    if scan.feed(decomp.decompress(b"", _CHUNK)):
+                while True:
+                    out = decomp.decompress(pending, _CHUNK)
+                    pending = decomp.unconsumed_tail if is_zlib else b""
+                    if scan.feed(out):
                         return scan
-                if getattr(decomp, "unconsumed_tail", b""):
-                    tail = decomp.unconsumed_tail
-                    while tail:
-                        if scan.feed(decomp.decompress(tail, _CHUNK)):
+                    if decomp.eof:
+                        rest = decomp.unused_data
+                        if not (is_zlib and rest[:2] == b"\x1f\x8b"):
                             return scan
-                        tail = decomp.unconsumed_tail
+                        decomp, pending = zlib.decompressobj(31), rest  # next gzip member
+                        continue
+                    more = bool(pending) if is_zlib else not decomp.needs_input
+                    if not more:
+                        break
             except (zlib.error, OSError, EOFError, ValueError) as exc:
                 raise InputFileError(f"{name}: the compressed voxel data is corrupt after "
                                      f"{scan.got} of the {scan.claimed} bytes the header "
                                      f"promises ({' '.join(str(exc).split())})") from None
-            if decomp.eof:
-                rest = getattr(decomp, "unused_data", b"")
-                if rest and isinstance(decomp, type(zlib.decompressobj())) and \
-                        rest[:2] == b"\x1f\x8b":
-                    # a further gzip member: go on with a fresh decompressor
-                    decomp = zlib.decompressobj(31)
-                    if scan.feed(decomp.decompress(rest, _CHUNK)):
-                        return scan
-                    continue
-                return scan
 
 
 def _gzip_member_scan(path: Path, scan: _Scan, name: str) -> _Scan:
