@@ -283,6 +283,11 @@ def _mesh_caps(r: _Round, caps, speeds) -> None:
     """Mesh the caps ``(k, region, top, medial, height)`` of :func:`.caps._plan_caps`, each
     leaving its contours at their speeds, in the mode the repair chose (else the loft's)."""
     builder, loops, ids, z = r.pieces.builder, r.loops, r.ids, r.z
+    # a region on one slice alone is capped on both sides: flat, it is its pixels' slab,
+    # the contours extruded half the slice spacing each way (the volume its voxels have)
+    both = {(k, tuple(region)) for k, region, top, _, _ in caps if top} & {
+        (k, tuple(region)) for k, region, top, _, _ in caps if not top}
+    half = 0.5 * float(r.stack.spacing[0])
     for k, region, top, medial, height in caps:
         key = ("cap", k, region[0], top)
         r.pieces.own(key)
@@ -297,7 +302,8 @@ def _mesh_caps(r: _Round, caps, speeds) -> None:
                                   height=height, v_loops=v_loops, mode=mode, spacing=r.h,
                                   grid=r.grid, frames=max(2, r.frames // 2),
                                   fine_first=r.fine_grids, skip=skip, medial=medial,
-                                  contours=[r.stack[k][i] for i in region]))
+                                  contours=[r.stack[k][i] for i in region],
+                                  lens_gap=half if (k, tuple(region)) in both else None))
         except _FallbackError as exc:
             raise _PieceFailed(key, f"slice {k}: {'top' if top else 'bottom'} cap: {exc}") from None
         r.summary.count(f"{made} cap", 1)

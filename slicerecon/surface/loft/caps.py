@@ -181,16 +181,23 @@ def _plan_caps(stack, loops, ends_top, ends_bot, *, cap, height, cache, groups=N
 
 
 def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacing, frames,
-              fine_first=False, skip=0, medial=None, grid=None, contours=None):
+              fine_first=False, skip=0, medial=None, grid=None, contours=None, lens_gap=None):
     """Close a region (outer loop + ending children) above (``top``) or below a slice.
 
     Returns the kind of cap made: ``"smooth"`` (medial dome), ``"flat"``, or ``"eroded"``
     where the dome's rows would cross (an irregular contour) and the region closes instead
     by the level sets of its eroding signed distance.
+
+    ``lens_gap`` (mm), for a region on this slice alone (capped on both sides): a flat cap
+    is a vertical wall from the contours to their copies ``lens_gap`` above (below), and
+    the lid on the copies (:func:`_flat_lens_wall`), so that the two caps enclose the
+    region extruded ``lens_gap`` each way instead of two lids lying on each other.
     """
     outer_is_hole = signed_area(loops[0]) < 0
     facing_up = top != outer_is_hole
     if mode == "flat":
+        if lens_gap is not None:
+            loop_ids, z = _flat_lens_wall(builder, loops, loop_ids, z, top=top, gap=lens_gap)
         _lid(builder, loops, loop_ids, facing_up=facing_up, z=z)
         return "flat"
     # the dome leaves the contour at the speed of the slab on the other side; where its
@@ -209,6 +216,29 @@ def _cap_mesh(builder, loops, loop_ids, z, *, top, height, v_loops, mode, spacin
         return "eroded"
     _dome_mesh(builder, loops, loop_ids, z, rows, top=top, facing_up=facing_up)
     return "smooth"
+
+
+def _flat_lens_wall(builder, loops, loop_ids, z, *, top, gap):
+    """The vertical wall of a flat cap over a region on one slice alone: each loop copied
+    ``gap`` above (``top``) or below ``z`` and joined to its copy by a quad strip, outward
+    (the loops run outer counter-clockwise and holes clockwise, seen from +z, so the same
+    strip faces away from the solid on both).  Returns the copies' ids and their height,
+    where the lid goes."""
+    from .strips import quad_strip
+
+    zc = z + gap if top else z - gap
+    rings = []
+    for lp, ids in zip(loops, loop_ids):
+        lp = np.asarray(lp, dtype=float)
+        ring = builder.add(np.column_stack([lp, np.full(len(lp), zc)]))
+        at = np.column_stack([lp, np.full(len(lp), z)])
+        up = np.column_stack([lp, np.full(len(lp), zc)])
+        if top:
+            builder.faces(quad_strip(ids, ring, at, up))
+        else:
+            builder.faces(quad_strip(ring, ids, up, at))
+        rings.append(ring)
+    return rings, zc
 
 
 def _dome_on_guides(loops, contours, *, height, v_loops, spacing):
