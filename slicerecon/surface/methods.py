@@ -198,6 +198,14 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
 
     stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
                            progress=False, pixel_true=pixel_true)
+    if stack.n_contours == 0:
+        # a label of nothing but specks (one- and two-pixel blobs, which the speck rule
+        # drops beside larger loops): its specks are all there is, and each gets a body, on
+        # its marching-squares loop sampled at a quarter pixel (a one-pixel speck's diamond
+        # of half a pixel's area; smoothed, or at the default spacing, a triangle of 2/9)
+        fine = 0.25 * min(volume.spacing[1:])
+        stack = stack_contours(volume, label, smooth=False, sample_spacing=fine,
+                               progress=False, pixel_true=pixel_true, min_area=0.0)
     try:
         return loft_contours(stack, method=method, frames=frames, cap=cap,
                              cap_height=cap_height, progress=progress, check=check,
