@@ -44,6 +44,14 @@ DIRECTION_ORTHO = 1e-4
 #: length of its mesh (numerically zero: a sliver of aspect 1e-10 or a repeated vertex).
 DEGENERATE_AREA_REL = 1e-10
 
+#: A component of a closed surface encloses a body when its mean thickness, twice its
+#: volume over its area (a slab of thickness t: t; a ball of radius r: 2 r / 3), is at least
+#: this fraction of a length scale: a pixel (``min(dy, dx)``) where the surface came from a
+#: stack, else the mesh's mean edge length.  Two sheets lying on each other have a
+#: thickness of round-off (1e-15 of the scale); the thinnest body slicerecon makes, the
+#: lens of a one-pixel speck, about half a slice spacing.
+BODY_THICKNESS_REL = 1e-2
+
 #: Voxelizing a closed mesh: a point is inside when the absolute value of the mesh's
 #: (fast, generalised) winding number there exceeds this (1 inside, 0 outside, 0.5 on it).
 WINDING_INSIDE = 0.5

@@ -486,6 +486,7 @@ def test_check_is_invariant_under_relabelling_and_rigid_motion(seed):
     a = M_checks.check_mesh(V, F, self_intersections=False).as_dict()
     b = M_checks.check_mesh(V2, F2, self_intersections=False).as_dict()
     assert b.pop("signed_volume") == pytest.approx(a.pop("signed_volume"), rel=1e-9)
+    assert b.pop("min_thickness") == pytest.approx(a.pop("min_thickness"), rel=1e-9)
     assert a == b
 
 

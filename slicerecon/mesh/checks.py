@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..tolerances import BOX_WIDEN_REL, DEGENERATE_AREA_REL
+from ..tolerances import BODY_THICKNESS_REL, BOX_WIDEN_REL, DEGENERATE_AREA_REL
 from .geometry import _as_points, _cross_rows, _row_norm, as_mesh, volume
 
 __all__ = ['MeshCheck', 'check_mesh', 'self_intersecting_faces', 'problem_faces', 'points_on_mesh']
@@ -57,6 +57,25 @@ class MeshCheck:
     genus : int or None
         Total genus ``sum_c g_c = (2 C - chi) / 2`` when the mesh is closed, manifold and
         oriented; ``None`` otherwise.
+    n_coincident_vertices : int
+        Referenced vertices at exactly the position of another referenced vertex (two
+        sheets touching through distinct vertices, or faces lying on each other through
+        them: CGAL's test takes such vertices for one and sees no contact there).
+    n_thin_components : int
+        Components that enclose no body: mean thickness ``2 |volume| / area`` below
+        :attr:`min_thickness` (two sheets on each other, a flat patch closed on itself).
+        Counted on closed, manifold meshes only.
+    n_inward_components : int
+        Components whose orientation is not that of a solid's boundary: where ``w`` is the
+        winding number of the other components at a vertex of this one, an outward
+        component (positive volume) must have ``w = 0`` and an inward one (a cavity's wall)
+        ``w = 1``.  Counted on closed, manifold meshes only; the outward components are
+        tested only when the mesh has an inward one.
+    min_thickness : float
+        The thickness (mm) below which a component counts as thin.
+    closed : bool
+        Whether a closed surface was asked for: ``False`` for an open one (``--cap none``),
+        whose boundary edges, volume and components' bodies are then no problem.
     """
 
     n_vertices: int
@@ -74,6 +93,11 @@ class MeshCheck:
     euler_characteristic: int
     n_components: int
     genus: int | None
+    n_coincident_vertices: int = 0
+    n_thin_components: int = 0
+    n_inward_components: int = 0
+    min_thickness: float = 0.0
+    closed: bool = True
 
     @property
     def watertight(self) -> bool:
@@ -108,7 +132,7 @@ class MeshCheck:
     def problems(self) -> list[str]:
         """What fails, one short sentence per failure; empty when :attr:`ok`."""
         out = []
-        if self.n_boundary_edges:
+        if self.n_boundary_edges and self.closed:
             out.append(f"not watertight: {self.n_boundary_edges} boundary edge(s)")
         if self.n_nonmanifold_edges:
             out.append(f"not edge-manifold: {self.n_nonmanifold_edges} edge(s) with more than two faces")
@@ -118,8 +142,17 @@ class MeshCheck:
         if self.n_misoriented_edges:
             out.append(f"not consistently oriented: {self.n_misoriented_edges} edge(s) "
                        "used twice in one direction")
-        if not self.outward:
+        if self.closed and not self.outward:
             out.append(f"not outward: signed volume {self.signed_volume:.6g} mm^3 is not positive")
+        if self.closed and self.n_inward_components:
+            out.append(f"not outward: {self.n_inward_components} component(s) facing inward "
+                       "outside any cavity (or outward inside one)")
+        if self.closed and self.n_thin_components:
+            out.append(f"no body: {self.n_thin_components} component(s) enclosing no volume "
+                       f"(2 |volume| / area under {self.min_thickness:.3g} mm)")
+        if self.n_coincident_vertices:
+            out.append(f"{self.n_coincident_vertices} vertex(es) at the position of another "
+                       "vertex")
         if self.n_self_intersecting_faces:
             out.append(f"self-intersecting: {self.n_self_intersecting_faces} face(s)")
         if self.n_degenerate_faces:
@@ -137,7 +170,8 @@ class MeshCheck:
 
     def as_dict(self) -> dict:
         """Fields and verdicts as plain ints, floats, bools and ``None`` (JSON-ready)."""
-        d = {k: (None if v is None else (float(v) if isinstance(v, float) else int(v)))
+        d = {k: (None if v is None else (float(v) if isinstance(v, float)
+                                         else (v if isinstance(v, bool) else int(v))))
              for k, v in asdict(self).items()}
         d.update(watertight=self.watertight, edge_manifold=self.edge_manifold,
                  vertex_manifold=self.vertex_manifold, oriented=self.oriented,
@@ -601,7 +635,69 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     return bad
 
 
-def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
+def _coincident_vertices(V: np.ndarray, used: np.ndarray) -> int:
+    """How many referenced vertices share their exact position with another referenced one."""
+    idx = np.flatnonzero(used)
+    P = V[idx]
+    order = np.lexsort((P[:, 2], P[:, 1], P[:, 0]))
+    P = P[order]
+    same = np.all(P[1:] == P[:-1], axis=1)
+    hit = np.zeros(len(P), dtype=bool)
+    hit[1:] |= same
+    hit[:-1] |= same
+    return int(np.count_nonzero(hit))
+
+
+def _bodies(V: np.ndarray, F: np.ndarray, vertex_comp: np.ndarray, *,
+            min_thickness: float) -> tuple[int, int]:
+    """``(thin, inward)``: the components of a closed, manifold, oriented mesh that enclose
+    no body (mean thickness ``2 |volume| / area`` under ``min_thickness``) and those whose
+    orientation is not a solid's (see :class:`MeshCheck`)."""
+    comp_ids, face_comp = np.unique(vertex_comp[F[:, 0]], return_inverse=True)
+    k = len(comp_ids)
+    P = V - V[F].reshape(-1, 3).mean(axis=0)  # centred: less round-off in the volumes
+    a, b, c = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
+    cr = _cross_rows(b - a, c - a)
+    area = np.bincount(face_comp, weights=0.5 * _row_norm(cr), minlength=k)
+    vol = np.bincount(face_comp, weights=np.einsum("ij,ij->i", a, _cross_rows(b, c)) / 6.0,
+                      minlength=k)
+    thin = int(np.count_nonzero(2.0 * np.abs(vol) < min_thickness * area))
+    inward = 0
+    if k > 1 and (vol < 0).any():
+        first = np.zeros(k, dtype=np.intp)
+        first[face_comp[::-1]] = np.arange(len(F))[::-1]  # each component's first face
+        order = np.argsort(face_comp, kind="stable")
+        starts = np.searchsorted(face_comp[order], np.arange(k))
+        lo = np.minimum.reduceat(np.minimum(np.minimum(a, b), c)[order], starts)
+        hi = np.maximum.reduceat(np.maximum(np.maximum(a, b), c)[order], starts)
+        for ci in range(k):
+            # the winding number of the other components at a vertex of this one (its own
+            # is not a whole number on it); a component whose box does not hold the point
+            # winds 0 around it
+            p = P[F[first[ci], 0]]
+            around = np.flatnonzero(np.all((lo <= p) & (p <= hi), axis=1))
+            around = around[around != ci]
+            rest = 0.0
+            if len(around):
+                sel = np.isin(face_comp, around)
+                rest = float(_solid_angles(p, a[sel], b[sel], c[sel]).sum() / (4.0 * np.pi))
+            inward += int(round(rest) != (1 if vol[ci] < 0 else 0))
+    return thin, inward
+
+
+def _solid_angles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The signed solid angle at the point ``p`` of each triangle ``(a, b, c)`` (rows), by
+    Van Oosterom and Strackee's formula (0 for a triangle with a corner at ``p``)."""
+    r1, r2, r3 = a - p, b - p, c - p
+    l1, l2, l3 = _row_norm(r1), _row_norm(r2), _row_norm(r3)
+    det = np.einsum("ij,ij->i", r1, _cross_rows(r2, r3))
+    den = (l1 * l2 * l3 + np.einsum("ij,ij->i", r1, r2) * l3
+           + np.einsum("ij,ij->i", r1, r3) * l2 + np.einsum("ij,ij->i", r2, r3) * l1)
+    return 2.0 * np.arctan2(det, den)
+
+
+def check_mesh(V, F, *, self_intersections: bool | str = True, closed: bool = True,
+               min_thickness: float | None = None) -> MeshCheck:
     """Count the invariants every slicerecon surface must keep (DESIGN.md, "Contracts").
 
     Parameters
@@ -610,16 +706,27 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
         Vertex positions (mm).
     F : (m, 3) int
         Triangles, counter-clockwise seen from outside.
-    self_intersections : bool
-        Run the self-intersection test (libigl's exact test; by far the most expensive
-        part).  When ``False``, :attr:`MeshCheck.n_self_intersecting_faces` is ``None``.
+    self_intersections : bool or str
+        Run the self-intersection test (libigl's exact test, :func:`self_intersecting_faces`;
+        by far the most expensive part).  ``"reference"`` runs the independent test of
+        :func:`slicerecon.mesh.intersect.intersecting_faces` instead (the two agree on
+        meshes without coincident vertices).  When ``False``,
+        :attr:`MeshCheck.n_self_intersecting_faces` is ``None``.
+    closed : bool
+        A closed surface is asked for (the default); ``False`` for an open one, whose
+        boundary edges, volume and components' bodies are then not problems.
+    min_thickness : float, optional
+        The least mean thickness ``2 |volume| / area`` (mm) of a component that encloses a
+        body; default ``BODY_THICKNESS_REL`` times the mean edge length.  slicerecon's
+        surfaces are checked at ``BODY_THICKNESS_REL`` times the stack's pixel.
 
     Returns
     -------
     MeshCheck
         Counts and verdicts; ``check.ok`` is true and ``check.problems()`` empty for a
         closed, manifold, outward-oriented mesh with no self-intersection and no
-        degenerate, duplicate or unreferenced element.
+        degenerate, duplicate or unreferenced element, no two vertices at one position, and
+        every component a body (see :class:`MeshCheck`).
 
     Notes
     -----
@@ -652,7 +759,7 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     used = np.zeros(n, dtype=bool)
     used[F.ravel()] = True
     n_used = int(np.count_nonzero(used))
-    n_comp, _ = _n_components(F, n, edges)
+    n_comp, labels = _n_components(F, n, edges)
     chi = n_used - len(edges) + m
 
     n_degenerate = int(np.count_nonzero(d.degenerate))
@@ -662,7 +769,17 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
     closed_manifold = n_boundary == 0 and n_nonmanifold_e == 0 and bad_v.size == 0 and n_misoriented == 0
     genus = (2 * n_comp - chi) // 2 if closed_manifold else None
 
-    n_si = int(self_intersecting_faces(V, F).size) if self_intersections else None
+    if self_intersections == "reference":
+        from .intersect import intersecting_faces
+
+        n_si = int(intersecting_faces(V, F).size)
+    else:
+        n_si = int(self_intersecting_faces(V, F).size) if self_intersections else None
+    if min_thickness is None:
+        min_thickness = BODY_THICKNESS_REL * _mean_edge(V, edges)
+    thin = inward = 0
+    if closed_manifold and closed:
+        thin, inward = _bodies(V, F, labels, min_thickness=float(min_thickness))
     return MeshCheck(
         n_vertices=n, n_faces=m, n_edges=int(len(edges)), n_boundary_edges=n_boundary,
         n_nonmanifold_edges=n_nonmanifold_e, n_nonmanifold_vertices=int(bad_v.size),
@@ -670,7 +787,13 @@ def check_mesh(V, F, *, self_intersections: bool = True) -> MeshCheck:
         n_degenerate_faces=n_degenerate, n_duplicate_faces=n_duplicate,
         n_unreferenced_vertices=n - n_used, euler_characteristic=int(chi),
         n_components=n_comp, genus=None if genus is None else int(genus),
+        n_coincident_vertices=_coincident_vertices(V, used), n_thin_components=thin,
+        n_inward_components=inward, min_thickness=float(min_thickness), closed=bool(closed),
     )
+
+
+def _mean_edge(V: np.ndarray, edges: np.ndarray) -> float:
+    return float(_row_norm(V[edges[:, 0]] - V[edges[:, 1]]).mean()) if len(edges) else 0.0
 
 
 def points_on_mesh(points, V, F) -> np.ndarray:
