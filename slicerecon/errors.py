@@ -15,6 +15,7 @@ __all__ = [
     "CurveError",
     "CompatibilityError",
     "MeshError",
+    "ContractError",
     "one_line",
 ]
 
@@ -53,6 +54,11 @@ class CompatibilityError(SliceReconError):
 
 class MeshError(SliceReconError):
     """A mesh ``(V, F)`` of the wrong shape or content (non-finite, indices out of range)."""
+
+
+class ContractError(MeshError):
+    """A surface that fails the contract (closed, manifold, outward, no self-intersection,
+    a body in every component) and that no method could repair: nothing is written."""
 
 
 def one_line(exc: BaseException) -> str:

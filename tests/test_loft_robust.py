@@ -54,13 +54,32 @@ def test_awkward_stacks_give_closed_surfaces(name):
             assert "\n" not in str(w.message)
 
 
-def test_specks_only_fall_back_to_voxels_with_a_warning():
+def component_volumes(V, F):
+    """The volume (mm^3) of each connected component of a closed mesh."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    _, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])),
+                                             shape=(len(V), len(V))), directed=False)
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return np.bincount(lab[F[:, 0]], weights=np.einsum("ij,ij->i", a, np.cross(b, c)) / 6)[
+        np.unique(lab[F[:, 0]])]
+
+
+def test_specks_only_are_lofted_each_a_body():
+    """A label of nothing but one-pixel specks (which the speck rule drops beside larger
+    loops) is lofted on its specks' marching-squares loops: two lenses, each a body of
+    between BODY_FACTOR_MIN and 1 times its voxel (it fell back to sbi, 1e-4 of them)."""
     labels = cases()["one-pixel specks"]
     vol = Volume.from_array(labels, spacing=(3.0, 1.0, 1.0), path="specks.npy")
-    with pytest.warns(LoftFallbackWarning, match="no contour to loft"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LoftFallbackWarning)
         mesh = reconstruct(vol, label=1, method="circular")
-    assert mesh.info["loft_line"].startswith(("sbi", "mc"))
-    assert mesh.volume > 0
+    assert mesh.info["method"] == "circular"
+    vols = component_volumes(mesh.vertices, mesh.faces)
+    assert len(vols) == 2
+    assert np.all((0.25 * 3.0 < vols) & (vols < 1.0 * 3.0)), vols
 
 
 @pytest.mark.parametrize("frames", [3, 10, 11, 37])

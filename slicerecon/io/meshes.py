@@ -16,8 +16,8 @@ import numpy as np
 from ..errors import InputFileError, SliceReconError
 from ..mesh.base import as_mesh_arrays, polydata, polydata_arrays
 
-__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
-           "check_mesh_path", "label_output_path"]
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "written_vertices", "atomic_path",
+           "check_output_path", "check_mesh_path", "label_output_path"]
 
 #: Extensions write_mesh understands, with the library that writes them.
 MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
@@ -143,8 +143,23 @@ def atomic_path(path):
         raise
 
 
+def written_vertices(vertices, path) -> np.ndarray:
+    """``(n, 3)`` float64: the vertices as :func:`write_mesh` stores them in ``path``'s
+    format: rounded to float32 in PLY and STL, exact (float64) in VTP, VTK and OBJ (written
+    with 17 significant digits).  What :func:`read_mesh` reads back, vertex for vertex.
+
+    >>> V = np.array([[0.1, 0.2, 0.3]])
+    >>> [bool((written_vertices(V, f"a.{ext}") == V).all()) for ext in ("obj", "ply")]
+    [True, False]
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    if _ext(path) in (".ply", ".stl"):
+        return V.astype(np.float32).astype(np.float64)
+    return V
+
+
 def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
-               binary: bool = True) -> Path:
+               binary: bool = True, exact: bool = False) -> Path:
     """Write a triangle mesh; the format follows the extension of ``path``.
 
     Parameters
@@ -160,6 +175,11 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
         integer or float arrays of faces, to ``.ply`` as face properties by trimesh).
     binary : bool
         Binary encoding where the format has one.
+    exact : bool
+        Refuse to write vertices the format would round (float64 values to a float32 PLY or
+        STL): the file then holds exactly the values that were checked.  slicerecon's
+        surfaces are float32 values (:func:`slicerecon.reconstruct.reconstruct`), which
+        every format holds exactly.
 
     Returns
     -------
@@ -184,6 +204,11 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
     V, F = as_mesh_arrays(vertices, faces)
     p = check_mesh_path(path)
     lib = MESH_FORMATS[_ext(p)]
+    if exact and not np.array_equal(written_vertices(V, p), V):
+        from ..errors import MeshError
+
+        raise MeshError(f"{p}: the vertices are not float32 values, which a {_ext(p)} file "
+                        "would round; nothing written")
     with atomic_path(p) as tmp:
         if lib == "trimesh":
             import trimesh
@@ -197,7 +222,7 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
             elif _ext(p) == ".ply":
                 data = mesh.export(file_type="ply", encoding="binary" if binary else "ascii")
             else:
-                data = mesh.export(file_type="obj", include_normals=False, include_texture=False)
+                data = _obj_text(V, F)
             mode = "wb" if isinstance(data, bytes) else "w"
             with open(tmp, mode) as fh:
                 fh.write(data)
@@ -209,6 +234,17 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
                 poly.point_data[k] = np.asarray(v)
             poly.save(str(tmp), binary=binary)
     return p
+
+
+def _obj_text(V: np.ndarray, F: np.ndarray) -> str:
+    """A Wavefront OBJ of the mesh: ``v`` lines with 17 significant digits (every float64
+    reads back as itself) and 1-based ``f`` lines."""
+    import io
+
+    out = io.StringIO()
+    np.savetxt(out, V, fmt="v %.17g %.17g %.17g")
+    np.savetxt(out, np.asarray(F, dtype=np.int64) + 1, fmt="f %d %d %d")
+    return out.getvalue()
 
 
 def read_mesh(path):

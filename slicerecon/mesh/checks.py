@@ -16,7 +16,8 @@ import numpy as np
 from ..tolerances import BODY_THICKNESS_REL, BOX_WIDEN_REL, DEGENERATE_AREA_REL
 from .geometry import _as_points, _cross_rows, _row_norm, as_mesh, volume
 
-__all__ = ['MeshCheck', 'check_mesh', 'self_intersecting_faces', 'problem_faces', 'points_on_mesh']
+__all__ = ['MeshCheck', 'check_mesh', 'contract_check', 'self_intersecting_faces', 'problem_faces',
+           'points_on_mesh']
 
 
 @dataclass(frozen=True)
@@ -794,6 +795,48 @@ def check_mesh(V, F, *, self_intersections: bool | str = True, closed: bool = Tr
 
 def _mean_edge(V: np.ndarray, edges: np.ndarray) -> float:
     return float(_row_norm(V[edges[:, 0]] - V[edges[:, 1]]).mean()) if len(edges) else 0.0
+
+
+def contract_check(V, F, *, pixel: float | None = None, closed: bool = True,
+                   self_intersections: bool = True, subject: str = "the surface") -> MeshCheck:
+    """The contract every output keeps, on the vertices as they are written: the verdict of
+    :func:`check_mesh`, every component's body measured against ``BODY_THICKNESS_REL`` of
+    the stack's ``pixel`` (``min(dy, dx)``, mm).
+
+    ``self_intersections=False`` where these very values were tested already (a loft's
+    repair rounds test its surface as the file will hold it).
+
+    Returns
+    -------
+    MeshCheck
+        The verdict, which passed.
+
+    Raises
+    ------
+    ContractError
+        ``subject`` (the file, the label and the method) and each defect, in one line.
+
+    Examples
+    --------
+    >>> V = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> contract_check(V, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]).ok
+    True
+    >>> from slicerecon.errors import ContractError
+    >>> try:
+    ...     contract_check(V[:3], [[0, 1, 2], [0, 2, 1]], subject="label 2")
+    ... except ContractError as exc:
+    ...     print(str(exc).split("; ")[1])
+    no body: 1 component(s) enclosing no volume (2 |volume| / area under 0.0114 mm)
+    """
+    from ..errors import ContractError
+
+    thick = None if pixel is None else BODY_THICKNESS_REL * float(pixel)
+    verdict = check_mesh(V, F, self_intersections=self_intersections, closed=closed,
+                         min_thickness=thick)
+    if not verdict.ok:
+        raise ContractError(f"{subject} is not a valid solid ({'; '.join(verdict.problems())}); "
+                            "nothing written")
+    return verdict
 
 
 def points_on_mesh(points, V, F) -> np.ndarray:

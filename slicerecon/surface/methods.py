@@ -111,7 +111,7 @@ def contour_method(method: str, src: str) -> MethodSpec:
 
 def loft_contours(stack, *, method: str, frames=None, cap: str = "smooth", cap_height=None,
                   progress: bool = False, check: bool = True, fine_grids: bool = False,
-                  workers: int = 1):
+                  workers: int = 1, as_written=None):
     """Loft a stack of contours and keep the contract: ``(V, F, info)`` in the frame.
 
     Parameters
@@ -120,7 +120,7 @@ def loft_contours(stack, *, method: str, frames=None, cap: str = "smooth", cap_h
         One label's (or one ROI's) contours.
     method : str
         A loft morph (``circular``, ``linear``, ``parabolic`` or a baseline).
-    frames, cap, cap_height, progress, fine_grids, workers
+    frames, cap, cap_height, progress, fine_grids, workers, as_written
         As for :func:`~slicerecon.surface.loft.loft_stack`.
     check : bool
         Check the surface and repair the pieces that fail (``repair`` of ``loft_stack``);
@@ -148,7 +148,8 @@ def loft_contours(stack, *, method: str, frames=None, cap: str = "smooth", cap_h
     # misses it on awkward data is not handed on
     V, F, summary = loft_stack(stack, method=method, frames=frames, cap=cap,
                                cap_height=cap_height, progress=progress,
-                               fine_grids=fine_grids, repair=check, workers=workers)
+                               fine_grids=fine_grids, repair=check, workers=workers,
+                               as_written=as_written)
     if check and summary.problems:
         raise LoftError("the lofted surface fails its checks (" + "; ".join(summary.problems) + ")")
     return V, F, {"loft": summary.as_dict(), "loft_line": summary.line(),
@@ -159,22 +160,43 @@ class LoftFallbackWarning(UserWarning):
     """A loft method could not loft a label and made it by a volumetric method instead."""
 
 
+def _as_file_holds(volume, V, F):
+    """The contract's verdict on a surface in the frame as the output file will hold it
+    (in the input's physical frame, in float32; :func:`slicerecon.reconstruct.contract_check`
+    checks the same values)."""
+    from ..mesh.checks import check_mesh
+    from ..tolerances import BODY_THICKNESS_REL
+    from .loft.float32 import PhysicalFloat32
+
+    return check_mesh(PhysicalFloat32(volume.direction)(V), F,
+                      min_thickness=BODY_THICKNESS_REL * float(min(volume.spacing[1:])))
+
+
+#: The least volume of a fallback surface, against its voxels' volume: below it (a
+#: shape-based interpolation of a region one pixel thin or on one slice, 1e-4 to 1e-3 of
+#: its voxels) the fallback is marching cubes, whose least is a lone voxel's octahedron (1/6).
+FALLBACK_VOLUME_MIN = 1.0 / 6.0
+
+
 def _volumetric_fallback(volume, label, *, check):
     """A closed surface all the same, and the method that made it: shape-based
     interpolation, or the voxels themselves (marching cubes) where that is too small for a
-    level set or fails its checks.  With ``check``, the marching cubes surface is checked
-    like any other output; one that fails raises :class:`MeshError`."""
-    from ..mesh.checks import check_mesh
+    level set, fails its checks or encloses less than ``FALLBACK_VOLUME_MIN`` of its voxels'
+    volume.  With ``check``, the marching cubes surface is checked like any other output
+    (as the file will hold it); one that fails raises :class:`MeshError`."""
+    from ..mesh.geometry import volume as mesh_volume
 
+    voxels = volume.voxel_counts()[int(label)] * float(np.prod(volume.spacing))
     try:
         V, F = _sbi(volume, label)
-        if not check or check_mesh(V, F).ok:
+        if not check or (_as_file_holds(volume, V, F).ok
+                         and mesh_volume(V, F) >= FALLBACK_VOLUME_MIN * voxels):
             return V, F, "sbi"
     except (ValueError, RuntimeError):  # too small even for a level set
         pass
     V, F = _mc(volume, label)
     if check:
-        verdict = check_mesh(V, F)
+        verdict = _as_file_holds(volume, V, F)
         if not verdict.ok:
             where = f"{os.path.basename(volume.path)}: " if volume.path else ""
             raise MeshError(f"{where}label {label}: neither the loft nor its fallbacks (sbi, "
@@ -195,6 +217,7 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
     """
     from ..contours.slices import stack_contours
     from .loft import LoftError
+    from .loft.float32 import PhysicalFloat32
 
     stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
                            progress=False, pixel_true=pixel_true)
@@ -206,18 +229,60 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
         fine = 0.25 * min(volume.spacing[1:])
         stack = stack_contours(volume, label, smooth=False, sample_spacing=fine,
                                progress=False, pixel_true=pixel_true, min_area=0.0)
+    where = f"{os.path.basename(volume.path)}: " if volume.path else ""
+    _open_surface_exists(stack, cap, f"{where}label {label}: ")
     try:
-        return loft_contours(stack, method=method, frames=frames, cap=cap,
-                             cap_height=cap_height, progress=progress, check=check,
-                             fine_grids=fine_grids, workers=workers)
+        V, F, info = loft_contours(stack, method=method, frames=frames, cap=cap,
+                                   cap_height=cap_height, progress=progress, check=check,
+                                   fine_grids=fine_grids, workers=workers,
+                                   as_written=PhysicalFloat32(volume.direction))
+        if check:
+            _bodies_or_fail(volume, V, F, closed=cap != "none")
+        return V, F, info
     except LoftError as exc:
         V, F, used = _volumetric_fallback(volume, label, check=check)
-        where = f"{os.path.basename(volume.path)}: " if volume.path else ""
         warnings.warn(f"{where}label {label}: {exc}; reconstructed by {used} instead",
                       LoftFallbackWarning, stacklevel=3)
         return V, F, {"made_by": used, "loft_failed": str(exc),
                       "loft_line": f"{used} for the whole label ({exc})",
                       "not_b_compatible": []}
+
+
+def _open_surface_exists(stack, cap: str, where: str) -> None:
+    """With ``cap="none"`` the surface is the slabs alone (open by design): a stack whose
+    contours lie on no two adjacent slices has none, which is said, not written empty.
+
+    Raises
+    ------
+    SliceReconError
+        Starting with ``where``.
+    """
+    filled = stack.nonempty()
+    if cap == "none" and len(filled) and not np.any(np.diff(filled) == 1):
+        raise SliceReconError(f"{where}with --cap none a region on one slice alone has no "
+                              "surface (no slab reaches it and no cap closes it); use "
+                              "--cap smooth or --cap flat")
+
+
+def _bodies_or_fail(volume, V, F, *, closed):
+    """Raise :class:`LoftError` where the lofted surface, as the file will hold it, fails
+    the parts of the contract the loft's rounds do not test (the self-intersections they
+    test on these very values): two vertices at one position, a component with no body or
+    facing the wrong way, an open surface where a closed one was asked for."""
+    from ..mesh.checks import check_mesh
+    from ..tolerances import BODY_THICKNESS_REL
+    from .loft import LoftError
+    from .loft.float32 import PhysicalFloat32
+
+    if len(F) == 0:
+        raise LoftError("the loft made no faces (with --cap none, a region on one slice "
+                        "alone has no surface)")
+    verdict = check_mesh(PhysicalFloat32(volume.direction)(V), F, self_intersections=False,
+                         closed=closed,
+                         min_thickness=BODY_THICKNESS_REL * float(min(volume.spacing[1:])))
+    if not verdict.ok:
+        raise LoftError("the lofted surface fails its checks (" + "; ".join(verdict.problems())
+                        + ")")
 
 
 def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool = True,
@@ -241,7 +306,9 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     Returns
     -------
     Mesh
-        Closed, outward surface in patient LPS mm; ``info`` has ``what`` ``"ROI"``,
+        Closed, outward surface in patient LPS mm (rounded to float32, as every output file
+        holds it, and checked there: :func:`~slicerecon.mesh.checks.contract_check`, the
+        bodies against a 1 mm pixel); ``info`` has ``what`` ``"ROI"``,
         ``label`` the ROI Number, ``label_name`` the ROI Name, ``color`` its ROI Display
         Colour ``(r, g, b)`` 0-255 where the file gives one, ``method``, ``seconds``,
         ``loft_line``, ``not_b_compatible`` and ``coordinates``.
@@ -250,23 +317,33 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     ------
     SliceReconError
         A method that is not a loft (contours have no voxel stack), or a lofted surface
-        that fails its checks (no voxel fallback exists for contours).
+        that fails its checks (no voxel fallback exists for contours;
+        :class:`~slicerecon.errors.ContractError` where it is a part of the contract the
+        loft's rounds do not repair).
     """
     from ..contours.slices import roi_contours
     from ..mesh.base import Mesh
+    from ..mesh.checks import contract_check
     from .loft import LoftError
+    from .loft.float32 import _as_written
 
     src = Path(roi.path).name if roi.path else "RTSTRUCT"
     spec = contour_method(method, src)
     t0 = time.perf_counter()
     # contours traced on pixel edges: smooth and sample them at about a CT pixel (1 mm)
     stack = roi_contours(roi, sample_spacing=1.0, smooth=smooth, resolution=1.0)
+    _open_surface_exists(stack, cap, f"{src}: ROI {roi.name!r}: ")
     try:
         V, F, info = loft_contours(stack, method=spec.name, frames=frames, cap=cap,
-                                   workers=workers)
+                                   workers=workers, as_written=_as_written)
     except LoftError as exc:
         raise SliceReconError(f"{src}: ROI {roi.name!r}: {exc}; no voxel fallback exists "
                               "for contours: try --method linear or --frames") from None
+    # patient mm as the file holds them, which the loft's rounds tested; the rest of the
+    # contract here
+    V = _as_written(V)
+    contract_check(V, F, pixel=1.0, closed=cap != "none", self_intersections=False,
+                   subject=f"{src}: ROI {roi.name!r}: the {spec.name} surface")
     colour = {} if roi.color is None else {"color": tuple(int(v) for v in roi.color)}
     return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name, **colour,
                        "method": spec.name, "seconds": time.perf_counter() - t0,

@@ -11,6 +11,21 @@ def _as_written(V) -> np.ndarray:
     return np.asarray(V, dtype=np.float32).astype(np.float64)
 
 
+class PhysicalFloat32:
+    """The frame's vertices as a PLY or STL file holds them: moved into the input's
+    physical frame (``V @ direction.T``, as :meth:`slicerecon.io.labelmap.Volume.to_physical`
+    and :func:`slicerecon.reconstruct.reconstruct` move them) and rounded to float32.  The
+    rounding there is not the rounding in the frame: a surface sound in the frame's float32
+    crossed itself in the file on an oblique stack (``primitives_oblique``, 633 faces)."""
+
+    def __init__(self, direction):
+        self.direction = np.array(direction, dtype=np.float64)
+
+    def __call__(self, V) -> np.ndarray:
+        P = np.asarray(V, dtype=np.float64) @ self.direction.T
+        return P.astype(np.float32).astype(np.float64)
+
+
 #: Faces thinner than this many float32 steps (at the mesh's largest coordinate) are checked
 #: again as written; rounding moves a vertex by half a step along each axis at most.
 _FLOAT32_RISK_STEPS = 10.0

@@ -19,7 +19,7 @@ from .repair import _Overrides, _escalate, _escalate_failed, _repair_counts
 
 
 def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids, repair,
-                 max_rounds, relace, pool):
+                 max_rounds, relace, pool, as_written=None):
     """:func:`.stack.loft_stack`'s rounds of lofting and checking; ``pool`` an executor or None."""
     overrides = _Overrides()
     cache: dict = {}  # what does not change between repair rounds: ball-maps, level-set pieces
@@ -61,8 +61,9 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         moved = None if previous is None else _moved_faces(keys, owner, signature, previous,
                                                            was_bad)
         previous = signature
-        bad, as_written, pool = _check(V, F, cap=cap, moved=moved, pool=pool)
-        if as_written and bad.any() and rounds < 2 * max(1, int(max_rounds)):
+        bad, in_file, pool = _check(V, F, cap=cap, moved=moved, pool=pool,
+                                    as_written=as_written)
+        if in_file and bad.any() and rounds < 2 * max(1, int(max_rounds)):
             rounds += 1  # its repairs get rounds of their own (on the frog upsampled 2x
             # in-plane, the stomach's 51 such faces took four more)
         was_bad = {keys[i] for i in np.unique(owner[bad]) if i >= 0}
@@ -73,7 +74,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
                          curved=method in ("circular", "parabolic"),
                          timed=cache.get("level-set timed", frozenset())):
             break
-    summary.problems = _problems_left(V, F, cap=cap)
+    summary.problems = _problems_left(V, F, cap=cap, as_written=as_written)
     return V, F, summary
 
 
@@ -87,41 +88,61 @@ def _moved_faces(keys, owner, signature, previous, was_bad) -> np.ndarray:
     return np.isin(owner, moved) | (owner < 0)
 
 
-def _check(V, F, *, cap, moved, pool):
-    """``(bad, as_written, pool)``: the faces that fail the check
+def _check(V, F, *, cap, moved, pool, as_written=None):
+    """``(bad, in_file, pool)``: the faces that fail the check
     (:func:`slicerecon.mesh.checks.problem_faces`, testing only pairs with a face in
-    ``moved`` where given), whether they were found as written (the surface passes in
-    float64; PLY and STL files hold float32 coordinates, in which a sliver sound in float64
-    can vanish or fold: the loft works in frame mm), and the pool to go on with (None once
-    it broke: the same test then runs in this process)."""
+    ``moved`` where given, and faces at a vertex whose position another has), whether they
+    were found only as a float32 file holds the frame's vertices, and the pool to go on
+    with (None once it broke: the same test then runs in this process).
+
+    With ``as_written`` (the vertices as the output file will hold them: in the input's
+    physical frame, in float32), the surface is checked that way alone: that is what is
+    written, and :func:`slicerecon.reconstruct.reconstruct` returns those very vertices.
+    Without, it is checked in the frame's float64, and where it passes, the faces that
+    rounding to float32 can change again as a float32 file of the frame holds them."""
     from ...mesh.checks import problem_faces
 
     check = dict(boundary=cap != "none", changed=moved, moved=moved)
+    Vc = V if as_written is None else as_written(V)
     try:
-        bad = problem_faces(V, F, **check, pool=pool)
+        bad = problem_faces(Vc, F, **check, pool=pool)
     except BrokenExecutor as exc:  # the same test in this process
         pool = _pool_broke(exc)
-        bad = problem_faces(V, F, **check)
-    if bad.any():
+        bad = problem_faces(Vc, F, **check)
+    bad |= _at_coincident(Vc, F)
+    if bad.any() or as_written is not None:
         return bad, False, pool
-    risky = _risky_in_float32(V, F)
+    Vw = _as_written(V)
+    risky = _risky_in_float32(Vw, F) | _at_coincident(Vw, F)
     if not risky.any():
         return bad, False, pool
-    return problem_faces(_as_written(V), F, boundary=cap != "none", candidates=risky,
-                         moved=risky), True, pool
+    return problem_faces(Vw, F, boundary=cap != "none", candidates=risky,
+                         moved=risky) | _at_coincident(Vw, F), True, pool
 
 
-def _problems_left(V, F, *, cap) -> list:
-    """What the check finds in the surface the rounds end with, in float64 or else as a
-    float32 file holds it (an open surface is no problem with ``cap="none"``)."""
+def _at_coincident(V, F) -> np.ndarray:
+    """``(m,)`` bool: the faces at a vertex whose position another vertex has (rounding to
+    float32 can make two distinct vertices one point)."""
+    order = np.lexsort((V[:, 2], V[:, 1], V[:, 0]))
+    same = np.all(V[order[1:]] == V[order[:-1]], axis=1)
+    at = np.zeros(len(V), dtype=bool)
+    at[order[1:][same]] = True
+    at[order[:-1][same]] = True
+    return at[F].any(axis=1)
+
+
+def _problems_left(V, F, *, cap, as_written=None) -> list:
+    """What the check finds in the surface the rounds end with: as written where
+    ``as_written`` is given, else in float64 or else as a float32 file holds it (an open
+    surface is no problem with ``cap="none"``)."""
     from ...mesh.checks import check_mesh
 
-    problems = check_mesh(V, F).problems() or [
+    closed = cap != "none"
+    if as_written is not None:
+        return check_mesh(as_written(V), F, closed=closed).problems()
+    return check_mesh(V, F, closed=closed).problems() or [
         f"{p} (in float32, as PLY and STL files hold it)"
-        for p in check_mesh(_as_written(V), F).problems()]
-    if cap == "none":
-        problems = [p for p in problems if not p.startswith("not watertight")]
-    return problems
+        for p in check_mesh(_as_written(V), F, closed=closed).problems()]
 
 
 def _piece_signatures(V, F, owner, keys, made_by=None) -> dict:

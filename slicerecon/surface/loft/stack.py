@@ -12,7 +12,7 @@ __all__ = ["loft_stack"]
 def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
                cap: str = "smooth", cap_height: float | None = None, progress: bool = False,
                fine_grids: bool = False, repair: bool = True, max_rounds: int = 5,
-               relace: bool = True, workers: int = 1):
+               relace: bool = True, workers: int = 1, as_written=None):
     """Loft one closed surface through every contour of a stack.
 
     Parameters
@@ -69,6 +69,11 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
         targets) and for the self-intersection test of the check.  Used on a stack of at
         least ``_POOL_MIN_VERTICES`` contour vertices (below that, starting the processes
         costs more than they save); the surface is the same, bit for bit, whatever the count.
+    as_written : callable, optional
+        ``(n, 3)`` frame mm -> ``(n, 3)`` float64: the vertices as the output file will hold
+        them (:class:`.float32.PhysicalFloat32`: in the input's physical frame, rounded to
+        float32 as PLY and STL hold them), where the check tests the surface again after it
+        passes in the frame; default the frame's vertices rounded to float32.
 
     Returns
     -------
@@ -82,7 +87,8 @@ def loft_stack(stack, *, method: str = "circular", frames: int | None = None,
     try:
         out = _loft_rounds(stack, method=method, frames=frames, cap=cap,
                            cap_height=cap_height, progress=progress, fine_grids=fine_grids,
-                           repair=repair, max_rounds=max_rounds, relace=relace, pool=pool)
+                           repair=repair, max_rounds=max_rounds, relace=relace, pool=pool,
+                           as_written=as_written)
     except BaseException:
         if pool is not None:  # an error or Ctrl-C: the workers stop now
             from ...workers import stop
