@@ -70,8 +70,9 @@ class MeshCheck:
         Components whose orientation is not that of a solid's boundary: where ``w`` is the
         winding number of the other components at a vertex of this one, an outward
         component (positive volume) must have ``w = 0`` and an inward one (a cavity's wall)
-        ``w = 1``.  Counted on closed, manifold meshes only; the outward components are
-        tested only when the mesh has an inward one.
+        ``w = 1`` (a solid inside a solid, or a cavity's wall outside any solid, is
+        inward).  Counted on closed, manifold meshes only; a component is tested against
+        the components whose bounding box holds its vertex (any other winds 0 around it).
     min_thickness : float
         The thickness (mm) below which a component counts as thin.
     closed : bool
@@ -664,7 +665,7 @@ def _bodies(V: np.ndarray, F: np.ndarray, vertex_comp: np.ndarray, *,
                       minlength=k)
     thin = int(np.count_nonzero(2.0 * np.abs(vol) < min_thickness * area))
     inward = 0
-    if k > 1 and (vol < 0).any():
+    if k > 1:
         first = np.zeros(k, dtype=np.intp)
         first[face_comp[::-1]] = np.arange(len(F))[::-1]  # each component's first face
         order = np.argsort(face_comp, kind="stable")

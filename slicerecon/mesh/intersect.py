@@ -1,6 +1,6 @@
 """A second exact self-intersection test, independent of libigl's: every pair of faces whose
 bounding boxes meet (a uniform grid), tested with orientation predicates that are exact (a
-float64 evaluation with an error bound, and rational arithmetic where the bound leaves the
+float64 evaluation with an error bound, and integer arithmetic where the bound leaves the
 sign in doubt).  :func:`slicerecon.mesh.checks.self_intersecting_faces` (CGAL's test
 through libigl) is the one the contract check runs; this one is the reference it must agree
 with (``tests/test_contract.py``).
@@ -22,8 +22,6 @@ which finds no contact there); the contract check counts them on their own
 
 from __future__ import annotations
 
-from fractions import Fraction
-
 import numpy as np
 
 __all__ = ["intersecting_faces"]
@@ -31,25 +29,44 @@ __all__ = ["intersecting_faces"]
 #: Relative error bound of the float64 orientation determinants, against the sum of the
 #: absolute values of their terms (Shewchuk's first bounds are about 8e-16 for orient3d and
 #: 3.4e-16 for orient2d; this is looser, so a sign it leaves is certain, and the doubtful
-#: ones are recomputed in rationals).
+#: ones are recomputed exactly in integers).
 _FILTER_REL = 1e-13
 
 
-def _exact_rows(rows, func):
-    """``func`` of each row's float entries as :class:`fractions.Fraction` (exact), as signs."""
-    out = np.empty(len(rows), dtype=np.int8)
-    for i, r in enumerate(rows):
-        v = func(*[Fraction(float(x)) for x in r])
-        out[i] = (v > 0) - (v < 0)
-    return out
+def _as_integers(rows: np.ndarray) -> np.ndarray:
+    """The float rows as Python integers (an object array) on one common scale ``2^s``:
+    every float64 is ``M 2^e`` with an integer ``M`` of 53 bits, so ``M 2^(e - s)`` for the
+    least ``s`` of the batch is an exact integer, and the signs of the determinants below,
+    homogeneous in the coordinates, are the same on them."""
+    mant, exp = np.frexp(rows)
+    M = (mant * 2.0**53).astype(np.int64)
+    e = exp.astype(np.int64) - 53
+    low = int(e[M != 0].min()) if np.any(M != 0) else 0
+    shift = np.where(M != 0, e - low, 0)
+    return M.astype(object) * np.power(2, shift.astype(object))
 
 
-def _det3(ax, ay, az, bx, by, bz, cx, cy, cz):
-    return ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+def _signs(values: np.ndarray) -> np.ndarray:
+    return np.array([(v > 0) - (v < 0) for v in values], dtype=np.int8)
 
 
-def _o3_exact(a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2):
-    return _det3(b0 - a0, b1 - a1, b2 - a2, c0 - a0, c1 - a1, c2 - a2, d0 - a0, d1 - a1, d2 - a2)
+def _o3_exact(rows: np.ndarray) -> np.ndarray:
+    """Exact signs of orient3d for ``(k, 12)`` rows ``a, b, c, d``, in integers."""
+    x = _as_integers(rows)
+    a, b, c, d = x[:, 0:3], x[:, 3:6], x[:, 6:9], x[:, 9:12]
+    u, v, w = b - a, c - a, d - a
+    det = (u[:, 0] * (v[:, 1] * w[:, 2] - v[:, 2] * w[:, 1])
+           - u[:, 1] * (v[:, 0] * w[:, 2] - v[:, 2] * w[:, 0])
+           + u[:, 2] * (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0]))
+    return _signs(det)
+
+
+def _o2_exact(rows: np.ndarray) -> np.ndarray:
+    """Exact signs of orient2d for ``(k, 6)`` rows ``a, b, c``, in integers."""
+    x = _as_integers(rows)
+    a, b, c = x[:, 0:2], x[:, 2:4], x[:, 4:6]
+    return _signs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                  - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
 def orient3d(a, b, c, d) -> np.ndarray:
@@ -69,13 +86,8 @@ def orient3d(a, b, c, d) -> np.ndarray:
     doubt = (np.abs(det) <= _FILTER_REL * perm) & (perm > 0)
     sign[perm == 0] = 0  # every term is an exact zero
     if doubt.any():
-        rows = np.hstack([a[doubt], b[doubt], c[doubt], d[doubt]])
-        sign[doubt] = _exact_rows(rows, _o3_exact)
+        sign[doubt] = _o3_exact(np.hstack([a[doubt], b[doubt], c[doubt], d[doubt]]))
     return sign
-
-
-def _o2_exact(a0, a1, b0, b1, c0, c1):
-    return (b0 - a0) * (c1 - a1) - (b1 - a1) * (c0 - a0)
 
 
 def orient2d(a, b, c) -> np.ndarray:
@@ -88,8 +100,7 @@ def orient2d(a, b, c) -> np.ndarray:
     scale = np.abs(p) + np.abs(q)
     doubt = (np.abs(det) <= _FILTER_REL * scale) & (scale > 0)
     if doubt.any():
-        rows = np.hstack([a[doubt], b[doubt], c[doubt]])
-        sign[doubt] = _exact_rows(rows, _o2_exact)
+        sign[doubt] = _o2_exact(np.hstack([a[doubt], b[doubt], c[doubt]]))
     return sign
 
 
