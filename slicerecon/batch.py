@@ -220,7 +220,7 @@ def run_task(file: str, label: int, output: str, method: str, options: dict,
         from .mesh.base import signed_volume
 
         mesh = _make_mesh(file, int(label), method, options, spacing)
-        write_mesh(mesh.vertices, mesh.faces, output, exact=True)
+        write_mesh(mesh.vertices, mesh.faces, output)
         # the volume of the file as written (PLY and STL hold float32), as a rerun that
         # skips the task reads it back: the two summaries agree to the last decimal
         row.update(status="ok", vertices=mesh.n_vertices, faces=mesh.n_faces,

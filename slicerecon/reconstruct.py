@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import LabelError
 from .mesh.base import Mesh, flip_faces
-from .mesh.checks import contract_check
+from .mesh.checks import contract_check, written_vertices
 from .surface.methods import (DEFAULT_METHOD, METHODS, LoftFallbackWarning, MethodSpec,
                               check_method, register)
 
@@ -39,10 +39,10 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     Returns
     -------
     Mesh
-        Vertices in mm in the input's physical frame, rounded to float32 as PLY and STL files
-        hold them (every format slicerecon writes holds these values exactly), and checked
-        there by :func:`~slicerecon.mesh.checks.contract_check`; faces outward; ``info``
-        records the
+        Vertices in mm in the input's physical frame (float64), faces outward, checked as
+        every output file holds them (rounded to float32,
+        :func:`~slicerecon.mesh.checks.written_vertices`) by
+        :func:`~slicerecon.mesh.checks.contract_check`; ``info`` records the
         method that made the surface (``method``), the label, options and the time taken.
         Where a loft method could not loft the label and a volumetric method made it,
         ``method`` is that method's (``sbi`` or ``mc``), ``method_requested`` the loft
@@ -74,17 +74,16 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     seconds = time.perf_counter() - t0
     V, F = out[0], out[1]
     extra = dict(out[2]) if len(out) > 2 else {}
-    # as every output file holds them: the loft checked these very values, and so does
-    # contract_check below
-    V = np.asarray(volume.to_physical(V), dtype=np.float32).astype(np.float64)
+    V = volume.to_physical(V)
     if np.linalg.det(np.asarray(volume.direction, dtype=float)) < 0:
         F = flip_faces(F)
     made_by = extra.pop("made_by", method)
-    # a loft (or its fallback) tested the self-intersections of these values already;
+    # the contract on the vertices as every output file holds them (float32); a loft (or
+    # its fallback) tested the self-intersections of these very values already.
     # check=False: the method's surface unchecked, as asked for
     if options.get("check", True):
         where = f"{volume.path}: " if volume.path else ""
-        contract_check(V, F, pixel=min(volume.spacing[1:]),
+        contract_check(written_vertices(V), F, pixel=min(volume.spacing[1:]),
                        closed=options.get("cap") != "none",
                        self_intersections=spec.kind != "loft",
                        subject=f"{where}label {label}: the {made_by} surface")

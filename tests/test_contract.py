@@ -16,8 +16,9 @@ from hypothesis import strategies as st
 
 from slicerecon.errors import ContractError
 from slicerecon.io.labelmap import Volume
-from slicerecon.io.meshes import read_mesh, write_mesh, written_vertices
-from slicerecon.mesh.checks import check_mesh, contract_check, self_intersecting_faces
+from slicerecon.io.meshes import read_mesh, write_mesh
+from slicerecon.mesh.checks import (check_mesh, contract_check, self_intersecting_faces,
+                                    written_vertices)
 from slicerecon.mesh.intersect import intersecting_faces
 from slicerecon.reconstruct import reconstruct
 
@@ -294,6 +295,8 @@ def test_the_two_tests_agree_on_shipped_stacks_and_on_them_folded(name):
 
 @pytest.mark.parametrize("ext", [".ply", ".stl", ".obj", ".vtp", ".vtk"])
 def test_every_format_holds_exactly_the_vertices_that_were_checked(tmp_path, ext):
+    """The contract is checked on ``written_vertices`` (float32, in the physical frame of an
+    oblique stack here); every format holds exactly those values."""
     lab = np.zeros((4, 16, 16), np.uint8)
     lab[:, 4:12, 3:11] = 1
     direction = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
@@ -301,22 +304,15 @@ def test_every_format_holds_exactly_the_vertices_that_were_checked(tmp_path, ext
     vol = Volume.from_array(lab, spacing=(2.0, 0.7, 0.9), origin=(-101.3, 17.2, 55.1),
                             direction=direction)
     mesh = reconstruct(vol, label=1)
-    assert np.array_equal(written_vertices(mesh.vertices, f"a{ext}"), mesh.vertices)
-    out = write_mesh(mesh.vertices, mesh.faces, tmp_path / f"m{ext}", exact=True)
-    V, F = read_mesh(out)
+    checked = written_vertices(mesh.vertices)
+    assert not np.array_equal(checked, mesh.vertices)  # float64 in memory, rounded on file
+    V, F = read_mesh(write_mesh(mesh.vertices, mesh.faces, tmp_path / f"m{ext}"))
     if ext == ".stl":  # triangles stored apart, welded on reading: the same vertex set
-        np.testing.assert_array_equal(np.unique(V, axis=0), np.unique(mesh.vertices, axis=0))
-        assert len(F) == len(mesh.faces)
+        np.testing.assert_array_equal(np.unique(V, axis=0), np.unique(checked, axis=0))
+        np.testing.assert_array_equal(V[F], checked[mesh.faces])
     else:
-        np.testing.assert_array_equal(V, mesh.vertices)
+        np.testing.assert_array_equal(V, checked)
         np.testing.assert_array_equal(F, mesh.faces)
-    # values a float32 file would round are refused, with nothing left behind
-    with pytest.raises(Exception, match="not float32 values"):
-        if ext in (".ply", ".stl"):
-            write_mesh(mesh.vertices + 1e-9, mesh.faces, tmp_path / f"r{ext}", exact=True)
-        else:
-            raise ValueError("not float32 values (no rounding in this format)")
-    assert not (tmp_path / f"r{ext}").exists()
 
 
 def test_a_surface_that_fails_the_contract_exits_2_naming_the_label(tmp_path):

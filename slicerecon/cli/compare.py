@@ -481,7 +481,7 @@ def _mesh_files(mesh, method, outp: Path, *, figures: bool, name: str) -> list[s
     that made the surface)."""
     from ..io.meshes import write_mesh
 
-    files = [str(write_mesh(mesh.vertices, mesh.faces, outp / f"{method}.ply", exact=True))]
+    files = [str(write_mesh(mesh.vertices, mesh.faces, outp / f"{method}.ply"))]
     if figures:
         from . import report
 

@@ -241,7 +241,7 @@ def _write_all(meshes, outputs) -> None:
     written = []
     try:
         for m, out in zip(meshes, outputs):
-            written.append(write_mesh(m.vertices, m.faces, out, exact=True))
+            written.append(write_mesh(m.vertices, m.faces, out))
     except BaseException:
         for w in written:
             w.unlink(missing_ok=True)

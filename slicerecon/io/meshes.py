@@ -15,9 +15,10 @@ import numpy as np
 
 from ..errors import InputFileError, SliceReconError
 from ..mesh.base import as_mesh_arrays, polydata, polydata_arrays
+from ..mesh.checks import written_vertices
 
-__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "written_vertices", "atomic_path",
-           "check_output_path", "check_mesh_path", "label_output_path"]
+__all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
+           "check_mesh_path", "label_output_path"]
 
 #: Extensions write_mesh understands, with the library that writes them.
 MESH_FORMATS = {".ply": "trimesh", ".stl": "trimesh", ".obj": "trimesh",
@@ -143,23 +144,8 @@ def atomic_path(path):
         raise
 
 
-def written_vertices(vertices, path) -> np.ndarray:
-    """``(n, 3)`` float64: the vertices as :func:`write_mesh` stores them in ``path``'s
-    format: rounded to float32 in PLY and STL, exact (float64) in VTP, VTK and OBJ (written
-    with 17 significant digits).  What :func:`read_mesh` reads back, vertex for vertex.
-
-    >>> V = np.array([[0.1, 0.2, 0.3]])
-    >>> [bool((written_vertices(V, f"a.{ext}") == V).all()) for ext in ("obj", "ply")]
-    [True, False]
-    """
-    V = np.asarray(vertices, dtype=np.float64)
-    if _ext(path) in (".ply", ".stl"):
-        return V.astype(np.float32).astype(np.float64)
-    return V
-
-
 def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
-               binary: bool = True, exact: bool = False) -> Path:
+               binary: bool = True) -> Path:
     """Write a triangle mesh; the format follows the extension of ``path``.
 
     Parameters
@@ -175,11 +161,6 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
         integer or float arrays of faces, to ``.ply`` as face properties by trimesh).
     binary : bool
         Binary encoding where the format has one.
-    exact : bool
-        Refuse to write vertices the format would round (float64 values to a float32 PLY or
-        STL): the file then holds exactly the values that were checked.  slicerecon's
-        surfaces are float32 values (:func:`slicerecon.reconstruct.reconstruct`), which
-        every format holds exactly.
 
     Returns
     -------
@@ -190,7 +171,10 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
     -----
     The mesh is written to a temporary file in the same directory and renamed onto ``path``
     at the end, so a failed write never leaves a half-written file.  Coordinates are written
-    as given (slicerecon passes physical millimetres).
+    as given (slicerecon passes physical millimetres), rounded to float32 in every format
+    (:func:`slicerecon.mesh.checks.written_vertices`: PLY and STL hold float32; VTP and
+    VTK are written with those values, OBJ with them to 17 digits), so that every file
+    holds the values the contract check tested.
 
     Examples
     --------
@@ -204,11 +188,7 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
     V, F = as_mesh_arrays(vertices, faces)
     p = check_mesh_path(path)
     lib = MESH_FORMATS[_ext(p)]
-    if exact and not np.array_equal(written_vertices(V, p), V):
-        from ..errors import MeshError
-
-        raise MeshError(f"{p}: the vertices are not float32 values, which a {_ext(p)} file "
-                        "would round; nothing written")
+    V = written_vertices(V)  # as PLY and STL hold them; the other formats the same values
     with atomic_path(p) as tmp:
         if lib == "trimesh":
             import trimesh
@@ -237,7 +217,7 @@ def write_mesh(vertices, faces, path, *, cell_data=None, point_data=None,
 
 
 def _obj_text(V: np.ndarray, F: np.ndarray) -> str:
-    """A Wavefront OBJ of the mesh: ``v`` lines with 17 significant digits (every float64
+    """A Wavefront OBJ of the mesh: ``v`` lines with 17 significant digits (every value
     reads back as itself) and 1-based ``f`` lines."""
     import io
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import InputFileError, SliceReconError
 from ..mesh.base import Mesh, as_mesh_arrays
+from ..mesh.checks import written_vertices
 
 __all__ = ["SCENE_FORMATS", "PALETTE", "label_color", "check_scene_path", "write_scene", "read_scene",
            "colors_from_file", "read_names_file", "scene_parts"]
@@ -156,7 +157,9 @@ def scene_parts(meshes, *, names=None, colors=None) -> list[dict]:
             rgb = _as_rgb(own_color, f"label {lab} info['color']")
         else:
             rgb = label_color(lab)
-        parts.append({"label": lab, "name": name, "color": rgb, "vertices": V, "faces": F})
+        # as every mesh file holds them (the values the contract check tested)
+        parts.append({"label": lab, "name": name, "color": rgb,
+                      "vertices": written_vertices(V), "faces": F})
     return parts
 
 

@@ -16,8 +16,8 @@ import numpy as np
 from ..tolerances import BODY_THICKNESS_REL, BOX_WIDEN_REL, DEGENERATE_AREA_REL
 from .geometry import _as_points, _cross_rows, _row_norm, as_mesh, volume
 
-__all__ = ['MeshCheck', 'check_mesh', 'contract_check', 'self_intersecting_faces', 'problem_faces',
-           'points_on_mesh']
+__all__ = ['MeshCheck', 'check_mesh', 'contract_check', 'written_vertices',
+           'self_intersecting_faces', 'problem_faces', 'points_on_mesh']
 
 
 @dataclass(frozen=True)
@@ -798,9 +798,22 @@ def _mean_edge(V: np.ndarray, edges: np.ndarray) -> float:
     return float(_row_norm(V[edges[:, 0]] - V[edges[:, 1]]).mean()) if len(edges) else 0.0
 
 
+def written_vertices(V) -> np.ndarray:
+    """``(n, 3)`` float64: the vertices as every mesh file slicerecon writes holds them,
+    rounded to float32 (PLY and STL store float32; :func:`slicerecon.io.meshes.write_mesh`
+    writes VTP, VTK and OBJ with the same values), so that the contract is checked on what
+    is written.
+
+    >>> written_vertices([[0.1, 1.0, 3.0]]).tolist() == [[float(np.float32(0.1)), 1.0, 3.0]]
+    True
+    """
+    return np.asarray(V, dtype=np.float64).astype(np.float32).astype(np.float64)
+
+
 def contract_check(V, F, *, pixel: float | None = None, closed: bool = True,
                    self_intersections: bool = True, subject: str = "the surface") -> MeshCheck:
-    """The contract every output keeps, on the vertices as they are written: the verdict of
+    """The contract every output keeps, on the vertices as they are written
+    (:func:`written_vertices`, which the callers pass): the verdict of
     :func:`check_mesh`, every component's body measured against ``BODY_THICKNESS_REL`` of
     the stack's ``pixel`` (``min(dy, dx)``, mm).
 

@@ -306,9 +306,9 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     Returns
     -------
     Mesh
-        Closed, outward surface in patient LPS mm (rounded to float32, as every output file
-        holds it, and checked there: :func:`~slicerecon.mesh.checks.contract_check`, the
-        bodies against a 1 mm pixel); ``info`` has ``what`` ``"ROI"``,
+        Closed, outward surface in patient LPS mm, checked as every output file holds it
+        (in float32: :func:`~slicerecon.mesh.checks.contract_check`, the bodies against a
+        1 mm pixel); ``info`` has ``what`` ``"ROI"``,
         ``label`` the ROI Number, ``label_name`` the ROI Name, ``color`` its ROI Display
         Colour ``(r, g, b)`` 0-255 where the file gives one, ``method``, ``seconds``,
         ``loft_line``, ``not_b_compatible`` and ``coordinates``.
@@ -323,7 +323,7 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     """
     from ..contours.slices import roi_contours
     from ..mesh.base import Mesh
-    from ..mesh.checks import contract_check
+    from ..mesh.checks import contract_check, written_vertices
     from .loft import LoftError
     from .loft.float32 import _as_written
 
@@ -339,10 +339,9 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
     except LoftError as exc:
         raise SliceReconError(f"{src}: ROI {roi.name!r}: {exc}; no voxel fallback exists "
                               "for contours: try --method linear or --frames") from None
-    # patient mm as the file holds them, which the loft's rounds tested; the rest of the
-    # contract here
-    V = _as_written(V)
-    contract_check(V, F, pixel=1.0, closed=cap != "none", self_intersections=False,
+    # the rest of the contract, on patient mm as the file holds them (which the loft's
+    # rounds tested for self-intersections)
+    contract_check(written_vertices(V), F, pixel=1.0, closed=cap != "none", self_intersections=False,
                    subject=f"{src}: ROI {roi.name!r}: the {spec.name} surface")
     colour = {} if roi.color is None else {"color": tuple(int(v) for v in roi.color)}
     return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name, **colour,

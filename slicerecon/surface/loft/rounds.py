@@ -95,21 +95,29 @@ def _check(V, F, *, cap, moved, pool, as_written=None):
     were found only as a float32 file holds the frame's vertices, and the pool to go on
     with (None once it broke: the same test then runs in this process).
 
-    With ``as_written`` (the vertices as the output file will hold them: in the input's
-    physical frame, in float32), the surface is checked that way alone: that is what is
-    written, and :func:`slicerecon.reconstruct.reconstruct` returns those very vertices.
-    Without, it is checked in the frame's float64, and where it passes, the faces that
-    rounding to float32 can change again as a float32 file of the frame holds them."""
+    The surface is checked in the frame's float64 (the surface
+    :func:`slicerecon.reconstruct.reconstruct` returns, through every contour vertex) and,
+    with ``as_written`` (the vertices as the output file will hold them: in the input's
+    physical frame, in float32), that way too, whole: rounding there can make faces cross
+    that no thin face predicts (on ``primitives_oblique`` large faces at the slice planes,
+    633 of them).  Without ``as_written``, the faces that rounding to float32 can change
+    are checked again as a float32 file of the frame holds them."""
     from ...mesh.checks import problem_faces
 
     check = dict(boundary=cap != "none", changed=moved, moved=moved)
-    Vc = V if as_written is None else as_written(V)
     try:
-        bad = problem_faces(Vc, F, **check, pool=pool)
+        bad = problem_faces(V, F, **check, pool=pool)
+        if as_written is not None:
+            # and as written, every round (so that a later round's test of the moved
+            # pieces alone covers every pair there too)
+            Vw = as_written(V)
+            bad |= problem_faces(Vw, F, **check, pool=pool) | _at_coincident(Vw, F)
     except BrokenExecutor as exc:  # the same test in this process
         pool = _pool_broke(exc)
-        bad = problem_faces(Vc, F, **check)
-    bad |= _at_coincident(Vc, F)
+        bad = problem_faces(V, F, **check)
+        if as_written is not None:
+            Vw = as_written(V)
+            bad |= problem_faces(Vw, F, **check) | _at_coincident(Vw, F)
     if bad.any() or as_written is not None:
         return bad, False, pool
     Vw = _as_written(V)
@@ -139,7 +147,9 @@ def _problems_left(V, F, *, cap, as_written=None) -> list:
 
     closed = cap != "none"
     if as_written is not None:
-        return check_mesh(as_written(V), F, closed=closed).problems()
+        return check_mesh(V, F, closed=closed).problems() or [
+            f"{p} (as the file holds it: float32, in the input's physical frame)"
+            for p in check_mesh(as_written(V), F, closed=closed).problems()]
     return check_mesh(V, F, closed=closed).problems() or [
         f"{p} (in float32, as PLY and STL files hold it)"
         for p in check_mesh(_as_written(V), F, closed=closed).problems()]
