@@ -263,10 +263,17 @@ def test_batch_and_main_command_share_the_loft_options():
         common.parse_spacing(["a"], "x.nii")
 
 
-def test_a_loft_that_falls_back_is_named_in_the_summary(tmp_path, cluster, main):
-    """summary.csv names the method that made each surface (info["method"]): where the loft
-    asked for could not loft a label (one-pixel specks, tests/test_loft_robust.py), sbi or
-    mc, with the loft asked for and why; a line printed says it too."""
+def test_a_loft_that_falls_back_is_named_in_the_summary(tmp_path, cluster, main,
+                                                       monkeypatch):
+    """summary.csv names the method that made each surface (info["method"]): the loft asked
+    for where it made it (a label of one-pixel specks, each lofted as a lens, and a ball,
+    on the cluster), else sbi or mc, with the loft asked for and why (a loft made to fail,
+    in this process: the task's row, and the summary written from it)."""
+    from slicerecon.batch import write_summary
+    from slicerecon.reconstruct import LoftFallbackWarning
+    from slicerecon.surface import methods
+    from slicerecon.surface.loft import LoftError
+
     lc, _ = cluster
     d = tmp_path / "in"
     d.mkdir()
@@ -280,20 +287,25 @@ def test_a_loft_that_falls_back_is_named_in_the_summary(tmp_path, cluster, main)
                              "--scheduler", lc.scheduler_address)
     assert code == 0, err
     rows = by_key(read_summary(out))
-    sp, ball = rows[("specks.nii.gz", "1")], rows[("ball.nrrd", "1")]
-    assert sp["status"] == "ok" and sp["method"] in ("sbi", "mc")
-    assert sp["method_requested"] == "linear"
-    assert sp["loft_failed"].startswith("no contour to loft")
-    assert (ball["method"], ball["method_requested"], ball["loft_failed"]) == ("linear", "", "")
-    assert f"  {d / 'specks.nii.gz'} label 1: made by {sp['method']}, not linear: no contour " \
-        "to loft" in stdout
-    assert stdout.count("made by") == 1
-    # the task itself, in this process: the row names both, and the warning says it
-    from slicerecon.reconstruct import LoftFallbackWarning
+    for key in (("specks.nii.gz", "1"), ("ball.nrrd", "1")):
+        r = rows[key]
+        assert (r["status"], r["method"], r["method_requested"], r["loft_failed"]) == (
+            "ok", "linear", "", "")
+    assert "made by" not in stdout
+    why = "the lofted surface fails its checks (self-intersecting: 4 face(s))"
 
-    with pytest.warns(LoftFallbackWarning, match=f"reconstructed by {sp['method']} instead"):
+    def give_up(*args, **kwargs):
+        raise LoftError(why)
+
+    monkeypatch.setattr(methods, "loft_contours", give_up)
+    with pytest.warns(LoftFallbackWarning, match="reconstructed by (sbi|mc) instead"):
         row = run_task(str(d / "specks.nii.gz"), 1, str(tmp_path / "s.ply"), "circular", {})
-    assert (row["method"], row["method_requested"]) == (sp["method"], "circular")
+    assert row["status"] == "ok" and row["method"] in ("sbi", "mc")
+    assert (row["method_requested"], row["loft_failed"]) == ("circular", why)
+    write_summary([row], tmp_path / "summary.csv")
+    again = by_key(read_summary(tmp_path))[("specks.nii.gz", "1")]
+    assert (again["method"], again["method_requested"], again["loft_failed"]) == (
+        row["method"], "circular", why)
 
 
 def test_glob_matching_nothing_is_one_line_exit_2(tmp_path, main):

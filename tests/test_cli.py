@@ -138,16 +138,33 @@ def test_workers_bad_count_and_worker_error(tmp_path, npy, capsys):
 
 
 def specks():
-    """Two one-pixel specks on two slices: no contour to loft, so the loft falls back to a
-    volumetric method (tests/test_loft_robust.py)."""
+    """Two one-pixel specks on two slices (each lofted as a lens, tests/test_contract.py)."""
     labels = np.zeros((4, 20, 20), np.uint8)
     labels[1, 5, 5] = labels[2, 12, 7] = 1
     return labels
 
 
-def test_a_loft_that_falls_back_is_named_by_the_method_that_made_it(tmp_path, capsys):
+#: Why the loft fails in the fallback tests below (a loft made to fail: since every region
+#: gets a body, no shipped or small stack makes the loft give up).
+LOFT_FAILS = "the lofted surface fails its checks (self-intersecting: 4 face(s))"
+
+
+def fail_the_loft(monkeypatch):
+    """Make every loft of contours give up, as one that cannot meet the contract does."""
+    from slicerecon.surface import methods
+    from slicerecon.surface.loft import LoftError
+
+    def give_up(*args, **kwargs):
+        raise LoftError(LOFT_FAILS)
+
+    monkeypatch.setattr(methods, "loft_contours", give_up)
+
+
+def test_a_loft_that_falls_back_is_named_by_the_method_that_made_it(tmp_path, capsys,
+                                                                    monkeypatch):
     """The line of each file names the method that made the surface (info["method"]),
     and the loft asked for and why, not the --method given."""
+    fail_the_loft(monkeypatch)
     src = tmp_path / "specks.npy"
     np.save(src, specks())
     out = tmp_path / "s.ply"
@@ -156,11 +173,10 @@ def test_a_loft_that_falls_back_is_named_by_the_method_that_made_it(tmp_path, ca
     first, second = stdout.splitlines()
     made = first.split(", ")[-1].split(" in ")[0]
     assert made in ("sbi", "mc") and "linear" not in first.split(": ", 1)[1]
-    assert second == f"  made by {made}, not linear: no contour to loft (every loop is below " \
-                     "the speck size of slice_contours)"
+    assert second == f"  made by {made}, not linear: {LOFT_FAILS}"
     assert "groups:" not in stdout
     # the warning says it too, in one line
-    assert err.startswith("slicerecon: warning: specks.npy: label 1: no contour to loft")
+    assert err.startswith(f"slicerecon: warning: specks.npy: label 1: {LOFT_FAILS}")
     assert f"reconstructed by {made} instead" in err and err.count("\n") == 1
     assert signed_volume(*read_mesh(out)) > 0
 

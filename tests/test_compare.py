@@ -201,12 +201,29 @@ def test_compare_stack_meshes_checks_accuracy_and_slice_pair_measures(sphere_sta
     assert "accuracy against the --truth mesh" in (out / "report.md").read_text()
 
 
-def test_a_loft_that_falls_back_is_named_in_the_reports(tmp_path, capsys):
+#: Why the loft fails in the fallback tests below (a loft made to fail: since every region
+#: gets a body, no shipped or small stack makes the loft give up).
+LOFT_FAILS = "the lofted surface fails its checks (self-intersecting: 4 face(s))"
+
+
+def fail_the_loft(monkeypatch):
+    """Make every loft of contours give up, as one that cannot meet the contract does."""
+    from slicerecon.surface import methods
+    from slicerecon.surface.loft import LoftError
+
+    def give_up(*args, **kwargs):
+        raise LoftError(LOFT_FAILS)
+
+    monkeypatch.setattr(methods, "loft_contours", give_up)
+
+
+def test_a_loft_that_falls_back_is_named_in_the_reports(tmp_path, capsys, monkeypatch):
     """report.json and report.md name the method that made each surface (info["method"]):
-    where the loft asked for could not loft the label (one-pixel specks,
-    tests/test_loft_robust.py), sbi or mc, with the loft asked for and why."""
+    where the loft asked for could not loft the label, sbi or mc, with the loft asked for
+    and why."""
     from slicerecon.data.stacks import write_stack
 
+    fail_the_loft(monkeypatch)
     specks = np.zeros((4, 20, 20), np.uint8)
     specks[1, 5, 5] = specks[2, 12, 7] = 1
     src = write_stack(tmp_path / "specks.nii.gz", specks, (3.0, 1.0, 1.0), (0.0, 0.0, 0.0))
@@ -218,17 +235,17 @@ def test_a_loft_that_falls_back_is_named_in_the_reports(tmp_path, capsys):
     cir, mc = recs["circular"], recs["mc"]
     made = cir["made_by"]
     assert made in ("sbi", "mc") and cir["method_requested"] == "circular"
-    assert cir["loft_failed"].startswith("no contour to loft")
-    assert cir["compatibility"].startswith(f"made by {made}, not circular: no contour to loft")
+    assert cir["loft_failed"] == LOFT_FAILS
+    assert cir["compatibility"].startswith(f"made by {made}, not circular: {LOFT_FAILS}")
     assert mc["made_by"] == "mc" and "method_requested" not in mc and "loft_failed" not in mc
     # the loft's surface was measured; its morph measures have no slice pair to run on
     assert cir["ok"] and cir["mesh_ok"] and "no 1-1 contour pair" in cir["error"]
     md = (out / "report.md").read_text()
     assert f"| circular (made by {made}) |" in md and "| mc |" in md
-    assert f"- **circular**: made by {made}, not circular: no contour to loft" in md
+    assert f"- **circular**: made by {made}, not circular: {LOFT_FAILS}" in md
     printed = capsys.readouterr().out
     assert "circular: failed: no 1-1 contour pair" in printed
-    assert f"(made by {made}, not circular: no contour to loft" in printed
+    assert f"(made by {made}, not circular: {LOFT_FAILS}" in printed
     assert "mc: ok\n" in printed
 
 

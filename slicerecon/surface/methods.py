@@ -168,7 +168,8 @@ def _as_file_holds(volume, V, F):
     from ..tolerances import BODY_THICKNESS_REL
     from .loft.float32 import PhysicalFloat32
 
-    return check_mesh(PhysicalFloat32(volume.direction)(V), F,
+    written = PhysicalFloat32(volume.direction)
+    return check_mesh(written(V), written.faces(F),
                       min_thickness=BODY_THICKNESS_REL * float(min(volume.spacing[1:])))
 
 
@@ -277,7 +278,8 @@ def _bodies_or_fail(volume, V, F, *, closed):
     if len(F) == 0:
         raise LoftError("the loft made no faces (with --cap none, a region on one slice "
                         "alone has no surface)")
-    verdict = check_mesh(PhysicalFloat32(volume.direction)(V), F, self_intersections=False,
+    written = PhysicalFloat32(volume.direction)
+    verdict = check_mesh(written(V), written.faces(F), self_intersections=False,
                          closed=closed,
                          min_thickness=BODY_THICKNESS_REL * float(min(volume.spacing[1:])))
     if not verdict.ok:

@@ -25,6 +25,12 @@ class PhysicalFloat32:
         P = np.asarray(V, dtype=np.float64) @ self.direction.T
         return P.astype(np.float32).astype(np.float64)
 
+    def faces(self, F) -> np.ndarray:
+        """The faces as written: their winding reversed where the direction is a reflection
+        (``det < 0``), as :func:`slicerecon.reconstruct.reconstruct` reverses it."""
+        F = np.asarray(F)
+        return F[:, ::-1] if np.linalg.det(self.direction) < 0 else F
+
 
 #: Faces thinner than this many float32 steps (at the mesh's largest coordinate) are checked
 #: again as written; rounding moves a vertex by half a step along each axis at most.

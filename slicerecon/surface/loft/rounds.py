@@ -147,9 +147,10 @@ def _problems_left(V, F, *, cap, as_written=None) -> list:
 
     closed = cap != "none"
     if as_written is not None:
+        Fw = as_written.faces(F) if hasattr(as_written, "faces") else F
         return check_mesh(V, F, closed=closed).problems() or [
             f"{p} (as the file holds it: float32, in the input's physical frame)"
-            for p in check_mesh(as_written(V), F, closed=closed).problems()]
+            for p in check_mesh(as_written(V), Fw, closed=closed).problems()]
     return check_mesh(V, F, closed=closed).problems() or [
         f"{p} (in float32, as PLY and STL files hold it)"
         for p in check_mesh(_as_written(V), F, closed=closed).problems()]
