@@ -101,12 +101,9 @@ def test_frog_all_labels_default_method_is_valid(real_data, tmp_path, capsys):
     lines = out.splitlines()
     fell_back = [(lines[i - 1], ln) for i, ln in enumerate(lines) if ln.startswith("  made by ")]
     assert len(fell_back) == len([w for w in warned if "instead" in w])
-    # every label with a contour lofts: the only fall-backs are the two stray labels made of
-    # specks (nothing above the speck size to loft); the nerve's thin hole pair, whose strips
-    # folded on every grid, lofts since its rings can move near the contours
-    assert len(fell_back) == 2
-    for head, ln in fell_back:  # each names the method that made it, then the loft and why
-        made = ln.split()[2].rstrip(",")
-        assert made in ("sbi", "mc") and f" mm^3, {made} in " in head, head
-        assert ln.startswith(f"  made by {made}, not circular: no contour to loft"), ln
+    # every label lofts: the two stray labels made of specks alone (which fell back, nothing
+    # being above the speck size) are lofted on their specks, each a body; the nerve's thin
+    # hole pair, whose strips folded on every grid, lofts since its rings can move near the
+    # contours
+    assert fell_back == [] and not [w for w in warned if "instead" in w]
     assert out.count("b-morph") >= 23
