@@ -343,7 +343,8 @@ def loft_roi(roi, *, method: str, frames=None, cap: str = "smooth", smooth: bool
                               "for contours: try --method linear or --frames") from None
     # the rest of the contract, on patient mm as the file holds them (which the loft's
     # rounds tested for self-intersections)
-    contract_check(written_vertices(V), F, pixel=1.0, closed=cap != "none", self_intersections=False,
+    contract_check(written_vertices(V), F, pixel=1.0, closed=cap != "none",
+                   self_intersections=False,
                    subject=f"{src}: ROI {roi.name!r}: the {spec.name} surface")
     colour = {} if roi.color is None else {"color": tuple(int(v) for v in roi.color)}
     return Mesh(V, F, {"what": "ROI", "label": roi.number, "label_name": roi.name, **colour,
