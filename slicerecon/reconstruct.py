@@ -14,6 +14,7 @@ import numpy as np
 
 from .errors import LabelError
 from .mesh.base import Mesh, flip_faces
+from .mesh.checks import contract_check, written_vertices
 from .surface.methods import (DEFAULT_METHOD, METHODS, LoftFallbackWarning, MethodSpec,
                               check_method, register)
 
@@ -38,13 +39,23 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     Returns
     -------
     Mesh
-        Vertices in mm in the input's physical frame, faces outward; ``info`` records the
+        Vertices in mm in the input's physical frame (float64), faces outward, checked as
+        every output file holds them (rounded to float32,
+        :func:`~slicerecon.mesh.checks.written_vertices`) by
+        :func:`~slicerecon.mesh.checks.contract_check`; ``info`` records the
         method that made the surface (``method``), the label, options and the time taken,
         the label's name and colour where the volume has them (``label_name``, ``color``),
         and the frame where the volume states one (``space``: ``"LPS"``; none for a TIFF).
         Where a loft method could not loft the label and a volumetric method made it,
         ``method`` is that method's (``sbi`` or ``mc``), ``method_requested`` the loft
         asked for and ``loft_failed`` why.
+
+    Raises
+    ------
+    ContractError
+        The surface fails the contract (:func:`~slicerecon.mesh.checks.contract_check`)
+        and the method has no fallback (a volumetric method; a loft falls back to
+        ``sbi``, then ``mc``).
 
     Examples
     --------
@@ -69,6 +80,15 @@ def reconstruct(volume, *, label: int = 1, method: str = DEFAULT_METHOD, **optio
     if np.linalg.det(np.asarray(volume.direction, dtype=float)) < 0:
         F = flip_faces(F)
     made_by = extra.pop("made_by", method)
+    # the contract on the vertices as every output file holds them (float32); a loft (or
+    # its fallback) tested the self-intersections of these very values already.
+    # check=False: the method's surface unchecked, as asked for
+    if options.get("check", True):
+        where = f"{volume.path}: " if volume.path else ""
+        contract_check(written_vertices(V), F, pixel=min(volume.spacing[1:]),
+                       closed=options.get("cap") != "none",
+                       self_intersections=spec.kind != "loft",
+                       subject=f"{where}label {label}: the {made_by} surface")
     info = {"method": made_by, "label": int(label), "options": dict(options),
             "seconds": seconds, **extra}
     if made_by != method:

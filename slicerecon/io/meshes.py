@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import InputFileError, SliceReconError
 from ..mesh.base import as_mesh_arrays, polydata, polydata_arrays
+from ..mesh.checks import written_vertices
 
 __all__ = ["MESH_FORMATS", "write_mesh", "read_mesh", "atomic_path", "check_output_path",
            "check_mesh_path", "label_output_path", "file_space", "HEADER"]
@@ -223,8 +224,11 @@ def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=
     -----
     The mesh is written to a temporary file in the same directory and renamed onto ``path``
     at the end, so a failed write never leaves a half-written file.  Coordinates are written
-    as given (slicerecon passes physical millimetres).  The same mesh gives the same bytes
-    on every run.
+    as given (slicerecon passes physical millimetres), rounded to float32 in every format
+    (:func:`slicerecon.mesh.checks.written_vertices`: PLY and STL hold float32; VTP and
+    VTK are written with those values, OBJ with them to 17 digits), so that every file
+    holds the values the contract check tested.  The same mesh gives the same bytes on
+    every run.
 
     Examples
     --------
@@ -240,6 +244,7 @@ def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=
     _check_space(space)
     p = check_mesh_path(path)
     ext = _ext(p)
+    V = written_vertices(V)  # as PLY and STL hold them; the other formats the same values
     with atomic_path(p) as tmp:
         if MESH_FORMATS[ext] == "trimesh":
             import trimesh
@@ -253,7 +258,7 @@ def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=
             elif ext == ".ply":
                 data = mesh.export(file_type="ply", encoding="binary" if binary else "ascii")
             else:
-                data = mesh.export(file_type="obj", include_normals=False, include_texture=False)
+                data = _obj_text(V, F)
             data = _tag_trimesh_export(data, ext, space, binary)
             mode = "wb" if isinstance(data, bytes) else "w"
             with open(tmp, mode) as fh:
@@ -268,72 +273,8 @@ def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=
     return p
 
 
-def _write_vtk(poly, path, ext: str, space, binary: bool) -> None:
-    """A ``.vtp`` (the frame as field data ``SPACE``) or a legacy ``.vtk`` (in its header)."""
-    if ext == ".vtp":
-        if space is not None:
-            poly.field_data["SPACE"] = [space]
-        poly.save(str(path), binary=binary)
-        return
-    from vtkmodules.vtkIOLegacy import vtkPolyDataWriter
-
-    writer = vtkPolyDataWriter()
-    writer.SetFileName(str(path))
-    writer.SetInputData(poly)
-    writer.SetHeader(_header(space))
-    if binary:
-        writer.SetFileTypeToBinary()
-    else:
-        writer.SetFileTypeToASCII()
-    if writer.Write() != 1:
-        raise OSError(f"{path}: VTK could not write the file")
-
-
-def file_space(path) -> str | None:
-    """The frame a mesh file states, as 3D Slicer reads it: ``"LPS"``, ``"RAS"`` or None.
-
-    The legacy ``.vtk`` header line, the ``.stl`` header, the ``.ply`` comments and the
-    ``.obj`` comments at the top of the file are searched for ``SPACE=LPS`` or
-    ``SPACE=RAS``; a ``.vtp``'s field-data array ``SPACE`` is read.
-
-    Raises
-    ------
-    InputFileError
-        A missing file or an extension that is not a mesh format.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputFileError(f"{p}: no such file")
     ext = _ext(p)
-    if ext not in MESH_FORMATS:
-        raise InputFileError(f"{p}: unknown mesh format {p.suffix or '(no extension)'!r}")
-    if ext == ".vtp":
-        import pyvista as pv
-
-        poly = pv.read(str(p))
-        if "SPACE" not in poly.field_data:
-            return None
-        text = " ".join(str(v) for v in np.atleast_1d(poly.field_data["SPACE"]))
-        return next((s for s in _SPACES if s in text), None)
-    with open(p, "rb") as fh:
-        head = fh.read(1 << 16)
-    if ext == ".vtk":
-        lines = head.split(b"\n", 2)
-        text = lines[1] if len(lines) > 1 else b""
-    elif ext == ".stl":
-        text = head[:80] if not head.startswith(b"solid") else head.split(b"\n", 1)[0]
-    elif ext == ".ply":
-        end = head.find(b"end_header")
-        text = b"\n".join(line for line in head[:end].split(b"\n")
-                          if line.startswith(b"comment"))
-    else:  # .obj: the comment lines before the first data line
-        top = []
-        for line in head.split(b"\n"):
-            if not line.startswith(b"#"):
-                break
-            top.append(line)
-        text = b"\n".join(top)
-    return next((s for s in _SPACES if f"SPACE={s}".encode() in text), None)
+    V = written_vertices(V)  # as PLY and STL hold them; the other formats the same values
 
 
 def read_mesh(path):
