@@ -273,8 +273,83 @@ def write_mesh(vertices, faces, path, *, space=None, cell_data=None, point_data=
     return p
 
 
+def _write_vtk(poly, path, ext: str, space, binary: bool) -> None:
+    """A ``.vtp`` (the frame as field data ``SPACE``) or a legacy ``.vtk`` (in its header)."""
+    if ext == ".vtp":
+        if space is not None:
+            poly.field_data["SPACE"] = [space]
+        poly.save(str(path), binary=binary)
+        return
+    from vtkmodules.vtkIOLegacy import vtkPolyDataWriter
+
+    writer = vtkPolyDataWriter()
+    writer.SetFileName(str(path))
+    writer.SetInputData(poly)
+    writer.SetHeader(_header(space))
+    if binary:
+        writer.SetFileTypeToBinary()
+    else:
+        writer.SetFileTypeToASCII()
+    if writer.Write() != 1:
+        raise OSError(f"{path}: VTK could not write the file")
+
+
+def file_space(path) -> str | None:
+    """The frame a mesh file states, as 3D Slicer reads it: ``"LPS"``, ``"RAS"`` or None.
+
+    The legacy ``.vtk`` header line, the ``.stl`` header, the ``.ply`` comments and the
+    ``.obj`` comments at the top of the file are searched for ``SPACE=LPS`` or
+    ``SPACE=RAS``; a ``.vtp``'s field-data array ``SPACE`` is read.
+
+    Raises
+    ------
+    InputFileError
+        A missing file or an extension that is not a mesh format.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(f"{p}: no such file")
     ext = _ext(p)
-    V = written_vertices(V)  # as PLY and STL hold them; the other formats the same values
+    if ext not in MESH_FORMATS:
+        raise InputFileError(f"{p}: unknown mesh format {p.suffix or '(no extension)'!r}")
+    if ext == ".vtp":
+        import pyvista as pv
+
+        poly = pv.read(str(p))
+        if "SPACE" not in poly.field_data:
+            return None
+        text = " ".join(str(v) for v in np.atleast_1d(poly.field_data["SPACE"]))
+        return next((s for s in _SPACES if s in text), None)
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if ext == ".vtk":
+        lines = head.split(b"\n", 2)
+        text = lines[1] if len(lines) > 1 else b""
+    elif ext == ".stl":
+        text = head[:80] if not head.startswith(b"solid") else head.split(b"\n", 1)[0]
+    elif ext == ".ply":
+        end = head.find(b"end_header")
+        text = b"\n".join(line for line in head[:end].split(b"\n")
+                          if line.startswith(b"comment"))
+    else:  # .obj: the comment lines before the first data line
+        top = []
+        for line in head.split(b"\n"):
+            if not line.startswith(b"#"):
+                break
+            top.append(line)
+        text = b"\n".join(top)
+    return next((s for s in _SPACES if f"SPACE={s}".encode() in text), None)
+
+
+def _obj_text(V: np.ndarray, F: np.ndarray) -> str:
+    """A Wavefront OBJ of the mesh: ``v`` lines with 17 significant digits (every value
+    reads back as itself) and 1-based ``f`` lines."""
+    import io
+
+    out = io.StringIO()
+    np.savetxt(out, V, fmt="v %.17g %.17g %.17g")
+    np.savetxt(out, np.asarray(F, dtype=np.int64) + 1, fmt="f %d %d %d")
+    return out.getvalue()
 
 
 def read_mesh(path):
