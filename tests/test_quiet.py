@@ -28,14 +28,33 @@ def run_cli(*args, cwd=None, env=None):
 
 
 def specks(path: Path) -> Path:
-    """Two one-voxel specks: no contour survives, so the loft falls back to a volumetric
-    method."""
+    """Two one-voxel specks (each lofted as a lens, tests/test_contract.py)."""
     a = np.zeros((4, 20, 20), np.uint8)
     a[1, 5, 5] = a[2, 12, 7] = 1
     img = sitk.GetImageFromArray(a)
     img.SetSpacing((1.0, 1.0, 3.0))
     sitk.WriteImage(img, os.fspath(path))
     return path
+
+
+#: Why the loft fails in the fallback runs below.
+LOFT_FAILS = "the lofted surface fails its checks (self-intersecting: 4 face(s))"
+
+
+def failing_loft(tmp_path: Path) -> dict:
+    """The environment of a CLI run whose every loft of contours gives up, as one that
+    cannot meet the contract does (no small stack makes the loft give up, since every region
+    gets a body): a ``sitecustomize`` that each process of the run, its workers too, imports
+    at start."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "from slicerecon.surface import methods\n"
+        "from slicerecon.surface.loft import LoftError\n\n\n"
+        "def _give_up(*args, **kwargs):\n"
+        f"    raise LoftError({LOFT_FAILS!r})\n\n\n"
+        "methods.loft_contours = _give_up\n")
+    return {"PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
 
 
 def box_npy(path: Path) -> Path:
@@ -53,19 +72,20 @@ def assert_valid(path: Path):
 
 def test_quiet_fallback_prints_nothing(tmp_path):
     src = specks(tmp_path / "specks.nii.gz")
-    r = run_cli(src, "-o", tmp_path / "s.ply", "--quiet")
+    r = run_cli(src, "-o", tmp_path / "s.ply", "--quiet", env=failing_loft(tmp_path))
     assert (r.returncode, r.stdout, r.stderr) == (0, "", "")
     assert_valid(tmp_path / "s.ply")
 
 
 def test_fallback_said_once_in_the_result_line(tmp_path):
     src = specks(tmp_path / "specks.nii.gz")
-    r = run_cli(src, "-o", tmp_path / "s.ply")
+    env = failing_loft(tmp_path)
+    r = run_cli(src, "-o", tmp_path / "s.ply", env=env)
     assert r.returncode == 0, r.stderr
     assert r.stderr == ""  # no LoftFallbackWarning beside the line that says it
-    assert r.stdout.count("made by ") == 1 and "not circular: no contour to loft" in r.stdout
+    assert r.stdout.count("made by ") == 1 and f"not circular: {LOFT_FAILS}" in r.stdout
     # the same for every label of a run with workers
-    r = run_cli(src, "-o", tmp_path / "all.ply", "--all-labels", "--workers", "2")
+    r = run_cli(src, "-o", tmp_path / "all.ply", "--all-labels", "--workers", "2", env=env)
     assert r.returncode == 0 and r.stderr == "" and r.stdout.count("made by ") == 1
 
 

@@ -47,7 +47,10 @@ def test_signal_ends_the_run_cleanly(tmp_path, sig, code, delay):
         pytest.skip("the run ended before the signal")
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == code, stderr
+    # the exit code 128 + the signal's number, as a shell reports it: the run's own (130,
+    # 143), or the interpreter ending itself by that signal once it has printed the line
+    # (Python does so after a Ctrl-C while it starts up, so that a shell sees a Ctrl-C)
+    assert proc.returncode in (code, -sig), stderr
     assert (stdout, stderr) == ("", "slicerecon: interrupted\n")
     assert list(out.iterdir()) == [] and list(tmp.iterdir()) == []
 

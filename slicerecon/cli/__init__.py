@@ -3,7 +3,7 @@
 import signal
 import threading
 
-from .signals import Terminated, on_sigterm
+from .signals import Terminated, on_sigterm, on_sigterm_loading
 
 __all__ = ["main", "Terminated"]
 
@@ -23,13 +23,15 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore", message=r"builtin type (swig|Swig)",
                             category=DeprecationWarning)
     main_thread = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, on_sigterm) if main_thread else None
+    old = signal.signal(signal.SIGTERM, on_sigterm_loading) if main_thread else None
     try:
         try:
             from .app import main as run
         except KeyboardInterrupt as exc:
             print("slicerecon: interrupted", file=sys.stderr)
             return 143 if isinstance(exc, Terminated) else 130
+        if main_thread:
+            signal.signal(signal.SIGTERM, on_sigterm)
         return run(argv)
     finally:
         if main_thread:

@@ -1,6 +1,6 @@
 """SIGTERM as an interruption: :class:`Terminated`, raised where the run is."""
 
-__all__ = ["Terminated", "on_sigterm", "EXIT_TERMINATED"]
+__all__ = ["Terminated", "on_sigterm", "on_sigterm_loading", "EXIT_TERMINATED"]
 
 #: Exit code after SIGTERM: 128 + 15, as a shell reports a process it ended.
 EXIT_TERMINATED = 143
@@ -14,3 +14,16 @@ class Terminated(KeyboardInterrupt):
 def on_sigterm(signum, frame):
     """The SIGTERM handler: raise :class:`Terminated`."""
     raise Terminated()
+
+
+def on_sigterm_loading(signum, frame):
+    """The SIGTERM handler while the command line's modules load: nothing is made yet, so
+    the run ends at once (``slicerecon: interrupted``, exit code 143).  An exception raised
+    here could land in an import lock's callback, where Python prints and ignores it, and
+    the run would go on."""
+    import os
+    import sys
+
+    sys.stderr.write("slicerecon: interrupted\n")
+    sys.stderr.flush()
+    os._exit(EXIT_TERMINATED)

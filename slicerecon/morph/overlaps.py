@@ -387,14 +387,16 @@ def lacing_at_overlaps(P, Q, *, ball=None, tol=None) -> SplitLacing | None:
 
     Examples
     --------
-    Two squares sharing their bottom edge and the lower part of both sides:
+    A circle, and a loop that shares its lower half and bulges on the upper one:
 
-    >>> from slicerecon.contours.curves import resample
-    >>> a = resample(np.array([[0., 0], [4, 0], [4, 4], [0, 4]]), spacing=0.5)
-    >>> b = resample(np.array([[0., 0], [4, 0], [4, 2], [3, 3], [1, 3], [0, 2]]), spacing=0.5)
-    >>> split = lacing_at_overlaps(a, b)
+    >>> t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    >>> a = 2 * np.column_stack([np.cos(t), np.sin(t)])
+    >>> r = 2 + 0.5 * np.where(t < np.pi, np.sin(t) ** 2, 0)
+    >>> split = lacing_at_overlaps(a, r[:, None] * np.column_stack([np.cos(t), np.sin(t)]))
     >>> split.n_static, split.n_strokes, bool(split.verdict.ok)
     (1, 1, True)
+    >>> bool(np.all(split.ball.p[split.static, 1] <= 1e-9))  # the wall: the lower half
+    True
     """
     from ..errors import CurveError
     from .ballmap import ball_map
