@@ -12,7 +12,7 @@ import os
 from .errors import SliceReconError
 
 __all__ = ["check_count", "spawn_pool", "stop", "ignore_interrupts", "run_in_workers",
-           "shared"]
+           "each_in_workers", "shared"]
 
 
 def check_count(n: int) -> int:
@@ -58,6 +58,34 @@ def stop(pool) -> None:
         proc.terminate()
     # then wait: the executor's thread sees them gone and closes its queues
     pool.shutdown(wait=True, cancel_futures=True)
+
+
+def each_in_workers(task, items, *, workers: int, shared=None, cost=None, show_warning=None):
+    """``(index, result, error)`` of each ``task(item)`` as it finishes, run in ``workers``
+    spawned processes (as :func:`run_in_workers` runs them).
+
+    ``error`` is the exception an item raised (its ``result`` None), so that one failing
+    item loses nothing of the others; items go out in decreasing ``cost(item)``.  Closing
+    the generator, or Ctrl-C while it waits, stops the workers.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    items = list(items)
+    order = sorted(range(len(items)), key=lambda i: -cost(items[i])) if cost else range(len(items))
+    pool = spawn_pool(min(workers, len(items)), initializer=_init,
+                      initargs=(shared, show_warning))
+    try:
+        futures = {pool.submit(task, items[i]): i for i in order}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in sorted(done, key=futures.get):
+                exc = f.exception()
+                yield futures[f], (None if exc else f.result()), exc
+    except BaseException:  # Ctrl-C, or the caller closed the generator
+        stop(pool)
+        raise
+    pool.shutdown()
 
 
 #: What every task of a :func:`run_in_workers` process shares (set once per process).

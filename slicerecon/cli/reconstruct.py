@@ -4,15 +4,24 @@ Reads the input, chooses the labels (``--label``, ``--all-labels``, or the only 
 each surface by :func:`slicerecon.reconstruct.reconstruct` (an RTSTRUCT: by
 :func:`slicerecon.surface.methods.loft_roi` from its planar contours, the ROIs chosen by
 :func:`rtstruct_rois`), in worker processes with ``--workers``, and writes them: one file,
-one per label, or one labelled scene.  Every surface is made before any is written, so a
-failure leaves no partial set of files.  Each written file gets a line naming the method
+one per label, or one labelled scene.  Each written file gets a line naming the method
 that made it (``mesh.info["method"]``), and, where a loft could not loft the label and a
 volumetric method made it, the method asked for and why.
+
+With ``--all-labels`` each label's file is written (atomically) as soon as its surface is
+made, so a label that fails, a Ctrl-C or a killed process loses only the labels not yet
+done; ``--resume`` skips the labels whose file is already there and valid
+(:func:`valid_output`).  The exit code is 0 when every label was written or skipped, 1 when
+some failed (the last line on stderr names them and says why; the others are written), 2
+for bad input or options (nothing written).  A scene is one file, written when every
+surface is made.
 """
 
 from __future__ import annotations
 
+import sys
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
@@ -20,12 +29,13 @@ from ..errors import SliceReconError
 from ..io.meshes import label_output_path
 from ..surface.methods import contour_method, loft_roi
 from ..workers import check_count as check_workers
+from ..workers import each_in_workers
 from ..workers import shared as worker_shared
-from .common import EXIT_OK, Parser, add_stack_arguments, run_in_workers, stack_options
-from .common import fallback_note, stderr_is_tty
+from .common import EXIT_FAILED, EXIT_OK, Parser, add_stack_arguments, fallback_note
+from .common import show_warning, stack_options, stderr_is_tty
 
 __all__ = ["parser", "run", "choose_labels", "write_outputs", "label_lines", "pick_roi",
-           "rtstruct_rois"]
+           "rtstruct_rois", "valid_output"]
 
 
 def parser() -> Parser:
@@ -66,6 +76,10 @@ def parser() -> Parser:
     p.add_argument("--ras", action="store_true",
                    help="write RAS coordinates (x and y negated) instead of the input's LPS "
                         "physical frame, for tools that expect RAS")
+    p.add_argument("--resume", action="store_true",
+                   help="skip the labels whose output file is already there and a valid "
+                        "closed surface (a rerun after a failure or a kill makes only the "
+                        "rest); not with a scene")
     p.add_argument("--roi", default=None, metavar="NAME",
                    help="DICOM RTSTRUCT input: the ROI to loft (name or number; "
                         "'slicerecon info FILE' lists them); --all-labels lofts every ROI")
@@ -80,7 +94,8 @@ def parser() -> Parser:
 
 
 def run(args) -> int:
-    """Run the main job on parsed arguments; returns the exit code (0).
+    """Run the main job on parsed arguments; returns the exit code (0, or 1 when some
+    labels of ``--all-labels`` failed and the others were written).
 
     Raises
     ------
@@ -96,26 +111,240 @@ def run(args) -> int:
     spacing, options = stack_options(args, source=src)
     workers = check_workers(args.workers)
     scene = _check_output(args)
+    if scene and args.resume:
+        raise SliceReconError(f"{args.output}: --resume skips label files that are already "
+                              "there; a scene is one file, written when every surface is made "
+                              "(drop --resume, or write one file per label)")
     names = _names(args)
     rt = rtstruct_of(args.input)
+    show = not args.quiet and stderr_is_tty()
     if rt is not None:
-        meshes = _rtstruct_meshes(args, rt, spec.name, src, workers=workers)
-        # the ROI colours are in the meshes' info: the file is not read again for them
-        return write_outputs(args, meshes, scene=scene, names=names, colors=None)
-    if args.roi is not None:
-        raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an image "
-                              "(use --label N)")
-    volume = read_volume(args.input, spacing=spacing)
-    labels = choose_labels([int(v) for v in volume.labels_present()], label=args.label,
-                           every=args.all_labels, src=src)
-    meshes = _reconstruct_labels(volume, labels, args.method, options, workers=workers,
-                                 show=not args.quiet and stderr_is_tty())
-    colors = None
-    if scene:
-        from ..io.scene import colors_from_file
+        contour_method(spec.name, src)
+        rois = rtstruct_rois(rt, every=args.all_labels,
+                             roi=None if args.all_labels else args.roi)
+        units = [_Unit(r.number, (names or {}).get(r.number, r.name), r, "ROI") for r in rois]
+        job = _roi_job(args, spec.name, rois, workers=workers, show=show)
+        colors = None  # the ROI colours are in the meshes' info: the file is not read again
+    else:
+        if args.roi is not None:
+            raise SliceReconError(f"{src}: --roi is for DICOM RTSTRUCT input; this is an "
+                                  "image (use --label N)")
+        volume = read_volume(args.input, spacing=spacing)
+        labels = choose_labels([int(v) for v in volume.labels_present()], label=args.label,
+                               every=args.all_labels, src=src)
+        own = volume.label_names or {}
+        units = [_Unit(lab, (names or {}).get(lab, own.get(lab)), lab, "label")
+                 for lab in labels]
+        job = _label_job(volume, labels, args.method, options, workers=workers, show=show)
+        colors = None
+        if scene:
+            from ..io.scene import colors_from_file
 
-        colors = colors_from_file(args.input) or None
-    return write_outputs(args, meshes, scene=scene, names=names, colors=colors)
+            colors = colors_from_file(args.input) or None
+    if scene:
+        meshes = [mesh for _, mesh, _ in job(units, stop_at_error=True)]
+        return write_outputs(args, meshes, scene=True, names=names, colors=colors)
+    return _write_each(args, units, job, names=names)
+
+
+# ---------------------------------------------------------------- one surface after another
+
+
+@dataclass(frozen=True)
+class _Unit:
+    """One surface to make: its label (an RTSTRUCT's ROI Number), the name its file takes,
+    what the job takes to make it (a label, an ROI), and what it is called in lines."""
+
+    label: int
+    name: str | None
+    item: object
+    what: str
+
+
+def _label_job(volume, labels, method: str, options: dict, *, workers: int, show: bool):
+    """A job that makes the labels' surfaces (:func:`_jobs`): in ``workers`` processes when
+    there are several labels, else here (one label lofts its pieces in the workers)."""
+    from ..reconstruct import reconstruct
+
+    if options:
+        options["progress"] = show and len(labels) == 1
+        if len(labels) == 1 and workers > 1:
+            options["workers"] = workers  # one label: its pieces in the workers
+    if workers > 1 and len(labels) > 1:
+        import numpy as np
+
+        # the largest labels first, so that no worker is left with a big one at the end
+        sizes = np.bincount(volume.labels.ravel().astype(np.int64, copy=False))
+        return _jobs(None, _reconstruct_label, workers=workers,
+                     shared=(volume, method, options), show=show,
+                     cost=lambda lab: sizes[lab] if lab < len(sizes) else 0)
+    return _jobs(lambda lab: reconstruct(volume, label=lab, method=method, **options),
+                 None, workers=1, show=show)
+
+
+def _roi_job(args, method: str, rois, *, workers: int, show: bool):
+    """A job that lofts the ROIs straight from their planar contours (:func:`_jobs`)."""
+    loft = dict(method=method, frames=args.frames, cap=args.cap, smooth=args.smooth)
+    if workers > 1 and len(rois) > 1:
+        return _jobs(None, _loft_roi_task, workers=workers, shared=loft, show=show,
+                     cost=lambda roi: sum(len(lp) for plane in roi.loops for lp in plane))
+    return _jobs(lambda roi: loft_roi(roi, **loft, workers=workers), None, workers=1,
+                 show=show)
+
+
+def _jobs(make, task, *, workers: int, show: bool, shared=None, cost=None):
+    """``job(units, stop_at_error=False)``: a generator of ``(unit, mesh, error)`` for each
+    unit as its surface is made, here by ``make(item)`` or in ``workers`` processes by
+    ``task(item)`` (the workers' order is the order they finish in).  A unit that fails
+    comes with its error, unless ``stop_at_error``, when the error is raised.  A bar over
+    the units is drawn on stderr with ``show`` and two units or more."""
+    def job(units, stop_at_error=False):
+        from tqdm import tqdm
+
+        units = list(units)
+        bar = tqdm(total=len(units), desc=f"{units[0].what if units else 'label'}s",
+                   unit=units[0].what if units else "label",
+                   disable=not show or len(units) < 2)
+        try:
+            if task is None:
+                results = (_made(make, u) for u in units)
+            else:
+                results = ((units[i], mesh, exc) for i, mesh, exc in each_in_workers(
+                    task, [u.item for u in units], workers=workers, shared=shared,
+                    cost=None if cost is None else (lambda item: cost(item)),
+                    show_warning=show_warning))
+            for unit, mesh, exc in results:
+                bar.update(1)
+                if exc is not None and stop_at_error:
+                    raise exc
+                yield unit, mesh, exc
+        finally:
+            bar.close()
+    return job
+
+
+def _made(make, unit):
+    """``(unit, mesh, None)``, or ``(unit, None, error)`` where making it raised."""
+    try:
+        return unit, make(unit.item), None
+    except Exception as exc:  # noqa: BLE001 - a label that fails loses no other
+        return unit, None, exc
+
+
+def _write_each(args, units, job, *, names) -> int:
+    """Make, write and report the surfaces one after another: each file written as soon
+    as its surface is made, the lines printed in the order of ``units``.
+
+    With ``--resume`` a unit whose file is already there and valid (:func:`valid_output`)
+    is skipped.  Without ``--all-labels`` (one output) a failure is raised as it is; with
+    it, a failing label is said on stderr as it fails and the others go on, and the last
+    line names every label that failed and why.  Returns the exit code (0, or 1 when some
+    label failed).
+    """
+    from tqdm import tqdm
+
+    def out_path(u):
+        return label_output_path(args.output, u.label, u.name) if args.all_labels \
+            else Path(args.output)
+
+    todo, lines = [], {}
+    for u in units:
+        if args.resume:
+            why = valid_output(out_path(u), closed=args.cap != "none")
+            if why is None:
+                lines[u.label] = [_skipped_line(u, out_path(u))]
+                continue
+            if why != "missing":
+                tqdm.write(f"slicerecon: {out_path(u)}: made again: {why}", file=sys.stderr)
+        todo.append(u)
+    order = [u.label for u in units]
+    failed = []
+
+    def flush():  # the lines of every unit done, up to the first one not done
+        while order and order[0] in lines:
+            for line in lines.pop(order.pop(0)):
+                if not args.quiet:
+                    tqdm.write(line, file=sys.stdout)
+
+    flush()
+    for u, mesh, exc in job(todo):
+        if exc is not None:
+            if not args.all_labels:
+                raise exc
+            why = _why(exc)
+            failed.append((u, why))
+            tqdm.write(f"slicerecon: {_unit_text(u)} failed: {why}", file=sys.stderr)
+            lines[u.label] = []
+        else:
+            lines[u.label] = _write_one(args, mesh, out_path(u), names)
+        flush()
+    if failed:
+        done = len(units) - len(failed)
+        print(f"slicerecon: {len(failed)} of {len(units)} {units[0].what}s failed "
+              f"({done} written or already there; rerun with --resume to make only the "
+              "failed): " + "; ".join(f"{_unit_text(u)}: {why}" for u, why in failed),
+              file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _unit_text(u) -> str:
+    return f"{u.what} {u.label}" + (f" ({u.name})" if u.name else "")
+
+
+def _why(exc) -> str:
+    """An error as one line: a slicerecon error's own message, else its type and message."""
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, SliceReconError) else f"{type(exc).__name__}: {text}"
+
+
+def _skipped_line(u, out) -> str:
+    from ..io.meshes import read_mesh
+
+    V, F = read_mesh(out)
+    return (f"{out}: {_unit_text(u)}, {len(V)} vertices, {len(F)} faces, already there "
+            "(--resume): skipped")
+
+
+def _write_one(args, mesh, out, names) -> list[str]:
+    """Name, map (``--ras``) and write one mesh; returns its lines (:func:`label_lines`)."""
+    from ..io.meshes import write_mesh
+
+    if names and mesh.info["label"] in names:
+        mesh.info["label_name"] = names[mesh.info["label"]]
+    if args.ras:
+        mesh = _to_ras([mesh])[0]
+    write_mesh(mesh.vertices, mesh.faces, out)
+    return label_lines(mesh, out)
+
+
+def valid_output(path, *, closed: bool = True) -> str | None:
+    """None when ``path`` holds a valid surface, else why not (``"missing"`` when there
+    is no file): what ``--resume`` asks of a file before it skips its label.
+
+    Valid is readable by :func:`slicerecon.io.meshes.read_mesh` and passing
+    :func:`slicerecon.mesh.checks.check_mesh` (watertight unless not ``closed``, 2-manifold,
+    outward, no degenerate or duplicate face) without its self-intersection test: every
+    file is written to a temporary name and renamed, so a file that is there is whole, and
+    the check tells a surface from a foreign or damaged file; the exact self-intersection
+    test would take as long as a good part of the loft on a large label.
+    """
+    from ..io.meshes import read_mesh
+    from ..mesh.checks import check_mesh
+
+    p = Path(path)
+    if not p.is_file():
+        return "missing"
+    try:
+        V, F = read_mesh(p)
+    except (SliceReconError, OSError, ValueError) as exc:
+        return f"not a readable mesh: {_why(exc)}"
+    if len(F) == 0:
+        return "no faces"
+    problems = check_mesh(V, F, self_intersections=False).problems()
+    if not closed:
+        problems = [q for q in problems if not q.startswith("not watertight")]
+    return "; ".join(problems) or None
 
 
 def _check_output(args) -> bool:
@@ -162,32 +391,6 @@ def choose_labels(present, *, label=None, every: bool = False, src: str = "") ->
         return [1]
     raise SliceReconError(f"{src}: holds labels {', '.join(map(str, present[:20]))}; "
                           "choose one with --label N or use --all-labels")
-
-
-def _reconstruct_labels(volume, labels, method: str, options: dict, *, workers: int,
-                        show: bool) -> list:
-    """One mesh per label: in ``workers`` processes when there are several labels, else
-    here (one label lofts its pieces in the workers)."""
-    from tqdm import tqdm
-
-    from ..reconstruct import reconstruct
-
-    if options:
-        options["progress"] = show and len(labels) == 1
-        if len(labels) == 1 and workers > 1:
-            options["workers"] = workers  # one label: its pieces in the workers
-    if workers > 1 and len(labels) > 1:
-        import numpy as np
-
-        # the largest labels first, so that no worker is left with a big one at the end
-        sizes = np.bincount(volume.labels.ravel().astype(np.int64, copy=False))
-        return run_in_workers(_reconstruct_label, labels, workers=workers,
-                              shared=(volume, method, options),
-                              cost=lambda lab: sizes[lab] if lab < len(sizes) else 0,
-                              show=show, desc="labels")
-    return [reconstruct(volume, label=lab, method=method, **options)
-            for lab in tqdm(labels, desc="labels", unit="label",
-                            disable=not show or len(labels) < 2)]
 
 
 # ---------------------------------------------------------------- writing
@@ -359,19 +562,6 @@ def rtstruct_rois(rtstruct, *, roi=None, numbers=None, every: bool = False) -> l
         raise LabelError(f"{src}: holds ROIs {listing}; choose one with --roi NAME or use "
                          "--all-labels")
     return loftable
-
-
-def _rtstruct_meshes(args, rt, method: str, src: str, *, workers: int = 1) -> list:
-    """Loft straight from an RTSTRUCT's planar contours: one surface per ROI."""
-    contour_method(method, src)
-    rois = rtstruct_rois(rt, every=args.all_labels,
-                         roi=None if args.all_labels else args.roi)
-    loft = dict(method=method, frames=args.frames, cap=args.cap, smooth=args.smooth)
-    if workers > 1 and len(rois) > 1:
-        return run_in_workers(_loft_roi_task, rois, workers=workers, shared=loft,
-                              cost=lambda roi: sum(len(lp) for plane in roi.loops for lp in plane),
-                              show=not args.quiet and stderr_is_tty(), desc="ROIs")
-    return [loft_roi(roi, **loft, workers=workers) for roi in rois]
 
 
 # ---------------------------------------------------------------- in the worker processes

@@ -743,7 +743,7 @@ def stack_contours(volume, label: int, *, smooth: bool = True, min_area: float |
     if progress:
         from tqdm import tqdm
 
-        ks = tqdm(ks, desc=f"contours of label {label}", unit="slice")
+        ks = tqdm(ks, desc=f"contours of label {label}", unit="slice", leave=False)
     slices = []
     for k in ks:
         r = np.flatnonzero(rows_any[k])

@@ -402,7 +402,7 @@ def _self_intersecting(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.unique(pairs).astype(np.int64)
 
 
-def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
+def self_intersecting_faces(V, F, *, pool=None, progress: bool = False) -> np.ndarray:
     """Indices of the faces that meet another face of the same mesh anywhere but where
     they share vertices, by libigl's exact test (CGAL's predicates).
 
@@ -414,6 +414,8 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
         Triangles.
     pool : concurrent.futures.Executor, optional
         Test the boxes of a large mesh (see Notes) in its workers; the same faces.
+    progress : bool
+        A tqdm bar over the boxes of a large mesh (on stderr).
 
     Returns
     -------
@@ -447,7 +449,7 @@ def self_intersecting_faces(V, F, *, pool=None) -> np.ndarray:
     V, F = as_mesh(V, F)
     if len(F) <= _SI_CHUNK:
         return _self_intersecting(V, F)
-    return _self_intersecting_in_boxes(V, F, pool=pool)
+    return _self_intersecting_in_boxes(V, F, pool=pool, progress=progress)
 
 
 def _face_boxes(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -457,7 +459,7 @@ def _face_boxes(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
-                                changed=None) -> np.ndarray:
+                                changed=None, progress: bool = False) -> np.ndarray:
     """:func:`self_intersecting_faces` on validated arrays, the faces cut into boxes of about
     ``_SI_CHUNK`` faces; each box is passed with only the vertices it uses.  ``pool``: an
     executor (``concurrent.futures``) that tests the boxes, a few at a time, in its
@@ -470,7 +472,10 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
     are tested, each with its changed faces and the faces whose bounding box meets their
     common box (the unchanged face of a pair meets its changed face's box).  Faces that
     cross only unchanged faces are not reported; the caller knows there are none.
+    ``progress``: a tqdm bar over the boxes tested (on stderr).
     """
+    from tqdm import tqdm
+
     if changed is None:
         if len(F) <= _SI_CHUNK:
             parts = [np.arange(len(F))]
@@ -502,9 +507,12 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
     for ids in parts:
         used, sub = np.unique(F[ids], return_inverse=True)
         boxes.append((ids, V[used], sub.reshape(-1, 3)))
+    bar = tqdm(total=len(boxes), desc="checking", unit="box", leave=False,
+               disable=not progress or len(boxes) < 2)
     if pool is None or len(boxes) < 2:
         for ids, Vb, Fb in boxes:
             hit[ids[_self_intersecting(Vb, Fb)]] = True
+            bar.update(1)
     else:
         # about four tasks per worker, each of whole boxes: few round trips, even loads
         n_tasks = 4 * max(1, getattr(pool, "_max_workers", 2))
@@ -514,6 +522,8 @@ def _self_intersecting_in_boxes(V: np.ndarray, F: np.ndarray, pool=None,
         for b, f in zip(batches, futures):
             for i, sel in zip(b, f.result()):
                 hit[boxes[i][0][sel]] = True
+            bar.update(len(b))
+    bar.close()
     return np.flatnonzero(hit).astype(np.int64)
 
 
@@ -523,7 +533,7 @@ def _self_intersecting_boxes(boxes) -> list:
 
 
 def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
-                  changed=None, pool=None) -> np.ndarray:
+                  changed=None, pool=None, progress: bool = False) -> np.ndarray:
     """Which faces take part in a failure of :func:`check_mesh`, ``(m,)`` bool.
 
     A face is flagged when it lies on a boundary edge (if ``boundary``), on an edge of
@@ -550,7 +560,8 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
     every face (its scale is the whole mesh's mean edge).
 
     ``pool`` (a ``concurrent.futures`` executor), when given, runs the self-intersection
-    test of a large mesh in its workers, box by box (the same faces).
+    test of a large mesh in its workers, box by box (the same faces).  ``progress``: a
+    tqdm bar over those boxes (on stderr).
 
     Examples
     --------
@@ -591,13 +602,15 @@ def problem_faces(V, F, *, boundary: bool = True, candidates=None, moved=None,
         bad = degenerate
         bad[star[bad_s]] = True
     if changed is not None:
-        bad[_self_intersecting_in_boxes(V, F, pool=pool, changed=changed)] = True
+        bad[_self_intersecting_in_boxes(V, F, pool=pool, changed=changed,
+                                        progress=progress)] = True
     elif candidates is None:
-        bad[self_intersecting_faces(V, F, pool=pool)] = True
+        bad[self_intersecting_faces(V, F, pool=pool, progress=progress)] = True
     else:
         idx = np.flatnonzero(np.asarray(candidates, dtype=bool))
         if len(idx) > 1:
-            bad[idx[_self_intersecting_in_boxes(V, F[idx], pool=pool)]] = True
+            sel = _self_intersecting_in_boxes(V, F[idx], pool=pool, progress=progress)
+            bad[idx[sel]] = True
     return bad
 
 

@@ -197,7 +197,7 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
     from .loft import LoftError
 
     stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
-                           progress=False, pixel_true=pixel_true)
+                           progress=progress, pixel_true=pixel_true)
     try:
         return loft_contours(stack, method=method, frames=frames, cap=cap,
                              cap_height=cap_height, progress=progress, check=check,

@@ -83,6 +83,15 @@ class _Round:
         return self.pieces.cache
 
 
+def _bar(r: "_Round", items, desc: str, unit: str):
+    """``items`` with a tqdm bar on stderr while ``r.progress``; no bar over no items (a
+    bar that says ``0 slab`` while other work goes on tells nothing)."""
+    from tqdm import tqdm
+
+    return tqdm(items, desc=desc, unit=unit, leave=False,
+                disable=not r.progress or not len(items))
+
+
 def _start(stack, *, method, frames, cap, cap_height, progress, fine_grids, overrides, cache,
            made_by) -> _Round:
     """The options checked, and a round whose builder holds the contours' vertices (first,
@@ -130,11 +139,9 @@ def _choose_treatments(r: _Round, groups, gaps, *, local_repair):
     lofted shape-based and the ``1-1`` pairs a baseline morph sweeps (``(k, group)`` each),
     gap by gap.  The groups of a region that ends are capped (:func:`.caps._ends`), and the
     gaps in ``gaps`` lofted whole, shape-based, by the repair."""
-    from tqdm import tqdm
-
     baseline = r.method not in BMORPHS
     slabs, shape, swept = [], [], []
-    for k, gs in enumerate(tqdm(groups, desc="pairing", unit="gap", disable=not r.progress)):
+    for k, gs in enumerate(_bar(r, groups, "pairing", "gap")):
         if k in gaps:
             continue  # one shape-based slab of every loop on both slices (repair)
         for g in gs:
@@ -216,10 +223,8 @@ def _level_set_sides(r: _Round, bmorph, slabs, shape, gaps):
 def _mesh_bmorph_slabs(r: _Round, slabs, speeds, own_speeds) -> None:
     """Mesh the b-morph slabs, each leaving its contours at their speeds (``own_speeds`` for
     the slabs the repair times by their b-morph sides alone), and count the plain ones."""
-    from tqdm import tqdm
-
     builder, ids, z = r.pieces.builder, r.ids, r.z
-    for slab in tqdm(slabs, desc="b-morph slabs", unit="slab", disable=not r.progress):
+    for slab in _bar(r, slabs, "b-morph slabs", "slab"):
         k = slab.k
         r.pieces.own(("slab", k, slab.lo, slab.up))
         by = own_speeds if (k, slab.lo, slab.up) in r.overrides.own else speeds
@@ -241,10 +246,8 @@ def _mesh_bmorph_slabs(r: _Round, slabs, speeds, own_speeds) -> None:
 def _mesh_baseline_slabs(r: _Round, swept) -> list:
     """Mesh the slabs a baseline morph sweeps; returns the pairs it cannot sweep
     (``(k, group)``, listed in the summary), which go shape-based."""
-    from tqdm import tqdm
-
     failed = []
-    for k, g in tqdm(swept, desc=f"{r.method} slabs", unit="slab", disable=not r.progress):
+    for k, g in _bar(r, swept, f"{r.method} slabs", "slab"):
         i, j = g.lower[0], g.upper[0]
         r.pieces.own(("slab", k, i, j))
         try:
@@ -265,7 +268,8 @@ def _mesh_level_set_pieces(r: _Round, shape, gaps) -> None:
     pieces += [(("gap", k), k, range(len(r.loops[k])), range(len(r.loops[k + 1])), False,
                 "the whole gap", "shape-based gap") for k in gaps]
     builder, loops, ids, z = r.pieces.builder, r.loops, r.ids, r.z
-    for key, k, lower, upper, is_hole, what, treatment in pieces:
+    for key, k, lower, upper, is_hole, what, treatment in _bar(r, pieces, "shape-based pieces",
+                                                                 "piece"):
         r.pieces.own(key)
         skip, near = r.overrides.skip.get(key, 0), key in r.overrides.near
         try:
@@ -283,7 +287,7 @@ def _mesh_caps(r: _Round, caps, speeds) -> None:
     """Mesh the caps ``(k, region, top, medial, height)`` of :func:`.caps._plan_caps`, each
     leaving its contours at their speeds, in the mode the repair chose (else the loft's)."""
     builder, loops, ids, z = r.pieces.builder, r.loops, r.ids, r.z
-    for k, region, top, medial, height in caps:
+    for k, region, top, medial, height in _bar(r, caps, "caps", "cap"):
         key = ("cap", k, region[0], top)
         r.pieces.own(key)
         mode, skip = r.overrides.cap.get(key, r.cap), r.overrides.skip.get(key, 0)

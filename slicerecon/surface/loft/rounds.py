@@ -39,7 +39,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         try:
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
-                progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
+                progress=progress, fine_grids=fine_grids, overrides=overrides,
                 cache=cache, local_repair=relace, made_by=made_by)
         except _PieceFailed as exc:
             # a piece that cannot be meshed its way at all: the next treatment on its ladder,
@@ -61,7 +61,8 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         moved = None if previous is None else _moved_faces(keys, owner, signature, previous,
                                                            was_bad)
         previous = signature
-        bad, as_written, pool = _check(V, F, cap=cap, moved=moved, pool=pool)
+        bad, as_written, pool = _check(V, F, cap=cap, moved=moved, pool=pool,
+                                      progress=progress)
         if as_written and bad.any() and rounds < 2 * max(1, int(max_rounds)):
             rounds += 1  # its repairs get rounds of their own (on the frog upsampled 2x
             # in-plane, the stomach's 51 such faces took four more)
@@ -87,16 +88,17 @@ def _moved_faces(keys, owner, signature, previous, was_bad) -> np.ndarray:
     return np.isin(owner, moved) | (owner < 0)
 
 
-def _check(V, F, *, cap, moved, pool):
+def _check(V, F, *, cap, moved, pool, progress=False):
     """``(bad, as_written, pool)``: the faces that fail the check
     (:func:`slicerecon.mesh.checks.problem_faces`, testing only pairs with a face in
     ``moved`` where given), whether they were found as written (the surface passes in
     float64; PLY and STL files hold float32 coordinates, in which a sliver sound in float64
     can vanish or fold: the loft works in frame mm), and the pool to go on with (None once
-    it broke: the same test then runs in this process)."""
+    it broke: the same test then runs in this process); ``progress``: a bar over the
+    self-intersection test's boxes."""
     from ...mesh.checks import problem_faces
 
-    check = dict(boundary=cap != "none", changed=moved, moved=moved)
+    check = dict(boundary=cap != "none", changed=moved, moved=moved, progress=progress)
     try:
         bad = problem_faces(V, F, **check, pool=pool)
     except BrokenExecutor as exc:  # the same test in this process
