@@ -67,6 +67,11 @@ def _fmt(v: float) -> str:
     return f"{v:g}"
 
 
+#: Shapes whose truth surface ships beside the stack, ``<stack stem>_truth.ply``, so that
+#: ``slicerecon compare STACK --truth MESH`` runs on the shipped data alone.
+TRUTH_MESHES = ("ellipsoid",)
+
+
 def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> dict:
     """Write every stack into ``out``; return the truth record (also written as truth.json)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -85,6 +90,12 @@ def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> 
             labels, geo = syn.make_stack(shape, spacing=spacing, origin=(0.0, 0.0, 0.0),
                                          size=labels.shape)
         syn.write_stack(out / fname, labels, geo.spacing, geo.origin)
+        truth_mesh = None
+        if name in TRUTH_MESHES and fname.endswith(".tif"):
+            from slicerecon.io.meshes import write_mesh
+
+            truth_mesh = Path(fname).stem + "_truth.ply"
+            write_mesh(*shape.truth_mesh(), out / truth_mesh)
         per_label = {
             str(lab): {
                 "volume_mm3": shape.volume_of(lab),
@@ -114,6 +125,8 @@ def build(out: Path, *, dz: float, dxy: float, nrrd_dz: float, command: str) -> 
                          "origin=origin_xyz_mm, size=size_zyx)"),
             "command": command,
         })
+        if truth_mesh:
+            entries[-1]["truth_mesh"] = truth_mesh
     truth = {
         "about": ("Ground truth of the synthetic stacks. Coordinates in mm; spacing (dz, dy, dx); "
                   "origin (x, y, z) is the centre of voxel (0, 0, 0). A voxel carries a label iff "
@@ -141,6 +154,10 @@ def _readme(truth: dict) -> str:
         "ImageJ TIFFs carry no origin: their shapes were moved so that the origin is zero.",
         "The exact surface for scoring is `make_shape(shape, **params).truth_mesh()` with",
         "`shape` and `params` from `truth.json`, in the same mm frame as the stack.",
+        *[f"`{e['truth_mesh']}` is that surface for `{e['file']}`, shipped (binary PLY, "
+          "float32, mean edge about 1 mm) for `slicerecon compare "
+          f"data_synthetic/{e['file']} --truth data_synthetic/{e['truth_mesh']}`."
+          for e in truth["stacks"] if e.get("truth_mesh")],
         "",
         "| file | shape | size (Z, Y, X) | spacing (dz, dy, dx) mm | origin (x, y, z) mm "
         "| labels | volume mm^3 | area mm^2 | voxels x voxel volume mm^3 | components per slice |",

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "format_value", "jsonable", "row_name", "markdown_report", "write_json",
+__all__ = ["COLUMNS", "DEFINITIONS", "METHOD_COLOURS", "format_value", "table_cells",
+           "definitions", "jsonable", "row_name", "markdown_report", "write_json",
            "write_text", "plot_curves", "plot_trajectories", "render_surface", "plot_bars",
            "paper_figure"]
 
@@ -37,9 +38,52 @@ COLUMNS = {
     "mean_distance": ("mean dist", "mm"),
     "hd95": ("HD95", "mm"),
     "hausdorff": ("Hausdorff", "mm"),
-    "abs_volume_error": ("|vol err|", "mm^3"),
+    "abs_volume_error": ("abs volume error", "mm^3"),
     "seconds": ("time", "s"),
 }
+
+#: What each column measures, printed below the tables (the unit is in :data:`COLUMNS`).
+DEFINITIONS = {
+    "travel": "2D morph, mean over the sampled points of P and of Q of the length of each "
+              "point's trajectory from P to Q (paper 5.2); lower moves less",
+    "distortion": "2D morph, mean of 1/cos(theta) - 1, theta the angle between a point's "
+                  "velocity and the normal of the in-between curve it is on (paper 5.2); 0 "
+                  "when every point moves along the normal",
+    "stretch": "2D morph, total variation over time of the lengths of the segments between "
+               "neighbouring sampled points, the mean of the sums from P and from Q "
+               "(paper 5.2); 0 for a rigid motion",
+    "acceleration": "2D morph, local acceleration (unsteadiness): how unevenly neighbouring "
+                    "points move, from the space-time triangles beside each trajectory step "
+                    "(paper 5.2, figure 8); 0 for a rigid translation",
+    "area": "2D morph, area of the surface made by stacking the in-between curves linearly "
+            "in z over the slice spacing (paper 5.3)",
+    "mean_sq_curvature": "2D morph, area-weighted mean of the squared mean curvature H^2 "
+                         "over the interior vertices of that stacked surface (paper 5.3)",
+    "max_sq_curvature": "2D morph, largest H^2 over the interior vertices of that stacked "
+                        "surface (paper 5.3)",
+    "mesh_area": "3D surface, total area of the reconstructed mesh (libigl)",
+    "mesh_volume": "3D surface, enclosed (signed) volume of the mesh; not a deficiency, so "
+                   "not normalised",
+    "mesh_mean_sq_H": "3D surface, area-weighted mean of the squared mean curvature H^2 over "
+                      "the mesh's vertices (cotangent Laplacian, mixed Voronoi areas)",
+    "mesh_max_sq_H": "3D surface, largest H^2 over the mesh's vertices",
+    "mean_distance": "3D surface against --truth, mean symmetric surface distance: the mean "
+                     "of the distances from points sampled on each surface to the other "
+                     "(4 samples per mm^2, both directions)",
+    "hd95": "3D surface against --truth, 95 % Hausdorff distance: the larger of the two "
+            "directions' 95th percentiles of those distances",
+    "hausdorff": "3D surface against --truth, Hausdorff distance: the largest of those "
+                 "distances",
+    "abs_volume_error": "3D surface against --truth, |volume - truth volume|",
+    "seconds": "wall time of the method (for a 2D morph, summed over the slice pairs); not "
+               "normalised",
+}
+
+#: One colour per method in the figures, each distinct from the others (the ten of
+#: matplotlib's ``tab10``, then two more of as different a hue; beyond twelve methods the
+#: light shades of ``tab20`` follow).
+METHOD_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#000000", "#b8860b")
 
 _P_COLOUR, _Q_COLOUR, _MID_COLOUR = "#1f5fbf", "#2a9d3a", "#888888"
 
@@ -111,6 +155,50 @@ def write_json(path, obj) -> Path:
     return write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=True) + "\n")
 
 
+def _cell(text) -> str:
+    r"""Text for one Markdown table cell: ``|`` escaped and line breaks joined, so that no
+    cell can split into two (a row then has as many cells as the header).
+
+    >>> print(_cell("a | b" + chr(10) + "c"))
+    a \| b c
+    """
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def table_cells(line: str) -> list[str]:
+    r"""The cells of one Markdown table line, as a Markdown reader splits them: on ``|``
+    not escaped by a backslash, without the outer pipes.
+
+    >>> print(table_cells(r"| a | b \| c |  |"))
+    ['a', 'b \\| c', '']
+    """
+    import re
+
+    inner = line.strip()
+    inner = inner[1:] if inner.startswith("|") else inner
+    inner = inner[:-1] if inner.endswith("|") and not inner.endswith("\\|") else inner
+    return [c.strip() for c in re.split(r"(?<!\\)\|", inner)]
+
+
+def definitions(columns, *, normalised: bool = False) -> list[str]:
+    """Markdown lines below a table: each column's definition and unit (:data:`DEFINITIONS`).
+
+    >>> definitions(["hausdorff"])[1].split(":")[0]
+    '- **Hausdorff** (mm)'
+    """
+    lines = ["Measures (lower is better in every one but the volume):" if not normalised
+             else "Each cell is the method's value divided by the best (smallest) value of "
+                  "its column over the methods that have one: 1 is the best method, 2 twice "
+                  "its value; no unit. A value of 0 as the best gives 1 to the methods with 0 "
+                  "and inf to the others; - : the measure does not apply to the method."]
+    if normalised:
+        return lines
+    for c in columns:
+        name, unit = COLUMNS[c]
+        lines.append(f"- **{name}** ({unit or 'no unit'}): {DEFINITIONS[c]}")
+    return lines
+
+
 def values_table(records, columns) -> list[str]:
     """Markdown lines of a table of the records' values: a row per method, a column per key.
 
@@ -129,13 +217,13 @@ def values_table(records, columns) -> list[str]:
     """
     head = ["method"] + [f"{COLUMNS[c][0]}" + (f" ({COLUMNS[c][1]})" if COLUMNS[c][1] else "")
                          for c in columns]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = ["| " + " | ".join(_cell(h) for h in head) + " |", "|" + "---|" * len(head)]
     for r in records:
         if not r["ok"]:
-            lines.append(f"| {r['method']} | failed: {r['error']} |" + " |" * (len(columns) - 1))
-            continue
-        lines.append("| " + " | ".join([row_name(r)] + [format_value(r["values"].get(c))
-                                                         for c in columns]) + " |")
+            cells = [r["method"], f"failed: {r['error']}"] + ["-"] * (len(columns) - 1)
+        else:
+            cells = [row_name(r)] + [format_value(r["values"].get(c)) for c in columns]
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return lines
 
 
@@ -149,7 +237,7 @@ def normalised_table(records, columns) -> list[str]:
     ...                   {"method": "x", "ok": False, "error": "no"}], ["travel"])
     ['| method | travel |', '|---|---|', '| hp | 1.01 |']
     """
-    lines = ["| method | " + " | ".join(COLUMNS[c][0] for c in columns) + " |",
+    lines = ["| method | " + " | ".join(_cell(COLUMNS[c][0]) for c in columns) + " |",
              "|" + "---|" * (len(columns) + 1)]
     for r in records:
         if not r["ok"]:
@@ -158,7 +246,7 @@ def normalised_table(records, columns) -> list[str]:
         for c in columns:
             v = r["normalised"].get(c)
             cells.append("-" if v is None else ("inf" if v == float("inf") else f"{v:.3g}"))
-        lines.append(f"| {row_name(r)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_cell(row_name(r))} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -186,11 +274,28 @@ def markdown_report(report: dict) -> str:
         lines.append(f"- {note}")
     if report.get("notes"):
         lines.append("")
-    lines += ["## Values", ""] + values_table(recs, cols)
+    lines += ["## Values", ""] + values_table(recs, cols) + [""] + definitions(cols)
     norm_cols = [c for c in cols if c in report.get("normalised_columns", cols) and c != "seconds"]
     if norm_cols:
         lines += ["", "## Normalised to the best method (1 = best; lower is better)", ""]
-        lines += normalised_table(recs, norm_cols)
+        lines += normalised_table(recs, norm_cols) + [""]
+        lines += definitions(norm_cols, normalised=True)
+    figures = [Path(f).name for f in report.get("files", [])
+               if Path(f).name in ("bars.png", "figure.png")]
+    if figures:
+        lines += ["", "## Figures", ""]
+        if "bars.png" in figures:
+            lines.append("- `bars.png`: a bar per method and measure, the value divided by the "
+                         "largest (worst) value of that measure over the methods, so that the "
+                         "worst method's bar reaches 1 and every measure has the same scale "
+                         "(the paper's bar charts); the table above divides by the best "
+                         "instead. No bar: the measure does not apply to the method (a "
+                         "volumetric method has no 2D morph).")
+        if "figure.png" in figures:
+            lines.append("- `figure.png`: per 2D morph, as the paper's figures 11-13: the "
+                         "in-between curves from P (blue) to Q (green) in grey, the "
+                         "trajectories in red, and the stacked surface; x and y in mm, "
+                         "equal axes.")
     extra = [r for r in recs if r["ok"] and (r.get("compatibility") or r.get("problems"))]
     if extra:
         lines += ["", "## Checks", ""]
@@ -202,11 +307,11 @@ def markdown_report(report: dict) -> str:
                 bits.append("mesh: " + "; ".join(r["problems"]))
             elif r.get("mesh_ok") is not None:
                 bits.append("mesh passes every invariant" if r["mesh_ok"] else "mesh fails a check")
-            lines.append(f"- **{r['method']}**: " + "; ".join(bits))
+            lines.append(f"- **{r['method']}**: " + _cell("; ".join(bits)))
     failed = [r for r in recs if not r["ok"]]
     if failed:
         lines += ["", "## Failed", ""]
-        lines += [f"- **{r['method']}**: {r['error']}" for r in failed]
+        lines += [f"- **{r['method']}**: {_cell(r['error'])}" for r in failed]
     return "\n".join(lines) + "\n"
 
 
@@ -329,29 +434,42 @@ def render_surface(path, V, F, *, title=None, size=(480, 400), color="#e9dcc0", 
 
 
 def _draw_bars(ax, methods, bars: dict, columns):
-    import matplotlib.pyplot as plt
-
     nm, nc = len(methods), len(columns)
-    # one distinct colour per method: tab10 up to ten methods, tab20 beyond
-    cmap = plt.get_cmap("tab10" if nm <= 10 else "tab20")
-    ncol = 10 if nm <= 10 else 20
+    colours = _method_colours(nm)
     width = 0.8 / max(nm, 1)
     x = np.arange(nc)
     for i, m in enumerate(methods):
         vals = [bars[m].get(c) for c in columns]
         h = [0.0 if v is None or not math.isfinite(v) else v for v in vals]
-        ax.bar(x + (i - (nm - 1) / 2) * width, h, width, label=m, color=cmap(i % ncol))
+        ax.bar(x + (i - (nm - 1) / 2) * width, h, width, label=m, color=colours[i])
     ax.set_xticks(x)
     ax.set_xticklabels([COLUMNS[c][0] for c in columns], rotation=30, ha="right", fontsize=8)
     ax.set_ylim(0, 1.3)
     ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
-    ax.set_ylabel("value / largest", fontsize=8)
+    ax.set_xlabel("measure (lower is better)", fontsize=8)
+    ax.set_ylabel("value / largest over the methods", fontsize=8)
     ax.legend(fontsize=7, loc="upper left", ncol=min(nm, 8), frameon=False, handlelength=1.2,
               columnspacing=1.0)
 
 
+def _method_colours(n: int) -> list:
+    """``n`` colours, all different: :data:`METHOD_COLOURS`, then ``tab20``'s light shades.
+
+    >>> c = _method_colours(16); len(set(c)) == 16
+    True
+    """
+    import matplotlib
+
+    light = [matplotlib.colors.to_hex(matplotlib.colormaps["tab20"](2 * i + 1))
+             for i in range(10)]
+    pool = list(METHOD_COLOURS) + light
+    return [pool[i % len(pool)] for i in range(n)]
+
+
 def plot_bars(path, methods, bars: dict, columns, *, title=None):
-    """PNG of the measures as bars, each divided by its largest value over the methods.
+    """PNG of the measures as bars, each divided by its largest value over the methods (the
+    worst method's bar is 1), one distinct colour per method (:func:`_method_colours`),
+    the axes labelled.
 
     Parameters
     ----------
@@ -403,6 +521,10 @@ def paper_figure(path, panels, *, bars=None, bar_columns=(), title=None, dpi=72)
             axes[1].text(0.5, 0.5, "failed:\n" + _wrap(pan["error"], 28), ha="center", va="center",
                          fontsize=7, transform=axes[1].transAxes, color="#b00")
             continue
+        if j == 0:  # the rows named once, at the left
+            for ax, what in zip(axes, ("in-between curves", "trajectories", "stacked surface")):
+                ax.text(-0.06, 0.5, what, rotation=90, ha="right", va="center", fontsize=9,
+                        transform=ax.transAxes)
         every_f = max(1, (len(pan["frames"]) - 2) // 10)
         _draw_curves(axes[0], pan["frames"], pan["P"], pan["Q"], pan["closed"], every=every_f)
         every_t = max(1, pan["X"].shape[1] // 70)
