@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -99,6 +100,17 @@ def normalise(records, columns):
                 r["normalised"][c] = 1.0 if v == best else float("inf")
             r["bars"][c] = v / top if top > 0 else 1.0
     return records
+
+
+def _methods_bar(methods, show: bool):
+    """The methods, one after another, with a tqdm bar on stderr (where ``show``) that
+    names the method running."""
+    from tqdm import tqdm
+
+    bar = tqdm(methods, desc="methods", unit="method", disable=not show or len(methods) < 2)
+    for m in bar:
+        bar.set_postfix_str(m)
+        yield m
 
 
 def _parse_methods(text, valid, what):
@@ -189,7 +201,7 @@ def _draw_morph(mo, out: Path, method: str, *, height, frames: int, figures: boo
 # --------------------------------------------------------------------------------------
 
 def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: int = 9,
-                 figures: bool = True, progress=None) -> dict:
+                 figures: bool = True, progress=None, show: bool = False) -> dict:
     """Every 2D morph of ``methods`` on one pair of curves: measures, figures, report files.
 
     Parameters
@@ -210,6 +222,8 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
         Draw the PNGs.
     progress : callable, optional
         Called with one line per method.
+    show : bool
+        A progress bar over the methods on stderr.
 
     Returns
     -------
@@ -237,7 +251,7 @@ def compare_pair(P, Q, methods, *, closed=None, out=None, label="pair", frames: 
     height = 0.5 * (curve_diameter(P) + curve_diameter(Q))
     outp = _out_dir(out)
     records, panels = [], []
-    for m in methods:
+    for m in _methods_bar(methods, show):
         rec, panel = _pair_record(P, Q, m, closed=closed, spacing=spacing, height=height,
                                   outp=outp, frames=frames, figures=figures)
         records.append(rec)
@@ -296,7 +310,7 @@ def _pair_record(P, Q, method, *, closed, spacing, height, outp, frames, figures
 
 def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
                   max_pairs: int = DEFAULT_MAX_PAIRS, frames: int = 9, figures: bool = True,
-                  progress=None) -> dict:
+                  progress=None, show: bool = False) -> dict:
     """Every method of ``methods`` on one segmented stack: meshes, checks, measures, figures.
 
     Parameters
@@ -312,7 +326,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
         Directory for the reports, the meshes (``<method>.ply``) and the PNGs.
     max_pairs : int
         At most this many 1-1 pairs (evenly spread over the stack) per 2D morph.
-    frames, figures, progress
+    frames, figures, progress, show
         As for :func:`compare_pair`.
 
     Returns
@@ -332,7 +346,7 @@ def compare_stack(volume, methods, *, label: int = 1, truth=None, out=None,
     if "mci" in methods and "mci" in METHODS:
         _warm_up_mci()
     records, panels = [], []
-    for m in methods:
+    for m in _methods_bar(methods, show):
         rec = _stack_record(volume, m, label=label, truth=truth, pairs=pairs, outp=outp,
                             frames=frames, figures=figures, panels=panels, name=name)
         records.append(rec)
@@ -663,7 +677,16 @@ def run(args) -> int:
 
 
 def _say(args):
-    return None if args.quiet else (lambda line: print(line, flush=True))
+    """Lines as the methods finish (unless ``--quiet``), printed above the bar."""
+    from tqdm import tqdm
+
+    return None if args.quiet else (lambda line: tqdm.write(line, file=sys.stdout))
+
+
+def _show(args) -> bool:
+    from .common import stderr_is_tty
+
+    return not args.quiet and stderr_is_tty()
 
 
 def _check_args(args):
@@ -691,7 +714,7 @@ def _run_pair(args, out: Path, truth) -> dict:
     methods = _parse_methods(args.methods, list(MORPHS), "morph")
     P, Q, closed, label = _pair_curves(args.pair)
     return compare_pair(P, Q, methods, closed=closed, out=out, label=label,
-                        figures=args.figures, progress=_say(args))
+                        figures=args.figures, progress=_say(args), show=_show(args))
 
 
 def _run_stack(args, out: Path, truth) -> dict:
@@ -705,7 +728,8 @@ def _run_stack(args, out: Path, truth) -> dict:
     label = _stack_label([int(v) for v in volume.labels_present()], args.label,
                          Path(args.input).name)
     return compare_stack(volume, methods, label=label, truth=truth, out=out,
-                         max_pairs=args.max_pairs, figures=args.figures, progress=_say(args))
+                         max_pairs=args.max_pairs, figures=args.figures, progress=_say(args),
+                         show=_show(args))
 
 
 def _stack_label(present, label, src: str) -> int:
