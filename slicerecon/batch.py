@@ -35,12 +35,13 @@ from .io.rtstruct import one_plane_left_out
 
 __all__ = ["Task", "SUMMARY_FIELDS", "expand_inputs", "parse_labels", "output_path",
            "is_rtstruct", "probe_file", "run_task", "made_by", "plan_tasks", "run_batch",
-           "write_summary", "loft_options"]
+           "write_summary", "read_summary", "merge_summary", "loft_options"]
 
 #: Columns of ``summary.csv``, in order.  ``method`` is the method that made the surface
 #: (``mesh.info["method"]``); where a loft could not loft the label and a volumetric method
 #: made it, ``method_requested`` is the loft asked for and ``loft_failed`` why.  A skipped
-#: row (an output made by an earlier run) leaves them empty.
+#: row (an output made by an earlier run) takes them from the earlier summary's row of its
+#: output (:func:`merge_summary`), else leaves them empty.
 SUMMARY_FIELDS = ("file", "label", "name", "status", "method", "method_requested", "seconds",
                   "vertices", "faces", "volume", "output", "loft_failed", "error")
 
@@ -291,6 +292,68 @@ def write_summary(rows, path) -> Path:
     return p
 
 
+def read_summary(path) -> list[dict]:
+    """The rows of a ``summary.csv`` (every value a string), or ``[]`` when there is none
+    or it is not a summary (its columns are not :data:`SUMMARY_FIELDS`)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            if tuple(reader.fieldnames or ()) != SUMMARY_FIELDS:
+                return []
+            return [dict(r) for r in reader]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+
+
+def _asked(row: dict) -> str:
+    """The method a row's task asked for: the loft that fell back, else the method."""
+    return str(row.get("method_requested") or row.get("method") or "")
+
+
+def merge_summary(rows, old, *, method: str) -> list[dict]:
+    """This run's ``rows`` merged with the rows of an earlier summary, ``old``, by (input,
+    label, method asked for).
+
+    A row of this run replaces the earlier rows of its file and label that asked for
+    ``method`` (this run's), that name no method (a failure, an interruption), or that
+    describe the same output file (it now holds what this run says); every other earlier
+    row stays, so a rerun on some of the inputs, some labels or with another method adds
+    to the summary instead of overwriting it.  A ``skipped`` row (an output made by an
+    earlier run) takes the method, ``method_requested`` and ``loft_failed`` of the earlier
+    row of its output.
+
+    >>> old = [{"file": "a.nii", "label": "1", "method": "mc", "output": "o/a_1.ply",
+    ...         "status": "ok"},
+    ...        {"file": "b.nii", "label": "1", "method": "mc", "output": "o/b_1.ply",
+    ...         "status": "ok"}]
+    >>> new = [{"file": "a.nii", "label": 1, "output": "o/a_1.ply", "status": "skipped"}]
+    >>> [(r["file"], r["status"], r["method"]) for r in merge_summary(new, old, method="sbi")]
+    [('b.nii', 'ok', 'mc'), ('a.nii', 'skipped', 'mc')]
+
+    Returns the earlier rows kept, then this run's rows.
+    """
+    by_output = {str(o["output"]): o for o in old if o.get("output") and o.get("method")}
+    rows = [dict(r) for r in rows]
+    for r in rows:
+        made = by_output.get(str(r.get("output") or ""))
+        if r.get("status") == "skipped" and made is not None and not r.get("method"):
+            for k in ("method", "method_requested", "loft_failed"):
+                r[k] = made.get(k, "")
+    mine = {}
+    for r in rows:
+        mine.setdefault((str(r["file"]), str(r.get("label", ""))), set()).add(
+            _asked(r) or method)
+    outputs = {str(r["output"]) for r in rows if r.get("output")}
+
+    def replaced(o) -> bool:
+        asked = mine.get((str(o["file"]), str(o.get("label", ""))))
+        if asked is not None and (not _asked(o) or _asked(o) in asked | {method}):
+            return True
+        return bool(o.get("output")) and str(o["output"]) in outputs
+
+    return [o for o in old if not replaced(o)] + rows
+
+
 def _row_key(row: dict):
     """Rows in order of file, then label (a row of a whole file first)."""
     lab = row.get("label")
@@ -484,6 +547,9 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
 
     Notes
     -----
+    ``summary.csv`` is merged with the one an earlier run left (:func:`merge_summary`): a
+    row per (input, label, method asked for), this run's replacing the earlier ones.
+
     Outputs are written to a temporary name and renamed, so an existing output is complete
     and a rerun skips it (status ``skipped``; vertices, faces and volume read back from the
     file); an RTSTRUCT's ROIs with contours on one plane only are also ``skipped`` when every
@@ -496,6 +562,7 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     files = _unique_stems(expand_inputs(inputs))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    earlier = read_summary(out / "summary.csv")  # merged with this run's rows at the end
     cluster = _Cluster(client=client, scheduler=scheduler, workers=workers)
     rows: list[dict] = []
     pending: dict = {}  # future -> Task, emptied as the tasks finish
@@ -509,12 +576,14 @@ def run_batch(inputs, out_dir, *, labels=None, method: str | None = None, fmt: s
     except KeyboardInterrupt:
         # what finished is on disk and in the summary; a rerun makes the rest
         _cancel(cluster.client, pending, rows)
-        write_summary(rows, out / "summary.csv")
+        write_summary(merge_summary(rows, earlier, method=method), out / "summary.csv")
         raise
     finally:
         cluster.close()
-    write_summary(rows, out / "summary.csv")
-    return sorted(rows, key=_row_key)
+    merged = merge_summary(rows, earlier, method=method)
+    write_summary(merged, out / "summary.csv")
+    # this run's rows are the last ones of the merge (skipped ones with their method)
+    return sorted(merged[len(merged) - len(rows):], key=_row_key)
 
 
 def _check_method_and_format(method, fmt):

@@ -496,3 +496,43 @@ def test_batch_mixes_rtstruct_and_masks_identical_bytes_and_resumes(real_data, t
     assert lack[0]["error"] == "ball.nrrd: no label named 'gtv_mass_ct'; labels present: 1"
     assert lack[0]["name"] == "gtv_mass_ct"
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.ply")} == stamps
+
+
+def test_a_rerun_merges_summary_csv_by_input_label_and_method(tmp_path, stacks, cluster):
+    """A rerun on other inputs, other labels or with another method adds its rows to
+    summary.csv instead of overwriting it; a row of this run replaces the earlier row of
+    its (input, label, method); a skipped output keeps the method that made it."""
+    _, client = cluster
+    out = tmp_path / "out"
+    run_batch(stacks / "pair.nii.gz", out, method="mc", labels=[1], client=client)
+    first = by_key(read_summary(out))
+    assert set(first) == {("pair.nii.gz", "1")}
+    # another input: both files' rows are in the summary
+    run_batch(stacks / "ball.nrrd", out, method="mc", client=client)
+    rows = by_key(read_summary(out))
+    assert set(rows) == {("pair.nii.gz", "1"), ("ball.nrrd", "1")}
+    assert rows[("pair.nii.gz", "1")] == first[("pair.nii.gz", "1")]  # untouched
+    # another label of the first input, with another method and format
+    run_batch(stacks / "pair.nii.gz", out, method="sbi", labels=[2], fmt="stl", client=client)
+    rows = read_summary(out)
+    got = sorted((os.path.basename(r["file"]), r["label"], r["method"], r["status"])
+                 for r in rows)
+    assert got == [("ball.nrrd", "1", "mc", "ok"), ("pair.nii.gz", "1", "mc", "ok"),
+                   ("pair.nii.gz", "2", "sbi", "ok")]
+    # the same run again: its row is replaced (skipped, made by sbi), not added
+    again = run_batch(stacks / "pair.nii.gz", out, method="sbi", labels=[2], fmt="stl",
+                      client=client)
+    assert [(r["status"], r["method"]) for r in again] == [("skipped", "sbi")]
+    rows = read_summary(out)
+    assert len(rows) == 3
+    assert [r["status"] for r in rows if r["label"] == "2"] == ["skipped"]
+    # label 1 with sbi in stl: another output, a row of its own beside mc's ply
+    run_batch(stacks / "pair.nii.gz", out, method="sbi", labels=[1], fmt="stl", client=client)
+    rows = read_summary(out)
+    assert sorted((r["label"], r["method"]) for r in rows
+                  if r["file"].endswith("pair.nii.gz")) == [("1", "mc"), ("1", "sbi"),
+                                                            ("2", "sbi")]
+    # a file that is not a summary is replaced, not merged
+    (out / "summary.csv").write_text("something else\n1,2\n")
+    run_batch(stacks / "ball.nrrd", out, method="mc", client=client)
+    assert [r["status"] for r in read_summary(out)] == ["skipped"]

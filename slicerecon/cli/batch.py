@@ -7,7 +7,8 @@ as its own task on a Dask cluster (a local one of ``--workers`` processes, or th
 --label N``; ``DIR/summary.csv`` has one row per task.  A DICOM RTSTRUCT among the inputs
 gives one task per ROI (label: ROI Number, name: ROI Name), lofted from its contours as
 ``slicerecon FILE -o OUT --roi N`` lofts it.  Rerunning skips the outputs that
-exist.  Exit code 0 when every task succeeded or was skipped, 1 when some failed (see the
+exist, and merges its rows into ``summary.csv`` by (input, label, method asked for)
+(:func:`slicerecon.batch.merge_summary`) instead of overwriting the earlier rows.  Exit code 0 when every task succeeded or was skipped, 1 when some failed (see the
 summary), 2 for bad options or a pattern that matches nothing.  A surface that a loft
 could not make, and a volumetric method made instead, is named with both methods and why,
 in the summary (``method``, ``method_requested``, ``loft_failed``) and in a line printed.
@@ -39,7 +40,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "A DICOM RTSTRUCT input gives one task per ROI (ROI Number and Name), "
                     "lofted from its contours as 'slicerecon FILE --roi N' lofts it (an ROI "
                     "with contours on one plane only is a skipped row). A rerun skips "
-                    "outputs that exist. Exit code 1 if a task failed.")
+                    "outputs that exist and merges its rows into summary.csv by (input, "
+                    "label, method). Exit code 1 if a task failed.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="glob pattern(s) or files, e.g. 'inputs/*.nii.gz' (quote the pattern); "
                         "stacks and RTSTRUCT .dcm files may be mixed")
