@@ -393,3 +393,50 @@ def test_no_pixel_true_lofts_the_smoothing_alone(tmp_path):
     Va, _ = read_mesh(a)
     Vb, _ = read_mesh(b)
     assert len(Va) != len(Vb) or not np.allclose(Va, Vb)
+
+
+def test_help_is_a_command_not_a_file(capsys):
+    """``slicerecon help`` prints the main help (it was taken as an input file called
+    help); ``slicerecon help COMMAND`` that command's; anything else is one line, exit 2."""
+    from slicerecon.cli.app import SUBCOMMANDS
+    from slicerecon.cli.reconstruct import parser
+
+    assert main(["help"]) == 0
+    assert capsys.readouterr().out == parser().format_help()
+    for name in SUBCOMMANDS:
+        assert main(["help", name]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith(f"usage: slicerecon {name} "), name
+    assert main(["help", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nosuch" in err and "compare" in err
+
+
+def test_measure_a_scene_measures_each_block(tmp_path, capsys):
+    """``slicerecon measure scene.vtm`` (it failed: not a readable mesh) reports each block
+    as the measure of that label's own file reports it."""
+    import json
+
+    lab = ball()
+    lab[:, :, 12:] *= 2
+    src = tmp_path / "two.npy"
+    np.save(src, lab)
+    vtm = tmp_path / "scene.vtm"
+    assert main([str(src), "-o", str(vtm), "--all-labels", "-q", "--spacing", 3, 1, 1]) == 0
+    assert main([str(src), "-o", str(tmp_path / "o.ply"), "--all-labels", "-q", "--spacing",
+                 3, 1, 1]) == 0
+    assert main(["measure", str(vtm), "--json"]) == 0
+    scene = json.loads(capsys.readouterr().out)
+    assert [b["label"] for b in scene["blocks"]] == [1, 2]
+    for b in scene["blocks"]:
+        assert main(["measure", str(tmp_path / f"o_{b['label']}.ply"), "--json"]) == 0
+        own = json.loads(capsys.readouterr().out)
+        assert b["check"]["n_faces"] == own["check"]["n_faces"]
+        assert b["check"]["ok"] and b["area"] == pytest.approx(own["area"], rel=1e-6)
+    assert main(["measure", str(vtm)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("verdict         passes every check") == 2
+    assert out.startswith(f"{vtm} label 1")
+    assert main(["measure", str(vtm), "--truth", str(tmp_path / "o_1.ply")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--truth" in err and "2" in err

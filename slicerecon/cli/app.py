@@ -1,6 +1,7 @@
 """The ``slicerecon`` command line: :func:`main`.
 
 ``slicerecon INPUT -o OUTPUT`` reconstructs a surface (:mod:`.reconstruct`); ``slicerecon
+help [COMMAND]`` prints the help of the main command or of a command; ``slicerecon
 COMMAND ...`` runs one of the :data:`SUBCOMMANDS`, each a module of this package with
 ``add_parser(subparsers)`` and ``run(args)``.  Errors caused by the input or the options
 print one line, ``slicerecon: error: ...``, and exit with code 2; no output file is left
@@ -40,6 +41,20 @@ def _run_subcommand(name: str, argv) -> int:
     return int(module.run(args) or 0)
 
 
+def _help(argv) -> int:
+    """``slicerecon help [COMMAND]``: the main command's help, or COMMAND's."""
+    if not argv:
+        reconstruct.parser().print_help()
+        return 0
+    if argv[0] not in SUBCOMMANDS or len(argv) > 1:
+        raise SliceReconError(f"help takes one command name, one of "
+                              f"{', '.join(SUBCOMMANDS)}; got {' '.join(argv)}")
+    parser = Parser(prog="slicerecon")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    SUBCOMMANDS[argv[0]].add_parser(sub).print_help()
+    return 0
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit code (0 success, 1 some ``batch`` tasks
     failed, 2 bad input or options, 130 interrupted).
@@ -55,6 +70,8 @@ def main(argv=None) -> int:
     try:
         if argv and argv[0] in SUBCOMMANDS:
             return _run_subcommand(argv[0], argv[1:])
+        if argv and argv[0] == "help":  # not an input file called help
+            return _help(argv[1:])
         return reconstruct.run(reconstruct.parser().parse_args(argv))
     except SliceReconError as exc:
         return print_error(exc)

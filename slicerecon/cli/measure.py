@@ -24,7 +24,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "curvature with libigl and pymeshlab, triangle corner angles) of a mesh, "
                     "and with --truth its accuracy (mean symmetric distance, HD95, Hausdorff, "
                     "volume error).")
-    p.add_argument("mesh", metavar="MESH", help="mesh file (.ply .stl .obj .off .vtp .vtk)")
+    p.add_argument("mesh", metavar="MESH",
+                   help="mesh file (.ply .stl .obj .off .vtp .vtk), or a .vtm scene: each "
+                        "block measured")
     p.add_argument("--truth", default=None, metavar="MESH", help="ground-truth mesh, same frame")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -32,13 +34,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    """Run ``slicerecon measure``; return the exit code (0 ok, 2 bad input)."""
+    """Run ``slicerecon measure``; return the exit code (0 ok, 2 bad input).
+
+    A ``.vtm`` scene (``slicerecon INPUT -o scene.vtm --all-labels``) is measured block by
+    block, each report headed by its label (and name); ``--truth`` is for one mesh.
+    """
     import json
+    from pathlib import Path
 
     from ..io.meshes import read_mesh
     from ..measure.report import mesh_report
 
     try:
+        if Path(args.mesh).suffix.lower() == ".vtm":
+            return _run_scene(args)
         V, F = read_mesh(args.mesh)
         truth = read_mesh(args.truth) if args.truth is not None else None
         rep = jsonable(mesh_report(V, F, truth=truth))
@@ -46,6 +55,31 @@ def run(args) -> int:
         return print_error(exc)
     rep = {"mesh": str(args.mesh), **rep}
     print(json.dumps(rep, indent=2) if args.json else measure_text(rep))
+    return EXIT_OK
+
+
+def _run_scene(args) -> int:
+    """Each block of a ``.vtm`` scene measured as one mesh (:func:`measure_text` each, or
+    one JSON object with a report per block)."""
+    import json
+
+    from ..io.scene import read_scene
+    from ..measure.report import mesh_report
+
+    meshes = read_scene(args.mesh)
+    if args.truth is not None:
+        raise SliceReconError(f"{args.mesh}: --truth scores one mesh; this scene holds "
+                              f"{len(meshes)} (measure a block's own file against it)")
+    reps = []
+    for m in meshes:
+        name = m.info.get("label_name")
+        head = f"{args.mesh} label {m.info['label']}" + (f" ({name})" if name else "")
+        reps.append({"mesh": head, "label": m.info["label"], "label_name": name,
+                     **jsonable(mesh_report(m.vertices, m.faces))})
+    if args.json:
+        print(json.dumps({"scene": str(args.mesh), "blocks": reps}, indent=2))
+    else:
+        print("\n".join(measure_text(r) for r in reps))
     return EXIT_OK
 
 

@@ -46,7 +46,8 @@ def parser() -> Parser:
         prog="slicerecon",
         description="Reconstruct a closed triangle surface (mm, in the image's physical frame) "
                     "from a segmented slice stack.",
-        epilog="other commands: 'slicerecon methods' lists the reconstruction methods; "
+        epilog="other commands ('slicerecon help COMMAND' prints one's help): "
+               "'slicerecon methods' lists the reconstruction methods; "
                "'slicerecon info INPUT' tells what a file holds; "
                "'slicerecon compare INPUT --methods a,b --out DIR' compares methods; "
                "'slicerecon measure MESH' measures a mesh; "
