@@ -9,9 +9,10 @@ gives one task per ROI (label: ROI Number, name: ROI Name), lofted from its cont
 ``slicerecon FILE -o OUT --roi N`` lofts it.  Rerunning skips the outputs that
 exist, and merges its rows into ``summary.csv`` by (input, label, method asked for)
 (:func:`slicerecon.batch.merge_summary`) instead of overwriting the earlier rows.  Exit
-code 0 when every task succeeded or was skipped, 1 when some failed (see the summary), 2 for bad options or a pattern that matches nothing.  A surface that a loft
-could not make, and a volumetric method made instead, is named with both methods and why,
-in the summary (``method``, ``method_requested``, ``loft_failed``) and in a line printed.
+code 0 when every task succeeded or was skipped, 1 when some failed (see the summary), 2
+for bad options or a pattern that matches nothing.  A surface that a loft could not make,
+and a volumetric method made instead, is named with both methods and why, in the summary
+(``method``, ``method_requested``, ``loft_failed``) and in a line printed.
 """
 
 from __future__ import annotations
