@@ -534,7 +534,10 @@ def test_pipeline_main_writes_what_is_shipped(tmp_path):
         a.pop("command"), b.pop("command")
         assert a == b
         assert np.array_equal(_read(tmp_path / a["file"])[0], _read(SYNTHETIC / b["file"])[0])
-    assert (tmp_path / "README.md").read_text().count(".tif`") == 9
+    assert (tmp_path / "README.md").read_text().count(".tif` |") == 9  # a table row each
+    # the truth mesh shipped for compare --truth, the very bytes
+    (shipped,) = [e["truth_mesh"] for e in old["stacks"] if e.get("truth_mesh")]
+    assert (tmp_path / shipped).read_bytes() == (SYNTHETIC / shipped).read_bytes()
 
 
 # ------------------------------------------------------------------ 2D pairs
