@@ -223,7 +223,7 @@ def loft_label(volume, label, *, method: str, frames=None, cap="smooth", cap_hei
     from .loft.float32 import PhysicalFloat32
 
     stack = stack_contours(volume, label, smooth=smooth, sample_spacing=sample_spacing,
-                           progress=False, pixel_true=pixel_true)
+                           progress=progress, pixel_true=pixel_true)
     if stack.n_contours == 0:
         # a label of nothing but specks (one- and two-pixel blobs, which the speck rule
         # drops beside larger loops): its specks are all there is, and each gets a body, on

@@ -41,7 +41,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         try:
             V, F, summary, keys, owner = _loft_once(
                 stack, method=method, frames=frames, cap=cap, cap_height=cap_height,
-                progress=progress and tries == 1, fine_grids=fine_grids, overrides=overrides,
+                progress=progress, fine_grids=fine_grids, overrides=overrides,
                 cache=cache, local_repair=relace, made_by=made_by)
         except _PieceFailed as exc:
             # a piece that cannot be meshed its way at all: the next treatment on its ladder,
@@ -65,7 +65,7 @@ def _loft_rounds(stack, *, method, frames, cap, cap_height, progress, fine_grids
         previous = signature
         t0 = time.perf_counter()
         bad, in_file, pool = _check(V, F, cap=cap, moved=moved, pool=pool,
-                                    as_written=as_written)
+                                    as_written=as_written, progress=progress)
         checking += time.perf_counter() - t0
         summary.check_seconds = checking
         if in_file and bad.any() and rounds < 2 * max(1, int(max_rounds)):
@@ -95,7 +95,7 @@ def _moved_faces(keys, owner, signature, previous, was_bad) -> np.ndarray:
     return np.isin(owner, moved) | (owner < 0)
 
 
-def _check(V, F, *, cap, moved, pool, as_written=None):
+def _check(V, F, *, cap, moved, pool, as_written=None, progress=False):
     """``(bad, in_file, pool)``: the faces that fail the check
     (:func:`slicerecon.mesh.checks.problem_faces`, testing only pairs with a face in
     ``moved`` where given, and faces at a vertex whose position another has), whether they
@@ -108,10 +108,11 @@ def _check(V, F, *, cap, moved, pool, as_written=None):
     physical frame, in float32), that way too, whole: rounding there can make faces cross
     that no thin face predicts (on ``primitives_oblique`` large faces at the slice planes,
     633 of them).  Without ``as_written``, the faces that rounding to float32 can change
-    are checked again as a float32 file of the frame holds them."""
+    are checked again as a float32 file of the frame holds them.  ``progress``: a bar over
+    the self-intersection test's boxes."""
     from ...mesh.checks import problem_faces
 
-    check = dict(boundary=cap != "none", changed=moved, moved=moved)
+    check = dict(boundary=cap != "none", changed=moved, moved=moved, progress=progress)
     try:
         bad = problem_faces(V, F, **check, pool=pool)
         if as_written is not None:
