@@ -569,7 +569,7 @@ def classify(case: dict, result: dict) -> tuple[str, str]:
             return check_outputs(case, result)
         if "Traceback" in err:
             return "crash", f"after {case['signal']}: traceback"
-        want = {signal.SIGINT: (130,), signal.SIGTERM: (143, -signal.SIGTERM),
+        want = {signal.SIGINT: (130, -signal.SIGINT), signal.SIGTERM: (143, -signal.SIGTERM),
                 signal.SIGKILL: (-signal.SIGKILL,)}[sig]
         if rc not in want:
             return "crash", f"after {case['signal']}: exit {rc}, not {want}"
@@ -590,10 +590,35 @@ def classify(case: dict, result: dict) -> tuple[str, str]:
         if result["outputs"] or result["temps"]:
             return "leftover", f"left behind: {(result['outputs'] + result['temps'])[:5]}"
         return "clear error", why
+    if rc == 1 and "--all-labels" in map(str, result["cmd"]):
+        return _some_labels_failed(case, result)
     if "Traceback" in err:
         tail = err.strip().splitlines()[-1][:200]
         return "crash", f"exit {rc}: {tail}"
     return "crash", f"exit {rc}: {err.strip()[:200]!r}"
+
+
+def _some_labels_failed(case: dict, result: dict) -> tuple[str, str]:
+    """An ``--all-labels`` run that wrote some labels and not others (exit 1): each failed
+    label said in its own line, the last line naming them all, every file written valid."""
+    err = result["stderr"]
+    lines = err.strip().splitlines()
+    if "Traceback" in err:
+        return "crash", f"exit 1: {lines[-1][:200] if lines else ''}"
+    if not lines or not all(line.startswith("slicerecon: ") for line in lines):
+        return "unclear error", f"exit 1: {err.strip()[:200]!r}"
+    if "labels failed" not in lines[-1]:
+        return "unclear error", f"exit 1, the last line names no failed label: {lines[-1][:200]}"
+    internal = next((w for w in INTERNAL_WORDS if w in err), None)
+    if internal:
+        return "unclear error", f"an internal check's words ({internal!r}): {lines[-1][:200]}"
+    if result["outputs"]:
+        verdict, why = check_outputs(case, result)
+        if verdict != "ok":
+            return verdict, why
+    elif result["temps"]:
+        return "leftover", f"left behind: {result['temps'][:5]}"
+    return "clear error", f"some labels failed: {lines[-1][:200]}"
 
 
 # ---------------------------------------------------------------- the run

@@ -167,3 +167,27 @@ def test_a_few_cases_through_the_command_line(tmp_path):
         if len(seen) == 3:
             break
     assert seen == {"stack", "bad file", "bad args"}
+
+
+def test_classify_an_all_labels_run_where_some_labels_failed():
+    """Exit 1 of ``--all-labels`` (some labels written, some failed): clear when each failure
+    is its own line and the last names them; a traceback is a crash, a stray line unclear."""
+    good = {"group": "stack", "kind": "many_labels"}
+
+    def all_labels(rc, stderr, outputs=()):
+        r = result(rc, stderr=stderr, temps=())
+        r["cmd"] = [*r["cmd"], "--all-labels"]
+        return r
+
+    said = ("slicerecon: label 5 failed: stack.nrrd: label 5: with --cap none a region on "
+            "one slice has no surface\n"
+            "slicerecon: 1 of 6 labels failed (5 written or already there; rerun with --resume "
+            "to make only the failed): label 5: with --cap none a region on one slice\n")
+    assert fuzz.classify(good, all_labels(1, said))[0] == "clear error"
+    assert fuzz.classify(good, all_labels(1, said + "ITK says no\n"))[0] == "unclear error"
+    assert fuzz.classify(good, all_labels(1, said.splitlines()[0] + "\n"))[0] == "unclear error"
+    trace = "Traceback (most recent call last):\n  File ...\nValueError: boom\n"
+    assert fuzz.classify(good, all_labels(1, trace))[0] == "crash"
+    # a Ctrl-C that the interpreter ends by the signal itself, once the line is printed
+    case = {"group": "signal", "kind": "SIGINT", "signal": "SIGINT"}
+    assert fuzz.classify(case, result(-2, stderr="slicerecon: interrupted\n"))[0] == "clear error"
