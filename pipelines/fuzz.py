@@ -613,7 +613,8 @@ def _some_labels_failed(case: dict, result: dict) -> tuple[str, str]:
     if internal:
         return "unclear error", f"an internal check's words ({internal!r}): {lines[-1][:200]}"
     if result["outputs"]:
-        verdict, why = check_outputs(case, result)
+        # the failures are said, --quiet or not (it silences success only)
+        verdict, why = check_outputs({**case, "quiet": False}, result)
         if verdict != "ok":
             return verdict, why
     elif result["temps"]:

@@ -5,7 +5,6 @@ error; and the fuzz run's judge classifies outcomes as it says."""
 
 from __future__ import annotations
 
-import re
 import sys
 import tempfile
 from pathlib import Path
@@ -28,33 +27,10 @@ FAST = settings(max_examples=30, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
-def _volume(problem: str) -> float:
-    m = re.search(r"signed volume (\S+) mm", problem)
-    return float(m.group(1)) if m else float("inf")
-
-
-def known_loft_defect(problems, method, cap) -> bool:
-    """Defects of the loft that ``pipelines/fuzz.py`` finds and reports (classed ``broken
-    mesh`` there) and that the loft's own work on issue #23 items 1-3 is to remove; waived
-    here, one by one, so that this test guards everything else.  Remove a line when the
-    loft no longer shows it."""
-    if method not in fuzz.LOFTS:
-        return False
-    waived = (
-        # a region on one slice, or a flat cap on it, gives a component of zero volume
-        lambda q: q.startswith("not outward: signed volume") and abs(_volume(q)) < 1e-6,
-        # --cap none leaves vertices of the end contours that no face uses
-        lambda q: cap == "none" and q.endswith("unreferenced vertex(es)"),
-    )
-    return all(any(w(q) for w in waived) for q in problems)
-
-
 def judge_mesh(mesh, labels, spacing, origin, direction, method, cap):
     problems = check_mesh(mesh.vertices, mesh.faces).problems()
     if cap == "none" and method in fuzz.LOFTS:
         problems = [q for q in problems if not q.startswith(("not watertight", "not outward"))]
-    if problems and known_loft_defect(problems, method, cap):
-        return
     assert problems == [], problems
     case = {"labels": labels, "spacing": spacing, "origin": origin, "direction": direction}
     lo, hi, to_index = fuzz._physical_box(case)

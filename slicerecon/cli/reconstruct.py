@@ -274,7 +274,8 @@ def _write_each(args, units, job, *, names) -> int:
         if exc is not None:
             if not args.all_labels:
                 raise exc
-            why = _why(exc)
+            # the line names the label already: not again in the error's own words
+            why = _why(exc).removeprefix(f"{Path(args.input).name}: {u.what} {u.label}: ")
             failed.append((u, why))
             tqdm.write(f"slicerecon: {_unit_text(u)} failed: {why}", file=sys.stderr)
             lines[u.label] = []
