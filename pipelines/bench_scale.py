@@ -1,0 +1,565 @@
+"""Scale benchmark: a whole-body label map through the command line, as a user runs it.
+
+A seeded label map of the size of a whole-body CT segmentation
+(:func:`slicerecon.data.body.body_label_map`: 300 x 512 x 512 voxels at 3 x 0.8 x 0.8 mm,
+about a hundred organs, long bones, vessels and small glands, no two overlapping) is written
+as NIfTI (``.nii.gz``, with its spacing) to a temporary folder, once per label count: the map
+holding the first 25, 50 and 100 labels (nested: the first 25 are among the first 50).  Each
+map is reconstructed by ``python -m slicerecon MAP --all-labels -o DIR/out.ply
+[--method M]`` in a fresh subprocess with this process's environment (and ``PYTHONPATH`` set
+to this checkout), for the default method and ``mc-smooth``, interleaved (counts in order,
+methods in order within each).
+
+Measured per run: the wall time of the subprocess; its peak resident memory as
+``ru_maxrss`` of the ``rusage`` that ``os.wait4`` returns for that child (the largest resident
+set of the CLI process or of any process it started and reaped; Linux takes the maximum,
+not the sum); and the peak of the *sum* of resident sets over the child's whole process tree,
+polled with psutil every 0.2 s (it can miss a peak shorter than that).  After each run,
+outside its time, every written file is read back and checked by
+:func:`slicerecon.mesh.checks.check_mesh` (the contract: watertight, 2-manifold, outward, no
+self-intersection, no degenerate face); identical files (same sha256) are checked once.
+
+Then the map of ``--batch-labels`` labels (default: the largest count) goes through
+``python -m slicerecon batch MAP --out DIR --method M`` on a local Dask cluster
+(``--batch-workers`` processes), for each method, and every output is compared by sha256
+with the file the main command wrote for the same label.
+
+Run from the repository root::
+
+    python pipelines/bench_scale.py                      # writes docs/scale.md, docs/scale.json
+    python pipelines/bench_scale.py --size 60 128 128 --labels 4 8 --out /tmp/scale.md
+
+The md and the JSON are rewritten after every run, so a run stopped midway leaves the figures
+of what finished (marked partial).  This is a benchmark, not a test: nothing here asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+# this checkout, not an installed copy: the subprocesses get it first on PYTHONPATH too
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _bench import git_revision, machine_line  # noqa: E402  (pipelines/, the script's folder)
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = "mc-smooth"
+#: Targets of the issue: peak resident memory, and the speed issue's ratio to mc-smooth.
+MEMORY_TARGET_MIB = 4096.0
+RATIO_TARGET = 3.0
+#: Time per label at the largest count over that at the smallest: "at most linear".
+LINEAR_SLACK = 1.10
+_POLL_S = 0.2
+_LABEL_LINE = re.compile(r"label (\d+), (\d+) vertices, (\d+) faces, .* in ([0-9.]+) s$")
+_OUT_NAME = re.compile(r"_(\d+)\.[a-z]+$")
+
+
+# ---------------------------------------------------------------- the maps
+
+
+def write_maps(folder, *, counts, seed: int, shape, spacing) -> tuple[dict, list]:
+    """Generate the map of ``max(counts)`` labels and write the map of the first ``n``
+    labels as ``folder/body_<n>.nii.gz`` for each ``n``; returns ``({n: path}, objects)``."""
+    from slicerecon.data.body import body_label_map, first_labels
+    from slicerecon.data.stacks import write_stack
+
+    labels, objects = body_label_map(shape=shape, spacing=spacing, n_labels=max(counts),
+                                     seed=seed)
+    paths = {}
+    for n in sorted(set(counts)):
+        paths[n] = write_stack(Path(folder) / f"body_{n}.nii.gz", first_labels(labels, n),
+                               spacing)
+    return paths, objects
+
+
+# ---------------------------------------------------------------- one measured subprocess
+
+
+def _tree_rss(proc) -> int:
+    """Sum of the resident sets of ``proc`` and all its descendants, bytes (0 if gone)."""
+    try:
+        procs = [proc] + proc.children(recursive=True)
+    except Exception:
+        return 0
+    total = 0
+    for p in procs:
+        try:
+            total += p.memory_info().rss
+        except Exception:
+            pass
+    return total
+
+
+def run_measured(cmd, *, env=None, cwd=None) -> dict:
+    """Run ``cmd``; its wall time, exit code, output and peak memory.
+
+    Returns ``{"cmd", "returncode", "seconds", "maxrss_mib", "tree_peak_mib", "stdout",
+    "stderr"}``: ``maxrss_mib`` from the ``rusage`` of ``os.wait4`` on this child (its own
+    peak or that of a process it reaped, whichever is larger), ``tree_peak_mib`` the largest
+    sum of resident sets over its process tree seen by polling every 0.2 s.
+    """
+    import psutil
+
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env, cwd=cwd)
+        peak = [0]
+        done = threading.Event()
+
+        def poll():
+            try:
+                ps = psutil.Process(proc.pid)
+            except psutil.Error:
+                return
+            while not done.is_set():
+                peak[0] = max(peak[0], _tree_rss(ps))
+                done.wait(_POLL_S)
+
+        th = threading.Thread(target=poll, daemon=True)
+        th.start()
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - t0
+        done.set()
+        th.join()
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        return {"cmd": [str(c) for c in cmd], "returncode": proc.returncode,
+                "seconds": seconds, "maxrss_mib": usage.ru_maxrss / 1024.0,
+                "tree_peak_mib": peak[0] / 2 ** 20,
+                "stdout": out.read().decode(errors="replace"),
+                "stderr": err.read().decode(errors="replace")}
+
+
+def cli_env() -> dict:
+    """This process's environment with this checkout first on ``PYTHONPATH``."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in
+                                                     env.get("PYTHONPATH", "").split(os.pathsep)
+                                                     if p])
+    return env
+
+
+def cli_command(map_path, out_dir, method) -> list:
+    """``python -m slicerecon MAP --all-labels -o OUT_DIR/out.ply --method M``."""
+    return [sys.executable, "-m", "slicerecon", str(map_path), "--all-labels",
+            "-o", str(Path(out_dir) / "out.ply"), "--method", method]
+
+
+def batch_command(map_path, out_dir, method, workers: int) -> list:
+    """``python -m slicerecon batch MAP --out OUT_DIR --method M --workers N -q``."""
+    return [sys.executable, "-m", "slicerecon", "batch", str(map_path), "--out", str(out_dir),
+            "--method", method, "--workers", str(int(workers)), "-q"]
+
+
+def outputs_by_label(folder) -> dict:
+    """``{label: path}`` of the mesh files ``*_<label>.<ext>`` in ``folder``."""
+    out = {}
+    for p in sorted(Path(folder).iterdir()):
+        m = _OUT_NAME.search(p.name)
+        if m and p.suffix != ".csv" and not p.name.startswith("."):
+            out[int(m[1])] = p
+    return out
+
+
+def sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def label_lines(stdout: str) -> dict:
+    """``{label: (faces, seconds)}`` from the main command's result lines."""
+    out = {}
+    for line in stdout.splitlines():
+        m = _LABEL_LINE.search(line.strip())
+        if m:
+            out[int(m[1])] = (int(m[3]), float(m[4]))
+    return out
+
+
+def check_files(files: dict, cache: dict) -> dict:
+    """``{label: {"ok", "problems", "faces", "sha256"}}`` by :func:`check_mesh` on each file
+    as read back; ``cache`` (sha256 -> result) spares identical files a second check."""
+    from slicerecon.io.meshes import read_mesh
+    from slicerecon.mesh.checks import check_mesh
+
+    out = {}
+    for lab, path in files.items():
+        digest = sha256(path)
+        if digest not in cache:
+            t0 = time.perf_counter()
+            try:
+                V, F = read_mesh(path)
+                chk = check_mesh(V, F)
+                cache[digest] = {"ok": bool(chk.ok), "problems": list(chk.problems()),
+                                 "faces": int(len(F)),
+                                 "check_s": time.perf_counter() - t0}
+            except Exception as exc:  # an unreadable file is an invalid output
+                cache[digest] = {"ok": False, "problems": [f"unreadable: {exc}"], "faces": 0,
+                                 "check_s": time.perf_counter() - t0}
+        out[lab] = dict(cache[digest], sha256=digest)
+    return out
+
+
+# ---------------------------------------------------------------- the benchmark
+
+
+def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=None,
+                  methods=None, batch: bool = True, batch_labels: int | None = None,
+                  batch_workers: int = 2, workdir=None, on_step=None) -> dict:
+    """Generate, write and reconstruct the maps; returns everything measured.
+
+    Parameters
+    ----------
+    counts : sequence of int
+        Label counts: the map of the first ``n`` labels for each ``n``.
+    seed : int
+    shape, spacing : (Z, Y, X) int and (dz, dy, dx) mm, optional
+        Default :data:`~slicerecon.data.body.BODY_SHAPE`, :data:`~slicerecon.data.body.BODY_SPACING`.
+    methods : list of str, optional
+        Default: the default method and ``mc-smooth``.
+    batch : bool
+        Also run the map of ``batch_labels`` labels (default ``max(counts)``) through
+        ``slicerecon batch`` on ``batch_workers`` local Dask workers, for each method, right
+        after the main command's runs of that map.
+    workdir : path, optional
+        Where maps and outputs go (default a temporary folder, removed at the end).
+    on_step : callable, optional
+        Called with the result so far and the run just made, after each run (to save
+        partial figures).
+
+    Returns
+    -------
+    dict
+        ``{"config", "objects", "runs", "batch", "finished"}``; ``runs`` has one entry per
+        (count, method) with the measured subprocess, its files' checks and sha256.
+    """
+    from slicerecon.data.body import BODY_SHAPE, BODY_SPACING
+    from slicerecon.reconstruct import DEFAULT_METHOD
+
+    shape = tuple(BODY_SHAPE if shape is None else shape)
+    spacing = tuple(BODY_SPACING if spacing is None else spacing)
+    counts = sorted(int(n) for n in counts)
+    methods = list(dict.fromkeys(methods or [DEFAULT_METHOD, REFERENCE]))
+    batch_labels = max(counts) if batch_labels is None else int(batch_labels)
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="slicerecon-scale-")
+        workdir = tmp.name
+    work = Path(workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    result = {"config": {"counts": counts, "seed": seed, "shape": list(shape),
+                         "spacing": list(spacing), "methods": methods, "batch": batch,
+                         "batch_labels": batch_labels, "batch_workers": batch_workers,
+                         "default_method": DEFAULT_METHOD, "reference": REFERENCE},
+              "runs": [], "batch": [], "finished": False}
+    try:
+        t0 = time.perf_counter()
+        paths, objects = write_maps(work, counts=counts + ([batch_labels] if batch else []),
+                                    seed=seed, shape=shape, spacing=spacing)
+        result["generate_write_s"] = time.perf_counter() - t0
+        result["objects"] = [{"label": o.label, "kind": o.kind, "variant": o.variant,
+                              "box": [list(b) for b in o.box], "voxels": o.voxels}
+                             for o in objects]
+        env = cli_env()
+        cache: dict = {}
+        for n in counts:
+            for m in methods:
+                out = work / f"cli_{n}_{m}"
+                out.mkdir()
+                run = run_measured(cli_command(paths[n], out, m), env=env, cwd=work)
+                files = outputs_by_label(out)
+                run.update(labels=n, method=m, lines=label_lines(run["stdout"]),
+                           checks=check_files(files, cache))
+                result["runs"].append(run)
+                if on_step:
+                    on_step(result, run)
+            if batch and n == batch_labels:  # right after the main command's runs of n
+                _run_batch(result, paths[n], work, n, methods, batch_workers, env, on_step)
+        if batch and batch_labels not in counts:
+            _run_batch(result, paths[batch_labels], work, batch_labels, methods,
+                       batch_workers, env, on_step)
+        result["finished"] = True
+        return result
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _run_batch(result, map_path, work, n, methods, workers, env, on_step) -> None:
+    """``slicerecon batch`` on the map of ``n`` labels for each method; the sha256 of each
+    output in ``result["batch"]``."""
+    for m in methods:
+        out = work / f"batch_{n}_{m}"
+        run = run_measured(batch_command(map_path, out, m, workers), env=env, cwd=work)
+        run.update(labels=n, method=m,
+                   sha256={lab: sha256(p) for lab, p in outputs_by_label(out).items()})
+        result["batch"].append(run)
+        if on_step:
+            on_step(result, run)
+
+
+# ---------------------------------------------------------------- the report
+
+
+def _run(result, n, m):
+    for r in result["runs"]:
+        if r["labels"] == n and r["method"] == m:
+            return r
+    return None
+
+
+def summarize(result) -> dict:
+    """The figures the report states: per run, ratios, growth, validity and batch identity."""
+    cfg = result["config"]
+    methods, ref = cfg["methods"], cfg["reference"]
+    objs = {o["label"]: o for o in result.get("objects", [])}
+    rows = []
+    for r in result["runs"]:
+        n, m = r["labels"], r["method"]
+        checks = r["checks"]
+        rows.append({
+            "labels": n, "method": m, "returncode": r["returncode"], "seconds": r["seconds"],
+            "per_label_s": r["seconds"] / n, "maxrss_mib": r["maxrss_mib"],
+            "tree_peak_mib": r["tree_peak_mib"], "files": len(checks),
+            "valid": sum(c["ok"] for c in checks.values()),
+            "invalid": sorted(lab for lab, c in checks.items() if not c["ok"]),
+            "missing": sorted(set(range(1, n + 1)) - set(checks)),
+            "faces": sum(c["faces"] for c in checks.values()),
+            "label_seconds": sum(s for _, s in r["lines"].values()),
+            "largest_box": max((box_voxels_d(objs[lab]) for lab in range(1, n + 1)
+                                if lab in objs), default=0)})
+    ratios = {}
+    for n in cfg["counts"]:
+        ref_run = _run(result, n, ref)
+        for m in methods:
+            run = _run(result, n, m)
+            if m != ref and run and ref_run:
+                ratios.setdefault(m, {})[n] = run["seconds"] / ref_run["seconds"]
+    growth = {}
+    for m in methods:
+        done = [row for row in rows if row["method"] == m]
+        if len(done) >= 2:
+            first = done[0]
+            growth[m] = {row["labels"]: row["per_label_s"] / first["per_label_s"]
+                         for row in done}
+    # nested maps: the first labels' files at a larger count against those at a smaller
+    nested = {}
+    for m in methods:
+        done = [r for r in result["runs"] if r["method"] == m]
+        same = differ = 0
+        for small, big in zip(done, done[1:]):
+            for lab, c in small["checks"].items():
+                other = big["checks"].get(lab)
+                if other is not None:
+                    same += other["sha256"] == c["sha256"]
+                    differ += other["sha256"] != c["sha256"]
+        nested[m] = {"identical": same, "different": differ}
+    batch = []
+    for b in result.get("batch", []):
+        cli = _run(result, b["labels"], b["method"])
+        cli_sha = {lab: c["sha256"] for lab, c in cli["checks"].items()} if cli else {}
+        labs = sorted(set(cli_sha) | set(b["sha256"]))
+        batch.append({"labels": b["labels"], "method": b["method"],
+                      "returncode": b["returncode"], "seconds": b["seconds"],
+                      "maxrss_mib": b["maxrss_mib"], "tree_peak_mib": b["tree_peak_mib"],
+                      "files": len(b["sha256"]),
+                      "identical": sum(cli_sha.get(lab) == b["sha256"].get(lab) for lab in labs),
+                      "different": sorted(lab for lab in labs
+                                          if cli_sha.get(lab) != b["sha256"].get(lab))})
+    return {"rows": rows, "ratios": ratios, "growth": growth, "nested": nested,
+            "batch": batch}
+
+
+def box_voxels_d(obj: dict) -> int:
+    """Voxels of an object's bounding box (an object of the result's ``objects``)."""
+    out = 1
+    for a, b in obj["box"]:
+        out *= b - a
+    return out
+
+
+def _kinds_table(result, counts) -> list[str]:
+    objs = result.get("objects", [])
+    kinds = ["organ", "bone", "vessel", "gland"]
+    lines = ["| labels | " + " | ".join(kinds) + " | voxels labelled | largest box (Z, Y, X) |",
+             "|---" * (len(kinds) + 3) + "|"]
+    for n in counts:
+        sub = [o for o in objs if o["label"] <= n]
+        if not sub:
+            continue
+        big = max(sub, key=box_voxels_d)
+        dims = tuple(b - a for a, b in big["box"])
+        cells = [str(sum(o["kind"] == k for o in sub)) for k in kinds]
+        lines.append(f"| {n} | " + " | ".join(cells)
+                     + f" | {sum(o['voxels'] for o in sub)} | {dims} ({big['kind']} "
+                       f"{big['label']}) |")
+    return lines
+
+
+def report(result, *, command: str, revision: str, date: str) -> list[str]:
+    """The markdown page (lines) of a result."""
+    cfg = result["config"]
+    s = summarize(result)
+    methods, ref, default = cfg["methods"], cfg["reference"], cfg["default_method"]
+    Z, Y, X = cfg["shape"]
+    dz, dy, dx = cfg["spacing"]
+    lines = ["# A whole-body label map on one machine", "",
+             "Written by `pipelines/bench_scale.py`; do not edit by hand.", "",
+             f"    {command}", "",
+             f"Code: git {revision}. Date: {date}. {machine_line()}; the cores were shared "
+             "with other work (the runs were niced), so times are indicative and the ratios "
+             "(measured in the same run, interleaved) are the figures to read.", ""]
+    if not result.get("finished"):
+        lines += ["**Partial: the run had not finished when this page was written; the "
+                  "figures are those of the runs that did.**", ""]
+    lines += [f"Input: `slicerecon.data.body.body_label_map(seed={cfg['seed']})`, "
+              f"{Z} x {Y} x {X} voxels at {dz:g} x {dy:g} x {dx:g} mm (dz x dy x dx), written as "
+              "NIfTI (`.nii.gz`); the maps of the first "
+              + ", ".join(str(n) for n in cfg["counts"])
+              + " labels (nested subsets of one map; kinds interleaved in label order).", ""]
+    lines += _kinds_table(result, cfg["counts"]) + [""]
+    lines += ["Each run is `python -m slicerecon MAP --all-labels -o DIR/out.ply --method M` in "
+              "a fresh subprocess. Time: its wall time (start-up, reading, every label, "
+              "writing). Peak RSS: `ru_maxrss` of the `rusage` `os.wait4` returns for the "
+              "child (the largest resident set of the command or a process it reaped); tree "
+              "peak: the largest sum of resident sets over its process tree, polled by psutil "
+              "every 0.2 s. Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
+              "read back (watertight, 2-manifold, outward, no self-intersection, no "
+              "degenerate face).", "",
+              "| labels | method | exit | wall s | s per label | growth of s per label | "
+              "peak RSS MiB | tree peak MiB | files | valid | faces | sum of label s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in s["rows"]:
+        g = s["growth"].get(row["method"], {}).get(row["labels"])
+        lines.append(f"| {row['labels']} | {row['method']} | {row['returncode']} | "
+                     f"{row['seconds']:.1f} | {row['per_label_s']:.2f} | "
+                     f"{'' if g is None else f'{g:.2f}x'} | {row['maxrss_mib']:.0f} | "
+                     f"{row['tree_peak_mib']:.0f} | {row['files']} | {row['valid']} | "
+                     f"{row['faces']} | {row['label_seconds']:.1f} |")
+    lines += ["", "## Against the targets", ""]
+    for m, by_n in s["ratios"].items():
+        cells = ", ".join(f"{n} labels {r:.2f}x" for n, r in by_n.items())
+        lines.append(f"- **Time {m} / {ref}** (same run): {cells}; the speed issue's target "
+                     f"is at most {RATIO_TARGET:g}x.")
+    peak = max((row["maxrss_mib"] for row in s["rows"]), default=0.0)
+    tree = max((row["tree_peak_mib"] for row in s["rows"]), default=0.0)
+    lines.append(f"- **Peak memory**: largest peak RSS {peak:.0f} MiB, largest tree peak "
+                 f"{tree:.0f} MiB, against a target of {MEMORY_TARGET_MIB:.0f} MiB "
+                 f"({'met' if max(peak, tree) < MEMORY_TARGET_MIB else 'missed'}).")
+    for m in methods:
+        done = [row for row in s["rows"] if row["method"] == m]
+        if len(done) >= 2:
+            a, b = done[0], done[-1]
+            lines.append(f"- **Memory with the labels, {m}**: peak RSS {a['maxrss_mib']:.0f} "
+                         f"MiB at {a['labels']} labels, {b['maxrss_mib']:.0f} MiB at "
+                         f"{b['labels']} ({b['maxrss_mib'] / a['maxrss_mib']:.2f}x for "
+                         f"{b['labels'] / a['labels']:.0f}x the labels; largest label box "
+                         f"{a['largest_box']} and {b['largest_box']} voxels).")
+    for m, g in s["growth"].items():
+        last = max(g)
+        lines.append(f"- **Growth, {m}**: seconds per label at {last} labels are "
+                     f"{g[last]:.2f}x those at {min(g)} "
+                     f"({'at most linear' if g[last] <= LINEAR_SLACK else 'more than linear'}"
+                     f", taking {LINEAR_SLACK:.2f}x as the slack of a linear cost).")
+    n_files = sum(row["files"] for row in s["rows"])
+    n_valid = sum(row["valid"] for row in s["rows"])
+    missing = sum(len(row["missing"]) for row in s["rows"])
+    lines.append(f"- **Valid outputs**: {n_valid} of {n_files} files pass `check_mesh`; "
+                 f"{missing} label(s) without a file.")
+    for row in s["rows"]:
+        if row["invalid"] or row["missing"]:
+            lines.append(f"  - {row['labels']} labels, {row['method']}: invalid "
+                         f"{row['invalid'] or 'none'}, missing {row['missing'] or 'none'}")
+    for m, nst in s["nested"].items():
+        if nst["identical"] + nst["different"]:
+            lines.append(f"- **Nested maps, {m}**: a label's file from a map of more labels "
+                         f"is byte-identical to its file from the smaller map in "
+                         f"{nst['identical']} of {nst['identical'] + nst['different']} cases.")
+    if not cfg["batch"]:
+        lines.append("- **Batch**: not run (`--no-batch`).")
+    elif not s["batch"]:
+        lines.append("- **Batch**: not reached.")
+    for b in s["batch"]:
+        lines.append(f"- **Batch, {b['labels']} labels, {b['method']}** "
+                     f"(`slicerecon batch MAP --out DIR --method {b['method']} --workers "
+                     f"{cfg['batch_workers']}`, local Dask cluster): exit {b['returncode']}, "
+                     f"{b['seconds']:.1f} s, peak RSS {b['maxrss_mib']:.0f} MiB, tree peak "
+                     f"{b['tree_peak_mib']:.0f} MiB; {b['identical']} of {b['files']} files "
+                     f"byte-identical (sha256) to the main command's"
+                     + (f"; different or missing: {b['different']}" if b["different"] else "")
+                     + ".")
+    return lines
+
+
+def write_report(result, out: Path, *, command: str, revision: str, date: str) -> None:
+    """Write the page ``out`` and the JSON beside it (``.json``), each atomically."""
+    text = "\n".join(report(result, command=command, revision=revision, date=date)) + "\n"
+    data = {"revision": revision, "date": date, "machine": machine_line(),
+            "command": command, "summary": summarize(result),
+            **{k: v for k, v in result.items() if k != "runs"},
+            "runs": [{k: v for k, v in r.items() if k not in ("stdout",)}
+                     for r in result["runs"]]}
+    for path, body in ((out, text), (out.with_suffix(".json"),
+                                     json.dumps(data, indent=1, default=str) + "\n")):
+        tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
+        tmp.write_text(body, encoding="utf-8")
+        os.replace(tmp, path)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--labels", type=int, nargs="+", default=[25, 50, 100],
+                    help="label counts (maps of the first N labels)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--size", type=int, nargs=3, metavar=("Z", "Y", "X"), default=None,
+                    help="voxels (default 300 512 512); a smaller size for a smoke run")
+    ap.add_argument("--methods", nargs="+", default=None,
+                    help="methods (default: the default method and mc-smooth)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "scale.md",
+                    help="the page to write; the JSON goes beside it")
+    ap.add_argument("--no-batch", action="store_true", help="skip the slicerecon batch runs")
+    ap.add_argument("--batch-labels", type=int, default=None,
+                    help="label count of the map run through batch (default: the largest)")
+    ap.add_argument("--batch-workers", type=int, default=2)
+    ap.add_argument("--workdir", type=Path, default=None,
+                    help="keep maps and outputs here (default: a temporary folder)")
+    args = ap.parse_args(argv)
+    revision = git_revision()
+    date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    command = "python pipelines/bench_scale.py " + shlex.join(
+        sys.argv[1:] if argv is None else list(argv))
+    command = command.strip()
+
+    def save(result, run):
+        write_report(result, args.out, command=command, revision=revision, date=date)
+        print(f"{run['labels']} labels, {run['method']}"
+              f"{' (batch)' if 'sha256' in run else ''}: {run['seconds']:.1f} s, peak RSS "
+              f"{run['maxrss_mib']:.0f} MiB, exit {run['returncode']}", flush=True)
+
+    result = run_benchmark(counts=args.labels, seed=args.seed, shape=args.size,
+                           methods=args.methods, batch=not args.no_batch,
+                           batch_labels=args.batch_labels, batch_workers=args.batch_workers,
+                           workdir=args.workdir, on_step=save)
+    write_report(result, args.out, command=command, revision=revision, date=date)
+    print("\n".join(report(result, command=command, revision=revision, date=date)[-20:]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
