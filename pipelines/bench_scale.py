@@ -221,7 +221,8 @@ def check_files(files: dict, cache: dict) -> dict:
 
 def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=None,
                   methods=None, batch: bool = True, batch_labels: int | None = None,
-                  batch_workers: int = 2, workdir=None, on_step=None) -> dict:
+                  batch_methods=None, batch_workers: int = 2, workdir=None,
+                  on_step=None) -> dict:
     """Generate, write and reconstruct the maps; returns everything measured.
 
     Parameters
@@ -237,6 +238,8 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
         Also run the map of ``batch_labels`` labels (default ``max(counts)``) through
         ``slicerecon batch`` on ``batch_workers`` local Dask workers, for each method, right
         after the main command's runs of that map.
+    batch_methods : list of str, optional
+        The methods run through batch (default ``methods``).
     workdir : path, optional
         Where maps and outputs go (default a temporary folder, removed at the end).
     on_step : callable, optional
@@ -257,6 +260,7 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
     counts = sorted(int(n) for n in counts)
     methods = list(dict.fromkeys(methods or [DEFAULT_METHOD, REFERENCE]))
     batch_labels = max(counts) if batch_labels is None else int(batch_labels)
+    batch_methods = list(methods if batch_methods is None else batch_methods)
     tmp = None
     if workdir is None:
         tmp = tempfile.TemporaryDirectory(prefix="slicerecon-scale-")
@@ -265,7 +269,8 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
     work.mkdir(parents=True, exist_ok=True)
     result = {"config": {"counts": counts, "seed": seed, "shape": list(shape),
                          "spacing": list(spacing), "methods": methods, "batch": batch,
-                         "batch_labels": batch_labels, "batch_workers": batch_workers,
+                         "batch_labels": batch_labels, "batch_methods": batch_methods,
+                         "batch_workers": batch_workers,
                          "default_method": DEFAULT_METHOD, "reference": REFERENCE},
               "runs": [], "batch": [], "finished": False}
     try:
@@ -290,9 +295,10 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
                 if on_step:
                     on_step(result, run)
             if batch and n == batch_labels:  # right after the main command's runs of n
-                _run_batch(result, paths[n], work, n, methods, batch_workers, env, on_step)
+                _run_batch(result, paths[n], work, n, batch_methods, batch_workers, env,
+                           on_step)
         if batch and batch_labels not in counts:
-            _run_batch(result, paths[batch_labels], work, batch_labels, methods,
+            _run_batch(result, paths[batch_labels], work, batch_labels, batch_methods,
                        batch_workers, env, on_step)
         result["finished"] = True
         return result
@@ -536,6 +542,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-batch", action="store_true", help="skip the slicerecon batch runs")
     ap.add_argument("--batch-labels", type=int, default=None,
                     help="label count of the map run through batch (default: the largest)")
+    ap.add_argument("--batch-methods", nargs="+", default=None,
+                    help="methods run through batch (default: --methods)")
     ap.add_argument("--batch-workers", type=int, default=2)
     ap.add_argument("--workdir", type=Path, default=None,
                     help="keep maps and outputs here (default: a temporary folder)")
@@ -554,7 +562,8 @@ def main(argv=None) -> int:
 
     result = run_benchmark(counts=args.labels, seed=args.seed, shape=args.size,
                            methods=args.methods, batch=not args.no_batch,
-                           batch_labels=args.batch_labels, batch_workers=args.batch_workers,
+                           batch_labels=args.batch_labels, batch_methods=args.batch_methods,
+                           batch_workers=args.batch_workers,
                            workdir=args.workdir, on_step=save)
     write_report(result, args.out, command=command, revision=revision, date=date)
     print("\n".join(report(result, command=command, revision=revision, date=date)[-20:]))

@@ -201,7 +201,7 @@ def _tubes(sp, centres, radii):
 def _bone(rng, mm, sp, index):
     dz = sp[0]
     nz = max(int(rng.uniform(150, 450) * mm / dz), 8)
-    r0 = max(rng.uniform(6, 14) * mm, 2.5 * sp[1])
+    r0 = max(rng.uniform(6, 14) * mm, 4.0 * sp[1])  # a marrow wall of two voxels at least
     t = np.linspace(0.0, 1.0, nz)
     ends = 1.0 + 0.5 * np.exp(-(t / 0.08) ** 2) + 0.5 * np.exp(-((1 - t) / 0.08) ** 2)
     ecc = rng.uniform(0.75, 1.0)
@@ -221,17 +221,18 @@ def _bone(rng, mm, sp, index):
 
 def _vessel(rng, mm, sp, index):
     dz, dy = sp[0], sp[1]
-    nz = max(int(rng.uniform(60, 700) * mm / dz), 6)
+    variant = ("branching", "single", "single")[index % 3]
+    nz = max(int(rng.uniform(60, 700) * mm / dz), 16 if variant == "branching" else 6)
     r = rng.uniform(1.2, 3.0) * dy
     # the centre moves at most 0.7 radius from one slice to the next: the slices overlap
     slope = 0.7 * r / dz
     c = _centreline(rng, nz, dz, slope=slope, periods=(120 * mm, 500 * mm))
     rr = np.full((nz, 2), r)
-    variant = ("branching", "single", "single")[index % 3]
     centres, radii = [c], [rr]
     if variant == "branching":  # a second tube leaves the first and drifts away from it
         k0 = int(rng.integers(nz // 5, max(nz // 5 + 1, nz // 2)))
-        n_b = max(int((nz - k0) * rng.uniform(0.5, 1.0)), 3)
+        # eight slices at least: the branch is then three radii clear of the trunk
+        n_b = max(int((nz - k0) * rng.uniform(0.5, 1.0)), 8)
         n_b = min(n_b, nz - k0)
         ang = rng.uniform(0, 2 * np.pi)
         step = np.arange(n_b) * dz * slope * 0.9
@@ -320,7 +321,7 @@ def body_label_map(*, shape=BODY_SHAPE, spacing=BODY_SPACING, n_labels: int = 10
     >>> lab.shape, lab.dtype.name, sorted(set(lab.ravel().tolist())) == list(range(9))
     ((40, 96, 96), 'uint8', True)
     >>> [o.kind for o in objs]
-    ['vessel', 'gland', 'organ', 'bone', 'vessel', 'vessel', 'gland', 'vessel']
+    ['vessel', 'gland', 'vessel', 'organ', 'bone', 'vessel', 'gland', 'vessel']
     """
     shape = tuple(int(s) for s in np.asarray(shape).ravel())
     sp = tuple(float(s) for s in np.asarray(spacing, float).ravel())

@@ -1,0 +1,118 @@
+"""The scale benchmark: its memory measure, its report's figures, and a tiny run end to end.
+
+The generator's own properties (labels, kinds, sizes, holes, no overlap, determinism) are in
+``tests/test_body.py``.
+"""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "pipelines"))
+import bench_scale as bsc  # noqa: E402
+
+_ALLOC = ("import numpy as np, time; a = np.ones({mib} * 2**20 // 8); a[::512] += 1; "
+          "time.sleep(0.8)")
+
+
+def test_peak_memory_of_a_child_and_of_its_own_child():
+    """``ru_maxrss`` from ``wait4`` sees the child's peak, and that of a process the child
+    started and reaped (the larger of the two); the polled tree sum sees the allocation."""
+    one = bsc.run_measured([sys.executable, "-c", _ALLOC.format(mib=300)])
+    assert one["returncode"] == 0
+    assert 300 <= one["maxrss_mib"] < 450
+    assert 250 <= one["tree_peak_mib"] < 450
+    inner = _ALLOC.format(mib=400)
+    nested = bsc.run_measured([sys.executable, "-c",
+                               f"import subprocess, sys; subprocess.run([sys.executable, '-c', "
+                               f"{inner!r}], check=True)"])
+    assert nested["returncode"] == 0 and 400 <= nested["maxrss_mib"] < 550
+
+
+def _checks(labels, *, bad=(), faces=10, tag=""):
+    return {lab: {"ok": lab not in bad, "problems": ["x"] if lab in bad else [],
+                  "faces": faces, "sha256": f"{tag}{lab}"} for lab in labels}
+
+
+def _result():
+    """Two counts, two methods, one batch run with one differing file."""
+    def run(n, m, seconds, rss, checks):
+        return {"labels": n, "method": m, "returncode": 0, "seconds": seconds,
+                "maxrss_mib": rss, "tree_peak_mib": rss + 1, "checks": checks,
+                "lines": {lab: (10, 0.5) for lab in checks}}
+
+    objects = [{"label": i, "kind": "organ" if i == 3 else "vessel", "variant": "single",
+                "box": [[0, 2], [0, 3], [0, 4 + i]], "voxels": 5} for i in range(1, 5)]
+    return {"config": {"counts": [2, 4], "seed": 0, "shape": [8, 9, 10],
+                       "spacing": [3.0, 0.8, 0.8], "methods": ["circular", "mc-smooth"],
+                       "batch": True, "batch_labels": 4, "batch_workers": 2,
+                       "default_method": "circular", "reference": "mc-smooth"},
+            "objects": objects, "finished": True,
+            "runs": [run(2, "circular", 10.0, 400.0, _checks([1, 2])),
+                     run(2, "mc-smooth", 4.0, 300.0, _checks([1, 2], tag="m")),
+                     run(4, "circular", 30.0, 420.0, _checks([1, 2, 3], bad=(3,))),
+                     run(4, "mc-smooth", 8.0, 310.0, _checks([1, 2, 3, 4], tag="m"))],
+            "batch": [{"labels": 4, "method": "mc-smooth", "returncode": 0, "seconds": 20.0,
+                       "maxrss_mib": 350.0, "tree_peak_mib": 900.0,
+                       "sha256": {1: "m1", 2: "m2", 3: "m3", 4: "other"}}]}
+
+
+def test_summary_ratios_growth_validity_and_identity():
+    s = bsc.summarize(_result())
+    assert s["ratios"] == {"circular": {2: pytest.approx(2.5), 4: pytest.approx(3.75)}}
+    # seconds per label: 5 -> 7.5 (circular), 2 -> 2 (mc-smooth)
+    assert s["growth"]["circular"] == {2: pytest.approx(1.0), 4: pytest.approx(1.5)}
+    assert s["growth"]["mc-smooth"] == {2: pytest.approx(1.0), 4: pytest.approx(1.0)}
+    rows = {(r["labels"], r["method"]): r for r in s["rows"]}
+    bad = rows[(4, "circular")]
+    assert (bad["files"], bad["valid"], bad["invalid"], bad["missing"]) == (3, 2, [3], [4])
+    assert rows[(2, "circular")]["largest_box"] == 2 * 3 * 6
+    assert rows[(4, "circular")]["largest_box"] == 2 * 3 * 8
+    assert s["nested"] == {"circular": {"identical": 2, "different": 0},
+                           "mc-smooth": {"identical": 2, "different": 0}}
+    assert s["batch"][0]["identical"] == 3 and s["batch"][0]["different"] == [4]
+
+
+def test_report_states_the_figures():
+    text = "\n".join(bsc.report(_result(), command="python pipelines/bench_scale.py",
+                                revision="abc", date="d"))
+    assert "| 4 | circular | 0 | 30.0 | 7.50 | 1.50x | 420 | 421 | 3 | 2 | 30 | 1.5 |" in text
+    assert "**Time circular / mc-smooth** (same run): 2 labels 2.50x, 4 labels 3.75x" in text
+    assert "seconds per label at 4 labels are 1.50x those at 2 (more than linear" in text
+    assert "seconds per label at 4 labels are 1.00x those at 2 (at most linear" in text
+    assert "**Valid outputs**: 10 of 11 files pass `check_mesh`; 1 label(s) without a file." \
+        in text
+    assert "4 labels, circular: invalid [3], missing [4]" in text
+    assert "3 of 4 files byte-identical (sha256) to the main command's; different or " \
+        "missing: [4]." in text
+    assert "largest tree peak 900 MiB" not in text  # batch memory is stated on its own line
+    assert "Partial" not in text
+
+
+@pytest.mark.slow
+def test_a_tiny_run_end_to_end(tmp_path):
+    """Two nested maps of one and two labels through the command line and through batch:
+    every file there, valid, the CLI's face counts those of the files read back, the first
+    label's file the same in both maps, batch byte-identical."""
+    res = bsc.run_benchmark(counts=(1, 2), seed=2, shape=(24, 64, 64),
+                            methods=["circular", "mc-smooth"], batch_labels=2,
+                            batch_methods=["mc-smooth"], batch_workers=1,
+                            workdir=tmp_path / "w")
+    assert res["finished"] and len(res["runs"]) == 4 and len(res["batch"]) == 1
+    for run in res["runs"]:
+        assert run["returncode"] == 0, run["stderr"]
+        assert sorted(run["checks"]) == list(range(1, run["labels"] + 1))
+        assert all(c["ok"] for c in run["checks"].values()), run["checks"]
+        assert {lab: f for lab, (f, _) in run["lines"].items()} == \
+            {lab: c["faces"] for lab, c in run["checks"].items()}
+        assert run["maxrss_mib"] > 50 and run["tree_peak_mib"] > 0
+    s = bsc.summarize(res)
+    assert s["nested"] == {"circular": {"identical": 1, "different": 0},
+                           "mc-smooth": {"identical": 1, "different": 0}}
+    assert s["batch"][0]["returncode"] == 0
+    assert s["batch"][0]["identical"] == s["batch"][0]["files"] == 2
+    out = tmp_path / "scale.md"
+    bsc.write_report(res, out, command="c", revision="r", date="d")
+    assert "2 of 2 files byte-identical" in out.read_text()
+    assert out.with_suffix(".json").stat().st_size > 0
