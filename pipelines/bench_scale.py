@@ -84,6 +84,53 @@ def write_maps(folder, *, counts, seed: int, shape, spacing) -> tuple[dict, list
     return paths, objects
 
 
+KIND_COLOURS = {"organ": "#c0504d", "bone": "#d9d9c3", "vessel": "#4f81bd", "gland": "#9bbb59"}
+
+
+def map_figure(labels, objects, path, spacing) -> Path:
+    """Two projections of the map (front: max over y; side: max over x), coloured by kind,
+    to physical scale; written as PNG to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.colors import ListedColormap
+
+    kind_of = np.zeros(256, np.uint8)  # 0 background, 1.. kinds
+    kinds = list(KIND_COLOURS)
+    for o in objects:
+        kind_of[o.label] = 1 + kinds.index(o.kind)
+    # the label nearest the viewer along each ray (front: smallest y; side: smallest x)
+    views = []
+    for axis in (1, 2):
+        hit = labels != 0
+        first = np.argmax(hit, axis=axis)
+        lab = np.take_along_axis(labels, np.expand_dims(first, axis), axis).squeeze(axis)
+        views.append(kind_of[lab])
+    dz, dy, dx = spacing
+    cmap = ListedColormap(["white"] + [KIND_COLOURS[k] for k in kinds])
+    fig, axes = plt.subplots(1, 2, figsize=(8, 7.5),
+                             gridspec_kw={"width_ratios": [labels.shape[2] * dx,
+                                                           labels.shape[1] * dy]})
+    for ax, img, (w, title) in zip(axes, views, ((labels.shape[2] * dx, "front (x, z)"),
+                                                 (labels.shape[1] * dy, "side (y, z)"))):
+        ax.imshow(img, cmap=cmap, vmin=0, vmax=len(kinds), origin="lower",
+                  extent=(0, w, 0, labels.shape[0] * dz), interpolation="nearest")
+        ax.set_title(title)
+        ax.set_xlabel("mm")
+    axes[0].set_ylabel("z, mm")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=KIND_COLOURS[k]) for k in kinds]
+    fig.legend(handles, [f"{k} ({sum(o.kind == k for o in objects)})" for k in kinds],
+               loc="lower center", ncol=4, frameon=False)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 # ---------------------------------------------------------------- one measured subprocess
 
 
@@ -105,10 +152,11 @@ def _tree_rss(proc) -> int:
 def run_measured(cmd, *, env=None, cwd=None) -> dict:
     """Run ``cmd``; its wall time, exit code, output and peak memory.
 
-    Returns ``{"cmd", "returncode", "seconds", "maxrss_mib", "tree_peak_mib", "stdout",
-    "stderr"}``: ``maxrss_mib`` from the ``rusage`` of ``os.wait4`` on this child (its own
-    peak or that of a process it reaped, whichever is larger), ``tree_peak_mib`` the largest
-    sum of resident sets over its process tree seen by polling every 0.2 s.
+    Returns ``{"cmd", "returncode", "seconds", "cpu_s", "maxrss_mib", "tree_peak_mib",
+    "stdout", "stderr"}``: ``cpu_s`` and ``maxrss_mib`` from the ``rusage`` of ``os.wait4``
+    on this child (user + system time of it and the processes it reaped; its own peak or
+    that of a process it reaped, whichever is larger), ``tree_peak_mib`` the largest sum of
+    resident sets over its process tree seen by polling every 0.2 s.
     """
     import psutil
 
@@ -137,7 +185,8 @@ def run_measured(cmd, *, env=None, cwd=None) -> dict:
         out.seek(0)
         err.seek(0)
         return {"cmd": [str(c) for c in cmd], "returncode": proc.returncode,
-                "seconds": seconds, "maxrss_mib": usage.ru_maxrss / 1024.0,
+                "seconds": seconds, "cpu_s": usage.ru_utime + usage.ru_stime,
+                "maxrss_mib": usage.ru_maxrss / 1024.0,
                 "tree_peak_mib": peak[0] / 2 ** 20,
                 "stdout": out.read().decode(errors="replace"),
                 "stderr": err.read().decode(errors="replace")}
@@ -221,8 +270,8 @@ def check_files(files: dict, cache: dict) -> dict:
 
 def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=None,
                   methods=None, batch: bool = True, batch_labels: int | None = None,
-                  batch_methods=None, batch_workers: int = 2, workdir=None,
-                  on_step=None) -> dict:
+                  batch_methods=None, batch_workers: int = 2, repeat: int = 1,
+                  workdir=None, on_step=None) -> dict:
     """Generate, write and reconstruct the maps; returns everything measured.
 
     Parameters
@@ -240,6 +289,10 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
         after the main command's runs of that map.
     batch_methods : list of str, optional
         The methods run through batch (default ``methods``).
+    repeat : int
+        Runs of the main command per (count, method), interleaved; the fastest wall time and
+        the least CPU time are kept, the largest memory, and whether every repeat wrote the
+        same files (sha256).
     workdir : path, optional
         Where maps and outputs go (default a temporary folder, removed at the end).
     on_step : callable, optional
@@ -270,7 +323,7 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
     result = {"config": {"counts": counts, "seed": seed, "shape": list(shape),
                          "spacing": list(spacing), "methods": methods, "batch": batch,
                          "batch_labels": batch_labels, "batch_methods": batch_methods,
-                         "batch_workers": batch_workers,
+                         "batch_workers": batch_workers, "repeat": int(repeat),
                          "default_method": DEFAULT_METHOD, "reference": REFERENCE},
               "runs": [], "batch": [], "finished": False}
     try:
@@ -284,16 +337,32 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
         env = cli_env()
         cache: dict = {}
         for n in counts:
-            for m in methods:
-                out = work / f"cli_{n}_{m}"
-                out.mkdir()
-                run = run_measured(cli_command(paths[n], out, m), env=env, cwd=work)
-                files = outputs_by_label(out)
-                run.update(labels=n, method=m, lines=label_lines(run["stdout"]),
-                           checks=check_files(files, cache))
-                result["runs"].append(run)
-                if on_step:
-                    on_step(result, run)
+            for rep in range(int(repeat)):  # repeats interleaved: methods in turn, again
+                for m in methods:
+                    out = work / f"cli_{n}_{m}" / f"run{rep}"
+                    out.mkdir(parents=True)
+                    run = run_measured(cli_command(paths[n], out, m), env=env, cwd=work)
+                    files = outputs_by_label(out)
+                    if rep == 0:
+                        run.update(labels=n, method=m, lines=label_lines(run["stdout"]),
+                                   checks=check_files(files, cache), seconds_all=[],
+                                   cpu_all=[], repeats_identical=True)
+                        result["runs"].append(run)
+                        best = run
+                    else:  # the fastest run's figures; every repeat's files the same
+                        best = _run(result, n, m)
+                        same = {lab: sha256(f) for lab, f in files.items()} == \
+                            {lab: c["sha256"] for lab, c in best["checks"].items()}
+                        best["repeats_identical"] &= same
+                        best["returncode"] = best["returncode"] or run["returncode"]
+                        for k in ("maxrss_mib", "tree_peak_mib"):
+                            best[k] = max(best[k], run[k])
+                    best["seconds_all"].append(run["seconds"])
+                    best["cpu_all"].append(run["cpu_s"])
+                    best["seconds"] = min(best["seconds_all"])
+                    best["cpu_s"] = min(best["cpu_all"])
+                    if on_step:
+                        on_step(result, run | {"labels": n, "method": m})
             if batch and n == batch_labels:  # right after the main command's runs of n
                 _run_batch(result, paths[n], work, n, batch_methods, batch_workers, env,
                            on_step)
@@ -341,7 +410,11 @@ def summarize(result) -> dict:
         checks = r["checks"]
         rows.append({
             "labels": n, "method": m, "returncode": r["returncode"], "seconds": r["seconds"],
-            "per_label_s": r["seconds"] / n, "maxrss_mib": r["maxrss_mib"],
+            "per_label_s": r["seconds"] / n, "cpu_s": r.get("cpu_s"),
+            "per_label_cpu_s": None if r.get("cpu_s") is None else r["cpu_s"] / n,
+            "repeats": len(r.get("seconds_all") or [r["seconds"]]),
+            "repeats_identical": r.get("repeats_identical", True),
+            "maxrss_mib": r["maxrss_mib"],
             "tree_peak_mib": r["tree_peak_mib"], "files": len(checks),
             "valid": sum(c["ok"] for c in checks.values()),
             "invalid": sorted(lab for lab, c in checks.items() if not c["ok"]),
@@ -350,20 +423,25 @@ def summarize(result) -> dict:
             "label_seconds": sum(s for _, s in r["lines"].values()),
             "largest_box": max((box_voxels_d(objs[lab]) for lab in range(1, n + 1)
                                 if lab in objs), default=0)})
-    ratios = {}
+    ratios, ratios_cpu = {}, {}
     for n in cfg["counts"]:
         ref_run = _run(result, n, ref)
         for m in methods:
             run = _run(result, n, m)
             if m != ref and run and ref_run:
                 ratios.setdefault(m, {})[n] = run["seconds"] / ref_run["seconds"]
-    growth = {}
+                if run.get("cpu_s") and ref_run.get("cpu_s"):
+                    ratios_cpu.setdefault(m, {})[n] = run["cpu_s"] / ref_run["cpu_s"]
+    growth, growth_cpu = {}, {}
     for m in methods:
         done = [row for row in rows if row["method"] == m]
         if len(done) >= 2:
             first = done[0]
             growth[m] = {row["labels"]: row["per_label_s"] / first["per_label_s"]
                          for row in done}
+            if all(row["per_label_cpu_s"] for row in done):
+                growth_cpu[m] = {row["labels"]: row["per_label_cpu_s"]
+                                 / first["per_label_cpu_s"] for row in done}
     # nested maps: the first labels' files at a larger count against those at a smaller
     nested = {}
     for m in methods:
@@ -383,13 +461,13 @@ def summarize(result) -> dict:
         labs = sorted(set(cli_sha) | set(b["sha256"]))
         batch.append({"labels": b["labels"], "method": b["method"],
                       "returncode": b["returncode"], "seconds": b["seconds"],
-                      "maxrss_mib": b["maxrss_mib"], "tree_peak_mib": b["tree_peak_mib"],
+                      "cpu_s": b.get("cpu_s"), "maxrss_mib": b["maxrss_mib"], "tree_peak_mib": b["tree_peak_mib"],
                       "files": len(b["sha256"]),
                       "identical": sum(cli_sha.get(lab) == b["sha256"].get(lab) for lab in labs),
                       "different": sorted(lab for lab in labs
                                           if cli_sha.get(lab) != b["sha256"].get(lab))})
-    return {"rows": rows, "ratios": ratios, "growth": growth, "nested": nested,
-            "batch": batch}
+    return {"rows": rows, "ratios": ratios, "ratios_cpu": ratios_cpu, "growth": growth,
+            "growth_cpu": growth_cpu, "nested": nested, "batch": batch}
 
 
 def box_voxels_d(obj: dict) -> int:
@@ -418,8 +496,10 @@ def _kinds_table(result, counts) -> list[str]:
     return lines
 
 
-def report(result, *, command: str, revision: str, date: str) -> list[str]:
-    """The markdown page (lines) of a result."""
+def report(result, *, command: str, revision: str, date: str,
+           figure: str | None = None) -> list[str]:
+    """The markdown page (lines) of a result; ``figure``: the map's PNG, relative to the
+    page."""
     cfg = result["config"]
     s = summarize(result)
     methods, ref, default = cfg["methods"], cfg["reference"], cfg["default_method"]
@@ -438,7 +518,16 @@ def report(result, *, command: str, revision: str, date: str) -> list[str]:
               f"{Z} x {Y} x {X} voxels at {dz:g} x {dy:g} x {dx:g} mm (dz x dy x dx), written as "
               "NIfTI (`.nii.gz`); the maps of the first "
               + ", ".join(str(n) for n in cfg["counts"])
-              + " labels (nested subsets of one map; kinds interleaved in label order).", ""]
+              + " labels (nested subsets of one map; kinds interleaved in label order). "
+              "Organs are unions of ellipsoids, one in three with a closed cavity and one in "
+              "three with a tunnel along z; long bones are tubes along z, every other one "
+              "hollow; vessels are curved tubes 1 to 3 voxels in radius, every third "
+              "branching; glands are small ellipsoids of one to six slices. The objects are "
+              "scattered at random where they meet no other, not at anatomical places: the "
+              "map has a whole-body CT segmentation's size and variety of shapes, not its "
+              "anatomy.", ""]
+    if figure:
+        lines += [f"![The map's labels, front and side, coloured by kind]({figure})", ""]
     lines += _kinds_table(result, cfg["counts"]) + [""]
     lines += ["Each run is `python -m slicerecon MAP --all-labels -o DIR/out.ply --method M` in "
               "a fresh subprocess. Time: its wall time (start-up, reading, every label, "
@@ -448,21 +537,39 @@ def report(result, *, command: str, revision: str, date: str) -> list[str]:
               "every 0.2 s. Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
               "read back (watertight, 2-manifold, outward, no self-intersection, no "
               "degenerate face).", "",
-              "| labels | method | exit | wall s | s per label | growth of s per label | "
-              "peak RSS MiB | tree peak MiB | files | valid | faces | sum of label s |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| labels | method | exit | wall s | CPU s | wall s per label | CPU s per label "
+              "| growth per label, wall / CPU | peak RSS MiB | tree peak MiB | files | valid "
+              "| faces | sum of label s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in s["rows"]:
         g = s["growth"].get(row["method"], {}).get(row["labels"])
+        gc = s["growth_cpu"].get(row["method"], {}).get(row["labels"])
+        cpu, cpl = row["cpu_s"], row["per_label_cpu_s"]
         lines.append(f"| {row['labels']} | {row['method']} | {row['returncode']} | "
-                     f"{row['seconds']:.1f} | {row['per_label_s']:.2f} | "
-                     f"{'' if g is None else f'{g:.2f}x'} | {row['maxrss_mib']:.0f} | "
+                     f"{row['seconds']:.1f} | {'' if cpu is None else f'{cpu:.1f}'} | "
+                     f"{row['per_label_s']:.2f} | {'' if cpl is None else f'{cpl:.2f}'} | "
+                     f"{'' if g is None else f'{g:.2f}x'}"
+                     f"{'' if gc is None else f' / {gc:.2f}x'} | {row['maxrss_mib']:.0f} | "
                      f"{row['tree_peak_mib']:.0f} | {row['files']} | {row['valid']} | "
                      f"{row['faces']} | {row['label_seconds']:.1f} |")
+    reps = cfg.get("repeat", 1)
+    lines += ["", f"Wall s and CPU s: the least of {reps} run(s) of each count and method "
+              "(repeats interleaved); CPU s is user + system time from the same `rusage` (of "
+              "the command and the processes it reaped), which other work on shared cores "
+              "disturbs less than wall time. Memory: the largest over the repeats. Sum of "
+              "label s: the per-label times the command prints."]
+    if reps > 1:
+        same = all(row["repeats_identical"] for row in s["rows"])
+        lines[-1] += (" Every repeat wrote byte-identical files." if same else
+                      " **Some repeats wrote different files.**")
     lines += ["", "## Against the targets", ""]
     for m, by_n in s["ratios"].items():
         cells = ", ".join(f"{n} labels {r:.2f}x" for n, r in by_n.items())
-        lines.append(f"- **Time {m} / {ref}** (same run): {cells}; the speed issue's target "
-                     f"is at most {RATIO_TARGET:g}x.")
+        cpu = s["ratios_cpu"].get(m, {})
+        cpu_cells = ", ".join(f"{n} labels {r:.2f}x" for n, r in cpu.items())
+        lines.append(f"- **Time {m} / {ref}** (same run), wall: {cells}"
+                     + (f"; CPU: {cpu_cells}" if cpu_cells else "")
+                     + f"; the speed issue's target is at most {RATIO_TARGET:g}x.")
     peak = max((row["maxrss_mib"] for row in s["rows"]), default=0.0)
     tree = max((row["tree_peak_mib"] for row in s["rows"]), default=0.0)
     lines.append(f"- **Peak memory**: largest peak RSS {peak:.0f} MiB, largest tree peak "
@@ -479,9 +586,12 @@ def report(result, *, command: str, revision: str, date: str) -> list[str]:
                          f"{a['largest_box']} and {b['largest_box']} voxels).")
     for m, g in s["growth"].items():
         last = max(g)
+        gc = s["growth_cpu"].get(m, {}).get(last)
+        worst = max(g[last], gc or 0.0)
         lines.append(f"- **Growth, {m}**: seconds per label at {last} labels are "
-                     f"{g[last]:.2f}x those at {min(g)} "
-                     f"({'at most linear' if g[last] <= LINEAR_SLACK else 'more than linear'}"
+                     f"{g[last]:.2f}x those at {min(g)} (wall)"
+                     + (f", {gc:.2f}x (CPU)" if gc is not None else "")
+                     + f" ({'at most linear' if worst <= LINEAR_SLACK else 'more than linear'}"
                      f", taking {LINEAR_SLACK:.2f}x as the slack of a linear cost).")
     n_files = sum(row["files"] for row in s["rows"])
     n_valid = sum(row["valid"] for row in s["rows"])
@@ -505,7 +615,10 @@ def report(result, *, command: str, revision: str, date: str) -> list[str]:
         lines.append(f"- **Batch, {b['labels']} labels, {b['method']}** "
                      f"(`slicerecon batch MAP --out DIR --method {b['method']} --workers "
                      f"{cfg['batch_workers']}`, local Dask cluster): exit {b['returncode']}, "
-                     f"{b['seconds']:.1f} s, peak RSS {b['maxrss_mib']:.0f} MiB, tree peak "
+                     f"{b['seconds']:.1f} s wall"
+                     + ("" if b.get("cpu_s") is None else f", {b['cpu_s']:.1f} s CPU (the "
+                        "client; workers the cluster closes may be left out)")
+                     + f", peak RSS {b['maxrss_mib']:.0f} MiB, tree peak "
                      f"{b['tree_peak_mib']:.0f} MiB; {b['identical']} of {b['files']} files "
                      f"byte-identical (sha256) to the main command's"
                      + (f"; different or missing: {b['different']}" if b["different"] else "")
@@ -513,9 +626,13 @@ def report(result, *, command: str, revision: str, date: str) -> list[str]:
     return lines
 
 
-def write_report(result, out: Path, *, command: str, revision: str, date: str) -> None:
-    """Write the page ``out`` and the JSON beside it (``.json``), each atomically."""
-    text = "\n".join(report(result, command=command, revision=revision, date=date)) + "\n"
+def write_report(result, out: Path, *, command: str, revision: str, date: str,
+                 figure=None) -> None:
+    """Write the page ``out`` and the JSON beside it (``.json``), each atomically; ``figure``
+    (a path) is linked from the page."""
+    rel = None if figure is None else os.path.relpath(figure, Path(out).resolve().parent)
+    text = "\n".join(report(result, command=command, revision=revision, date=date,
+                            figure=rel)) + "\n"
     data = {"revision": revision, "date": date, "machine": machine_line(),
             "command": command, "summary": summarize(result),
             **{k: v for k, v in result.items() if k != "runs"},
@@ -545,6 +662,11 @@ def main(argv=None) -> int:
     ap.add_argument("--batch-methods", nargs="+", default=None,
                     help="methods run through batch (default: --methods)")
     ap.add_argument("--batch-workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs of the main command per count and method (the fastest kept)")
+    ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "img" / "scale_map.png",
+                    help="PNG of the map's two projections, coloured by kind")
+    ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--workdir", type=Path, default=None,
                     help="keep maps and outputs here (default: a temporary folder)")
     args = ap.parse_args(argv)
@@ -554,8 +676,11 @@ def main(argv=None) -> int:
         sys.argv[1:] if argv is None else list(argv))
     command = command.strip()
 
+    figure = None if args.no_figure else args.figure.resolve()
+
     def save(result, run):
-        write_report(result, args.out, command=command, revision=revision, date=date)
+        write_report(result, args.out, command=command, revision=revision, date=date,
+                     figure=figure)
         print(f"{run['labels']} labels, {run['method']}"
               f"{' (batch)' if 'sha256' in run else ''}: {run['seconds']:.1f} s, peak RSS "
               f"{run['maxrss_mib']:.0f} MiB, exit {run['returncode']}", flush=True)
@@ -563,9 +688,17 @@ def main(argv=None) -> int:
     result = run_benchmark(counts=args.labels, seed=args.seed, shape=args.size,
                            methods=args.methods, batch=not args.no_batch,
                            batch_labels=args.batch_labels, batch_methods=args.batch_methods,
-                           batch_workers=args.batch_workers,
+                           batch_workers=args.batch_workers, repeat=args.repeat,
                            workdir=args.workdir, on_step=save)
-    write_report(result, args.out, command=command, revision=revision, date=date)
+    write_report(result, args.out, command=command, revision=revision, date=date,
+                 figure=figure)
+    if figure is not None:
+        from slicerecon.data.body import body_label_map
+
+        cfg = result["config"]
+        labels, objects = body_label_map(shape=cfg["shape"], spacing=cfg["spacing"],
+                                         n_labels=len(result["objects"]), seed=cfg["seed"])
+        map_figure(labels, objects, figure, cfg["spacing"])
     print("\n".join(report(result, command=command, revision=revision, date=date)[-20:]))
     return 0
 

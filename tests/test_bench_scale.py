@@ -37,8 +37,8 @@ def _checks(labels, *, bad=(), faces=10, tag=""):
 
 def _result():
     """Two counts, two methods, one batch run with one differing file."""
-    def run(n, m, seconds, rss, checks):
-        return {"labels": n, "method": m, "returncode": 0, "seconds": seconds,
+    def run(n, m, seconds, cpu, rss, checks):
+        return {"labels": n, "method": m, "returncode": 0, "seconds": seconds, "cpu_s": cpu,
                 "maxrss_mib": rss, "tree_peak_mib": rss + 1, "checks": checks,
                 "lines": {lab: (10, 0.5) for lab in checks}}
 
@@ -49,10 +49,10 @@ def _result():
                        "batch": True, "batch_labels": 4, "batch_workers": 2,
                        "default_method": "circular", "reference": "mc-smooth"},
             "objects": objects, "finished": True,
-            "runs": [run(2, "circular", 10.0, 400.0, _checks([1, 2])),
-                     run(2, "mc-smooth", 4.0, 300.0, _checks([1, 2], tag="m")),
-                     run(4, "circular", 30.0, 420.0, _checks([1, 2, 3], bad=(3,))),
-                     run(4, "mc-smooth", 8.0, 310.0, _checks([1, 2, 3, 4], tag="m"))],
+            "runs": [run(2, "circular", 10.0, 8.0, 400.0, _checks([1, 2])),
+                     run(2, "mc-smooth", 4.0, 2.0, 300.0, _checks([1, 2], tag="m")),
+                     run(4, "circular", 30.0, 32.0, 420.0, _checks([1, 2, 3], bad=(3,))),
+                     run(4, "mc-smooth", 8.0, 4.0, 310.0, _checks([1, 2, 3, 4], tag="m"))],
             "batch": [{"labels": 4, "method": "mc-smooth", "returncode": 0, "seconds": 20.0,
                        "maxrss_mib": 350.0, "tree_peak_mib": 900.0,
                        "sha256": {1: "m1", 2: "m2", 3: "m3", 4: "other"}}]}
@@ -64,6 +64,10 @@ def test_summary_ratios_growth_validity_and_identity():
     # seconds per label: 5 -> 7.5 (circular), 2 -> 2 (mc-smooth)
     assert s["growth"]["circular"] == {2: pytest.approx(1.0), 4: pytest.approx(1.5)}
     assert s["growth"]["mc-smooth"] == {2: pytest.approx(1.0), 4: pytest.approx(1.0)}
+    # the same from CPU time: circular 4 -> 8 per label, mc-smooth 1 -> 1
+    assert s["ratios_cpu"] == {"circular": {2: pytest.approx(4.0), 4: pytest.approx(8.0)}}
+    assert s["growth_cpu"]["circular"] == {2: pytest.approx(1.0), 4: pytest.approx(2.0)}
+    assert s["growth_cpu"]["mc-smooth"] == {2: pytest.approx(1.0), 4: pytest.approx(1.0)}
     rows = {(r["labels"], r["method"]): r for r in s["rows"]}
     bad = rows[(4, "circular")]
     assert (bad["files"], bad["valid"], bad["invalid"], bad["missing"]) == (3, 2, [3], [4])
@@ -77,10 +81,14 @@ def test_summary_ratios_growth_validity_and_identity():
 def test_report_states_the_figures():
     text = "\n".join(bsc.report(_result(), command="python pipelines/bench_scale.py",
                                 revision="abc", date="d"))
-    assert "| 4 | circular | 0 | 30.0 | 7.50 | 1.50x | 420 | 421 | 3 | 2 | 30 | 1.5 |" in text
-    assert "**Time circular / mc-smooth** (same run): 2 labels 2.50x, 4 labels 3.75x" in text
-    assert "seconds per label at 4 labels are 1.50x those at 2 (more than linear" in text
-    assert "seconds per label at 4 labels are 1.00x those at 2 (at most linear" in text
+    assert ("| 4 | circular | 0 | 30.0 | 32.0 | 7.50 | 8.00 | 1.50x / 2.00x | 420 | 421 | 3 "
+            "| 2 | 30 | 1.5 |") in text
+    assert ("**Time circular / mc-smooth** (same run), wall: 2 labels 2.50x, 4 labels 3.75x; "
+            "CPU: 2 labels 4.00x, 4 labels 8.00x") in text
+    assert ("seconds per label at 4 labels are 1.50x those at 2 (wall), 2.00x (CPU) (more "
+            "than linear") in text
+    assert ("seconds per label at 4 labels are 1.00x those at 2 (wall), 1.00x (CPU) (at most "
+            "linear") in text
     assert "**Valid outputs**: 10 of 11 files pass `check_mesh`; 1 label(s) without a file." \
         in text
     assert "4 labels, circular: invalid [3], missing [4]" in text
@@ -106,7 +114,7 @@ def test_a_tiny_run_end_to_end(tmp_path):
         assert all(c["ok"] for c in run["checks"].values()), run["checks"]
         assert {lab: f for lab, (f, _) in run["lines"].items()} == \
             {lab: c["faces"] for lab, c in run["checks"].items()}
-        assert run["maxrss_mib"] > 50 and run["tree_peak_mib"] > 0
+        assert run["maxrss_mib"] > 50 and run["tree_peak_mib"] > 0 and run["cpu_s"] > 0
     s = bsc.summarize(res)
     assert s["nested"] == {"circular": {"identical": 1, "different": 0},
                            "mc-smooth": {"identical": 1, "different": 0}}
@@ -116,3 +124,15 @@ def test_a_tiny_run_end_to_end(tmp_path):
     bsc.write_report(res, out, command="c", revision="r", date="d")
     assert "2 of 2 files byte-identical" in out.read_text()
     assert out.with_suffix(".json").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_repeats_keep_the_fastest_and_compare_the_files(tmp_path):
+    res = bsc.run_benchmark(counts=(1,), seed=2, shape=(24, 64, 64), methods=["mc-smooth"],
+                            batch=False, repeat=2, workdir=tmp_path / "w")
+    (run,) = res["runs"]
+    assert len(run["seconds_all"]) == len(run["cpu_all"]) == 2
+    assert run["seconds"] == min(run["seconds_all"]) and run["cpu_s"] == min(run["cpu_all"])
+    assert run["repeats_identical"] and run["returncode"] == 0
+    assert sorted(p.name for p in (tmp_path / "w" / "cli_1_mc-smooth").iterdir()) == \
+        ["run0", "run1"]
