@@ -461,6 +461,7 @@ def summarize(result) -> dict:
         labs = sorted(set(cli_sha) | set(b["sha256"]))
         batch.append({"labels": b["labels"], "method": b["method"],
                       "returncode": b["returncode"], "seconds": b["seconds"],
+                      "to_cli": b["seconds"] / cli["seconds"] if cli else None,
                       "cpu_s": b.get("cpu_s"), "maxrss_mib": b["maxrss_mib"], "tree_peak_mib": b["tree_peak_mib"],
                       "files": len(b["sha256"]),
                       "identical": sum(cli_sha.get(lab) == b["sha256"].get(lab) for lab in labs),
@@ -616,6 +617,8 @@ def report(result, *, command: str, revision: str, date: str,
                      f"(`slicerecon batch MAP --out DIR --method {b['method']} --workers "
                      f"{cfg['batch_workers']}`, local Dask cluster): exit {b['returncode']}, "
                      f"{b['seconds']:.1f} s wall"
+                     + ("" if b["to_cli"] is None else
+                        f" ({b['to_cli']:.2f}x the main command's)")
                      + ("" if b.get("cpu_s") is None else f", {b['cpu_s']:.1f} s CPU (the "
                         "client; workers the cluster closes may be left out)")
                      + f", peak RSS {b['maxrss_mib']:.0f} MiB, tree peak "
@@ -645,6 +648,20 @@ def write_report(result, out: Path, *, command: str, revision: str, date: str,
         os.replace(tmp, path)
 
 
+def read_result(path) -> tuple[dict, dict]:
+    """A result and its header (``revision``, ``date``, ``command``) from the JSON that
+    :func:`write_report` wrote (label keys back to int)."""
+    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    head = {k: data[k] for k in ("revision", "date", "command")}
+    result = {k: data[k] for k in ("config", "objects", "batch", "finished", "runs")}
+    for r in result["runs"]:
+        r["checks"] = {int(k): v for k, v in r["checks"].items()}
+        r["lines"] = {int(k): tuple(v) for k, v in r["lines"].items()}
+    for b in result["batch"]:
+        b["sha256"] = {int(k): v for k, v in b["sha256"].items()}
+    return result, head
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--labels", type=int, nargs="+", default=[25, 50, 100],
@@ -669,7 +686,17 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--workdir", type=Path, default=None,
                     help="keep maps and outputs here (default: a temporary folder)")
+    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
+                    help="measure nothing: rewrite --out from a JSON this script wrote and "
+                         "print its figures")
     args = ap.parse_args(argv)
+    if args.report is not None:
+        result, head = read_result(args.report)
+        figure = None if args.no_figure else args.figure.resolve()
+        write_report(result, args.out, figure=figure, **head)
+        lines = report(result, **head)
+        print("\n".join(lines[lines.index("## Against the targets"):]))
+        return 0
     revision = git_revision()
     date = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     command = "python pipelines/bench_scale.py " + shlex.join(
@@ -699,7 +726,8 @@ def main(argv=None) -> int:
         labels, objects = body_label_map(shape=cfg["shape"], spacing=cfg["spacing"],
                                          n_labels=len(result["objects"]), seed=cfg["seed"])
         map_figure(labels, objects, figure, cfg["spacing"])
-    print("\n".join(report(result, command=command, revision=revision, date=date)[-20:]))
+    lines = report(result, command=command, revision=revision, date=date)
+    print("\n".join(lines[lines.index("## Against the targets"):]))
     return 0
 
 

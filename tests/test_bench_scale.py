@@ -136,3 +136,18 @@ def test_repeats_keep_the_fastest_and_compare_the_files(tmp_path):
     assert run["repeats_identical"] and run["returncode"] == 0
     assert sorted(p.name for p in (tmp_path / "w" / "cli_1_mc-smooth").iterdir()) == \
         ["run0", "run1"]
+
+
+def test_the_json_gives_the_same_page_back(tmp_path):
+    """``--report JSON`` rewrites the page from the JSON alone: the same figures."""
+    res = _result()
+    page = tmp_path / "scale.md"
+    bsc.write_report(res, page, command="python pipelines/bench_scale.py", revision="abc",
+                     date="d")
+    back, head = bsc.read_result(page.with_suffix(".json"))
+    assert head == {"revision": "abc", "date": "d", "command": "python pipelines/bench_scale.py"}
+    assert bsc.summarize(back) == bsc.summarize(res)
+    again = tmp_path / "again.md"
+    assert bsc.main(["--report", str(page.with_suffix(".json")), "--out", str(again),
+                     "--no-figure"]) == 0
+    assert again.read_text() == page.read_text()
