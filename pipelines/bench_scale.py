@@ -467,8 +467,22 @@ def summarize(result) -> dict:
                       "identical": sum(cli_sha.get(lab) == b["sha256"].get(lab) for lab in labs),
                       "different": sorted(lab for lab in labs
                                           if cli_sha.get(lab) != b["sha256"].get(lab))})
+    # where the time goes: the command's own per-label times, summed by kind, largest count
+    by_kind = {}
+    kind_of = {lab: o["kind"] for lab, o in objs.items()}
+    top = max((r["labels"] for r in result["runs"]), default=None)
+    for r in result["runs"]:
+        if r["labels"] != top:
+            continue
+        for lab, (faces, sec) in r["lines"].items():
+            cell = by_kind.setdefault(kind_of.get(lab, "?"), {}).setdefault(
+                r["method"], {"labels": 0, "seconds": 0.0, "faces": 0})
+            cell["labels"] += 1
+            cell["seconds"] += sec
+            cell["faces"] += faces
     return {"rows": rows, "ratios": ratios, "ratios_cpu": ratios_cpu, "growth": growth,
-            "growth_cpu": growth_cpu, "nested": nested, "batch": batch}
+            "growth_cpu": growth_cpu, "nested": nested, "batch": batch,
+            "by_kind": {"labels": top, "kinds": by_kind}}
 
 
 def box_voxels_d(obj: dict) -> int:
@@ -563,6 +577,26 @@ def report(result, *, command: str, revision: str, date: str,
         same = all(row["repeats_identical"] for row in s["rows"])
         lines[-1] += (" Every repeat wrote byte-identical files." if same else
                       " **Some repeats wrote different files.**")
+    kinds = s["by_kind"]["kinds"]
+    if kinds:
+        others = [m for m in methods if m != ref]
+        head = " | ".join(f"{m} s | {m} faces" for m in methods)
+        lines += ["", f"Where the time goes at {s['by_kind']['labels']} labels: the per-label "
+                  "times the command prints, summed by kind.", "",
+                  "| kind | labels | " + head
+                  + "".join(f" | {m} / {ref}" for m in others) + " |",
+                  "|---|---|" + "---|---|" * len(methods) + "---|" * len(others)]
+        for k in ("organ", "bone", "vessel", "gland"):
+            if k not in kinds:
+                continue
+            c = kinds[k]
+            n = max(v["labels"] for v in c.values())
+            cells = " | ".join(f"{c[m]['seconds']:.1f} | {c[m]['faces']}" if m in c else " | "
+                               for m in methods)
+            ratio = "".join(f" | {c[m]['seconds'] / c[ref]['seconds']:.2f}x"
+                            if m in c and ref in c and c[ref]["seconds"] > 0 else " | "
+                            for m in others)
+            lines.append(f"| {k} | {n} | {cells}{ratio} |")
     lines += ["", "## Against the targets", ""]
     for m, by_n in s["ratios"].items():
         cells = ", ".join(f"{n} labels {r:.2f}x" for n, r in by_n.items())

@@ -76,6 +76,13 @@ def test_summary_ratios_growth_validity_and_identity():
     assert s["nested"] == {"circular": {"identical": 2, "different": 0},
                            "mc-smooth": {"identical": 2, "different": 0}}
     assert s["batch"][0]["identical"] == 3 and s["batch"][0]["different"] == [4]
+    assert s["batch"][0]["to_cli"] == pytest.approx(20.0 / 8.0)
+    # the printed per-label times (0.5 s, 10 faces each) by kind at 4 labels
+    assert s["by_kind"] == {"labels": 4, "kinds": {
+        "vessel": {"circular": {"labels": 2, "seconds": 1.0, "faces": 20},
+                   "mc-smooth": {"labels": 3, "seconds": 1.5, "faces": 30}},
+        "organ": {"circular": {"labels": 1, "seconds": 0.5, "faces": 10},
+                  "mc-smooth": {"labels": 1, "seconds": 0.5, "faces": 10}}}}
 
 
 def test_report_states_the_figures():
@@ -95,6 +102,9 @@ def test_report_states_the_figures():
     assert "3 of 4 files byte-identical (sha256) to the main command's; different or " \
         "missing: [4]." in text
     assert "largest tree peak 900 MiB" not in text  # batch memory is stated on its own line
+    assert "| vessel | 3 | 1.0 | 20 | 1.5 | 30 | 0.67x |" in text
+    assert "| organ | 1 | 0.5 | 10 | 0.5 | 10 | 1.00x |" in text
+    assert "(2.50x the main command's)" in text
     assert "Partial" not in text
 
 
