@@ -135,17 +135,20 @@ def map_figure(labels, objects, path, spacing) -> Path:
 
 
 def _tree_rss(proc) -> int:
-    """Sum of the resident sets of ``proc`` and all its descendants, bytes (0 if gone)."""
+    """Sum of the resident sets of ``proc`` and all its descendants, bytes (0 if gone; a
+    process that ends while being read counts 0)."""
+    import psutil
+
     try:
         procs = [proc] + proc.children(recursive=True)
-    except Exception:
+    except psutil.Error:
         return 0
     total = 0
     for p in procs:
         try:
             total += p.memory_info().rss
-        except Exception:
-            pass
+        except psutil.Error:
+            continue
     return total
 
 
@@ -280,7 +283,8 @@ def run_benchmark(*, counts=(25, 50, 100), seed: int = 0, shape=None, spacing=No
         Label counts: the map of the first ``n`` labels for each ``n``.
     seed : int
     shape, spacing : (Z, Y, X) int and (dz, dy, dx) mm, optional
-        Default :data:`~slicerecon.data.body.BODY_SHAPE`, :data:`~slicerecon.data.body.BODY_SPACING`.
+        Default :data:`~slicerecon.data.body.BODY_SHAPE`,
+        :data:`~slicerecon.data.body.BODY_SPACING`.
     methods : list of str, optional
         Default: the default method and ``mc-smooth``.
     batch : bool
@@ -462,7 +466,8 @@ def summarize(result) -> dict:
         batch.append({"labels": b["labels"], "method": b["method"],
                       "returncode": b["returncode"], "seconds": b["seconds"],
                       "to_cli": b["seconds"] / cli["seconds"] if cli else None,
-                      "cpu_s": b.get("cpu_s"), "maxrss_mib": b["maxrss_mib"], "tree_peak_mib": b["tree_peak_mib"],
+                      "cpu_s": b.get("cpu_s"), "maxrss_mib": b["maxrss_mib"],
+                      "tree_peak_mib": b["tree_peak_mib"],
                       "files": len(b["sha256"]),
                       "identical": sum(cli_sha.get(lab) == b["sha256"].get(lab) for lab in labs),
                       "different": sorted(lab for lab in labs
@@ -517,7 +522,7 @@ def report(result, *, command: str, revision: str, date: str,
     page."""
     cfg = result["config"]
     s = summarize(result)
-    methods, ref, default = cfg["methods"], cfg["reference"], cfg["default_method"]
+    methods, ref = cfg["methods"], cfg["reference"]
     Z, Y, X = cfg["shape"]
     dz, dy, dx = cfg["spacing"]
     lines = ["# A whole-body label map on one machine", "",

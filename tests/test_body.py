@@ -113,7 +113,7 @@ def test_deterministic_from_the_seed(small):
 
 
 def test_first_labels_are_nested(small):
-    labels, objs = small
+    labels, _ = small
     five = first_labels(labels, 5)
     assert np.array_equal(np.unique(five), np.arange(6))
     keep = labels <= 5
