@@ -152,47 +152,79 @@ def _tree_rss(proc) -> int:
     return total
 
 
+#: The launcher each measured command runs under: a small fresh process that starts the
+#: command, waits for it with ``os.wait4`` and writes its figures as JSON.  A child started
+#: by ``vfork`` (what :mod:`subprocess` uses) takes its parent's high-water resident set into
+#: its own ``ru_maxrss`` when it ``exec``s; started by this launcher, that floor is the
+#: launcher's few MiB, not the benchmark's own peak.
+_LAUNCHER = r"""
+import json, os, subprocess, sys, time
+cmd, report = json.loads(sys.argv[1]), sys.argv[2]
+t0 = time.perf_counter()
+p = subprocess.Popen(cmd)
+_, status, ru = os.wait4(p.pid, 0)
+seconds = time.perf_counter() - t0
+code = os.waitstatus_to_exitcode(status)
+with open(report, "w") as f:
+    json.dump({"returncode": code, "seconds": seconds, "cpu_s": ru.ru_utime + ru.ru_stime,
+               "maxrss_kib": ru.ru_maxrss}, f)
+sys.exit(min(max(code, 0), 255) if code >= 0 else 1)
+"""
+
+
 def run_measured(cmd, *, env=None, cwd=None) -> dict:
-    """Run ``cmd``; its wall time, exit code, output and peak memory.
+    """Run ``cmd`` in a fresh child; its wall time, exit code, output and peak memory.
 
     Returns ``{"cmd", "returncode", "seconds", "cpu_s", "maxrss_mib", "tree_peak_mib",
-    "stdout", "stderr"}``: ``cpu_s`` and ``maxrss_mib`` from the ``rusage`` of ``os.wait4``
-    on this child (user + system time of it and the processes it reaped; its own peak or
-    that of a process it reaped, whichever is larger), ``tree_peak_mib`` the largest sum of
-    resident sets over its process tree seen by polling every 0.2 s.
+    "stdout", "stderr"}``.  ``cmd`` runs under a small launcher process
+    (:data:`_LAUNCHER`), which times it and takes ``cpu_s`` (user + system time) and
+    ``maxrss_mib`` from the ``rusage`` that ``os.wait4`` returns for it: the command's own
+    peak resident set or that of a process it reaped, whichever is larger (not their sum),
+    with no part of this process's memory in it.  ``tree_peak_mib`` is the largest sum of
+    resident sets over the command's process tree (the launcher left out), polled every
+    0.2 s.
     """
     import psutil
 
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env, cwd=cwd)
+    with tempfile.TemporaryDirectory(prefix="slicerecon-measure-") as tmp, \
+            open(Path(tmp) / "out", "w+b") as out, open(Path(tmp) / "err", "w+b") as err:
+        report = Path(tmp) / "rusage.json"
+        launcher = subprocess.Popen([sys.executable, "-c", _LAUNCHER,
+                                     json.dumps([str(c) for c in cmd]), str(report)],
+                                    stdout=out, stderr=err, env=env, cwd=cwd)
         peak = [0]
         done = threading.Event()
 
         def poll():
             try:
-                ps = psutil.Process(proc.pid)
+                ps = psutil.Process(launcher.pid)
             except psutil.Error:
                 return
             while not done.is_set():
-                peak[0] = max(peak[0], _tree_rss(ps))
+                try:
+                    kids = ps.children()
+                except psutil.Error:
+                    break
+                peak[0] = max(peak[0], sum(_tree_rss(k) for k in kids))
                 done.wait(_POLL_S)
 
         th = threading.Thread(target=poll, daemon=True)
         th.start()
-        _, status, usage = os.wait4(proc.pid, 0)
-        seconds = time.perf_counter() - t0
+        launcher.wait()
         done.set()
         th.join()
-        proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
-        return {"cmd": [str(c) for c in cmd], "returncode": proc.returncode,
-                "seconds": seconds, "cpu_s": usage.ru_utime + usage.ru_stime,
-                "maxrss_mib": usage.ru_maxrss / 1024.0,
-                "tree_peak_mib": peak[0] / 2 ** 20,
-                "stdout": out.read().decode(errors="replace"),
-                "stderr": err.read().decode(errors="replace")}
+        stdout, stderr = out.read().decode(errors="replace"), err.read().decode(errors="replace")
+        try:
+            fig = json.loads(report.read_text())
+        except (OSError, ValueError):  # the launcher itself failed
+            fig = {"returncode": launcher.returncode, "seconds": float("nan"),
+                   "cpu_s": float("nan"), "maxrss_kib": 0}
+        return {"cmd": [str(c) for c in cmd], "returncode": fig["returncode"],
+                "seconds": fig["seconds"], "cpu_s": fig["cpu_s"],
+                "maxrss_mib": fig["maxrss_kib"] / 1024.0, "tree_peak_mib": peak[0] / 2 ** 20,
+                "stdout": stdout, "stderr": stderr}
 
 
 def cli_env() -> dict:
@@ -550,11 +582,13 @@ def report(result, *, command: str, revision: str, date: str,
         lines += [f"![The map's labels, front and side, coloured by kind]({figure})", ""]
     lines += _kinds_table(result, cfg["counts"]) + [""]
     lines += ["Each run is `python -m slicerecon MAP --all-labels -o DIR/out.ply --method M` in "
-              "a fresh subprocess. Time: its wall time (start-up, reading, every label, "
-              "writing). Peak RSS: `ru_maxrss` of the `rusage` `os.wait4` returns for the "
-              "child (the largest resident set of the command or a process it reaped); tree "
-              "peak: the largest sum of resident sets over its process tree, polled by psutil "
-              "every 0.2 s. Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
+              "a fresh subprocess, started by a small launcher process. Time: its wall time "
+              "(start-up, reading, every label, writing). Peak RSS: `ru_maxrss` of the "
+              "`rusage` `os.wait4` returns to the launcher for the command (the largest "
+              "resident set of the command or a process it reaped; the launcher keeps the "
+              "benchmark's own memory out of it, which a child started straight from the "
+              "benchmark by vfork would inherit as a floor); tree peak: the largest sum of "
+              "resident sets over the command's process tree, polled by psutil every 0.2 s. Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
               "read back (watertight, 2-manifold, outward, no self-intersection, no "
               "degenerate face).", "",
               "| labels | method | exit | wall s | CPU s | wall s per label | CPU s per label "

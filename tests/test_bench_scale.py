@@ -18,7 +18,14 @@ _ALLOC = ("import numpy as np, time; a = np.ones({mib} * 2**20 // 8); a[::512] +
 
 def test_peak_memory_of_a_child_and_of_its_own_child():
     """``ru_maxrss`` from ``wait4`` sees the child's peak, and that of a process the child
-    started and reaped (the larger of the two); the polled tree sum sees the allocation."""
+    started and reaped (the larger of the two); the polled tree sum sees the allocation;
+    this process's own peak is not in the child's (it was, through vfork, before the
+    launcher: a 400 MiB measurement gave 493 MiB in a test worker that had held more)."""
+    import numpy as np
+
+    big = np.ones(700 * 2 ** 20 // 8)  # this process's high-water mark above the child's
+    big[::512] += 1
+    del big
     one = bsc.run_measured([sys.executable, "-c", _ALLOC.format(mib=300)])
     assert one["returncode"] == 0
     assert 300 <= one["maxrss_mib"] < 450
@@ -28,6 +35,8 @@ def test_peak_memory_of_a_child_and_of_its_own_child():
                                f"import subprocess, sys; subprocess.run([sys.executable, '-c', "
                                f"{inner!r}], check=True)"])
     assert nested["returncode"] == 0 and 400 <= nested["maxrss_mib"] < 550
+    failed = bsc.run_measured([sys.executable, "-c", "import sys; sys.exit(3)"])
+    assert failed["returncode"] == 3 and failed["cpu_s"] > 0
 
 
 def _checks(labels, *, bad=(), faces=10, tag=""):
