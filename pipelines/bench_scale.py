@@ -588,7 +588,8 @@ def report(result, *, command: str, revision: str, date: str,
               "resident set of the command or a process it reaped; the launcher keeps the "
               "benchmark's own memory out of it, which a child started straight from the "
               "benchmark by vfork would inherit as a floor); tree peak: the largest sum of "
-              "resident sets over the command's process tree, polled by psutil every 0.2 s. Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
+              "resident sets over the command's process tree, polled by psutil every 0.2 s. "
+              "Valid: `slicerecon.mesh.checks.check_mesh` passes on the file "
               "read back (watertight, 2-manifold, outward, no self-intersection, no "
               "degenerate face).", "",
               "| labels | method | exit | wall s | CPU s | wall s per label | CPU s per label "
@@ -699,6 +700,53 @@ def report(result, *, command: str, revision: str, date: str,
                      f"byte-identical (sha256) to the main command's"
                      + (f"; different or missing: {b['different']}" if b["different"] else "")
                      + ".")
+    lines += earlier_lines(result)
+    return lines
+
+
+def attach_earlier(result, earlier, head) -> None:
+    """Put the batch runs of an earlier result (``earlier``, read with :func:`read_result`,
+    ``head`` its header) into ``result["earlier"]``, with the sha256 of its main command's
+    files, so the page can state them and whether this run wrote the same files."""
+    s = summarize(earlier)
+    result["earlier"] = {
+        "revision": head["revision"], "date": head["date"], "command": head["command"],
+        "batch": s["batch"], "batch_workers": earlier["config"].get("batch_workers"),
+        "cli_sha256": [{"labels": r["labels"], "method": r["method"],
+                        "sha256": {lab: c["sha256"] for lab, c in r["checks"].items()}}
+                       for r in earlier["runs"]]}
+
+
+def earlier_lines(result) -> list[str]:
+    """The page's lines on an earlier run's batch figures (:func:`attach_earlier`)."""
+    e = result.get("earlier")
+    if not e:
+        return []
+    same = total = 0
+    for old in e["cli_sha256"]:
+        run = _run(result, old["labels"], old["method"])
+        if run is None:
+            continue
+        for lab, digest in old["sha256"].items():
+            total += 1
+            same += run["checks"].get(int(lab), {}).get("sha256") == digest
+    lines = ["", "## Batch on the whole map, from an earlier run", "",
+             f"`{e['command']}` at git {e['revision']} ({e['date']}), the same map and "
+             f"methods, ran `slicerecon batch` on the map of every label. This run's main "
+             f"command wrote {same} of {total} files byte-identical to that run's, so its "
+             "batch identity holds for these files too. (That run measured peak memory "
+             "without the launcher, so its peak RSS figures carry the benchmark's own peak as "
+             "a floor and are left out here.)", ""]
+    for b in e["batch"]:
+        lines.append(f"- **Batch, {b['labels']} labels, {b['method']}** "
+                     f"({e.get('batch_workers')} local Dask workers): "
+                     f"exit {b['returncode']}, {b['seconds']:.1f} s wall"
+                     + ("" if b.get("to_cli") is None else
+                        f" ({b['to_cli']:.2f}x that run's main command)")
+                     + f", tree peak {b['tree_peak_mib']:.0f} MiB; {b['identical']} of "
+                       f"{b['files']} files byte-identical (sha256) to the main command's"
+                     + (f"; different or missing: {b['different']}" if b["different"] else "")
+                     + ".")
     return lines
 
 
@@ -727,6 +775,8 @@ def read_result(path) -> tuple[dict, dict]:
     data = json.loads(Path(path).read_text(encoding="utf-8"))
     head = {k: data[k] for k in ("revision", "date", "command")}
     result = {k: data[k] for k in ("config", "objects", "batch", "finished", "runs")}
+    if "earlier" in data:
+        result["earlier"] = data["earlier"]
     for r in result["runs"]:
         r["checks"] = {int(k): v for k, v in r["checks"].items()}
         r["lines"] = {int(k): tuple(v) for k, v in r["lines"].items()}
@@ -762,9 +812,14 @@ def main(argv=None) -> int:
     ap.add_argument("--report", type=Path, default=None, metavar="JSON",
                     help="measure nothing: rewrite --out from a JSON this script wrote and "
                          "print its figures")
+    ap.add_argument("--earlier", type=Path, default=None, metavar="JSON",
+                    help="with --report: also state the batch runs of an earlier run's JSON "
+                         "and whether this run's files are the same")
     args = ap.parse_args(argv)
     if args.report is not None:
         result, head = read_result(args.report)
+        if args.earlier is not None:
+            attach_earlier(result, *read_result(args.earlier))
         figure = None if args.no_figure else args.figure.resolve()
         write_report(result, args.out, figure=figure, **head)
         lines = report(result, **head)

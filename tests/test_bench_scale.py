@@ -170,3 +170,16 @@ def test_the_json_gives_the_same_page_back(tmp_path):
     assert bsc.main(["--report", str(page.with_suffix(".json")), "--out", str(again),
                      "--no-figure"]) == 0
     assert again.read_text() == page.read_text()
+
+
+def test_an_earlier_runs_batch_is_stated_with_the_identity_of_the_files():
+    now, before = _result(), _result()
+    before["runs"][3]["checks"][2]["sha256"] = "changed"  # one file differs between runs
+    bsc.attach_earlier(now, before, {"revision": "old", "date": "then", "command": "c"})
+    text = "\n".join(bsc.earlier_lines(now))
+    # 2 + 2 + 3 + 4 files in the earlier runs, one of them different
+    assert "wrote 10 of 11 files byte-identical to that run's" in text
+    assert "at git old (then)" in text
+    assert ("**Batch, 4 labels, mc-smooth** (2 local Dask workers): exit 0, 20.0 s wall "
+            "(2.50x that run's main command), tree peak 900 MiB; 2 of 4 files") in text
+    assert bsc.earlier_lines(_result()) == []
