@@ -730,7 +730,7 @@ def earlier_lines(result) -> list[str]:
         for lab, digest in old["sha256"].items():
             total += 1
             same += run["checks"].get(int(lab), {}).get("sha256") == digest
-    lines = ["", "## Batch on the whole map, from an earlier run", "",
+    lines = ["", "## Batch on the whole map, from another run", "",
              f"`{e['command']}` at git {e['revision']} ({e['date']}), the same map and "
              f"methods, ran `slicerecon batch` on the map of every label. This run's main "
              f"command wrote {same} of {total} files byte-identical to that run's, so its "
@@ -813,7 +813,7 @@ def main(argv=None) -> int:
                     help="measure nothing: rewrite --out from a JSON this script wrote and "
                          "print its figures")
     ap.add_argument("--earlier", type=Path, default=None, metavar="JSON",
-                    help="with --report: also state the batch runs of an earlier run's JSON "
+                    help="with --report: also state the batch runs of another run's JSON "
                          "and whether this run's files are the same")
     args = ap.parse_args(argv)
     if args.report is not None:
