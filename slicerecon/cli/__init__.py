@@ -3,7 +3,7 @@
 import signal
 import threading
 
-from .signals import Terminated, on_sigterm, on_sigterm_loading
+from .signals import Terminated, on_sigint_loading, on_sigterm, on_sigterm_loading
 
 __all__ = ["main", "Terminated"]
 
@@ -24,6 +24,7 @@ def main(argv=None) -> int:
                             category=DeprecationWarning)
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, on_sigterm_loading) if main_thread else None
+    old_int = signal.signal(signal.SIGINT, on_sigint_loading) if main_thread else None
     try:
         try:
             from .app import main as run
@@ -32,7 +33,9 @@ def main(argv=None) -> int:
             return 143 if isinstance(exc, Terminated) else 130
         if main_thread:
             signal.signal(signal.SIGTERM, on_sigterm)
+            signal.signal(signal.SIGINT, old_int)
         return run(argv)
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, old)
+            signal.signal(signal.SIGINT, old_int)
