@@ -1,5 +1,6 @@
 """The examples of docs/api.md print what the page says they print."""
 
+import os
 import contextlib
 import io
 import re
@@ -119,6 +120,11 @@ def _page_params():
         marks = [pytest.mark.slow] if page in SLOW_PAGES else []
         if page in SLOW_PAGES and not (ROOT.parent / "shared" / "data_real").is_dir():
             marks.append(pytest.mark.skip(reason="needs ../shared/data_real"))
+        if page in SLOW_PAGES and not os.environ.get("SLICERECON_SLOW_DOCS"):
+            # minutes of the suite's ten: the whole frog lofted once more (its every label
+            # is lofted and checked by tests/test_realdata_cli.py)
+            marks.append(pytest.mark.skip(reason="the whole frog again: run with "
+                                                 "SLICERECON_SLOW_DOCS=1"))
         out.append(pytest.param(page, marks=marks))
     return out
 
