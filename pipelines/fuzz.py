@@ -662,6 +662,19 @@ def one(seed: int, i: int, timeout: float, save: Path | None) -> dict:
             "saved": str(saved) if saved else None}
 
 
+def _class_table(what: str, parts) -> list[str]:
+    """A Markdown table of the cases of each part ``(name, rows)`` by class."""
+    from collections import Counter
+
+    lines = [f"| {what} | cases | " + " | ".join(CLASSES) + " |",
+             "|---|---:|" + "---:|" * len(CLASSES)]
+    for name, sub in parts:
+        cnt = Counter(r["class"] for r in sub)
+        lines.append(f"| {name} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
+                     + " |")
+    return lines
+
+
 def summary(rows: list[dict], args, elapsed: float, revision: str | None = None) -> str:
     from collections import Counter
 
@@ -679,35 +692,15 @@ def summary(rows: list[dict], args, elapsed: float, revision: str | None = None)
     for c in CLASSES:
         lines.append(f"| {c} | {total.get(c, 0)} |")
     lines.append("")
-    groups = sorted({r["group"] for r in rows})
-    lines.append("| group | cases | " + " | ".join(CLASSES) + " |")
-    lines.append("|---|---:|" + "---:|" * len(CLASSES))
-    for g in groups:
-        sub = [r for r in rows if r["group"] == g]
-        cnt = Counter(r["class"] for r in sub)
-        lines.append(f"| {g} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
-                     + " |")
-    lines.append("")
-    lines.append("Stacks by method (cap random per case):")
-    lines.append("")
-    lines.append("| method | cases | " + " | ".join(CLASSES) + " |")
-    lines.append("|---|---:|" + "---:|" * len(CLASSES))
-    for m in METHODS:
-        sub = [r for r in rows if r["group"] == "stack" and r["method"] == m]
-        cnt = Counter(r["class"] for r in sub)
-        lines.append(f"| {m} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
-                     + " |")
-    lines.append("")
-    lines.append("Stacks through the loft methods by cap:")
-    lines.append("")
-    lines.append("| cap | cases | " + " | ".join(CLASSES) + " |")
-    lines.append("|---|---:|" + "---:|" * len(CLASSES))
-    for cap in CAPS:
-        sub = [r for r in rows if r["group"] == "stack" and r["method"] in LOFTS
-               and r["cap"] == cap]
-        cnt = Counter(r["class"] for r in sub)
-        lines.append(f"| {cap} | {len(sub)} | " + " | ".join(str(cnt.get(c, 0)) for c in CLASSES)
-                     + " |")
+    stacks = [r for r in rows if r["group"] == "stack"]
+    lines += _class_table("group", [(g, [r for r in rows if r["group"] == g])
+                                    for g in sorted({r["group"] for r in rows})])
+    lines += ["", "Stacks by method (cap random per case):", ""]
+    lines += _class_table("method", [(m, [r for r in stacks if r["method"] == m])
+                                     for m in METHODS])
+    lines += ["", "Stacks through the loft methods by cap:", ""]
+    lines += _class_table("cap", [(cap, [r for r in stacks if r["method"] in LOFTS
+                                         and r["cap"] == cap]) for cap in CAPS])
     bad = [r for r in rows if r["class"] not in ("ok", "clear error")]
     if bad:
         lines.append("")
