@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from slicerecon.errors import ContractError
 from slicerecon.io.labelmap import Volume
 from slicerecon.io.meshes import read_mesh, write_mesh
+from slicerecon.mesh.base import merge_meshes
 from slicerecon.mesh.checks import (check_mesh, contract_check, self_intersecting_faces,
                                     written_vertices)
 from slicerecon.mesh.intersect import intersecting_faces
@@ -152,28 +153,19 @@ def _tet(offset=(0.0, 0.0, 0.0), scale=1.0, flip=False):
     return V, (F[:, ::-1] if flip else F)
 
 
-def _join(*meshes):
-    Vs, Fs, n = [], [], 0
-    for V, F in meshes:
-        Vs.append(V)
-        Fs.append(F + n)
-        n += len(V)
-    return np.vstack(Vs), np.vstack(Fs)
-
-
 def test_a_cavity_faces_inward_and_a_solid_outward():
     outer, inner = _tet(scale=8.0), _tet(offset=(1, 1, 1), scale=2.0, flip=True)
-    c = check_mesh(*_join(outer, inner))
+    c = check_mesh(*merge_meshes([outer, inner]))
     assert c.ok and c.n_inward_components == 0 and c.n_components == 2
     # the cavity's wall facing outward: a solid inside a solid
-    c = check_mesh(*_join(outer, _tet(offset=(1, 1, 1), scale=2.0)))
+    c = check_mesh(*merge_meshes([outer, _tet(offset=(1, 1, 1), scale=2.0)]))
     assert c.n_inward_components == 1 and not c.ok
     # a separate solid facing inward, beside one facing outward
-    c = check_mesh(*_join(outer, _tet(offset=(20, 0, 0), flip=True)))
+    c = check_mesh(*merge_meshes([outer, _tet(offset=(20, 0, 0), flip=True)]))
     assert c.n_inward_components == 1 and not c.ok
     # and the reversed mesh: the solid inward (the whole volume negative) and the cavity
     # wall outward inside nothing
-    V, F = _join(outer, inner)
+    V, F = merge_meshes([outer, inner])
     c = check_mesh(V, F[:, ::-1])
     assert not c.outward and c.n_inward_components == 2
 
@@ -196,7 +188,7 @@ def test_two_sheets_on_each_other_enclose_no_body():
 
 def test_vertices_at_one_position_are_counted():
     V, F = _tet()
-    V2, F2 = _join((V, F), _tet(offset=(1, 0, 0)))  # vertex 1 of one is vertex 0 of the other
+    V2, F2 = merge_meshes([(V, F), _tet(offset=(1, 0, 0))])  # vertex 1 of one is vertex 0 of the other
     c = check_mesh(V2, F2)
     assert c.n_coincident_vertices == 2 and not c.ok
     assert self_intersecting_faces(V2, F2).size == 0  # CGAL's test sees no contact there
