@@ -190,21 +190,16 @@ def _segments_from_fields(fields: dict, n_layers: int, name: str) -> list[Segmen
             for n, ident, nm, color, layer, value, extent in raw]
 
 
-def _n_layers(text: str) -> int:
-    """Layers of a NRRD header: the first size when the first axis is a ``list``."""
-    dim = sizes = kinds = None
-    for line in text.split("\n"):
-        key, sep, value = line.partition(":")
-        if not sep or value.startswith("="):
-            continue
-        key = key.strip().lower()
-        if key == "dimension":
-            dim = value.strip()
-        elif key == "sizes":
-            sizes = value.split()
-        elif key == "kinds":
-            kinds = value.split()
-    if dim == "4" and sizes and kinds and kinds[0].lower() not in ("domain", "space"):
+def _n_layers(p: Path, name: str) -> int:
+    """Layers of a NRRD: the first size when the first axis is a ``list`` (the header's
+    fields as :mod:`.payload` reads them)."""
+    from .payload import _text_header
+
+    parsed = _text_header(p, name)
+    fields = parsed[0] if parsed else {}
+    sizes, kinds = fields.get("sizes", "").split(), fields.get("kinds", "").split()
+    if (fields.get("dimension", "").strip() == "4" and sizes and kinds
+            and kinds[0].lower() not in ("domain", "space")):
         try:
             return int(sizes[0])
         except ValueError:
@@ -240,7 +235,7 @@ def read_segments(path) -> list[Segment]:
     text = _header_text(p)
     if text is None:
         raise InputFileError(f"{name}: not a NRRD file (no NRRD000 magic line)")
-    return _segments_from_fields(_header_fields(text), _n_layers(text), name)
+    return _segments_from_fields(_header_fields(text), _n_layers(p, name), name)
 
 
 def _layer_labels(layer: np.ndarray, segments, k: int, name: str) -> np.ndarray:
